@@ -1,0 +1,41 @@
+//! Serial-chain robot models: the project's own chain type, forward kinematics and geometric
+//! Jacobians of any link, and joint limits.
+//!
+//! This module is pure math. Reading a URDF is confined to [`urdf`], the only file that sees
+//! `urdf_rs` types; everything else works on [`Chain`]. It knows nothing about cameras, control or
+//! rendering.
+
+mod chain;
+pub mod urdf;
+
+pub use chain::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, Visual};
+
+use thiserror::Error;
+
+/// The PRBT's joint acceleration limit (SPEC §2), applied to every joint; URDF has no field for it.
+pub const PRBT_ACCELERATION_LIMIT: f64 = 3.49;
+
+/// The PRBT description shipped with the project (arm, gripper and stereo rig).
+pub const PRBT_URDF: &str = include_str!("../../assets/prbt.urdf");
+
+/// Errors from building or querying a robot model.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum RobotError {
+    #[error("cannot read robot description {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("robot description {path} is not valid URDF: {message}")]
+    Parse { path: String, message: String },
+    #[error("robot description {path}: {message}")]
+    Structure { path: String, message: String },
+    #[error("robot description {path}: joint '{joint}' has type {kind}, which a serial chain cannot use (use revolute, continuous, prismatic or fixed)")]
+    UnsupportedJoint { path: String, joint: String, kind: String },
+    #[error("robot description {path}: the movable joints branch at link '{link}' (joints {joints}); a serial chain needs one path of movable joints")]
+    Branches { path: String, link: String, joints: String },
+    #[error("no link named '{0}' in the robot model")]
+    UnknownLink(String),
+    #[error("expected {expected} joint values, got {got}")]
+    WrongDof { expected: usize, got: usize },
+    #[error("joint '{joint_name}' at {position:.5} rad is outside its limits [{min:.5}, {max:.5}]")]
+    OutOfLimit { joint_name: String, position: f64, min: f64, max: f64 },
+}

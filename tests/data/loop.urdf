@@ -1,0 +1,7 @@
+<?xml version="1.0"?>
+<robot name="loop">
+  <link name="base"/><link name="a"/><link name="b"/>
+  <joint name="ja" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="jb" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="jc" type="fixed"><parent link="b"/><child link="a"/></joint>
+</robot>
