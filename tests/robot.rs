@@ -17,9 +17,20 @@ fn prbt_matches_spec_reference_values() {
     assert_eq!(prbt.dof(), 6);
     let flange = prbt.forward(&[0.0; 6], "prbt_flange").unwrap();
     assert!((flange.translation.vector - Vector3::new(0.0, 0.0, 1.0014)).norm() < 1e-12);
-    assert!(flange.rotation.angle() < 1e-12, "at q = 0 the flange is a pure translation");
-    let flange = prbt.forward(&[0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0], "prbt_flange").unwrap();
-    assert!((flange.translation.vector - Vector3::new(0.741, 0.0, 0.2604)).norm() < 1e-12, "{flange}");
+    assert!(
+        flange.rotation.angle() < 1e-12,
+        "at q = 0 the flange is a pure translation"
+    );
+    let flange = prbt
+        .forward(
+            &[0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0],
+            "prbt_flange",
+        )
+        .unwrap();
+    assert!(
+        (flange.translation.vector - Vector3::new(0.741, 0.0, 0.2604)).norm() < 1e-12,
+        "{flange}"
+    );
     let tcp = prbt.forward(&[0.0; 6], "tcp").unwrap();
     assert!((tcp.translation.z - 1.1014).abs() < 1e-12);
     // The cameras: ∓b/2 along the rig's x axis, optical axes parallel to the flange's z.
@@ -28,8 +39,12 @@ fn prbt_matches_spec_reference_values() {
     let rig = prbt.forward(&q, "rig").unwrap();
     let left = prbt.forward(&q, "left_camera").unwrap();
     let right = prbt.forward(&q, "right_camera").unwrap();
-    assert!(((rig.inverse() * left).translation.vector - Vector3::new(-0.05, 0.0, 0.0)).norm() < 1e-12);
-    assert!(((rig.inverse() * right).translation.vector - Vector3::new(0.05, 0.0, 0.0)).norm() < 1e-12);
+    assert!(
+        ((rig.inverse() * left).translation.vector - Vector3::new(-0.05, 0.0, 0.0)).norm() < 1e-12
+    );
+    assert!(
+        ((rig.inverse() * right).translation.vector - Vector3::new(0.05, 0.0, 0.0)).norm() < 1e-12
+    );
     assert!((flange.rotation * Vector3::z() - left.rotation * Vector3::z()).norm() < 1e-12);
 }
 
@@ -43,16 +58,33 @@ fn prbt_limits_come_from_the_urdf() {
         assert_eq!(l.velocity, 1.57);
         assert_eq!(l.acceleration, 3.49);
     }
-    let err = prbt.check_within_limits(&[0.0, 2.6, 0.0, 0.0, 0.0, 0.0]).unwrap_err();
-    assert!(matches!(err, RobotError::OutOfLimit { ref joint_name, .. } if joint_name == "prbt_joint_2"), "{err}");
+    let err = prbt
+        .check_within_limits(&[0.0, 2.6, 0.0, 0.0, 0.0, 0.0])
+        .unwrap_err();
+    assert!(
+        matches!(err, RobotError::OutOfLimit { ref joint_name, .. } if joint_name == "prbt_joint_2"),
+        "{err}"
+    );
 }
 
 /// SPEC §2's equivalent chain with no rotations in the origins.
 fn aligned_prbt() -> Chain {
     let z = [0.2604, 0.0, 0.35, 0.0, 0.307, 0.084];
-    let axes = [Vector3::z(), Vector3::y(), -Vector3::y(), Vector3::z(), -Vector3::y(), Vector3::z()];
+    let axes = [
+        Vector3::z(),
+        Vector3::y(),
+        -Vector3::y(),
+        Vector3::z(),
+        -Vector3::y(),
+        Vector3::z(),
+    ];
     let names = ["base", "l1", "l2", "l3", "l4", "l5", "flange"];
-    let limits = JointLimits { lower: -4.0, upper: 4.0, velocity: 1.57, acceleration: 3.49 };
+    let limits = JointLimits {
+        lower: -4.0,
+        upper: 4.0,
+        velocity: 1.57,
+        acceleration: 3.49,
+    };
     let joints = (0..6)
         .map(|i| {
             let translation = Vector3::new(0.0, 0.0, z[i]);
@@ -61,13 +93,22 @@ fn aligned_prbt() -> Chain {
                 kind: JointKind::Revolute,
                 parent: names[i].into(),
                 child: names[i + 1].into(),
-                parent_from_joint: Isometry3::from_parts(Translation3::from(translation), UnitQuaternion::identity()),
+                parent_from_joint: Isometry3::from_parts(
+                    Translation3::from(translation),
+                    UnitQuaternion::identity(),
+                ),
                 axis: axes[i],
                 limits,
             }
         })
         .collect();
-    let links = names.iter().map(|n| LinkSpec { name: n.to_string(), visuals: vec![] }).collect();
+    let links = names
+        .iter()
+        .map(|n| LinkSpec {
+            name: n.to_string(),
+            visuals: vec![],
+        })
+        .collect();
     Chain::new("aligned", links, joints, "test").unwrap()
 }
 
@@ -92,13 +133,25 @@ fn numeric_jacobian(chain: &Chain, q: &[f64], link: &str) -> Matrix6xX<f64> {
         let (mut qp, mut qm) = (q.to_vec(), q.to_vec());
         qp[i] += h;
         qm[i] -= h;
-        let (tp, tm) = (chain.forward(&qp, link).unwrap(), chain.forward(&qm, link).unwrap());
+        let (tp, tm) = (
+            chain.forward(&qp, link).unwrap(),
+            chain.forward(&qm, link).unwrap(),
+        );
         let dp = (tp.translation.vector - tm.translation.vector) / (2.0 * h);
-        let r = chain.forward(q, link).unwrap().rotation.to_rotation_matrix();
-        let dr: Matrix3<f64> =
-            (tp.rotation.to_rotation_matrix().matrix() - tm.rotation.to_rotation_matrix().matrix()) / (2.0 * h);
+        let r = chain
+            .forward(q, link)
+            .unwrap()
+            .rotation
+            .to_rotation_matrix();
+        let dr: Matrix3<f64> = (tp.rotation.to_rotation_matrix().matrix()
+            - tm.rotation.to_rotation_matrix().matrix())
+            / (2.0 * h);
         let w = dr * r.matrix().transpose();
-        let omega = Vector3::new(w[(2, 1)] - w[(1, 2)], w[(0, 2)] - w[(2, 0)], w[(1, 0)] - w[(0, 1)]) * 0.5;
+        let omega = Vector3::new(
+            w[(2, 1)] - w[(1, 2)],
+            w[(0, 2)] - w[(2, 0)],
+            w[(1, 0)] - w[(0, 1)],
+        ) * 0.5;
         jac.fixed_view_mut::<3, 1>(0, i).copy_from(&dp);
         jac.fixed_view_mut::<3, 1>(3, i).copy_from(&omega);
     }
@@ -115,11 +168,20 @@ fn check_jacobians(chain: &Chain, links: &[&str], seed: u64) {
             let rel = (&analytic - &numeric).norm() / analytic.norm();
             assert!(rel <= 1e-6, "{link} at {q:?}: relative error {rel:e}");
             // The local Jacobian is the root one with both halves rotated into the link.
-            let r = chain.forward(&q, link).unwrap().rotation.inverse().to_rotation_matrix();
+            let r = chain
+                .forward(&q, link)
+                .unwrap()
+                .rotation
+                .inverse()
+                .to_rotation_matrix();
             let local = chain.jacobian_local(&q, link).unwrap();
             let mut expected = numeric.clone();
-            expected.fixed_rows_mut::<3>(0).copy_from(&(r.matrix() * numeric.fixed_rows::<3>(0)));
-            expected.fixed_rows_mut::<3>(3).copy_from(&(r.matrix() * numeric.fixed_rows::<3>(3)));
+            expected
+                .fixed_rows_mut::<3>(0)
+                .copy_from(&(r.matrix() * numeric.fixed_rows::<3>(0)));
+            expected
+                .fixed_rows_mut::<3>(3)
+                .copy_from(&(r.matrix() * numeric.fixed_rows::<3>(3)));
             let rel = (&local - &expected).norm() / local.norm();
             assert!(rel <= 1e-6, "{link} local at {q:?}: relative error {rel:e}");
         }
@@ -128,7 +190,11 @@ fn check_jacobians(chain: &Chain, links: &[&str], seed: u64) {
 
 #[test]
 fn prbt_jacobians_match_central_differences() {
-    check_jacobians(&urdf::prbt(), &["prbt_flange", "tcp", "rig", "left_camera", "prbt_link_4"], 2);
+    check_jacobians(
+        &urdf::prbt(),
+        &["prbt_flange", "tcp", "rig", "left_camera", "prbt_link_4"],
+        2,
+    );
 }
 
 fn ur5() -> Chain {
@@ -147,7 +213,14 @@ fn second_arm_loads_and_its_jacobians_match_central_differences() {
 fn second_arm_matches_its_dh_parameters() {
     let a = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0];
     let d = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823];
-    let alpha = [std::f64::consts::FRAC_PI_2, 0.0, 0.0, std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0];
+    let alpha = [
+        std::f64::consts::FRAC_PI_2,
+        0.0,
+        0.0,
+        std::f64::consts::FRAC_PI_2,
+        -std::f64::consts::FRAC_PI_2,
+        0.0,
+    ];
     let ur5 = ur5();
     let mut rng = common::rng(4);
     for _ in 0..200 {
@@ -182,14 +255,26 @@ fn bad_descriptions_give_clear_errors() {
     let looped = load_err("loop.urdf");
     assert!(looped.contains("loop"), "{looped}");
     let planar = load_err("planar.urdf");
-    assert!(planar.contains("planar") && planar.contains("slider"), "{planar}");
+    assert!(
+        planar.contains("planar") && planar.contains("slider"),
+        "{planar}"
+    );
 }
 
 #[test]
 fn unknown_links_and_wrong_lengths_are_errors() {
     let prbt = urdf::prbt();
-    assert!(matches!(prbt.forward(&[0.0; 6], "nope"), Err(RobotError::UnknownLink(_))));
-    assert!(matches!(prbt.forward(&[0.0; 5], "tcp"), Err(RobotError::WrongDof { expected: 6, got: 5 })));
+    assert!(matches!(
+        prbt.forward(&[0.0; 6], "nope"),
+        Err(RobotError::UnknownLink(_))
+    ));
+    assert!(matches!(
+        prbt.forward(&[0.0; 5], "tcp"),
+        Err(RobotError::WrongDof {
+            expected: 6,
+            got: 5
+        })
+    ));
 }
 
 #[test]
@@ -198,6 +283,9 @@ fn prbt_visuals_are_loaded_with_their_colours() {
     let base = prbt.visuals("base_link").unwrap();
     assert_eq!(base.len(), 1);
     assert!((base[0].rgba[0] - 0.88).abs() < 1e-6);
-    let total: usize = prbt.link_names().map(|l| prbt.visuals(l).unwrap().len()).sum();
+    let total: usize = prbt
+        .link_names()
+        .map(|l| prbt.visuals(l).unwrap().len())
+        .sum();
     assert!(total >= 12, "every link is drawn: {total} shapes");
 }

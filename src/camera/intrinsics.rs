@@ -89,7 +89,15 @@ pub struct Intrinsics {
 impl Default for Intrinsics {
     /// SPEC §3's default camera: 640 × 480, f = 600 px, principal point at the image centre.
     fn default() -> Self {
-        Intrinsics { width: 640, height: 480, fx: 600.0, fy: 600.0, cx: 319.5, cy: 239.5, distortion: Distortion::default() }
+        Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 600.0,
+            fy: 600.0,
+            cx: 319.5,
+            cy: 239.5,
+            distortion: Distortion::default(),
+        }
     }
 }
 
@@ -104,7 +112,9 @@ impl Intrinsics {
         }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(CameraError::Invalid(format!("{name} = {v} must be a positive focal length in pixels")));
+                return Err(CameraError::Invalid(format!(
+                    "{name} = {v} must be a positive focal length in pixels"
+                )));
             }
         }
         for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
@@ -114,7 +124,9 @@ impl Intrinsics {
         }
         let d = self.distortion;
         if ![d.k1, d.k2, d.p1, d.p2, d.k3].iter().all(|c| c.is_finite()) {
-            return Err(CameraError::Invalid("distortion coefficients must be finite".into()));
+            return Err(CameraError::Invalid(
+                "distortion coefficients must be finite".into(),
+            ));
         }
         Ok(())
     }
@@ -162,10 +174,22 @@ impl Intrinsics {
     pub fn clip_from_camera(&self, near: f64, far: f64) -> Matrix4<f64> {
         let (w, h) = (self.width as f64, self.height as f64);
         Matrix4::new(
-            2.0 * self.fx / w, 0.0, 2.0 * (self.cx + 0.5) / w - 1.0, 0.0,
-            0.0, -2.0 * self.fy / h, 1.0 - 2.0 * (self.cy + 0.5) / h, 0.0,
-            0.0, 0.0, far / (far - near), -far * near / (far - near),
-            0.0, 0.0, 1.0, 0.0,
+            2.0 * self.fx / w,
+            0.0,
+            2.0 * (self.cx + 0.5) / w - 1.0,
+            0.0,
+            0.0,
+            -2.0 * self.fy / h,
+            1.0 - 2.0 * (self.cy + 0.5) / h,
+            0.0,
+            0.0,
+            0.0,
+            far / (far - near),
+            -far * near / (far - near),
+            0.0,
+            0.0,
+            1.0,
+            0.0,
         )
     }
 

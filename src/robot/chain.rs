@@ -25,10 +25,17 @@ pub struct JointLimits {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Geometry {
     /// Full edge lengths along x, y, z.
-    Box { size: Vector3<f64> },
+    Box {
+        size: Vector3<f64>,
+    },
     /// Axis along z, centred on the origin.
-    Cylinder { radius: f64, length: f64 },
-    Sphere { radius: f64 },
+    Cylinder {
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
 }
 
 /// One visual element of a link.
@@ -89,7 +96,10 @@ impl Chain {
         joints: Vec<JointSpec>,
         source: &str,
     ) -> Result<Self, RobotError> {
-        let structure = |message: String| RobotError::Structure { path: source.to_string(), message };
+        let structure = |message: String| RobotError::Structure {
+            path: source.to_string(),
+            message,
+        };
         let index_of = |n: &str| links.iter().position(|l| l.name == n);
         let mut parent_joint: Vec<Option<usize>> = vec![None; links.len()];
         for (j, joint) in joints.iter().enumerate() {
@@ -113,13 +123,19 @@ impl Chain {
             }
             parent_joint[c] = Some(j);
         }
-        let roots: Vec<usize> = (0..links.len()).filter(|&l| parent_joint[l].is_none()).collect();
+        let roots: Vec<usize> = (0..links.len())
+            .filter(|&l| parent_joint[l].is_none())
+            .collect();
         if roots.len() != 1 {
             let names: Vec<&str> = roots.iter().map(|&l| links[l].name.as_str()).collect();
             return Err(structure(if names.is_empty() {
                 "no root link: every link has a parent, so the joints form a loop".to_string()
             } else {
-                format!("expected one root link, found {}: {}", names.len(), names.join(", "))
+                format!(
+                    "expected one root link, found {}: {}",
+                    names.len(),
+                    names.join(", ")
+                )
             }));
         }
         // Paths from the root; a walk longer than the joint count means a cycle.
@@ -130,16 +146,24 @@ impl Chain {
             while let Some(j) = parent_joint[cur] {
                 path.push(j);
                 if path.len() > joints.len() {
-                    return Err(structure(format!("link '{}' lies on a loop of joints", link.name)));
+                    return Err(structure(format!(
+                        "link '{}' lies on a loop of joints",
+                        link.name
+                    )));
                 }
                 cur = index_of(&joints[j].parent).expect("checked above");
             }
             path.reverse();
-            nodes.push(LinkNode { name: link.name.clone(), path, visuals: link.visuals.clone() });
+            nodes.push(LinkNode {
+                name: link.name.clone(),
+                path,
+                visuals: link.visuals.clone(),
+            });
         }
         // The movable joints must all lie on the path to the deepest movable joint.
-        let movable_all: Vec<usize> =
-            (0..joints.len()).filter(|&j| joints[j].kind != JointKind::Fixed).collect();
+        let movable_all: Vec<usize> = (0..joints.len())
+            .filter(|&j| joints[j].kind != JointKind::Fixed)
+            .collect();
         let tip = movable_all
             .iter()
             .copied()
@@ -147,13 +171,20 @@ impl Chain {
         let mut movable = Vec::new();
         if let Some(tip) = tip {
             let tip_path = &nodes[index_of(&joints[tip].child).unwrap()].path;
-            movable = tip_path.iter().copied().filter(|&j| joints[j].kind != JointKind::Fixed).collect();
+            movable = tip_path
+                .iter()
+                .copied()
+                .filter(|&j| joints[j].kind != JointKind::Fixed)
+                .collect();
             if let Some(&off) = movable_all.iter().find(|j| !movable.contains(j)) {
                 let branch_link = joints[off].parent.clone();
                 return Err(RobotError::Branches {
                     path: source.to_string(),
                     link: branch_link,
-                    joints: format!("'{}' is off the path to '{}'", joints[off].name, joints[tip].name),
+                    joints: format!(
+                        "'{}' is off the path to '{}'",
+                        joints[off].name, joints[tip].name
+                    ),
                 });
             }
         }
@@ -161,7 +192,13 @@ impl Chain {
         for (i, &j) in movable.iter().enumerate() {
             dof_index[j] = Some(i);
         }
-        Ok(Chain { name: name.to_string(), joints, links: nodes, movable, dof_index })
+        Ok(Chain {
+            name: name.to_string(),
+            joints,
+            links: nodes,
+            movable,
+            dof_index,
+        })
     }
 
     pub fn name(&self) -> &str {
@@ -175,7 +212,12 @@ impl Chain {
 
     /// The name of the root link.
     pub fn root(&self) -> &str {
-        &self.links.iter().find(|l| l.path.is_empty()).expect("one root").name
+        &self
+            .links
+            .iter()
+            .find(|l| l.path.is_empty())
+            .expect("one root")
+            .name
     }
 
     /// The movable joints, root to tip.
@@ -231,7 +273,10 @@ impl Chain {
 
     fn check_dof(&self, q: &[f64]) -> Result<(), RobotError> {
         if q.len() != self.dof() {
-            return Err(RobotError::WrongDof { expected: self.dof(), got: q.len() });
+            return Err(RobotError::WrongDof {
+                expected: self.dof(),
+                got: q.len(),
+            });
         }
         Ok(())
     }
@@ -243,9 +288,10 @@ impl Chain {
                 Translation3::identity(),
                 UnitQuaternion::from_scaled_axis(joint.axis * q[i]),
             ),
-            (JointKind::Prismatic, Some(i)) => {
-                Isometry3::from_parts(Translation3::from(joint.axis * q[i]), UnitQuaternion::identity())
-            }
+            (JointKind::Prismatic, Some(i)) => Isometry3::from_parts(
+                Translation3::from(joint.axis * q[i]),
+                UnitQuaternion::identity(),
+            ),
             _ => Isometry3::identity(),
         }
     }
@@ -260,7 +306,8 @@ impl Chain {
     pub fn forward_index(&self, q: &[f64], link: usize) -> Isometry3<f64> {
         let mut root_from_link = Isometry3::identity();
         for &j in &self.links[link].path {
-            root_from_link = root_from_link * self.joints[j].parent_from_joint * self.joint_motion(j, q);
+            root_from_link =
+                root_from_link * self.joints[j].parent_from_joint * self.joint_motion(j, q);
         }
         root_from_link
     }
@@ -310,10 +357,15 @@ impl Chain {
 }
 
 /// Expresses both halves of a 6×n Jacobian in another frame: `frame_from_root * J`.
-pub(crate) fn rotate_jacobian(frame_from_root: &UnitQuaternion<f64>, jac: &Matrix6xX<f64>) -> Matrix6xX<f64> {
+pub(crate) fn rotate_jacobian(
+    frame_from_root: &UnitQuaternion<f64>,
+    jac: &Matrix6xX<f64>,
+) -> Matrix6xX<f64> {
     let r = frame_from_root.to_rotation_matrix();
     let mut out = Matrix6xX::zeros(jac.ncols());
-    out.fixed_rows_mut::<3>(0).copy_from(&(r.matrix() * jac.fixed_rows::<3>(0)));
-    out.fixed_rows_mut::<3>(3).copy_from(&(r.matrix() * jac.fixed_rows::<3>(3)));
+    out.fixed_rows_mut::<3>(0)
+        .copy_from(&(r.matrix() * jac.fixed_rows::<3>(0)));
+    out.fixed_rows_mut::<3>(3)
+        .copy_from(&(r.matrix() * jac.fixed_rows::<3>(3)));
     out
 }

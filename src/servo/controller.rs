@@ -1,0 +1,771 @@
+//! Image-based visual servoing laws behind one interface: Mono-IBVS with a depth policy,
+//! Stereo-IBVS with disparity depth, and the paper's three-stage switched stereo controller, each
+//! with an optional predictor feeding the feed-forward term (SPEC §6–§7).
+//!
+//! Features are normalized, undistorted image coordinates; the output is always the twist of the
+//! `rig` frame, in that frame.
+
+use std::collections::VecDeque;
+
+use nalgebra::{DMatrix, DVector, Point3, Vector2, Vector3, Vector6};
+
+use super::interaction::{point, rig_to_camera};
+use super::predictor::{FeatureFilter, PredictorConfig};
+use crate::camera::StereoRig;
+
+/// Features per image: the four corners of the cube's top face.
+pub const POINTS: usize = 4;
+
+/// What the vision stage measured in one frame (normalized, undistorted coordinates).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Observation {
+    pub left: [Option<Vector2<f64>>; POINTS],
+    pub right: [Option<Vector2<f64>>; POINTS],
+    /// The simulator's true depths, used only by the oracle depth policy.
+    pub true_depth: Option<[f64; POINTS]>,
+}
+
+/// The desired features s* in both images and their depths Z* (in the rig frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Goal {
+    pub left: [Vector2<f64>; POINTS],
+    pub right: [Vector2<f64>; POINTS],
+    pub depth: [f64; POINTS],
+}
+
+impl Goal {
+    /// The goal seen when the four points sit at `points_in_rig` (all in front of both cameras).
+    pub fn from_points(rig: &StereoRig, points_in_rig: &[Point3<f64>; POINTS]) -> Option<Goal> {
+        let mut goal = Goal {
+            left: [Vector2::zeros(); POINTS],
+            right: [Vector2::zeros(); POINTS],
+            depth: [0.0; POINTS],
+        };
+        for (i, p) in points_in_rig.iter().enumerate() {
+            if p.z <= 0.0 {
+                return None;
+            }
+            let l = p - rig.camera_offset(0);
+            let r = p - rig.camera_offset(1);
+            goal.left[i] = Vector2::new(l.x / l.z, l.y / l.z);
+            goal.right[i] = Vector2::new(r.x / r.z, r.y / r.z);
+            goal.depth[i] = p.z;
+        }
+        Some(goal)
+    }
+
+    fn image(&self, camera: usize) -> &[Vector2<f64>; POINTS] {
+        if camera == 0 {
+            &self.left
+        } else {
+            &self.right
+        }
+    }
+}
+
+/// The stage of a step (SPEC §6). Single-stage controllers always report `Hybrid`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    Rotation,
+    Translation,
+    Hybrid,
+    /// The target is lost: zero twist.
+    Lost,
+}
+
+impl Stage {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Stage::Rotation => "rotation",
+            Stage::Translation => "translation",
+            Stage::Hybrid => "hybrid",
+            Stage::Lost => "lost",
+        }
+    }
+}
+
+/// Which controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// Mono-IBVS on the left camera.
+    Mono,
+    /// Stereo-IBVS with disparity depth.
+    Stereo,
+    /// The three-stage switched stereo controller.
+    Switched,
+}
+
+impl ControllerKind {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ControllerKind::Mono => "mono",
+            ControllerKind::Stereo => "stereo",
+            ControllerKind::Switched => "switched",
+        }
+    }
+}
+
+/// Where Mono-IBVS takes its depths from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthPolicy {
+    /// The desired depth Z* of each point (the classic choice).
+    Desired,
+    /// One constant depth, `depth_constant`.
+    Constant,
+    /// The simulator's true depth (for comparison only: a real camera has no such thing).
+    Oracle,
+    /// An online estimate from the feature motion and the commanded twist.
+    Estimated,
+}
+
+/// Which interaction matrix the law inverts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InteractionChoice {
+    /// L(s, Ẑ), at the current features and depths.
+    Current,
+    /// L(s*, Z*), at the goal.
+    Desired,
+    /// ½(L(s, Ẑ) + L(s*, Z*)).
+    Mean,
+}
+
+/// Gain λ: a constant, or ViSP's adaptive gain λ(x) = (λ0 − λ∞)·exp(−λ′0·x/(λ0 − λ∞)) + λ∞ of the
+/// largest feature error x in pixels. With λ∞ > λ0 the gain is large far away and small near
+/// convergence; with λ0 > λ∞ (ViSP's usual setting) it shortens the exponential tail instead.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(untagged)]
+pub enum Gain {
+    Constant(f64),
+    Adaptive {
+        /// λ at zero error (1/s).
+        at_zero: f64,
+        /// λ at infinite error (1/s).
+        at_infinity: f64,
+        /// dλ/dx at zero, per pixel of error.
+        slope_at_zero: f64,
+    },
+}
+
+impl Gain {
+    pub fn at(&self, error_px: f64) -> f64 {
+        match *self {
+            Gain::Constant(l) => l,
+            Gain::Adaptive {
+                at_zero,
+                at_infinity,
+                slope_at_zero,
+            } => {
+                let span = at_zero - at_infinity;
+                if span.abs() < 1e-12 {
+                    at_zero
+                } else {
+                    span * (-slope_at_zero * error_px / span).exp() + at_infinity
+                }
+            }
+        }
+    }
+
+    fn validate(&self, name: &str) -> Result<(), String> {
+        let ok = match *self {
+            Gain::Constant(l) => l > 0.0 && l.is_finite(),
+            Gain::Adaptive {
+                at_zero,
+                at_infinity,
+                slope_at_zero,
+            } => {
+                at_zero > 0.0
+                    && at_infinity > 0.0
+                    && slope_at_zero.is_finite()
+                    && at_zero.is_finite()
+                    && at_infinity.is_finite()
+            }
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("{name} must be a positive number or {{ at_zero, at_infinity, slope_at_zero }} with positive gains"))
+        }
+    }
+}
+
+/// The switching rule of the three-stage controller, with hysteresis on both quantities.
+///
+/// θ is the in-image rotation of the current quadrilateral against the desired one (about their
+/// centroids, averaged over both images). e_t is the part of the feature error that a pure
+/// translation can remove: the largest per-feature norm, in pixels, of J_v·J_v⁺·e (J_v the
+/// translational columns of the stacked interaction matrix). Using e_t rather than the whole
+/// error matters: a tilt leaves an error that no translation removes, and a rule on the whole
+/// error would keep the translation stage on forever.
+/// - any stage → rotation when |θ| > `rotation_enter_deg`;
+/// - rotation → translation (or hybrid, if e_t is already below `hybrid_exit_px`) when
+///   |θ| < `rotation_exit_deg`;
+/// - translation → hybrid when e_t < `hybrid_enter_px`; hybrid → translation when
+///   e_t > `hybrid_exit_px`.
+///
+/// Because each exit threshold lies strictly inside its entry threshold, noise smaller than the
+/// gap cannot make the stage chatter.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwitchConfig {
+    pub rotation_enter_deg: f64,
+    pub rotation_exit_deg: f64,
+    pub hybrid_enter_px: f64,
+    pub hybrid_exit_px: f64,
+    /// λ of the pure-rotation stage: ω_z = λ·θ about the optical axis (1/s).
+    pub rotation_gain: f64,
+    /// λ of the pure-translation stage (1/s).
+    pub translation_gain: f64,
+}
+
+impl Default for SwitchConfig {
+    fn default() -> Self {
+        SwitchConfig {
+            rotation_enter_deg: 30.0,
+            rotation_exit_deg: 4.0,
+            hybrid_enter_px: 20.0,
+            hybrid_exit_px: 40.0,
+            rotation_gain: 1.5,
+            translation_gain: 1.2,
+        }
+    }
+}
+
+/// Everything that configures a controller.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    pub kind: ControllerKind,
+    /// Mono only: where the depths come from.
+    pub depth: DepthPolicy,
+    /// Mono with `depth = "constant"`: the depth in metres.
+    pub depth_constant: f64,
+    pub interaction: InteractionChoice,
+    /// λ of the single-stage laws and of the switched controller's hybrid stage.
+    pub gain: Gain,
+    pub switching: SwitchConfig,
+    /// Whether the predictor runs ("rls") or not ("none").
+    pub predictor: PredictorKind,
+    pub rls: PredictorConfig,
+    /// Frames of latency between capture and command that the predictor covers.
+    pub latency_frames: usize,
+    /// Forgetting factor of the online depth estimator (mono, `depth = "estimated"`).
+    pub depth_forgetting: f64,
+}
+
+/// Whether a controller runs the predictor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PredictorKind {
+    None,
+    Rls,
+}
+
+impl PredictorKind {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            PredictorKind::None => "none",
+            PredictorKind::Rls => "rls",
+        }
+    }
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        ControllerConfig {
+            kind: ControllerKind::Switched,
+            depth: DepthPolicy::Desired,
+            depth_constant: 0.3,
+            interaction: InteractionChoice::Current,
+            gain: Gain::Adaptive {
+                at_zero: 3.0,
+                at_infinity: 1.2,
+                slope_at_zero: 0.3,
+            },
+            switching: SwitchConfig::default(),
+            predictor: PredictorKind::Rls,
+            rls: PredictorConfig::default(),
+            latency_frames: 1,
+            depth_forgetting: 0.9,
+        }
+    }
+}
+
+impl ControllerConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        self.gain.validate("controller.gain")?;
+        let s = &self.switching;
+        if !(s.rotation_exit_deg >= 0.0 && s.rotation_exit_deg < s.rotation_enter_deg) {
+            return Err(format!(
+                "controller.switching: rotation_exit_deg ({}) must be below rotation_enter_deg ({}) for hysteresis",
+                s.rotation_exit_deg, s.rotation_enter_deg
+            ));
+        }
+        if !(s.hybrid_enter_px > 0.0 && s.hybrid_enter_px < s.hybrid_exit_px) {
+            return Err(format!(
+                "controller.switching: hybrid_enter_px ({}) must be positive and below hybrid_exit_px ({}) for hysteresis",
+                s.hybrid_enter_px, s.hybrid_exit_px
+            ));
+        }
+        Gain::Constant(s.rotation_gain).validate("controller.switching.rotation_gain")?;
+        Gain::Constant(s.translation_gain).validate("controller.switching.translation_gain")?;
+        if !(self.depth_constant > 0.0 && self.depth_constant.is_finite()) {
+            return Err(format!(
+                "controller.depth_constant = {} must be a positive depth in metres",
+                self.depth_constant
+            ));
+        }
+        if !(self.depth_forgetting > 0.0 && self.depth_forgetting <= 1.0) {
+            return Err(format!(
+                "controller.depth_forgetting = {} must lie in (0, 1]",
+                self.depth_forgetting
+            ));
+        }
+        self.rls.validate()
+    }
+}
+
+/// One control step's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    /// Commanded twist (v, ω) of the rig, in the rig frame.
+    pub twist: Vector6<f64>,
+    pub stage: Stage,
+    /// Condition number of the interaction matrix the law inverted (NaN when none was).
+    pub cond: f64,
+    /// The depth of each point the controller used (NaN where it used none).
+    pub depth: [f64; POINTS],
+    /// Largest feature error in pixels over the features the law used.
+    pub error_px: f64,
+    /// In-image rotation of the current quadrilateral against the goal, radians.
+    pub image_rotation: f64,
+}
+
+/// A visual servoing controller: one observation in, one rig twist out.
+pub trait Controller {
+    fn step(&mut self, observation: &Observation, dt: f64) -> ControlOutput;
+    /// Forgets all history (filters, estimates, stage).
+    fn reset(&mut self);
+}
+
+/// The project's IBVS controller family, configured by [`ControllerConfig`].
+#[derive(Debug, Clone)]
+pub struct Ibvs {
+    config: ControllerConfig,
+    rig: StereoRig,
+    goal: Goal,
+    filters: [[FeatureFilter; POINTS]; 2],
+    /// The twists this controller commanded, most recent last (latency_frames + 1 of them).
+    history: VecDeque<Vector6<f64>>,
+    stage: Option<Stage>,
+    depth: [f64; POINTS],
+    /// Online inverse-depth estimator (mono): per point, Σ weighted (a·b) and Σ weighted (a·a).
+    depth_num: [f64; POINTS],
+    depth_den: [f64; POINTS],
+    previous: Option<[Vector2<f64>; POINTS]>,
+}
+
+/// Per-image features the law uses this step, and their target-velocity estimates.
+struct Used {
+    s: [[Option<Vector2<f64>>; POINTS]; 2],
+    ff: [[Vector2<f64>; POINTS]; 2],
+    lost: bool,
+}
+
+impl Ibvs {
+    pub fn new(config: ControllerConfig, rig: StereoRig, goal: Goal) -> Result<Self, String> {
+        config.validate()?;
+        Ok(Ibvs {
+            config,
+            rig,
+            goal,
+            filters: Default::default(),
+            history: VecDeque::new(),
+            stage: None,
+            depth: goal.depth,
+            depth_num: [0.0; POINTS],
+            depth_den: [0.0; POINTS],
+            previous: None,
+        })
+    }
+
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    pub fn goal(&self) -> &Goal {
+        &self.goal
+    }
+
+    /// Replaces the goal (a new phase of a task), keeping the filters.
+    pub fn set_goal(&mut self, goal: Goal) {
+        self.goal = goal;
+        self.depth = goal.depth;
+        self.stage = None;
+    }
+
+    /// The twist computed `age` steps ago (1 = the previous step); zero before the start.
+    ///
+    /// With L frames of latency, the twist computed at step k acts from frame k+L to k+L+1, so
+    /// the motion between the previous frame and this one is `applied(L + 1)`.
+    fn applied(&self, age: usize) -> Vector6<f64> {
+        if age == 0 || age > self.history.len() {
+            Vector6::zeros()
+        } else {
+            self.history[self.history.len() - age]
+        }
+    }
+
+    fn remember(&mut self, twist: Vector6<f64>) {
+        self.history.push_back(twist);
+        while self.history.len() > self.config.latency_frames + 1 {
+            self.history.pop_front();
+        }
+    }
+
+    fn cameras(&self) -> &'static [usize] {
+        match self.config.kind {
+            ControllerKind::Mono => &[0],
+            _ => &[0, 1],
+        }
+    }
+
+    /// Runs the predictor (or passes measurements through) and gathers the features to use.
+    fn gather(&mut self, obs: &Observation, dt: f64) -> Used {
+        let mut used = Used {
+            s: [[None; POINTS]; 2],
+            ff: [[Vector2::zeros(); POINTS]; 2],
+            lost: false,
+        };
+        let cams = self.cameras();
+        for &c in cams {
+            let meas = if c == 0 { &obs.left } else { &obs.right };
+            let offset = self.rig.camera_offset(c);
+            let w = rig_to_camera(&offset);
+            for i in 0..POINTS {
+                match self.config.predictor {
+                    PredictorKind::None => used.s[c][i] = meas[i],
+                    PredictorKind::Rls => {
+                        let cfg = self.config.rls;
+                        let latency = self.config.latency_frames;
+                        let depth = self.depth[i];
+                        let camera_velocity =
+                            |p: Vector2<f64>, twist: &Vector6<f64>| -> Vector2<f64> {
+                                point(p.x, p.y, depth) * w * twist
+                            };
+                        let since_last = self.applied(latency + 1);
+                        let ahead: Vec<Vector6<f64>> =
+                            (0..latency).map(|j| self.applied(latency - j)).collect();
+                        let f = &mut self.filters[c][i];
+                        if f.is_initialized() {
+                            let u = camera_velocity(f.position(), &since_last);
+                            f.predict(&cfg, dt, u);
+                        }
+                        match meas[i] {
+                            Some(z) => f.update(&cfg, z),
+                            None => f.miss(),
+                        }
+                        if !f.is_initialized() || f.lost_frames > cfg.max_lost_frames {
+                            used.lost = true;
+                            continue;
+                        }
+                        // Cover the capture-to-command latency: where the feature will be when
+                        // this command starts to act.
+                        let mut p = f.position();
+                        for twist in &ahead {
+                            p += dt * (f.target_velocity() + camera_velocity(p, twist));
+                        }
+                        used.s[c][i] = Some(p);
+                        used.ff[c][i] = f.target_velocity();
+                    }
+                }
+            }
+            let visible = used.s[c].iter().filter(|s| s.is_some()).count();
+            if visible < 3 {
+                used.lost = true;
+            }
+        }
+        used
+    }
+
+    /// Depths for this step, by the controller's policy.
+    fn update_depths(&mut self, obs: &Observation, used: &Used, dt: f64) {
+        match self.config.kind {
+            ControllerKind::Stereo | ControllerKind::Switched => {
+                for i in 0..POINTS {
+                    if let (Some(l), Some(r)) = (used.s[0][i], used.s[1][i]) {
+                        let d = l.x - r.x;
+                        if d > 1e-9 {
+                            self.depth[i] = self.rig.baseline / d;
+                        }
+                    }
+                }
+            }
+            ControllerKind::Mono => match self.config.depth {
+                DepthPolicy::Desired => self.depth = self.goal.depth,
+                DepthPolicy::Constant => self.depth = [self.config.depth_constant; POINTS],
+                DepthPolicy::Oracle => {
+                    if let Some(z) = obs.true_depth {
+                        self.depth = z;
+                    }
+                }
+                DepthPolicy::Estimated => self.estimate_depth(obs, dt),
+            },
+        }
+    }
+
+    /// Corke's online depth estimate: ṡ − Lω·ω = (1/Z)·Lt′·v per point, solved for 1/Z by
+    /// recursive least squares with forgetting, starting from Z*.
+    fn estimate_depth(&mut self, obs: &Observation, dt: f64) {
+        let w = rig_to_camera(&self.rig.camera_offset(0));
+        let cam_twist = w * self.applied(self.config.latency_frames + 1);
+        let v = Vector3::new(cam_twist[0], cam_twist[1], cam_twist[2]);
+        let om = Vector3::new(cam_twist[3], cam_twist[4], cam_twist[5]);
+        let current: Option<Vec<Vector2<f64>>> = obs.left.iter().copied().collect();
+        if let (Some(prev), Some(cur)) = (self.previous, current.as_ref()) {
+            let lambda = self.config.depth_forgetting;
+            for i in 0..POINTS {
+                let (x, y) = (prev[i].x, prev[i].y);
+                let (lt, lw) = super::interaction::point_split(x, y);
+                let a = lt * v;
+                let b = (cur[i] - prev[i]) / dt - lw * om;
+                // Prior: 1/Z* with the weight of a small motion, so the estimate starts at Z*.
+                if self.depth_den[i] == 0.0 {
+                    self.depth_den[i] = 1e-4;
+                    self.depth_num[i] = 1e-4 / self.goal.depth[i];
+                }
+                self.depth_num[i] = lambda * self.depth_num[i] + a.dot(&b);
+                self.depth_den[i] = lambda * self.depth_den[i] + a.dot(&a);
+                let rho = self.depth_num[i] / self.depth_den[i];
+                if rho > 1e-3 {
+                    self.depth[i] = (1.0 / rho).clamp(0.02, 20.0);
+                }
+            }
+        } else if self.previous.is_none() {
+            self.depth = self.goal.depth;
+        }
+        self.previous = current.map(|c| [c[0], c[1], c[2], c[3]]);
+    }
+
+    fn select_stage(&mut self, theta: f64, error_px: f64) -> Stage {
+        let s = self.config.switching;
+        let th = theta.abs().to_degrees();
+        let next = match self.stage {
+            None | Some(Stage::Lost) => {
+                if th > s.rotation_enter_deg {
+                    Stage::Rotation
+                } else if error_px > s.hybrid_enter_px {
+                    Stage::Translation
+                } else {
+                    Stage::Hybrid
+                }
+            }
+            Some(Stage::Rotation) => {
+                if th >= s.rotation_exit_deg {
+                    Stage::Rotation
+                } else if error_px > s.hybrid_exit_px {
+                    Stage::Translation
+                } else {
+                    Stage::Hybrid
+                }
+            }
+            Some(Stage::Translation) if th > s.rotation_enter_deg => Stage::Rotation,
+            Some(Stage::Translation) if error_px < s.hybrid_enter_px => Stage::Hybrid,
+            Some(Stage::Translation) => Stage::Translation,
+            Some(Stage::Hybrid) if th > s.rotation_enter_deg => Stage::Rotation,
+            Some(Stage::Hybrid) if error_px > s.hybrid_exit_px => Stage::Translation,
+            Some(Stage::Hybrid) => Stage::Hybrid,
+        };
+        self.stage = Some(next);
+        next
+    }
+
+    /// The centre of the target's points in the rig frame, from the features in use and depths.
+    fn target_centre(&self, used: &Used) -> Vector3<f64> {
+        let (mut sum, mut n) = (Vector3::zeros(), 0.0);
+        for &c in self.cameras() {
+            let offset = self.rig.camera_offset(c);
+            for i in 0..POINTS {
+                if let Some(s) = used.s[c][i] {
+                    let z = self.depth[i];
+                    sum += Vector3::new(s.x * z, s.y * z, z) + offset;
+                    n += 1.0;
+                }
+            }
+        }
+        sum / n
+    }
+
+    fn lost_output(&mut self) -> ControlOutput {
+        self.remember(Vector6::zeros());
+        self.stage = Some(Stage::Lost);
+        ControlOutput {
+            twist: Vector6::zeros(),
+            stage: Stage::Lost,
+            cond: f64::NAN,
+            depth: [f64::NAN; POINTS],
+            error_px: f64::NAN,
+            image_rotation: f64::NAN,
+        }
+    }
+}
+
+/// In-image rotation (radians, in (−π, π]) that takes the desired quadrilateral onto the current
+/// one, about their centroids; positive turns x toward y.
+pub fn image_rotation(desired: &[Vector2<f64>], current: &[Vector2<f64>]) -> f64 {
+    let n = desired.len() as f64;
+    let cd = desired.iter().sum::<Vector2<f64>>() / n;
+    let cc = current.iter().sum::<Vector2<f64>>() / n;
+    let (mut cross, mut dot) = (0.0, 0.0);
+    for (d, c) in desired.iter().zip(current) {
+        let (d, c) = (d - cd, c - cc);
+        cross += d.x * c.y - d.y * c.x;
+        dot += d.dot(&c);
+    }
+    let theta = cross.atan2(dot);
+    // An exact half turn has cross = 0 and dot < 0: atan2 gives +π, turn the positive way.
+    if theta <= -std::f64::consts::PI + 1e-12 {
+        std::f64::consts::PI
+    } else {
+        theta
+    }
+}
+
+impl Controller for Ibvs {
+    fn step(&mut self, obs: &Observation, dt: f64) -> ControlOutput {
+        let used = self.gather(obs, dt);
+        if used.lost {
+            return self.lost_output();
+        }
+        self.update_depths(obs, &used, dt);
+        let cams = self.cameras();
+        let fx = self.rig.left.fx;
+
+        // Stack e = s − s* and the interaction matrices over the features in use.
+        let rows: usize = cams
+            .iter()
+            .map(|&c| used.s[c].iter().filter(|s| s.is_some()).count() * 2)
+            .sum();
+        let mut e = DVector::zeros(rows);
+        let mut ff = DVector::zeros(rows);
+        let mut j = DMatrix::zeros(rows, 6);
+        let mut error_px: f64 = 0.0;
+        let mut theta_sum = 0.0;
+        let mut row = 0;
+        for &c in cams {
+            let w = rig_to_camera(&self.rig.camera_offset(c));
+            let goal = self.goal.image(c);
+            let (mut des, mut cur) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
+            for i in 0..POINTS {
+                let Some(s) = used.s[c][i] else { continue };
+                let sd = goal[i];
+                let l_cur = point(s.x, s.y, self.depth[i]) * w;
+                let l_des = point(sd.x, sd.y, self.goal.depth[i]) * w;
+                let l = match self.config.interaction {
+                    InteractionChoice::Current => l_cur,
+                    InteractionChoice::Desired => l_des,
+                    InteractionChoice::Mean => (l_cur + l_des) * 0.5,
+                };
+                j.fixed_view_mut::<2, 6>(row, 0).copy_from(&l);
+                e.fixed_rows_mut::<2>(row).copy_from(&(s - sd));
+                ff.fixed_rows_mut::<2>(row).copy_from(&used.ff[c][i]);
+                error_px = error_px.max((s - sd).norm() * fx);
+                des.push(sd);
+                cur.push(s);
+                row += 2;
+            }
+            theta_sum += image_rotation(&des, &cur);
+        }
+        let theta = theta_sum / cams.len() as f64;
+        let sw = self.config.switching;
+        let (twist, cond, stage) = if self.config.kind == ControllerKind::Switched {
+            let jv = j.columns(0, 3).into_owned();
+            let (jv_pinv, jv_cond) = pinv_cond(&jv);
+            let correctable = &jv * (&jv_pinv * &e);
+            let e_t = (0..rows / 2)
+                .map(|k| Vector2::new(correctable[2 * k], correctable[2 * k + 1]).norm() * fx)
+                .fold(0.0, f64::max);
+            match self.select_stage(theta, e_t) {
+                Stage::Rotation => {
+                    // Turn about the line through the target's centre parallel to the optical
+                    // axis: the quadrilateral turns about its centroid and stays in view.
+                    // ω_z = λ·θ reduces θ (the image turns by −ω_z); v = p_c × ω.
+                    let omega = Vector3::new(0.0, 0.0, sw.rotation_gain * theta);
+                    let v = self.target_centre(&used).cross(&omega);
+                    (
+                        Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z),
+                        f64::NAN,
+                        Stage::Rotation,
+                    )
+                }
+                Stage::Translation => {
+                    let v = -jv_pinv * (e.scale(sw.translation_gain) + &ff);
+                    (
+                        Vector6::new(v[0], v[1], v[2], 0.0, 0.0, 0.0),
+                        jv_cond,
+                        Stage::Translation,
+                    )
+                }
+                stage => {
+                    let (t, cond) = full_law(&j, &e, &ff, self.config.gain.at(error_px));
+                    (t, cond, stage)
+                }
+            }
+        } else {
+            let (t, cond) = full_law(&j, &e, &ff, self.config.gain.at(error_px));
+            (t, cond, Stage::Hybrid)
+        };
+        self.remember(twist);
+        let mut depth = self.depth;
+        for (i, d) in depth.iter_mut().enumerate() {
+            if cams.iter().all(|&c| used.s[c][i].is_none()) {
+                *d = f64::NAN;
+            }
+        }
+        ControlOutput {
+            twist,
+            stage,
+            cond,
+            depth,
+            error_px,
+            image_rotation: theta,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.filters = Default::default();
+        self.history.clear();
+        self.stage = None;
+        self.depth = self.goal.depth;
+        self.depth_num = [0.0; POINTS];
+        self.depth_den = [0.0; POINTS];
+        self.previous = None;
+    }
+}
+
+/// twist = −L⁺·(λ·e + ∂ê/∂t), and the condition number of L.
+fn full_law(
+    j: &DMatrix<f64>,
+    e: &DVector<f64>,
+    ff: &DVector<f64>,
+    lambda: f64,
+) -> (Vector6<f64>, f64) {
+    let (pinv, cond) = pinv_cond(j);
+    let t = -pinv * (e.scale(lambda) + ff);
+    (Vector6::from_iterator(t.iter().copied()), cond)
+}
+
+/// Pseudo-inverse and condition number (σ_max/σ_min) of a matrix.
+fn pinv_cond(m: &DMatrix<f64>) -> (DMatrix<f64>, f64) {
+    let svd = m.clone().svd(true, true);
+    let s = &svd.singular_values;
+    let (max, min) = (s.max(), s.min());
+    let tol = max * 1e-10;
+    let pinv = svd
+        .pseudo_inverse(tol)
+        .unwrap_or_else(|_| DMatrix::zeros(m.ncols(), m.nrows()));
+    (pinv, if min > 0.0 { max / min } else { f64::INFINITY })
+}

@@ -1,0 +1,109 @@
+//! From a twist to joint velocities (SPEC §6): damped least squares on the Jacobian of the frame
+//! the twist belongs to, then a position-limit guard, the velocity limits and the acceleration
+//! limits, each applied by scaling (so the direction of the motion is kept).
+
+use nalgebra::{DMatrix, DVector, Matrix6xX, Vector6};
+
+use crate::robot::JointLimits;
+
+/// Tuning of the joint-space mapping.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointConfig {
+    /// Below this smallest singular value the damping grows (Nakamura–Hanafusa).
+    pub singular_threshold: f64,
+    /// Damping factor μ at a singularity.
+    pub max_damping: f64,
+    /// Joints decelerate to stop this far (rad or m) inside their position limits.
+    pub position_margin: f64,
+    /// Fraction of the URDF velocity limit that commands may use (1 = the full limit).
+    pub velocity_scale: f64,
+}
+
+impl Default for JointConfig {
+    fn default() -> Self {
+        JointConfig {
+            singular_threshold: 0.04,
+            max_damping: 0.04,
+            position_margin: 0.05,
+            velocity_scale: 1.0,
+        }
+    }
+}
+
+/// Damped least-squares inverse: q̇ = Jᵀ(JJᵀ + μ²I)⁻¹·twist, μ growing smoothly as the smallest
+/// singular value falls below the threshold.
+pub fn damped_inverse(
+    jac: &Matrix6xX<f64>,
+    twist: &Vector6<f64>,
+    cfg: &JointConfig,
+) -> (DVector<f64>, f64) {
+    let j = DMatrix::from_iterator(6, jac.ncols(), jac.iter().copied());
+    let svd = j.clone().svd(true, true);
+    let sigma_min = svd.singular_values.min();
+    let eps = cfg.singular_threshold;
+    let mu2 = if sigma_min >= eps {
+        0.0
+    } else {
+        (1.0 - (sigma_min / eps).powi(2)) * cfg.max_damping.powi(2)
+    };
+    let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
+    let t = DVector::from_iterator(6, twist.iter().copied());
+    let ut = u.transpose() * t;
+    let mut dq = DVector::zeros(jac.ncols());
+    for (k, &s) in svd.singular_values.iter().enumerate() {
+        let f = s / (s * s + mu2);
+        if f.is_finite() && s > 1e-12 {
+            dq += vt.row(k).transpose() * (f * ut[k]);
+        }
+    }
+    (dq, sigma_min)
+}
+
+/// Applies the limits to a desired joint velocity, given the current positions `q` and the last
+/// commanded velocity `dq_prev`, for a control period `dt`.
+///
+/// 1. Position guard: a joint moving toward a limit may go no faster than lets it stop, within its
+///    acceleration limit, `position_margin` inside the limit; the whole vector is scaled.
+/// 2. Velocity limits: the whole vector is scaled so that no |q̇_i| exceeds its limit.
+/// 3. Acceleration limits: the change from `dq_prev` is scaled so that no |Δq̇_i| exceeds a_i·dt.
+pub fn limit(
+    q: &[f64],
+    dq_desired: &DVector<f64>,
+    dq_prev: &DVector<f64>,
+    limits: &[JointLimits],
+    dt: f64,
+    cfg: &JointConfig,
+) -> (DVector<f64>, f64) {
+    let mut dq = dq_desired.clone();
+    let mut scale: f64 = 1.0;
+    for (i, l) in limits.iter().enumerate() {
+        let v = dq[i];
+        let room = if v > 0.0 {
+            l.upper - cfg.position_margin - q[i]
+        } else {
+            q[i] - (l.lower + cfg.position_margin)
+        };
+        if v != 0.0 && room.is_finite() {
+            let vmax = (2.0 * l.acceleration * room.max(0.0)).sqrt();
+            if v.abs() > vmax {
+                scale = scale.min(vmax / v.abs());
+            }
+        }
+        let vlim = l.velocity * cfg.velocity_scale;
+        if v.abs() > vlim {
+            scale = scale.min(vlim / v.abs());
+        }
+    }
+    dq *= scale;
+    let change = &dq - dq_prev;
+    let mut alpha: f64 = 1.0;
+    for (i, l) in limits.iter().enumerate() {
+        let max_change = l.acceleration * dt;
+        if change[i].abs() > max_change {
+            alpha = alpha.min(max_change / change[i].abs());
+        }
+    }
+    let out = dq_prev + change * alpha;
+    (out, scale * alpha)
+}
