@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
 pub mod camera;
+pub mod render;
 pub mod robot;
 pub mod servo;

@@ -1,0 +1,113 @@
+// The scene shader: unit meshes instanced with a model matrix, ambient + directional lighting,
+// and procedural materials (the target cube's shaded faces and mark, the table's checker).
+
+struct View {
+    clip_from_world: mat4x4<f32>,
+    // xyz: direction toward the light in world; w: ambient fraction.
+    light: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> view: View;
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    // instance: model matrix columns, scale (xyz) and material (w), colour
+    @location(2) m0: vec4<f32>,
+    @location(3) m1: vec4<f32>,
+    @location(4) m2: vec4<f32>,
+    @location(5) m3: vec4<f32>,
+    @location(6) scale_material: vec4<f32>,
+    @location(7) color: vec4<f32>,
+};
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) normal_world: vec3<f32>,
+    @location(1) object_pos: vec3<f32>,
+    @location(2) world_pos: vec3<f32>,
+    @location(3) color: vec4<f32>,
+    @location(4) @interpolate(flat) material: u32,
+    @location(5) object_normal: vec3<f32>,
+};
+
+@vertex
+fn vs_main(in: VertexIn) -> VertexOut {
+    let model = mat4x4<f32>(in.m0, in.m1, in.m2, in.m3);
+    let world = model * vec4<f32>(in.position, 1.0);
+    let s = in.scale_material.xyz;
+    var out: VertexOut;
+    out.clip = view.clip_from_world * world;
+    // model = R·S, so model·(n / s²) = R·(n / s): the correctly transformed normal direction.
+    let m3 = mat3x3<f32>(in.m0.xyz, in.m1.xyz, in.m2.xyz);
+    out.normal_world = m3 * (in.normal / (s * s));
+    out.object_pos = in.position;
+    out.world_pos = world.xyz;
+    out.color = in.color;
+    out.material = u32(in.scale_material.w + 0.5);
+    out.object_normal = in.normal;
+    return out;
+}
+
+// Material 1, the target cube (unit cube coordinates): the top face (+z) white with a dark square
+// mark near corner 0 at (-0.5, -0.5); the other faces in distinct greys, so the top face stands
+// apart from them in any view.
+fn target_albedo(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    if (n.z > 0.5) {
+        let mark = abs(p.x + 0.25) < 0.1 && abs(p.y + 0.25) < 0.1;
+        if (mark) {
+            return vec3<f32>(0.08, 0.08, 0.08);
+        }
+        return vec3<f32>(0.97, 0.97, 0.97);
+    }
+    if (n.z < -0.5) {
+        return vec3<f32>(0.15, 0.15, 0.15);
+    }
+    if (n.x > 0.5) {
+        return vec3<f32>(0.42, 0.20, 0.18);
+    }
+    if (n.x < -0.5) {
+        return vec3<f32>(0.20, 0.38, 0.22);
+    }
+    if (n.y > 0.5) {
+        return vec3<f32>(0.22, 0.25, 0.45);
+    }
+    return vec3<f32>(0.40, 0.38, 0.15);
+}
+
+fn shade(in: VertexOut) -> vec3<f32> {
+    var albedo = in.color.rgb;
+    var lit = true;
+    if (in.material == 1u) {
+        albedo = target_albedo(in.object_pos, in.object_normal);
+        if (in.object_normal.z > 0.5) {
+            // The top face is uniformly lit so that its brightness does not depend on the pose.
+            lit = false;
+        }
+    } else if (in.material == 2u) {
+        // Table: a 5 cm checker in world x, y.
+        let c = floor(in.world_pos.x / 0.05) + floor(in.world_pos.y / 0.05);
+        let odd = c - 2.0 * floor(c / 2.0);
+        albedo = albedo * select(1.0, 0.8, odd > 0.5);
+    }
+    var light = 1.0;
+    if (lit) {
+        let n = normalize(in.normal_world);
+        let ambient = view.light.w;
+        light = ambient + (1.0 - ambient) * max(dot(n, normalize(view.light.xyz)), 0.0);
+    }
+    return albedo * light;
+}
+
+@fragment
+fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(shade(in), 1.0);
+}
+
+// Gray targets (R8Unorm) take the luma of the same shading.
+@fragment
+fn fs_gray(in: VertexOut) -> @location(0) vec4<f32> {
+    let c = shade(in);
+    let y = dot(c, vec3<f32>(0.299, 0.587, 0.114));
+    return vec4<f32>(y, y, y, 1.0);
+}

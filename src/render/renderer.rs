@@ -1,0 +1,664 @@
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Matrix4, Vector3};
+use wgpu::util::DeviceExt;
+
+use super::mesh::{self, MeshData, Vertex};
+use super::scene::{Material, Scene, Shape};
+use super::{Gpu, RenderError};
+use crate::camera::Intrinsics;
+
+/// What a view's pixels are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PixelFormat {
+    /// 8-bit gray (luma), what the vision stage reads.
+    Gray,
+    /// 8-bit RGBA, for image sequences and figures.
+    Rgba,
+}
+
+impl PixelFormat {
+    fn texture(self) -> wgpu::TextureFormat {
+        match self {
+            PixelFormat::Gray => wgpu::TextureFormat::R8Unorm,
+            PixelFormat::Rgba => wgpu::TextureFormat::Rgba8Unorm,
+        }
+    }
+
+    pub fn channels(self) -> usize {
+        match self {
+            PixelFormat::Gray => 1,
+            PixelFormat::Rgba => 4,
+        }
+    }
+}
+
+/// Settings of one view.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderConfig {
+    pub camera: Intrinsics,
+    pub format: PixelFormat,
+    /// Samples per pixel: 1, or 4 for multisampling (edge coverage in quarter pixels).
+    pub samples: u32,
+    pub near: f64,
+    pub far: f64,
+}
+
+impl RenderConfig {
+    pub fn new(camera: Intrinsics, format: PixelFormat, samples: u32) -> Self {
+        RenderConfig {
+            camera,
+            format,
+            samples,
+            near: 0.01,
+            far: 20.0,
+        }
+    }
+}
+
+/// A view registered with the renderer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ViewId(usize);
+
+/// Rows of a texture copy are padded to 256 bytes; keep both sizes side by side.
+#[derive(Debug, Clone, Copy)]
+struct RowPadding {
+    unpadded: u32,
+    padded: u32,
+}
+
+impl RowPadding {
+    fn new(width: u32, bytes_per_pixel: u32) -> Self {
+        let unpadded = width * bytes_per_pixel;
+        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        RowPadding {
+            unpadded,
+            padded: unpadded.div_ceil(align) * align,
+        }
+    }
+}
+
+struct Readback {
+    buffer: wgpu::Buffer,
+    ready: Arc<AtomicBool>,
+}
+
+struct View {
+    config: RenderConfig,
+    color: wgpu::Texture,
+    color_view: wgpu::TextureView,
+    msaa_view: Option<wgpu::TextureView>,
+    depth_view: wgpu::TextureView,
+    uniform: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    padding: RowPadding,
+    /// Two read-back buffers, so frame k can be read while frame k+1 renders.
+    readback: [Readback; 2],
+    /// The last frame read back, without padding.
+    pixels: Vec<u8>,
+}
+
+struct GpuMesh {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    count: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct Instance {
+    model: [[f32; 4]; 4],
+    scale_material: [f32; 4],
+    color: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct ViewUniform {
+    clip_from_world: [[f32; 4]; 4],
+    light: [f32; 4],
+}
+
+/// A frame submitted to the GPU, to be read back with [`Renderer::collect`].
+#[derive(Debug)]
+#[must_use = "collect the submission to read its pixels"]
+pub struct Submission {
+    slot: usize,
+    views: Vec<ViewId>,
+}
+
+/// The off-screen renderer. Keeps the device, pipelines, targets and buffers alive across frames
+/// and allocates nothing per frame once the instance buffer has grown to the scene's size.
+pub struct Renderer {
+    gpu: Gpu,
+    layout: wgpu::BindGroupLayout,
+    shader: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    /// Pipelines keyed by (format, samples).
+    pipelines: Vec<((PixelFormat, u32), wgpu::RenderPipeline)>,
+    meshes: [GpuMesh; 3],
+    instances: wgpu::Buffer,
+    instance_capacity: usize,
+    instance_data: Vec<Instance>,
+    /// Per mesh kind, the range of instances in `instance_data`.
+    ranges: [std::ops::Range<u32>; 3],
+    views: Vec<View>,
+    next_slot: usize,
+}
+
+const SHADER: &str = include_str!("../../shaders/scene.wgsl");
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+impl Renderer {
+    pub fn new(gpu: Gpu) -> Self {
+        let device = &gpu.device;
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("view"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scene"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let upload = |m: MeshData, name: &str| GpuMesh {
+            vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(name),
+                contents: bytemuck::cast_slice(&m.vertices),
+                usage: wgpu::BufferUsages::VERTEX,
+            }),
+            indices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(name),
+                contents: bytemuck::cast_slice(&m.indices),
+                usage: wgpu::BufferUsages::INDEX,
+            }),
+            count: m.indices.len() as u32,
+        };
+        let meshes = [
+            upload(mesh::unit_box(), "box"),
+            upload(mesh::unit_cylinder(32), "cylinder"),
+            upload(mesh::unit_sphere(12, 24), "sphere"),
+        ];
+        let instance_capacity = 64;
+        let instances = Self::instance_buffer(device, instance_capacity);
+        Renderer {
+            gpu,
+            layout,
+            shader,
+            pipeline_layout,
+            pipelines: Vec::new(),
+            meshes,
+            instances,
+            instance_capacity,
+            instance_data: Vec::with_capacity(instance_capacity),
+            ranges: [0..0, 0..0, 0..0],
+            views: Vec::new(),
+            next_slot: 0,
+        }
+    }
+
+    /// The adapter, as "name (backend)".
+    pub fn adapter(&self) -> String {
+        self.gpu.describe()
+    }
+
+    pub fn gpu(&self) -> &Gpu {
+        &self.gpu
+    }
+
+    fn instance_buffer(device: &wgpu::Device, capacity: usize) -> wgpu::Buffer {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("instances"),
+            size: (capacity * std::mem::size_of::<Instance>()) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    fn pipeline(&mut self, format: PixelFormat, samples: u32) -> usize {
+        if let Some(i) = self
+            .pipelines
+            .iter()
+            .position(|(k, _)| *k == (format, samples))
+        {
+            return i;
+        }
+        let f32x4 = |loc: u32, off: u64| wgpu::VertexAttribute {
+            format: wgpu::VertexFormat::Float32x4,
+            offset: off,
+            shader_location: loc,
+        };
+        let vertex_attrs = [
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x3,
+                offset: 0,
+                shader_location: 0,
+            },
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x3,
+                offset: 12,
+                shader_location: 1,
+            },
+        ];
+        let instance_attrs = [
+            f32x4(2, 0),
+            f32x4(3, 16),
+            f32x4(4, 32),
+            f32x4(5, 48),
+            f32x4(6, 64),
+            f32x4(7, 80),
+        ];
+        let pipeline = self
+            .gpu
+            .device
+            .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("scene"),
+                layout: Some(&self.pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &self.shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[
+                        Some(wgpu::VertexBufferLayout {
+                            array_stride: std::mem::size_of::<Vertex>() as u64,
+                            step_mode: wgpu::VertexStepMode::Vertex,
+                            attributes: &vertex_attrs,
+                        }),
+                        Some(wgpu::VertexBufferLayout {
+                            array_stride: std::mem::size_of::<Instance>() as u64,
+                            step_mode: wgpu::VertexStepMode::Instance,
+                            attributes: &instance_attrs,
+                        }),
+                    ],
+                },
+                primitive: wgpu::PrimitiveState {
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: samples,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &self.shader,
+                    entry_point: Some(match format {
+                        PixelFormat::Gray => "fs_gray",
+                        PixelFormat::Rgba => "fs_main",
+                    }),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: format.texture(),
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+        self.pipelines.push(((format, samples), pipeline));
+        self.pipelines.len() - 1
+    }
+
+    /// Registers a view (a camera with its own targets and read-back buffers).
+    pub fn add_view(&mut self, config: RenderConfig) -> Result<ViewId, RenderError> {
+        config
+            .camera
+            .validate()
+            .map_err(|e| RenderError::Invalid(e.to_string()))?;
+        if config.samples != 1 && config.samples != 4 {
+            return Err(RenderError::Invalid(format!(
+                "samples = {} (use 1 or 4)",
+                config.samples
+            )));
+        }
+        if !(config.near > 0.0 && config.far > config.near) {
+            return Err(RenderError::Invalid(format!(
+                "near {} and far {} planes",
+                config.near, config.far
+            )));
+        }
+        let max = self.gpu.device.limits().max_texture_dimension_2d;
+        if config.camera.width > max || config.camera.height > max {
+            return Err(RenderError::Invalid(format!(
+                "image {}x{} exceeds the adapter's {max}",
+                config.camera.width, config.camera.height
+            )));
+        }
+        self.pipeline(config.format, config.samples);
+        let device = &self.gpu.device;
+        let size = wgpu::Extent3d {
+            width: config.camera.width,
+            height: config.camera.height,
+            depth_or_array_layers: 1,
+        };
+        let texture = |label, format, samples, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let color = texture(
+            "color",
+            config.format.texture(),
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let msaa_view = (config.samples > 1).then(|| {
+            texture(
+                "msaa",
+                config.format.texture(),
+                config.samples,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            )
+            .create_view(&Default::default())
+        });
+        let depth = texture(
+            "depth",
+            DEPTH_FORMAT,
+            config.samples,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("view"),
+            size: std::mem::size_of::<ViewUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("view"),
+            layout: &self.layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            }],
+        });
+        let padding = RowPadding::new(config.camera.width, config.format.channels() as u32);
+        let readback = [0, 1].map(|_| Readback {
+            buffer: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: padding.padded as u64 * config.camera.height as u64,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            ready: Arc::new(AtomicBool::new(false)),
+        });
+        let pixels = vec![0; (padding.unpadded * config.camera.height) as usize];
+        self.views.push(View {
+            config,
+            color_view: color.create_view(&Default::default()),
+            color,
+            msaa_view,
+            depth_view: depth.create_view(&Default::default()),
+            uniform,
+            bind_group,
+            padding,
+            readback,
+            pixels,
+        });
+        Ok(ViewId(self.views.len() - 1))
+    }
+
+    pub fn view_config(&self, view: ViewId) -> &RenderConfig {
+        &self.views[view.0].config
+    }
+
+    fn upload_scene(&mut self, scene: &Scene) {
+        self.instance_data.clear();
+        let kind = |s: &Shape| match s {
+            Shape::Box { .. } => 0,
+            Shape::Cylinder { .. } => 1,
+            Shape::Sphere { .. } => 2,
+        };
+        for k in 0..3 {
+            let start = self.instance_data.len() as u32;
+            for o in scene.objects.iter().filter(|o| kind(&o.shape) == k) {
+                let scale = match o.shape {
+                    Shape::Box { size } => size,
+                    Shape::Cylinder { radius, length } => Vector3::new(radius, radius, length),
+                    Shape::Sphere { radius } => Vector3::repeat(radius),
+                };
+                let model =
+                    o.world_from_object.to_homogeneous() * Matrix4::new_nonuniform_scaling(&scale);
+                let material = match o.material {
+                    Material::Plain => 0.0,
+                    Material::TargetCube => 1.0,
+                    Material::Checker => 2.0,
+                };
+                self.instance_data.push(Instance {
+                    model: to_cols(&model),
+                    scale_material: [scale.x as f32, scale.y as f32, scale.z as f32, material],
+                    color: o.rgba,
+                });
+            }
+            self.ranges[k] = start..self.instance_data.len() as u32;
+        }
+        if self.instance_data.len() > self.instance_capacity {
+            self.instance_capacity = self.instance_data.len().next_power_of_two();
+            self.instances = Self::instance_buffer(&self.gpu.device, self.instance_capacity);
+        }
+        self.gpu.queue.write_buffer(
+            &self.instances,
+            0,
+            bytemuck::cast_slice(&self.instance_data),
+        );
+    }
+
+    /// Renders `scene` from each (view, world_from_camera) pair in one submission and starts the
+    /// read-back. World-from-camera poses are optical frames (x right, y down, z forward).
+    pub fn submit(&mut self, scene: &Scene, views: &[(ViewId, Isometry3<f64>)]) -> Submission {
+        self.upload_scene(scene);
+        let slot = self.next_slot;
+        self.next_slot = 1 - slot;
+        let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
+        for &(id, world_from_camera) in views {
+            let view = &self.views[id.0];
+            let clip = view
+                .config
+                .camera
+                .clip_from_camera(view.config.near, view.config.far)
+                * world_from_camera.inverse().to_homogeneous();
+            let light = scene.light_toward.normalize();
+            let uniform = ViewUniform {
+                clip_from_world: to_cols(&clip),
+                light: [
+                    light.x as f32,
+                    light.y as f32,
+                    light.z as f32,
+                    scene.ambient as f32,
+                ],
+            };
+            self.gpu
+                .queue
+                .write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
+            let pipeline = &self
+                .pipelines
+                .iter()
+                .find(|(k, _)| *k == (view.config.format, view.config.samples))
+                .unwrap()
+                .1;
+            let [r, g, b] = scene.background;
+            let (target, resolve) = match &view.msaa_view {
+                Some(msaa) => (msaa, Some(&view.color_view)),
+                None => (&view.color_view, None),
+            };
+            {
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("scene"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: target,
+                        depth_slice: None,
+                        resolve_target: resolve,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                            store: if resolve.is_some() {
+                                wgpu::StoreOp::Discard
+                            } else {
+                                wgpu::StoreOp::Store
+                            },
+                        },
+                    })],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &view.depth_view,
+                        depth_ops: Some(wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(1.0),
+                            store: wgpu::StoreOp::Discard,
+                        }),
+                        stencil_ops: None,
+                    }),
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &view.bind_group, &[]);
+                pass.set_vertex_buffer(1, self.instances.slice(..));
+                for (k, mesh) in self.meshes.iter().enumerate() {
+                    if self.ranges[k].is_empty() {
+                        continue;
+                    }
+                    pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+                    pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+                    pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
+                }
+            }
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &view.color,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &view.readback[slot].buffer,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(view.padding.padded),
+                        rows_per_image: None,
+                    },
+                },
+                wgpu::Extent3d {
+                    width: view.config.camera.width,
+                    height: view.config.camera.height,
+                    depth_or_array_layers: 1,
+                },
+            );
+        }
+        self.gpu.queue.submit(Some(encoder.finish()));
+        for &(id, _) in views {
+            let rb = &self.views[id.0].readback[slot];
+            rb.ready.store(false, Ordering::Release);
+            let ready = rb.ready.clone();
+            rb.buffer.map_async(wgpu::MapMode::Read, .., move |r| {
+                if r.is_ok() {
+                    ready.store(true, Ordering::Release);
+                }
+            });
+        }
+        Submission {
+            slot,
+            views: views.iter().map(|(v, _)| *v).collect(),
+        }
+    }
+
+    /// Waits for a submission and copies its pixels out of the padded buffers; afterwards
+    /// [`Renderer::pixels`] returns them.
+    pub fn collect(&mut self, submission: Submission) -> Result<(), RenderError> {
+        self.gpu
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        for id in submission.views {
+            let view = &mut self.views[id.0];
+            let rb = &view.readback[submission.slot];
+            if !rb.ready.load(Ordering::Acquire) {
+                return Err(RenderError::Readback(
+                    "the read-back buffer was not mapped".into(),
+                ));
+            }
+            {
+                let data = rb
+                    .buffer
+                    .get_mapped_range(..)
+                    .map_err(|e| RenderError::Readback(e.to_string()))?;
+                let (src, dst) = (view.padding.padded as usize, view.padding.unpadded as usize);
+                for (row_out, row_in) in view
+                    .pixels
+                    .chunks_exact_mut(dst)
+                    .zip(data.chunks_exact(src))
+                {
+                    row_out.copy_from_slice(&row_in[..dst]);
+                }
+            }
+            rb.buffer.unmap();
+        }
+        Ok(())
+    }
+
+    /// The pixels of a view's last collected frame, rows top to bottom, without padding.
+    pub fn pixels(&self, view: ViewId) -> &[u8] {
+        &self.views[view.0].pixels
+    }
+
+    /// Renders and reads back in one call.
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        views: &[(ViewId, Isometry3<f64>)],
+    ) -> Result<(), RenderError> {
+        let s = self.submit(scene, views);
+        self.collect(s)
+    }
+
+    /// The last collected frame of a gray view as an image.
+    pub fn gray_image(&self, view: ViewId) -> image::GrayImage {
+        let c = &self.views[view.0].config;
+        assert_eq!(c.format, PixelFormat::Gray, "gray_image of an RGBA view");
+        image::GrayImage::from_raw(c.camera.width, c.camera.height, self.pixels(view).to_vec())
+            .expect("sized")
+    }
+
+    /// The last collected frame of an RGBA view as an image.
+    pub fn rgba_image(&self, view: ViewId) -> image::RgbaImage {
+        let c = &self.views[view.0].config;
+        assert_eq!(c.format, PixelFormat::Rgba, "rgba_image of a gray view");
+        image::RgbaImage::from_raw(c.camera.width, c.camera.height, self.pixels(view).to_vec())
+            .expect("sized")
+    }
+}
+
+fn to_cols(m: &Matrix4<f64>) -> [[f32; 4]; 4] {
+    let mut out = [[0.0f32; 4]; 4];
+    for c in 0..4 {
+        for r in 0..4 {
+            out[c][r] = m[(r, c)] as f32;
+        }
+    }
+    out
+}
