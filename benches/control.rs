@@ -4,9 +4,7 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::{DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use stereo_servo::camera::{Intrinsics, StereoRig};
 use stereo_servo::robot::urdf;
-use stereo_servo::servo::{
-    joints, Controller, ControllerConfig, Goal, Ibvs, JointConfig, Observation,
-};
+use stereo_servo::servo::{joints, Controller, ControllerConfig, Goal, Ibvs, JointConfig, Observation};
 
 fn bench(c: &mut Criterion) {
     let rig = StereoRig::new(Intrinsics::default(), 0.1).unwrap();

@@ -1,24 +1,14 @@
 //! Renders the target cube on the table from one camera and writes `out/snapshot.png`.
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use stereo_servo::camera::Intrinsics;
-use stereo_servo::render::{
-    self, Material, PixelFormat, RenderConfig, Renderer, Scene, SceneObject, Shape,
-};
+use stereo_servo::render::{self, Material, PixelFormat, RenderConfig, Renderer, Scene, SceneObject, Shape};
 
 fn main() -> anyhow::Result<()> {
     let gpu = render::open(&render::AdapterChoice::from_env())?;
     println!("adapter: {}", gpu.describe());
     let mut r = Renderer::new(gpu);
-    let v = r.add_view(RenderConfig::new(
-        Intrinsics::default(),
-        PixelFormat::Rgba,
-        4,
-    ))?;
-    let g = r.add_view(RenderConfig::new(
-        Intrinsics::default(),
-        PixelFormat::Gray,
-        4,
-    ))?;
+    let v = r.add_view(RenderConfig::new(Intrinsics::default(), PixelFormat::Rgba, 4))?;
+    let g = r.add_view(RenderConfig::new(Intrinsics::default(), PixelFormat::Gray, 4))?;
     let mut scene = Scene::default();
     scene.objects.push(SceneObject {
         world_from_object: Isometry3::translation(0.0, 0.0, -0.01),

@@ -54,7 +54,7 @@ fn vs_main(in: VertexIn) -> VertexOut {
 // apart from them in any view.
 fn target_albedo(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
     if (n.z > 0.5) {
-        let mark = abs(p.x + 0.25) < 0.1 && abs(p.y + 0.25) < 0.1;
+        let mark = abs(p.x + 0.25) < 0.08 && abs(p.y + 0.25) < 0.08;
         if (mark) {
             return vec3<f32>(0.08, 0.08, 0.08);
         }

@@ -4,3 +4,5 @@ pub mod camera;
 pub mod render;
 pub mod robot;
 pub mod servo;
+pub mod sim;
+pub mod vision;

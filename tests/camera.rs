@@ -148,10 +148,7 @@ fn triangulation_rejects_non_positive_disparity() {
 fn calibration_files_load_in_ros_and_opencv_formats() {
     let ros = calib::load(&common::data("camera_info.yaml")).unwrap();
     assert_eq!((ros.width, ros.height), (640, 480));
-    assert_eq!(
-        (ros.fx, ros.fy, ros.cx, ros.cy),
-        (612.5, 611.75, 321.25, 238.5)
-    );
+    assert_eq!((ros.fx, ros.fy, ros.cx, ros.cy), (612.5, 611.75, 321.25, 238.5));
     assert_eq!(
         ros.distortion,
         Distortion {
@@ -163,10 +160,7 @@ fn calibration_files_load_in_ros_and_opencv_formats() {
         }
     );
     let cv = calib::load(&common::data("opencv_calib.yml")).unwrap();
-    assert_eq!(
-        (cv.width, cv.height, cv.fx, cv.cx),
-        (1280, 960, 1200.0, 639.5)
-    );
+    assert_eq!((cv.width, cv.height, cv.fx, cv.cx), (1280, 960, 1200.0, 639.5));
     assert_eq!(cv.distortion.k3, 0.001);
 }
 
@@ -179,16 +173,9 @@ fn broken_calibration_files_name_the_file_and_the_problem() {
         err.contains("calib_missing.yaml") && err.contains("image_height"),
         "{err}"
     );
-    let err = calib::load(&common::data("no_such.yaml"))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("no_such.yaml") && err.contains("cannot read"),
-        "{err}"
-    );
-    let err = calib::parse("image_width: [", "inline.yaml")
-        .unwrap_err()
-        .to_string();
+    let err = calib::load(&common::data("no_such.yaml")).unwrap_err().to_string();
+    assert!(err.contains("no_such.yaml") && err.contains("cannot read"), "{err}");
+    let err = calib::parse("image_width: [", "inline.yaml").unwrap_err().to_string();
     assert!(err.contains("inline.yaml") && err.contains("YAML"), "{err}");
     let bad_k = "image_width: 640\nimage_height: 480\ncamera_matrix: {data: [0, 0, 1, 0, 600, 2, 0, 0, 1]}\ndistortion_coefficients: {data: [0,0,0,0,0]}\n";
     let err = calib::parse(bad_k, "k.yaml").unwrap_err().to_string();

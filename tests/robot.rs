@@ -22,10 +22,7 @@ fn prbt_matches_spec_reference_values() {
         "at q = 0 the flange is a pure translation"
     );
     let flange = prbt
-        .forward(
-            &[0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0],
-            "prbt_flange",
-        )
+        .forward(&[0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0], "prbt_flange")
         .unwrap();
     assert!(
         (flange.translation.vector - Vector3::new(0.741, 0.0, 0.2604)).norm() < 1e-12,
@@ -39,12 +36,8 @@ fn prbt_matches_spec_reference_values() {
     let rig = prbt.forward(&q, "rig").unwrap();
     let left = prbt.forward(&q, "left_camera").unwrap();
     let right = prbt.forward(&q, "right_camera").unwrap();
-    assert!(
-        ((rig.inverse() * left).translation.vector - Vector3::new(-0.05, 0.0, 0.0)).norm() < 1e-12
-    );
-    assert!(
-        ((rig.inverse() * right).translation.vector - Vector3::new(0.05, 0.0, 0.0)).norm() < 1e-12
-    );
+    assert!(((rig.inverse() * left).translation.vector - Vector3::new(-0.05, 0.0, 0.0)).norm() < 1e-12);
+    assert!(((rig.inverse() * right).translation.vector - Vector3::new(0.05, 0.0, 0.0)).norm() < 1e-12);
     assert!((flange.rotation * Vector3::z() - left.rotation * Vector3::z()).norm() < 1e-12);
 }
 
@@ -58,9 +51,7 @@ fn prbt_limits_come_from_the_urdf() {
         assert_eq!(l.velocity, 1.57);
         assert_eq!(l.acceleration, 3.49);
     }
-    let err = prbt
-        .check_within_limits(&[0.0, 2.6, 0.0, 0.0, 0.0, 0.0])
-        .unwrap_err();
+    let err = prbt.check_within_limits(&[0.0, 2.6, 0.0, 0.0, 0.0, 0.0]).unwrap_err();
     assert!(
         matches!(err, RobotError::OutOfLimit { ref joint_name, .. } if joint_name == "prbt_joint_2"),
         "{err}"
@@ -93,10 +84,7 @@ fn aligned_prbt() -> Chain {
                 kind: JointKind::Revolute,
                 parent: names[i].into(),
                 child: names[i + 1].into(),
-                parent_from_joint: Isometry3::from_parts(
-                    Translation3::from(translation),
-                    UnitQuaternion::identity(),
-                ),
+                parent_from_joint: Isometry3::from_parts(Translation3::from(translation), UnitQuaternion::identity()),
                 axis: axes[i],
                 limits,
             }
@@ -133,25 +121,13 @@ fn numeric_jacobian(chain: &Chain, q: &[f64], link: &str) -> Matrix6xX<f64> {
         let (mut qp, mut qm) = (q.to_vec(), q.to_vec());
         qp[i] += h;
         qm[i] -= h;
-        let (tp, tm) = (
-            chain.forward(&qp, link).unwrap(),
-            chain.forward(&qm, link).unwrap(),
-        );
+        let (tp, tm) = (chain.forward(&qp, link).unwrap(), chain.forward(&qm, link).unwrap());
         let dp = (tp.translation.vector - tm.translation.vector) / (2.0 * h);
-        let r = chain
-            .forward(q, link)
-            .unwrap()
-            .rotation
-            .to_rotation_matrix();
-        let dr: Matrix3<f64> = (tp.rotation.to_rotation_matrix().matrix()
-            - tm.rotation.to_rotation_matrix().matrix())
-            / (2.0 * h);
+        let r = chain.forward(q, link).unwrap().rotation.to_rotation_matrix();
+        let dr: Matrix3<f64> =
+            (tp.rotation.to_rotation_matrix().matrix() - tm.rotation.to_rotation_matrix().matrix()) / (2.0 * h);
         let w = dr * r.matrix().transpose();
-        let omega = Vector3::new(
-            w[(2, 1)] - w[(1, 2)],
-            w[(0, 2)] - w[(2, 0)],
-            w[(1, 0)] - w[(0, 1)],
-        ) * 0.5;
+        let omega = Vector3::new(w[(2, 1)] - w[(1, 2)], w[(0, 2)] - w[(2, 0)], w[(1, 0)] - w[(0, 1)]) * 0.5;
         jac.fixed_view_mut::<3, 1>(0, i).copy_from(&dp);
         jac.fixed_view_mut::<3, 1>(3, i).copy_from(&omega);
     }
@@ -168,12 +144,7 @@ fn check_jacobians(chain: &Chain, links: &[&str], seed: u64) {
             let rel = (&analytic - &numeric).norm() / analytic.norm();
             assert!(rel <= 1e-6, "{link} at {q:?}: relative error {rel:e}");
             // The local Jacobian is the root one with both halves rotated into the link.
-            let r = chain
-                .forward(&q, link)
-                .unwrap()
-                .rotation
-                .inverse()
-                .to_rotation_matrix();
+            let r = chain.forward(&q, link).unwrap().rotation.inverse().to_rotation_matrix();
             let local = chain.jacobian_local(&q, link).unwrap();
             let mut expected = numeric.clone();
             expected
@@ -255,10 +226,7 @@ fn bad_descriptions_give_clear_errors() {
     let looped = load_err("loop.urdf");
     assert!(looped.contains("loop"), "{looped}");
     let planar = load_err("planar.urdf");
-    assert!(
-        planar.contains("planar") && planar.contains("slider"),
-        "{planar}"
-    );
+    assert!(planar.contains("planar") && planar.contains("slider"), "{planar}");
 }
 
 #[test]
@@ -270,10 +238,7 @@ fn unknown_links_and_wrong_lengths_are_errors() {
     ));
     assert!(matches!(
         prbt.forward(&[0.0; 5], "tcp"),
-        Err(RobotError::WrongDof {
-            expected: 6,
-            got: 5
-        })
+        Err(RobotError::WrongDof { expected: 6, got: 5 })
     ));
 }
 
@@ -283,9 +248,6 @@ fn prbt_visuals_are_loaded_with_their_colours() {
     let base = prbt.visuals("base_link").unwrap();
     assert_eq!(base.len(), 1);
     assert!((base[0].rgba[0] - 0.88).abs() < 1e-6);
-    let total: usize = prbt
-        .link_names()
-        .map(|l| prbt.visuals(l).unwrap().len())
-        .sum();
+    let total: usize = prbt.link_names().map(|l| prbt.visuals(l).unwrap().len()).sum();
     assert!(total >= 12, "every link is drawn: {total} shapes");
 }

@@ -1,13 +1,11 @@
 mod common;
 
 use common::servo_sim::{self, corners_in_cube, rig, run_free, static_cube, world_from_rig_goal};
-use nalgebra::{
-    DVector, Isometry3, Matrix6xX, Point3, Translation3, UnitQuaternion, Vector2, Vector3, Vector6,
-};
+use nalgebra::{DVector, Isometry3, Matrix6xX, Point3, Translation3, UnitQuaternion, Vector2, Vector3, Vector6};
 use stereo_servo::robot::urdf;
 use stereo_servo::servo::{
-    exp_twist, interaction, joints, Controller, ControllerConfig, ControllerKind, DepthPolicy,
-    Gain, Goal, Ibvs, InteractionChoice, JointConfig, PredictorKind, Stage,
+    exp_twist, interaction, joints, Controller, ControllerConfig, ControllerKind, DepthPolicy, Gain, Goal, Ibvs,
+    InteractionChoice, JointConfig, PredictorKind, Stage,
 };
 
 fn random_twist(rng: &mut rand_chacha::ChaCha8Rng) -> Vector6<f64> {
@@ -39,16 +37,11 @@ fn point_interaction_matrix_matches_finite_differences() {
         assert!(rel <= 1e-6, "relative error {rel:e}");
         // In pixels: rows scaled by fx, fy.
         let lp = interaction::point_pixels(s.x, s.y, z, 600.0, 580.0) * twist;
-        assert!(
-            (lp.x - 600.0 * analytic.x).abs() < 1e-9 && (lp.y - 580.0 * analytic.y).abs() < 1e-9
-        );
+        assert!((lp.x - 600.0 * analytic.x).abs() < 1e-9 && (lp.y - 580.0 * analytic.y).abs() < 1e-9);
         // The split: L = [(1/Z)·Lt′ | Lω].
         let (lt, lw) = interaction::point_split(s.x, s.y);
         let l = interaction::point(s.x, s.y, z);
-        assert!(
-            (l.fixed_columns::<3>(0) - lt / z).norm() < 1e-12
-                && (l.fixed_columns::<3>(3) - lw).norm() < 1e-12
-        );
+        assert!((l.fixed_columns::<3>(0) - lt / z).norm() < 1e-12 && (l.fixed_columns::<3>(3) - lw).norm() < 1e-12);
     }
 }
 
@@ -273,24 +266,14 @@ fn switched_controller_turns_first_and_solves_the_half_turn() {
         };
         let trace = run_free(cfg, start, static_cube, 600, 0.02);
         assert_eq!(trace.stages[0], Stage::Rotation);
-        let first_other = trace
-            .stages
-            .iter()
-            .position(|s| *s != Stage::Rotation)
-            .unwrap();
+        let first_other = trace.stages.iter().position(|s| *s != Stage::Rotation).unwrap();
         assert!(
-            trace.stages[first_other..]
-                .iter()
-                .all(|s| *s != Stage::Rotation),
+            trace.stages[first_other..].iter().all(|s| *s != Stage::Rotation),
             "no return to rotation"
         );
         let retreat = max_retreat(&start, &trace.world_from_rig);
         assert!(retreat < 0.02, "retreat {retreat:.4} m");
-        assert!(
-            trace.final_error() < 0.05,
-            "final error {}",
-            trace.final_error()
-        );
+        assert!(trace.final_error() < 0.05, "final error {}", trace.final_error());
     }
 }
 
@@ -310,8 +293,7 @@ fn switching_has_hysteresis_and_does_not_chatter() {
 /// Mean feature error over the last 4 s of 14 s with the cube moving at constant velocity.
 fn steady_state_error(predictor: PredictorKind, kind: ControllerKind) -> f64 {
     let v = Vector3::new(0.04, -0.025, 0.0);
-    let cube =
-        move |t: f64| Isometry3::from_parts(Translation3::from(v * t), UnitQuaternion::identity());
+    let cube = move |t: f64| Isometry3::from_parts(Translation3::from(v * t), UnitQuaternion::identity());
     let cfg = ControllerConfig {
         kind,
         predictor,
@@ -325,11 +307,7 @@ fn steady_state_error(predictor: PredictorKind, kind: ControllerKind) -> f64 {
 
 #[test]
 fn feed_forward_cuts_the_tracking_error_of_a_moving_target_tenfold() {
-    for kind in [
-        ControllerKind::Stereo,
-        ControllerKind::Switched,
-        ControllerKind::Mono,
-    ] {
+    for kind in [ControllerKind::Stereo, ControllerKind::Switched, ControllerKind::Mono] {
         let without = steady_state_error(PredictorKind::None, kind);
         let with = steady_state_error(PredictorKind::Rls, kind);
         assert!(
@@ -445,8 +423,7 @@ fn arm_servoing_respects_joint_limits_on_exact_projections() {
         let mut last_err = f64::INFINITY;
         for _ in 0..600 {
             let world_from_rig = prbt.forward(&q, "rig").unwrap();
-            let (obs, _, _) =
-                servo_sim::observe(&rig, &(world_from_rig.inverse() * world_from_cube));
+            let (obs, _, _) = servo_sim::observe(&rig, &(world_from_rig.inverse() * world_from_cube));
             let out = ctl.step(&obs, dt);
             assert_ne!(out.stage, Stage::Lost, "the cube stays in view");
             last_err = out.error_px;
@@ -454,11 +431,7 @@ fn arm_servoing_respects_joint_limits_on_exact_projections() {
             let (dq_des, _) = joints::damped_inverse(&jac, &out.twist, &jcfg);
             let (dq, _) = joints::limit(&q, &dq_des, &dq_prev, &limits, dt, &jcfg);
             for (i, l) in limits.iter().enumerate() {
-                assert!(
-                    dq[i].abs() <= l.velocity + 1e-12,
-                    "joint {i} velocity {}",
-                    dq[i]
-                );
+                assert!(dq[i].abs() <= l.velocity + 1e-12, "joint {i} velocity {}", dq[i]);
                 assert!(
                     (dq[i] - dq_prev[i]).abs() <= l.acceleration * dt + 1e-12,
                     "joint {i} acceleration"
@@ -480,14 +453,7 @@ fn limits_keep_direction_and_guard_position_limits() {
     let limits = prbt.limits();
     let cfg = JointConfig::default();
     let desired = DVector::from_column_slice(&[3.0, -1.0, 0.5, 0.0, 0.2, 0.1]);
-    let (dq, scale) = joints::limit(
-        &[0.0; 6],
-        &desired,
-        &(&desired * (1.57 / 3.0)),
-        &limits,
-        0.02,
-        &cfg,
-    );
+    let (dq, scale) = joints::limit(&[0.0; 6], &desired, &(&desired * (1.57 / 3.0)), &limits, 0.02, &cfg);
     assert!((scale - 1.57 / 3.0).abs() < 1e-12);
     assert!(
         (&dq / dq.norm() - &desired / desired.norm()).norm() < 1e-12,
@@ -510,11 +476,7 @@ fn limits_keep_direction_and_guard_position_limits() {
         let (next, _) = joints::limit(&q, &fast, &v, &limits, 0.01, &cfg);
         v = next;
         q[1] += v[1] * 0.01;
-        assert!(
-            q[1] < limits[1].upper,
-            "joint 2 at {} passed its limit",
-            q[1]
-        );
+        assert!(q[1] < limits[1].upper, "joint 2 at {} passed its limit", q[1]);
     }
 }
 
@@ -535,8 +497,7 @@ fn free_flyer_integrates_with_the_exponential_map() {
     );
     // The body velocity of exp(t·twist) at t = 0 is the twist.
     let h = 1e-6;
-    let d = (exp_twist(&twist, h).translation.vector - exp_twist(&twist, -h).translation.vector)
-        / (2.0 * h);
+    let d = (exp_twist(&twist, h).translation.vector - exp_twist(&twist, -h).translation.vector) / (2.0 * h);
     assert!((d - Vector3::new(0.1, -0.2, 0.05)).norm() < 1e-8);
 }
 
@@ -551,8 +512,7 @@ fn image_rotation_measures_turns_of_the_quadrilateral() {
     for deg in [-170.0f64, -30.0, 0.0, 10.0, 90.0, 180.0] {
         let a = deg.to_radians();
         let turned = square.map(|p| {
-            Vector2::new(a.cos() * p.x - a.sin() * p.y, a.sin() * p.x + a.cos() * p.y)
-                + Vector2::new(3.0, 1.0)
+            Vector2::new(a.cos() * p.x - a.sin() * p.y, a.sin() * p.x + a.cos() * p.y) + Vector2::new(3.0, 1.0)
         });
         let theta = stereo_servo::servo::controller::image_rotation(&square, &turned);
         assert!((theta - a).abs() < 1e-9, "{deg}: {}", theta.to_degrees());

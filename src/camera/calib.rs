@@ -32,8 +32,7 @@ pub fn parse(text: &str, source: &str) -> Result<Intrinsics, CameraError> {
         .map(|l| l.replace("!!opencv-matrix", ""))
         .collect::<Vec<_>>()
         .join("\n");
-    let doc: Value =
-        serde_yaml::from_str(&cleaned).map_err(|e| err(format!("not valid YAML: {e}")))?;
+    let doc: Value = serde_yaml::from_str(&cleaned).map_err(|e| err(format!("not valid YAML: {e}")))?;
     let field = |key: &str| {
         doc.get(key).ok_or_else(|| {
             err(format!(
@@ -60,8 +59,7 @@ pub fn parse(text: &str, source: &str) -> Result<Intrinsics, CameraError> {
     let distortion = match doc.get("distortion_coefficients") {
         None => {
             return Err(err(
-                "missing field 'distortion_coefficients' (use data: [0, 0, 0, 0, 0] for none)"
-                    .into(),
+                "missing field 'distortion_coefficients' (use data: [0, 0, 0, 0, 0] for none)".into(),
             ))
         }
         Some(v) => {
@@ -107,11 +105,7 @@ pub fn parse(text: &str, source: &str) -> Result<Intrinsics, CameraError> {
     Ok(intrinsics)
 }
 
-fn matrix_data(
-    v: &Value,
-    key: &str,
-    err: &dyn Fn(String) -> CameraError,
-) -> Result<Vec<f64>, CameraError> {
+fn matrix_data(v: &Value, key: &str, err: &dyn Fn(String) -> CameraError) -> Result<Vec<f64>, CameraError> {
     let data = v
         .get("data")
         .and_then(Value::as_sequence)

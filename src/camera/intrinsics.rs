@@ -124,9 +124,7 @@ impl Intrinsics {
         }
         let d = self.distortion;
         if ![d.k1, d.k2, d.p1, d.p2, d.k3].iter().all(|c| c.is_finite()) {
-            return Err(CameraError::Invalid(
-                "distortion coefficients must be finite".into(),
-            ));
+            return Err(CameraError::Invalid("distortion coefficients must be finite".into()));
         }
         Ok(())
     }

@@ -20,10 +20,7 @@ pub enum CameraError {
     #[error("invalid camera intrinsics: {0}")]
     Invalid(String),
     #[error("cannot read calibration file {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    Io { path: String, source: std::io::Error },
     #[error("calibration file {path}: {message}")]
     Calibration { path: String, message: String },
     #[error("cannot triangulate: {0}")]

@@ -25,9 +25,7 @@ impl StereoRig {
     pub fn new(camera: Intrinsics, baseline: f64) -> Result<Self, CameraError> {
         camera.validate()?;
         if !(baseline.is_finite() && baseline > 0.0) {
-            return Err(CameraError::Invalid(format!(
-                "baseline {baseline} m must be positive"
-            )));
+            return Err(CameraError::Invalid(format!("baseline {baseline} m must be positive")));
         }
         Ok(StereoRig {
             left: camera,
@@ -43,17 +41,11 @@ impl StereoRig {
     }
 
     pub fn rig_from_left(&self) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::from(self.camera_offset(0)),
-            Default::default(),
-        )
+        Isometry3::from_parts(Translation3::from(self.camera_offset(0)), Default::default())
     }
 
     pub fn rig_from_right(&self) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::from(self.camera_offset(1)),
-            Default::default(),
-        )
+        Isometry3::from_parts(Translation3::from(self.camera_offset(1)), Default::default())
     }
 
     pub fn camera(&self, index: usize) -> &Intrinsics {
@@ -67,25 +59,21 @@ impl StereoRig {
     /// Projects a point of the rig frame into both images: (left pixel, right pixel).
     pub fn project(&self, point_in_rig: &Point3<f64>) -> Option<(Point2<f64>, Point2<f64>)> {
         let l = self.left.project(&(point_in_rig - self.camera_offset(0)))?;
-        let r = self
-            .right
-            .project(&(point_in_rig - self.camera_offset(1)))?;
+        let r = self.right.project(&(point_in_rig - self.camera_offset(1)))?;
         Some((l, r))
     }
 
     /// Triangulates a correspondence from disparity (SPEC §4): Z = b/d, X = b(x_l + x_r)/(2d),
     /// Y = b·y/d, with y the mean of both rows. Pixels are undistorted first.
-    pub fn triangulate(
-        &self,
-        left: Point2<f64>,
-        right: Point2<f64>,
-    ) -> Result<Triangulated, CameraError> {
-        let nl = self.left.normalized_from_pixel(left).ok_or_else(|| {
-            CameraError::Triangulation(format!("left pixel {left} cannot be undistorted"))
-        })?;
-        let nr = self.right.normalized_from_pixel(right).ok_or_else(|| {
-            CameraError::Triangulation(format!("right pixel {right} cannot be undistorted"))
-        })?;
+    pub fn triangulate(&self, left: Point2<f64>, right: Point2<f64>) -> Result<Triangulated, CameraError> {
+        let nl = self
+            .left
+            .normalized_from_pixel(left)
+            .ok_or_else(|| CameraError::Triangulation(format!("left pixel {left} cannot be undistorted")))?;
+        let nr = self
+            .right
+            .normalized_from_pixel(right)
+            .ok_or_else(|| CameraError::Triangulation(format!("right pixel {right} cannot be undistorted")))?;
         let d = nl.x - nr.x;
         if !(d > 0.0) {
             return Err(CameraError::Triangulation(format!(

@@ -27,9 +27,7 @@ impl AdapterChoice {
     pub fn from_env() -> Self {
         AdapterChoice {
             backends: wgpu::Backends::from_env(),
-            name: std::env::var("WGPU_ADAPTER_NAME")
-                .ok()
-                .filter(|s| !s.is_empty()),
+            name: std::env::var("WGPU_ADAPTER_NAME").ok().filter(|s| !s.is_empty()),
         }
     }
 }
@@ -68,11 +66,7 @@ pub fn open(choice: &AdapterChoice) -> Result<Gpu, RenderError> {
         adapters = pollster::block_on(instance.enumerate_adapters(backends));
         if let Some(wanted) = &choice.name {
             let w = wanted.to_lowercase();
-            if !adapters
-                .iter()
-                .any(|a| a.get_info().name.to_lowercase().contains(&w))
-                && tries.len() > 1
-            {
+            if !adapters.iter().any(|a| a.get_info().name.to_lowercase().contains(&w)) && tries.len() > 1 {
                 continue;
             }
         }
@@ -113,9 +107,5 @@ pub fn open(choice: &AdapterChoice) -> Result<Gpu, RenderError> {
         adapter: info.name.clone(),
         message: e.to_string(),
     })?;
-    Ok(Gpu {
-        device,
-        queue,
-        info,
-    })
+    Ok(Gpu { device, queue, info })
 }

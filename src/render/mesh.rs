@@ -26,10 +26,7 @@ pub fn unit_box() -> MeshData {
                 p[axis] = 0.5 * sign;
                 p[u] = a;
                 p[v] = b;
-                vertices.push(Vertex {
-                    position: p,
-                    normal: n,
-                });
+                vertices.push(Vertex { position: p, normal: n });
             }
             indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
         }
@@ -84,10 +81,7 @@ pub fn unit_sphere(rings: u32, segments: u32) -> MeshData {
         for s in 0..=segments {
             let th = s as f32 / segments as f32 * std::f32::consts::TAU;
             let p = [phi.sin() * th.cos(), phi.sin() * th.sin(), phi.cos()];
-            vertices.push(Vertex {
-                position: p,
-                normal: p,
-            });
+            vertices.push(Vertex { position: p, normal: p });
         }
     }
     let w = segments + 1;

@@ -8,6 +8,7 @@
 
 mod device;
 mod mesh;
+mod overlay;
 mod renderer;
 mod scene;
 pub mod sensor;

@@ -5,6 +5,7 @@ use nalgebra::{Isometry3, Matrix4, Vector3};
 use wgpu::util::DeviceExt;
 
 use super::mesh::{self, MeshData, Vertex};
+use super::overlay::{project_target, OverlayGpu, MAX_TARGETS};
 use super::scene::{Material, Scene, Shape};
 use super::{Gpu, RenderError};
 use crate::camera::Intrinsics;
@@ -92,6 +93,8 @@ struct View {
     depth_view: wgpu::TextureView,
     uniform: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
+    overlay_uniform: wgpu::Buffer,
+    overlay_bind_group: wgpu::BindGroup,
     padding: RowPadding,
     /// Two read-back buffers, so frame k can be read while frame k+1 renders.
     readback: [Readback; 2],
@@ -137,17 +140,25 @@ pub struct Renderer {
     pipeline_layout: wgpu::PipelineLayout,
     /// Pipelines keyed by (format, samples).
     pipelines: Vec<((PixelFormat, u32), wgpu::RenderPipeline)>,
+    overlay_layout: wgpu::BindGroupLayout,
+    overlay_shader: wgpu::ShaderModule,
+    overlay_pipeline_layout: wgpu::PipelineLayout,
+    overlay_pipelines: Vec<((PixelFormat, u32), wgpu::RenderPipeline)>,
+    /// Target cubes of the current scene: (world_from_cube, edge length).
+    targets: Vec<(Isometry3<f64>, f64)>,
     meshes: [GpuMesh; 3],
     instances: wgpu::Buffer,
     instance_capacity: usize,
     instance_data: Vec<Instance>,
-    /// Per mesh kind, the range of instances in `instance_data`.
-    ranges: [std::ops::Range<u32>; 3],
+    /// Per mesh kind, the range of instances in `instance_data`; the fourth holds the target
+    /// cubes, drawn as boxes only where the analytic overlay cannot draw them (near plane).
+    ranges: [std::ops::Range<u32>; 4],
     views: Vec<View>,
     next_slot: usize,
 }
 
 const SHADER: &str = include_str!("../../shaders/scene.wgsl");
+const TARGET_SHADER: &str = include_str!("../../shaders/target.wgsl");
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 impl Renderer {
@@ -173,6 +184,28 @@ impl Renderer {
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("scene"),
             bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let overlay_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("target.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(TARGET_SHADER.into()),
+        });
+        let overlay_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("overlay"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let overlay_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("overlay"),
+            bind_group_layouts: &[Some(&overlay_layout)],
             immediate_size: 0,
         });
         let upload = |m: MeshData, name: &str| GpuMesh {
@@ -201,11 +234,16 @@ impl Renderer {
             shader,
             pipeline_layout,
             pipelines: Vec::new(),
+            overlay_layout,
+            overlay_shader,
+            overlay_pipeline_layout,
+            overlay_pipelines: Vec::new(),
+            targets: Vec::new(),
             meshes,
             instances,
             instance_capacity,
             instance_data: Vec::with_capacity(instance_capacity),
-            ranges: [0..0, 0..0, 0..0],
+            ranges: [0..0, 0..0, 0..0, 0..0],
             views: Vec::new(),
             next_slot: 0,
         }
@@ -230,11 +268,7 @@ impl Renderer {
     }
 
     fn pipeline(&mut self, format: PixelFormat, samples: u32) -> usize {
-        if let Some(i) = self
-            .pipelines
-            .iter()
-            .position(|(k, _)| *k == (format, samples))
-        {
+        if let Some(i) = self.pipelines.iter().position(|(k, _)| *k == (format, samples)) {
             return i;
         }
         let f32x4 = |loc: u32, off: u64| wgpu::VertexAttribute {
@@ -262,62 +296,114 @@ impl Renderer {
             f32x4(6, 64),
             f32x4(7, 80),
         ];
-        let pipeline = self
-            .gpu
-            .device
-            .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("scene"),
-                layout: Some(&self.pipeline_layout),
-                vertex: wgpu::VertexState {
-                    module: &self.shader,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[
-                        Some(wgpu::VertexBufferLayout {
-                            array_stride: std::mem::size_of::<Vertex>() as u64,
-                            step_mode: wgpu::VertexStepMode::Vertex,
-                            attributes: &vertex_attrs,
-                        }),
-                        Some(wgpu::VertexBufferLayout {
-                            array_stride: std::mem::size_of::<Instance>() as u64,
-                            step_mode: wgpu::VertexStepMode::Instance,
-                            attributes: &instance_attrs,
-                        }),
-                    ],
-                },
-                primitive: wgpu::PrimitiveState {
-                    cull_mode: None,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState {
-                    count: samples,
-                    ..Default::default()
-                },
-                fragment: Some(wgpu::FragmentState {
-                    module: &self.shader,
-                    entry_point: Some(match format {
-                        PixelFormat::Gray => "fs_gray",
-                        PixelFormat::Rgba => "fs_main",
+        let pipeline = self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scene"),
+            layout: Some(&self.pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &self.shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &vertex_attrs,
                     }),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: format.texture(),
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Instance>() as u64,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &instance_attrs,
+                    }),
+                ],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: samples,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &self.shader,
+                entry_point: Some(match format {
+                    PixelFormat::Gray => "fs_gray",
+                    PixelFormat::Rgba => "fs_main",
                 }),
-                multiview_mask: None,
-                cache: None,
-            });
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: format.texture(),
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
         self.pipelines.push(((format, samples), pipeline));
         self.pipelines.len() - 1
+    }
+
+    fn overlay_pipeline(&mut self, format: PixelFormat, samples: u32) {
+        if self.overlay_pipelines.iter().any(|(k, _)| *k == (format, samples)) {
+            return;
+        }
+        let premultiplied_over = wgpu::BlendComponent {
+            src_factor: wgpu::BlendFactor::One,
+            dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
+            operation: wgpu::BlendOperation::Add,
+        };
+        let pipeline = self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("target overlay"),
+            layout: Some(&self.overlay_pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &self.overlay_shader,
+                entry_point: Some("vs_overlay"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(false),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: samples,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &self.overlay_shader,
+                entry_point: Some(match format {
+                    PixelFormat::Gray => "fs_overlay_gray",
+                    PixelFormat::Rgba => "fs_overlay",
+                }),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: format.texture(),
+                    blend: Some(wgpu::BlendState {
+                        color: premultiplied_over,
+                        alpha: premultiplied_over,
+                    }),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        self.overlay_pipelines.push(((format, samples), pipeline));
     }
 
     /// Registers a view (a camera with its own targets and read-back buffers).
@@ -346,6 +432,7 @@ impl Renderer {
             )));
         }
         self.pipeline(config.format, config.samples);
+        self.overlay_pipeline(config.format, config.samples);
         let device = &self.gpu.device;
         let size = wgpu::Extent3d {
             width: config.camera.width,
@@ -399,6 +486,20 @@ impl Renderer {
                 resource: uniform.as_entire_binding(),
             }],
         });
+        let overlay_uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("overlay"),
+            size: std::mem::size_of::<OverlayGpu>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let overlay_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("overlay"),
+            layout: &self.overlay_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: overlay_uniform.as_entire_binding(),
+            }],
+        });
         let padding = RowPadding::new(config.camera.width, config.format.channels() as u32);
         let readback = [0, 1].map(|_| Readback {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
@@ -418,6 +519,8 @@ impl Renderer {
             depth_view: depth.create_view(&Default::default()),
             uniform,
             bind_group,
+            overlay_uniform,
+            overlay_bind_group,
             padding,
             readback,
             pixels,
@@ -431,21 +534,31 @@ impl Renderer {
 
     fn upload_scene(&mut self, scene: &Scene) {
         self.instance_data.clear();
-        let kind = |s: &Shape| match s {
-            Shape::Box { .. } => 0,
-            Shape::Cylinder { .. } => 1,
-            Shape::Sphere { .. } => 2,
-        };
-        for k in 0..3 {
+        self.targets.clear();
+        let is_target =
+            |o: &&super::SceneObject| o.material == Material::TargetCube && matches!(o.shape, Shape::Box { .. });
+        // Ranges 0–2: boxes, cylinders, spheres; range 3: the target cubes (fallback only).
+        for k in 0..4 {
             let start = self.instance_data.len() as u32;
-            for o in scene.objects.iter().filter(|o| kind(&o.shape) == k) {
+            let objects: Vec<&super::SceneObject> = if k == 3 {
+                scene.objects.iter().filter(is_target).collect()
+            } else {
+                scene
+                    .objects
+                    .iter()
+                    .filter(|o| !is_target(o) && shape_kind(&o.shape) == k)
+                    .collect()
+            };
+            for o in objects {
                 let scale = match o.shape {
                     Shape::Box { size } => size,
                     Shape::Cylinder { radius, length } => Vector3::new(radius, radius, length),
                     Shape::Sphere { radius } => Vector3::repeat(radius),
                 };
-                let model =
-                    o.world_from_object.to_homogeneous() * Matrix4::new_nonuniform_scaling(&scale);
+                if k == 3 {
+                    self.targets.push((o.world_from_object, scale.x));
+                }
+                let model = o.world_from_object.to_homogeneous() * Matrix4::new_nonuniform_scaling(&scale);
                 let material = match o.material {
                     Material::Plain => 0.0,
                     Material::TargetCube => 1.0,
@@ -463,11 +576,9 @@ impl Renderer {
             self.instance_capacity = self.instance_data.len().next_power_of_two();
             self.instances = Self::instance_buffer(&self.gpu.device, self.instance_capacity);
         }
-        self.gpu.queue.write_buffer(
-            &self.instances,
-            0,
-            bytemuck::cast_slice(&self.instance_data),
-        );
+        self.gpu
+            .queue
+            .write_buffer(&self.instances, 0, bytemuck::cast_slice(&self.instance_data));
     }
 
     /// Renders `scene` from each (view, world_from_camera) pair in one submission and starts the
@@ -479,24 +590,43 @@ impl Renderer {
         let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
         for &(id, world_from_camera) in views {
             let view = &self.views[id.0];
-            let clip = view
-                .config
-                .camera
-                .clip_from_camera(view.config.near, view.config.far)
+            let clip = view.config.camera.clip_from_camera(view.config.near, view.config.far)
                 * world_from_camera.inverse().to_homogeneous();
             let light = scene.light_toward.normalize();
             let uniform = ViewUniform {
                 clip_from_world: to_cols(&clip),
-                light: [
-                    light.x as f32,
-                    light.y as f32,
-                    light.z as f32,
-                    scene.ambient as f32,
-                ],
+                light: [light.x as f32, light.y as f32, light.z as f32, scene.ambient as f32],
             };
             self.gpu
                 .queue
                 .write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
+            // The target cubes with analytic coverage, unless one is too close to the near plane
+            // (then all of them are drawn as ordinary boxes in this view).
+            let camera_from_world = world_from_camera.inverse();
+            let mut overlay = OverlayGpu::default();
+            let mut overlay_ok = self.targets.len() <= MAX_TARGETS;
+            for (i, (world_from_cube, size)) in self.targets.iter().enumerate().take(MAX_TARGETS) {
+                let c = &view.config;
+                match project_target(
+                    &c.camera,
+                    &camera_from_world,
+                    world_from_cube,
+                    *size,
+                    scene,
+                    c.near,
+                    c.far,
+                ) {
+                    Some(t) => overlay.targets[i] = t,
+                    None => overlay_ok = false,
+                }
+            }
+            let cam = &view.config.camera;
+            overlay.size = [cam.width as f32, cam.height as f32, self.targets.len() as f32, 0.0];
+            if overlay_ok && !self.targets.is_empty() {
+                self.gpu
+                    .queue
+                    .write_buffer(&view.overlay_uniform, 0, bytemuck::bytes_of(&overlay));
+            }
             let pipeline = &self
                 .pipelines
                 .iter()
@@ -539,13 +669,25 @@ impl Renderer {
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &view.bind_group, &[]);
                 pass.set_vertex_buffer(1, self.instances.slice(..));
-                for (k, mesh) in self.meshes.iter().enumerate() {
-                    if self.ranges[k].is_empty() {
+                for k in 0..4 {
+                    if self.ranges[k].is_empty() || (k == 3 && overlay_ok) {
                         continue;
                     }
+                    let mesh = &self.meshes[if k == 3 { 0 } else { k }];
                     pass.set_vertex_buffer(0, mesh.vertices.slice(..));
                     pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
+                }
+                if overlay_ok && !self.targets.is_empty() {
+                    let overlay_pipeline = &self
+                        .overlay_pipelines
+                        .iter()
+                        .find(|(k, _)| *k == (view.config.format, view.config.samples))
+                        .expect("made with the view")
+                        .1;
+                    pass.set_pipeline(overlay_pipeline);
+                    pass.set_bind_group(0, &view.overlay_bind_group, &[]);
+                    pass.draw(0..6, 0..self.targets.len() as u32);
                 }
             }
             encoder.copy_texture_to_buffer(
@@ -598,9 +740,7 @@ impl Renderer {
             let view = &mut self.views[id.0];
             let rb = &view.readback[submission.slot];
             if !rb.ready.load(Ordering::Acquire) {
-                return Err(RenderError::Readback(
-                    "the read-back buffer was not mapped".into(),
-                ));
+                return Err(RenderError::Readback("the read-back buffer was not mapped".into()));
             }
             {
                 let data = rb
@@ -608,11 +748,7 @@ impl Renderer {
                     .get_mapped_range(..)
                     .map_err(|e| RenderError::Readback(e.to_string()))?;
                 let (src, dst) = (view.padding.padded as usize, view.padding.unpadded as usize);
-                for (row_out, row_in) in view
-                    .pixels
-                    .chunks_exact_mut(dst)
-                    .zip(data.chunks_exact(src))
-                {
+                for (row_out, row_in) in view.pixels.chunks_exact_mut(dst).zip(data.chunks_exact(src)) {
                     row_out.copy_from_slice(&row_in[..dst]);
                 }
             }
@@ -627,11 +763,7 @@ impl Renderer {
     }
 
     /// Renders and reads back in one call.
-    pub fn render(
-        &mut self,
-        scene: &Scene,
-        views: &[(ViewId, Isometry3<f64>)],
-    ) -> Result<(), RenderError> {
+    pub fn render(&mut self, scene: &Scene, views: &[(ViewId, Isometry3<f64>)]) -> Result<(), RenderError> {
         let s = self.submit(scene, views);
         self.collect(s)
     }
@@ -640,16 +772,22 @@ impl Renderer {
     pub fn gray_image(&self, view: ViewId) -> image::GrayImage {
         let c = &self.views[view.0].config;
         assert_eq!(c.format, PixelFormat::Gray, "gray_image of an RGBA view");
-        image::GrayImage::from_raw(c.camera.width, c.camera.height, self.pixels(view).to_vec())
-            .expect("sized")
+        image::GrayImage::from_raw(c.camera.width, c.camera.height, self.pixels(view).to_vec()).expect("sized")
     }
 
     /// The last collected frame of an RGBA view as an image.
     pub fn rgba_image(&self, view: ViewId) -> image::RgbaImage {
         let c = &self.views[view.0].config;
         assert_eq!(c.format, PixelFormat::Rgba, "rgba_image of a gray view");
-        image::RgbaImage::from_raw(c.camera.width, c.camera.height, self.pixels(view).to_vec())
-            .expect("sized")
+        image::RgbaImage::from_raw(c.camera.width, c.camera.height, self.pixels(view).to_vec()).expect("sized")
+    }
+}
+
+fn shape_kind(s: &Shape) -> usize {
+    match s {
+        Shape::Box { .. } => 0,
+        Shape::Cylinder { .. } => 1,
+        Shape::Sphere { .. } => 2,
     }
 }
 

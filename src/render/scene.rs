@@ -50,3 +50,21 @@ impl Default for Scene {
         }
     }
 }
+
+/// The target cube's face albedos (linear RGB), by outward normal in the cube frame:
+/// +z (the top face, drawn unlit), −z, +x, −x, +y, −y. Keep in step with `target_albedo` in
+/// shaders/scene.wgsl (the near-plane fallback); a test compares both paths.
+pub const TARGET_ALBEDO: [[f64; 3]; 6] = [
+    [0.97, 0.97, 0.97],
+    [0.15, 0.15, 0.15],
+    [0.42, 0.20, 0.18],
+    [0.20, 0.38, 0.22],
+    [0.22, 0.25, 0.45],
+    [0.40, 0.38, 0.15],
+];
+
+/// The mark on the top face, in unit-cube coordinates: a square of half-size `TARGET_MARK_HALF`
+/// centred at (`TARGET_MARK_CENTRE`, `TARGET_MARK_CENTRE`), a quarter of the diagonal from corner 0.
+pub const TARGET_MARK_CENTRE: f64 = -0.25;
+pub const TARGET_MARK_HALF: f64 = 0.08;
+pub const TARGET_MARK_ALBEDO: [f64; 3] = [0.08, 0.08, 0.08];

@@ -90,12 +90,7 @@ pub struct Chain {
 impl Chain {
     /// Builds a chain from links and joints, checking that they form a tree with a single root
     /// and that the movable joints lie on one path. `source` names the description in errors.
-    pub fn new(
-        name: &str,
-        links: Vec<LinkSpec>,
-        joints: Vec<JointSpec>,
-        source: &str,
-    ) -> Result<Self, RobotError> {
+    pub fn new(name: &str, links: Vec<LinkSpec>, joints: Vec<JointSpec>, source: &str) -> Result<Self, RobotError> {
         let structure = |message: String| RobotError::Structure {
             path: source.to_string(),
             message,
@@ -123,19 +118,13 @@ impl Chain {
             }
             parent_joint[c] = Some(j);
         }
-        let roots: Vec<usize> = (0..links.len())
-            .filter(|&l| parent_joint[l].is_none())
-            .collect();
+        let roots: Vec<usize> = (0..links.len()).filter(|&l| parent_joint[l].is_none()).collect();
         if roots.len() != 1 {
             let names: Vec<&str> = roots.iter().map(|&l| links[l].name.as_str()).collect();
             return Err(structure(if names.is_empty() {
                 "no root link: every link has a parent, so the joints form a loop".to_string()
             } else {
-                format!(
-                    "expected one root link, found {}: {}",
-                    names.len(),
-                    names.join(", ")
-                )
+                format!("expected one root link, found {}: {}", names.len(), names.join(", "))
             }));
         }
         // Paths from the root; a walk longer than the joint count means a cycle.
@@ -146,10 +135,7 @@ impl Chain {
             while let Some(j) = parent_joint[cur] {
                 path.push(j);
                 if path.len() > joints.len() {
-                    return Err(structure(format!(
-                        "link '{}' lies on a loop of joints",
-                        link.name
-                    )));
+                    return Err(structure(format!("link '{}' lies on a loop of joints", link.name)));
                 }
                 cur = index_of(&joints[j].parent).expect("checked above");
             }
@@ -181,10 +167,7 @@ impl Chain {
                 return Err(RobotError::Branches {
                     path: source.to_string(),
                     link: branch_link,
-                    joints: format!(
-                        "'{}' is off the path to '{}'",
-                        joints[off].name, joints[tip].name
-                    ),
+                    joints: format!("'{}' is off the path to '{}'", joints[off].name, joints[tip].name),
                 });
             }
         }
@@ -212,12 +195,7 @@ impl Chain {
 
     /// The name of the root link.
     pub fn root(&self) -> &str {
-        &self
-            .links
-            .iter()
-            .find(|l| l.path.is_empty())
-            .expect("one root")
-            .name
+        &self.links.iter().find(|l| l.path.is_empty()).expect("one root").name
     }
 
     /// The movable joints, root to tip.
@@ -288,10 +266,9 @@ impl Chain {
                 Translation3::identity(),
                 UnitQuaternion::from_scaled_axis(joint.axis * q[i]),
             ),
-            (JointKind::Prismatic, Some(i)) => Isometry3::from_parts(
-                Translation3::from(joint.axis * q[i]),
-                UnitQuaternion::identity(),
-            ),
+            (JointKind::Prismatic, Some(i)) => {
+                Isometry3::from_parts(Translation3::from(joint.axis * q[i]), UnitQuaternion::identity())
+            }
             _ => Isometry3::identity(),
         }
     }
@@ -306,8 +283,7 @@ impl Chain {
     pub fn forward_index(&self, q: &[f64], link: usize) -> Isometry3<f64> {
         let mut root_from_link = Isometry3::identity();
         for &j in &self.links[link].path {
-            root_from_link =
-                root_from_link * self.joints[j].parent_from_joint * self.joint_motion(j, q);
+            root_from_link = root_from_link * self.joints[j].parent_from_joint * self.joint_motion(j, q);
         }
         root_from_link
     }
@@ -357,10 +333,7 @@ impl Chain {
 }
 
 /// Expresses both halves of a 6×n Jacobian in another frame: `frame_from_root * J`.
-pub(crate) fn rotate_jacobian(
-    frame_from_root: &UnitQuaternion<f64>,
-    jac: &Matrix6xX<f64>,
-) -> Matrix6xX<f64> {
+pub(crate) fn rotate_jacobian(frame_from_root: &UnitQuaternion<f64>, jac: &Matrix6xX<f64>) -> Matrix6xX<f64> {
     let r = frame_from_root.to_rotation_matrix();
     let mut out = Matrix6xX::zeros(jac.ncols());
     out.fixed_rows_mut::<3>(0)

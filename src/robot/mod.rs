@@ -23,33 +23,20 @@ pub const PRBT_URDF: &str = include_str!("../../assets/prbt.urdf");
 #[non_exhaustive]
 pub enum RobotError {
     #[error("cannot read robot description {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    Io { path: String, source: std::io::Error },
     #[error("robot description {path} is not valid URDF: {message}")]
     Parse { path: String, message: String },
     #[error("robot description {path}: {message}")]
     Structure { path: String, message: String },
     #[error("robot description {path}: joint '{joint}' has type {kind}, which a serial chain cannot use (use revolute, continuous, prismatic or fixed)")]
-    UnsupportedJoint {
-        path: String,
-        joint: String,
-        kind: String,
-    },
+    UnsupportedJoint { path: String, joint: String, kind: String },
     #[error("robot description {path}: the movable joints branch at link '{link}' (joints {joints}); a serial chain needs one path of movable joints")]
-    Branches {
-        path: String,
-        link: String,
-        joints: String,
-    },
+    Branches { path: String, link: String, joints: String },
     #[error("no link named '{0}' in the robot model")]
     UnknownLink(String),
     #[error("expected {expected} joint values, got {got}")]
     WrongDof { expected: usize, got: usize },
-    #[error(
-        "joint '{joint_name}' at {position:.5} rad is outside its limits [{min:.5}, {max:.5}]"
-    )]
+    #[error("joint '{joint_name}' at {position:.5} rad is outside its limits [{min:.5}, {max:.5}]")]
     OutOfLimit {
         joint_name: String,
         position: f64,

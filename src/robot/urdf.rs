@@ -65,11 +65,12 @@ fn visual(v: &urdf_rs::Visual, colors: &HashMap<String, [f32; 4]>) -> Option<Vis
         urdf_rs::Geometry::Box { size } => Geometry::Box {
             size: Vector3::from(size.0),
         },
-        urdf_rs::Geometry::Cylinder { radius, length }
-        | urdf_rs::Geometry::Capsule { radius, length } => Geometry::Cylinder {
-            radius: *radius,
-            length: *length,
-        },
+        urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => {
+            Geometry::Cylinder {
+                radius: *radius,
+                length: *length,
+            }
+        }
         urdf_rs::Geometry::Sphere { radius } => Geometry::Sphere { radius: *radius },
         urdf_rs::Geometry::Mesh { .. } => return None,
     };
@@ -150,11 +151,7 @@ fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpe
         parent: j.parent.link.clone(),
         child: j.child.link.clone(),
         parent_from_joint: pose(&j.origin),
-        axis: if norm > 0.0 {
-            axis / norm
-        } else {
-            Vector3::z()
-        },
+        axis: if norm > 0.0 { axis / norm } else { Vector3::z() },
         limits,
     })
 }

@@ -187,7 +187,9 @@ impl Gain {
         if ok {
             Ok(())
         } else {
-            Err(format!("{name} must be a positive number or {{ at_zero, at_infinity, slope_at_zero }} with positive gains"))
+            Err(format!(
+                "{name} must be a positive number or {{ at_zero, at_infinity, slope_at_zero }} with positive gains"
+            ))
         }
     }
 }
@@ -452,13 +454,11 @@ impl Ibvs {
                         let cfg = self.config.rls;
                         let latency = self.config.latency_frames;
                         let depth = self.depth[i];
-                        let camera_velocity =
-                            |p: Vector2<f64>, twist: &Vector6<f64>| -> Vector2<f64> {
-                                point(p.x, p.y, depth) * w * twist
-                            };
+                        let camera_velocity = |p: Vector2<f64>, twist: &Vector6<f64>| -> Vector2<f64> {
+                            point(p.x, p.y, depth) * w * twist
+                        };
                         let since_last = self.applied(latency + 1);
-                        let ahead: Vec<Vector6<f64>> =
-                            (0..latency).map(|j| self.applied(latency - j)).collect();
+                        let ahead: Vec<Vector6<f64>> = (0..latency).map(|j| self.applied(latency - j)).collect();
                         let f = &mut self.filters[c][i];
                         if f.is_initialized() {
                             let u = camera_velocity(f.position(), &since_last);
@@ -747,12 +747,7 @@ impl Controller for Ibvs {
 }
 
 /// twist = −L⁺·(λ·e + ∂ê/∂t), and the condition number of L.
-fn full_law(
-    j: &DMatrix<f64>,
-    e: &DVector<f64>,
-    ff: &DVector<f64>,
-    lambda: f64,
-) -> (Vector6<f64>, f64) {
+fn full_law(j: &DMatrix<f64>, e: &DVector<f64>, ff: &DVector<f64>, lambda: f64) -> (Vector6<f64>, f64) {
     let (pinv, cond) = pinv_cond(j);
     let t = -pinv * (e.scale(lambda) + ff);
     (Vector6::from_iterator(t.iter().copied()), cond)

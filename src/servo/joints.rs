@@ -33,11 +33,7 @@ impl Default for JointConfig {
 
 /// Damped least-squares inverse: q̇ = Jᵀ(JJᵀ + μ²I)⁻¹·twist, μ growing smoothly as the smallest
 /// singular value falls below the threshold.
-pub fn damped_inverse(
-    jac: &Matrix6xX<f64>,
-    twist: &Vector6<f64>,
-    cfg: &JointConfig,
-) -> (DVector<f64>, f64) {
+pub fn damped_inverse(jac: &Matrix6xX<f64>, twist: &Vector6<f64>, cfg: &JointConfig) -> (DVector<f64>, f64) {
     let j = DMatrix::from_iterator(6, jac.ncols(), jac.iter().copied());
     let svd = j.clone().svd(true, true);
     let sigma_min = svd.singular_values.min();

@@ -13,10 +13,7 @@ pub fn exp_twist(twist: &Vector6<f64>, dt: f64) -> Isometry3<f64> {
     let k = skew(&w);
     // V = I + (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×², with series near θ = 0.
     let (a, b) = if theta < 1e-6 {
-        (
-            0.5 - theta * theta / 24.0,
-            1.0 / 6.0 - theta * theta / 120.0,
-        )
+        (0.5 - theta * theta / 24.0, 1.0 / 6.0 - theta * theta / 120.0)
     } else {
         (
             (1.0 - theta.cos()) / (theta * theta),
@@ -24,10 +21,7 @@ pub fn exp_twist(twist: &Vector6<f64>, dt: f64) -> Isometry3<f64> {
         )
     };
     let vmat = nalgebra::Matrix3::identity() + k * a + k * k * b;
-    Isometry3::from_parts(
-        Translation3::from(vmat * v),
-        UnitQuaternion::from_scaled_axis(w),
-    )
+    Isometry3::from_parts(Translation3::from(vmat * v), UnitQuaternion::from_scaled_axis(w))
 }
 
 /// A free-flying frame (a camera or the stereo rig with no arm) that integrates its commanded

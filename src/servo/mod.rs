@@ -12,8 +12,8 @@ pub mod lie;
 pub mod predictor;
 
 pub use controller::{
-    ControlOutput, Controller, ControllerConfig, ControllerKind, DepthPolicy, Gain, Goal, Ibvs,
-    InteractionChoice, Observation, PredictorKind, Stage, SwitchConfig, POINTS,
+    ControlOutput, Controller, ControllerConfig, ControllerKind, DepthPolicy, Gain, Goal, Ibvs, InteractionChoice,
+    Observation, PredictorKind, Stage, SwitchConfig, POINTS,
 };
 pub use joints::JointConfig;
 pub use lie::{exp_twist, FreeFlyer};

@@ -51,10 +51,7 @@ impl PredictorConfig {
             ));
         }
         if !(self.forgetting > 0.0 && self.forgetting <= 1.0) {
-            return Err(format!(
-                "predictor.forgetting = {} must lie in (0, 1]",
-                self.forgetting
-            ));
+            return Err(format!("predictor.forgetting = {} must lie in (0, 1]", self.forgetting));
         }
         Ok(())
     }

@@ -18,4 +18,6 @@ pub fn data(name: &str) -> std::path::PathBuf {
         .join(name)
 }
 
+pub mod gpu;
 pub mod servo_sim;
+pub mod views;

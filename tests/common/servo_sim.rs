@@ -90,14 +90,7 @@ pub fn run_free(
     steps: usize,
     dt: f64,
 ) -> Trace {
-    run_free_goal(
-        config,
-        rig_from_cube_goal(),
-        world_from_rig,
-        world_from_cube,
-        steps,
-        dt,
-    )
+    run_free_goal(config, rig_from_cube_goal(), world_from_rig, world_from_cube, steps, dt)
 }
 
 /// [`run_free`] with another goal pose of the cube in the rig.
@@ -112,9 +105,7 @@ pub fn run_free_goal(
     let rig = rig();
     let goal = Goal::from_points(&rig, &corners_in_cube().map(|c| goal_rig_from_cube * c)).unwrap();
     let mut ctl = Ibvs::new(config, rig, goal).unwrap();
-    let mut pending: VecDeque<Vector6<f64>> = (0..config.latency_frames)
-        .map(|_| Vector6::zeros())
-        .collect();
+    let mut pending: VecDeque<Vector6<f64>> = (0..config.latency_frames).map(|_| Vector6::zeros()).collect();
     let mut pose = world_from_rig;
     let mut trace = Trace {
         error_px: vec![],

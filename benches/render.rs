@@ -1,0 +1,68 @@
+//! One stereo pair, render plus read back, at 640 × 480 and 1280 × 960, gray, 1 and 4 samples;
+//! and the same pipelined (frame k+1 submitted before frame k is read).
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use stereo_servo::camera::Intrinsics;
+use stereo_servo::render::{self, PixelFormat, RenderConfig, Renderer, Scene};
+use stereo_servo::robot::urdf;
+use stereo_servo::sim::world::{cube_object, push_arm, table_object, Table};
+
+fn scene() -> (Scene, Isometry3<f64>) {
+    let prbt = urdf::prbt();
+    let q = [0.0, 0.6, 1.6, 0.0, 0.95, 0.0];
+    let mut s = Scene::default();
+    s.objects.push(table_object(&Table::default()));
+    s.objects.push(cube_object(
+        Isometry3::from_parts(
+            Translation3::new(0.5, 0.0, 0.025),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3),
+        ),
+        0.05,
+    ));
+    push_arm(&mut s, &prbt, &q, &Isometry3::identity());
+    let rig = prbt.forward(&q, "rig").unwrap();
+    (s, rig)
+}
+
+fn bench(c: &mut Criterion) {
+    let gpu = render::open(&render::AdapterChoice::from_env()).expect("an adapter");
+    eprintln!("renderer: {}", gpu.describe());
+    let mut r = Renderer::new(gpu);
+    let (scene, rig) = scene();
+    let off = |x: f64| rig * Isometry3::translation(x, 0.0, 0.0);
+    let mut group = c.benchmark_group("stereo pair");
+    for (w, h) in [(640u32, 480u32), (1280, 960)] {
+        for samples in [1u32, 4] {
+            let cam = Intrinsics {
+                width: w,
+                height: h,
+                fx: 600.0 * w as f64 / 640.0,
+                fy: 600.0 * w as f64 / 640.0,
+                cx: (w as f64 - 1.0) / 2.0,
+                cy: (h as f64 - 1.0) / 2.0,
+                ..Intrinsics::default()
+            };
+            let l = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, samples)).unwrap();
+            let rr = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, samples)).unwrap();
+            let views = [(l, off(-0.05)), (rr, off(0.05))];
+            group.bench_function(BenchmarkId::new(format!("{w}x{h}"), format!("{samples} spp")), |b| {
+                b.iter(|| r.render(&scene, &views).unwrap())
+            });
+            group.bench_function(
+                BenchmarkId::new(format!("{w}x{h} pipelined"), format!("{samples} spp")),
+                |b| {
+                    let mut pending = Some(r.submit(&scene, &views));
+                    b.iter(|| {
+                        let next = r.submit(&scene, &views);
+                        r.collect(pending.replace(next).unwrap()).unwrap();
+                    });
+                    r.collect(pending.take().unwrap()).unwrap();
+                },
+            );
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,80 @@
+//! The simulated world: the arm on its base, the cube, the table and an optional fixture, and
+//! the scene the renderer draws from it.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::render::{Material, Scene, SceneObject, Shape};
+use crate::robot::{Chain, Geometry};
+
+/// Corners of the cube's top face in the cube frame (SPEC §3b).
+pub fn face_corners(size: f64) -> [Point3<f64>; 4] {
+    let h = size / 2.0;
+    [
+        Point3::new(-h, -h, h),
+        Point3::new(h, -h, h),
+        Point3::new(h, h, h),
+        Point3::new(-h, h, h),
+    ]
+}
+
+/// The table: a slab whose top is z = `height` in world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Table {
+    pub centre: Vector3<f64>,
+    pub size: Vector3<f64>,
+}
+
+impl Default for Table {
+    fn default() -> Self {
+        Table {
+            centre: Vector3::new(0.45, 0.0, -0.02),
+            size: Vector3::new(1.4, 1.2, 0.04),
+        }
+    }
+}
+
+/// The target cube as the scene draws it.
+pub fn cube_object(world_from_cube: Isometry3<f64>, size: f64) -> SceneObject {
+    SceneObject {
+        world_from_object: world_from_cube,
+        shape: Shape::Box {
+            size: Vector3::repeat(size),
+        },
+        rgba: [1.0; 4],
+        material: Material::TargetCube,
+    }
+}
+
+pub fn table_object(table: &Table) -> SceneObject {
+    SceneObject {
+        world_from_object: Isometry3::translation(table.centre.x, table.centre.y, table.centre.z),
+        shape: Shape::Box { size: table.size },
+        rgba: [0.52, 0.47, 0.42, 1.0],
+        material: Material::Checker,
+    }
+}
+
+/// Appends the arm's visual shapes at configuration `q` (with `world_from_base`) to a scene.
+pub fn push_arm(scene: &mut Scene, chain: &Chain, q: &[f64], world_from_base: &Isometry3<f64>) {
+    let names: Vec<String> = chain.link_names().map(str::to_string).collect();
+    for (index, name) in names.iter().enumerate() {
+        let visuals = chain.visuals(name).expect("own link");
+        if visuals.is_empty() {
+            continue;
+        }
+        let world_from_link = world_from_base * chain.forward_index(q, index);
+        for v in visuals {
+            let shape = match v.geometry {
+                Geometry::Box { size } => Shape::Box { size },
+                Geometry::Cylinder { radius, length } => Shape::Cylinder { radius, length },
+                Geometry::Sphere { radius } => Shape::Sphere { radius },
+            };
+            scene.objects.push(SceneObject {
+                world_from_object: world_from_link * v.link_from_shape,
+                shape,
+                rgba: v.rgba,
+                material: Material::Plain,
+            });
+        }
+    }
+}

@@ -1,0 +1,577 @@
+//! Corner extraction: threshold, trace the brightest region's outer border (imageproc), reduce it
+//! to a quadrilateral (Douglas–Peucker), then refine each side from sub-pixel edge points and
+//! intersect the fitted lines. Corner 0 is the one nearest the dark mark on the face.
+//!
+//! The sub-pixel edge points use the area (coverage) of each row or column across the edge: for a
+//! straight edge imaged by a sensor that integrates over its pixels, the normalized intensities
+//! summed across the edge equal the inside length exactly, so the estimate has no bias from the
+//! edge's position inside a pixel (unlike a gradient peak or a 50 % crossing).
+
+use image::GrayImage;
+use imageproc::contours::{find_contours_with_threshold, BorderType};
+use imageproc::geometry::approximate_polygon_dp;
+use imageproc::point::Point;
+use nalgebra::{Point2, Vector2};
+
+/// The four corners of the top face, in pixels (OpenCV convention), numbered as SPEC §3b.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quad {
+    pub corners: [Point2<f64>; 4],
+    /// RMS distance of the edge points from their fitted lines, pixels.
+    pub edge_rms: f64,
+    /// Brightness of the face and contrast to its surroundings, gray levels.
+    pub face_level: f64,
+    pub contrast: f64,
+}
+
+/// Why no corners were found. Each names what it saw.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DetectionFailure {
+    #[error("no bright region in the image (threshold {threshold})")]
+    NotFound { threshold: u8 },
+    #[error("the face is too small: {area_px:.0} px² (at least {min_px:.0} px² needed)")]
+    TooSmall { area_px: f64, min_px: f64 },
+    #[error("the face touches the image border: partly out of view")]
+    PartlyOutOfView,
+    #[error("the face's outline has {vertices} corners, not 4: hidden in part (occluded) or not the cube")]
+    Occluded { vertices: usize },
+    #[error("the face's mark was not found, so corner 0 cannot be told apart")]
+    MarkNotFound,
+    #[error("too noisy: contrast {contrast:.1} gray levels, edge residual {edge_rms:.2} px")]
+    TooNoisy { contrast: f64, edge_rms: f64 },
+}
+
+/// Tuning of the detector.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorConfig {
+    /// Binarization threshold for the coarse stage; None picks one automatically (Otsu above the median).
+    pub threshold: Option<u8>,
+    /// Smallest face area in pixels².
+    pub min_area_px: f64,
+    /// Douglas–Peucker tolerance as a fraction of the outline's perimeter.
+    pub polygon_tolerance: f64,
+    /// Half-width of the window across each edge, pixels.
+    pub edge_window: i32,
+    /// Extra margin around a predicted quadrilateral in tracking mode, pixels.
+    pub track_margin_px: f64,
+    /// Largest RMS edge residual accepted, pixels.
+    pub max_edge_rms: f64,
+    /// Smallest contrast between the face and its surroundings, gray levels.
+    pub min_contrast: f64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig {
+            threshold: None,
+            min_area_px: 150.0,
+            polygon_tolerance: 0.03,
+            edge_window: 2,
+            track_margin_px: 12.0,
+            max_edge_rms: 1.5,
+            min_contrast: 25.0,
+        }
+    }
+}
+
+/// The corner detector; keeps its scratch buffers between frames.
+#[derive(Debug, Clone, Default)]
+pub struct CornerDetector {
+    pub config: DetectorConfig,
+    edge_points: Vec<Vector2<f64>>,
+}
+
+fn shoelace(p: &[Vector2<f64>]) -> f64 {
+    let n = p.len();
+    (0..n)
+        .map(|i| p[i].x * p[(i + 1) % n].y - p[(i + 1) % n].x * p[i].y)
+        .sum::<f64>()
+        * 0.5
+}
+
+/// The automatic coarse threshold: halfway between the median (the surroundings) and the level
+/// that the brightest `area / 2` pixels exceed (inside the face, which is the brightest surface
+/// of the scene by design).
+fn auto_threshold(pixels: &[u8], area: f64) -> u8 {
+    let mut hist = [0u32; 256];
+    for &p in pixels {
+        hist[p as usize] += 1;
+    }
+    let n = pixels.len() as u32;
+    let (mut acc, mut median) = (0, 0);
+    for (i, &c) in hist.iter().enumerate() {
+        acc += c;
+        if acc >= n / 2 {
+            median = i;
+            break;
+        }
+    }
+    let want = ((area * 0.5) as u32).clamp(1, n);
+    let (mut acc, mut bright) = (0, 255);
+    for i in (0..256).rev() {
+        acc += hist[i];
+        if acc >= want {
+            bright = i;
+            break;
+        }
+    }
+    ((median + bright) / 2) as u8
+}
+
+/// Bilinear-free pixel access with clamping at the border.
+#[inline]
+fn px(img: &GrayImage, x: i32, y: i32) -> f64 {
+    let x = x.clamp(0, img.width() as i32 - 1) as u32;
+    let y = y.clamp(0, img.height() as i32 - 1) as u32;
+    img.as_raw()[(y * img.width() + x) as usize] as f64
+}
+
+fn intersect(a: (Vector2<f64>, Vector2<f64>), b: (Vector2<f64>, Vector2<f64>)) -> Option<Vector2<f64>> {
+    // Lines as point + direction.
+    let (p, r) = a;
+    let (q, s) = b;
+    let den = r.x * s.y - r.y * s.x;
+    if den.abs() < 1e-9 {
+        return None;
+    }
+    let t = ((q - p).x * s.y - (q - p).y * s.x) / den;
+    Some(p + r * t)
+}
+
+/// Total-least-squares line through points: (centroid, unit direction, RMS residual).
+fn fit_line(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, Vector2<f64>, f64)> {
+    if points.len() < 3 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let c = points.iter().sum::<Vector2<f64>>() / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let d = p - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    // Direction of the largest eigenvalue of the scatter matrix.
+    let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let dir = Vector2::new(theta.cos(), theta.sin());
+    let normal = Vector2::new(-dir.y, dir.x);
+    let rms = (points.iter().map(|p| (p - c).dot(&normal).powi(2)).sum::<f64>() / n).sqrt();
+    Some((c, dir, rms))
+}
+
+impl CornerDetector {
+    pub fn new(config: DetectorConfig) -> Self {
+        CornerDetector {
+            config,
+            edge_points: Vec::new(),
+        }
+    }
+
+    /// Detects the face in the whole image.
+    pub fn detect(&mut self, img: &GrayImage) -> Result<Quad, DetectionFailure> {
+        self.detect_in(img, 0, 0, img.width(), img.height(), true)
+    }
+
+    /// Tracking mode: searches only around `predicted` corners (in pixels), falling back to the
+    /// whole image when the face is not found there.
+    pub fn track(&mut self, img: &GrayImage, predicted: &[Point2<f64>; 4]) -> Result<Quad, DetectionFailure> {
+        let m = self.config.track_margin_px
+            + 0.25
+                * (predicted[0] - predicted[2])
+                    .norm()
+                    .max((predicted[1] - predicted[3]).norm());
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for p in predicted {
+            x0 = x0.min(p.x);
+            y0 = y0.min(p.y);
+            x1 = x1.max(p.x);
+            y1 = y1.max(p.y);
+        }
+        let (w, h) = (img.width() as f64, img.height() as f64);
+        let rx0 = (x0 - m).floor().clamp(0.0, w - 1.0) as u32;
+        let ry0 = (y0 - m).floor().clamp(0.0, h - 1.0) as u32;
+        let rx1 = (x1 + m).ceil().clamp(0.0, w) as u32;
+        let ry1 = (y1 + m).ceil().clamp(0.0, h) as u32;
+        if rx1 > rx0 + 8 && ry1 > ry0 + 8 && (x1 - x0) < w && (y1 - y0) < h {
+            if let Ok(q) = self.detect_in(img, rx0, ry0, rx1 - rx0, ry1 - ry0, false) {
+                return Ok(q);
+            }
+        }
+        self.detect(img)
+    }
+
+    fn detect_in(
+        &mut self,
+        img: &GrayImage,
+        x0: u32,
+        y0: u32,
+        w: u32,
+        h: u32,
+        full: bool,
+    ) -> Result<Quad, DetectionFailure> {
+        let cfg = self.config;
+        let roi: GrayImage = if full {
+            img.clone()
+        } else {
+            image::imageops::crop_imm(img, x0, y0, w, h).to_image()
+        };
+        let threshold = cfg
+            .threshold
+            .unwrap_or_else(|| auto_threshold(roi.as_raw(), cfg.min_area_px));
+        let contours = find_contours_with_threshold::<i32>(&roi, threshold);
+        // Candidates: the largest outer borders; the face is the first that passes every check
+        // (a bright table square or a lit arm link may be larger, but has no mark or 4 corners).
+        let mut candidates: Vec<(f64, usize)> = contours
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.border_type == BorderType::Outer && c.points.len() >= 8)
+            .map(|(i, c)| {
+                let pts: Vec<Vector2<f64>> = c.points.iter().map(|p| Vector2::new(p.x as f64, p.y as f64)).collect();
+                (shoelace(&pts).abs(), i)
+            })
+            .collect();
+        candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let Some(&(largest, _)) = candidates.first() else {
+            return Err(DetectionFailure::NotFound { threshold });
+        };
+        if largest < cfg.min_area_px {
+            return Err(DetectionFailure::TooSmall {
+                area_px: largest,
+                min_px: cfg.min_area_px,
+            });
+        }
+        let mut first_failure = None;
+        for &(area, i) in candidates.iter().take(4) {
+            if area < cfg.min_area_px {
+                break;
+            }
+            match self.candidate(img, &contours[i].points, x0, y0) {
+                Ok(q) => return Ok(q),
+                Err(e) => {
+                    first_failure.get_or_insert(e);
+                }
+            }
+        }
+        Err(first_failure.expect("one candidate was tried"))
+    }
+
+    /// Checks one outline and refines it into the face's corners.
+    fn candidate(
+        &mut self,
+        img: &GrayImage,
+        points: &[Point<i32>],
+        x0: u32,
+        y0: u32,
+    ) -> Result<Quad, DetectionFailure> {
+        let cfg = self.config;
+        let offset = Vector2::new(x0 as f64, y0 as f64);
+        let (iw, ih) = (img.width() as i32, img.height() as i32);
+        if points.iter().any(|p| {
+            let (x, y) = (p.x + x0 as i32, p.y + y0 as i32);
+            x <= 0 || y <= 0 || x >= iw - 1 || y >= ih - 1
+        }) {
+            return Err(DetectionFailure::PartlyOutOfView);
+        }
+        let perimeter: f64 = points
+            .windows(2)
+            .map(|w| (((w[0].x - w[1].x).pow(2) + (w[0].y - w[1].y).pow(2)) as f64).sqrt())
+            .sum();
+        let poly: Vec<Point<i32>> = approximate_polygon_dp(points, (cfg.polygon_tolerance * perimeter).max(1.5), true);
+        let mut coarse: Vec<Vector2<f64>> = poly
+            .iter()
+            .map(|p| Vector2::new(p.x as f64, p.y as f64) + offset)
+            .collect();
+        if coarse.len() > 1 && (coarse[0] - coarse[coarse.len() - 1]).norm() < 1e-9 {
+            coarse.pop();
+        }
+        // Douglas–Peucker keeps the outline's starting point, which may lie mid-side: drop
+        // vertices that sit on the line through their neighbours.
+        let tolerance = (cfg.polygon_tolerance * perimeter).max(1.5);
+        while coarse.len() > 3 {
+            let n = coarse.len();
+            let flattest = (0..n)
+                .map(|i| {
+                    let (a, b, c) = (coarse[(i + n - 1) % n], coarse[i], coarse[(i + 1) % n]);
+                    let d = c - a;
+                    let dist = ((b - a).x * d.y - (b - a).y * d.x).abs() / d.norm().max(1e-9);
+                    (dist, i)
+                })
+                .min_by(|x, y| x.0.total_cmp(&y.0))
+                .expect("vertices");
+            if flattest.0 >= tolerance {
+                break;
+            }
+            coarse.remove(flattest.1);
+        }
+        if coarse.len() != 4 {
+            return Err(DetectionFailure::Occluded { vertices: coarse.len() });
+        }
+        // Convexity: all turns of one sign.
+        let turns: Vec<f64> = (0..4)
+            .map(|i| {
+                let (a, b, c) = (coarse[i], coarse[(i + 1) % 4], coarse[(i + 2) % 4]);
+                let (u, v) = (b - a, c - b);
+                u.x * v.y - u.y * v.x
+            })
+            .collect();
+        if !(turns.iter().all(|&t| t > 0.0) || turns.iter().all(|&t| t < 0.0)) {
+            return Err(DetectionFailure::Occluded { vertices: 4 });
+        }
+        // Order as SPEC §3b seen from the front: 0→1→2→3 has negative shoelace area in (u, v).
+        if shoelace(&coarse) > 0.0 {
+            coarse.reverse();
+        }
+        let mut corners =
+            Self::fit_outline(points, offset, &coarse).ok_or(DetectionFailure::Occluded { vertices: 4 })?;
+        let mut result = None;
+        // A wide window first (the coarse outline may be a pixel or two off), then a narrow one:
+        // the fewer outside pixels a window holds, the less texture beside the face biases it.
+        for win in [self.config.edge_window.max(2), 1] {
+            let refined = self.refine(img, &corners, win)?;
+            corners = [refined.0[0], refined.0[1], refined.0[2], refined.0[3]];
+            result = Some(refined);
+        }
+        let (_, edge_rms, face_level, contrast) = result.expect("refined");
+        if contrast < cfg.min_contrast || edge_rms > cfg.max_edge_rms {
+            return Err(DetectionFailure::TooNoisy { contrast, edge_rms });
+        }
+        let zero = self.mark_corner(img, &corners, face_level, face_level - contrast)?;
+        let c = |k: usize| {
+            let p = corners[(zero + k) % 4];
+            Point2::new(p.x, p.y)
+        };
+        Ok(Quad {
+            corners: [c(0), c(1), c(2), c(3)],
+            edge_rms,
+            face_level,
+            contrast,
+        })
+    }
+
+    /// Better coarse corners: a line through the outline's points along each side (away from the
+    /// corners, where Douglas–Peucker may have cut), intersected. Good to about half a pixel, so
+    /// that the sub-pixel windows sit on the edges.
+    fn fit_outline(points: &[Point<i32>], offset: Vector2<f64>, coarse: &[Vector2<f64>]) -> Option<[Vector2<f64>; 4]> {
+        let mut lines = Vec::with_capacity(4);
+        let mut side = Vec::new();
+        for k in 0..4 {
+            let (a, b) = (coarse[k], coarse[(k + 1) % 4]);
+            let d = b - a;
+            let len2 = d.norm_squared();
+            let normal = Vector2::new(-d.y, d.x) / len2.sqrt();
+            side.clear();
+            for p in points {
+                let p = Vector2::new(p.x as f64, p.y as f64) + offset;
+                let t = (p - a).dot(&d) / len2;
+                if (0.2..=0.8).contains(&t) && (p - a).dot(&normal).abs() < 0.1 * len2.sqrt() + 3.0 {
+                    side.push(p);
+                }
+            }
+            let (c, dir, _) = fit_line(&side)?;
+            lines.push((c, dir));
+        }
+        let mut out = [Vector2::zeros(); 4];
+        for k in 0..4 {
+            out[k] = intersect(lines[(k + 3) % 4], lines[k])?;
+        }
+        Some(out)
+    }
+
+    /// The face level: median of pixels in the inner half of the quadrilateral.
+    /// (level, noise σ): the median of pixels in the inner half of the quadrilateral and their
+    /// robust spread (1.4826 · median absolute deviation).
+    fn face_level(img: &GrayImage, corners: &[Vector2<f64>; 4]) -> (f64, f64) {
+        let c = corners.iter().sum::<Vector2<f64>>() / 4.0;
+        let mut samples = Vec::with_capacity(64);
+        for k in 0..4 {
+            for t in 0..8 {
+                let (a, b) = (corners[k], corners[(k + 1) % 4]);
+                let p = c + ((a + (b - a) * (t as f64 / 8.0)) - c) * 0.5;
+                samples.push(px(img, p.x.round() as i32, p.y.round() as i32));
+            }
+        }
+        samples.sort_by(f64::total_cmp);
+        let median = samples[samples.len() / 2];
+        let mut dev: Vec<f64> = samples.iter().map(|s| (s - median).abs()).collect();
+        dev.sort_by(f64::total_cmp);
+        (median, 1.4826 * dev[dev.len() / 2])
+    }
+
+    /// One refinement pass: sub-pixel edge points on each side, a line fit, the intersections.
+    #[allow(clippy::type_complexity)]
+    fn refine(
+        &mut self,
+        img: &GrayImage,
+        corners: &[Vector2<f64>; 4],
+        win: i32,
+    ) -> Result<([Vector2<f64>; 4], f64, f64, f64), DetectionFailure> {
+        let (inside, noise) = Self::face_level(img, corners);
+        let mut lines = Vec::with_capacity(4);
+        let (mut rms_sum, mut contrast_sum) = (0.0, 0.0);
+        for k in 0..4 {
+            let (a, b) = (corners[k], corners[(k + 1) % 4]);
+            let d = b - a;
+            let len = d.norm();
+            // Negative shoelace area: the interior lies to the left of a→b in (u, v) with v down,
+            // i.e. the outward normal is (d.y, −d.x)... check with the centroid to be safe.
+            let centroid = corners.iter().sum::<Vector2<f64>>() / 4.0;
+            let mut n = Vector2::new(d.y, -d.x) / len;
+            if (centroid - a).dot(&n) > 0.0 {
+                n = -n;
+            }
+            let margin = (win as f64 + 2.0).max(0.12 * len);
+            self.edge_points.clear();
+            let mut outside_sum = 0.0;
+            let along_rows = n.x.abs() >= n.y.abs();
+            // Scan lines: rows (edge mostly vertical) or columns (mostly horizontal).
+            let (s0, s1) = if along_rows {
+                (a.y.min(b.y), a.y.max(b.y))
+            } else {
+                (a.x.min(b.x), a.x.max(b.x))
+            };
+            let span = s1 - s0;
+            let m = margin * span / len;
+            let first = (s0 + m).ceil() as i32;
+            let last = (s1 - m).floor() as i32;
+            for s in first..=last {
+                let t = if along_rows {
+                    (s as f64 - a.y) / d.y
+                } else {
+                    (s as f64 - a.x) / d.x
+                };
+                let c = a + d * t;
+                let centre = if along_rows {
+                    c.x.round() as i32
+                } else {
+                    c.y.round() as i32
+                };
+                // +1 when the outside lies toward increasing coordinate.
+                let out_dir = if along_rows {
+                    n.x.signum() as i32
+                } else {
+                    n.y.signum() as i32
+                };
+                let sample = |o: i32| {
+                    if along_rows {
+                        px(img, centre + o, s)
+                    } else {
+                        px(img, s, centre + o)
+                    }
+                };
+                // The outside level from the pixel just beyond the window, on this row: the
+                // surroundings may be textured, and a level from further away (or averaged over
+                // more pixels) biases the edge more than the extra noise costs.
+                let outside = sample(out_dir * (win + 1));
+                let range = inside - outside;
+                if range.abs() < 1.0 {
+                    continue;
+                }
+                // A pixel clearly darker than the outside level holds a third, darker surface (a
+                // side face seen edge-on, a sliver under a pixel wide): it is outside the face,
+                // so it counts as zero coverage rather than as negative coverage.
+                let dip = -(3.0 * noise + 2.0) / range.abs();
+                let coverage: f64 = (-win..=win)
+                    .map(|o| {
+                        let c = (sample(o) - outside) / range;
+                        if c < dip {
+                            0.0
+                        } else {
+                            c
+                        }
+                    })
+                    .sum();
+                // Inside toward −out_dir: the edge lies `coverage` pixels from the window's inner end.
+                let edge = if out_dir > 0 {
+                    (centre - win) as f64 - 0.5 + coverage
+                } else {
+                    (centre + win) as f64 + 0.5 - coverage
+                };
+                outside_sum += outside;
+                self.edge_points.push(if along_rows {
+                    Vector2::new(edge, s as f64)
+                } else {
+                    Vector2::new(s as f64, edge)
+                });
+            }
+            let count = self.edge_points.len();
+            let Some((mut c, mut dir, mut rms)) = fit_line(&self.edge_points) else {
+                return Err(DetectionFailure::TooSmall {
+                    area_px: shoelace(corners).abs(),
+                    min_px: self.config.min_area_px,
+                });
+            };
+            // Robust refits: drop points beyond 3.5 robust standard deviations (MAD), twice
+            // (noise spikes, the mark or a stray occluder inside the window).
+            for _ in 0..2 {
+                let normal = Vector2::new(-dir.y, dir.x);
+                let mut residuals: Vec<f64> = self.edge_points.iter().map(|p| (p - c).dot(&normal).abs()).collect();
+                residuals.sort_by(f64::total_cmp);
+                let mad = residuals[residuals.len() / 2] * 1.4826;
+                let limit = (3.5 * mad).max(0.05);
+                let before = self.edge_points.len();
+                self.edge_points.retain(|p| (p - c).dot(&normal).abs() <= limit);
+                if self.edge_points.len() == before || self.edge_points.len() < 3 {
+                    break;
+                }
+                (c, dir, rms) = fit_line(&self.edge_points).expect("three points");
+            }
+            rms_sum += rms;
+            contrast_sum += inside - outside_sum / count as f64;
+            lines.push((c, dir));
+        }
+        let mut out = [Vector2::zeros(); 4];
+        for k in 0..4 {
+            // Corner k joins side k−1 (from corner k−1 to k) and side k.
+            out[k] = intersect(lines[(k + 3) % 4], lines[k]).ok_or(DetectionFailure::Occluded { vertices: 4 })?;
+        }
+        Ok((out, rms_sum / 4.0, inside, contrast_sum / 4.0))
+    }
+
+    /// The index of the corner nearest the centroid of the dark mark inside the face.
+    fn mark_corner(
+        &self,
+        img: &GrayImage,
+        corners: &[Vector2<f64>; 4],
+        face: f64,
+        outside: f64,
+    ) -> Result<usize, DetectionFailure> {
+        let level = 0.5 * (face + outside.min(face - 40.0));
+        let centroid = corners.iter().sum::<Vector2<f64>>() / 4.0;
+        // Scan the inner 85 % of the face (away from its blurred edges), in face coordinates.
+        let (mut sum, mut n) = (Vector2::zeros(), 0.0);
+        let steps = 40;
+        for i in 0..steps {
+            for j in 0..steps {
+                let (u, v) = ((i as f64 + 0.5) / steps as f64, (j as f64 + 0.5) / steps as f64);
+                // Bilinear map of the unit square onto the quadrilateral.
+                let p = corners[0] * ((1.0 - u) * (1.0 - v))
+                    + corners[1] * (u * (1.0 - v))
+                    + corners[2] * (u * v)
+                    + corners[3] * ((1.0 - u) * v);
+                let p = centroid + (p - centroid) * 0.85;
+                if px(img, p.x.round() as i32, p.y.round() as i32) < level {
+                    sum += p;
+                    n += 1.0;
+                }
+            }
+        }
+        // The mark covers 2.6 % of the face; demand at least a third of that.
+        if n < 0.008 * (steps * steps) as f64 {
+            return Err(DetectionFailure::MarkNotFound);
+        }
+        let mark = sum / n;
+        let best = (0..4)
+            .min_by(|&a, &b| (corners[a] - mark).norm().total_cmp(&(corners[b] - mark).norm()))
+            .expect("4");
+        // The mark sits a quarter of the way along the diagonal from its corner; anything far
+        // from that is not the mark (a hole from an occluder, say).
+        let expected = corners[best] + (centroid - corners[best]) * 0.5;
+        if (mark - expected).norm() > 0.3 * (corners[best] - centroid).norm() {
+            return Err(DetectionFailure::MarkNotFound);
+        }
+        Ok(best)
+    }
+}

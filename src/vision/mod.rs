@@ -1,0 +1,13 @@
+//! Vision: the cube's top-face corners from gray pixels at sub-pixel accuracy, corner 0 told
+//! apart by the face's mark, left–right matching on the rectified rig, and depth from disparity.
+//!
+//! Pure image processing on `image::GrayImage` buffers: no rendering, no control. Every failure
+//! is a typed outcome with its reason; the detector never invents a corner.
+
+pub mod corners;
+pub mod source;
+pub mod stereo;
+
+pub use corners::{CornerDetector, DetectionFailure, DetectorConfig, Quad};
+pub use source::{FeatureSource, IdealSource, PixelPipeline, StereoMeasurement, Truth};
+pub use stereo::{match_stereo, MatchFailure, StereoMatch};

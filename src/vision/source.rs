@@ -1,0 +1,177 @@
+//! Where features come from: the pixel pipeline (the default) or an ideal source (exact
+//! projections plus optional noise), behind one interface a user can implement with a detector of
+//! their own.
+
+use image::GrayImage;
+use nalgebra::Point2;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use super::corners::{CornerDetector, DetectionFailure, DetectorConfig};
+use super::stereo::{match_stereo, MatchFailure};
+use crate::camera::StereoRig;
+
+/// Exact projections of the four corners into both images, pixels (None where a corner is behind
+/// a camera or outside its image). The ideal source measures from these; the pixel pipeline
+/// never looks at them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Truth {
+    pub left: [Option<Point2<f64>>; 4],
+    pub right: [Option<Point2<f64>>; 4],
+}
+
+/// What a feature source measured in one stereo frame, pixels.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StereoMeasurement {
+    pub left: [Option<Point2<f64>>; 4],
+    pub right: [Option<Point2<f64>>; 4],
+    /// Why an image gave no corners.
+    pub left_failure: Option<DetectionFailure>,
+    pub right_failure: Option<DetectionFailure>,
+    /// Pairs that matching rejected (their features are removed from both images).
+    pub rejected: [Option<MatchFailure>; 4],
+}
+
+/// A source of image features.
+///
+/// ```
+/// use stereo_servo::vision::{FeatureSource, StereoMeasurement, Truth};
+///
+/// /// A detector of your own: here, one that always reports the image centre.
+/// struct Centre;
+/// impl FeatureSource for Centre {
+///     fn name(&self) -> &str { "centre" }
+///     fn measure(
+///         &mut self,
+///         _left: Option<&image::GrayImage>,
+///         _right: Option<&image::GrayImage>,
+///         _truth: &Truth,
+///     ) -> StereoMeasurement {
+///         let c = Some(nalgebra::Point2::new(319.5, 239.5));
+///         StereoMeasurement { left: [c; 4], right: [c; 4], ..Default::default() }
+///     }
+/// }
+/// let m = Centre.measure(None, None, &Truth::default());
+/// assert_eq!(m.left[0].unwrap().x, 319.5);
+/// ```
+pub trait FeatureSource {
+    /// A short name for summaries.
+    fn name(&self) -> &str;
+    /// Whether the simulator must render images for this source (false skips rendering).
+    fn needs_images(&self) -> bool {
+        true
+    }
+    /// Measures the corners in one stereo frame.
+    fn measure(&mut self, left: Option<&GrayImage>, right: Option<&GrayImage>, truth: &Truth) -> StereoMeasurement;
+}
+
+/// The pixel pipeline: corner detection in each image (tracking around the last corners, full
+/// detection as the fallback), then left–right matching.
+pub struct PixelPipeline {
+    rig: StereoRig,
+    detectors: [CornerDetector; 2],
+    previous: [Option<[Point2<f64>; 4]>; 2],
+    pub row_tolerance_px: f64,
+}
+
+impl PixelPipeline {
+    /// `rig` is the controller's model of the cameras (used to undistort for matching).
+    pub fn new(rig: StereoRig, config: DetectorConfig, row_tolerance_px: f64) -> Self {
+        PixelPipeline {
+            rig,
+            detectors: [CornerDetector::new(config), CornerDetector::new(config)],
+            previous: [None, None],
+            row_tolerance_px,
+        }
+    }
+
+    fn detect(&mut self, cam: usize, img: &GrayImage) -> Result<[Point2<f64>; 4], DetectionFailure> {
+        let result = match self.previous[cam] {
+            Some(prev) => self.detectors[cam].track(img, &prev),
+            None => self.detectors[cam].detect(img),
+        };
+        self.previous[cam] = result.as_ref().ok().map(|q| q.corners);
+        result.map(|q| q.corners)
+    }
+}
+
+impl FeatureSource for PixelPipeline {
+    fn name(&self) -> &str {
+        "pixels"
+    }
+
+    fn measure(&mut self, left: Option<&GrayImage>, right: Option<&GrayImage>, _truth: &Truth) -> StereoMeasurement {
+        let mut m = StereoMeasurement::default();
+        for (cam, img) in [(0, left), (1, right)] {
+            let Some(img) = img else { continue };
+            match self.detect(cam, img) {
+                Ok(c) => {
+                    let out = if cam == 0 { &mut m.left } else { &mut m.right };
+                    *out = c.map(Some);
+                }
+                Err(e) => {
+                    if cam == 0 {
+                        m.left_failure = Some(e);
+                    } else {
+                        m.right_failure = Some(e);
+                    }
+                }
+            }
+        }
+        for (i, r) in match_stereo(&self.rig, &m.left, &m.right, self.row_tolerance_px)
+            .into_iter()
+            .enumerate()
+        {
+            if let Some(Err(e)) = r {
+                m.rejected[i] = Some(e);
+                m.left[i] = None;
+                m.right[i] = None;
+            }
+        }
+        m
+    }
+}
+
+/// Exact projections plus seeded Gaussian noise of σ pixels, for comparisons.
+pub struct IdealSource {
+    rng: ChaCha8Rng,
+    noise: Option<Normal<f64>>,
+}
+
+impl IdealSource {
+    pub fn new(sigma_px: f64, seed: u64) -> Result<Self, String> {
+        if !(sigma_px >= 0.0 && sigma_px.is_finite()) {
+            return Err(format!("ideal feature noise σ = {sigma_px} px must be non-negative"));
+        }
+        Ok(IdealSource {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            noise: (sigma_px > 0.0).then(|| Normal::new(0.0, sigma_px).expect("σ > 0")),
+        })
+    }
+}
+
+impl FeatureSource for IdealSource {
+    fn name(&self) -> &str {
+        "ideal"
+    }
+
+    fn needs_images(&self) -> bool {
+        false
+    }
+
+    fn measure(&mut self, _left: Option<&GrayImage>, _right: Option<&GrayImage>, truth: &Truth) -> StereoMeasurement {
+        let mut m = StereoMeasurement {
+            left: truth.left,
+            right: truth.right,
+            ..Default::default()
+        };
+        if let Some(n) = self.noise {
+            for p in m.left.iter_mut().chain(m.right.iter_mut()).flatten() {
+                p.x += n.sample(&mut self.rng);
+                p.y += n.sample(&mut self.rng);
+            }
+        }
+        m
+    }
+}
