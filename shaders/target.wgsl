@@ -15,14 +15,20 @@ struct Target {
     colors: array<vec4<f32>, 4>,
     // The rectangle to draw: x0, y0, x1, y1 (framebuffer pixels).
     bbox: vec4<f32>,
-    // x: depth (0..1) of the cube's nearest vertex.
+    // x: depth (0..1) of the cube's nearest vertex (the rectangle's depth).
     depth: vec4<f32>,
+    // Plane of each face polygon in the camera's optical frame: n·X = w.
+    planes: array<vec4<f32>, 3>,
 };
 
 struct Overlay {
     targets: array<Target, 4>,
     // x, y: framebuffer size; z: number of targets.
     size: vec4<f32>,
+    // fx, fy, cx, cy of the view.
+    intrinsics: vec4<f32>,
+    // near, far planes.
+    clip: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> overlay: Overlay;
@@ -102,7 +108,12 @@ fn coverage(t: Target, poly: u32, origin: vec2<f32>) -> f32 {
     return clamp(0.5 * area, 0.0, 1.0);
 }
 
-fn premultiplied(in: Out) -> vec4<f32> {
+struct Shaded {
+    color: vec4<f32>,
+    depth: f32,
+};
+
+fn shade(in: Out) -> Shaded {
     let t = overlay.targets[in.target_index];
     let origin = floor(in.clip.xy);
     var rgb = vec3<f32>(0.0);
@@ -112,30 +123,53 @@ fn premultiplied(in: Out) -> vec4<f32> {
         mark = coverage(t, 3u, origin);
         rgb = rgb + mark * t.colors[3].rgb;
     }
+    var best = 0.0;
+    var plane = t.planes[0];
     for (var f = 0u; f < 3u; f = f + 1u) {
         if (t.colors[f].w > 0.5) {
             var a = coverage(t, f, origin);
+            alpha = alpha + a;
+            if (a > best) {
+                best = a;
+                plane = t.planes[f];
+            }
             if (f == 0u) {
                 // The mark lies inside face 0: that part of the face shows the mark's colour.
-                alpha = alpha + a;
                 a = max(a - mark, 0.0);
-            } else {
-                alpha = alpha + a;
             }
             rgb = rgb + a * t.colors[f].rgb;
         }
     }
-    return vec4<f32>(rgb, min(alpha, 1.0));
+    if (alpha <= 0.0) {
+        discard;
+    }
+    // Depth of the most covering face's plane along this pixel's ray, so that anything in front
+    // of the cube (a finger, a plate) hides it pixel by pixel.
+    let k = overlay.intrinsics;
+    let ray = vec3<f32>((in.clip.x - 0.5 - k.z) / k.x, (in.clip.y - 0.5 - k.w) / k.y, 1.0);
+    let z = plane.w / dot(plane.xyz, ray);
+    let n = overlay.clip.x;
+    let f = overlay.clip.y;
+    var out: Shaded;
+    out.color = vec4<f32>(rgb, min(alpha, 1.0));
+    out.depth = clamp(f / (f - n) - f * n / ((f - n) * z), 0.0, 1.0);
+    return out;
+}
+
+struct FragOut {
+    @location(0) color: vec4<f32>,
+    @builtin(frag_depth) depth: f32,
+};
+
+@fragment
+fn fs_overlay(in: Out) -> FragOut {
+    let s = shade(in);
+    return FragOut(s.color, s.depth);
 }
 
 @fragment
-fn fs_overlay(in: Out) -> @location(0) vec4<f32> {
-    return premultiplied(in);
-}
-
-@fragment
-fn fs_overlay_gray(in: Out) -> @location(0) vec4<f32> {
-    let c = premultiplied(in);
-    let y = dot(c.rgb, vec3<f32>(0.299, 0.587, 0.114));
-    return vec4<f32>(y, y, y, c.a);
+fn fs_overlay_gray(in: Out) -> FragOut {
+    let s = shade(in);
+    let y = dot(s.color.rgb, vec3<f32>(0.299, 0.587, 0.114));
+    return FragOut(vec4<f32>(y, y, y, s.color.a), s.depth);
 }

@@ -15,6 +15,7 @@ pub struct TargetGpu {
     pub colors: [[f32; 4]; 4],
     pub bbox: [f32; 4],
     pub depth: [f32; 4],
+    pub planes: [[f32; 4]; 3],
 }
 
 #[repr(C)]
@@ -22,6 +23,8 @@ pub struct TargetGpu {
 pub struct OverlayGpu {
     pub targets: [TargetGpu; MAX_TARGETS],
     pub size: [f32; 4],
+    pub intrinsics: [f32; 4],
+    pub clip: [f32; 4],
 }
 
 /// Face k of the unit cube, in the order of `TARGET_ALBEDO` (+z, −z, +x, −x, +y, −y):
@@ -118,6 +121,12 @@ pub fn project_target(
             &poly,
             [albedo[0] * shade, albedo[1] * shade, albedo[2] * shade],
         );
+        out.planes[slot] = [
+            n_cam.x as f32,
+            n_cam.y as f32,
+            n_cam.z as f32,
+            n_cam.dot(&centre.coords) as f32,
+        ];
         slot += 1;
         if k == 0 {
             let (c, h) = (TARGET_MARK_CENTRE, TARGET_MARK_HALF);

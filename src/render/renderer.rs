@@ -622,6 +622,8 @@ impl Renderer {
             }
             let cam = &view.config.camera;
             overlay.size = [cam.width as f32, cam.height as f32, self.targets.len() as f32, 0.0];
+            overlay.intrinsics = [cam.fx as f32, cam.fy as f32, cam.cx as f32, cam.cy as f32];
+            overlay.clip = [view.config.near as f32, view.config.far as f32, 0.0, 0.0];
             if overlay_ok && !self.targets.is_empty() {
                 self.gpu
                     .queue
