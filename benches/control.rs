@@ -9,12 +9,7 @@ use stereo_servo::servo::{joints, Controller, ControllerConfig, Goal, Ibvs, Join
 fn bench(c: &mut Criterion) {
     let rig = StereoRig::new(Intrinsics::default(), 0.1).unwrap();
     let h = 0.025;
-    let corners = [
-        Point3::new(-h, -h, h),
-        Point3::new(h, -h, h),
-        Point3::new(h, h, h),
-        Point3::new(-h, h, h),
-    ];
+    let corners = [Point3::new(-h, -h, h), Point3::new(h, -h, h), Point3::new(h, h, h), Point3::new(-h, h, h)];
     let goal_pose = Isometry3::from_parts(
         Translation3::new(0.0, 0.0, 0.3),
         UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 3.14159),
@@ -35,9 +30,7 @@ fn bench(c: &mut Criterion) {
         }
     }
     let mut ctl = Ibvs::new(ControllerConfig::default(), rig, goal).unwrap();
-    c.bench_function("control step (stereo, switched, rls)", |b| {
-        b.iter(|| ctl.step(black_box(&obs), 0.02))
-    });
+    c.bench_function("control step (stereo, switched, rls)", |b| b.iter(|| ctl.step(black_box(&obs), 0.02)));
 
     let prbt = urdf::prbt();
     let limits = prbt.limits();

@@ -13,10 +13,7 @@ fn scene() -> (Scene, Isometry3<f64>) {
     let mut s = Scene::default();
     s.objects.push(table_object(&Table::default()));
     s.objects.push(cube_object(
-        Isometry3::from_parts(
-            Translation3::new(0.5, 0.0, 0.025),
-            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3),
-        ),
+        Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.025), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3)),
         0.05,
     ));
     push_arm(&mut s, &prbt, &q, &Isometry3::identity());
@@ -48,17 +45,14 @@ fn bench(c: &mut Criterion) {
             group.bench_function(BenchmarkId::new(format!("{w}x{h}"), format!("{samples} spp")), |b| {
                 b.iter(|| r.render(&scene, &views).unwrap())
             });
-            group.bench_function(
-                BenchmarkId::new(format!("{w}x{h} pipelined"), format!("{samples} spp")),
-                |b| {
-                    let mut pending = Some(r.submit(&scene, &views));
-                    b.iter(|| {
-                        let next = r.submit(&scene, &views);
-                        r.collect(pending.replace(next).unwrap()).unwrap();
-                    });
-                    r.collect(pending.take().unwrap()).unwrap();
-                },
-            );
+            group.bench_function(BenchmarkId::new(format!("{w}x{h} pipelined"), format!("{samples} spp")), |b| {
+                let mut pending = Some(r.submit(&scene, &views));
+                b.iter(|| {
+                    let next = r.submit(&scene, &views);
+                    r.collect(pending.replace(next).unwrap()).unwrap();
+                });
+                r.collect(pending.take().unwrap()).unwrap();
+            });
         }
     }
     group.finish();

@@ -11,9 +11,7 @@ fn main() -> anyhow::Result<()> {
     let mut scene = Scene::default();
     scene.objects.push(SceneObject {
         world_from_object: Isometry3::translation(0.0, 0.0, -0.01),
-        shape: Shape::Box {
-            size: Vector3::new(1.2, 0.8, 0.02),
-        },
+        shape: Shape::Box { size: Vector3::new(1.2, 0.8, 0.02) },
         rgba: [0.5, 0.45, 0.4, 1.0],
         material: Material::Checker,
     });
@@ -22,17 +20,13 @@ fn main() -> anyhow::Result<()> {
             Translation3::new(0.0, 0.0, 0.025),
             UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3),
         ),
-        shape: Shape::Box {
-            size: Vector3::repeat(0.05),
-        },
+        shape: Shape::Box { size: Vector3::repeat(0.05) },
         rgba: [1.0; 4],
         material: Material::TargetCube,
     });
     scene.objects.push(SceneObject {
         world_from_object: Isometry3::translation(0.02, 0.0, 0.08),
-        shape: Shape::Box {
-            size: Vector3::new(0.024, 0.012, 0.01),
-        },
+        shape: Shape::Box { size: Vector3::new(0.024, 0.012, 0.01) },
         rgba: [0.9, 0.1, 0.1, 1.0],
         material: Material::Plain,
     });

@@ -5,13 +5,7 @@ use stereo_servo::camera::{calib, Distortion, Intrinsics, StereoRig};
 
 fn distorted_camera() -> Intrinsics {
     Intrinsics {
-        distortion: Distortion {
-            k1: -0.21,
-            k2: 0.045,
-            p1: 0.0008,
-            p2: -0.0011,
-            k3: -0.002,
-        },
+        distortion: Distortion { k1: -0.21, k2: 0.045, p1: 0.0008, p2: -0.0011, k3: -0.002 },
         ..Intrinsics::default()
     }
 }
@@ -37,10 +31,7 @@ fn distortion_round_trips_and_its_jacobian_matches_differences() {
     let d = distorted_camera().distortion;
     let mut rng = common::rng(10);
     for _ in 0..2000 {
-        let p = Vector2::new(
-            common::uniform(&mut rng, -0.55, 0.55),
-            common::uniform(&mut rng, -0.42, 0.42),
-        );
+        let p = Vector2::new(common::uniform(&mut rng, -0.55, 0.55), common::uniform(&mut rng, -0.42, 0.42));
         let back = d.undistort(d.distort(p)).unwrap();
         assert!((back - p).norm() * 600.0 <= 1e-6, "{p} -> {back}");
         let h = 1e-7;
@@ -56,22 +47,12 @@ fn distortion_round_trips_and_its_jacobian_matches_differences() {
 
 #[test]
 fn clip_matrix_reproduces_the_pinhole() {
-    let cam = Intrinsics {
-        fx: 610.0,
-        fy: 590.0,
-        cx: 322.3,
-        cy: 236.1,
-        ..Intrinsics::default()
-    };
+    let cam = Intrinsics { fx: 610.0, fy: 590.0, cx: 322.3, cy: 236.1, ..Intrinsics::default() };
     let clip = cam.clip_from_camera(0.01, 10.0);
     let mut rng = common::rng(11);
     for _ in 0..500 {
         let z = common::uniform(&mut rng, 0.05, 5.0);
-        let p = Point3::new(
-            common::uniform(&mut rng, -0.5, 0.5) * z,
-            common::uniform(&mut rng, -0.4, 0.4) * z,
-            z,
-        );
+        let p = Point3::new(common::uniform(&mut rng, -0.5, 0.5) * z, common::uniform(&mut rng, -0.4, 0.4) * z, z);
         let c = clip * Vector4::new(p.x, p.y, p.z, 1.0);
         let ndc = c.xyz() / c.w;
         // wgpu's viewport transform, then OpenCV's pixel centres at integers.
@@ -104,18 +85,10 @@ fn triangulation_is_exact_on_synthetic_points() {
         let mut rng = common::rng(12);
         for _ in 0..500 {
             let z = common::uniform(&mut rng, 0.15, 3.0);
-            let p = Point3::new(
-                common::uniform(&mut rng, -0.3, 0.3) * z,
-                common::uniform(&mut rng, -0.3, 0.3) * z,
-                z,
-            );
+            let p = Point3::new(common::uniform(&mut rng, -0.3, 0.3) * z, common::uniform(&mut rng, -0.3, 0.3) * z, z);
             let (l, r) = rig.project(&p).unwrap();
             let t = rig.triangulate(l, r).unwrap();
-            assert!(
-                (t.point_in_rig - p).norm() < 1e-9 * z.max(1.0),
-                "{p} vs {}",
-                t.point_in_rig
-            );
+            assert!((t.point_in_rig - p).norm() < 1e-9 * z.max(1.0), "{p} vs {}", t.point_in_rig);
             assert!((t.disparity - 0.1 / z).abs() < 1e-12);
         }
         // Z = fx·b/(u_l − u_r) in pixels, without distortion
@@ -129,19 +102,10 @@ fn triangulation_is_exact_on_synthetic_points() {
 #[test]
 fn triangulation_rejects_non_positive_disparity() {
     let rig = StereoRig::new(Intrinsics::default(), 0.1).unwrap();
-    let err = rig
-        .triangulate(Point2::new(300.0, 200.0), Point2::new(310.0, 200.0))
-        .unwrap_err();
+    let err = rig.triangulate(Point2::new(300.0, 200.0), Point2::new(310.0, 200.0)).unwrap_err();
     assert!(err.to_string().contains("disparity"), "{err}");
     assert!(StereoRig::new(Intrinsics::default(), 0.0).is_err());
-    assert!(StereoRig::new(
-        Intrinsics {
-            fx: -1.0,
-            ..Intrinsics::default()
-        },
-        0.1
-    )
-    .is_err());
+    assert!(StereoRig::new(Intrinsics { fx: -1.0, ..Intrinsics::default() }, 0.1).is_err());
 }
 
 #[test]
@@ -149,16 +113,7 @@ fn calibration_files_load_in_ros_and_opencv_formats() {
     let ros = calib::load(&common::data("camera_info.yaml")).unwrap();
     assert_eq!((ros.width, ros.height), (640, 480));
     assert_eq!((ros.fx, ros.fy, ros.cx, ros.cy), (612.5, 611.75, 321.25, 238.5));
-    assert_eq!(
-        ros.distortion,
-        Distortion {
-            k1: -0.12,
-            k2: 0.034,
-            p1: 0.0005,
-            p2: -0.0007,
-            k3: 0.0
-        }
-    );
+    assert_eq!(ros.distortion, Distortion { k1: -0.12, k2: 0.034, p1: 0.0005, p2: -0.0007, k3: 0.0 });
     let cv = calib::load(&common::data("opencv_calib.yml")).unwrap();
     assert_eq!((cv.width, cv.height, cv.fx, cv.cx), (1280, 960, 1200.0, 639.5));
     assert_eq!(cv.distortion.k3, 0.001);
@@ -166,13 +121,8 @@ fn calibration_files_load_in_ros_and_opencv_formats() {
 
 #[test]
 fn broken_calibration_files_name_the_file_and_the_problem() {
-    let err = calib::load(&common::data("calib_missing.yaml"))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("calib_missing.yaml") && err.contains("image_height"),
-        "{err}"
-    );
+    let err = calib::load(&common::data("calib_missing.yaml")).unwrap_err().to_string();
+    assert!(err.contains("calib_missing.yaml") && err.contains("image_height"), "{err}");
     let err = calib::load(&common::data("no_such.yaml")).unwrap_err().to_string();
     assert!(err.contains("no_such.yaml") && err.contains("cannot read"), "{err}");
     let err = calib::parse("image_width: [", "inline.yaml").unwrap_err().to_string();

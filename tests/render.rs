@@ -8,19 +8,13 @@ use stereo_servo::render::{Material, PixelFormat, RenderConfig, Scene, SceneObje
 /// Signed distance (pixels) of p from the convex polygon's boundary: negative inside.
 fn signed_distance(p: Vector2<f64>, poly: &[Vector2<f64>]) -> f64 {
     let n = poly.len();
-    let area: f64 = (0..n)
-        .map(|i| poly[i].x * poly[(i + 1) % n].y - poly[(i + 1) % n].x * poly[i].y)
-        .sum();
+    let area: f64 = (0..n).map(|i| poly[i].x * poly[(i + 1) % n].y - poly[(i + 1) % n].x * poly[i].y).sum();
     let mut worst = f64::MIN;
     for i in 0..n {
         let (a, b) = (poly[i], poly[(i + 1) % n]);
         let d = (b - a).normalize();
         // outward normal for the polygon's orientation
-        let out = if area > 0.0 {
-            Vector2::new(d.y, -d.x)
-        } else {
-            Vector2::new(-d.y, d.x)
-        };
+        let out = if area > 0.0 { Vector2::new(d.y, -d.x) } else { Vector2::new(-d.y, d.x) };
         worst = worst.max((p - a).dot(&out));
     }
     worst
@@ -32,11 +26,8 @@ fn convex_hull(mut pts: Vec<Vector2<f64>>) -> Vec<Vector2<f64>> {
     let mut hull: Vec<Vector2<f64>> = Vec::new();
     for pass in 0..2 {
         let start = hull.len();
-        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> = if pass == 0 {
-            Box::new(pts.iter())
-        } else {
-            Box::new(pts.iter().rev())
-        };
+        let iter: Box<dyn Iterator<Item = &Vector2<f64>>> =
+            if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
         for &p in iter {
             while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
                 hull.pop();
@@ -54,13 +45,7 @@ fn convex_hull(mut pts: Vec<Vector2<f64>>) -> Vec<Vector2<f64>> {
 #[test]
 fn silhouette_edges_land_on_the_analytic_projection() {
     let Some(mut r) = common::gpu::renderer() else { return };
-    let cam = Intrinsics {
-        fx: 612.3,
-        fy: 598.7,
-        cx: 322.4,
-        cy: 236.8,
-        ..Intrinsics::default()
-    };
+    let cam = Intrinsics { fx: 612.3, fy: 598.7, cx: 322.4, cy: 236.8, ..Intrinsics::default() };
     let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
     let mut rng = common::rng(40);
     let tol = 0.01;
@@ -69,16 +54,10 @@ fn silhouette_edges_land_on_the_analytic_projection() {
     for k in 0..60 {
         let (cube, pose) = views::random_view(&mut rng, &cam, 0.2, 0.8);
         // The cube alone, white, on black: its silhouette is the hull of its projected vertices.
-        let mut scene = Scene {
-            background: [0.0; 3],
-            ambient: 1.0,
-            ..Scene::default()
-        };
+        let mut scene = Scene { background: [0.0; 3], ambient: 1.0, ..Scene::default() };
         scene.objects.push(SceneObject {
             world_from_object: cube,
-            shape: Shape::Box {
-                size: nalgebra::Vector3::repeat(views::SIZE),
-            },
+            shape: Shape::Box { size: nalgebra::Vector3::repeat(views::SIZE) },
             rgba: [1.0; 4],
             material: Material::Plain,
         });
@@ -123,4 +102,173 @@ fn silhouette_edges_land_on_the_analytic_projection() {
     }
     assert!(checked > 10_000, "checked {checked} pixels");
     let _ = (Point2::<f64>::origin(), Isometry3::<f64>::identity(), closest_agreeing);
+}
+
+fn arm_scene() -> (Scene, Isometry3<f64>) {
+    let prbt = stereo_servo::robot::urdf::prbt();
+    let cube = views::world_from_cube(0.4);
+    // The rig 0.3 m above the cube, looking down at it, reached by inverse kinematics.
+    let eye = cube * Point3::new(0.06, 0.04, 0.32);
+    let world_from_rig = stereo_servo::sim::world::look_at(&eye, &(cube * Point3::origin()), &nalgebra::Vector3::x());
+    let q = prbt.inverse_kinematics("rig", &world_from_rig, &[0.0, 0.3, -1.6, 0.0, -1.24, 0.0]).unwrap();
+    let mut s = views::scene(&cube);
+    stereo_servo::sim::world::push_arm(&mut s, &prbt, &q, &Isometry3::identity());
+    (s, world_from_rig)
+}
+
+/// The external overview camera used by the references, looking at the arm with z up.
+fn overview() -> Isometry3<f64> {
+    stereo_servo::sim::world::look_at(
+        &Point3::new(1.2, -1.1, 0.9),
+        &Point3::new(0.25, 0.0, 0.3),
+        &nalgebra::Vector3::z(),
+    )
+}
+
+#[test]
+fn rendering_the_same_scene_twice_gives_identical_bytes() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let l = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let e = r.add_view(RenderConfig::new(cam, PixelFormat::Rgba, 1)).unwrap();
+    let (scene, rig) = arm_scene();
+    r.render(&scene, &[(l, rig), (e, overview())]).unwrap();
+    let (a, b) = (r.pixels(l).to_vec(), r.pixels(e).to_vec());
+    // Something else in between, then the same scene again.
+    r.render(&views::scene(&views::world_from_cube(1.0)), &[(l, overview()), (e, rig)]).unwrap();
+    r.render(&scene, &[(l, rig), (e, overview())]).unwrap();
+    assert!(a == r.pixels(l), "gray view differs between two renders");
+    assert!(b == r.pixels(e), "RGBA view differs between two renders");
+}
+
+#[test]
+fn pipelined_submissions_return_each_frame_intact() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let v = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let poses: Vec<Isometry3<f64>> = (0..4)
+        .map(|k| {
+            views::camera_pose(
+                &views::world_from_cube(0.0),
+                0.3 + 0.1 * k as f64,
+                0.3,
+                0.0,
+                0.0,
+                nalgebra::Vector3::zeros(),
+            )
+        })
+        .collect();
+    let scene = views::scene(&views::world_from_cube(0.0));
+    let mut one_by_one = Vec::new();
+    for p in &poses {
+        r.render(&scene, &[(v, *p)]).unwrap();
+        one_by_one.push(r.pixels(v).to_vec());
+    }
+    // Frame k+1 submitted before frame k is read.
+    let mut pending = r.submit(&scene, &[(v, poses[0])]);
+    for k in 0..poses.len() {
+        let next = (k + 1 < poses.len()).then(|| r.submit(&scene, &[(v, poses[k + 1])]));
+        r.collect(pending).unwrap();
+        assert!(r.pixels(v) == one_by_one[k].as_slice(), "frame {k}");
+        match next {
+            Some(n) => pending = n,
+            None => break,
+        }
+    }
+}
+
+#[test]
+fn analytic_and_rasterized_targets_agree_away_from_edges() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let a = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let b =
+        r.add_view(RenderConfig { analytic_target: false, ..RenderConfig::new(cam, PixelFormat::Gray, 1) }).unwrap();
+    let cube = views::world_from_cube(0.7);
+    let pose = views::camera_pose(&cube, 0.3, 0.6, 0.8, 0.3, nalgebra::Vector3::zeros());
+    r.render(&views::scene(&cube), &[(a, pose), (b, pose)]).unwrap();
+    let (pa, pb) = (r.pixels(a), r.pixels(b));
+    let same = pa.iter().zip(pb).filter(|(x, y)| (**x as i32 - **y as i32).abs() <= 1).count();
+    let differ = pa.len() - same;
+    // Only edge pixels may differ: at most two per pixel of projected edge length (the cube's
+    // twelve edges and the mark's four, all counted, visible or not).
+    let h = views::SIZE / 2.0;
+    let project = |x: f64, y: f64, z: f64| cam.project(&(pose.inverse() * cube * Point3::new(x, y, z))).unwrap().coords;
+    let mut length = 0.0;
+    for (a, b) in [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (2, 6), (3, 7)] {
+        let v = |i: usize| {
+            project(if i & 1 == 0 { -h } else { h }, if i & 2 == 0 { -h } else { h }, if i & 4 == 0 { -h } else { h })
+        };
+        length += (v(a) - v(b)).norm();
+    }
+    let (c, m) = (-0.25 * views::SIZE, 0.08 * views::SIZE);
+    let mark = [(c - m, c - m), (c + m, c - m), (c + m, c + m), (c - m, c + m)].map(|(x, y)| project(x, y, h));
+    length += (0..4).map(|k| (mark[k] - mark[(k + 1) % 4]).norm()).sum::<f64>();
+    assert!((differ as f64) < 2.0 * length, "{differ} pixels differ, edges {length:.0} px long");
+    assert!(pa.iter().zip(pb).any(|(x, y)| x != y), "the analytic path does anti-alias");
+}
+
+// ---- image regression against per-backend references --------------------------------------
+
+fn reference_dir(backend: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/references").join(backend)
+}
+
+/// Compares with `tests/references/<backend>/<name>.png`: mean absolute difference ≤ 0.5 gray
+/// levels and 99.5th percentile ≤ 16. On failure writes `<name>-actual.png` and
+/// `<name>-difference.png` beside the reference. STEREO_SERVO_UPDATE_REFERENCES=1 rewrites the
+/// reference instead; a missing reference is a failure, never written silently.
+fn check_reference(name: &str, backend: &str, actual: &image::GrayImage) {
+    let dir = reference_dir(backend);
+    let path = dir.join(format!("{name}.png"));
+    if std::env::var("STEREO_SERVO_UPDATE_REFERENCES").is_ok_and(|v| v == "1") {
+        std::fs::create_dir_all(&dir).unwrap();
+        actual.save(&path).unwrap();
+        eprintln!("updated {}", path.display());
+        return;
+    }
+    let reference = match image::open(&path) {
+        Ok(i) => i.to_luma8(),
+        Err(e) => panic!(
+            "no reference image {} ({e}) for backend {backend}: review the output, then create it with \
+             STEREO_SERVO_UPDATE_REFERENCES=1 cargo test --release --test render",
+            path.display()
+        ),
+    };
+    assert_eq!(reference.dimensions(), actual.dimensions());
+    let mut diffs: Vec<u8> = reference.as_raw().iter().zip(actual.as_raw()).map(|(a, b)| a.abs_diff(*b)).collect();
+    let mean = diffs.iter().map(|&d| d as f64).sum::<f64>() / diffs.len() as f64;
+    let difference = image::GrayImage::from_raw(actual.width(), actual.height(), diffs.clone()).unwrap();
+    diffs.sort_unstable();
+    let p995 = diffs[diffs.len() * 995 / 1000];
+    if mean > 0.5 || p995 > 16 {
+        actual.save(dir.join(format!("{name}-actual.png"))).unwrap();
+        difference.save(dir.join(format!("{name}-difference.png"))).unwrap();
+        panic!(
+            "{name} ({backend}) differs from its reference: mean {mean:.3}, 99.5th percentile {p995}; see {}",
+            dir.display()
+        );
+    }
+}
+
+#[test]
+fn views_match_their_reference_images() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let backend = format!("{:?}", r.gpu().info.backend).to_lowercase();
+    let cam = Intrinsics::default();
+    let rig = stereo_servo::camera::StereoRig::new(cam, 0.1).unwrap();
+    let (l, rr) = (
+        r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap(),
+        r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap(),
+    );
+    let e = r.add_view(RenderConfig::new(cam, PixelFormat::Rgba, 4)).unwrap();
+    let (scene, world_from_rig) = arm_scene();
+    r.render(
+        &scene,
+        &[(l, world_from_rig * rig.rig_from_left()), (rr, world_from_rig * rig.rig_from_right()), (e, overview())],
+    )
+    .unwrap();
+    check_reference("arm-left", &backend, &r.gray_image(l));
+    check_reference("arm-right", &backend, &r.gray_image(rr));
+    check_reference("arm-overview", &backend, &image::DynamicImage::ImageRgba8(r.rgba_image(e)).to_luma8());
 }

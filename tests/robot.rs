@@ -4,11 +4,7 @@ use nalgebra::{Isometry3, Matrix3, Matrix6xX, Translation3, UnitQuaternion, Vect
 use stereo_servo::robot::{urdf, Chain, JointKind, JointLimits, JointSpec, LinkSpec, RobotError};
 
 fn random_q(chain: &Chain, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
-    chain
-        .limits()
-        .iter()
-        .map(|l| common::uniform(rng, l.lower.max(-3.0), l.upper.min(3.0)))
-        .collect()
+    chain.limits().iter().map(|l| common::uniform(rng, l.lower.max(-3.0), l.upper.min(3.0))).collect()
 }
 
 #[test]
@@ -17,17 +13,9 @@ fn prbt_matches_spec_reference_values() {
     assert_eq!(prbt.dof(), 6);
     let flange = prbt.forward(&[0.0; 6], "prbt_flange").unwrap();
     assert!((flange.translation.vector - Vector3::new(0.0, 0.0, 1.0014)).norm() < 1e-12);
-    assert!(
-        flange.rotation.angle() < 1e-12,
-        "at q = 0 the flange is a pure translation"
-    );
-    let flange = prbt
-        .forward(&[0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0], "prbt_flange")
-        .unwrap();
-    assert!(
-        (flange.translation.vector - Vector3::new(0.741, 0.0, 0.2604)).norm() < 1e-12,
-        "{flange}"
-    );
+    assert!(flange.rotation.angle() < 1e-12, "at q = 0 the flange is a pure translation");
+    let flange = prbt.forward(&[0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0], "prbt_flange").unwrap();
+    assert!((flange.translation.vector - Vector3::new(0.741, 0.0, 0.2604)).norm() < 1e-12, "{flange}");
     let tcp = prbt.forward(&[0.0; 6], "tcp").unwrap();
     assert!((tcp.translation.z - 1.1014).abs() < 1e-12);
     // The cameras: ∓b/2 along the rig's x axis, optical axes parallel to the flange's z.
@@ -52,30 +40,15 @@ fn prbt_limits_come_from_the_urdf() {
         assert_eq!(l.acceleration, 3.49);
     }
     let err = prbt.check_within_limits(&[0.0, 2.6, 0.0, 0.0, 0.0, 0.0]).unwrap_err();
-    assert!(
-        matches!(err, RobotError::OutOfLimit { ref joint_name, .. } if joint_name == "prbt_joint_2"),
-        "{err}"
-    );
+    assert!(matches!(err, RobotError::OutOfLimit { ref joint_name, .. } if joint_name == "prbt_joint_2"), "{err}");
 }
 
 /// SPEC §2's equivalent chain with no rotations in the origins.
 fn aligned_prbt() -> Chain {
     let z = [0.2604, 0.0, 0.35, 0.0, 0.307, 0.084];
-    let axes = [
-        Vector3::z(),
-        Vector3::y(),
-        -Vector3::y(),
-        Vector3::z(),
-        -Vector3::y(),
-        Vector3::z(),
-    ];
+    let axes = [Vector3::z(), Vector3::y(), -Vector3::y(), Vector3::z(), -Vector3::y(), Vector3::z()];
     let names = ["base", "l1", "l2", "l3", "l4", "l5", "flange"];
-    let limits = JointLimits {
-        lower: -4.0,
-        upper: 4.0,
-        velocity: 1.57,
-        acceleration: 3.49,
-    };
+    let limits = JointLimits { lower: -4.0, upper: 4.0, velocity: 1.57, acceleration: 3.49 };
     let joints = (0..6)
         .map(|i| {
             let translation = Vector3::new(0.0, 0.0, z[i]);
@@ -90,13 +63,7 @@ fn aligned_prbt() -> Chain {
             }
         })
         .collect();
-    let links = names
-        .iter()
-        .map(|n| LinkSpec {
-            name: n.to_string(),
-            visuals: vec![],
-        })
-        .collect();
+    let links = names.iter().map(|n| LinkSpec { name: n.to_string(), visuals: vec![] }).collect();
     Chain::new("aligned", links, joints, "test").unwrap()
 }
 
@@ -147,12 +114,8 @@ fn check_jacobians(chain: &Chain, links: &[&str], seed: u64) {
             let r = chain.forward(&q, link).unwrap().rotation.inverse().to_rotation_matrix();
             let local = chain.jacobian_local(&q, link).unwrap();
             let mut expected = numeric.clone();
-            expected
-                .fixed_rows_mut::<3>(0)
-                .copy_from(&(r.matrix() * numeric.fixed_rows::<3>(0)));
-            expected
-                .fixed_rows_mut::<3>(3)
-                .copy_from(&(r.matrix() * numeric.fixed_rows::<3>(3)));
+            expected.fixed_rows_mut::<3>(0).copy_from(&(r.matrix() * numeric.fixed_rows::<3>(0)));
+            expected.fixed_rows_mut::<3>(3).copy_from(&(r.matrix() * numeric.fixed_rows::<3>(3)));
             let rel = (&local - &expected).norm() / local.norm();
             assert!(rel <= 1e-6, "{link} local at {q:?}: relative error {rel:e}");
         }
@@ -161,11 +124,7 @@ fn check_jacobians(chain: &Chain, links: &[&str], seed: u64) {
 
 #[test]
 fn prbt_jacobians_match_central_differences() {
-    check_jacobians(
-        &urdf::prbt(),
-        &["prbt_flange", "tcp", "rig", "left_camera", "prbt_link_4"],
-        2,
-    );
+    check_jacobians(&urdf::prbt(), &["prbt_flange", "tcp", "rig", "left_camera", "prbt_link_4"], 2);
 }
 
 fn ur5() -> Chain {
@@ -184,14 +143,7 @@ fn second_arm_loads_and_its_jacobians_match_central_differences() {
 fn second_arm_matches_its_dh_parameters() {
     let a = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0];
     let d = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823];
-    let alpha = [
-        std::f64::consts::FRAC_PI_2,
-        0.0,
-        0.0,
-        std::f64::consts::FRAC_PI_2,
-        -std::f64::consts::FRAC_PI_2,
-        0.0,
-    ];
+    let alpha = [std::f64::consts::FRAC_PI_2, 0.0, 0.0, std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0];
     let ur5 = ur5();
     let mut rng = common::rng(4);
     for _ in 0..200 {
@@ -232,14 +184,8 @@ fn bad_descriptions_give_clear_errors() {
 #[test]
 fn unknown_links_and_wrong_lengths_are_errors() {
     let prbt = urdf::prbt();
-    assert!(matches!(
-        prbt.forward(&[0.0; 6], "nope"),
-        Err(RobotError::UnknownLink(_))
-    ));
-    assert!(matches!(
-        prbt.forward(&[0.0; 5], "tcp"),
-        Err(RobotError::WrongDof { expected: 6, got: 5 })
-    ));
+    assert!(matches!(prbt.forward(&[0.0; 6], "nope"), Err(RobotError::UnknownLink(_))));
+    assert!(matches!(prbt.forward(&[0.0; 5], "tcp"), Err(RobotError::WrongDof { expected: 6, got: 5 })));
 }
 
 #[test]
@@ -250,4 +196,25 @@ fn prbt_visuals_are_loaded_with_their_colours() {
     assert!((base[0].rgba[0] - 0.88).abs() < 1e-6);
     let total: usize = prbt.link_names().map(|l| prbt.visuals(l).unwrap().len()).sum();
     assert!(total >= 12, "every link is drawn: {total} shapes");
+}
+
+#[test]
+fn inverse_kinematics_recovers_reachable_poses_and_rejects_unreachable_ones() {
+    let prbt = urdf::prbt();
+    let mut rng = common::rng(5);
+    for _ in 0..30 {
+        let q_true: Vec<f64> =
+            prbt.limits().iter().map(|l| common::uniform(&mut rng, l.lower * 0.6, l.upper * 0.6)).collect();
+        let target = prbt.forward(&q_true, "rig").unwrap();
+        let start: Vec<f64> = q_true.iter().map(|q| q + common::uniform(&mut rng, -0.3, 0.3)).collect();
+        let q = prbt.inverse_kinematics("rig", &target, &start).unwrap();
+        let reached = prbt.forward(&q, "rig").unwrap();
+        assert!((reached.translation.vector - target.translation.vector).norm() < 1e-6);
+        assert!((reached.rotation.inverse() * target.rotation).angle() < 1e-6);
+        prbt.check_within_limits(&q).unwrap();
+    }
+    let far = Isometry3::translation(2.0, 0.0, 0.5);
+    let err = prbt.inverse_kinematics("tcp", &far, &[0.0; 6]).unwrap_err();
+    assert!(matches!(err, RobotError::Unreachable { .. }), "{err}");
+    assert!(err.to_string().contains("cannot reach"));
 }

@@ -22,11 +22,7 @@ fn point_interaction_matrix_matches_finite_differences() {
     let h = 1e-6;
     for _ in 0..500 {
         let z = common::uniform(&mut rng, 0.1, 3.0);
-        let p = Point3::new(
-            common::uniform(&mut rng, -0.5, 0.5) * z,
-            common::uniform(&mut rng, -0.4, 0.4) * z,
-            z,
-        );
+        let p = Point3::new(common::uniform(&mut rng, -0.5, 0.5) * z, common::uniform(&mut rng, -0.4, 0.4) * z, z);
         let twist = random_twist(&mut rng);
         // The camera moves by exp(±h·twist); the point, fixed in the world, is seen from there.
         let seen = |s: f64| normalized(&(exp_twist(&twist, s).inverse() * p));
@@ -53,11 +49,7 @@ fn stereo_interaction_matrix_matches_finite_differences() {
     let (rl, rr) = (rig.camera_offset(0), rig.camera_offset(1));
     for _ in 0..500 {
         let z = common::uniform(&mut rng, 0.15, 3.0);
-        let p = Point3::new(
-            common::uniform(&mut rng, -0.4, 0.4) * z,
-            common::uniform(&mut rng, -0.3, 0.3) * z,
-            z,
-        );
+        let p = Point3::new(common::uniform(&mut rng, -0.4, 0.4) * z, common::uniform(&mut rng, -0.3, 0.3) * z, z);
         let twist = random_twist(&mut rng);
         let seen = |s: f64| {
             let q = exp_twist(&twist, s).inverse() * p;
@@ -76,91 +68,28 @@ fn stereo_interaction_matrix_matches_finite_differences() {
 }
 
 fn configs() -> Vec<(&'static str, ControllerConfig)> {
-    let base = ControllerConfig {
-        predictor: PredictorKind::None,
-        ..ControllerConfig::default()
-    };
-    let mono = ControllerConfig {
-        kind: ControllerKind::Mono,
-        ..base
-    };
-    let stereo = ControllerConfig {
-        kind: ControllerKind::Stereo,
-        ..base
-    };
+    let base = ControllerConfig { predictor: PredictorKind::None, ..ControllerConfig::default() };
+    let mono = ControllerConfig { kind: ControllerKind::Mono, ..base };
+    let stereo = ControllerConfig { kind: ControllerKind::Stereo, ..base };
     vec![
         ("mono desired-depth current-L", mono),
-        (
-            "mono desired-L",
-            ControllerConfig {
-                interaction: InteractionChoice::Desired,
-                ..mono
-            },
-        ),
-        (
-            "mono mean-L",
-            ControllerConfig {
-                interaction: InteractionChoice::Mean,
-                ..mono
-            },
-        ),
-        (
-            "mono constant depth",
-            ControllerConfig {
-                depth: DepthPolicy::Constant,
-                depth_constant: 0.4,
-                ..mono
-            },
-        ),
-        (
-            "mono oracle depth",
-            ControllerConfig {
-                depth: DepthPolicy::Oracle,
-                ..mono
-            },
-        ),
-        (
-            "mono estimated depth",
-            ControllerConfig {
-                depth: DepthPolicy::Estimated,
-                ..mono
-            },
-        ),
-        (
-            "mono + rls",
-            ControllerConfig {
-                predictor: PredictorKind::Rls,
-                ..mono
-            },
-        ),
+        ("mono desired-L", ControllerConfig { interaction: InteractionChoice::Desired, ..mono }),
+        ("mono mean-L", ControllerConfig { interaction: InteractionChoice::Mean, ..mono }),
+        ("mono constant depth", ControllerConfig { depth: DepthPolicy::Constant, depth_constant: 0.4, ..mono }),
+        ("mono oracle depth", ControllerConfig { depth: DepthPolicy::Oracle, ..mono }),
+        ("mono estimated depth", ControllerConfig { depth: DepthPolicy::Estimated, ..mono }),
+        ("mono + rls", ControllerConfig { predictor: PredictorKind::Rls, ..mono }),
         ("stereo", stereo),
         (
             "stereo mean-L constant gain",
-            ControllerConfig {
-                interaction: InteractionChoice::Mean,
-                gain: Gain::Constant(1.5),
-                ..stereo
-            },
+            ControllerConfig { interaction: InteractionChoice::Mean, gain: Gain::Constant(1.5), ..stereo },
         ),
-        (
-            "stereo + rls",
-            ControllerConfig {
-                predictor: PredictorKind::Rls,
-                ..stereo
-            },
-        ),
+        ("stereo + rls", ControllerConfig { predictor: PredictorKind::Rls, ..stereo }),
         ("switched", base),
         ("switched + rls", ControllerConfig::default()),
         (
             "switched, adaptive gain large far away",
-            ControllerConfig {
-                gain: Gain::Adaptive {
-                    at_zero: 1.0,
-                    at_infinity: 3.0,
-                    slope_at_zero: -0.05,
-                },
-                ..base
-            },
+            ControllerConfig { gain: Gain::Adaptive { at_zero: 1.0, at_infinity: 3.0, slope_at_zero: -0.05 }, ..base },
         ),
     ]
 }
@@ -171,35 +100,20 @@ fn every_controller_converges_from_20_random_starts() {
     for (name, cfg) in configs() {
         for (k, start) in starts.iter().enumerate() {
             let trace = run_free(cfg, *start, static_cube, 900, 0.02);
-            assert!(
-                trace.final_error() < 0.05,
-                "{name}, start {k}: final error {:.4} px",
-                trace.final_error()
-            );
+            assert!(trace.final_error() < 0.05, "{name}, start {k}: final error {:.4} px", trace.final_error());
         }
     }
 }
 
 #[test]
 fn adaptive_gain_is_large_far_away_when_asked() {
-    let g = Gain::Adaptive {
-        at_zero: 1.0,
-        at_infinity: 3.0,
-        slope_at_zero: -0.05,
-    };
+    let g = Gain::Adaptive { at_zero: 1.0, at_infinity: 3.0, slope_at_zero: -0.05 };
     assert!((g.at(0.0) - 1.0).abs() < 1e-12);
     assert!((g.at(1e6) - 3.0).abs() < 1e-9);
     assert!(g.at(50.0) > g.at(5.0));
-    let visp = Gain::Adaptive {
-        at_zero: 4.0,
-        at_infinity: 0.4,
-        slope_at_zero: 30.0,
-    };
+    let visp = Gain::Adaptive { at_zero: 4.0, at_infinity: 0.4, slope_at_zero: 30.0 };
     let h = 1e-6;
-    assert!(
-        ((visp.at(h) - visp.at(0.0)) / h + 30.0).abs() < 1e-3,
-        "slope at zero is -λ'0 for λ0 > λ∞"
-    );
+    assert!(((visp.at(h) - visp.at(0.0)) / h + 30.0).abs() < 1e-3, "slope at zero is -λ'0 for λ0 > λ∞");
 }
 
 fn half_turn_start() -> Isometry3<f64> {
@@ -212,19 +126,12 @@ fn half_turn_start() -> Isometry3<f64> {
 
 /// How far the rig moved back along its starting optical axis, at most, over the run.
 fn max_retreat(start: &Isometry3<f64>, poses: &[Isometry3<f64>]) -> f64 {
-    poses
-        .iter()
-        .map(|p| -(start.inverse() * p).translation.z)
-        .fold(0.0, f64::max)
+    poses.iter().map(|p| -(start.inverse() * p).translation.z).fold(0.0, f64::max)
 }
 
 #[test]
 fn classic_mono_ibvs_retreats_on_a_half_turn() {
-    let cfg = ControllerConfig {
-        kind: ControllerKind::Mono,
-        predictor: PredictorKind::None,
-        ..Default::default()
-    };
+    let cfg = ControllerConfig { kind: ControllerKind::Mono, predictor: PredictorKind::None, ..Default::default() };
     // The cube centred on the left camera's optical axis, and the left camera turned half a turn about it.
     let rig_from_cube = Isometry3::translation(-0.05, 0.0, 0.0) * servo_sim::rig_from_cube_goal();
     let left_turn = Isometry3::translation(-0.05, 0.0, 0.0)
@@ -240,19 +147,10 @@ fn classic_mono_ibvs_retreats_on_a_half_turn() {
     assert!(retreat > 0.5, "classic IBVS retreated only {retreat:.3} m");
     // It does not turn while it retreats (the half turn is a saddle of the law: by symmetry the
     // commanded rotation is zero, and only rounding breaks the symmetry much later).
-    let far = trace
-        .world_from_rig
-        .iter()
-        .position(|p| -(start.inverse() * p).translation.z > 0.3)
-        .expect("retreats 0.3 m");
-    let turned = trace.world_from_rig[..far]
-        .iter()
-        .map(|p| (start.inverse() * p).rotation.angle())
-        .fold(0.0, f64::max);
-    assert!(
-        turned < 1f64.to_radians(),
-        "classic IBVS turned {turned} rad while retreating"
-    );
+    let far =
+        trace.world_from_rig.iter().position(|p| -(start.inverse() * p).translation.z > 0.3).expect("retreats 0.3 m");
+    let turned = trace.world_from_rig[..far].iter().map(|p| (start.inverse() * p).rotation.angle()).fold(0.0, f64::max);
+    assert!(turned < 1f64.to_radians(), "classic IBVS turned {turned} rad while retreating");
     assert!(trace.final_error() > 50.0);
 }
 
@@ -260,17 +158,11 @@ fn classic_mono_ibvs_retreats_on_a_half_turn() {
 fn switched_controller_turns_first_and_solves_the_half_turn() {
     let start = half_turn_start();
     for predictor in [PredictorKind::None, PredictorKind::Rls] {
-        let cfg = ControllerConfig {
-            predictor,
-            ..Default::default()
-        };
+        let cfg = ControllerConfig { predictor, ..Default::default() };
         let trace = run_free(cfg, start, static_cube, 600, 0.02);
         assert_eq!(trace.stages[0], Stage::Rotation);
         let first_other = trace.stages.iter().position(|s| *s != Stage::Rotation).unwrap();
-        assert!(
-            trace.stages[first_other..].iter().all(|s| *s != Stage::Rotation),
-            "no return to rotation"
-        );
+        assert!(trace.stages[first_other..].iter().all(|s| *s != Stage::Rotation), "no return to rotation");
         let retreat = max_retreat(&start, &trace.world_from_rig);
         assert!(retreat < 0.02, "retreat {retreat:.4} m");
         assert!(trace.final_error() < 0.05, "final error {}", trace.final_error());
@@ -282,11 +174,7 @@ fn switching_has_hysteresis_and_does_not_chatter() {
     for (k, start) in servo_sim::random_starts(20, 23).iter().enumerate() {
         let trace = run_free(ControllerConfig::default(), *start, static_cube, 600, 0.02);
         let switches = trace.stages.windows(2).filter(|w| w[0] != w[1]).count();
-        assert!(
-            switches <= 3,
-            "start {k}: {switches} stage switches: {:?}",
-            trace.stages.iter().collect::<Vec<_>>()
-        );
+        assert!(switches <= 3, "start {k}: {switches} stage switches: {:?}", trace.stages.iter().collect::<Vec<_>>());
     }
 }
 
@@ -294,12 +182,7 @@ fn switching_has_hysteresis_and_does_not_chatter() {
 fn steady_state_error(predictor: PredictorKind, kind: ControllerKind) -> f64 {
     let v = Vector3::new(0.04, -0.025, 0.0);
     let cube = move |t: f64| Isometry3::from_parts(Translation3::from(v * t), UnitQuaternion::identity());
-    let cfg = ControllerConfig {
-        kind,
-        predictor,
-        gain: Gain::Constant(1.5),
-        ..Default::default()
-    };
+    let cfg = ControllerConfig { kind, predictor, gain: Gain::Constant(1.5), ..Default::default() };
     let trace = run_free(cfg, world_from_rig_goal(), cube, 700, 0.02);
     let tail = &trace.error_px[500..];
     tail.iter().sum::<f64>() / tail.len() as f64
@@ -310,14 +193,8 @@ fn feed_forward_cuts_the_tracking_error_of_a_moving_target_tenfold() {
     for kind in [ControllerKind::Stereo, ControllerKind::Switched, ControllerKind::Mono] {
         let without = steady_state_error(PredictorKind::None, kind);
         let with = steady_state_error(PredictorKind::Rls, kind);
-        assert!(
-            without > 1.0,
-            "{kind:?}: the lag without prediction is visible ({without:.3} px)"
-        );
-        assert!(
-            with < 0.1 * without,
-            "{kind:?}: {with:.4} px with, {without:.4} px without prediction"
-        );
+        assert!(without > 1.0, "{kind:?}: the lag without prediction is visible ({without:.3} px)");
+        assert!(with < 0.1 * without, "{kind:?}: {with:.4} px with, {without:.4} px without prediction");
     }
 }
 
@@ -344,15 +221,7 @@ fn predictor_bridges_short_gaps_and_reports_the_target_lost_after_its_limit() {
     assert_eq!(out.stage, Stage::Lost);
     assert_eq!(out.twist, Vector6::zeros());
     // Without a predictor a single missing corner per image is tolerated (three remain) ...
-    let mut plain = Ibvs::new(
-        ControllerConfig {
-            predictor: PredictorKind::None,
-            ..cfg
-        },
-        rig,
-        goal,
-    )
-    .unwrap();
+    let mut plain = Ibvs::new(ControllerConfig { predictor: PredictorKind::None, ..cfg }, rig, goal).unwrap();
     assert_ne!(plain.step(&blind, 0.02).stage, Stage::Lost);
     // ... two are not.
     blind.left[2] = None;
@@ -371,10 +240,7 @@ fn bad_controller_settings_are_rejected() {
     cfg.switching.rotation_exit_deg = 40.0;
     let err = Ibvs::new(cfg, rig(), servo_sim::goal()).unwrap_err();
     assert!(err.contains("hysteresis"), "{err}");
-    let cfg = ControllerConfig {
-        gain: Gain::Constant(-1.0),
-        ..Default::default()
-    };
+    let cfg = ControllerConfig { gain: Gain::Constant(-1.0), ..Default::default() };
     assert!(Ibvs::new(cfg, rig(), servo_sim::goal()).is_err());
 }
 
@@ -404,10 +270,7 @@ fn arm_servoing_respects_joint_limits_on_exact_projections() {
     // A start with the rig looking down; the cube sits where the goal wants it, offset and turned.
     let q0 = [0.0, 0.6, 1.6, 0.0, 0.95, 0.0];
     let world_from_rig0 = prbt.forward(&q0, "rig").unwrap();
-    let stereo = ControllerConfig {
-        kind: ControllerKind::Stereo,
-        ..Default::default()
-    };
+    let stereo = ControllerConfig { kind: ControllerKind::Stereo, ..Default::default() };
     // The switched controller takes a 52° turn; plain stereo IBVS a milder start (a large turn
     // sends its straight-line feature paths out of view, which is what the stages are for).
     for (cfg, turn) in [(ControllerConfig::default(), 0.9), (stereo, 0.3)] {
@@ -432,10 +295,7 @@ fn arm_servoing_respects_joint_limits_on_exact_projections() {
             let (dq, _) = joints::limit(&q, &dq_des, &dq_prev, &limits, dt, &jcfg);
             for (i, l) in limits.iter().enumerate() {
                 assert!(dq[i].abs() <= l.velocity + 1e-12, "joint {i} velocity {}", dq[i]);
-                assert!(
-                    (dq[i] - dq_prev[i]).abs() <= l.acceleration * dt + 1e-12,
-                    "joint {i} acceleration"
-                );
+                assert!((dq[i] - dq_prev[i]).abs() <= l.acceleration * dt + 1e-12, "joint {i} acceleration");
                 assert!(q[i] > l.lower && q[i] < l.upper);
             }
             for i in 0..6 {
@@ -455,10 +315,7 @@ fn limits_keep_direction_and_guard_position_limits() {
     let desired = DVector::from_column_slice(&[3.0, -1.0, 0.5, 0.0, 0.2, 0.1]);
     let (dq, scale) = joints::limit(&[0.0; 6], &desired, &(&desired * (1.57 / 3.0)), &limits, 0.02, &cfg);
     assert!((scale - 1.57 / 3.0).abs() < 1e-12);
-    assert!(
-        (&dq / dq.norm() - &desired / desired.norm()).norm() < 1e-12,
-        "direction kept"
-    );
+    assert!((&dq / dq.norm() - &desired / desired.norm()).norm() < 1e-12, "direction kept");
     // A joint next to its upper limit may not move further toward it.
     let mut q = [0.0; 6];
     q[1] = limits[1].upper - cfg.position_margin;
@@ -489,12 +346,7 @@ fn free_flyer_integrates_with_the_exponential_map() {
         fly.step(&twist, 0.001);
     }
     let exact = exp_twist(&twist, 1.0);
-    assert!(
-        (fly.world_from_frame.to_homogeneous() - exact.to_homogeneous())
-            .abs()
-            .max()
-            < 1e-12
-    );
+    assert!((fly.world_from_frame.to_homogeneous() - exact.to_homogeneous()).abs().max() < 1e-12);
     // The body velocity of exp(t·twist) at t = 0 is the twist.
     let h = 1e-6;
     let d = (exp_twist(&twist, h).translation.vector - exp_twist(&twist, -h).translation.vector) / (2.0 * h);
@@ -503,12 +355,7 @@ fn free_flyer_integrates_with_the_exponential_map() {
 
 #[test]
 fn image_rotation_measures_turns_of_the_quadrilateral() {
-    let square = [
-        Vector2::new(-1.0, -1.0),
-        Vector2::new(1.0, -1.0),
-        Vector2::new(1.0, 1.0),
-        Vector2::new(-1.0, 1.0),
-    ];
+    let square = [Vector2::new(-1.0, -1.0), Vector2::new(1.0, -1.0), Vector2::new(1.0, 1.0), Vector2::new(-1.0, 1.0)];
     for deg in [-170.0f64, -30.0, 0.0, 10.0, 90.0, 180.0] {
         let a = deg.to_radians();
         let turned = square.map(|p| {

@@ -24,12 +24,7 @@ fn accuracy(n: usize, sigma: f64, seed: u64) -> Option<(f64, usize, usize)> {
         match det.detect(&img) {
             Ok(q) => {
                 found += 1;
-                let worst = q
-                    .corners
-                    .iter()
-                    .zip(&truth)
-                    .map(|(a, b)| (a - b).norm())
-                    .fold(0.0, f64::max);
+                let worst = q.corners.iter().zip(&truth).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
                 if worst > 0.3 {
                     eprintln!("view {k}: worst {worst:.3} px {:?} vs {:?}", q.corners, truth);
                     let _ = img.save(format!("out/bad_{seed}_{k}.png"));
@@ -99,33 +94,17 @@ fn every_failure_outcome_is_produced_by_a_test_image() {
     // Nothing there: the camera looks at an empty table.
     let empty = views::scene(&nalgebra::Isometry3::translation(5.0, 5.0, -3.0));
     let img = render_one(&mut r, view, &empty, above(0.4, nalgebra::Vector3::zeros()));
-    assert!(
-        matches!(det.detect(&img), Err(DetectionFailure::NotFound { .. })),
-        "{:?}",
-        det.detect(&img)
-    );
+    assert!(matches!(det.detect(&img), Err(DetectionFailure::NotFound { .. })), "{:?}", det.detect(&img));
 
     // Too small: 2.6 m away the face covers about 130 px².
-    let img = render_one(
-        &mut r,
-        view,
-        &views::scene(&cube),
-        above(2.6, nalgebra::Vector3::zeros()),
-    );
-    assert!(
-        matches!(det.detect(&img), Err(DetectionFailure::TooSmall { .. })),
-        "{:?}",
-        det.detect(&img)
-    );
+    let img = render_one(&mut r, view, &views::scene(&cube), above(2.6, nalgebra::Vector3::zeros()));
+    assert!(matches!(det.detect(&img), Err(DetectionFailure::TooSmall { .. })), "{:?}", det.detect(&img));
 
     // Partly out of view: aimed beside the cube until the image border cuts the face.
     let cut = (0..100)
         .map(|k| above(0.3, nalgebra::Vector3::new(0.0, 0.04 + 0.002 * k as f64, 0.0)))
         .find(|pose| {
-            let inside = views::truth(&cam, pose, &cube)
-                .iter()
-                .filter(|p| cam.contains(p, 0.0))
-                .count();
+            let inside = views::truth(&cam, pose, &cube).iter().filter(|p| cam.contains(p, 0.0)).count();
             inside == 2
         })
         .expect("a pose with two corners out of view");
@@ -138,18 +117,12 @@ fn every_failure_outcome_is_produced_by_a_test_image() {
     let corner = cube * nalgebra::Point3::new(0.025, 0.0, 0.05);
     scene.objects.push(stereo_servo::render::SceneObject {
         world_from_object: nalgebra::Isometry3::translation(corner.x, corner.y, corner.z + 0.02),
-        shape: stereo_servo::render::Shape::Box {
-            size: nalgebra::Vector3::new(0.024, 0.012, 0.01),
-        },
+        shape: stereo_servo::render::Shape::Box { size: nalgebra::Vector3::new(0.024, 0.012, 0.01) },
         rgba: [0.2, 0.2, 0.2, 1.0],
         material: stereo_servo::render::Material::Plain,
     });
     let img = render_one(&mut r, view, &scene, pose);
-    assert!(
-        matches!(det.detect(&img), Err(DetectionFailure::Occluded { .. })),
-        "{:?}",
-        det.detect(&img)
-    );
+    assert!(matches!(det.detect(&img), Err(DetectionFailure::Occluded { .. })), "{:?}", det.detect(&img));
 
     // The mark hidden: a bright plate over it (the outline stays a clean quadrilateral).
     let mut scene = views::scene(&cube);
@@ -159,14 +132,11 @@ fn every_failure_outcome_is_produced_by_a_test_image() {
             nalgebra::Translation3::new(mark.x, mark.y, mark.z),
             cube.rotation,
         ),
-        shape: stereo_servo::render::Shape::Box {
-            size: nalgebra::Vector3::new(0.012, 0.012, 0.001),
-        },
+        shape: stereo_servo::render::Shape::Box { size: nalgebra::Vector3::new(0.012, 0.012, 0.001) },
         rgba: [0.97, 0.97, 0.97, 1.0],
         material: stereo_servo::render::Material::Plain,
     });
-    r.render(&stereo_servo::render::Scene { ambient: 1.0, ..scene }, &[(view, pose)])
-        .unwrap();
+    r.render(&stereo_servo::render::Scene { ambient: 1.0, ..scene }, &[(view, pose)]).unwrap();
     let img = r.gray_image(view);
     assert_eq!(det.detect(&img).unwrap_err(), DetectionFailure::MarkNotFound);
 
@@ -177,19 +147,11 @@ fn every_failure_outcome_is_produced_by_a_test_image() {
             low.put_pixel(
                 x,
                 y,
-                image::Luma([if (310..318).contains(&x) && (245..253).contains(&y) {
-                    100
-                } else {
-                    125
-                }]),
+                image::Luma([if (310..318).contains(&x) && (245..253).contains(&y) { 100 } else { 125 }]),
             );
         }
     }
-    assert!(
-        matches!(det.detect(&low), Err(DetectionFailure::TooNoisy { .. })),
-        "{:?}",
-        det.detect(&low)
-    );
+    assert!(matches!(det.detect(&low), Err(DetectionFailure::TooNoisy { .. })), "{:?}", det.detect(&low));
 }
 
 #[test]
@@ -208,12 +170,8 @@ fn tracking_finds_the_same_corners_and_falls_back_when_the_prediction_is_wrong()
         for (a, b) in full.corners.iter().zip(&tracked.corners) {
             assert!((a - b).norm() < 1e-9);
         }
-        let wrong = [
-            Point2::new(20.0, 20.0),
-            Point2::new(60.0, 20.0),
-            Point2::new(60.0, 60.0),
-            Point2::new(20.0, 60.0),
-        ];
+        let wrong =
+            [Point2::new(20.0, 20.0), Point2::new(60.0, 20.0), Point2::new(60.0, 60.0), Point2::new(20.0, 60.0)];
         let fallback = det.track(&img, &wrong).unwrap();
         assert!((fallback.corners[0] - full.corners[0]).norm() < 1e-9);
     }
@@ -232,11 +190,8 @@ fn matching_rejects_wrong_pairs_and_depth_is_accurate_at_half_a_metre() {
     let mut worst: f64 = 0.0;
     for _ in 0..12 {
         let cube = views::world_from_cube(common::uniform(&mut rng, -3.0, 3.0));
-        let aim = nalgebra::Vector3::new(
-            common::uniform(&mut rng, -0.03, 0.03),
-            common::uniform(&mut rng, -0.03, 0.03),
-            0.0,
-        );
+        let aim =
+            nalgebra::Vector3::new(common::uniform(&mut rng, -0.03, 0.03), common::uniform(&mut rng, -0.03, 0.03), 0.0);
         let world_from_rig = views::camera_pose(
             &cube,
             0.5,
@@ -247,8 +202,7 @@ fn matching_rejects_wrong_pairs_and_depth_is_accurate_at_half_a_metre() {
         );
         let left_pose = world_from_rig * rig.rig_from_left();
         let right_pose = world_from_rig * rig.rig_from_right();
-        r.render(&views::scene(&cube), &[(l, left_pose), (rv, right_pose)])
-            .unwrap();
+        r.render(&views::scene(&cube), &[(l, left_pose), (rv, right_pose)]).unwrap();
         let ql = CornerDetector::default().detect(&r.gray_image(l)).unwrap();
         let qr = CornerDetector::default().detect(&r.gray_image(rv)).unwrap();
         let matches = stereo::match_stereo(&rig, &ql.corners.map(Some), &qr.corners.map(Some), 1.0);
@@ -260,18 +214,12 @@ fn matching_rejects_wrong_pairs_and_depth_is_accurate_at_half_a_metre() {
         // A deliberately wrong pair: corner 0 on the left with corner 2 on the right.
         let wrong = stereo::match_pair(&rig, ql.corners[0], qr.corners[2], 1.0);
         assert!(
-            matches!(
-                wrong,
-                Err(MatchFailure::RowMismatch { .. }) | Err(MatchFailure::NonPositiveDisparity { .. })
-            ),
+            matches!(wrong, Err(MatchFailure::RowMismatch { .. }) | Err(MatchFailure::NonPositiveDisparity { .. })),
             "{wrong:?}"
         );
         // Left and right swapped: negative disparity.
         let swapped = stereo::match_pair(&rig, qr.corners[1], ql.corners[1], 1.0);
-        assert!(
-            matches!(swapped, Err(MatchFailure::NonPositiveDisparity { .. })),
-            "{swapped:?}"
-        );
+        assert!(matches!(swapped, Err(MatchFailure::NonPositiveDisparity { .. })), "{swapped:?}");
     }
     eprintln!("worst relative depth error at 0.5 m: {:.4} %", worst * 100.0);
     assert!(worst <= 0.002, "depth error {:.3} %", worst * 100.0);

@@ -12,19 +12,13 @@ use super::{CameraError, Distortion, Intrinsics};
 /// Reads a calibration file.
 pub fn load(path: &Path) -> Result<Intrinsics, CameraError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| CameraError::Io {
-        path: name.clone(),
-        source,
-    })?;
+    let text = std::fs::read_to_string(path).map_err(|source| CameraError::Io { path: name.clone(), source })?;
     parse(&text, &name)
 }
 
 /// Parses calibration text; `source` names it in errors.
 pub fn parse(text: &str, source: &str) -> Result<Intrinsics, CameraError> {
-    let err = |message: String| CameraError::Calibration {
-        path: source.to_string(),
-        message,
-    };
+    let err = |message: String| CameraError::Calibration { path: source.to_string(), message };
     // OpenCV's FileStorage writes a YAML 1.0 directive and custom tags that YAML 1.2 parsers reject.
     let cleaned: String = text
         .lines()
@@ -51,17 +45,10 @@ pub fn parse(text: &str, source: &str) -> Result<Intrinsics, CameraError> {
     let height = size("image_height")?;
     let k = matrix_data(field("camera_matrix")?, "camera_matrix", &err)?;
     if k.len() != 9 {
-        return Err(err(format!(
-            "camera_matrix.data has {} entries, expected 9 (a 3x3 matrix, row major)",
-            k.len()
-        )));
+        return Err(err(format!("camera_matrix.data has {} entries, expected 9 (a 3x3 matrix, row major)", k.len())));
     }
     let distortion = match doc.get("distortion_coefficients") {
-        None => {
-            return Err(err(
-                "missing field 'distortion_coefficients' (use data: [0, 0, 0, 0, 0] for none)".into(),
-            ))
-        }
+        None => return Err(err("missing field 'distortion_coefficients' (use data: [0, 0, 0, 0, 0] for none)".into())),
         Some(v) => {
             let d = matrix_data(v, "distortion_coefficients", &err)?;
             if let Some(model) = doc.get("distortion_model").and_then(Value::as_str) {
@@ -77,44 +64,22 @@ pub fn parse(text: &str, source: &str) -> Result<Intrinsics, CameraError> {
                     d.len()
                 )));
             }
-            Distortion {
-                k1: d[0],
-                k2: d[1],
-                p1: d[2],
-                p2: d[3],
-                k3: d.get(4).copied().unwrap_or(0.0),
-            }
+            Distortion { k1: d[0], k2: d[1], p1: d[2], p2: d[3], k3: d.get(4).copied().unwrap_or(0.0) }
         }
     };
-    let intrinsics = Intrinsics {
-        width,
-        height,
-        fx: k[0],
-        fy: k[4],
-        cx: k[2],
-        cy: k[5],
-        distortion,
-    };
+    let intrinsics = Intrinsics { width, height, fx: k[0], fy: k[4], cx: k[2], cy: k[5], distortion };
     if k[1] != 0.0 {
-        return Err(err(format!(
-            "camera_matrix has skew {} (entry [0][1]); only zero skew is supported",
-            k[1]
-        )));
+        return Err(err(format!("camera_matrix has skew {} (entry [0][1]); only zero skew is supported", k[1])));
     }
     intrinsics.validate().map_err(|e| err(e.to_string()))?;
     Ok(intrinsics)
 }
 
 fn matrix_data(v: &Value, key: &str, err: &dyn Fn(String) -> CameraError) -> Result<Vec<f64>, CameraError> {
-    let data = v
-        .get("data")
-        .and_then(Value::as_sequence)
-        .ok_or_else(|| err(format!("field '{key}' needs a 'data' list")))?;
+    let data =
+        v.get("data").and_then(Value::as_sequence).ok_or_else(|| err(format!("field '{key}' needs a 'data' list")))?;
     data.iter()
         .enumerate()
-        .map(|(i, x)| {
-            x.as_f64()
-                .ok_or_else(|| err(format!("{key}.data[{i}] is not a number")))
-        })
+        .map(|(i, x)| x.as_f64().ok_or_else(|| err(format!("{key}.data[{i}] is not a number"))))
         .collect()
 }

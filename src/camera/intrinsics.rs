@@ -105,16 +105,11 @@ impl Intrinsics {
     /// Checks that the intrinsics describe a usable camera.
     pub fn validate(&self) -> Result<(), CameraError> {
         if self.width == 0 || self.height == 0 {
-            return Err(CameraError::Invalid(format!(
-                "image size {}x{} must be positive",
-                self.width, self.height
-            )));
+            return Err(CameraError::Invalid(format!("image size {}x{} must be positive", self.width, self.height)));
         }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(CameraError::Invalid(format!(
-                    "{name} = {v} must be a positive focal length in pixels"
-                )));
+                return Err(CameraError::Invalid(format!("{name} = {v} must be a positive focal length in pixels")));
             }
         }
         for (name, v) in [("cx", self.cx), ("cy", self.cy)] {

@@ -27,11 +27,7 @@ impl StereoRig {
         if !(baseline.is_finite() && baseline > 0.0) {
             return Err(CameraError::Invalid(format!("baseline {baseline} m must be positive")));
         }
-        Ok(StereoRig {
-            left: camera,
-            right: camera,
-            baseline,
-        })
+        Ok(StereoRig { left: camera, right: camera, baseline })
     }
 
     /// Offset of the left (index 0) or right (index 1) camera in the rig frame.
@@ -85,9 +81,6 @@ impl StereoRig {
         }
         let b = self.baseline;
         let y = 0.5 * (nl.y + nr.y);
-        Ok(Triangulated {
-            point_in_rig: Point3::new(b * (nl.x + nr.x) / (2.0 * d), b * y / d, b / d),
-            disparity: d,
-        })
+        Ok(Triangulated { point_in_rig: Point3::new(b * (nl.x + nr.x) / (2.0 * d), b * y / d, b / d), disparity: d })
     }
 }

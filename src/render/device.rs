@@ -76,22 +76,15 @@ pub fn open(choice: &AdapterChoice) -> Result<Gpu, RenderError> {
     }
     if adapters.is_empty() {
         let tried: Vec<String> = tries.iter().map(|b| format!("{b:?}")).collect();
-        return Err(RenderError::NoAdapter {
-            tried: tried.join(", then "),
-        });
+        return Err(RenderError::NoAdapter { tried: tried.join(", then ") });
     }
     if let Some(wanted) = &choice.name {
-        let available: Vec<String> = adapters
-            .iter()
-            .map(|a| format!("{} ({:?})", a.get_info().name, a.get_info().backend))
-            .collect();
+        let available: Vec<String> =
+            adapters.iter().map(|a| format!("{} ({:?})", a.get_info().name, a.get_info().backend)).collect();
         let w = wanted.to_lowercase();
         adapters.retain(|a| a.get_info().name.to_lowercase().contains(&w));
         if adapters.is_empty() {
-            return Err(RenderError::NoMatchingAdapter {
-                wanted: wanted.clone(),
-                available: available.join(", "),
-            });
+            return Err(RenderError::NoMatchingAdapter { wanted: wanted.clone(), available: available.join(", ") });
         }
     }
     adapters.sort_by_key(|a| rank(&a.get_info()));
@@ -103,9 +96,6 @@ pub fn open(choice: &AdapterChoice) -> Result<Gpu, RenderError> {
         required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
         ..Default::default()
     }))
-    .map_err(|e| RenderError::Device {
-        adapter: info.name.clone(),
-        message: e.to_string(),
-    })?;
+    .map_err(|e| RenderError::Device { adapter: info.name.clone(), message: e.to_string() })?;
     Ok(Gpu { device, queue, info })
 }

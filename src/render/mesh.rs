@@ -46,27 +46,15 @@ pub fn unit_cylinder(segments: u32) -> MeshData {
         let (c1, s1) = ring(k + 1);
         let base = vertices.len() as u32;
         for (c, s, z) in [(c0, s0, -0.5), (c1, s1, -0.5), (c1, s1, 0.5), (c0, s0, 0.5)] {
-            vertices.push(Vertex {
-                position: [c, s, z],
-                normal: [c, s, 0.0],
-            });
+            vertices.push(Vertex { position: [c, s, z], normal: [c, s, 0.0] });
         }
         indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
         for z in [-0.5f32, 0.5] {
             let base = vertices.len() as u32;
             let n = [0.0, 0.0, 2.0 * z];
-            vertices.push(Vertex {
-                position: [0.0, 0.0, z],
-                normal: n,
-            });
-            vertices.push(Vertex {
-                position: [c0, s0, z],
-                normal: n,
-            });
-            vertices.push(Vertex {
-                position: [c1, s1, z],
-                normal: n,
-            });
+            vertices.push(Vertex { position: [0.0, 0.0, z], normal: n });
+            vertices.push(Vertex { position: [c0, s0, z], normal: n });
+            vertices.push(Vertex { position: [c1, s1, z], normal: n });
             indices.extend_from_slice(&[base, base + 1, base + 2]);
         }
     }

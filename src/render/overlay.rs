@@ -36,10 +36,7 @@ fn unit_face(k: usize) -> (Vector3<f64>, [Vector3<f64>; 4]) {
     n[axis] = sign;
     let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
     let mut corners = [Vector3::zeros(); 4];
-    for (i, (a, b)) in [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)]
-        .into_iter()
-        .enumerate()
-    {
+    for (i, (a, b)) in [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)].into_iter().enumerate() {
         let mut c = n * 0.5;
         c[u] = a;
         c[v] = b * sign;
@@ -54,9 +51,7 @@ fn framebuffer(cam: &Intrinsics, p: &Point3<f64>) -> Vector2<f64> {
 }
 
 fn ccw(mut poly: [Vector2<f64>; 4]) -> [Vector2<f64>; 4] {
-    let area: f64 = (0..4)
-        .map(|i| poly[i].x * poly[(i + 1) % 4].y - poly[(i + 1) % 4].x * poly[i].y)
-        .sum();
+    let area: f64 = (0..4).map(|i| poly[i].x * poly[(i + 1) % 4].y - poly[(i + 1) % 4].x * poly[i].y).sum();
     if area < 0.0 {
         poly.reverse();
     }
@@ -115,18 +110,8 @@ pub fn project_target(
             let n_world = world_from_cube.rotation * n;
             scene.ambient + (1.0 - scene.ambient) * n_world.dot(&light).max(0.0)
         };
-        write_poly(
-            &mut out,
-            slot,
-            &poly,
-            [albedo[0] * shade, albedo[1] * shade, albedo[2] * shade],
-        );
-        out.planes[slot] = [
-            n_cam.x as f32,
-            n_cam.y as f32,
-            n_cam.z as f32,
-            n_cam.dot(&centre.coords) as f32,
-        ];
+        write_poly(&mut out, slot, &poly, [albedo[0] * shade, albedo[1] * shade, albedo[2] * shade]);
+        out.planes[slot] = [n_cam.x as f32, n_cam.y as f32, n_cam.z as f32, n_cam.dot(&centre.coords) as f32];
         slot += 1;
         if k == 0 {
             let (c, h) = (TARGET_MARK_CENTRE, TARGET_MARK_HALF);
@@ -137,12 +122,7 @@ pub fn project_target(
     }
     // Depth of the nearest vertex with the projection of Intrinsics::clip_from_camera.
     let depth = far / (far - near) - far * near / ((far - near) * zmin);
-    out.bbox = [
-        (x0 - 2.0) as f32,
-        (y0 - 2.0) as f32,
-        (x1 + 2.0) as f32,
-        (y1 + 2.0) as f32,
-    ];
+    out.bbox = [(x0 - 2.0) as f32, (y0 - 2.0) as f32, (x1 + 2.0) as f32, (y1 + 2.0) as f32];
     out.depth = [depth as f32, 0.0, 0.0, 0.0];
     Some(out)
 }
@@ -183,21 +163,13 @@ mod tests {
         assert!((t.colors[0][0] - 0.97).abs() < 1e-6);
         // Corner 0 (−s/2, −s/2, s/2) projects to u = 319.5 − 600·0.025/0.275, v = 239.5 + 600·0.025/0.275.
         let (u0, v0) = (319.5 - 600.0 * 0.025 / 0.275 + 0.5, 239.5 + 600.0 * 0.025 / 0.275 + 0.5);
-        let pts: Vec<(f32, f32)> = (0..4)
-            .flat_map(|k| [(t.pts[k][0], t.pts[k][1]), (t.pts[k][2], t.pts[k][3])])
-            .collect();
+        let pts: Vec<(f32, f32)> =
+            (0..4).flat_map(|k| [(t.pts[k][0], t.pts[k][1]), (t.pts[k][2], t.pts[k][3])]).collect();
         assert!(
-            pts[..4]
-                .iter()
-                .any(|p| ((p.0 as f64 - u0).abs() < 1e-3) && ((p.1 as f64 - v0).abs() < 1e-3)),
+            pts[..4].iter().any(|p| ((p.0 as f64 - u0).abs() < 1e-3) && ((p.1 as f64 - v0).abs() < 1e-3)),
             "{pts:?}"
         );
-        let mark_centre = pts[12..16]
-            .iter()
-            .fold((0.0, 0.0), |a, p| (a.0 + p.0 / 4.0, a.1 + p.1 / 4.0));
-        assert!(
-            mark_centre.0 < 320.0 && mark_centre.1 > 240.0,
-            "mark near corner 0: {mark_centre:?}"
-        );
+        let mark_centre = pts[12..16].iter().fold((0.0, 0.0), |a, p| (a.0 + p.0 / 4.0, a.1 + p.1 / 4.0));
+        assert!(mark_centre.0 < 320.0 && mark_centre.1 > 240.0, "mark near corner 0: {mark_centre:?}");
     }
 }

@@ -44,17 +44,14 @@ pub struct RenderConfig {
     pub samples: u32,
     pub near: f64,
     pub far: f64,
+    /// Draw target cubes with exact analytic pixel coverage (a box-filtering sensor); false draws
+    /// them as ordinary geometry, aliased at one sample per pixel.
+    pub analytic_target: bool,
 }
 
 impl RenderConfig {
     pub fn new(camera: Intrinsics, format: PixelFormat, samples: u32) -> Self {
-        RenderConfig {
-            camera,
-            format,
-            samples,
-            near: 0.01,
-            far: 20.0,
-        }
+        RenderConfig { camera, format, samples, near: 0.01, far: 20.0, analytic_target: true }
     }
 }
 
@@ -73,10 +70,7 @@ impl RowPadding {
     fn new(width: u32, bytes_per_pixel: u32) -> Self {
         let unpadded = width * bytes_per_pixel;
         let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        RowPadding {
-            unpadded,
-            padded: unpadded.div_ceil(align) * align,
-        }
+        RowPadding { unpadded, padded: unpadded.div_ceil(align) * align }
     }
 }
 
@@ -277,25 +271,10 @@ impl Renderer {
             shader_location: loc,
         };
         let vertex_attrs = [
-            wgpu::VertexAttribute {
-                format: wgpu::VertexFormat::Float32x3,
-                offset: 0,
-                shader_location: 0,
-            },
-            wgpu::VertexAttribute {
-                format: wgpu::VertexFormat::Float32x3,
-                offset: 12,
-                shader_location: 1,
-            },
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
         ];
-        let instance_attrs = [
-            f32x4(2, 0),
-            f32x4(3, 16),
-            f32x4(4, 32),
-            f32x4(5, 48),
-            f32x4(6, 64),
-            f32x4(7, 80),
-        ];
+        let instance_attrs = [f32x4(2, 0), f32x4(3, 16), f32x4(4, 32), f32x4(5, 48), f32x4(6, 64), f32x4(7, 80)];
         let pipeline = self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("scene"),
             layout: Some(&self.pipeline_layout),
@@ -316,10 +295,7 @@ impl Renderer {
                     }),
                 ],
             },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
                 depth_write_enabled: Some(true),
@@ -327,10 +303,7 @@ impl Renderer {
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
-            multisample: wgpu::MultisampleState {
-                count: samples,
-                ..Default::default()
-            },
+            multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
             fragment: Some(wgpu::FragmentState {
                 module: &self.shader,
                 entry_point: Some(match format {
@@ -369,10 +342,7 @@ impl Renderer {
                 compilation_options: Default::default(),
                 buffers: &[],
             },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
                 depth_write_enabled: Some(false),
@@ -380,10 +350,7 @@ impl Renderer {
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
-            multisample: wgpu::MultisampleState {
-                count: samples,
-                ..Default::default()
-            },
+            multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
             fragment: Some(wgpu::FragmentState {
                 module: &self.overlay_shader,
                 entry_point: Some(match format {
@@ -393,10 +360,7 @@ impl Renderer {
                 compilation_options: Default::default(),
                 targets: &[Some(wgpu::ColorTargetState {
                     format: format.texture(),
-                    blend: Some(wgpu::BlendState {
-                        color: premultiplied_over,
-                        alpha: premultiplied_over,
-                    }),
+                    blend: Some(wgpu::BlendState { color: premultiplied_over, alpha: premultiplied_over }),
                     write_mask: wgpu::ColorWrites::ALL,
                 })],
             }),
@@ -408,21 +372,12 @@ impl Renderer {
 
     /// Registers a view (a camera with its own targets and read-back buffers).
     pub fn add_view(&mut self, config: RenderConfig) -> Result<ViewId, RenderError> {
-        config
-            .camera
-            .validate()
-            .map_err(|e| RenderError::Invalid(e.to_string()))?;
+        config.camera.validate().map_err(|e| RenderError::Invalid(e.to_string()))?;
         if config.samples != 1 && config.samples != 4 {
-            return Err(RenderError::Invalid(format!(
-                "samples = {} (use 1 or 4)",
-                config.samples
-            )));
+            return Err(RenderError::Invalid(format!("samples = {} (use 1 or 4)", config.samples)));
         }
         if !(config.near > 0.0 && config.far > config.near) {
-            return Err(RenderError::Invalid(format!(
-                "near {} and far {} planes",
-                config.near, config.far
-            )));
+            return Err(RenderError::Invalid(format!("near {} and far {} planes", config.near, config.far)));
         }
         let max = self.gpu.device.limits().max_texture_dimension_2d;
         if config.camera.width > max || config.camera.height > max {
@@ -434,11 +389,8 @@ impl Renderer {
         self.pipeline(config.format, config.samples);
         self.overlay_pipeline(config.format, config.samples);
         let device = &self.gpu.device;
-        let size = wgpu::Extent3d {
-            width: config.camera.width,
-            height: config.camera.height,
-            depth_or_array_layers: 1,
-        };
+        let size =
+            wgpu::Extent3d { width: config.camera.width, height: config.camera.height, depth_or_array_layers: 1 };
         let texture = |label, format, samples, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -458,20 +410,10 @@ impl Renderer {
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
         );
         let msaa_view = (config.samples > 1).then(|| {
-            texture(
-                "msaa",
-                config.format.texture(),
-                config.samples,
-                wgpu::TextureUsages::RENDER_ATTACHMENT,
-            )
-            .create_view(&Default::default())
+            texture("msaa", config.format.texture(), config.samples, wgpu::TextureUsages::RENDER_ATTACHMENT)
+                .create_view(&Default::default())
         });
-        let depth = texture(
-            "depth",
-            DEPTH_FORMAT,
-            config.samples,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+        let depth = texture("depth", DEPTH_FORMAT, config.samples, wgpu::TextureUsages::RENDER_ATTACHMENT);
         let uniform = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("view"),
             size: std::mem::size_of::<ViewUniform>() as u64,
@@ -481,10 +423,7 @@ impl Renderer {
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("view"),
             layout: &self.layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: uniform.as_entire_binding(),
-            }],
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }],
         });
         let overlay_uniform = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("overlay"),
@@ -495,10 +434,7 @@ impl Renderer {
         let overlay_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("overlay"),
             layout: &self.overlay_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: overlay_uniform.as_entire_binding(),
-            }],
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: overlay_uniform.as_entire_binding() }],
         });
         let padding = RowPadding::new(config.camera.width, config.format.channels() as u32);
         let readback = [0, 1].map(|_| Readback {
@@ -543,11 +479,7 @@ impl Renderer {
             let objects: Vec<&super::SceneObject> = if k == 3 {
                 scene.objects.iter().filter(is_target).collect()
             } else {
-                scene
-                    .objects
-                    .iter()
-                    .filter(|o| !is_target(o) && shape_kind(&o.shape) == k)
-                    .collect()
+                scene.objects.iter().filter(|o| !is_target(o) && shape_kind(&o.shape) == k).collect()
             };
             for o in objects {
                 let scale = match o.shape {
@@ -576,9 +508,7 @@ impl Renderer {
             self.instance_capacity = self.instance_data.len().next_power_of_two();
             self.instances = Self::instance_buffer(&self.gpu.device, self.instance_capacity);
         }
-        self.gpu
-            .queue
-            .write_buffer(&self.instances, 0, bytemuck::cast_slice(&self.instance_data));
+        self.gpu.queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&self.instance_data));
     }
 
     /// Renders `scene` from each (view, world_from_camera) pair in one submission and starts the
@@ -597,25 +527,15 @@ impl Renderer {
                 clip_from_world: to_cols(&clip),
                 light: [light.x as f32, light.y as f32, light.z as f32, scene.ambient as f32],
             };
-            self.gpu
-                .queue
-                .write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
+            self.gpu.queue.write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
             // The target cubes with analytic coverage, unless one is too close to the near plane
             // (then all of them are drawn as ordinary boxes in this view).
             let camera_from_world = world_from_camera.inverse();
             let mut overlay = OverlayGpu::default();
-            let mut overlay_ok = self.targets.len() <= MAX_TARGETS;
+            let mut overlay_ok = view.config.analytic_target && self.targets.len() <= MAX_TARGETS;
             for (i, (world_from_cube, size)) in self.targets.iter().enumerate().take(MAX_TARGETS) {
                 let c = &view.config;
-                match project_target(
-                    &c.camera,
-                    &camera_from_world,
-                    world_from_cube,
-                    *size,
-                    scene,
-                    c.near,
-                    c.far,
-                ) {
+                match project_target(&c.camera, &camera_from_world, world_from_cube, *size, scene, c.near, c.far) {
                     Some(t) => overlay.targets[i] = t,
                     None => overlay_ok = false,
                 }
@@ -625,16 +545,10 @@ impl Renderer {
             overlay.intrinsics = [cam.fx as f32, cam.fy as f32, cam.cx as f32, cam.cy as f32];
             overlay.clip = [view.config.near as f32, view.config.far as f32, 0.0, 0.0];
             if overlay_ok && !self.targets.is_empty() {
-                self.gpu
-                    .queue
-                    .write_buffer(&view.overlay_uniform, 0, bytemuck::bytes_of(&overlay));
+                self.gpu.queue.write_buffer(&view.overlay_uniform, 0, bytemuck::bytes_of(&overlay));
             }
-            let pipeline = &self
-                .pipelines
-                .iter()
-                .find(|(k, _)| *k == (view.config.format, view.config.samples))
-                .unwrap()
-                .1;
+            let pipeline =
+                &self.pipelines.iter().find(|(k, _)| *k == (view.config.format, view.config.samples)).unwrap().1;
             let [r, g, b] = scene.background;
             let (target, resolve) = match &view.msaa_view {
                 Some(msaa) => (msaa, Some(&view.color_view)),
@@ -649,11 +563,7 @@ impl Renderer {
                         resolve_target: resolve,
                         ops: wgpu::Operations {
                             load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
-                            store: if resolve.is_some() {
-                                wgpu::StoreOp::Discard
-                            } else {
-                                wgpu::StoreOp::Store
-                            },
+                            store: if resolve.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
                         },
                     })],
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
@@ -725,19 +635,13 @@ impl Renderer {
                 }
             });
         }
-        Submission {
-            slot,
-            views: views.iter().map(|(v, _)| *v).collect(),
-        }
+        Submission { slot, views: views.iter().map(|(v, _)| *v).collect() }
     }
 
     /// Waits for a submission and copies its pixels out of the padded buffers; afterwards
     /// [`Renderer::pixels`] returns them.
     pub fn collect(&mut self, submission: Submission) -> Result<(), RenderError> {
-        self.gpu
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        self.gpu.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| RenderError::Readback(e.to_string()))?;
         for id in submission.views {
             let view = &mut self.views[id.0];
             let rb = &view.readback[submission.slot];
@@ -745,10 +649,7 @@ impl Renderer {
                 return Err(RenderError::Readback("the read-back buffer was not mapped".into()));
             }
             {
-                let data = rb
-                    .buffer
-                    .get_mapped_range(..)
-                    .map_err(|e| RenderError::Readback(e.to_string()))?;
+                let data = rb.buffer.get_mapped_range(..).map_err(|e| RenderError::Readback(e.to_string()))?;
                 let (src, dst) = (view.padding.padded as usize, view.padding.unpadded as usize);
                 for (row_out, row_in) in view.pixels.chunks_exact_mut(dst).zip(data.chunks_exact(src)) {
                     row_out.copy_from_slice(&row_in[..dst]);

@@ -14,15 +14,10 @@ impl PixelNoise {
     /// `sigma` in gray levels; 0 disables the noise. Errors on a negative or non-finite σ.
     pub fn new(sigma: f64, seed: u64) -> Result<Self, String> {
         if !(sigma >= 0.0 && sigma.is_finite()) {
-            return Err(format!(
-                "pixel noise σ = {sigma} must be a non-negative number of gray levels"
-            ));
+            return Err(format!("pixel noise σ = {sigma} must be a non-negative number of gray levels"));
         }
         let normal = (sigma > 0.0).then(|| Normal::new(0.0, sigma as f32).expect("σ > 0"));
-        Ok(PixelNoise {
-            rng: ChaCha8Rng::seed_from_u64(seed),
-            normal,
-        })
+        Ok(PixelNoise { rng: ChaCha8Rng::seed_from_u64(seed), normal })
     }
 
     pub fn apply(&mut self, pixels: &mut [u8]) {

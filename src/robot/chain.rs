@@ -91,10 +91,7 @@ impl Chain {
     /// Builds a chain from links and joints, checking that they form a tree with a single root
     /// and that the movable joints lie on one path. `source` names the description in errors.
     pub fn new(name: &str, links: Vec<LinkSpec>, joints: Vec<JointSpec>, source: &str) -> Result<Self, RobotError> {
-        let structure = |message: String| RobotError::Structure {
-            path: source.to_string(),
-            message,
-        };
+        let structure = |message: String| RobotError::Structure { path: source.to_string(), message };
         let index_of = |n: &str| links.iter().position(|l| l.name == n);
         let mut parent_joint: Vec<Option<usize>> = vec![None; links.len()];
         for (j, joint) in joints.iter().enumerate() {
@@ -140,28 +137,15 @@ impl Chain {
                 cur = index_of(&joints[j].parent).expect("checked above");
             }
             path.reverse();
-            nodes.push(LinkNode {
-                name: link.name.clone(),
-                path,
-                visuals: link.visuals.clone(),
-            });
+            nodes.push(LinkNode { name: link.name.clone(), path, visuals: link.visuals.clone() });
         }
         // The movable joints must all lie on the path to the deepest movable joint.
-        let movable_all: Vec<usize> = (0..joints.len())
-            .filter(|&j| joints[j].kind != JointKind::Fixed)
-            .collect();
-        let tip = movable_all
-            .iter()
-            .copied()
-            .max_by_key(|&j| nodes[index_of(&joints[j].child).unwrap()].path.len());
+        let movable_all: Vec<usize> = (0..joints.len()).filter(|&j| joints[j].kind != JointKind::Fixed).collect();
+        let tip = movable_all.iter().copied().max_by_key(|&j| nodes[index_of(&joints[j].child).unwrap()].path.len());
         let mut movable = Vec::new();
         if let Some(tip) = tip {
             let tip_path = &nodes[index_of(&joints[tip].child).unwrap()].path;
-            movable = tip_path
-                .iter()
-                .copied()
-                .filter(|&j| joints[j].kind != JointKind::Fixed)
-                .collect();
+            movable = tip_path.iter().copied().filter(|&j| joints[j].kind != JointKind::Fixed).collect();
             if let Some(&off) = movable_all.iter().find(|j| !movable.contains(j)) {
                 let branch_link = joints[off].parent.clone();
                 return Err(RobotError::Branches {
@@ -175,13 +159,7 @@ impl Chain {
         for (i, &j) in movable.iter().enumerate() {
             dof_index[j] = Some(i);
         }
-        Ok(Chain {
-            name: name.to_string(),
-            joints,
-            links: nodes,
-            movable,
-            dof_index,
-        })
+        Ok(Chain { name: name.to_string(), joints, links: nodes, movable, dof_index })
     }
 
     pub fn name(&self) -> &str {
@@ -226,10 +204,7 @@ impl Chain {
 
     /// Index of a link, for repeated queries without name lookups.
     pub fn link_index(&self, link: &str) -> Result<usize, RobotError> {
-        self.links
-            .iter()
-            .position(|l| l.name == link)
-            .ok_or_else(|| RobotError::UnknownLink(link.to_string()))
+        self.links.iter().position(|l| l.name == link).ok_or_else(|| RobotError::UnknownLink(link.to_string()))
     }
 
     /// Checks the length of q and that every joint lies within its position limits.
@@ -249,12 +224,9 @@ impl Chain {
         Ok(())
     }
 
-    fn check_dof(&self, q: &[f64]) -> Result<(), RobotError> {
+    pub(super) fn check_dof(&self, q: &[f64]) -> Result<(), RobotError> {
         if q.len() != self.dof() {
-            return Err(RobotError::WrongDof {
-                expected: self.dof(),
-                got: q.len(),
-            });
+            return Err(RobotError::WrongDof { expected: self.dof(), got: q.len() });
         }
         Ok(())
     }
@@ -262,10 +234,9 @@ impl Chain {
     fn joint_motion(&self, j: usize, q: &[f64]) -> Isometry3<f64> {
         let joint = &self.joints[j];
         match (joint.kind, self.dof_index[j]) {
-            (JointKind::Revolute, Some(i)) => Isometry3::from_parts(
-                Translation3::identity(),
-                UnitQuaternion::from_scaled_axis(joint.axis * q[i]),
-            ),
+            (JointKind::Revolute, Some(i)) => {
+                Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(joint.axis * q[i]))
+            }
             (JointKind::Prismatic, Some(i)) => {
                 Isometry3::from_parts(Translation3::from(joint.axis * q[i]), UnitQuaternion::identity())
             }
@@ -336,9 +307,7 @@ impl Chain {
 pub(crate) fn rotate_jacobian(frame_from_root: &UnitQuaternion<f64>, jac: &Matrix6xX<f64>) -> Matrix6xX<f64> {
     let r = frame_from_root.to_rotation_matrix();
     let mut out = Matrix6xX::zeros(jac.ncols());
-    out.fixed_rows_mut::<3>(0)
-        .copy_from(&(r.matrix() * jac.fixed_rows::<3>(0)));
-    out.fixed_rows_mut::<3>(3)
-        .copy_from(&(r.matrix() * jac.fixed_rows::<3>(3)));
+    out.fixed_rows_mut::<3>(0).copy_from(&(r.matrix() * jac.fixed_rows::<3>(0)));
+    out.fixed_rows_mut::<3>(3).copy_from(&(r.matrix() * jac.fixed_rows::<3>(3)));
     out
 }

@@ -13,24 +13,16 @@ use super::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, RobotE
 /// Reads a URDF file into a chain. `acceleration_limit` applies to every movable joint.
 pub fn load(path: &Path, acceleration_limit: f64) -> Result<Chain, RobotError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io {
-        path: name.clone(),
-        source,
-    })?;
+    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io { path: name.clone(), source })?;
     parse(&text, &name, acceleration_limit)
 }
 
 /// Parses URDF text; `source` names it in errors (a path, or "built-in PRBT").
 pub fn parse(text: &str, source: &str, acceleration_limit: f64) -> Result<Chain, RobotError> {
-    let robot = urdf_rs::read_from_string(text).map_err(|e| RobotError::Parse {
-        path: source.to_string(),
-        message: e.to_string(),
-    })?;
-    let colors: HashMap<String, [f32; 4]> = robot
-        .materials
-        .iter()
-        .filter_map(|m| m.color.as_ref().map(|c| (m.name.clone(), rgba(&c.rgba.0))))
-        .collect();
+    let robot = urdf_rs::read_from_string(text)
+        .map_err(|e| RobotError::Parse { path: source.to_string(), message: e.to_string() })?;
+    let colors: HashMap<String, [f32; 4]> =
+        robot.materials.iter().filter_map(|m| m.color.as_ref().map(|c| (m.name.clone(), rgba(&c.rgba.0)))).collect();
     let links = robot
         .links
         .iter()
@@ -54,22 +46,14 @@ fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = p.xyz.0;
     let [roll, pitch, yaw] = p.rpy.0;
     // URDF's rpy is R = Rz(yaw)·Ry(pitch)·Rx(roll), which is nalgebra's Euler convention.
-    Isometry3::from_parts(
-        Translation3::new(x, y, z),
-        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
-    )
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(roll, pitch, yaw))
 }
 
 fn visual(v: &urdf_rs::Visual, colors: &HashMap<String, [f32; 4]>) -> Option<Visual> {
     let geometry = match &v.geometry {
-        urdf_rs::Geometry::Box { size } => Geometry::Box {
-            size: Vector3::from(size.0),
-        },
+        urdf_rs::Geometry::Box { size } => Geometry::Box { size: Vector3::from(size.0) },
         urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => {
-            Geometry::Cylinder {
-                radius: *radius,
-                length: *length,
-            }
+            Geometry::Cylinder { radius: *radius, length: *length }
         }
         urdf_rs::Geometry::Sphere { radius } => Geometry::Sphere { radius: *radius },
         urdf_rs::Geometry::Mesh { .. } => return None,
@@ -77,48 +61,25 @@ fn visual(v: &urdf_rs::Visual, colors: &HashMap<String, [f32; 4]>) -> Option<Vis
     let rgba = v
         .material
         .as_ref()
-        .and_then(|m| {
-            m.color
-                .as_ref()
-                .map(|c| rgba(&c.rgba.0))
-                .or_else(|| colors.get(&m.name).copied())
-        })
+        .and_then(|m| m.color.as_ref().map(|c| rgba(&c.rgba.0)).or_else(|| colors.get(&m.name).copied()))
         .unwrap_or([0.7, 0.7, 0.7, 1.0]);
-    Some(Visual {
-        link_from_shape: pose(&v.origin),
-        geometry,
-        rgba,
-    })
+    Some(Visual { link_from_shape: pose(&v.origin), geometry, rgba })
 }
 
 fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpec, RobotError> {
     use urdf_rs::JointType as T;
-    let unbounded = JointLimits {
-        lower: f64::NEG_INFINITY,
-        upper: f64::INFINITY,
-        velocity: f64::INFINITY,
-        acceleration,
-    };
+    let unbounded =
+        JointLimits { lower: f64::NEG_INFINITY, upper: f64::INFINITY, velocity: f64::INFINITY, acceleration };
     let bounded = JointLimits {
         lower: j.limit.lower,
         upper: j.limit.upper,
-        velocity: if j.limit.velocity > 0.0 {
-            j.limit.velocity
-        } else {
-            f64::INFINITY
-        },
+        velocity: if j.limit.velocity > 0.0 { j.limit.velocity } else { f64::INFINITY },
         acceleration,
     };
     let (kind, limits) = match j.joint_type {
         T::Fixed => (JointKind::Fixed, unbounded),
         T::Revolute => (JointKind::Revolute, bounded),
-        T::Continuous => (
-            JointKind::Revolute,
-            JointLimits {
-                velocity: bounded.velocity,
-                ..unbounded
-            },
-        ),
+        T::Continuous => (JointKind::Revolute, JointLimits { velocity: bounded.velocity, ..unbounded }),
         T::Prismatic => (JointKind::Prismatic, bounded),
         ref other => {
             return Err(RobotError::UnsupportedJoint {
@@ -131,10 +92,7 @@ fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpe
     if kind != JointKind::Fixed && limits.lower > limits.upper {
         return Err(RobotError::Structure {
             path: source.to_string(),
-            message: format!(
-                "joint '{}' has lower limit {} above upper limit {}",
-                j.name, limits.lower, limits.upper
-            ),
+            message: format!("joint '{}' has lower limit {} above upper limit {}", j.name, limits.lower, limits.upper),
         });
     }
     let axis = Vector3::from(j.axis.xyz.0);
@@ -158,10 +116,6 @@ fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpe
 
 /// The PRBT with its gripper and stereo rig, from the URDF built into the binary.
 pub fn prbt() -> Chain {
-    parse(
-        super::PRBT_URDF,
-        "built-in assets/prbt.urdf",
-        super::PRBT_ACCELERATION_LIMIT,
-    )
-    .expect("the built-in PRBT URDF is valid (tested)")
+    parse(super::PRBT_URDF, "built-in assets/prbt.urdf", super::PRBT_ACCELERATION_LIMIT)
+        .expect("the built-in PRBT URDF is valid (tested)")
 }

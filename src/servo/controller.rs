@@ -36,11 +36,8 @@ pub struct Goal {
 impl Goal {
     /// The goal seen when the four points sit at `points_in_rig` (all in front of both cameras).
     pub fn from_points(rig: &StereoRig, points_in_rig: &[Point3<f64>; POINTS]) -> Option<Goal> {
-        let mut goal = Goal {
-            left: [Vector2::zeros(); POINTS],
-            right: [Vector2::zeros(); POINTS],
-            depth: [0.0; POINTS],
-        };
+        let mut goal =
+            Goal { left: [Vector2::zeros(); POINTS], right: [Vector2::zeros(); POINTS], depth: [0.0; POINTS] };
         for (i, p) in points_in_rig.iter().enumerate() {
             if p.z <= 0.0 {
                 return None;
@@ -154,11 +151,7 @@ impl Gain {
     pub fn at(&self, error_px: f64) -> f64 {
         match *self {
             Gain::Constant(l) => l,
-            Gain::Adaptive {
-                at_zero,
-                at_infinity,
-                slope_at_zero,
-            } => {
+            Gain::Adaptive { at_zero, at_infinity, slope_at_zero } => {
                 let span = at_zero - at_infinity;
                 if span.abs() < 1e-12 {
                     at_zero
@@ -172,11 +165,7 @@ impl Gain {
     fn validate(&self, name: &str) -> Result<(), String> {
         let ok = match *self {
             Gain::Constant(l) => l > 0.0 && l.is_finite(),
-            Gain::Adaptive {
-                at_zero,
-                at_infinity,
-                slope_at_zero,
-            } => {
+            Gain::Adaptive { at_zero, at_infinity, slope_at_zero } => {
                 at_zero > 0.0
                     && at_infinity > 0.0
                     && slope_at_zero.is_finite()
@@ -282,11 +271,7 @@ impl Default for ControllerConfig {
             depth: DepthPolicy::Desired,
             depth_constant: 0.3,
             interaction: InteractionChoice::Current,
-            gain: Gain::Adaptive {
-                at_zero: 3.0,
-                at_infinity: 1.2,
-                slope_at_zero: 0.3,
-            },
+            gain: Gain::Adaptive { at_zero: 3.0, at_infinity: 1.2, slope_at_zero: 0.3 },
             switching: SwitchConfig::default(),
             predictor: PredictorKind::Rls,
             rls: PredictorConfig::default(),
@@ -321,10 +306,7 @@ impl ControllerConfig {
             ));
         }
         if !(self.depth_forgetting > 0.0 && self.depth_forgetting <= 1.0) {
-            return Err(format!(
-                "controller.depth_forgetting = {} must lie in (0, 1]",
-                self.depth_forgetting
-            ));
+            return Err(format!("controller.depth_forgetting = {} must lie in (0, 1]", self.depth_forgetting));
         }
         self.rls.validate()
     }
@@ -437,11 +419,7 @@ impl Ibvs {
 
     /// Runs the predictor (or passes measurements through) and gathers the features to use.
     fn gather(&mut self, obs: &Observation, dt: f64) -> Used {
-        let mut used = Used {
-            s: [[None; POINTS]; 2],
-            ff: [[Vector2::zeros(); POINTS]; 2],
-            lost: false,
-        };
+        let mut used = Used { s: [[None; POINTS]; 2], ff: [[Vector2::zeros(); POINTS]; 2], lost: false };
         let cams = self.cameras();
         for &c in cams {
             let meas = if c == 0 { &obs.left } else { &obs.right };
@@ -645,10 +623,7 @@ impl Controller for Ibvs {
         let fx = self.rig.left.fx;
 
         // Stack e = s − s* and the interaction matrices over the features in use.
-        let rows: usize = cams
-            .iter()
-            .map(|&c| used.s[c].iter().filter(|s| s.is_some()).count() * 2)
-            .sum();
+        let rows: usize = cams.iter().map(|&c| used.s[c].iter().filter(|s| s.is_some()).count() * 2).sum();
         let mut e = DVector::zeros(rows);
         let mut ff = DVector::zeros(rows);
         let mut j = DMatrix::zeros(rows, 6);
@@ -695,19 +670,11 @@ impl Controller for Ibvs {
                     // ω_z = λ·θ reduces θ (the image turns by −ω_z); v = p_c × ω.
                     let omega = Vector3::new(0.0, 0.0, sw.rotation_gain * theta);
                     let v = self.target_centre(&used).cross(&omega);
-                    (
-                        Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z),
-                        f64::NAN,
-                        Stage::Rotation,
-                    )
+                    (Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z), f64::NAN, Stage::Rotation)
                 }
                 Stage::Translation => {
                     let v = -jv_pinv * (e.scale(sw.translation_gain) + &ff);
-                    (
-                        Vector6::new(v[0], v[1], v[2], 0.0, 0.0, 0.0),
-                        jv_cond,
-                        Stage::Translation,
-                    )
+                    (Vector6::new(v[0], v[1], v[2], 0.0, 0.0, 0.0), jv_cond, Stage::Translation)
                 }
                 stage => {
                     let (t, cond) = full_law(&j, &e, &ff, self.config.gain.at(error_px));
@@ -725,14 +692,7 @@ impl Controller for Ibvs {
                 *d = f64::NAN;
             }
         }
-        ControlOutput {
-            twist,
-            stage,
-            cond,
-            depth,
-            error_px,
-            image_rotation: theta,
-        }
+        ControlOutput { twist, stage, cond, depth, error_px, image_rotation: theta }
     }
 
     fn reset(&mut self) {
@@ -759,8 +719,6 @@ fn pinv_cond(m: &DMatrix<f64>) -> (DMatrix<f64>, f64) {
     let s = &svd.singular_values;
     let (max, min) = (s.max(), s.min());
     let tol = max * 1e-10;
-    let pinv = svd
-        .pseudo_inverse(tol)
-        .unwrap_or_else(|_| DMatrix::zeros(m.ncols(), m.nrows()));
+    let pinv = svd.pseudo_inverse(tol).unwrap_or_else(|_| DMatrix::zeros(m.ncols(), m.nrows()));
     (pinv, if min > 0.0 { max / min } else { f64::INFINITY })
 }

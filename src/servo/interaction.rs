@@ -11,20 +11,7 @@ pub fn skew(r: &Vector3<f64>) -> Matrix3<f64> {
 /// in its own frame.
 pub fn point(x: f64, y: f64, z: f64) -> Matrix2x6<f64> {
     let iz = 1.0 / z;
-    Matrix2x6::new(
-        -iz,
-        0.0,
-        x * iz,
-        x * y,
-        -(1.0 + x * x),
-        y,
-        0.0,
-        -iz,
-        y * iz,
-        1.0 + y * y,
-        -x * y,
-        -x,
-    )
+    Matrix2x6::new(-iz, 0.0, x * iz, x * y, -(1.0 + x * x), y, 0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x)
 }
 
 /// The point interaction matrix in pixels: the rows of [`point`] scaled by fx and fy.
@@ -60,9 +47,7 @@ pub fn stereo_point(
     r_right: &Vector3<f64>,
 ) -> Matrix4x6<f64> {
     let mut j = Matrix4x6::zeros();
-    j.fixed_rows_mut::<2>(0)
-        .copy_from(&(point(left.0, left.1, z) * rig_to_camera(r_left)));
-    j.fixed_rows_mut::<2>(2)
-        .copy_from(&(point(right.0, right.1, z) * rig_to_camera(r_right)));
+    j.fixed_rows_mut::<2>(0).copy_from(&(point(left.0, left.1, z) * rig_to_camera(r_left)));
+    j.fixed_rows_mut::<2>(2).copy_from(&(point(right.0, right.1, z) * rig_to_camera(r_right)));
     j
 }

@@ -22,12 +22,7 @@ pub struct JointConfig {
 
 impl Default for JointConfig {
     fn default() -> Self {
-        JointConfig {
-            singular_threshold: 0.04,
-            max_damping: 0.04,
-            position_margin: 0.05,
-            velocity_scale: 1.0,
-        }
+        JointConfig { singular_threshold: 0.04, max_damping: 0.04, position_margin: 0.05, velocity_scale: 1.0 }
     }
 }
 
@@ -38,11 +33,7 @@ pub fn damped_inverse(jac: &Matrix6xX<f64>, twist: &Vector6<f64>, cfg: &JointCon
     let svd = j.clone().svd(true, true);
     let sigma_min = svd.singular_values.min();
     let eps = cfg.singular_threshold;
-    let mu2 = if sigma_min >= eps {
-        0.0
-    } else {
-        (1.0 - (sigma_min / eps).powi(2)) * cfg.max_damping.powi(2)
-    };
+    let mu2 = if sigma_min >= eps { 0.0 } else { (1.0 - (sigma_min / eps).powi(2)) * cfg.max_damping.powi(2) };
     let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
     let t = DVector::from_iterator(6, twist.iter().copied());
     let ut = u.transpose() * t;
@@ -75,11 +66,7 @@ pub fn limit(
     let mut scale: f64 = 1.0;
     for (i, l) in limits.iter().enumerate() {
         let v = dq[i];
-        let room = if v > 0.0 {
-            l.upper - cfg.position_margin - q[i]
-        } else {
-            q[i] - (l.lower + cfg.position_margin)
-        };
+        let room = if v > 0.0 { l.upper - cfg.position_margin - q[i] } else { q[i] - (l.lower + cfg.position_margin) };
         if v != 0.0 && room.is_finite() {
             let vmax = (2.0 * l.acceleration * room.max(0.0)).sqrt();
             if v.abs() > vmax {

@@ -15,10 +15,7 @@ pub fn exp_twist(twist: &Vector6<f64>, dt: f64) -> Isometry3<f64> {
     let (a, b) = if theta < 1e-6 {
         (0.5 - theta * theta / 24.0, 1.0 / 6.0 - theta * theta / 120.0)
     } else {
-        (
-            (1.0 - theta.cos()) / (theta * theta),
-            (theta - theta.sin()) / (theta * theta * theta),
-        )
+        ((1.0 - theta.cos()) / (theta * theta), (theta - theta.sin()) / (theta * theta * theta))
     };
     let vmat = nalgebra::Matrix3::identity() + k * a + k * k * b;
     Isometry3::from_parts(Translation3::from(vmat * v), UnitQuaternion::from_scaled_axis(w))

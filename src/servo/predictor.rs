@@ -27,28 +27,17 @@ pub struct PredictorConfig {
 
 impl Default for PredictorConfig {
     fn default() -> Self {
-        PredictorConfig {
-            process_noise: 0.5,
-            measurement_noise: 5e-4,
-            forgetting: 1.0,
-            max_lost_frames: 10,
-        }
+        PredictorConfig { process_noise: 0.5, measurement_noise: 5e-4, forgetting: 1.0, max_lost_frames: 10 }
     }
 }
 
 impl PredictorConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(self.process_noise > 0.0 && self.process_noise.is_finite()) {
-            return Err(format!(
-                "predictor.process_noise = {} must be positive",
-                self.process_noise
-            ));
+            return Err(format!("predictor.process_noise = {} must be positive", self.process_noise));
         }
         if !(self.measurement_noise > 0.0 && self.measurement_noise.is_finite()) {
-            return Err(format!(
-                "predictor.measurement_noise = {} must be positive",
-                self.measurement_noise
-            ));
+            return Err(format!("predictor.measurement_noise = {} must be positive", self.measurement_noise));
         }
         if !(self.forgetting > 0.0 && self.forgetting <= 1.0) {
             return Err(format!("predictor.forgetting = {} must lie in (0, 1]", self.forgetting));
@@ -69,12 +58,7 @@ pub struct FeatureFilter {
 
 impl Default for FeatureFilter {
     fn default() -> Self {
-        FeatureFilter {
-            state: Vector4::zeros(),
-            covariance: Matrix4::identity(),
-            initialized: false,
-            lost_frames: 0,
-        }
+        FeatureFilter { state: Vector4::zeros(), covariance: Matrix4::identity(), initialized: false, lost_frames: 0 }
     }
 }
 
@@ -98,9 +82,7 @@ impl FeatureFilter {
         if !self.initialized {
             return;
         }
-        let f = Matrix4::new(
-            1.0, 0.0, dt, 0.0, 0.0, 1.0, 0.0, dt, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
-        );
+        let f = Matrix4::new(1.0, 0.0, dt, 0.0, 0.0, 1.0, 0.0, dt, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
         self.state = f * self.state;
         self.state[0] += dt * camera_velocity.x;
         self.state[1] += dt * camera_velocity.y;

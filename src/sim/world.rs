@@ -9,12 +9,7 @@ use crate::robot::{Chain, Geometry};
 /// Corners of the cube's top face in the cube frame (SPEC §3b).
 pub fn face_corners(size: f64) -> [Point3<f64>; 4] {
     let h = size / 2.0;
-    [
-        Point3::new(-h, -h, h),
-        Point3::new(h, -h, h),
-        Point3::new(h, h, h),
-        Point3::new(-h, h, h),
-    ]
+    [Point3::new(-h, -h, h), Point3::new(h, -h, h), Point3::new(h, h, h), Point3::new(-h, h, h)]
 }
 
 /// The table: a slab whose top is z = `height` in world.
@@ -26,10 +21,7 @@ pub struct Table {
 
 impl Default for Table {
     fn default() -> Self {
-        Table {
-            centre: Vector3::new(0.45, 0.0, -0.02),
-            size: Vector3::new(1.4, 1.2, 0.04),
-        }
+        Table { centre: Vector3::new(0.45, 0.0, -0.02), size: Vector3::new(1.4, 1.2, 0.04) }
     }
 }
 
@@ -37,9 +29,7 @@ impl Default for Table {
 pub fn cube_object(world_from_cube: Isometry3<f64>, size: f64) -> SceneObject {
     SceneObject {
         world_from_object: world_from_cube,
-        shape: Shape::Box {
-            size: Vector3::repeat(size),
-        },
+        shape: Shape::Box { size: Vector3::repeat(size) },
         rgba: [1.0; 4],
         material: Material::TargetCube,
     }
@@ -77,4 +67,18 @@ pub fn push_arm(scene: &mut Scene, chain: &Chain, q: &[f64], world_from_base: &I
             });
         }
     }
+}
+
+/// An optical frame (x right, y down, z forward) at `eye` looking at `target`, with `up` (world)
+/// pointing up in the image.
+pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Isometry3<f64> {
+    let z = (target - eye).normalize();
+    let mut x = z.cross(up);
+    if x.norm() < 1e-9 {
+        x = z.cross(&Vector3::x());
+    }
+    let x = x.normalize();
+    let y = z.cross(&x);
+    let r = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(nalgebra::Translation3::from(eye.coords), nalgebra::UnitQuaternion::from_rotation_matrix(&r))
 }

@@ -85,10 +85,7 @@ pub struct CornerDetector {
 
 fn shoelace(p: &[Vector2<f64>]) -> f64 {
     let n = p.len();
-    (0..n)
-        .map(|i| p[i].x * p[(i + 1) % n].y - p[(i + 1) % n].x * p[i].y)
-        .sum::<f64>()
-        * 0.5
+    (0..n).map(|i| p[i].x * p[(i + 1) % n].y - p[(i + 1) % n].x * p[i].y).sum::<f64>() * 0.5
 }
 
 /// The automatic coarse threshold: halfway between the median (the surroundings) and the level
@@ -164,10 +161,7 @@ fn fit_line(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, Vector2<f64>, f64)
 
 impl CornerDetector {
     pub fn new(config: DetectorConfig) -> Self {
-        CornerDetector {
-            config,
-            edge_points: Vec::new(),
-        }
+        CornerDetector { config, edge_points: Vec::new() }
     }
 
     /// Detects the face in the whole image.
@@ -179,10 +173,7 @@ impl CornerDetector {
     /// whole image when the face is not found there.
     pub fn track(&mut self, img: &GrayImage, predicted: &[Point2<f64>; 4]) -> Result<Quad, DetectionFailure> {
         let m = self.config.track_margin_px
-            + 0.25
-                * (predicted[0] - predicted[2])
-                    .norm()
-                    .max((predicted[1] - predicted[3]).norm());
+            + 0.25 * (predicted[0] - predicted[2]).norm().max((predicted[1] - predicted[3]).norm());
         let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
         for p in predicted {
             x0 = x0.min(p.x);
@@ -213,14 +204,8 @@ impl CornerDetector {
         full: bool,
     ) -> Result<Quad, DetectionFailure> {
         let cfg = self.config;
-        let roi: GrayImage = if full {
-            img.clone()
-        } else {
-            image::imageops::crop_imm(img, x0, y0, w, h).to_image()
-        };
-        let threshold = cfg
-            .threshold
-            .unwrap_or_else(|| auto_threshold(roi.as_raw(), cfg.min_area_px));
+        let roi: GrayImage = if full { img.clone() } else { image::imageops::crop_imm(img, x0, y0, w, h).to_image() };
+        let threshold = cfg.threshold.unwrap_or_else(|| auto_threshold(roi.as_raw(), cfg.min_area_px));
         let contours = find_contours_with_threshold::<i32>(&roi, threshold);
         // Candidates: the largest outer borders; the face is the first that passes every check
         // (a bright table square or a lit arm link may be larger, but has no mark or 4 corners).
@@ -238,10 +223,7 @@ impl CornerDetector {
             return Err(DetectionFailure::NotFound { threshold });
         };
         if largest < cfg.min_area_px {
-            return Err(DetectionFailure::TooSmall {
-                area_px: largest,
-                min_px: cfg.min_area_px,
-            });
+            return Err(DetectionFailure::TooSmall { area_px: largest, min_px: cfg.min_area_px });
         }
         let mut first_failure = None;
         for &(area, i) in candidates.iter().take(4) {
@@ -275,15 +257,11 @@ impl CornerDetector {
         }) {
             return Err(DetectionFailure::PartlyOutOfView);
         }
-        let perimeter: f64 = points
-            .windows(2)
-            .map(|w| (((w[0].x - w[1].x).pow(2) + (w[0].y - w[1].y).pow(2)) as f64).sqrt())
-            .sum();
+        let perimeter: f64 =
+            points.windows(2).map(|w| (((w[0].x - w[1].x).pow(2) + (w[0].y - w[1].y).pow(2)) as f64).sqrt()).sum();
         let poly: Vec<Point<i32>> = approximate_polygon_dp(points, (cfg.polygon_tolerance * perimeter).max(1.5), true);
-        let mut coarse: Vec<Vector2<f64>> = poly
-            .iter()
-            .map(|p| Vector2::new(p.x as f64, p.y as f64) + offset)
-            .collect();
+        let mut coarse: Vec<Vector2<f64>> =
+            poly.iter().map(|p| Vector2::new(p.x as f64, p.y as f64) + offset).collect();
         if coarse.len() > 1 && (coarse[0] - coarse[coarse.len() - 1]).norm() < 1e-9 {
             coarse.pop();
         }
@@ -343,12 +321,7 @@ impl CornerDetector {
             let p = corners[(zero + k) % 4];
             Point2::new(p.x, p.y)
         };
-        Ok(Quad {
-            corners: [c(0), c(1), c(2), c(3)],
-            edge_rms,
-            face_level,
-            contrast,
-        })
+        Ok(Quad { corners: [c(0), c(1), c(2), c(3)], edge_rms, face_level, contrast })
     }
 
     /// Better coarse corners: a line through the outline's points along each side (away from the
@@ -427,33 +400,17 @@ impl CornerDetector {
             let mut outside_sum = 0.0;
             let along_rows = n.x.abs() >= n.y.abs();
             // Scan lines: rows (edge mostly vertical) or columns (mostly horizontal).
-            let (s0, s1) = if along_rows {
-                (a.y.min(b.y), a.y.max(b.y))
-            } else {
-                (a.x.min(b.x), a.x.max(b.x))
-            };
+            let (s0, s1) = if along_rows { (a.y.min(b.y), a.y.max(b.y)) } else { (a.x.min(b.x), a.x.max(b.x)) };
             let span = s1 - s0;
             let m = margin * span / len;
             let first = (s0 + m).ceil() as i32;
             let last = (s1 - m).floor() as i32;
             for s in first..=last {
-                let t = if along_rows {
-                    (s as f64 - a.y) / d.y
-                } else {
-                    (s as f64 - a.x) / d.x
-                };
+                let t = if along_rows { (s as f64 - a.y) / d.y } else { (s as f64 - a.x) / d.x };
                 let c = a + d * t;
-                let centre = if along_rows {
-                    c.x.round() as i32
-                } else {
-                    c.y.round() as i32
-                };
+                let centre = if along_rows { c.x.round() as i32 } else { c.y.round() as i32 };
                 // +1 when the outside lies toward increasing coordinate.
-                let out_dir = if along_rows {
-                    n.x.signum() as i32
-                } else {
-                    n.y.signum() as i32
-                };
+                let out_dir = if along_rows { n.x.signum() as i32 } else { n.y.signum() as i32 };
                 let sample = |o: i32| {
                     if along_rows {
                         px(img, centre + o, s)
@@ -563,9 +520,8 @@ impl CornerDetector {
             return Err(DetectionFailure::MarkNotFound);
         }
         let mark = sum / n;
-        let best = (0..4)
-            .min_by(|&a, &b| (corners[a] - mark).norm().total_cmp(&(corners[b] - mark).norm()))
-            .expect("4");
+        let best =
+            (0..4).min_by(|&a, &b| (corners[a] - mark).norm().total_cmp(&(corners[b] - mark).norm())).expect("4");
         // The mark sits a quarter of the way along the diagonal from its corner; anything far
         // from that is not the mark (a hole from an occluder, say).
         let expected = corners[best] + (centroid - corners[best]) * 0.5;

@@ -119,10 +119,7 @@ impl FeatureSource for PixelPipeline {
                 }
             }
         }
-        for (i, r) in match_stereo(&self.rig, &m.left, &m.right, self.row_tolerance_px)
-            .into_iter()
-            .enumerate()
-        {
+        for (i, r) in match_stereo(&self.rig, &m.left, &m.right, self.row_tolerance_px).into_iter().enumerate() {
             if let Some(Err(e)) = r {
                 m.rejected[i] = Some(e);
                 m.left[i] = None;
@@ -161,11 +158,7 @@ impl FeatureSource for IdealSource {
     }
 
     fn measure(&mut self, _left: Option<&GrayImage>, _right: Option<&GrayImage>, truth: &Truth) -> StereoMeasurement {
-        let mut m = StereoMeasurement {
-            left: truth.left,
-            right: truth.right,
-            ..Default::default()
-        };
+        let mut m = StereoMeasurement { left: truth.left, right: truth.right, ..Default::default() };
         if let Some(n) = self.noise {
             for p in m.left.iter_mut().chain(m.right.iter_mut()).flatten() {
                 p.x += n.sample(&mut self.rng);

@@ -36,30 +36,17 @@ pub fn match_pair(
     row_tolerance_px: f64,
 ) -> Result<StereoMatch, MatchFailure> {
     let nl = rig.left.normalized_from_pixel(left).ok_or(MatchFailure::Undistortion)?;
-    let nr = rig
-        .right
-        .normalized_from_pixel(right)
-        .ok_or(MatchFailure::Undistortion)?;
+    let nr = rig.right.normalized_from_pixel(right).ok_or(MatchFailure::Undistortion)?;
     let rows_apart = (nl.y - nr.y).abs() * rig.left.fy;
     if !(rows_apart <= row_tolerance_px) {
-        return Err(MatchFailure::RowMismatch {
-            rows_apart,
-            tolerance: row_tolerance_px,
-        });
+        return Err(MatchFailure::RowMismatch { rows_apart, tolerance: row_tolerance_px });
     }
     let disparity_px = (nl.x - nr.x) * rig.left.fx;
     if !(disparity_px > 0.0) {
         return Err(MatchFailure::NonPositiveDisparity { disparity_px });
     }
-    let t = rig
-        .triangulate(left, right)
-        .map_err(|_| MatchFailure::NonPositiveDisparity { disparity_px })?;
-    Ok(StereoMatch {
-        left,
-        right,
-        point_in_rig: t.point_in_rig,
-        depth: t.point_in_rig.z,
-    })
+    let t = rig.triangulate(left, right).map_err(|_| MatchFailure::NonPositiveDisparity { disparity_px })?;
+    Ok(StereoMatch { left, right, point_in_rig: t.point_in_rig, depth: t.point_in_rig.z })
 }
 
 /// Matches the corners of both images index by index (the face's mark numbers them the same way

@@ -11,12 +11,7 @@ pub const CUBE: f64 = 0.05;
 
 pub fn corners_in_cube() -> [Point3<f64>; POINTS] {
     let h = CUBE / 2.0;
-    [
-        Point3::new(-h, -h, h),
-        Point3::new(h, -h, h),
-        Point3::new(h, h, h),
-        Point3::new(-h, h, h),
-    ]
+    [Point3::new(-h, -h, h), Point3::new(h, -h, h), Point3::new(h, h, h), Point3::new(-h, h, h)]
 }
 
 pub fn rig() -> StereoRig {
@@ -107,12 +102,7 @@ pub fn run_free_goal(
     let mut ctl = Ibvs::new(config, rig, goal).unwrap();
     let mut pending: VecDeque<Vector6<f64>> = (0..config.latency_frames).map(|_| Vector6::zeros()).collect();
     let mut pose = world_from_rig;
-    let mut trace = Trace {
-        error_px: vec![],
-        world_from_rig: vec![],
-        stages: vec![],
-        twists: vec![],
-    };
+    let mut trace = Trace { error_px: vec![], world_from_rig: vec![], stages: vec![], twists: vec![] };
     for k in 0..steps {
         let t = k as f64 * dt;
         let rig_from_cube = pose.inverse() * world_from_cube(t);

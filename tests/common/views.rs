@@ -9,10 +9,7 @@ use stereo_servo::sim::world::{cube_object, face_corners, table_object, Table};
 pub const SIZE: f64 = 0.05;
 
 pub fn world_from_cube(yaw: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(0.45, 0.0, SIZE / 2.0),
-        UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
-    )
+    Isometry3::from_parts(Translation3::new(0.45, 0.0, SIZE / 2.0), UnitQuaternion::from_euler_angles(0.0, 0.0, yaw))
 }
 
 pub fn scene(world_from_cube: &Isometry3<f64>) -> Scene {
@@ -51,11 +48,7 @@ pub fn truth(
     world_from_camera: &Isometry3<f64>,
     world_from_cube: &Isometry3<f64>,
 ) -> [Point2<f64>; 4] {
-    face_corners(SIZE).map(|c| {
-        camera
-            .project(&(world_from_camera.inverse() * world_from_cube * c))
-            .unwrap()
-    })
+    face_corners(SIZE).map(|c| camera.project(&(world_from_camera.inverse() * world_from_cube * c)).unwrap())
 }
 
 /// A random oblique view with the whole face well inside the image: (world_from_cube, world_from_camera).
@@ -68,11 +61,7 @@ pub fn random_view(
     loop {
         let cube = world_from_cube(super::uniform(rng, -3.14, 3.14));
         let d = super::uniform(rng, dmin, dmax);
-        let aim = Vector3::new(
-            super::uniform(rng, -0.3, 0.3) * d,
-            super::uniform(rng, -0.2, 0.2) * d,
-            0.0,
-        );
+        let aim = Vector3::new(super::uniform(rng, -0.3, 0.3) * d, super::uniform(rng, -0.2, 0.2) * d, 0.0);
         let cam = camera_pose(
             &cube,
             d,
