@@ -1,24 +1,24 @@
 //! One stereo pair, render plus read back, at 640 × 480 and 1280 × 960, gray, 1 and 4 samples;
 //! and the same pipelined (frame k+1 submitted before frame k is read).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use stereo_servo::camera::Intrinsics;
 use stereo_servo::render::{self, PixelFormat, RenderConfig, Renderer, Scene};
 use stereo_servo::robot::urdf;
-use stereo_servo::sim::world::{cube_object, push_arm, table_object, Table};
+use stereo_servo::sim::world::{cube_object, look_at, push_arm, table_object, Table};
 
+/// A realistic eye-in-hand view: the rig 0.3 m above the cube, the table filling the image.
 fn scene() -> (Scene, Isometry3<f64>) {
     let prbt = urdf::prbt();
-    let q = [0.0, 0.6, 1.6, 0.0, 0.95, 0.0];
+    let cube =
+        Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.025), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3));
+    let world_from_rig = look_at(&(cube * Point3::new(0.06, 0.04, 0.32)), &(cube * Point3::origin()), &Vector3::x());
+    let q = prbt.inverse_kinematics("rig", &world_from_rig, &[0.0, 0.3, -1.6, 0.0, -1.24, 0.0]).unwrap();
     let mut s = Scene::default();
     s.objects.push(table_object(&Table::default()));
-    s.objects.push(cube_object(
-        Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.025), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3)),
-        0.05,
-    ));
+    s.objects.push(cube_object(cube, 0.05));
     push_arm(&mut s, &prbt, &q, &Isometry3::identity());
-    let rig = prbt.forward(&q, "rig").unwrap();
-    (s, rig)
+    (s, world_from_rig)
 }
 
 fn bench(c: &mut Criterion) {

@@ -23,41 +23,20 @@ struct VertexIn {
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
-    @location(0) normal_world: vec3<f32>,
-    @location(1) object_pos: vec3<f32>,
-    @location(2) world_pos: vec3<f32>,
-    @location(3) color: vec4<f32>,
-    @location(4) @interpolate(flat) material: u32,
-    @location(5) object_normal: vec3<f32>,
+    // Lit colour: the faces are flat and the light directional, so lighting per vertex is exact
+    // on boxes and smooth enough on cylinders; few varyings keep a software rasterizer fast.
+    @location(0) color: vec3<f32>,
+    // The target's top face: object x, y (for the mark); the table: world x, y (for the checker).
+    @location(1) uv: vec2<f32>,
+    // 0 plain, 1 target top face (unlit, with the mark), 2 checker.
+    @location(2) @interpolate(flat) pattern: u32,
 };
-
-@vertex
-fn vs_main(in: VertexIn) -> VertexOut {
-    let model = mat4x4<f32>(in.m0, in.m1, in.m2, in.m3);
-    let world = model * vec4<f32>(in.position, 1.0);
-    let s = in.scale_material.xyz;
-    var out: VertexOut;
-    out.clip = view.clip_from_world * world;
-    // model = R·S, so model·(n / s²) = R·(n / s): the correctly transformed normal direction.
-    let m3 = mat3x3<f32>(in.m0.xyz, in.m1.xyz, in.m2.xyz);
-    out.normal_world = m3 * (in.normal / (s * s));
-    out.object_pos = in.position;
-    out.world_pos = world.xyz;
-    out.color = in.color;
-    out.material = u32(in.scale_material.w + 0.5);
-    out.object_normal = in.normal;
-    return out;
-}
 
 // Material 1, the target cube (unit cube coordinates): the top face (+z) white with a dark square
 // mark near corner 0 at (-0.5, -0.5); the other faces in distinct greys, so the top face stands
-// apart from them in any view.
-fn target_albedo(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+// apart from them in any view. Keep in step with TARGET_ALBEDO in src/render/scene.rs.
+fn target_albedo(n: vec3<f32>) -> vec3<f32> {
     if (n.z > 0.5) {
-        let mark = abs(p.x + 0.25) < 0.08 && abs(p.y + 0.25) < 0.08;
-        if (mark) {
-            return vec3<f32>(0.08, 0.08, 0.08);
-        }
         return vec3<f32>(0.97, 0.97, 0.97);
     }
     if (n.z < -0.5) {
@@ -75,28 +54,49 @@ fn target_albedo(p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(0.40, 0.38, 0.15);
 }
 
-fn shade(in: VertexOut) -> vec3<f32> {
+@vertex
+fn vs_main(in: VertexIn) -> VertexOut {
+    let model = mat4x4<f32>(in.m0, in.m1, in.m2, in.m3);
+    let world = model * vec4<f32>(in.position, 1.0);
+    let s = in.scale_material.xyz;
+    let material = u32(in.scale_material.w + 0.5);
+    // model = R·S, so model·(n / s²) = R·(n / s): the correctly transformed normal direction.
+    let m3 = mat3x3<f32>(in.m0.xyz, in.m1.xyz, in.m2.xyz);
+    let n = normalize(m3 * (in.normal / (s * s)));
+    let ambient = view.light.w;
+    var light = ambient + (1.0 - ambient) * max(dot(n, normalize(view.light.xyz)), 0.0);
     var albedo = in.color.rgb;
-    var lit = true;
-    if (in.material == 1u) {
-        albedo = target_albedo(in.object_pos, in.object_normal);
-        if (in.object_normal.z > 0.5) {
+    var out: VertexOut;
+    out.pattern = 0u;
+    out.uv = world.xy;
+    if (material == 1u) {
+        albedo = target_albedo(in.normal);
+        if (in.normal.z > 0.5) {
             // The top face is uniformly lit so that its brightness does not depend on the pose.
-            lit = false;
+            light = 1.0;
+            out.pattern = 1u;
+            out.uv = in.position.xy;
         }
-    } else if (in.material == 2u) {
+    } else if (material == 2u) {
+        out.pattern = 2u;
+    }
+    out.clip = view.clip_from_world * world;
+    out.color = albedo * light;
+    return out;
+}
+
+fn shade(in: VertexOut) -> vec3<f32> {
+    if (in.pattern == 1u) {
+        let mark = abs(in.uv.x + 0.25) < 0.08 && abs(in.uv.y + 0.25) < 0.08;
+        return select(in.color, vec3<f32>(0.08, 0.08, 0.08), mark);
+    }
+    if (in.pattern == 2u) {
         // Table: a 5 cm checker in world x, y.
-        let c = floor(in.world_pos.x / 0.05) + floor(in.world_pos.y / 0.05);
+        let c = floor(in.uv.x / 0.05) + floor(in.uv.y / 0.05);
         let odd = c - 2.0 * floor(c / 2.0);
-        albedo = albedo * select(1.0, 0.8, odd > 0.5);
+        return in.color * select(1.0, 0.8, odd > 0.5);
     }
-    var light = 1.0;
-    if (lit) {
-        let n = normalize(in.normal_world);
-        let ambient = view.light.w;
-        light = ambient + (1.0 - ambient) * max(dot(n, normalize(view.light.xyz)), 0.0);
-    }
-    return albedo * light;
+    return in.color;
 }
 
 @fragment

@@ -1,11 +1,15 @@
-// The target cube drawn with exact, analytic pixel coverage: a sensor that integrates light over
-// each pixel's square (a box filter), at the cost of one sample per pixel.
+// The target cube drawn with analytic pixel coverage: a sensor that integrates light over each
+// pixel's square (a box filter), at the cost of one sample per pixel.
 //
 // The CPU projects the cube's visible faces (and the mark on the top face) into the image; this
-// shader draws one screen-space rectangle around them and, per pixel, clips the pixel's square
-// against each projected face polygon (Sutherland–Hodgman) to get the exact fraction it covers.
-// Visible faces of a convex body do not overlap, so the pixel's colour is Σ coverage·colour plus
-// (1 − Σ coverage) of what lies behind: premultiplied "over" blending does exactly that.
+// shader draws one screen-space rectangle around them and, per pixel, computes the fraction of the
+// pixel's square that each face covers. Along an edge that fraction is the exact box filter of a
+// half-plane (a closed form in the pixel centre's distance to the edge and the edge's direction);
+// where two edges of one face meet inside a pixel (its corners) the two fractions multiply, an
+// approximation confined to the few pixels at the corners, which the corner detector's line fits
+// leave out. Visible faces of a convex body do not overlap, so the pixel's colour is
+// Σ coverage·colour plus (1 − Σ coverage) of what lies behind: premultiplied "over" blending.
+// The code is straight-line on purpose: a software rasterizer runs every branch for every pixel.
 
 struct Target {
     // Four polygons of four corners each, framebuffer pixels (y down), counter-clockwise on screen
@@ -19,6 +23,9 @@ struct Target {
     depth: vec4<f32>,
     // Plane of each face polygon in the camera's optical frame: n·X = w.
     planes: array<vec4<f32>, 3>,
+    // Edge k of polygon p as lines[4p + k] = (nx, ny, c, 0): n·x + c is the distance (pixels) of
+    // framebuffer point x inside the edge.
+    lines: array<vec4<f32>, 16>,
 };
 
 struct Overlay {
@@ -53,59 +60,29 @@ fn vs_overlay(@builtin(vertex_index) v: u32, @builtin(instance_index) i: u32) ->
     return out;
 }
 
-fn corner_of(t: Target, poly: u32, k: u32) -> vec2<f32> {
-    let v = t.pts[poly * 2u + k / 2u];
-    if (k % 2u == 0u) {
-        return v.xy;
-    }
-    return v.zw;
+// Targets are read in place through their index: copying the 272-byte struct into each call is
+// what a software rasterizer would otherwise spend its time on.
+// The box-filtered coverage of the pixel square centred at distance d inside a half-plane whose
+// unit normal is n: 0 far outside, 1 far inside, quadratic where a pixel corner crosses the edge.
+fn half_plane(d: f32, n: vec2<f32>) -> f32 {
+    // (An absent polygon has zero normals: a small floor keeps its coverage 0 rather than NaN.)
+    let a = max(max(abs(n.x), abs(n.y)), 1e-6);
+    let b = min(abs(n.x), abs(n.y));
+    let t = clamp(d + 0.5 * (a + b), 0.0, a + b);
+    let ramp = (t - 0.5 * b) / a;
+    let toe = t * t / (2.0 * a * max(b, 1e-6));
+    let shoulder = 1.0 - (a + b - t) * (a + b - t) / (2.0 * a * max(b, 1e-6));
+    return select(select(ramp, shoulder, t > a), toe, t < b);
 }
 
-// Area of the unit pixel square with corner `origin` inside the convex polygon `poly` of `t`.
-fn coverage(t: Target, poly: u32, origin: vec2<f32>) -> f32 {
-    var p: array<vec2<f32>, 12>;
-    var n = 4u;
-    p[0] = vec2<f32>(0.0, 0.0);
-    p[1] = vec2<f32>(1.0, 0.0);
-    p[2] = vec2<f32>(1.0, 1.0);
-    p[3] = vec2<f32>(0.0, 1.0);
-    for (var e = 0u; e < 4u; e = e + 1u) {
-        // Pixel-local coordinates keep f32 precision.
-        let a = corner_of(t, poly, e) - origin;
-        let b = corner_of(t, poly, (e + 1u) % 4u) - origin;
-        let d = b - a;
-        var q: array<vec2<f32>, 12>;
-        var m = 0u;
-        for (var i = 0u; i < n; i = i + 1u) {
-            let cur = p[i];
-            let nxt = p[(i + 1u) % n];
-            // Inside: left of a→b in y-down coordinates with positive area, i.e. cross ≥ 0.
-            let dc = d.x * (cur.y - a.y) - d.y * (cur.x - a.x);
-            let dn = d.x * (nxt.y - a.y) - d.y * (nxt.x - a.x);
-            if (dc >= 0.0) {
-                q[m] = cur;
-                m = m + 1u;
-            }
-            if ((dc >= 0.0) != (dn >= 0.0)) {
-                q[m] = cur + (nxt - cur) * (dc / (dc - dn));
-                m = m + 1u;
-            }
-        }
-        n = m;
-        if (n == 0u) {
-            return 0.0;
-        }
-        for (var i = 0u; i < n; i = i + 1u) {
-            p[i] = q[i];
-        }
+// Coverage of the pixel centred at x by polygon p: the product of its four edges' half-planes.
+fn coverage(ti: u32, p: u32, x: vec2<f32>) -> f32 {
+    var c = 1.0;
+    for (var k = 0u; k < 4u; k = k + 1u) {
+        let l = overlay.targets[ti].lines[4u * p + k];
+        c = c * half_plane(dot(l.xy, x) + l.z, l.xy);
     }
-    var area = 0.0;
-    for (var i = 0u; i < n; i = i + 1u) {
-        let a = p[i];
-        let b = p[(i + 1u) % n];
-        area = area + a.x * b.y - b.x * a.y;
-    }
-    return clamp(0.5 * area, 0.0, 1.0);
+    return c;
 }
 
 struct Shaded {
@@ -114,35 +91,32 @@ struct Shaded {
 };
 
 fn shade(in: Out) -> Shaded {
-    let t = overlay.targets[in.target_index];
-    let origin = floor(in.clip.xy);
-    var rgb = vec3<f32>(0.0);
+    let ti = in.target_index;
+    let x = in.clip.xy;
+    let mark = coverage(ti, 3u, x) * overlay.targets[ti].colors[3].w;
+    var rgb = mark * overlay.targets[ti].colors[3].rgb;
     var alpha = 0.0;
-    var mark = 0.0;
-    if (t.colors[3].w > 0.5) {
-        mark = coverage(t, 3u, origin);
-        rgb = rgb + mark * t.colors[3].rgb;
-    }
     var best = 0.0;
-    var plane = t.planes[0];
+    var best_face = 0u;
     for (var f = 0u; f < 3u; f = f + 1u) {
-        if (t.colors[f].w > 0.5) {
-            var a = coverage(t, f, origin);
-            alpha = alpha + a;
-            if (a > best) {
-                best = a;
-                plane = t.planes[f];
-            }
-            if (f == 0u) {
-                // The mark lies inside face 0: that part of the face shows the mark's colour.
-                a = max(a - mark, 0.0);
-            }
-            rgb = rgb + a * t.colors[f].rgb;
+        let color = overlay.targets[ti].colors[f];
+        let a = coverage(ti, f, x) * color.w;
+        alpha = alpha + a;
+        if (a > best) {
+            best = a;
+            best_face = f;
         }
+        // The mark lies inside face 0: that part of face 0 shows the mark's colour.
+        let own = select(a, max(a - mark, 0.0), f == 0u);
+        rgb = rgb + own * color.rgb;
     }
     if (alpha <= 0.0) {
         discard;
     }
+    return finish(in, vec4<f32>(rgb, min(alpha, 1.0)), overlay.targets[ti].planes[best_face]);
+}
+
+fn finish(in: Out, color: vec4<f32>, plane: vec4<f32>) -> Shaded {
     // Depth of the most covering face's plane along this pixel's ray, so that anything in front
     // of the cube (a finger, a plate) hides it pixel by pixel.
     let k = overlay.intrinsics;
@@ -151,7 +125,7 @@ fn shade(in: Out) -> Shaded {
     let n = overlay.clip.x;
     let f = overlay.clip.y;
     var out: Shaded;
-    out.color = vec4<f32>(rgb, min(alpha, 1.0));
+    out.color = color;
     out.depth = clamp(f / (f - n) - f * n / ((f - n) * z), 0.0, 1.0);
     return out;
 }

@@ -28,7 +28,12 @@ pub fn unit_box() -> MeshData {
                 p[v] = b;
                 vertices.push(Vertex { position: p, normal: n });
             }
-            indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+            // Counter-clockwise seen from outside (back faces are culled).
+            if sign > 0.0 {
+                indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+            } else {
+                indices.extend_from_slice(&[base, base + 2, base + 1, base, base + 3, base + 2]);
+            }
         }
     }
     MeshData { vertices, indices }
@@ -55,7 +60,11 @@ pub fn unit_cylinder(segments: u32) -> MeshData {
             vertices.push(Vertex { position: [0.0, 0.0, z], normal: n });
             vertices.push(Vertex { position: [c0, s0, z], normal: n });
             vertices.push(Vertex { position: [c1, s1, z], normal: n });
-            indices.extend_from_slice(&[base, base + 1, base + 2]);
+            if z > 0.0 {
+                indices.extend_from_slice(&[base, base + 1, base + 2]);
+            } else {
+                indices.extend_from_slice(&[base, base + 2, base + 1]);
+            }
         }
     }
     MeshData { vertices, indices }

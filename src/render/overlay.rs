@@ -16,6 +16,7 @@ pub struct TargetGpu {
     pub bbox: [f32; 4],
     pub depth: [f32; 4],
     pub planes: [[f32; 4]; 3],
+    pub lines: [[f32; 4]; 16],
 }
 
 #[repr(C)]
@@ -133,6 +134,13 @@ fn write_poly(t: &mut TargetGpu, index: usize, poly: &[Vector2<f64>; 4], rgb: [f
         t.pts[index * 2 + k] = [a.x as f32, a.y as f32, b.x as f32, b.y as f32];
     }
     t.colors[index] = [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32, 1.0];
+    // Inside lies where cross(d, x − a) ≥ 0 for y-down, positive-area polygons: n = (−d.y, d.x)/|d|.
+    for k in 0..4 {
+        let (a, b) = (poly[k], poly[(k + 1) % 4]);
+        let d = b - a;
+        let n = Vector2::new(-d.y, d.x) / d.norm().max(1e-12);
+        t.lines[4 * index + k] = [n.x as f32, n.y as f32, -n.dot(&a) as f32, 0.0];
+    }
 }
 
 #[cfg(test)]

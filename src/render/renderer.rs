@@ -154,6 +154,10 @@ pub struct Renderer {
 const SHADER: &str = include_str!("../../shaders/scene.wgsl");
 const TARGET_SHADER: &str = include_str!("../../shaders/target.wgsl");
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// Triangles counter-clockwise seen from outside stay counter-clockwise in clip space: the
+/// projection flips y (image rows run down, clip y up) and the optical frame looks along +z,
+/// and the two flips cancel.
+const FRONT_FACE: wgpu::FrontFace = wgpu::FrontFace::Ccw;
 
 impl Renderer {
     pub fn new(gpu: Gpu) -> Self {
@@ -295,7 +299,12 @@ impl Renderer {
                     }),
                 ],
             },
-            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            // Closed meshes, counter-clockwise from outside: back faces never show, so skip them.
+            primitive: wgpu::PrimitiveState {
+                cull_mode: Some(wgpu::Face::Back),
+                front_face: FRONT_FACE,
+                ..Default::default()
+            },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
                 depth_write_enabled: Some(true),

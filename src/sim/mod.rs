@@ -1,4 +1,9 @@
 //! The simulation: the only module that knows all the others. It builds the world, renders it,
 //! runs vision and control, moves the arm, and records what happened.
 
+pub mod compare;
+pub mod driver;
+pub mod output;
+pub mod run;
+pub mod scenario;
 pub mod world;

@@ -1,0 +1,245 @@
+//! What a run writes: `log.csv` (one row per control step) and `summary.json`, with the columns,
+//! keys and metrics of SPEC §10. Files are written to a temporary name and renamed, so an
+//! interrupted run never leaves a half-written result.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use nalgebra::Isometry3;
+use serde::Serialize;
+
+use super::run::{Phase, RunOutcome, StepRecord};
+use super::scenario::Scenario;
+use crate::servo::POINTS;
+
+/// SPEC §10's metrics, computed from the step records of the servo phase (the approach is blind
+/// by design: the cube leaves the cameras' view as the gripper closes in).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Metrics {
+    pub converged: bool,
+    pub convergence_time_s: Option<f64>,
+    pub max_tracking_error_px: Option<f64>,
+    pub max_joint_velocity_deg_s: Option<f64>,
+    pub final_feature_error_px: Option<f64>,
+    pub vision_rms_error_px: Option<f64>,
+}
+
+/// Feature error threshold of the convergence time (SPEC §10).
+pub const CONVERGED_PX: f64 = 2.0;
+
+pub fn metrics(records: &[StepRecord]) -> Metrics {
+    let servo: Vec<&StepRecord> = records.iter().filter(|r| r.phase == Phase::Servo).collect();
+    // Convergence: the first time after which the error stays ≤ 2 px to the end of the servo phase.
+    let mut convergence = None;
+    for r in servo.iter().rev() {
+        if r.err_px.is_finite() && r.err_px <= CONVERGED_PX {
+            convergence = Some(r.t);
+        } else {
+            break;
+        }
+    }
+    let max_tracking = convergence.map(|tc| servo.iter().filter(|r| r.t >= tc).map(|r| r.err_px).fold(0.0, f64::max));
+    let max_dq = records
+        .iter()
+        .flat_map(|r| r.dq.iter())
+        .filter(|v| v.is_finite())
+        .map(|v| v.abs().to_degrees())
+        .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
+    let final_err = servo.last().map(|r| r.err_px).filter(|e| e.is_finite());
+    let (mut sq, mut n) = (0.0, 0usize);
+    for r in records {
+        for i in 0..POINTS {
+            for cam in 0..2 {
+                let (mu, mv) = (r.measured[i][2 * cam], r.measured[i][2 * cam + 1]);
+                let (tu, tv) = (r.truth[i][2 * cam], r.truth[i][2 * cam + 1]);
+                if mu.is_finite() && tu.is_finite() {
+                    sq += (mu - tu).powi(2) + (mv - tv).powi(2);
+                    n += 1;
+                }
+            }
+        }
+    }
+    Metrics {
+        converged: convergence.is_some(),
+        convergence_time_s: convergence,
+        max_tracking_error_px: max_tracking,
+        max_joint_velocity_deg_s: max_dq,
+        final_feature_error_px: final_err,
+        vision_rms_error_px: (n > 0).then(|| (sq / n as f64).sqrt()),
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CameraSummary {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Event {
+    pub t: f64,
+    pub what: String,
+}
+
+/// summary.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub controller: String,
+    pub predictor: String,
+    pub converged: bool,
+    pub convergence_time_s: Option<f64>,
+    pub max_tracking_error_px: Option<f64>,
+    pub max_joint_velocity_deg_s: Option<f64>,
+    pub final_feature_error_px: Option<f64>,
+    pub vision_rms_error_px: Option<f64>,
+    pub grasped: bool,
+    pub grasp_position_error_mm: Option<f64>,
+    pub grasp_orientation_error_deg: Option<f64>,
+    pub grasp_time_s: Option<f64>,
+    pub approach_started_s: Option<f64>,
+    pub target_lost_s: Option<f64>,
+    pub steps: usize,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub loop_rate_hz: f64,
+    pub renderer: String,
+    pub camera: CameraSummary,
+    pub baseline_m: f64,
+    pub cube_size_m: f64,
+    pub seed: u64,
+    pub feature_source: String,
+    pub noise_sigma: f64,
+    pub events: Vec<Event>,
+}
+
+impl Summary {
+    pub fn new(scenario: &Scenario, outcome: &RunOutcome, records: &[StepRecord], wall_time_s: f64) -> Summary {
+        let m = metrics(records);
+        let c = &scenario.camera;
+        let steps = records.len();
+        Summary {
+            scenario: scenario.name.clone(),
+            controller: scenario.controller.kind.as_str().to_string(),
+            predictor: scenario.controller.predictor.as_str().to_string(),
+            converged: m.converged,
+            convergence_time_s: m.convergence_time_s,
+            max_tracking_error_px: m.max_tracking_error_px,
+            max_joint_velocity_deg_s: m.max_joint_velocity_deg_s,
+            final_feature_error_px: m.final_feature_error_px,
+            vision_rms_error_px: m.vision_rms_error_px,
+            grasped: outcome.grasped,
+            grasp_position_error_mm: outcome.grasp_position_error_mm,
+            grasp_orientation_error_deg: outcome.grasp_orientation_error_deg,
+            grasp_time_s: outcome.grasp_time_s,
+            approach_started_s: outcome.approach_started_s,
+            target_lost_s: outcome.target_lost_s,
+            steps,
+            sim_time_s: steps as f64 * scenario.dt,
+            wall_time_s,
+            loop_rate_hz: if wall_time_s > 0.0 { steps as f64 / wall_time_s } else { 0.0 },
+            renderer: outcome.renderer.clone(),
+            camera: CameraSummary { width: c.width, height: c.height, fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy },
+            baseline_m: c.baseline_m,
+            cube_size_m: scenario.cube.size_m,
+            seed: scenario.seed,
+            feature_source: format!("{:?}", scenario.vision.source).to_lowercase(),
+            noise_sigma: c.noise_sigma,
+            events: outcome.events.iter().map(|(t, w)| Event { t: *t, what: w.clone() }).collect(),
+        }
+    }
+}
+
+/// The header of log.csv.
+pub fn csv_header() -> String {
+    let mut cols: Vec<String> = vec!["t".into(), "phase".into(), "stage".into()];
+    cols.extend((1..=6).map(|i| format!("q{i}")));
+    cols.extend((1..=6).map(|i| format!("dq{i}")));
+    for frame in ["flange", "rig", "cube"] {
+        for c in ["x", "y", "z", "qw", "qx", "qy", "qz"] {
+            cols.push(format!("{frame}_{c}"));
+        }
+    }
+    for i in 0..POINTS {
+        cols.extend([format!("ul{i}"), format!("vl{i}"), format!("ur{i}"), format!("vr{i}")]);
+        cols.extend([format!("ul{i}_true"), format!("vl{i}_true"), format!("ur{i}_true"), format!("vr{i}_true")]);
+        cols.extend([format!("z{i}"), format!("z{i}_true")]);
+    }
+    cols.extend(["err_px", "cond", "vx", "vy", "vz", "wx", "wy", "wz"].map(String::from));
+    cols.join(",")
+}
+
+fn num(out: &mut String, v: f64) {
+    use std::fmt::Write;
+    out.push(',');
+    if v.is_finite() {
+        // Shortest representation that round-trips: deterministic and exact.
+        let _ = write!(out, "{v}");
+    } else {
+        out.push_str("nan");
+    }
+}
+
+fn pose(out: &mut String, p: Option<&Isometry3<f64>>) {
+    match p {
+        Some(p) => {
+            let t = p.translation.vector;
+            let q = p.rotation.quaternion();
+            for v in [t.x, t.y, t.z, q.w, q.i, q.j, q.k] {
+                num(out, v);
+            }
+        }
+        None => (0..7).for_each(|_| num(out, f64::NAN)),
+    }
+}
+
+/// One row of log.csv.
+pub fn csv_row(r: &StepRecord) -> String {
+    let mut s = String::with_capacity(1024);
+    s.push_str(&format!("{}", r.t));
+    s.push(',');
+    s.push_str(r.phase.as_str());
+    s.push(',');
+    s.push_str(r.stage);
+    r.q.iter().for_each(|&v| num(&mut s, v));
+    r.dq.iter().for_each(|&v| num(&mut s, v));
+    pose(&mut s, r.world_from_flange.as_ref());
+    pose(&mut s, Some(&r.world_from_rig));
+    pose(&mut s, Some(&r.world_from_cube));
+    for i in 0..POINTS {
+        r.measured[i].iter().for_each(|&v| num(&mut s, v));
+        r.truth[i].iter().for_each(|&v| num(&mut s, v));
+        num(&mut s, r.depth[i]);
+        num(&mut s, r.depth_true[i]);
+    }
+    num(&mut s, r.err_px);
+    num(&mut s, r.cond);
+    r.twist.iter().for_each(|&v| num(&mut s, v));
+    s
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp: PathBuf = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)
+}
+
+/// log.csv as one string.
+pub fn csv(records: &[StepRecord]) -> String {
+    let mut s = csv_header();
+    s.push('\n');
+    for r in records {
+        s.push_str(&csv_row(r));
+        s.push('\n');
+    }
+    s
+}

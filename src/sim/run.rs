@@ -1,0 +1,705 @@
+//! The closed loop: world → renderer → vision → controller → joints → world, one fixed control
+//! period at a time, with the phases of a grasp (servo, approach, grasp, lift).
+
+use std::collections::VecDeque;
+
+use nalgebra::{DVector, Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3, Vector6};
+
+use super::scenario::{Platform, Scenario, SourceKind, TaskKind};
+use super::world::{cube_object, face_corners, push_arm, table_object, Table};
+use crate::camera::{Intrinsics, StereoRig};
+use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, ViewId};
+use crate::robot::{urdf, Chain, RobotError};
+use crate::servo::{
+    joints, Controller, ControllerKind, FreeFlyer, Goal, Ibvs, Observation, PredictorKind, Stage, POINTS,
+};
+use crate::vision::{FeatureSource, IdealSource, PixelPipeline, StereoMeasurement, Truth};
+
+/// Why a run could not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+    #[error("the start pose cannot be reached: {0}")]
+    StartUnreachable(RobotError),
+    #[error("the pre-grasp pose cannot be reached: {0}")]
+    GoalUnreachable(RobotError),
+    #[error("the robot description has no '{0}' link (the simulator needs 'rig' and 'tcp')")]
+    MissingLink(String),
+    #[error("at the start, corner {corner} of the cube is not in view of the {camera} camera: move the cube or change task.start_offset")]
+    NotInView { corner: usize, camera: &'static str },
+    #[error("the renderer: {0}")]
+    Render(#[from] crate::render::RenderError),
+    #[error("invalid setting: {0}")]
+    Invalid(String),
+}
+
+/// Phase of the task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    Servo,
+    Approach,
+    Lift,
+    Done,
+}
+
+impl Phase {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Phase::Servo => "servo",
+            Phase::Approach => "approach",
+            Phase::Lift => "lift",
+            Phase::Done => "done",
+        }
+    }
+}
+
+/// Everything recorded about one control step (one row of log.csv).
+#[derive(Debug, Clone)]
+pub struct StepRecord {
+    pub t: f64,
+    pub phase: Phase,
+    pub stage: &'static str,
+    pub q: [f64; 6],
+    pub dq: [f64; 6],
+    pub world_from_flange: Option<Isometry3<f64>>,
+    pub world_from_rig: Isometry3<f64>,
+    pub world_from_cube: Isometry3<f64>,
+    /// Measured (ul, vl, ur, vr) per corner, NaN where missing.
+    pub measured: [[f64; 4]; POINTS],
+    /// Exact projections, NaN where outside an image or behind a camera.
+    pub truth: [[f64; 4]; POINTS],
+    pub depth: [f64; POINTS],
+    pub depth_true: [f64; POINTS],
+    /// Feature error (SPEC §10), NaN when a feature is missing.
+    pub err_px: f64,
+    pub cond: f64,
+    pub twist: Vector6<f64>,
+}
+
+/// Events and results of a run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOutcome {
+    pub renderer: String,
+    pub grasped: bool,
+    pub grasp_position_error_mm: Option<f64>,
+    pub grasp_orientation_error_deg: Option<f64>,
+    pub approach_started_s: Option<f64>,
+    pub grasp_time_s: Option<f64>,
+    pub target_lost_s: Option<f64>,
+    pub events: Vec<(f64, String)>,
+    /// The desired features in pixels (ul, vl, ur, vr) per corner.
+    pub goal_px: [[f64; 4]; POINTS],
+}
+
+/// The frames a run renders, if asked: (step, left, right, external).
+pub type FrameSink<'a> = &'a mut dyn FnMut(usize, &image::GrayImage, &image::GrayImage, Option<&image::RgbaImage>);
+
+struct Views {
+    left: ViewId,
+    right: ViewId,
+    external: Option<ViewId>,
+}
+
+/// World-frame position of the cube's centre: least-squares velocity over a sliding window.
+#[derive(Default)]
+struct CubeTrack {
+    samples: VecDeque<(f64, Vector3<f64>)>,
+}
+
+impl CubeTrack {
+    fn push(&mut self, t: f64, p: Vector3<f64>) {
+        self.samples.push_back((t, p));
+        while self.samples.len() > 30 {
+            self.samples.pop_front();
+        }
+    }
+
+    /// (position at the last sample, velocity, time of the last sample).
+    fn estimate(&self) -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
+        let n = self.samples.len();
+        if n < 2 {
+            return self.samples.back().map(|(t, p)| (*p, Vector3::zeros(), *t));
+        }
+        let tm = self.samples.iter().map(|s| s.0).sum::<f64>() / n as f64;
+        let pm = self.samples.iter().map(|s| s.1).sum::<Vector3<f64>>() / n as f64;
+        let (mut num, mut den) = (Vector3::zeros(), 0.0);
+        for (t, p) in &self.samples {
+            num += (p - pm) * (t - tm);
+            den += (t - tm) * (t - tm);
+        }
+        let v = if den > 0.0 { num / den } else { Vector3::zeros() };
+        let (tl, _) = self.samples.back().expect("n ≥ 2");
+        Some((pm + v * (tl - tm), v, *tl))
+    }
+}
+
+fn nan4() -> [f64; 4] {
+    [f64::NAN; 4]
+}
+
+fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    (
+        target.translation.vector - current.translation.vector,
+        (target.rotation * current.rotation.inverse()).scaled_axis(),
+    )
+}
+
+/// One run of a scenario.
+pub struct Simulator<'r> {
+    pub scenario: Scenario,
+    chain: Option<Chain>,
+    rig_link: usize,
+    tcp_link: usize,
+    flange_link: Option<usize>,
+    renderer: Option<&'r mut Renderer>,
+    views: Option<Views>,
+    source: Box<dyn FeatureSource>,
+    controller: Ibvs,
+    noise: PixelNoise,
+    /// True cameras (rendering, truth) and the controller's model of them.
+    true_rig: StereoRig,
+    model_rig: StereoRig,
+    table: Table,
+    /// cube_from_rig at the pre-grasp pose, and rig_from_tcp.
+    cube_from_rig_goal: Isometry3<f64>,
+    rig_from_tcp: Isometry3<f64>,
+    goal_px: [[f64; 4]; POINTS],
+    // state
+    step: usize,
+    q: Vec<f64>,
+    dq: DVector<f64>,
+    flyer: FreeFlyer,
+    phase: Phase,
+    pending: VecDeque<Vector6<f64>>,
+    settled_since: Option<f64>,
+    approach: Option<(f64, Isometry3<f64>)>,
+    cube_track: CubeTrack,
+    tcp_from_cube: Option<Isometry3<f64>>,
+    lift_from: Option<(f64, Isometry3<f64>)>,
+    pub outcome: RunOutcome,
+}
+
+impl<'r> Simulator<'r> {
+    /// Prepares a run. `renderer` is needed unless the scenario uses the ideal feature source.
+    pub fn new(scenario: Scenario, renderer: Option<&'r mut Renderer>, external_view: bool) -> Result<Self, SimError> {
+        let sc = &scenario;
+        let true_cam = sc.camera.intrinsics();
+        let true_rig = StereoRig::new(true_cam, sc.camera.baseline_m).map_err(|e| SimError::Invalid(e.to_string()))?;
+        let model_rig = StereoRig::new(sc.controller_camera(), sc.controller_baseline())
+            .map_err(|e| SimError::Invalid(e.to_string()))?;
+        let chain = match sc.robot.platform {
+            Platform::Free => None,
+            Platform::Arm => Some(if sc.robot.urdf == "builtin" {
+                let mut c = urdf::prbt();
+                c.set_acceleration_limit(sc.robot.acceleration_limit);
+                c
+            } else {
+                urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit)?
+            }),
+        };
+        let link = |c: &Chain, n: &str| c.link_index(n).map_err(|_| SimError::MissingLink(n.to_string()));
+        let (rig_link, tcp_link, flange_link, rig_from_tcp) = match &chain {
+            Some(c) => {
+                if c.dof() != 6 {
+                    return Err(SimError::Invalid(format!("the arm has {} joints; the simulator logs six", c.dof())));
+                }
+                let (r, t) = (link(c, "rig")?, link(c, "tcp")?);
+                let q0 = vec![0.0; c.dof()];
+                let rig_from_tcp = c.forward_index(&q0, r).inverse() * c.forward_index(&q0, t);
+                (r, t, c.link_index("prbt_flange").ok(), rig_from_tcp)
+            }
+            // A free rig carries the same mount: tcp 0.055 m along +y and 0.06 m along +z.
+            None => (0, 0, None, Isometry3::translation(0.0, 0.055, 0.06)),
+        };
+        // Pre-grasp: the tool centre point `standoff` above the cube's centre, tool z down.
+        let cube_from_tcp_goal = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, sc.task.standoff_m),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        );
+        let cube_from_rig_goal = cube_from_tcp_goal * rig_from_tcp.inverse();
+        // The goal image is taught by showing: the true cameras' view at the pre-grasp pose, read
+        // through the controller's camera model.
+        let corners = face_corners(sc.cube.size_m);
+        let rig_from_cube_goal = cube_from_rig_goal.inverse();
+        let mut goal_px = [nan4(); POINTS];
+        let (mut left_px, mut right_px) = ([Point2::origin(); POINTS], [Point2::origin(); POINTS]);
+        for (i, c) in corners.iter().enumerate() {
+            let (l, r) = true_rig
+                .project(&(rig_from_cube_goal * c))
+                .ok_or_else(|| SimError::Invalid("goal behind the cameras".into()))?;
+            goal_px[i] = [l.x, l.y, r.x, r.y];
+            left_px[i] = l;
+            right_px[i] = r;
+        }
+        let goal = goal_from_pixels(&model_rig, &left_px, &right_px)
+            .ok_or_else(|| SimError::Invalid("the goal image cannot be read through the camera model".into()))?;
+        let mut controller_cfg = sc.controller;
+        controller_cfg.latency_frames = sc.latency_frames;
+        let controller = Ibvs::new(controller_cfg, model_rig, goal).map_err(SimError::Invalid)?;
+
+        // Start pose: relative to the pre-grasp rig pose.
+        let r = sc.task.start_rotation_deg.map(f64::to_radians);
+        let goal_rig_from_start = Isometry3::from_parts(
+            Translation3::from(Vector3::from(sc.task.start_offset)),
+            UnitQuaternion::from_euler_angles(r[0], r[1], r[2]),
+        );
+        let world_from_cube0 = sc.world_from_cube(0.0);
+        let world_from_rig0 = world_from_cube0 * cube_from_rig_goal * goal_rig_from_start;
+        let q = match &chain {
+            Some(c) => {
+                let seed = sc.robot.seed.to_vec();
+                // The pre-grasp pose must be reachable too, or the task is impossible.
+                c.inverse_kinematics("rig", &(world_from_cube0 * cube_from_rig_goal), &seed)
+                    .map_err(SimError::GoalUnreachable)?;
+                c.inverse_kinematics("rig", &world_from_rig0, &seed).map_err(SimError::StartUnreachable)?
+            }
+            None => vec![0.0; 6],
+        };
+        for (i, c) in corners.iter().enumerate() {
+            let p = world_from_rig0.inverse() * world_from_cube0 * c;
+            for (cam, name) in [(0, "left"), (1, "right")] {
+                let intr = true_rig.camera(cam);
+                let seen = intr.project(&(p - true_rig.camera_offset(cam))).filter(|px| intr.contains(px, 2.0));
+                if seen.is_none() {
+                    return Err(SimError::NotInView { corner: i, camera: name });
+                }
+            }
+        }
+        let source: Box<dyn FeatureSource> = match sc.vision.source {
+            SourceKind::Pixels => {
+                Box::new(PixelPipeline::new(model_rig, sc.vision.detector, sc.vision.row_tolerance_px))
+            }
+            SourceKind::Ideal => {
+                Box::new(IdealSource::new(sc.vision.ideal_noise_px, sc.seed).map_err(SimError::Invalid)?)
+            }
+        };
+        let mut renderer = renderer;
+        let views = match (&mut renderer, source.needs_images() || external_view) {
+            (Some(r), true) => {
+                let cfg = RenderConfig::new(true_cam, PixelFormat::Gray, sc.camera.samples);
+                let left = r.add_view(cfg)?;
+                let right = r.add_view(cfg)?;
+                let external = if external_view {
+                    Some(r.add_view(RenderConfig::new(Intrinsics::default(), PixelFormat::Rgba, 4))?)
+                } else {
+                    None
+                };
+                Some(Views { left, right, external })
+            }
+            (None, true) => return Err(SimError::Invalid("rendered features need a renderer".into())),
+            _ => None,
+        };
+        let renderer_name = renderer.as_ref().map(|r| r.adapter()).unwrap_or_else(|| "none (ideal features)".into());
+        let noise = PixelNoise::new(sc.camera.noise_sigma, sc.seed ^ 0x5eed).map_err(SimError::Invalid)?;
+        let dof = chain.as_ref().map_or(6, |c| c.dof());
+        Ok(Simulator {
+            flyer: FreeFlyer::new(world_from_rig0),
+            pending: (0..sc.latency_frames).map(|_| Vector6::zeros()).collect(),
+            scenario,
+            chain,
+            rig_link,
+            tcp_link,
+            flange_link,
+            renderer,
+            views,
+            source,
+            controller,
+            noise,
+            true_rig,
+            model_rig,
+            table: Table::default(),
+            cube_from_rig_goal,
+            rig_from_tcp,
+            goal_px,
+            step: 0,
+            q,
+            dq: DVector::zeros(dof),
+            phase: Phase::Servo,
+            settled_since: None,
+            approach: None,
+            cube_track: CubeTrack::default(),
+            tcp_from_cube: None,
+            lift_from: None,
+            outcome: RunOutcome { renderer: renderer_name, goal_px, ..Default::default() },
+        })
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn steps(&self) -> usize {
+        (self.scenario.duration_s / self.scenario.dt).round() as usize
+    }
+
+    fn world_from_rig(&self) -> Isometry3<f64> {
+        match &self.chain {
+            Some(c) => c.forward_index(&self.q, self.rig_link),
+            None => self.flyer.world_from_frame,
+        }
+    }
+
+    fn world_from_cube(&self, t: f64, world_from_rig: &Isometry3<f64>) -> Isometry3<f64> {
+        match self.tcp_from_cube {
+            Some(tcp_from_cube) => world_from_rig * self.rig_from_tcp * tcp_from_cube,
+            None => self.scenario.world_from_cube(t),
+        }
+    }
+
+    fn scene(&self, world_from_cube: &Isometry3<f64>) -> Scene {
+        let mut scene = Scene::default();
+        scene.objects.push(table_object(&self.table));
+        scene.objects.push(cube_object(*world_from_cube, self.scenario.cube.size_m));
+        if let Some(c) = &self.chain {
+            push_arm(&mut scene, c, &self.q, &Isometry3::identity());
+        }
+        scene
+    }
+
+    /// Advances one control period. Returns None when the run is over.
+    pub fn step(&mut self, frames: Option<FrameSink>) -> Result<Option<StepRecord>, SimError> {
+        if self.step >= self.steps() || self.phase == Phase::Done {
+            return Ok(None);
+        }
+        let sc = self.scenario.clone();
+        let dt = sc.dt;
+        let t = self.step as f64 * dt;
+        let world_from_rig = self.world_from_rig();
+        let world_from_cube = self.world_from_cube(t, &world_from_rig);
+        let rig_from_cube = world_from_rig.inverse() * world_from_cube;
+        let corners = face_corners(sc.cube.size_m);
+
+        // Exact projections, the truth beside the measurement.
+        let mut truth = Truth::default();
+        let mut truth_row = [nan4(); POINTS];
+        let mut depth_true = [0.0; POINTS];
+        for (i, c) in corners.iter().enumerate() {
+            let p = rig_from_cube * c;
+            depth_true[i] = p.z;
+            for cam in 0..2 {
+                let intr = self.true_rig.camera(cam);
+                if let Some(px) =
+                    intr.project(&(p - self.true_rig.camera_offset(cam))).filter(|px| intr.contains(px, 0.0))
+                {
+                    if cam == 0 {
+                        truth.left[i] = Some(px);
+                    } else {
+                        truth.right[i] = Some(px);
+                    }
+                    truth_row[i][2 * cam] = px.x;
+                    truth_row[i][2 * cam + 1] = px.y;
+                }
+            }
+        }
+
+        // Pixels and features: every frame while servoing (and, with --frames, always).
+        let looking = matches!(self.phase, Phase::Servo | Phase::Approach);
+        let mut measurement = StereoMeasurement::default();
+        if looking || frames.is_some() {
+            let scene = self.scene(&world_from_cube);
+            if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
+                let mut list = vec![
+                    (v.left, world_from_rig * self.true_rig.rig_from_left()),
+                    (v.right, world_from_rig * self.true_rig.rig_from_right()),
+                ];
+                let overview =
+                    super::world::look_at(&Point3::new(1.25, -1.0, 0.95), &Point3::new(0.3, 0.0, 0.2), &Vector3::z());
+                if let (Some(e), true) = (v.external, frames.is_some()) {
+                    list.push((e, overview));
+                }
+                r.render(&scene, &list)?;
+                let mut left = r.gray_image(v.left);
+                let mut right = r.gray_image(v.right);
+                self.noise.apply(&mut left);
+                self.noise.apply(&mut right);
+                if looking {
+                    measurement = self.source.measure(Some(&left), Some(&right), &truth);
+                }
+                if let Some(sink) = frames {
+                    let ext = v.external.filter(|_| true).map(|e| r.rgba_image(e));
+                    sink(self.step, &left, &right, ext.as_ref());
+                }
+            } else if looking {
+                measurement = self.source.measure(None, None, &truth);
+            }
+        }
+        let mut measured = [nan4(); POINTS];
+        for i in 0..POINTS {
+            if let Some(p) = measurement.left[i] {
+                measured[i][0] = p.x;
+                measured[i][1] = p.y;
+            }
+            if let Some(p) = measurement.right[i] {
+                measured[i][2] = p.x;
+                measured[i][3] = p.y;
+            }
+        }
+        let mut err_px: f64 = 0.0;
+        for i in 0..POINTS {
+            for k in 0..4 {
+                err_px = err_px.max((measured[i][k] - self.goal_px[i][k]).abs());
+            }
+            for cam in 0..2 {
+                let d = ((measured[i][2 * cam] - self.goal_px[i][2 * cam]).powi(2)
+                    + (measured[i][2 * cam + 1] - self.goal_px[i][2 * cam + 1]).powi(2))
+                .sqrt();
+                err_px = err_px.max(d);
+            }
+        }
+        if measured.iter().flatten().any(|v| v.is_nan()) {
+            err_px = f64::NAN;
+        }
+
+        // Control.
+        let mut stage = self.phase.as_str();
+        let mut cond = f64::NAN;
+        let mut depth = [f64::NAN; POINTS];
+        let twist = match self.phase {
+            Phase::Servo => {
+                let obs = self.observation(&measurement, &depth_true);
+                let out = self.controller.step(&obs, dt);
+                stage = out.stage.as_str();
+                cond = out.cond;
+                depth = out.depth;
+                if out.stage == Stage::Lost && self.outcome.target_lost_s.is_none() {
+                    self.outcome.target_lost_s = Some(t);
+                    self.outcome.events.push((t, "target lost: the arm stops".into()));
+                }
+                self.track_cube(t, &measurement, &world_from_rig);
+                if sc.task.kind == TaskKind::Grasp && self.chain.is_some() {
+                    self.check_settled(t, err_px, world_from_rig);
+                }
+                out.twist
+            }
+            Phase::Approach => self.approach_twist(t, &world_from_rig),
+            Phase::Lift => self.lift_twist(t, &world_from_rig),
+            Phase::Done => Vector6::zeros(),
+        };
+
+        // The command acts after the latency; the arm follows within its limits.
+        self.pending.push_back(twist);
+        let applied = self.pending.pop_front().unwrap_or_default();
+        let mut q_row = [f64::NAN; 6];
+        let mut dq_row = [f64::NAN; 6];
+        let world_from_flange = match (&self.chain, self.flange_link) {
+            (Some(c), f) => {
+                let jac = c.jacobian_local(&self.q, "rig").expect("rig exists");
+                let (dq_des, _) = joints::damped_inverse(&jac, &applied, &sc.robot.joints);
+                let (dq, _) = joints::limit(&self.q, &dq_des, &self.dq, &c.limits(), dt, &sc.robot.joints);
+                q_row.copy_from_slice(&self.q[..6]);
+                dq_row.copy_from_slice(&dq.as_slice()[..6]);
+                let flange = f.map(|f| c.forward_index(&self.q, f));
+                for (qi, d) in self.q.iter_mut().zip(dq.iter()) {
+                    *qi += d * dt;
+                }
+                self.dq = dq;
+                flange
+            }
+            (None, _) => {
+                self.flyer.step(&applied, dt);
+                None
+            }
+        };
+        let _ = self.tcp_link;
+        self.step += 1;
+        Ok(Some(StepRecord {
+            t,
+            phase: self.phase,
+            stage,
+            q: q_row,
+            dq: dq_row,
+            world_from_flange,
+            world_from_rig,
+            world_from_cube,
+            measured,
+            truth: truth_row,
+            depth,
+            depth_true,
+            err_px,
+            cond,
+            twist,
+        }))
+    }
+
+    /// Measured pixels to the controller's normalized coordinates (through its camera model).
+    fn observation(&self, m: &StereoMeasurement, depth_true: &[f64; POINTS]) -> Observation {
+        let mut obs = Observation { true_depth: Some(*depth_true), ..Default::default() };
+        for i in 0..POINTS {
+            obs.left[i] = m.left[i].and_then(|p| self.model_rig.left.normalized_from_pixel(p));
+            obs.right[i] = m.right[i].and_then(|p| self.model_rig.right.normalized_from_pixel(p));
+        }
+        obs
+    }
+
+    /// Triangulates the cube's corners (through the camera model) and tracks its centre in world.
+    fn track_cube(&mut self, t: f64, m: &StereoMeasurement, world_from_rig: &Isometry3<f64>) {
+        let mut pts = Vec::with_capacity(POINTS);
+        for i in 0..POINTS {
+            if let (Some(l), Some(r)) = (m.left[i], m.right[i]) {
+                if let Ok(tri) = self.model_rig.triangulate(l, r) {
+                    pts.push(world_from_rig * tri.point_in_rig);
+                }
+            }
+        }
+        if pts.len() == POINTS {
+            let centre = pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / POINTS as f64;
+            self.cube_track.push(t, centre);
+        }
+    }
+
+    fn check_settled(&mut self, t: f64, err_px: f64, world_from_rig: Isometry3<f64>) {
+        let sc = &self.scenario;
+        if err_px <= sc.task.converged_px {
+            let since = *self.settled_since.get_or_insert(t);
+            if t - since >= sc.task.settle_s {
+                // Start the approach from where the vision says the cube is.
+                let world_from_cube_est = self.estimated_cube(&world_from_rig);
+                self.approach = Some((t, world_from_cube_est));
+                self.phase = Phase::Approach;
+                self.outcome.approach_started_s = Some(t);
+                self.outcome.events.push((t, "converged: final approach along the tool axis".into()));
+            }
+        } else {
+            self.settled_since = None;
+        }
+    }
+
+    /// The cube's pose as the vision sees it: at the pre-grasp pose the rig sits at
+    /// cube_from_rig_goal, so the cube is where that puts it; the tracked centre corrects the position.
+    fn estimated_cube(&self, world_from_rig: &Isometry3<f64>) -> Isometry3<f64> {
+        let mut est = world_from_rig * self.cube_from_rig_goal.inverse();
+        if let Some((p, _, _)) = self.cube_track.estimate() {
+            let top = est.rotation * Vector3::new(0.0, 0.0, self.scenario.cube.size_m / 2.0);
+            // The tracked point is the top face's centre.
+            est.translation.vector = p - top;
+        }
+        est
+    }
+
+    /// The predicted cube velocity (zero without the predictor).
+    fn predicted_velocity(&self) -> Vector3<f64> {
+        if self.scenario.controller.predictor == PredictorKind::None {
+            return Vector3::zeros();
+        }
+        self.cube_track.estimate().map(|(_, v, _)| v).unwrap_or_default()
+    }
+
+    /// A Cartesian servo of the rig onto the moving reference: the pre-grasp pose closing along
+    /// the tool axis at the approach speed, the cube where its predicted motion puts it.
+    fn cartesian_twist(
+        &self,
+        world_from_rig: &Isometry3<f64>,
+        world_from_rig_ref: &Isometry3<f64>,
+        ff_world: Vector3<f64>,
+    ) -> Vector6<f64> {
+        let gain = 4.0;
+        let (ep, er) = pose_error(world_from_rig, world_from_rig_ref);
+        let v_world = ep * gain + ff_world;
+        let w_world = er * gain;
+        let r = world_from_rig.rotation.inverse();
+        let (v, w) = (r * v_world, r * w_world);
+        Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)
+    }
+
+    fn approach_twist(&mut self, t: f64, world_from_rig: &Isometry3<f64>) -> Vector6<f64> {
+        let sc = self.scenario.clone();
+        let (t0, cube0) = self.approach.expect("in approach");
+        let v = self.predicted_velocity();
+        let lead = (sc.latency_frames as f64 + 1.0) * sc.dt;
+        let mut cube_pred = cube0;
+        cube_pred.translation.vector += v * (t - t0 + lead);
+        let standoff = (sc.task.standoff_m - sc.task.approach_speed * (t - t0)).max(0.0);
+        let cube_from_tcp = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, standoff),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        );
+        let world_from_rig_ref = cube_pred * cube_from_tcp * self.rig_from_tcp.inverse();
+        let axis = world_from_rig_ref.rotation * (self.rig_from_tcp.rotation * Vector3::z());
+        let closing = if standoff > 0.0 { sc.task.approach_speed } else { 0.0 };
+        let twist = self.cartesian_twist(world_from_rig, &world_from_rig_ref, v + axis * closing);
+        let (ep, er) = pose_error(world_from_rig, &world_from_rig_ref);
+        let timeout = t - t0 > sc.task.standoff_m / sc.task.approach_speed + 2.0;
+        if standoff == 0.0 && ((ep.norm() < 1e-3 && er.norm() < 0.3f64.to_radians()) || timeout) {
+            self.close_gripper(t, world_from_rig);
+        }
+        twist
+    }
+
+    /// Closes the gripper and judges the grasp against the truth.
+    fn close_gripper(&mut self, t: f64, world_from_rig: &Isometry3<f64>) {
+        let sc = &self.scenario;
+        let world_from_tcp = world_from_rig * self.rig_from_tcp;
+        let world_from_cube = sc.world_from_cube(t);
+        let grasp = world_from_cube
+            * Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+            );
+        let (ep, _) = pose_error(&world_from_tcp, &grasp);
+        // Orientation error modulo the cube's quarter-turn symmetry about its vertical axis.
+        let rel = grasp.rotation.inverse() * world_from_tcp.rotation;
+        let angle = (0..4)
+            .map(|k| {
+                let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), k as f64 * std::f64::consts::FRAC_PI_2);
+                (turn * rel).angle()
+            })
+            .fold(f64::INFINITY, f64::min);
+        let (mm, deg) = (ep.norm() * 1000.0, angle.to_degrees());
+        self.outcome.grasp_position_error_mm = Some(mm);
+        self.outcome.grasp_orientation_error_deg = Some(deg);
+        self.outcome.grasp_time_s = Some(t);
+        if mm <= sc.task.grasp_tolerance_mm && deg <= sc.task.grasp_tolerance_deg {
+            self.outcome.grasped = true;
+            self.tcp_from_cube = Some(world_from_tcp.inverse() * world_from_cube);
+            self.outcome.events.push((t, format!("grasped: {mm:.2} mm, {deg:.2}° from the grasp pose")));
+        } else {
+            self.outcome.events.push((
+                t,
+                format!(
+                    "grasp missed: {mm:.2} mm, {deg:.2}° (tolerance {} mm, {}°)",
+                    sc.task.grasp_tolerance_mm, sc.task.grasp_tolerance_deg
+                ),
+            ));
+        }
+        self.lift_from = Some((t, *world_from_rig));
+        self.phase = Phase::Lift;
+    }
+
+    fn lift_twist(&mut self, t: f64, world_from_rig: &Isometry3<f64>) -> Vector6<f64> {
+        let (t0, start) = self.lift_from.expect("lifting");
+        let rise = (self.scenario.task.approach_speed * (t - t0)).min(0.05);
+        let mut target = start;
+        target.translation.vector.z += rise;
+        if t - t0 > 0.05 / self.scenario.task.approach_speed + 0.5 {
+            self.phase = Phase::Done;
+            self.outcome.events.push((t, "lifted: done".into()));
+        }
+        self.cartesian_twist(world_from_rig, &target, Vector3::zeros())
+    }
+
+    /// Which controller and predictor this run uses, as SPEC §10 names them.
+    pub fn controller_names(&self) -> (&'static str, &'static str) {
+        let c = &self.scenario.controller;
+        (
+            match c.kind {
+                ControllerKind::Mono => "mono",
+                ControllerKind::Stereo => "stereo",
+                ControllerKind::Switched => "switched",
+            },
+            c.predictor.as_str(),
+        )
+    }
+}
+
+/// The controller's goal from taught pixels: normalized through the model, depth from disparity.
+fn goal_from_pixels(rig: &StereoRig, left: &[Point2<f64>; POINTS], right: &[Point2<f64>; POINTS]) -> Option<Goal> {
+    let mut goal = Goal { left: [Vector2::zeros(); POINTS], right: [Vector2::zeros(); POINTS], depth: [0.0; POINTS] };
+    for i in 0..POINTS {
+        goal.left[i] = rig.left.normalized_from_pixel(left[i])?;
+        goal.right[i] = rig.right.normalized_from_pixel(right[i])?;
+        goal.depth[i] = rig.triangulate(left[i], right[i]).ok()?.point_in_rig.z;
+    }
+    Some(goal)
+}

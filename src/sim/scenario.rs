@@ -1,0 +1,501 @@
+//! Scenarios: everything a run needs, read from TOML. Every field has a default (so a scenario
+//! file states only what differs), unknown keys are errors that name the key and its line, and
+//! values are checked before a run starts.
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Intrinsics;
+use crate::servo::{ControllerConfig, JointConfig};
+use crate::vision::DetectorConfig;
+
+/// The built-in scenarios, by name (the TOML files of assets/scenarios, built into the binary).
+pub const BUILT_IN: &[(&str, &str)] = &[
+    ("grasp-moving", include_str!("../../assets/scenarios/grasp-moving.toml")),
+    ("grasp-static", include_str!("../../assets/scenarios/grasp-static.toml")),
+    ("rotate-180", include_str!("../../assets/scenarios/rotate-180.toml")),
+    ("free-camera", include_str!("../../assets/scenarios/free-camera.toml")),
+    ("track-circle", include_str!("../../assets/scenarios/track-circle.toml")),
+    ("noisy-calibration", include_str!("../../assets/scenarios/noisy-calibration.toml")),
+];
+
+/// The scenario `cargo run --release` runs.
+pub const DEFAULT: &str = "grasp-moving";
+
+/// Errors in a scenario: where and what.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ScenarioError {
+    #[error("no built-in scenario '{name}' and no such file; built-ins: {available}")]
+    Unknown { name: String, available: String },
+    #[error("cannot read scenario {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("scenario {source_name}: {message}")]
+    Parse { source_name: String, message: String },
+    #[error("scenario {source_name}: {key} = {value}: {message}")]
+    Invalid { source_name: String, key: String, value: String, message: String },
+    #[error("--set {0}: expected KEY=VALUE, e.g. --set camera.noise_sigma=5")]
+    BadOverride(String),
+}
+
+/// What the cube does over time (world frame, z up).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Motion {
+    /// Stays where it is.
+    Static,
+    /// Constant velocity (m/s).
+    Linear { velocity: [f64; 3] },
+    /// p(t) = p0 + amplitude·sin(2π·frequency·t + phase): peak speed 2π·f·|amplitude|.
+    Sinusoidal {
+        amplitude: [f64; 3],
+        frequency_hz: f64,
+        #[serde(default)]
+        phase_rad: f64,
+    },
+    /// A circle of `radius` in the table plane at `frequency_hz` revolutions per second.
+    Circular { radius: f64, frequency_hz: f64 },
+    /// Piecewise-linear through (time s, x, y, z) offsets, held after the last one.
+    Waypoints { points: Vec<[f64; 4]> },
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Motion::Static
+    }
+}
+
+impl Motion {
+    /// Offset of the cube from its start position at time t.
+    pub fn offset(&self, t: f64) -> Vector3<f64> {
+        let tau = std::f64::consts::TAU;
+        match self {
+            Motion::Static => Vector3::zeros(),
+            Motion::Linear { velocity } => Vector3::from(*velocity) * t,
+            Motion::Sinusoidal { amplitude, frequency_hz, phase_rad } => {
+                Vector3::from(*amplitude) * ((tau * frequency_hz * t + phase_rad).sin() - phase_rad.sin())
+            }
+            Motion::Circular { radius, frequency_hz } => {
+                let a = tau * frequency_hz * t;
+                Vector3::new(radius * (a.cos() - 1.0), radius * a.sin(), 0.0)
+            }
+            Motion::Waypoints { points } => {
+                let Some(first) = points.first() else { return Vector3::zeros() };
+                if t <= first[0] {
+                    return Vector3::new(first[1], first[2], first[3]);
+                }
+                for w in points.windows(2) {
+                    let (a, b) = (w[0], w[1]);
+                    if t <= b[0] {
+                        let s = (t - a[0]) / (b[0] - a[0]);
+                        return Vector3::new(a[1], a[2], a[3]) * (1.0 - s) + Vector3::new(b[1], b[2], b[3]) * s;
+                    }
+                }
+                let l = points[points.len() - 1];
+                Vector3::new(l[1], l[2], l[3])
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<(), (String, String, String)> {
+        match self {
+            Motion::Sinusoidal { frequency_hz, .. } | Motion::Circular { frequency_hz, .. }
+                if !(*frequency_hz >= 0.0) =>
+            {
+                Err(("cube.motion.frequency_hz".into(), frequency_hz.to_string(), "must be ≥ 0".into()))
+            }
+            Motion::Waypoints { points } if points.windows(2).any(|w| !(w[1][0] > w[0][0])) => {
+                Err(("cube.motion.points".into(), format!("{points:?}"), "times must increase".into()))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The camera pair and its sensor model. The intrinsics here are the true ones; `calibration`
+/// says what the controller believes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSection {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub baseline_m: f64,
+    /// Samples per pixel of the eye-in-hand views (1, or 4 for MSAA); the target cube is always
+    /// drawn with exact pixel coverage.
+    pub samples: u32,
+    /// Gaussian pixel noise, gray levels.
+    pub noise_sigma: f64,
+}
+
+impl Default for CameraSection {
+    fn default() -> Self {
+        let c = Intrinsics::default();
+        CameraSection {
+            width: c.width,
+            height: c.height,
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+            baseline_m: 0.10,
+            samples: 1,
+            noise_sigma: 0.0,
+        }
+    }
+}
+
+impl CameraSection {
+    pub fn intrinsics(&self) -> Intrinsics {
+        Intrinsics {
+            width: self.width,
+            height: self.height,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            ..Intrinsics::default()
+        }
+    }
+}
+
+/// Errors of the controller's camera model against the true cameras.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationSection {
+    /// Relative focal-length error: the controller uses fx·(1 + e), fy·(1 + e).
+    pub focal_error: f64,
+    /// Principal-point error, pixels.
+    pub principal_point_error_px: [f64; 2],
+    /// Relative baseline error.
+    pub baseline_error: f64,
+}
+
+/// The target cube.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CubeSection {
+    pub size_m: f64,
+    /// Start position of the cube's centre on the table, world x, y (m).
+    pub position: [f64; 2],
+    pub yaw_deg: f64,
+    pub motion: Motion,
+}
+
+impl Default for CubeSection {
+    fn default() -> Self {
+        CubeSection { size_m: 0.05, position: [0.5, 0.0], yaw_deg: 0.0, motion: Motion::Static }
+    }
+}
+
+/// What the run does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskKind {
+    /// Servo to the pre-grasp features, approach along the tool axis, grasp.
+    Grasp,
+    /// Servo to the pre-grasp features and keep tracking them.
+    Track,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskSection {
+    pub kind: TaskKind,
+    /// Distance of the tool centre point above the cube's centre at the pre-grasp pose, m.
+    pub standoff_m: f64,
+    /// The servo phase ends when the feature error stays ≤ this for `settle_s`.
+    pub converged_px: f64,
+    pub settle_s: f64,
+    /// Speed of the final approach along the tool axis, m/s.
+    pub approach_speed: f64,
+    /// The grasp succeeds when the tool centre point is within these of the grasp pose.
+    pub grasp_tolerance_mm: f64,
+    pub grasp_tolerance_deg: f64,
+    /// How the run starts: the rig's pose relative to the pre-grasp rig pose (translation in
+    /// the pre-grasp rig frame, m; then roll, pitch, yaw in degrees).
+    pub start_offset: [f64; 3],
+    pub start_rotation_deg: [f64; 3],
+}
+
+impl Default for TaskSection {
+    fn default() -> Self {
+        TaskSection {
+            kind: TaskKind::Grasp,
+            standoff_m: 0.22,
+            converged_px: 1.0,
+            settle_s: 0.3,
+            approach_speed: 0.12,
+            grasp_tolerance_mm: 5.0,
+            grasp_tolerance_deg: 3.0,
+            start_offset: [0.06, 0.05, -0.14],
+            start_rotation_deg: [8.0, -6.0, 35.0],
+        }
+    }
+}
+
+/// Where the camera pair is mounted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Platform {
+    /// On the PRBT's flange (the robot description's `rig` frame).
+    Arm,
+    /// A free-flying rig with no arm (pure IBVS).
+    Free,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSection {
+    pub platform: Platform,
+    /// "builtin" (assets/prbt.urdf) or a path to a URDF with `rig` and `tcp` links.
+    pub urdf: String,
+    pub acceleration_limit: f64,
+    /// Seed configuration for the inverse kinematics of the start pose.
+    pub seed: [f64; 6],
+    pub joints: JointConfig,
+}
+
+impl Default for RobotSection {
+    fn default() -> Self {
+        RobotSection {
+            platform: Platform::Arm,
+            urdf: "builtin".into(),
+            acceleration_limit: crate::robot::PRBT_ACCELERATION_LIMIT,
+            seed: [0.0, 0.3, -1.6, 0.0, -1.24, 0.0],
+            joints: JointConfig::default(),
+        }
+    }
+}
+
+/// Where features come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceKind {
+    /// Rendered pixels through the corner detector (the default).
+    Pixels,
+    /// Exact projections plus `ideal_noise_px` Gaussian noise, without rendering.
+    Ideal,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VisionSection {
+    pub source: SourceKind,
+    pub ideal_noise_px: f64,
+    /// Largest row difference of a left–right pair, pixels.
+    pub row_tolerance_px: f64,
+    pub detector: DetectorConfig,
+}
+
+impl Default for VisionSection {
+    fn default() -> Self {
+        VisionSection {
+            source: SourceKind::Pixels,
+            ideal_noise_px: 0.0,
+            row_tolerance_px: 1.5,
+            detector: DetectorConfig::default(),
+        }
+    }
+}
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub seed: u64,
+    pub duration_s: f64,
+    /// Control period = camera frame period, s.
+    pub dt: f64,
+    /// Frames between capture and the command acting on the arm.
+    pub latency_frames: usize,
+    pub camera: CameraSection,
+    pub calibration: CalibrationSection,
+    pub cube: CubeSection,
+    pub task: TaskSection,
+    pub robot: RobotSection,
+    pub vision: VisionSection,
+    pub controller: ControllerConfig,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Scenario {
+            name: "custom".into(),
+            description: String::new(),
+            seed: 1,
+            duration_s: 10.0,
+            dt: 0.02,
+            latency_frames: 1,
+            camera: CameraSection::default(),
+            calibration: CalibrationSection::default(),
+            cube: CubeSection::default(),
+            task: TaskSection::default(),
+            robot: RobotSection::default(),
+            vision: VisionSection::default(),
+            controller: ControllerConfig::default(),
+        }
+    }
+}
+
+/// Sets `key` (dotted path) in a TOML table to `value` (parsed as TOML, else taken as a string).
+fn set_key(root: &mut toml::Table, key: &str, value: &str) -> Result<(), ScenarioError> {
+    let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut table = root;
+    for part in &parts[..parts.len() - 1] {
+        let entry = table.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = entry
+            .as_table_mut()
+            .ok_or_else(|| ScenarioError::BadOverride(format!("{key}={value} ({part} is not a table)")))?;
+    }
+    table.insert(parts[parts.len() - 1].to_string(), parsed);
+    Ok(())
+}
+
+impl Scenario {
+    /// A built-in scenario by name, or a TOML file by path, with `KEY=VALUE` overrides applied.
+    pub fn load(name_or_path: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        let (text, source_name) = match BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
+            Some((n, t)) => (t.to_string(), format!("built-in '{n}'")),
+            None => {
+                let path = Path::new(name_or_path);
+                if !path.exists() {
+                    return Err(ScenarioError::Unknown {
+                        name: name_or_path.to_string(),
+                        available: BUILT_IN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+                    });
+                }
+                let text = std::fs::read_to_string(path)
+                    .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+                (text, path.display().to_string())
+            }
+        };
+        Self::parse(&text, &source_name, overrides)
+    }
+
+    /// Parses scenario text; `source_name` names it in errors.
+    pub fn parse(text: &str, source_name: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        let parse_err = |message: String| ScenarioError::Parse { source_name: source_name.to_string(), message };
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_err(e.to_string()))?;
+        for o in overrides {
+            let (k, v) = o.split_once('=').ok_or_else(|| ScenarioError::BadOverride(o.clone()))?;
+            set_key(&mut table, k.trim(), v.trim())?;
+        }
+        // Re-serialize so that errors point at lines of the (overridden) document.
+        let merged = toml::to_string(&table).map_err(|e| parse_err(e.to_string()))?;
+        let scenario: Scenario = if overrides.is_empty() {
+            toml::from_str(text).map_err(|e| parse_err(e.to_string()))?
+        } else {
+            toml::from_str(&merged).map_err(|e| parse_err(format!("after --set: {e}")))?
+        };
+        scenario.validate(source_name)?;
+        Ok(scenario)
+    }
+
+    /// Checks ranges and consistency.
+    pub fn validate(&self, source_name: &str) -> Result<(), ScenarioError> {
+        let bad = |key: &str, value: String, message: &str| ScenarioError::Invalid {
+            source_name: source_name.to_string(),
+            key: key.to_string(),
+            value,
+            message: message.to_string(),
+        };
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(key, v.to_string(), "must be a positive number"))
+            }
+        };
+        positive("dt", self.dt)?;
+        positive("duration_s", self.duration_s)?;
+        if self.duration_s / self.dt > 2.0e6 {
+            return Err(bad("duration_s", self.duration_s.to_string(), "more than 2 000 000 control steps"));
+        }
+        let c = &self.camera;
+        if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
+            return Err(bad("camera.width/height", format!("{}x{}", c.width, c.height), "must lie in 1..=8192"));
+        }
+        positive("camera.fx", c.fx)?;
+        positive("camera.fy", c.fy)?;
+        positive("camera.baseline_m", c.baseline_m)?;
+        if !(c.noise_sigma >= 0.0 && c.noise_sigma.is_finite()) {
+            return Err(bad("camera.noise_sigma", c.noise_sigma.to_string(), "must be ≥ 0 gray levels"));
+        }
+        if c.samples != 1 && c.samples != 4 {
+            return Err(bad("camera.samples", c.samples.to_string(), "allowed values: 1, 4"));
+        }
+        if !(self.calibration.focal_error > -0.5 && self.calibration.focal_error < 0.5) {
+            return Err(bad(
+                "calibration.focal_error",
+                self.calibration.focal_error.to_string(),
+                "must lie in (−0.5, 0.5)",
+            ));
+        }
+        if !(self.calibration.baseline_error > -0.5 && self.calibration.baseline_error < 0.5) {
+            return Err(bad(
+                "calibration.baseline_error",
+                self.calibration.baseline_error.to_string(),
+                "must lie in (−0.5, 0.5)",
+            ));
+        }
+        positive("cube.size_m", self.cube.size_m)?;
+        self.cube.motion.validate().map_err(|(k, v, m)| bad(&k, v, &m))?;
+        positive("task.standoff_m", self.task.standoff_m)?;
+        positive("task.approach_speed", self.task.approach_speed)?;
+        positive("task.converged_px", self.task.converged_px)?;
+        if !(self.vision.ideal_noise_px >= 0.0) {
+            return Err(bad("vision.ideal_noise_px", self.vision.ideal_noise_px.to_string(), "must be ≥ 0"));
+        }
+        positive("robot.acceleration_limit", self.robot.acceleration_limit)?;
+        self.controller.validate().map_err(|m| bad("controller", "…".into(), &m))?;
+        Ok(())
+    }
+
+    /// The camera model the controller uses (true intrinsics with the calibration errors).
+    pub fn controller_camera(&self) -> Intrinsics {
+        let mut c = self.camera.intrinsics();
+        let e = &self.calibration;
+        c.fx *= 1.0 + e.focal_error;
+        c.fy *= 1.0 + e.focal_error;
+        c.cx += e.principal_point_error_px[0];
+        c.cy += e.principal_point_error_px[1];
+        c
+    }
+
+    pub fn controller_baseline(&self) -> f64 {
+        self.camera.baseline_m * (1.0 + self.calibration.baseline_error)
+    }
+
+    /// The cube's pose at time t.
+    pub fn world_from_cube(&self, t: f64) -> Isometry3<f64> {
+        let [x, y] = self.cube.position;
+        let p = Vector3::new(x, y, self.cube.size_m / 2.0) + self.cube.motion.offset(t);
+        Isometry3::from_parts(
+            Translation3::from(p),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.cube.yaw_deg.to_radians()),
+        )
+    }
+
+    /// The built-in scenario names with their descriptions.
+    pub fn built_ins() -> Vec<(String, String)> {
+        BUILT_IN
+            .iter()
+            .map(|(n, t)| {
+                let d = Scenario::parse(t, n, &[]).map(|s| s.description).unwrap_or_else(|e| format!("(invalid: {e})"));
+                (n.to_string(), d)
+            })
+            .collect()
+    }
+}
