@@ -23,6 +23,10 @@ pub struct Observation {
     pub right: [Option<Vector2<f64>>; POINTS],
     /// The simulator's true depths, used only by the oracle depth policy.
     pub true_depth: Option<[f64; POINTS]>,
+    /// The rig's twist actually executed since the previous frame (from the joint encoders),
+    /// when known. Without it the predictor assumes the commanded twists were executed, and
+    /// attributes any difference (an arm at its acceleration limit, say) to the target.
+    pub rig_twist: Option<Vector6<f64>>,
 }
 
 /// The desired features s* in both images and their depths Z* (in the rig frame).
@@ -219,8 +223,8 @@ impl Default for SwitchConfig {
             rotation_exit_deg: 4.0,
             hybrid_enter_px: 20.0,
             hybrid_exit_px: 40.0,
-            rotation_gain: 1.5,
-            translation_gain: 1.2,
+            rotation_gain: 2.5,
+            translation_gain: 2.0,
         }
     }
 }
@@ -271,7 +275,7 @@ impl Default for ControllerConfig {
             depth: DepthPolicy::Desired,
             depth_constant: 0.3,
             interaction: InteractionChoice::Current,
-            gain: Gain::Adaptive { at_zero: 3.0, at_infinity: 1.2, slope_at_zero: 0.3 },
+            gain: Gain::Adaptive { at_zero: 3.0, at_infinity: 2.0, slope_at_zero: 0.3 },
             switching: SwitchConfig::default(),
             predictor: PredictorKind::Rls,
             rls: PredictorConfig::default(),
@@ -350,6 +354,10 @@ pub struct Ibvs {
     depth_num: [f64; POINTS],
     depth_den: [f64; POINTS],
     previous: Option<[Vector2<f64>; POINTS]>,
+    /// The rotation stage turns the long way round after the short way was found blocked (a
+    /// wrist joint at its limit): frames blocked so far, and the sign of ω_z it is locked to.
+    blocked_frames: usize,
+    turn_lock: Option<f64>,
 }
 
 /// Per-image features the law uses this step, and their target-velocity estimates.
@@ -373,6 +381,8 @@ impl Ibvs {
             depth_num: [0.0; POINTS],
             depth_den: [0.0; POINTS],
             previous: None,
+            blocked_frames: 0,
+            turn_lock: None,
         })
     }
 
@@ -435,7 +445,7 @@ impl Ibvs {
                         let camera_velocity = |p: Vector2<f64>, twist: &Vector6<f64>| -> Vector2<f64> {
                             point(p.x, p.y, depth) * w * twist
                         };
-                        let since_last = self.applied(latency + 1);
+                        let since_last = obs.rig_twist.unwrap_or_else(|| self.applied(latency + 1));
                         let ahead: Vec<Vector6<f64>> = (0..latency).map(|j| self.applied(latency - j)).collect();
                         let f = &mut self.filters[c][i];
                         if f.is_initialized() {
@@ -499,7 +509,7 @@ impl Ibvs {
     /// recursive least squares with forgetting, starting from Z*.
     fn estimate_depth(&mut self, obs: &Observation, dt: f64) {
         let w = rig_to_camera(&self.rig.camera_offset(0));
-        let cam_twist = w * self.applied(self.config.latency_frames + 1);
+        let cam_twist = w * obs.rig_twist.unwrap_or_else(|| self.applied(self.config.latency_frames + 1));
         let v = Vector3::new(cam_twist[0], cam_twist[1], cam_twist[2]);
         let om = Vector3::new(cam_twist[3], cam_twist[4], cam_twist[5]);
         let current: Option<Vec<Vector2<f64>>> = obs.left.iter().copied().collect();
@@ -667,8 +677,24 @@ impl Controller for Ibvs {
                 Stage::Rotation => {
                     // Turn about the line through the target's centre parallel to the optical
                     // axis: the quadrilateral turns about its centroid and stays in view.
-                    // ω_z = λ·θ reduces θ (the image turns by −ω_z); v = p_c × ω.
-                    let omega = Vector3::new(0.0, 0.0, sw.rotation_gain * theta);
+                    // ω_z = λ·θ reduces θ (the image turns by −ω_z); v = p_c × ω. When the rig
+                    // does not follow (the arm's wrist at a limit), turn the other way round.
+                    let commanded = self.applied(1)[5];
+                    let blocked = commanded.abs() > 0.1
+                        && obs.rig_twist.is_some_and(|t| t[5] * commanded < 0.1 * commanded * commanded);
+                    self.blocked_frames = if blocked { self.blocked_frames + 1 } else { 0 };
+                    // Blocked for 0.3 s (well past the arm's acceleration ramp): reverse, once.
+                    if self.turn_lock.is_none()
+                        && self.blocked_frames as f64 * dt >= 0.3
+                        && theta.abs() > std::f64::consts::FRAC_PI_2
+                    {
+                        self.turn_lock = Some(-commanded.signum());
+                    }
+                    let turn = match self.turn_lock {
+                        Some(sign) if theta * sign < 0.0 => theta - std::f64::consts::TAU * theta.signum(),
+                        _ => theta,
+                    };
+                    let omega = Vector3::new(0.0, 0.0, sw.rotation_gain * turn);
                     let v = self.target_centre(&used).cross(&omega);
                     (Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z), f64::NAN, Stage::Rotation)
                 }
@@ -677,6 +703,7 @@ impl Controller for Ibvs {
                     (Vector6::new(v[0], v[1], v[2], 0.0, 0.0, 0.0), jv_cond, Stage::Translation)
                 }
                 stage => {
+                    self.turn_lock = None;
                     let (t, cond) = full_law(&j, &e, &ff, self.config.gain.at(error_px));
                     (t, cond, stage)
                 }

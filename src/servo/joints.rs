@@ -18,12 +18,37 @@ pub struct JointConfig {
     pub position_margin: f64,
     /// Fraction of the URDF velocity limit that commands may use (1 = the full limit).
     pub velocity_scale: f64,
+    /// Cartesian limits on the commanded twist, m/s and rad/s (the PRBT's vendor allows 1 and
+    /// 1.57); a larger twist is scaled down whole, keeping its direction.
+    pub max_linear_speed: f64,
+    pub max_angular_speed: f64,
 }
 
 impl Default for JointConfig {
     fn default() -> Self {
-        JointConfig { singular_threshold: 0.04, max_damping: 0.04, position_margin: 0.05, velocity_scale: 1.0 }
+        JointConfig {
+            singular_threshold: 0.04,
+            max_damping: 0.04,
+            position_margin: 0.05,
+            velocity_scale: 1.0,
+            max_linear_speed: 0.25,
+            max_angular_speed: 1.0,
+        }
     }
+}
+
+/// Scales a twist (v, ω) down, whole, so that |v| ≤ `max_linear` and |ω| ≤ `max_angular`.
+pub fn saturate_twist(twist: &Vector6<f64>, max_linear: f64, max_angular: f64) -> Vector6<f64> {
+    let v = twist.fixed_rows::<3>(0).norm();
+    let w = twist.fixed_rows::<3>(3).norm();
+    let mut scale: f64 = 1.0;
+    if v > max_linear {
+        scale = scale.min(max_linear / v);
+    }
+    if w > max_angular {
+        scale = scale.min(max_angular / w);
+    }
+    twist * scale
 }
 
 /// Damped least-squares inverse: q̇ = Jᵀ(JJᵀ + μ²I)⁻¹·twist, μ growing smoothly as the smallest

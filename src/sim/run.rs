@@ -102,36 +102,50 @@ struct Views {
     external: Option<ViewId>,
 }
 
-/// World-frame position of the cube's centre: least-squares velocity over a sliding window.
+/// World-frame position of the cube's centre, with a least-squares quadratic (constant
+/// acceleration) over a sliding window of the last second, to predict where it will be.
 #[derive(Default)]
 struct CubeTrack {
     samples: VecDeque<(f64, Vector3<f64>)>,
 }
 
 impl CubeTrack {
+    const WINDOW: usize = 15;
+
     fn push(&mut self, t: f64, p: Vector3<f64>) {
         self.samples.push_back((t, p));
-        while self.samples.len() > 30 {
+        while self.samples.len() > Self::WINDOW {
             self.samples.pop_front();
         }
     }
 
-    /// (position at the last sample, velocity, time of the last sample).
-    fn estimate(&self) -> Option<(Vector3<f64>, Vector3<f64>, f64)> {
+    /// The predicted position at time `t` (a quadratic fit; linear or constant with few samples).
+    fn predict(&self, t: f64) -> Option<Vector3<f64>> {
         let n = self.samples.len();
-        if n < 2 {
-            return self.samples.back().map(|(t, p)| (*p, Vector3::zeros(), *t));
+        let (t_last, p_last) = *self.samples.back()?;
+        if n < 3 {
+            return Some(p_last);
         }
-        let tm = self.samples.iter().map(|s| s.0).sum::<f64>() / n as f64;
-        let pm = self.samples.iter().map(|s| s.1).sum::<Vector3<f64>>() / n as f64;
-        let (mut num, mut den) = (Vector3::zeros(), 0.0);
-        for (t, p) in &self.samples {
-            num += (p - pm) * (t - tm);
-            den += (t - tm) * (t - tm);
+        // Fit p(τ) = a + b·τ + c·τ² with τ = time − t_last, per axis (normal equations).
+        let degree = if n >= 10 { 3 } else { 2 };
+        let mut m = nalgebra::DMatrix::<f64>::zeros(n, degree);
+        let mut y = nalgebra::DMatrix::<f64>::zeros(n, 3);
+        for (k, (ts, p)) in self.samples.iter().enumerate() {
+            let tau = ts - t_last;
+            for d in 0..degree {
+                m[(k, d)] = tau.powi(d as i32);
+            }
+            for a in 0..3 {
+                y[(k, a)] = p[a];
+            }
         }
-        let v = if den > 0.0 { num / den } else { Vector3::zeros() };
-        let (tl, _) = self.samples.back().expect("n ≥ 2");
-        Some((pm + v * (tl - tm), v, *tl))
+        let coef = m.clone().svd(true, true).solve(&y, 1e-12).ok()?;
+        let tau = t - t_last;
+        let mut out = Vector3::zeros();
+        for a in 0..3 {
+            out[a] = (0..degree).map(|d| coef[(d, a)] * tau.powi(d as i32)).sum();
+        }
+        Some(out)
     }
 }
 
@@ -165,6 +179,8 @@ pub struct Simulator<'r> {
     /// cube_from_rig at the pre-grasp pose, and rig_from_tcp.
     cube_from_rig_goal: Isometry3<f64>,
     rig_from_tcp: Isometry3<f64>,
+    /// Which of the cube's four sides the fingers close on (a turn about the cube's z axis).
+    grasp_turn: f64,
     goal_px: [[f64; 4]; POINTS],
     // state
     step: usize,
@@ -173,6 +189,8 @@ pub struct Simulator<'r> {
     flyer: FreeFlyer,
     phase: Phase,
     pending: VecDeque<Vector6<f64>>,
+    /// The rig's twist over the last control period.
+    executed: Vector6<f64>,
     settled_since: Option<f64>,
     approach: Option<(f64, Isometry3<f64>)>,
     cube_track: CubeTrack,
@@ -213,12 +231,37 @@ impl<'r> Simulator<'r> {
             // A free rig carries the same mount: tcp 0.055 m along +y and 0.06 m along +z.
             None => (0, 0, None, Isometry3::translation(0.0, 0.055, 0.06)),
         };
-        // Pre-grasp: the tool centre point `standoff` above the cube's centre, tool z down.
-        let cube_from_tcp_goal = Isometry3::from_parts(
-            Translation3::new(0.0, 0.0, sc.task.standoff_m),
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-        );
-        let cube_from_rig_goal = cube_from_tcp_goal * rig_from_tcp.inverse();
+        // Pre-grasp: the tool centre point `standoff` above the cube's centre, tool z down, the
+        // fingers across one of the cube's four sides: the one that leaves the joints furthest
+        // from their limits (the cube looks the same to the gripper every quarter turn).
+        let world_from_cube0 = sc.world_from_cube(0.0);
+        let mut grasp_turn = 0.0;
+        if let Some(c) = &chain {
+            let limits = c.limits();
+            let mut best = (f64::INFINITY, None);
+            for k in 0..4 {
+                let turn = k as f64 * std::f64::consts::FRAC_PI_2;
+                let pre = world_from_cube0 * cube_from_tcp(sc.task.standoff_m, turn) * rig_from_tcp.inverse();
+                if let Ok(q) = c.inverse_kinematics("rig", &pre, &sc.robot.seed) {
+                    let worst =
+                        q.iter().zip(&limits).map(|(q, l)| (q / l.upper.max(-l.lower)).abs()).fold(0.0, f64::max);
+                    if worst < best.0 {
+                        best = (worst, Some(turn));
+                    }
+                }
+            }
+            grasp_turn = best.1.ok_or_else(|| {
+                SimError::GoalUnreachable(RobotError::Unreachable {
+                    link: "rig".into(),
+                    target: format!(
+                        "the pre-grasp pose above the cube at ({:.3}, {:.3})",
+                        sc.cube.position[0], sc.cube.position[1]
+                    ),
+                    residual: f64::NAN,
+                })
+            })?;
+        }
+        let cube_from_rig_goal = cube_from_tcp(sc.task.standoff_m, grasp_turn) * rig_from_tcp.inverse();
         // The goal image is taught by showing: the true cameras' view at the pre-grasp pose, read
         // through the controller's camera model.
         let corners = face_corners(sc.cube.size_m);
@@ -245,15 +288,34 @@ impl<'r> Simulator<'r> {
             Translation3::from(Vector3::from(sc.task.start_offset)),
             UnitQuaternion::from_euler_angles(r[0], r[1], r[2]),
         );
-        let world_from_cube0 = sc.world_from_cube(0.0);
         let world_from_rig0 = world_from_cube0 * cube_from_rig_goal * goal_rig_from_start;
         let q = match &chain {
             Some(c) => {
-                let seed = sc.robot.seed.to_vec();
-                // The pre-grasp pose must be reachable too, or the task is impossible.
-                c.inverse_kinematics("rig", &(world_from_cube0 * cube_from_rig_goal), &seed)
+                // The pre-grasp pose must be reachable too, or the task is impossible; the start is
+                // solved from it, so that both lie on the same branch of the arm.
+                let pre = c
+                    .inverse_kinematics("rig", &(world_from_cube0 * cube_from_rig_goal), &sc.robot.seed)
                     .map_err(SimError::GoalUnreachable)?;
-                c.inverse_kinematics("rig", &world_from_rig0, &seed).map_err(SimError::StartUnreachable)?
+                // A start turned far about the tool axis may need the last joint on its other side.
+                let mut first_error = None;
+                let mut found = None;
+                for shift in [0.0, std::f64::consts::PI, -std::f64::consts::PI] {
+                    let mut seed = pre.clone();
+                    seed[c.dof() - 1] += shift;
+                    match c.inverse_kinematics("rig", &world_from_rig0, &seed) {
+                        Ok(q) => {
+                            found = Some(q);
+                            break;
+                        }
+                        Err(e) => {
+                            first_error.get_or_insert(e);
+                        }
+                    }
+                }
+                match found {
+                    Some(q) => q,
+                    None => return Err(SimError::StartUnreachable(first_error.expect("tried"))),
+                }
             }
             None => vec![0.0; 6],
         };
@@ -312,11 +374,13 @@ impl<'r> Simulator<'r> {
             table: Table::default(),
             cube_from_rig_goal,
             rig_from_tcp,
+            grasp_turn,
             goal_px,
             step: 0,
             q,
             dq: DVector::zeros(dof),
             phase: Phase::Servo,
+            executed: Vector6::zeros(),
             settled_since: None,
             approach: None,
             cube_track: CubeTrack::default(),
@@ -473,12 +537,24 @@ impl<'r> Simulator<'r> {
                 }
                 out.twist
             }
-            Phase::Approach => self.approach_twist(t, &world_from_rig),
+            Phase::Approach => {
+                // While the cube is still in view of both cameras, keep refining its track.
+                self.track_cube(t, &measurement, &world_from_rig);
+                self.approach_twist(t, &world_from_rig)
+            }
             Phase::Lift => self.lift_twist(t, &world_from_rig),
             Phase::Done => Vector6::zeros(),
         };
 
         // The command acts after the latency; the arm follows within its limits.
+        // The visual servo's twist is held within the Cartesian limits (the approach and lift
+        // follow their own speed).
+        let j = &sc.robot.joints;
+        let twist = if self.phase == Phase::Servo {
+            joints::saturate_twist(&twist, j.max_linear_speed, j.max_angular_speed)
+        } else {
+            twist
+        };
         self.pending.push_back(twist);
         let applied = self.pending.pop_front().unwrap_or_default();
         let mut q_row = [f64::NAN; 6];
@@ -491,6 +567,9 @@ impl<'r> Simulator<'r> {
                 q_row.copy_from_slice(&self.q[..6]);
                 dq_row.copy_from_slice(&dq.as_slice()[..6]);
                 let flange = f.map(|f| c.forward_index(&self.q, f));
+                // What the rig actually does, as the encoders report it.
+                let executed = &jac * &dq;
+                self.executed = Vector6::from_iterator(executed.iter().copied());
                 for (qi, d) in self.q.iter_mut().zip(dq.iter()) {
                     *qi += d * dt;
                 }
@@ -499,6 +578,7 @@ impl<'r> Simulator<'r> {
             }
             (None, _) => {
                 self.flyer.step(&applied, dt);
+                self.executed = applied;
                 None
             }
         };
@@ -525,7 +605,8 @@ impl<'r> Simulator<'r> {
 
     /// Measured pixels to the controller's normalized coordinates (through its camera model).
     fn observation(&self, m: &StereoMeasurement, depth_true: &[f64; POINTS]) -> Observation {
-        let mut obs = Observation { true_depth: Some(*depth_true), ..Default::default() };
+        let mut obs =
+            Observation { true_depth: Some(*depth_true), rig_twist: Some(self.executed), ..Default::default() };
         for i in 0..POINTS {
             obs.left[i] = m.left[i].and_then(|p| self.model_rig.left.normalized_from_pixel(p));
             obs.right[i] = m.right[i].and_then(|p| self.model_rig.right.normalized_from_pixel(p));
@@ -555,8 +636,7 @@ impl<'r> Simulator<'r> {
             let since = *self.settled_since.get_or_insert(t);
             if t - since >= sc.task.settle_s {
                 // Start the approach from where the vision says the cube is.
-                let world_from_cube_est = self.estimated_cube(&world_from_rig);
-                self.approach = Some((t, world_from_cube_est));
+                self.approach = Some((t, world_from_rig));
                 self.phase = Phase::Approach;
                 self.outcome.approach_started_s = Some(t);
                 self.outcome.events.push((t, "converged: final approach along the tool axis".into()));
@@ -566,24 +646,21 @@ impl<'r> Simulator<'r> {
         }
     }
 
-    /// The cube's pose as the vision sees it: at the pre-grasp pose the rig sits at
-    /// cube_from_rig_goal, so the cube is where that puts it; the tracked centre corrects the position.
-    fn estimated_cube(&self, world_from_rig: &Isometry3<f64>) -> Isometry3<f64> {
-        let mut est = world_from_rig * self.cube_from_rig_goal.inverse();
-        if let Some((p, _, _)) = self.cube_track.estimate() {
+    /// The cube's pose at time `t` as the vision predicts it: the orientation the converged
+    /// servo implies (the rig sits at cube_from_rig_goal), the position from the tracked top-face
+    /// centre, extrapolated (without the predictor: where it was last seen).
+    fn predicted_cube(&self, world_from_rig_at_convergence: &Isometry3<f64>, t: f64) -> Isometry3<f64> {
+        let mut est = world_from_rig_at_convergence * self.cube_from_rig_goal.inverse();
+        let at = if self.scenario.controller.predictor == PredictorKind::None {
+            self.cube_track.samples.back().map(|s| s.0).unwrap_or(t)
+        } else {
+            t
+        };
+        if let Some(p) = self.cube_track.predict(at) {
             let top = est.rotation * Vector3::new(0.0, 0.0, self.scenario.cube.size_m / 2.0);
-            // The tracked point is the top face's centre.
             est.translation.vector = p - top;
         }
         est
-    }
-
-    /// The predicted cube velocity (zero without the predictor).
-    fn predicted_velocity(&self) -> Vector3<f64> {
-        if self.scenario.controller.predictor == PredictorKind::None {
-            return Vector3::zeros();
-        }
-        self.cube_track.estimate().map(|(_, v, _)| v).unwrap_or_default()
     }
 
     /// A Cartesian servo of the rig onto the moving reference: the pre-grasp pose closing along
@@ -605,23 +682,20 @@ impl<'r> Simulator<'r> {
 
     fn approach_twist(&mut self, t: f64, world_from_rig: &Isometry3<f64>) -> Vector6<f64> {
         let sc = self.scenario.clone();
-        let (t0, cube0) = self.approach.expect("in approach");
-        let v = self.predicted_velocity();
+        let (t0, rig_at_convergence) = self.approach.expect("in approach");
+        // Aim where the cube will be when this command acts (after the latency).
         let lead = (sc.latency_frames as f64 + 1.0) * sc.dt;
-        let mut cube_pred = cube0;
-        cube_pred.translation.vector += v * (t - t0 + lead);
+        let cube_pred = self.predicted_cube(&rig_at_convergence, t + lead);
+        let cube_next = self.predicted_cube(&rig_at_convergence, t + lead + sc.dt);
+        let v = (cube_next.translation.vector - cube_pred.translation.vector) / sc.dt;
         let standoff = (sc.task.standoff_m - sc.task.approach_speed * (t - t0)).max(0.0);
-        let cube_from_tcp = Isometry3::from_parts(
-            Translation3::new(0.0, 0.0, standoff),
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
-        );
-        let world_from_rig_ref = cube_pred * cube_from_tcp * self.rig_from_tcp.inverse();
+        let world_from_rig_ref = cube_pred * cube_from_tcp(standoff, self.grasp_turn) * self.rig_from_tcp.inverse();
         let axis = world_from_rig_ref.rotation * (self.rig_from_tcp.rotation * Vector3::z());
         let closing = if standoff > 0.0 { sc.task.approach_speed } else { 0.0 };
         let twist = self.cartesian_twist(world_from_rig, &world_from_rig_ref, v + axis * closing);
         let (ep, er) = pose_error(world_from_rig, &world_from_rig_ref);
         let timeout = t - t0 > sc.task.standoff_m / sc.task.approach_speed + 2.0;
-        if standoff == 0.0 && ((ep.norm() < 1e-3 && er.norm() < 0.3f64.to_radians()) || timeout) {
+        if standoff == 0.0 && ((ep.norm() < 2e-3 && er.norm() < 0.5f64.to_radians()) || timeout) {
             self.close_gripper(t, world_from_rig);
         }
         twist
@@ -691,6 +765,16 @@ impl<'r> Simulator<'r> {
             c.predictor.as_str(),
         )
     }
+}
+
+/// The grasp frame in the cube: the tool centre point `standoff` above the cube's centre, its z axis
+/// pointing down into the cube, turned by `turn` about the cube's z axis.
+fn cube_from_tcp(standoff: f64, turn: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, standoff),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), turn)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
 }
 
 /// The controller's goal from taught pixels: normalized through the model, depth from disparity.

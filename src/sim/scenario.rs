@@ -227,10 +227,10 @@ impl Default for TaskSection {
     fn default() -> Self {
         TaskSection {
             kind: TaskKind::Grasp,
-            standoff_m: 0.22,
+            standoff_m: 0.28,
             converged_px: 1.0,
             settle_s: 0.3,
-            approach_speed: 0.12,
+            approach_speed: 0.25,
             grasp_tolerance_mm: 5.0,
             grasp_tolerance_deg: 3.0,
             start_offset: [0.06, 0.05, -0.14],
