@@ -268,7 +268,7 @@ fn arm_servoing_respects_joint_limits_on_exact_projections() {
     let jcfg = JointConfig::default();
     let dt = 0.02;
     // A start with the rig looking down; the cube sits where the goal wants it, offset and turned.
-    let q0 = [0.0, 0.6, 1.6, 0.0, 0.95, 0.0];
+    let q0 = [0.0, 0.3, -1.6, 0.0, -1.24, 0.0];
     let world_from_rig0 = prbt.forward(&q0, "rig").unwrap();
     let stereo = ControllerConfig { kind: ControllerKind::Stereo, ..Default::default() };
     // The switched controller takes a 52° turn; plain stereo IBVS a milder start (a large turn
@@ -283,10 +283,13 @@ fn arm_servoing_respects_joint_limits_on_exact_projections() {
         let mut ctl = Ibvs::new(cfg, rig, servo_sim::goal()).unwrap();
         let mut q = q0.to_vec();
         let mut dq_prev = DVector::zeros(6);
+        let mut executed = Vector6::zeros();
         let mut last_err = f64::INFINITY;
         for _ in 0..600 {
             let world_from_rig = prbt.forward(&q, "rig").unwrap();
-            let (obs, _, _) = servo_sim::observe(&rig, &(world_from_rig.inverse() * world_from_cube));
+            let (mut obs, _, _) = servo_sim::observe(&rig, &(world_from_rig.inverse() * world_from_cube));
+            // The rig's executed twist over the last period, as the encoders report it.
+            obs.rig_twist = Some(executed);
             let out = ctl.step(&obs, dt);
             assert_ne!(out.stage, Stage::Lost, "the cube stays in view");
             last_err = out.error_px;
@@ -298,6 +301,7 @@ fn arm_servoing_respects_joint_limits_on_exact_projections() {
                 assert!((dq[i] - dq_prev[i]).abs() <= l.acceleration * dt + 1e-12, "joint {i} acceleration");
                 assert!(q[i] > l.lower && q[i] < l.upper);
             }
+            executed = Vector6::from_iterator((&jac * &dq).iter().copied());
             for i in 0..6 {
                 q[i] += dq[i] * dt;
             }

@@ -172,7 +172,7 @@ mod tests {
         // Corner 0 (−s/2, −s/2, s/2) projects to u = 319.5 − 600·0.025/0.275, v = 239.5 + 600·0.025/0.275.
         let (u0, v0) = (319.5 - 600.0 * 0.025 / 0.275 + 0.5, 239.5 + 600.0 * 0.025 / 0.275 + 0.5);
         let pts: Vec<(f32, f32)> =
-            (0..4).flat_map(|k| [(t.pts[k][0], t.pts[k][1]), (t.pts[k][2], t.pts[k][3])]).collect();
+            (0..8).flat_map(|k| [(t.pts[k][0], t.pts[k][1]), (t.pts[k][2], t.pts[k][3])]).collect();
         assert!(
             pts[..4].iter().any(|p| ((p.0 as f64 - u0).abs() < 1e-3) && ((p.1 as f64 - v0).abs() < 1e-3)),
             "{pts:?}"

@@ -223,7 +223,7 @@ impl Default for SwitchConfig {
             rotation_exit_deg: 4.0,
             hybrid_enter_px: 20.0,
             hybrid_exit_px: 40.0,
-            rotation_gain: 2.5,
+            rotation_gain: 3.0,
             translation_gain: 2.0,
         }
     }

@@ -93,7 +93,10 @@ pub fn limit(
         let v = dq[i];
         let room = if v > 0.0 { l.upper - cfg.position_margin - q[i] } else { q[i] - (l.lower + cfg.position_margin) };
         if v != 0.0 && room.is_finite() {
-            let vmax = (2.0 * l.acceleration * room.max(0.0)).sqrt();
+            // The fastest speed from which the joint still stops inside the margin, braking at
+            // its acceleration limit after one more period at that speed (discrete time).
+            let ad = l.acceleration * dt;
+            let vmax = (-ad + (ad * ad + 2.0 * l.acceleration * room.max(0.0)).sqrt()).max(0.0);
             if v.abs() > vmax {
                 scale = scale.min(vmax / v.abs());
             }

@@ -1,0 +1,208 @@
+//! The closed loop: every built-in scenario in a short version, the output contract of SPEC §10,
+//! determinism, and the grasp task itself.
+mod common;
+
+use stereo_servo::render::Renderer;
+use stereo_servo::sim::driver::{self, RunOptions};
+use stereo_servo::sim::output;
+use stereo_servo::sim::scenario::{Scenario, BUILT_IN};
+
+fn run(name: &str, overrides: &[&str], renderer: Option<&mut Renderer>) -> driver::Finished {
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let scenario = Scenario::load(name, &overrides).unwrap();
+    driver::run(&scenario, renderer, RunOptions::default()).unwrap()
+}
+
+#[test]
+fn every_built_in_scenario_parses_and_runs_a_short_version() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    for (name, _) in BUILT_IN {
+        let f = run(name, &["duration_s=0.3"], Some(&mut r));
+        assert_eq!(f.records.len(), 15, "{name}");
+        assert_eq!(f.summary.scenario, *name);
+        assert!(f.summary.renderer.contains('('), "the summary names the adapter and backend");
+        assert!(f.summary.vision_rms_error_px.unwrap() < 0.3, "{name}: vision RMS {:?}", f.summary.vision_rms_error_px);
+    }
+}
+
+#[test]
+fn log_csv_and_summary_json_follow_the_output_contract() {
+    let f = run("grasp-moving", &["duration_s=0.5", "vision.source=\"ideal\""], None);
+    let dir = std::env::temp_dir().join(format!("stereo-servo-contract-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    driver::write_outputs(&dir, &f).unwrap();
+    let csv = std::fs::read_to_string(dir.join("log.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let mut required: Vec<String> = ["t", "stage"].map(String::from).to_vec();
+    required.extend((1..=6).map(|i| format!("q{i}")));
+    required.extend((1..=6).map(|i| format!("dq{i}")));
+    for frame in ["flange", "rig", "cube"] {
+        for c in ["x", "y", "z", "qw", "qx", "qy", "qz"] {
+            required.push(format!("{frame}_{c}"));
+        }
+    }
+    for i in 0..4 {
+        for c in ["ul", "vl", "ur", "vr"] {
+            required.push(format!("{c}{i}"));
+            required.push(format!("{c}{i}_true"));
+        }
+        required.push(format!("z{i}"));
+        required.push(format!("z{i}_true"));
+    }
+    required.extend(["err_px", "cond", "vx", "vy", "vz", "wx", "wy", "wz"].map(String::from));
+    for col in &required {
+        assert!(header.contains(&col.as_str()), "log.csv lacks column {col}");
+    }
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 25);
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for row in &rows {
+        assert_eq!(row.len(), header.len());
+        // Unit quaternions, and exact projections of the true corners beside the measurements.
+        let q: Vec<f64> =
+            ["rig_qw", "rig_qx", "rig_qy", "rig_qz"].iter().map(|c| row[col(c)].parse().unwrap()).collect();
+        assert!((q.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-9);
+        let measured: f64 = row[col("ul0")].parse().unwrap();
+        let truth: f64 = row[col("ul0_true")].parse().unwrap();
+        assert!((measured - truth).abs() < 1e-9, "ideal features without noise equal the truth");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "scenario",
+        "controller",
+        "predictor",
+        "converged",
+        "convergence_time_s",
+        "max_tracking_error_px",
+        "max_joint_velocity_deg_s",
+        "final_feature_error_px",
+        "vision_rms_error_px",
+        "grasped",
+        "grasp_position_error_mm",
+        "grasp_orientation_error_deg",
+        "steps",
+        "sim_time_s",
+        "wall_time_s",
+        "loop_rate_hz",
+        "renderer",
+        "camera",
+        "baseline_m",
+        "cube_size_m",
+        "seed",
+    ] {
+        assert!(json.get(key).is_some(), "summary.json lacks {key}");
+    }
+    for key in ["width", "height", "fx", "fy", "cx", "cy"] {
+        assert!(json["camera"].get(key).is_some(), "summary.json camera lacks {key}");
+    }
+    assert_eq!(json["steps"], 25);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn metrics_follow_their_definitions() {
+    let f = run("grasp-static", &["vision.source=\"ideal\""], None);
+    let m = output::metrics(&f.records);
+    let servo: Vec<_> = f.records.iter().filter(|r| r.phase == stereo_servo::sim::run::Phase::Servo).collect();
+    let tc = m.convergence_time_s.expect("converges");
+    // Independently: every servo step from tc on is within 2 px, the one before it is not.
+    assert!(servo.iter().filter(|r| r.t >= tc).all(|r| r.err_px <= 2.0));
+    let before = servo.iter().filter(|r| r.t < tc).last().unwrap();
+    assert!(!(before.err_px <= 2.0));
+    let max_dq = f.records.iter().flat_map(|r| r.dq).map(|v| v.abs()).fold(0.0, f64::max).to_degrees();
+    assert!((m.max_joint_velocity_deg_s.unwrap() - max_dq).abs() < 1e-9);
+}
+
+#[test]
+fn same_scenario_seed_and_backend_give_a_byte_identical_log() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let overrides = ["duration_s=0.6", "camera.noise_sigma=4.0"];
+    let a = output::csv(&run("grasp-moving", &overrides, Some(&mut r)).records);
+    let b = output::csv(&run("grasp-moving", &overrides, Some(&mut r)).records);
+    assert!(a == b, "two runs differ");
+    let c = output::csv(
+        &run("grasp-moving", &["duration_s=0.6", "camera.noise_sigma=4.0", "seed=2"], Some(&mut r)).records,
+    );
+    assert!(a != c, "another seed gives other noise");
+}
+
+#[test]
+fn switched_stereo_with_prediction_tracks_and_grasps_the_moving_cube_on_rendered_pixels() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let f = run("grasp-moving", &[], Some(&mut r));
+    let s = &f.summary;
+    assert!(s.convergence_time_s.unwrap() <= 3.0, "converged at {:?}", s.convergence_time_s);
+    assert!(s.grasped, "{:?}", s.events.iter().map(|e| &e.what).collect::<Vec<_>>());
+    assert!(s.grasp_position_error_mm.unwrap() <= 5.0 && s.grasp_orientation_error_deg.unwrap() <= 3.0);
+    assert!(s.max_joint_velocity_deg_s.unwrap() <= 90.0);
+    // The start is no small correction: at least 15 cm and 30° from the pre-grasp pose.
+    let first = &f.records[0];
+    let approach = f.records.iter().find(|r| r.phase != stereo_servo::sim::run::Phase::Servo).unwrap();
+    let rel = first.world_from_rig.inverse() * approach.world_from_rig;
+    assert!(rel.translation.vector.norm() >= 0.15, "{}", rel.translation.vector.norm());
+    assert!(rel.rotation.angle().to_degrees() >= 30.0);
+}
+
+#[test]
+fn rotate_180_is_solved_by_the_switched_controller_and_not_by_classic_mono_ibvs() {
+    let switched = run("rotate-180", &["vision.source=\"ideal\""], None);
+    assert!(switched.summary.converged);
+    assert!(switched.summary.final_feature_error_px.unwrap() < 1.0);
+    let mono = run(
+        "rotate-180",
+        &["vision.source=\"ideal\"", "controller.kind=\"mono\"", "controller.predictor=\"none\""],
+        None,
+    );
+    assert!(!mono.summary.converged);
+}
+
+#[test]
+fn joint_limits_hold_in_every_closed_loop_step() {
+    let prbt = stereo_servo::robot::urdf::prbt();
+    let limits = prbt.limits();
+    for name in ["grasp-moving", "grasp-static", "rotate-180", "track-circle"] {
+        let f = run(name, &["vision.source=\"ideal\""], None);
+        let dt = 0.02;
+        for w in f.records.windows(2) {
+            for i in 0..6 {
+                assert!(w[1].dq[i].abs() <= limits[i].velocity + 1e-9, "{name}: joint {i} at {}", w[1].dq[i]);
+                assert!(
+                    (w[1].dq[i] - w[0].dq[i]).abs() <= limits[i].acceleration * dt + 1e-9,
+                    "{name}: joint {i} acceleration"
+                );
+                assert!(w[1].q[i] > limits[i].lower && w[1].q[i] < limits[i].upper);
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_scenarios_are_clear_errors() {
+    let err = |text: &str| Scenario::parse(text, "test.toml", &[]).unwrap_err().to_string();
+    let e = err("durration_s = 3.0");
+    assert!(e.contains("durration_s") && e.contains("test.toml") && e.contains("line 1"), "{e}");
+    let e = err("[camera]\nfx = -600.0");
+    assert!(e.contains("camera.fx") && e.contains("positive"), "{e}");
+    let e = err("[camera]\nnoise_sigma = -1.0");
+    assert!(e.contains("noise_sigma"), "{e}");
+    let e = err("[camera]\nbaseline_m = 0.0");
+    assert!(e.contains("baseline"), "{e}");
+    let e = err("dt = 0.02\nduration_s = [");
+    assert!(e.contains("test.toml"), "{e}");
+    let e = err("[controller]\nkind = \"fast\"");
+    assert!(e.contains("fast") && e.contains("mono"), "allowed values are named: {e}");
+    let e = Scenario::load("no-such-scenario", &[]).unwrap_err().to_string();
+    assert!(e.contains("grasp-moving"), "the built-ins are listed: {e}");
+    let e = Scenario::load("grasp-moving", &["camera.fx".to_string()]).unwrap_err().to_string();
+    assert!(e.contains("KEY=VALUE"), "{e}");
+    // A cube out of the arm's reach.
+    let s = Scenario::load(
+        "grasp-static",
+        &["cube.position=[2.0, 0.0]".to_string(), "vision.source=\"ideal\"".to_string()],
+    )
+    .unwrap();
+    let e = driver::run(&s, None, RunOptions::default()).err().unwrap().to_string();
+    assert!(e.contains("cannot reach") || e.contains("pre-grasp"), "{e}");
+}
