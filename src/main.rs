@@ -163,6 +163,7 @@ fn run(common: &Common, frames: bool) -> Result<()> {
         b.finish_and_clear();
     }
     driver::write_outputs(&dir, &finished).with_context(|| format!("cannot write results into {}", dir.display()))?;
+    driver::write_plots(&dir, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
     let s = &finished.summary;
     let show = |v: Option<f64>, unit: &str| v.map_or("—".to_string(), |v| format!("{v:.2} {unit}"));
     println!("scenario {} ({} / {}), renderer {}", s.scenario, s.controller, s.predictor, s.renderer);
@@ -222,6 +223,7 @@ fn compare(common: &Common) -> Result<()> {
         let sub = dir.join(format!("{}-{}", kind.as_str(), predictor.as_str()));
         std::fs::create_dir_all(&sub)?;
         driver::write_outputs(&sub, &finished)?;
+        driver::write_plots(&sub, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
         rows.push(finished.summary);
     }
     let table = stereo_servo::sim::compare::markdown(&rows);

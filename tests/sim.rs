@@ -206,3 +206,26 @@ fn bad_scenarios_are_clear_errors() {
     let e = driver::run(&s, None, RunOptions::default()).err().unwrap().to_string();
     assert!(e.contains("cannot reach") || e.contains("pre-grasp"), "{e}");
 }
+
+#[test]
+fn plots_are_written_as_png() {
+    let scenario =
+        Scenario::load("grasp-static", &["duration_s=1.0".into(), "vision.source=\"ideal\"".into()]).unwrap();
+    let f = driver::run(&scenario, None, RunOptions::default()).unwrap();
+    let dir = std::env::temp_dir().join(format!("stereo-servo-plots-{}", std::process::id()));
+    driver::write_plots(&dir, &scenario, &f).unwrap();
+    for name in [
+        "features_left",
+        "features_right",
+        "feature_error",
+        "error_norm",
+        "twist",
+        "paths",
+        "joint_velocities",
+        "stage",
+    ] {
+        let img = image::open(dir.join("plots").join(format!("{name}.png"))).unwrap();
+        assert!(img.width() >= 800, "{name}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -76,3 +76,18 @@ pub fn write_outputs(dir: &Path, finished: &Finished) -> std::io::Result<()> {
     let json = serde_json::to_string_pretty(&finished.summary).expect("summary serializes");
     output::write_atomic(&dir.join("summary.json"), json.as_bytes())
 }
+
+/// Writes the figures of a run into `dir/plots`.
+pub fn write_plots(dir: &Path, scenario: &Scenario, finished: &Finished) -> Result<(), String> {
+    // The velocity limit line: the built-in PRBT's (the same on every joint), read from its URDF.
+    let limit = (scenario.robot.platform == super::scenario::Platform::Arm && scenario.robot.urdf == "builtin")
+        .then(|| crate::robot::urdf::prbt().limits()[0].velocity);
+    super::plots::write(
+        &dir.join("plots"),
+        &finished.records,
+        &finished.outcome,
+        (scenario.camera.width, scenario.camera.height),
+        limit,
+    )
+    .map_err(|e| e.to_string())
+}

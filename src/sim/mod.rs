@@ -4,6 +4,7 @@
 pub mod compare;
 pub mod driver;
 pub mod output;
+pub mod plots;
 pub mod run;
 pub mod scenario;
 pub mod world;

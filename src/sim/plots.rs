@@ -1,0 +1,277 @@
+//! Figures of a run, as PNG (the paper's figures 6 to 9, and more): feature trajectories in both
+//! images, feature errors, the rig's twist, the paths of the tool and the cube, joint velocities
+//! against their limits, and the stage over time.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::run::{RunOutcome, StepRecord};
+use crate::servo::POINTS;
+
+const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+const SIZE: (u32, u32) = (960, 540);
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+type PlotResult = Result<(), Box<dyn std::error::Error>>;
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-6);
+    (lo - pad, hi + pad)
+}
+
+/// Lines over time, one per series; NaN breaks a line.
+fn time_plot(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    t: &[f64],
+    series: &[(String, Vec<f64>)],
+    hlines: &[(f64, &str)],
+) -> PlotResult {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let t_max = t.last().copied().unwrap_or(1.0).max(1e-3);
+    let (mut lo, mut hi) = range(series.iter().flat_map(|(_, v)| v.iter().copied()).chain(hlines.iter().map(|h| h.0)));
+    if lo == hi {
+        lo -= 1.0;
+        hi += 1.0;
+    }
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_max, lo..hi)?;
+    chart.configure_mesh().x_desc("t (s)").y_desc(y_label).label_style(("sans-serif", 15)).draw()?;
+    for (k, (name, values)) in series.iter().enumerate() {
+        let color = COLORS[k % COLORS.len()];
+        let mut segment = Vec::new();
+        let mut first = true;
+        for (&ti, &v) in t.iter().zip(values) {
+            if v.is_finite() {
+                segment.push((ti, v));
+            } else if !segment.is_empty() {
+                let s = chart.draw_series(LineSeries::new(std::mem::take(&mut segment), color.stroke_width(2)))?;
+                if first {
+                    s.label(name.clone())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+                    first = false;
+                }
+            }
+        }
+        if !segment.is_empty() || first {
+            let s = chart.draw_series(LineSeries::new(segment, color.stroke_width(2)))?;
+            if first {
+                s.label(name.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+            }
+        }
+    }
+    for (v, name) in hlines {
+        chart
+            .draw_series(LineSeries::new(vec![(0.0, *v), (t_max, *v)], BLACK.mix(0.5).stroke_width(1)))?
+            .label(name.to_string())
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.5)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// Feature trajectories in one image (pixels, v down), with the goal.
+fn image_plot(
+    path: &Path,
+    title: &str,
+    records: &[StepRecord],
+    cam: usize,
+    goal: &[[f64; 4]; POINTS],
+    size: (u32, u32),
+) -> PlotResult {
+    let root = BitMapBackend::new(path, (800, 640)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..size.0 as f64, size.1 as f64..0.0)?;
+    chart.configure_mesh().x_desc("u (px)").y_desc("v (px)").label_style(("sans-serif", 15)).draw()?;
+    for i in 0..POINTS {
+        let color = COLORS[i];
+        let pts: Vec<(f64, f64)> = records
+            .iter()
+            .map(|r| (r.measured[i][2 * cam], r.measured[i][2 * cam + 1]))
+            .filter(|(u, v)| u.is_finite() && v.is_finite())
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+            .label(format!("corner {i}"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+        if let Some(&p) = pts.first() {
+            chart.draw_series(std::iter::once(Circle::new(p, 5, color.filled())))?;
+        }
+        let g = (goal[i][2 * cam], goal[i][2 * cam + 1]);
+        chart.draw_series(std::iter::once(Cross::new(g, 8, color.stroke_width(3))))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// Writes the figures of a run into `dir` (created if needed).
+pub fn write(
+    dir: &Path,
+    records: &[StepRecord],
+    outcome: &RunOutcome,
+    image_size: (u32, u32),
+    joint_limit: Option<f64>,
+) -> PlotResult {
+    register_font();
+    std::fs::create_dir_all(dir)?;
+    let t: Vec<f64> = records.iter().map(|r| r.t).collect();
+    let goal = &outcome.goal_px;
+    image_plot(
+        &dir.join("features_left.png"),
+        "Features in the left image (dots: start, crosses: goal)",
+        records,
+        0,
+        goal,
+        image_size,
+    )?;
+    image_plot(
+        &dir.join("features_right.png"),
+        "Features in the right image (dots: start, crosses: goal)",
+        records,
+        1,
+        goal,
+        image_size,
+    )?;
+    let per_image = |cam: usize| -> Vec<f64> {
+        records
+            .iter()
+            .map(|r| {
+                (0..POINTS)
+                    .map(|i| {
+                        let du = r.measured[i][2 * cam] - goal[i][2 * cam];
+                        let dv = r.measured[i][2 * cam + 1] - goal[i][2 * cam + 1];
+                        (du * du + dv * dv).sqrt()
+                    })
+                    .fold(0.0, |a: f64, b| if b.is_nan() || a.is_nan() { f64::NAN } else { a.max(b) })
+            })
+            .collect()
+    };
+    time_plot(
+        &dir.join("feature_error.png"),
+        "Feature error (largest distance from the goal)",
+        "px",
+        &t,
+        &[("left image".into(), per_image(0)), ("right image".into(), per_image(1))],
+        &[(2.0, "2 px (converged)")],
+    )?;
+    let err_log: Vec<f64> = records.iter().map(|r| r.err_px.max(1e-3).log10()).collect();
+    time_plot(
+        &dir.join("error_norm.png"),
+        "Feature error, log scale",
+        "log10(px)",
+        &t,
+        &[("err_px".into(), err_log)],
+        &[(2f64.log10(), "2 px")],
+    )?;
+    let twist = |k: usize| records.iter().map(|r| r.twist[k]).collect::<Vec<f64>>();
+    time_plot(
+        &dir.join("twist.png"),
+        "Commanded rig twist (rig frame)",
+        "m/s, rad/s",
+        &t,
+        &[
+            ("vx".into(), twist(0)),
+            ("vy".into(), twist(1)),
+            ("vz".into(), twist(2)),
+            ("wx".into(), twist(3)),
+            ("wy".into(), twist(4)),
+            ("wz".into(), twist(5)),
+        ],
+        &[],
+    )?;
+    let tcp_like = |f: &dyn Fn(&StepRecord) -> f64| records.iter().map(f).collect::<Vec<f64>>();
+    time_plot(
+        &dir.join("paths.png"),
+        "Paths of the rig and the cube (world)",
+        "m",
+        &t,
+        &[
+            ("rig x".into(), tcp_like(&|r| r.world_from_rig.translation.x)),
+            ("rig y".into(), tcp_like(&|r| r.world_from_rig.translation.y)),
+            ("rig z".into(), tcp_like(&|r| r.world_from_rig.translation.z)),
+            ("cube x".into(), tcp_like(&|r| r.world_from_cube.translation.x)),
+            ("cube y".into(), tcp_like(&|r| r.world_from_cube.translation.y)),
+            ("cube z".into(), tcp_like(&|r| r.world_from_cube.translation.z)),
+        ],
+        &[],
+    )?;
+    if let Some(limit) = joint_limit {
+        let dq = |k: usize| records.iter().map(|r| r.dq[k].to_degrees()).collect::<Vec<f64>>();
+        let series: Vec<(String, Vec<f64>)> = (0..6).map(|k| (format!("dq{}", k + 1), dq(k))).collect();
+        let l = limit.to_degrees();
+        time_plot(
+            &dir.join("joint_velocities.png"),
+            "Joint velocities against their limits",
+            "deg/s",
+            &t,
+            &series,
+            &[(l, "limit"), (-l, "−limit")],
+        )?;
+    }
+    let stage: Vec<f64> = records
+        .iter()
+        .map(|r| match r.stage {
+            "rotation" => 1.0,
+            "translation" => 2.0,
+            "hybrid" => 3.0,
+            "lost" => 0.0,
+            _ => 4.0,
+        })
+        .collect();
+    time_plot(
+        &dir.join("stage.png"),
+        "Stage: 0 lost, 1 rotation, 2 translation, 3 hybrid, 4 approach / lift",
+        "stage",
+        &t,
+        &[("stage".into(), stage)],
+        &[],
+    )?;
+    Ok(())
+}
