@@ -131,3 +131,29 @@ fn broken_calibration_files_name_the_file_and_the_problem() {
     let err = calib::parse(bad_k, "k.yaml").unwrap_err().to_string();
     assert!(err.contains("fx"), "{err}");
 }
+
+#[test]
+fn distorting_then_rectifying_an_image_gives_it_back() {
+    use stereo_servo::camera::remap::Remap;
+    let cam = distorted_camera();
+    let (pinhole, distort) = Remap::distorting(&cam);
+    assert!(pinhole.width > cam.width && pinhole.distortion.is_zero(), "barrel distortion needs a larger canvas");
+    // A smooth pattern on the pinhole canvas, in terms of the ray it sees.
+    let pattern = |x: f64, y: f64| (127.0 + 100.0 * (9.0 * x).sin() * (7.0 * y).cos()).round() as u8;
+    let src: Vec<u8> = (0..pinhole.height)
+        .flat_map(|j| (0..pinhole.width).map(move |i| (i, j)))
+        .map(|(i, j)| pattern((i as f64 - pinhole.cx) / pinhole.fx, (j as f64 - pinhole.cy) / pinhole.fy))
+        .collect();
+    let mut raw = vec![0u8; (cam.width * cam.height) as usize];
+    distort.apply(&src, &mut raw);
+    // The distorted image shows, at pixel p, the ray undistort(p).
+    let n = cam.normalized_from_pixel(Point2::new(100.0, 80.0)).unwrap();
+    assert!((raw[(80 * cam.width + 100) as usize] as i32 - pattern(n.x, n.y) as i32).abs() <= 3);
+    let mut back = vec![0u8; raw.len()];
+    Remap::rectifying(&cam).apply(&raw, &mut back);
+    for (i, j) in [(320u32, 240u32), (100, 100), (500, 400), (50, 300)] {
+        let expected = pattern((i as f64 - cam.cx) / cam.fx, (j as f64 - cam.cy) / cam.fy);
+        let got = back[(j * cam.width + i) as usize];
+        assert!((got as i32 - expected as i32).abs() <= 6, "({i}, {j}): {got} vs {expected}");
+    }
+}

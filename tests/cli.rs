@@ -26,7 +26,8 @@ fn a_run_writes_its_outputs_and_never_overwrites_them() {
     let dir = temp("run");
     let run = |extra: &[&str]| {
         let mut c = bin();
-        c.args(["run", "grasp-static", "--set", "duration_s=0.2", "--set", "vision.source=\"ideal\"", "--out"]).arg(&dir);
+        c.args(["run", "grasp-static", "--set", "duration_s=0.2", "--set", "vision.source=\"ideal\"", "--out"])
+            .arg(&dir);
         c.args(extra);
         c.output().unwrap()
     };
@@ -67,7 +68,11 @@ fn an_unwritable_output_folder_is_reported_before_the_run() {
     // A path below a regular file can never be created.
     let file = temp("file");
     std::fs::write(&file, b"not a folder").unwrap();
-    let out = bin().args(["run", "grasp-static", "--set", "vision.source=\"ideal\"", "--out"]).arg(file.join("sub")).output().unwrap();
+    let out = bin()
+        .args(["run", "grasp-static", "--set", "vision.source=\"ideal\"", "--out"])
+        .arg(file.join("sub"))
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("cannot create output folder"), "{err}");

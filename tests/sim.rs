@@ -229,3 +229,15 @@ fn plots_are_written_as_png() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_truly_distorted_lens_is_measured_accurately_only_when_the_model_knows_it() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let lens = "camera.distortion={k1=-0.2,k2=0.05,p1=0.0005}";
+    let known = run("grasp-static", &["duration_s=0.6", lens], Some(&mut r));
+    let unknown = run("grasp-static", &["duration_s=0.6", lens, "calibration.distortion_modelled=false"], Some(&mut r));
+    let (k, u) = (known.summary.vision_rms_error_px.unwrap(), unknown.summary.vision_rms_error_px.unwrap());
+    // Two bilinear resamplings (the lens remap, then rectification) cost some precision.
+    assert!(k < 0.15, "with the lens modelled: {k:.3} px");
+    assert!(u > 1.5 * k, "without: {u:.3} px against {k:.3} px");
+}

@@ -6,6 +6,7 @@
 
 pub mod calib;
 mod intrinsics;
+pub mod remap;
 mod stereo;
 
 pub use intrinsics::{Distortion, Intrinsics};

@@ -169,6 +169,8 @@ pub struct Simulator<'r> {
     flange_link: Option<usize>,
     renderer: Option<&'r mut Renderer>,
     views: Option<Views>,
+    /// With a distorted lens: the pinhole camera the views render with, and the remap to the lens.
+    lens: Option<(Intrinsics, crate::camera::remap::Remap)>,
     source: Box<dyn FeatureSource>,
     controller: Ibvs,
     noise: PixelNoise,
@@ -337,10 +339,16 @@ impl<'r> Simulator<'r> {
                 Box::new(IdealSource::new(sc.vision.ideal_noise_px, sc.seed).map_err(SimError::Invalid)?)
             }
         };
+        let lens = (!true_cam.distortion.is_zero()).then(|| crate::camera::remap::Remap::distorting(&true_cam));
         let mut renderer = renderer;
         let views = match (&mut renderer, source.needs_images() || external_view) {
             (Some(r), true) => {
-                let cfg = RenderConfig::new(true_cam, PixelFormat::Gray, sc.camera.samples);
+                // A distorted lens: render a pinhole image large enough, then remap it (below).
+                let render_cam = match &lens {
+                    Some((pinhole, _)) => *pinhole,
+                    None => true_cam,
+                };
+                let cfg = RenderConfig::new(render_cam, PixelFormat::Gray, sc.camera.samples);
                 let left = r.add_view(cfg)?;
                 let right = r.add_view(cfg)?;
                 let external = if external_view {
@@ -366,6 +374,7 @@ impl<'r> Simulator<'r> {
             flange_link,
             renderer,
             views,
+            lens,
             source,
             controller,
             noise,
@@ -474,8 +483,17 @@ impl<'r> Simulator<'r> {
                     list.push((e, overview));
                 }
                 r.render(&scene, &list)?;
-                let mut left = r.gray_image(v.left);
-                let mut right = r.gray_image(v.right);
+                let (mut left, mut right) = match &self.lens {
+                    Some((_, remap)) => {
+                        let c = &self.true_rig.left;
+                        let mut l = image::GrayImage::new(c.width, c.height);
+                        let mut rr = image::GrayImage::new(c.width, c.height);
+                        remap.apply(r.pixels(v.left), &mut l);
+                        remap.apply(r.pixels(v.right), &mut rr);
+                        (l, rr)
+                    }
+                    None => (r.gray_image(v.left), r.gray_image(v.right)),
+                };
                 self.noise.apply(&mut left);
                 self.noise.apply(&mut right);
                 if looking {

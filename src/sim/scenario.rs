@@ -131,6 +131,8 @@ pub struct CameraSection {
     pub samples: u32,
     /// Gaussian pixel noise, gray levels.
     pub noise_sigma: f64,
+    /// The lens's true Brown–Conrady distortion (k1, k2, p1, p2, k3); rendered by a remap pass.
+    pub distortion: crate::camera::Distortion,
 }
 
 impl Default for CameraSection {
@@ -146,6 +148,7 @@ impl Default for CameraSection {
             baseline_m: 0.10,
             samples: 1,
             noise_sigma: 0.0,
+            distortion: crate::camera::Distortion::default(),
         }
     }
 }
@@ -159,13 +162,13 @@ impl CameraSection {
             fy: self.fy,
             cx: self.cx,
             cy: self.cy,
-            ..Intrinsics::default()
+            distortion: self.distortion,
         }
     }
 }
 
 /// Errors of the controller's camera model against the true cameras.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CalibrationSection {
     /// Relative focal-length error: the controller uses fx·(1 + e), fy·(1 + e).
@@ -174,6 +177,19 @@ pub struct CalibrationSection {
     pub principal_point_error_px: [f64; 2],
     /// Relative baseline error.
     pub baseline_error: f64,
+    /// Whether the controller knows the lens distortion (false: it assumes a pinhole).
+    pub distortion_modelled: bool,
+}
+
+impl Default for CalibrationSection {
+    fn default() -> Self {
+        CalibrationSection {
+            focal_error: 0.0,
+            principal_point_error_px: [0.0, 0.0],
+            baseline_error: 0.0,
+            distortion_modelled: true,
+        }
+    }
 }
 
 /// The target cube.
@@ -433,6 +449,10 @@ impl Scenario {
         if !(c.noise_sigma >= 0.0 && c.noise_sigma.is_finite()) {
             return Err(bad("camera.noise_sigma", c.noise_sigma.to_string(), "must be ≥ 0 gray levels"));
         }
+        self.camera
+            .intrinsics()
+            .validate()
+            .map_err(|e| bad("camera.distortion", format!("{:?}", c.distortion), &e.to_string()))?;
         if c.samples != 1 && c.samples != 4 {
             return Err(bad("camera.samples", c.samples.to_string(), "allowed values: 1, 4"));
         }
@@ -471,6 +491,9 @@ impl Scenario {
         c.fy *= 1.0 + e.focal_error;
         c.cx += e.principal_point_error_px[0];
         c.cy += e.principal_point_error_px[1];
+        if !e.distortion_modelled {
+            c.distortion = Default::default();
+        }
         c
     }
 

@@ -10,6 +10,7 @@ use rand_distr::{Distribution, Normal};
 
 use super::corners::{CornerDetector, DetectionFailure, DetectorConfig};
 use super::stereo::{match_stereo, MatchFailure};
+use crate::camera::remap::Remap;
 use crate::camera::StereoRig;
 
 /// Exact projections of the four corners into both images, pixels (None where a corner is behind
@@ -73,26 +74,52 @@ pub struct PixelPipeline {
     detectors: [CornerDetector; 2],
     previous: [Option<[Point2<f64>; 4]>; 2],
     pub row_tolerance_px: f64,
+    /// With a distorted lens model: each image is rectified to a pinhole one first (straight
+    /// edges stay straight there), and the corners mapped back to raw pixels.
+    rectify: Option<[(Remap, GrayImage); 2]>,
 }
 
 impl PixelPipeline {
     /// `rig` is the controller's model of the cameras (used to undistort for matching).
     pub fn new(rig: StereoRig, config: DetectorConfig, row_tolerance_px: f64) -> Self {
+        let rectify = (!rig.left.distortion.is_zero() || !rig.right.distortion.is_zero()).then(|| {
+            [0, 1].map(|c| {
+                let cam = rig.camera(c);
+                (Remap::rectifying(cam), GrayImage::new(cam.width, cam.height))
+            })
+        });
         PixelPipeline {
             rig,
             detectors: [CornerDetector::new(config), CornerDetector::new(config)],
             previous: [None, None],
             row_tolerance_px,
+            rectify,
         }
     }
 
     fn detect(&mut self, cam: usize, img: &GrayImage) -> Result<[Point2<f64>; 4], DetectionFailure> {
+        let img = match &mut self.rectify {
+            Some(r) => {
+                let (remap, out) = &mut r[cam];
+                remap.apply(img.as_raw(), out);
+                &*out
+            }
+            None => img,
+        };
         let result = match self.previous[cam] {
             Some(prev) => self.detectors[cam].track(img, &prev),
             None => self.detectors[cam].detect(img),
         };
         self.previous[cam] = result.as_ref().ok().map(|q| q.corners);
-        result.map(|q| q.corners)
+        let intr = *self.rig.camera(cam);
+        result.map(|q| match &self.rectify {
+            // Rectified pinhole pixels back to the raw (distorted) image.
+            Some(_) => q.corners.map(|p| {
+                let n = nalgebra::Vector2::new((p.x - intr.cx) / intr.fx, (p.y - intr.cy) / intr.fy);
+                intr.pixel_from_normalized(n)
+            }),
+            None => q.corners,
+        })
     }
 }
 
