@@ -231,13 +231,16 @@ fn plots_are_written_as_png() {
 }
 
 #[test]
-fn a_truly_distorted_lens_is_measured_accurately_only_when_the_model_knows_it() {
+fn a_truly_distorted_lens_is_harmless_only_when_the_model_knows_it() {
     let Some(mut r) = common::gpu::renderer() else { return };
     let lens = "camera.distortion={k1=-0.2,k2=0.05,p1=0.0005}";
-    let known = run("grasp-static", &["duration_s=0.6", lens], Some(&mut r));
-    let unknown = run("grasp-static", &["duration_s=0.6", lens, "calibration.distortion_modelled=false"], Some(&mut r));
-    let (k, u) = (known.summary.vision_rms_error_px.unwrap(), unknown.summary.vision_rms_error_px.unwrap());
+    let known = run("grasp-static", &[lens], Some(&mut r)).summary;
+    let unknown = run("grasp-static", &[lens, "calibration.distortion_modelled=false"], Some(&mut r)).summary;
     // Two bilinear resamplings (the lens remap, then rectification) cost some precision.
-    assert!(k < 0.15, "with the lens modelled: {k:.3} px");
-    assert!(u > 1.5 * k, "without: {u:.3} px against {k:.3} px");
+    assert!(known.vision_rms_error_px.unwrap() < 0.15, "{:?}", known.vision_rms_error_px);
+    assert!(known.grasped, "{:?}", known.events);
+    // A pinhole model of a distorted lens reads the features as the wrong rays: the arm ends
+    // elsewhere, though the pixels match the goal.
+    let (k, u) = (known.grasp_position_error_mm.unwrap(), unknown.grasp_position_error_mm.unwrap());
+    assert!(u > k + 2.0, "grasp error {u:.2} mm without the lens model, {k:.2} mm with it");
 }
