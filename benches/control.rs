@@ -12,7 +12,7 @@ fn bench(c: &mut Criterion) {
     let corners = [Point3::new(-h, -h, h), Point3::new(h, -h, h), Point3::new(h, h, h), Point3::new(-h, h, h)];
     let goal_pose = Isometry3::from_parts(
         Translation3::new(0.0, 0.0, 0.3),
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 3.14159),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
     );
     let goal = Goal::from_points(&rig, &corners.map(|p| goal_pose * p)).unwrap();
     let now = Isometry3::translation(0.01, 0.02, 0.03) * goal_pose;

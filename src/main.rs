@@ -56,6 +56,11 @@ enum Command {
 }
 
 fn main() {
+    // Mesa's Vulkan and EGL drivers complain on stderr when XDG_RUNTIME_DIR is unset (as on a
+    // headless server), though off-screen rendering never needs it; point it somewhere harmless.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     if let Err(e) = run_cli() {
         eprintln!("error: {e:#}");
         std::process::exit(1);

@@ -59,15 +59,15 @@ pub fn random_view(
     dmax: f64,
 ) -> (Isometry3<f64>, Isometry3<f64>) {
     loop {
-        let cube = world_from_cube(super::uniform(rng, -3.14, 3.14));
+        let cube = world_from_cube(super::uniform(rng, -std::f64::consts::PI, std::f64::consts::PI));
         let d = super::uniform(rng, dmin, dmax);
         let aim = Vector3::new(super::uniform(rng, -0.3, 0.3) * d, super::uniform(rng, -0.2, 0.2) * d, 0.0);
         let cam = camera_pose(
             &cube,
             d,
             super::uniform(rng, 0.17, 0.87),
-            super::uniform(rng, -3.14, 3.14),
-            super::uniform(rng, -3.14, 3.14),
+            super::uniform(rng, -std::f64::consts::PI, std::f64::consts::PI),
+            super::uniform(rng, -std::f64::consts::PI, std::f64::consts::PI),
             aim,
         );
         let t = truth(camera, &cam, &cube);
