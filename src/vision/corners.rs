@@ -173,7 +173,7 @@ impl CornerDetector {
     /// whole image when the face is not found there.
     pub fn track(&mut self, img: &GrayImage, predicted: &[Point2<f64>; 4]) -> Result<Quad, DetectionFailure> {
         let m = self.config.track_margin_px
-            + 0.25 * (predicted[0] - predicted[2]).norm().max((predicted[1] - predicted[3]).norm());
+            + 0.1 * (predicted[0] - predicted[2]).norm().max((predicted[1] - predicted[3]).norm());
         let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
         for p in predicted {
             x0 = x0.min(p.x);
@@ -204,7 +204,18 @@ impl CornerDetector {
         full: bool,
     ) -> Result<Quad, DetectionFailure> {
         let cfg = self.config;
-        let roi: GrayImage = if full { img.clone() } else { image::imageops::crop_imm(img, x0, y0, w, h).to_image() };
+        let roi: GrayImage = if full {
+            img.clone()
+        } else {
+            // Row slices: much faster than a generic pixel-by-pixel crop.
+            let stride = img.width() as usize;
+            let mut data = Vec::with_capacity((w * h) as usize);
+            for row in y0..y0 + h {
+                let start = row as usize * stride + x0 as usize;
+                data.extend_from_slice(&img.as_raw()[start..start + w as usize]);
+            }
+            GrayImage::from_raw(w, h, data).expect("sized")
+        };
         let threshold = cfg.threshold.unwrap_or_else(|| auto_threshold(roi.as_raw(), cfg.min_area_px));
         let contours = find_contours_with_threshold::<i32>(&roi, threshold);
         // Candidates: the largest outer borders; the face is the first that passes every check
