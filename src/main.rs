@@ -130,6 +130,19 @@ struct Progress {
 }
 
 impl Progress {
+    /// Advances the bar (if any) to step `k`.
+    fn tick(&self, k: usize) {
+        if let Some(b) = &self.bar {
+            b.set_position(k as u64);
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+
     fn new(total: u64, label: &str) -> Self {
         let bar = std::io::stderr().is_terminal().then(|| {
             let b = indicatif::ProgressBar::new(total);
@@ -157,16 +170,10 @@ fn run(common: &Common, frames: bool) -> Result<()> {
     };
     let total = (scenario.duration_s / scenario.dt).round() as u64;
     let progress = Progress::new(total, &scenario.name);
-    let mut tick = |k: usize, _n: usize| {
-        if let Some(b) = &progress.bar {
-            b.set_position(k as u64);
-        }
-    };
+    let mut tick = |k: usize, _n: usize| progress.tick(k);
     let finished =
         driver::run(&scenario, renderer.as_mut(), RunOptions { frames: frames_dir, progress: Some(&mut tick) })?;
-    if let Some(b) = &progress.bar {
-        b.finish_and_clear();
-    }
+    progress.finish();
     driver::write_outputs(&dir, &finished).with_context(|| format!("cannot write results into {}", dir.display()))?;
     driver::write_plots(&dir, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
     let s = &finished.summary;
@@ -215,16 +222,10 @@ fn compare(common: &Common) -> Result<()> {
         scenario.controller.predictor = predictor;
         let total = (scenario.duration_s / scenario.dt).round() as u64;
         let progress = Progress::new(total, &format!("{} + {}", kind.as_str(), predictor.as_str()));
-        let mut tick = |k: usize, _n: usize| {
-            if let Some(b) = &progress.bar {
-                b.set_position(k as u64);
-            }
-        };
+        let mut tick = |k: usize, _n: usize| progress.tick(k);
         let finished =
             driver::run(&scenario, renderer.as_mut(), RunOptions { frames: None, progress: Some(&mut tick) })?;
-        if let Some(b) = &progress.bar {
-            b.finish_and_clear();
-        }
+        progress.finish();
         let sub = dir.join(format!("{}-{}", kind.as_str(), predictor.as_str()));
         std::fs::create_dir_all(&sub)?;
         driver::write_outputs(&sub, &finished)?;

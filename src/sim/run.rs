@@ -165,7 +165,6 @@ pub struct Simulator<'r> {
     pub scenario: Scenario,
     chain: Option<Chain>,
     rig_link: usize,
-    tcp_link: usize,
     flange_link: Option<usize>,
     renderer: Option<&'r mut Renderer>,
     views: Option<Views>,
@@ -220,7 +219,7 @@ impl<'r> Simulator<'r> {
             }),
         };
         let link = |c: &Chain, n: &str| c.link_index(n).map_err(|_| SimError::MissingLink(n.to_string()));
-        let (rig_link, tcp_link, flange_link, rig_from_tcp) = match &chain {
+        let (rig_link, flange_link, rig_from_tcp) = match &chain {
             Some(c) => {
                 if c.dof() != 6 {
                     return Err(SimError::Invalid(format!("the arm has {} joints; the simulator logs six", c.dof())));
@@ -228,10 +227,10 @@ impl<'r> Simulator<'r> {
                 let (r, t) = (link(c, "rig")?, link(c, "tcp")?);
                 let q0 = vec![0.0; c.dof()];
                 let rig_from_tcp = c.forward_index(&q0, r).inverse() * c.forward_index(&q0, t);
-                (r, t, c.link_index("prbt_flange").ok(), rig_from_tcp)
+                (r, c.link_index("prbt_flange").ok(), rig_from_tcp)
             }
             // A free rig carries the same mount: tcp 0.055 m along +y and 0.06 m along +z.
-            None => (0, 0, None, Isometry3::translation(0.0, 0.055, 0.06)),
+            None => (0, None, Isometry3::translation(0.0, 0.055, 0.06)),
         };
         // Pre-grasp: the tool centre point `standoff` above the cube's centre, tool z down, the
         // fingers across one of the cube's four sides: the one that leaves the joints furthest
@@ -370,7 +369,6 @@ impl<'r> Simulator<'r> {
             scenario,
             chain,
             rig_link,
-            tcp_link,
             flange_link,
             renderer,
             views,
@@ -600,7 +598,6 @@ impl<'r> Simulator<'r> {
                 None
             }
         };
-        let _ = self.tcp_link;
         self.step += 1;
         Ok(Some(StepRecord {
             t,

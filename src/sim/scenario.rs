@@ -41,10 +41,11 @@ pub enum ScenarioError {
 }
 
 /// What the cube does over time (world frame, z up).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Motion {
     /// Stays where it is.
+    #[default]
     Static,
     /// Constant velocity (m/s).
     Linear { velocity: [f64; 3] },
@@ -59,12 +60,6 @@ pub enum Motion {
     Circular { radius: f64, frequency_hz: f64 },
     /// Piecewise-linear through (time s, x, y, z) offsets, held after the last one.
     Waypoints { points: Vec<[f64; 4]> },
-}
-
-impl Default for Motion {
-    fn default() -> Self {
-        Motion::Static
-    }
 }
 
 impl Motion {
