@@ -42,6 +42,13 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// PNG through the image crate the project already uses (plotters' own encoder would pull in a
+/// second, older version of it).
+fn save(path: &Path, size: (u32, u32), rgb: Vec<u8>) -> PlotResult {
+    image::RgbImage::from_raw(size.0, size.1, rgb).ok_or("plot buffer size")?.save(path)?;
+    Ok(())
+}
+
 /// Lines over time, one per series; NaN breaks a line.
 fn time_plot(
     path: &Path,
@@ -51,7 +58,8 @@ fn time_plot(
     series: &[(String, Vec<f64>)],
     hlines: &[(f64, &str)],
 ) -> PlotResult {
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let mut buffer = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+    let root = BitMapBackend::with_buffer(&mut buffer, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
     let t_max = t.last().copied().unwrap_or(1.0).max(1e-3);
     let (mut lo, mut hi) = range(series.iter().flat_map(|(_, v)| v.iter().copied()).chain(hlines.iter().map(|h| h.0)));
@@ -103,7 +111,9 @@ fn time_plot(
         .label_font(("sans-serif", 14))
         .draw()?;
     root.present()?;
-    Ok(())
+    drop(chart);
+    drop(root);
+    save(path, SIZE, buffer)
 }
 
 /// Feature trajectories in one image (pixels, v down), with the goal.
@@ -115,7 +125,9 @@ fn image_plot(
     goal: &[[f64; 4]; POINTS],
     size: (u32, u32),
 ) -> PlotResult {
-    let root = BitMapBackend::new(path, (800, 640)).into_drawing_area();
+    let size_px = (800, 640);
+    let mut buffer = vec![0u8; (size_px.0 * size_px.1 * 3) as usize];
+    let root = BitMapBackend::with_buffer(&mut buffer, size_px).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 24))
@@ -148,7 +160,9 @@ fn image_plot(
         .label_font(("sans-serif", 14))
         .draw()?;
     root.present()?;
-    Ok(())
+    drop(chart);
+    drop(root);
+    save(path, size_px, buffer)
 }
 
 /// Writes the figures of a run into `dir` (created if needed).
