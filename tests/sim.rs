@@ -244,3 +244,49 @@ fn a_truly_distorted_lens_is_harmless_only_when_the_model_knows_it() {
     let (k, u) = (known.grasp_position_error_mm.unwrap(), unknown.grasp_position_error_mm.unwrap());
     assert!(u > k + 2.0, "grasp error {u:.2} mm without the lens model, {k:.2} mm with it");
 }
+
+#[test]
+fn a_short_occlusion_is_bridged_by_the_predictor() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let f = run("fault-occlusion", &[], Some(&mut r));
+    let hidden: Vec<_> = f.records.iter().filter(|r| r.t >= 1.5 - 1e-9 && r.t < 1.62 - 1e-9).collect();
+    assert_eq!(hidden.len(), 6);
+    assert!(hidden.iter().all(|r| r.measured[2][0].is_nan()), "the plate hides the face from the detector");
+    assert!(hidden.iter().all(|r| r.stage != "lost"), "six frames are bridged");
+    assert!(f.summary.target_lost_s.is_none());
+    assert!(f.summary.converged);
+}
+
+#[test]
+fn a_long_dropout_stops_the_arm_within_its_limits_and_servoing_resumes() {
+    let f = run("fault-dropout", &["vision.source=\"ideal\""], None);
+    let lost_at = f.summary.target_lost_s.expect("lost");
+    // 1.2 s plus the predictor's 10 bridged frames.
+    assert!((lost_at - (1.2 + 10.0 * 0.02)).abs() < 0.021, "lost at {lost_at}");
+    let lost: Vec<_> = f.records.iter().filter(|r| r.stage == "lost").collect();
+    assert!(lost.iter().all(|r| r.twist.norm() == 0.0), "zero twist while lost");
+    // The arm comes to rest: within its acceleration limit (3.49 rad/s², 0.02 s steps).
+    let last_lost = lost.last().unwrap();
+    assert!(last_lost.dq.iter().all(|v| v.abs() < 1e-9), "stopped: {:?}", last_lost.dq);
+    assert!(f.summary.events.iter().any(|e| e.what.contains("found again")));
+    assert!(f.summary.converged && f.summary.final_feature_error_px.unwrap() < 1.0);
+}
+
+#[test]
+fn a_sudden_jump_is_recovered() {
+    let f = run("fault-jump", &["vision.source=\"ideal\""], None);
+    let after: Vec<_> = f.records.iter().filter(|r| r.t > 3.0 && r.t < 3.2).collect();
+    assert!(after.iter().any(|r| r.err_px > 20.0), "the jump shows in the features");
+    assert!(f.summary.convergence_time_s.unwrap() > 3.0);
+    assert!(f.summary.final_feature_error_px.unwrap() < 1.0);
+}
+
+#[test]
+fn a_target_leaving_the_view_is_reported_and_the_arm_stops() {
+    let f = run("fault-leave-view", &["vision.source=\"ideal\""], None);
+    let lost_at = f.summary.target_lost_s.expect("lost");
+    assert!(lost_at > 2.0 && lost_at < 2.6, "lost at {lost_at}");
+    let last = f.records.last().unwrap();
+    assert!(last.dq.iter().all(|v| v.abs() < 1e-9), "at rest at the end: {:?}", last.dq);
+    assert!(!f.summary.converged);
+}

@@ -192,6 +192,8 @@ pub struct Simulator<'r> {
     pending: VecDeque<Vector6<f64>>,
     /// The rig's twist over the last control period.
     executed: Vector6<f64>,
+    /// Whether the controller reported the target lost at the last step.
+    lost: bool,
     settled_since: Option<f64>,
     approach: Option<(f64, Isometry3<f64>)>,
     cube_track: CubeTrack,
@@ -388,6 +390,7 @@ impl<'r> Simulator<'r> {
             dq: DVector::zeros(dof),
             phase: Phase::Servo,
             executed: Vector6::zeros(),
+            lost: false,
             settled_since: None,
             approach: None,
             cube_track: CubeTrack::default(),
@@ -419,10 +422,21 @@ impl<'r> Simulator<'r> {
         }
     }
 
-    fn scene(&self, world_from_cube: &Isometry3<f64>) -> Scene {
+    fn scene(&self, t: f64, world_from_cube: &Isometry3<f64>) -> Scene {
         let mut scene = Scene::default();
         scene.objects.push(table_object(&self.table));
         scene.objects.push(cube_object(*world_from_cube, self.scenario.cube.size_m));
+        let size = self.scenario.cube.size_m;
+        for o in self.scenario.faults.occluders.iter().filter(|o| t >= o.start_s && t < o.start_s + o.duration_s) {
+            let c = face_corners(size)[o.corner];
+            let above = world_from_cube * Isometry3::translation(c.x, c.y, c.z + 0.012);
+            scene.objects.push(crate::render::SceneObject {
+                world_from_object: above,
+                shape: crate::render::Shape::Box { size: Vector3::new(o.size_m, o.size_m, 0.004) },
+                rgba: [0.18, 0.18, 0.2, 1.0],
+                material: crate::render::Material::Plain,
+            });
+        }
         if let Some(c) = &self.chain {
             push_arm(&mut scene, c, &self.q, &Isometry3::identity());
         }
@@ -469,7 +483,7 @@ impl<'r> Simulator<'r> {
         let looking = matches!(self.phase, Phase::Servo | Phase::Approach);
         let mut measurement = StereoMeasurement::default();
         if looking || frames.is_some() {
-            let scene = self.scene(&world_from_cube);
+            let scene = self.scene(t, &world_from_cube);
             if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
                 let mut list = vec![
                     (v.left, world_from_rig * self.true_rig.rig_from_left()),
@@ -494,14 +508,14 @@ impl<'r> Simulator<'r> {
                 };
                 self.noise.apply(&mut left);
                 self.noise.apply(&mut right);
-                if looking {
+                if looking && !sc.faults.frame_dropped(t, dt) {
                     measurement = self.source.measure(Some(&left), Some(&right), &truth);
                 }
                 if let Some(sink) = frames {
                     let ext = v.external.filter(|_| true).map(|e| r.rgba_image(e));
                     sink(self.step, &left, &right, ext.as_ref());
                 }
-            } else if looking {
+            } else if looking && !sc.faults.frame_dropped(t, dt) {
                 measurement = self.source.measure(None, None, &truth);
             }
         }
@@ -543,9 +557,13 @@ impl<'r> Simulator<'r> {
                 stage = out.stage.as_str();
                 cond = out.cond;
                 depth = out.depth;
-                if out.stage == Stage::Lost && self.outcome.target_lost_s.is_none() {
-                    self.outcome.target_lost_s = Some(t);
+                let was_lost = self.lost;
+                self.lost = out.stage == Stage::Lost;
+                if self.lost && !was_lost {
+                    self.outcome.target_lost_s.get_or_insert(t);
                     self.outcome.events.push((t, "target lost: the arm stops".into()));
+                } else if was_lost && !self.lost {
+                    self.outcome.events.push((t, "target found again: servoing resumes".into()));
                 }
                 self.track_cube(t, &measurement, &world_from_rig);
                 if sc.task.kind == TaskKind::Grasp && self.chain.is_some() {

@@ -19,6 +19,10 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("free-camera", include_str!("../../assets/scenarios/free-camera.toml")),
     ("track-circle", include_str!("../../assets/scenarios/track-circle.toml")),
     ("noisy-calibration", include_str!("../../assets/scenarios/noisy-calibration.toml")),
+    ("fault-occlusion", include_str!("../../assets/scenarios/fault-occlusion.toml")),
+    ("fault-dropout", include_str!("../../assets/scenarios/fault-dropout.toml")),
+    ("fault-jump", include_str!("../../assets/scenarios/fault-jump.toml")),
+    ("fault-leave-view", include_str!("../../assets/scenarios/fault-leave-view.toml")),
 ];
 
 /// The scenario `cargo run --release` runs.
@@ -334,6 +338,48 @@ pub struct Scenario {
     pub robot: RobotSection,
     pub vision: VisionSection,
     pub controller: ControllerConfig,
+    pub faults: FaultsSection,
+}
+
+/// A dark plate hovering over one corner of the cube's top face for a while (a finger, a tool).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Occluder {
+    pub start_s: f64,
+    pub duration_s: f64,
+    /// The corner it hides (0–3).
+    pub corner: usize,
+    #[serde(default = "default_occluder_size")]
+    pub size_m: f64,
+}
+
+fn default_occluder_size() -> f64 {
+    0.02
+}
+
+/// A sudden displacement of the cube (world frame, m) at time `t`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Jump {
+    pub t: f64,
+    pub offset: [f64; 3],
+}
+
+/// Faults injected during a run.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultsSection {
+    pub occluders: Vec<Occluder>,
+    /// Frames lost on the way from the cameras: [start time s, number of frames].
+    pub dropped_frames: Vec<[f64; 2]>,
+    pub jumps: Vec<Jump>,
+}
+
+impl FaultsSection {
+    /// Whether the frame captured at time t is lost.
+    pub fn frame_dropped(&self, t: f64, dt: f64) -> bool {
+        self.dropped_frames.iter().any(|[start, count]| t >= start - 1e-9 && t < start + count * dt - 1e-9)
+    }
 }
 
 impl Default for Scenario {
@@ -352,6 +398,7 @@ impl Default for Scenario {
             robot: RobotSection::default(),
             vision: VisionSection::default(),
             controller: ControllerConfig::default(),
+            faults: FaultsSection::default(),
         }
     }
 }
@@ -474,6 +521,20 @@ impl Scenario {
             return Err(bad("vision.ideal_noise_px", self.vision.ideal_noise_px.to_string(), "must be ≥ 0"));
         }
         positive("robot.acceleration_limit", self.robot.acceleration_limit)?;
+        for o in &self.faults.occluders {
+            if o.corner > 3 || !(o.duration_s >= 0.0) || !(o.size_m > 0.0) {
+                return Err(bad("faults.occluders", format!("{o:?}"), "corner must be 0–3, duration ≥ 0, size > 0"));
+            }
+        }
+        for d in &self.faults.dropped_frames {
+            if !(d[1] >= 0.0 && d[1].fract() == 0.0) {
+                return Err(bad(
+                    "faults.dropped_frames",
+                    format!("{d:?}"),
+                    "each entry is [start time s, whole number of frames]",
+                ));
+            }
+        }
         self.controller.validate().map_err(|m| bad("controller", "…".into(), &m))?;
         Ok(())
     }
@@ -499,7 +560,8 @@ impl Scenario {
     /// The cube's pose at time t.
     pub fn world_from_cube(&self, t: f64) -> Isometry3<f64> {
         let [x, y] = self.cube.position;
-        let p = Vector3::new(x, y, self.cube.size_m / 2.0) + self.cube.motion.offset(t);
+        let jumped: Vector3<f64> = self.faults.jumps.iter().filter(|j| t >= j.t).map(|j| Vector3::from(j.offset)).sum();
+        let p = Vector3::new(x, y, self.cube.size_m / 2.0) + self.cube.motion.offset(t) + jumped;
         Isometry3::from_parts(
             Translation3::from(p),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.cube.yaw_deg.to_radians()),
