@@ -290,3 +290,21 @@ fn a_target_leaving_the_view_is_reported_and_the_arm_stops() {
     assert!(last.dq.iter().all(|v| v.abs() < 1e-9), "at rest at the end: {:?}", last.dq);
     assert!(!f.summary.converged);
 }
+
+#[test]
+fn an_explicit_start_configuration_is_used_and_checked_against_the_limits() {
+    // The configuration the default start resolves to, given explicitly, gives the same first row.
+    let f = run("grasp-static", &["vision.source=\"ideal\"", "duration_s=0.1"], None);
+    let q = f.records[0].q;
+    let set = format!("robot.start_q=[{}]", q.map(|v| format!("{v:?}")).join(", "));
+    let g = run("grasp-static", &["vision.source=\"ideal\"", "duration_s=0.1", &set], None);
+    assert_eq!(g.records[0].q, q);
+    // Beyond a joint limit: refused, naming the joint.
+    let s = Scenario::load(
+        "grasp-static",
+        &["vision.source=\"ideal\"".into(), "robot.start_q=[0.0, 2.6, -1.6, 0.0, -1.2, 0.0]".into()],
+    )
+    .unwrap();
+    let e = driver::run(&s, None, RunOptions::default()).err().unwrap().to_string();
+    assert!(e.contains("prbt_joint_2") && e.contains("outside its limits"), "{e}");
+}

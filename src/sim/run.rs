@@ -291,7 +291,7 @@ impl<'r> Simulator<'r> {
             Translation3::from(Vector3::from(sc.task.start_offset)),
             UnitQuaternion::from_euler_angles(r[0], r[1], r[2]),
         );
-        let world_from_rig0 = world_from_cube0 * cube_from_rig_goal * goal_rig_from_start;
+        let mut world_from_rig0 = world_from_cube0 * cube_from_rig_goal * goal_rig_from_start;
         let q = match &chain {
             Some(c) => {
                 // The pre-grasp pose must be reachable too, or the task is impossible; the start is
@@ -299,10 +299,18 @@ impl<'r> Simulator<'r> {
                 let pre = c
                     .inverse_kinematics("rig", &(world_from_cube0 * cube_from_rig_goal), &sc.robot.seed)
                     .map_err(SimError::GoalUnreachable)?;
+                if let Some(q) = sc.robot.start_q {
+                    c.check_within_limits(&q).map_err(SimError::StartUnreachable)?;
+                    world_from_rig0 = c.forward_index(&q, rig_link);
+                }
                 // A start turned far about the tool axis may need the last joint on its other side.
                 let mut first_error = None;
                 let mut found = None;
                 for shift in [0.0, std::f64::consts::PI, -std::f64::consts::PI] {
+                    if let Some(q) = sc.robot.start_q {
+                        found = Some(q.to_vec());
+                        break;
+                    }
                     let mut seed = pre.clone();
                     seed[c.dof() - 1] += shift;
                     match c.inverse_kinematics("rig", &world_from_rig0, &seed) {

@@ -273,6 +273,9 @@ pub struct RobotSection {
     pub acceleration_limit: f64,
     /// Seed configuration for the inverse kinematics of the start pose.
     pub seed: [f64; 6],
+    /// An explicit start configuration (rad); when given, it replaces `task.start_offset` and
+    /// `task.start_rotation_deg`, and must lie within the joint limits.
+    pub start_q: Option<[f64; 6]>,
     pub joints: JointConfig,
 }
 
@@ -283,6 +286,7 @@ impl Default for RobotSection {
             urdf: "builtin".into(),
             acceleration_limit: crate::robot::PRBT_ACCELERATION_LIMIT,
             seed: [0.0, 0.3, -1.6, 0.0, -1.24, 0.0],
+            start_q: None,
             joints: JointConfig::default(),
         }
     }
