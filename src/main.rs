@@ -171,10 +171,22 @@ fn run(common: &Common, frames: bool) -> Result<()> {
     let total = (scenario.duration_s / scenario.dt).round() as u64;
     let progress = Progress::new(total, &scenario.name);
     let mut tick = |k: usize, _n: usize| progress.tick(k);
-    let finished =
-        driver::run(&scenario, renderer.as_mut(), RunOptions { frames: frames_dir, progress: Some(&mut tick) })?;
+    // log.csv streams to a temporary file, renamed when the run is complete: an interrupted run
+    // leaves no half-written log, and a long run does not hold its log in memory.
+    let log_tmp = dir.join("log.csv.tmp");
+    let file = std::fs::File::create(&log_tmp).with_context(|| format!("cannot create {}", log_tmp.display()))?;
+    let mut log = std::io::BufWriter::new(file);
+    // Plots need no more than ~20 000 points.
+    let keep_every = (total as usize / 20_000).max(1);
+    let options = RunOptions { frames: frames_dir, progress: Some(&mut tick), log: Some(&mut log), keep_every };
+    let finished = driver::run(&scenario, renderer.as_mut(), options)?;
     progress.finish();
-    driver::write_outputs(&dir, &finished).with_context(|| format!("cannot write results into {}", dir.display()))?;
+    let file = log.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all().map(|_| f));
+    file.with_context(|| format!("cannot write {}", log_tmp.display()))?;
+    std::fs::rename(&log_tmp, dir.join("log.csv"))
+        .with_context(|| format!("cannot write log.csv into {}", dir.display()))?;
+    driver::write_summary(&dir, &finished.summary)
+        .with_context(|| format!("cannot write results into {}", dir.display()))?;
     driver::write_plots(&dir, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
     let s = &finished.summary;
     let show = |v: Option<f64>, unit: &str| v.map_or("—".to_string(), |v| format!("{v:.2} {unit}"));
@@ -223,8 +235,11 @@ fn compare(common: &Common) -> Result<()> {
         let total = (scenario.duration_s / scenario.dt).round() as u64;
         let progress = Progress::new(total, &format!("{} + {}", kind.as_str(), predictor.as_str()));
         let mut tick = |k: usize, _n: usize| progress.tick(k);
-        let finished =
-            driver::run(&scenario, renderer.as_mut(), RunOptions { frames: None, progress: Some(&mut tick) })?;
+        let finished = driver::run(
+            &scenario,
+            renderer.as_mut(),
+            RunOptions { progress: Some(&mut tick), ..RunOptions::default() },
+        )?;
         progress.finish();
         let sub = dir.join(format!("{}-{}", kind.as_str(), predictor.as_str()));
         std::fs::create_dir_all(&sub)?;

@@ -1,5 +1,6 @@
 //! Runs a scenario to the end and writes its outputs into a folder.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -16,12 +17,21 @@ pub struct Finished {
 }
 
 /// Options of a run.
-#[derive(Default)]
 pub struct RunOptions<'a> {
     /// Write left, right and external PNGs of every frame into this folder.
     pub frames: Option<PathBuf>,
     /// Called after each step with (step, total).
     pub progress: Option<&'a mut dyn FnMut(usize, usize)>,
+    /// Stream log.csv here as the run goes (header first), instead of keeping it all in memory.
+    pub log: Option<&'a mut dyn std::io::Write>,
+    /// Keep every k-th step in `Finished::records` (1: all; 0: none). The metrics always see all.
+    pub keep_every: usize,
+}
+
+impl Default for RunOptions<'_> {
+    fn default() -> Self {
+        RunOptions { frames: None, progress: None, log: None, keep_every: 1 }
+    }
 }
 
 /// Runs `scenario` to its end.
@@ -33,8 +43,13 @@ pub fn run(
     let started = Instant::now();
     let mut sim = Simulator::new(scenario.clone(), renderer, options.frames.is_some())?;
     let total = sim.steps();
-    let mut records = Vec::with_capacity(total);
+    let mut records = Vec::with_capacity(if options.keep_every == 0 { 0 } else { total / options.keep_every + 1 });
+    let mut metrics = output::MetricsAccumulator::default();
     let mut frame_error: Option<String> = None;
+    if let Some(log) = options.log.as_mut() {
+        writeln!(log, "{}", output::csv_header())
+            .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {e}")))?;
+    }
     loop {
         let record = match &options.frames {
             Some(dir) => {
@@ -57,23 +72,38 @@ pub fn run(
             None => sim.step(None)?,
         };
         let Some(record) = record else { break };
-        records.push(record);
+        metrics.push(&record);
+        let k = metrics.steps();
+        if let Some(log) = options.log.as_mut() {
+            writeln!(log, "{}", output::csv_row(&record))
+                .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {e}")))?;
+        }
+        if options.keep_every > 0 && (k - 1) % options.keep_every == 0 {
+            records.push(record);
+        }
         if let Some(p) = options.progress.as_mut() {
-            p(records.len(), total);
+            p(k, total);
         }
         if let Some(e) = frame_error.take() {
             return Err(SimError::Invalid(format!("cannot write frames: {e}")));
         }
     }
     let outcome = sim.outcome.clone();
-    let summary = Summary::new(scenario, &outcome, &records, started.elapsed().as_secs_f64());
+    let summary =
+        Summary::new(scenario, &outcome, &metrics.metrics(), metrics.steps(), started.elapsed().as_secs_f64());
     Ok(Finished { records, outcome, summary })
 }
 
-/// Writes log.csv and summary.json into `dir` (which must exist).
+/// Writes log.csv (from the kept records: all of them with the default options) and
+/// summary.json into `dir` (which must exist).
 pub fn write_outputs(dir: &Path, finished: &Finished) -> std::io::Result<()> {
     output::write_atomic(&dir.join("log.csv"), output::csv(&finished.records).as_bytes())?;
-    let json = serde_json::to_string_pretty(&finished.summary).expect("summary serializes");
+    write_summary(dir, &finished.summary)
+}
+
+/// Writes summary.json into `dir`.
+pub fn write_summary(dir: &Path, summary: &Summary) -> std::io::Result<()> {
+    let json = serde_json::to_string_pretty(summary).expect("summary serializes");
     output::write_atomic(&dir.join("summary.json"), json.as_bytes())
 }
 

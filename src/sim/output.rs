@@ -27,46 +27,75 @@ pub struct Metrics {
 /// Feature error threshold of the convergence time (SPEC §10).
 pub const CONVERGED_PX: f64 = 2.0;
 
-pub fn metrics(records: &[StepRecord]) -> Metrics {
-    let servo: Vec<&StepRecord> = records.iter().filter(|r| r.phase == Phase::Servo).collect();
-    // Convergence: the first time after which the error stays ≤ 2 px to the end of the servo phase.
-    let mut convergence = None;
-    for r in servo.iter().rev() {
-        if r.err_px.is_finite() && r.err_px <= CONVERGED_PX {
-            convergence = Some(r.t);
-        } else {
-            break;
+/// SPEC §10's metrics over the steps of a run, fed one step at a time (so a long run need not
+/// keep its steps in memory).
+#[derive(Debug, Clone, Default)]
+pub struct MetricsAccumulator {
+    /// Start of the current stretch of servo steps at or below 2 px, and the largest error in it.
+    since: Option<f64>,
+    max_since: f64,
+    final_err: Option<f64>,
+    max_dq: Option<f64>,
+    sq: f64,
+    n: usize,
+    steps: usize,
+}
+
+impl MetricsAccumulator {
+    pub fn push(&mut self, r: &StepRecord) {
+        self.steps += 1;
+        if r.phase == Phase::Servo {
+            self.final_err = Some(r.err_px);
+            if r.err_px.is_finite() && r.err_px <= CONVERGED_PX {
+                match self.since {
+                    Some(_) => self.max_since = self.max_since.max(r.err_px),
+                    None => {
+                        self.since = Some(r.t);
+                        self.max_since = r.err_px;
+                    }
+                }
+            } else {
+                self.since = None;
+            }
         }
-    }
-    let max_tracking = convergence.map(|tc| servo.iter().filter(|r| r.t >= tc).map(|r| r.err_px).fold(0.0, f64::max));
-    let max_dq = records
-        .iter()
-        .flat_map(|r| r.dq.iter())
-        .filter(|v| v.is_finite())
-        .map(|v| v.abs().to_degrees())
-        .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
-    let final_err = servo.last().map(|r| r.err_px).filter(|e| e.is_finite());
-    let (mut sq, mut n) = (0.0, 0usize);
-    for r in records {
+        for v in r.dq.iter().filter(|v| v.is_finite()) {
+            let d = v.abs().to_degrees();
+            self.max_dq = Some(self.max_dq.map_or(d, |m| m.max(d)));
+        }
         for i in 0..POINTS {
             for cam in 0..2 {
                 let (mu, mv) = (r.measured[i][2 * cam], r.measured[i][2 * cam + 1]);
                 let (tu, tv) = (r.truth[i][2 * cam], r.truth[i][2 * cam + 1]);
                 if mu.is_finite() && tu.is_finite() {
-                    sq += (mu - tu).powi(2) + (mv - tv).powi(2);
-                    n += 1;
+                    self.sq += (mu - tu).powi(2) + (mv - tv).powi(2);
+                    self.n += 1;
                 }
             }
         }
     }
-    Metrics {
-        converged: convergence.is_some(),
-        convergence_time_s: convergence,
-        max_tracking_error_px: max_tracking,
-        max_joint_velocity_deg_s: max_dq,
-        final_feature_error_px: final_err,
-        vision_rms_error_px: (n > 0).then(|| (sq / n as f64).sqrt()),
+
+    /// Steps pushed so far.
+    pub fn steps(&self) -> usize {
+        self.steps
     }
+
+    pub fn metrics(&self) -> Metrics {
+        Metrics {
+            converged: self.since.is_some(),
+            convergence_time_s: self.since,
+            max_tracking_error_px: self.since.map(|_| self.max_since),
+            max_joint_velocity_deg_s: self.max_dq,
+            final_feature_error_px: self.final_err.filter(|e| e.is_finite()),
+            vision_rms_error_px: (self.n > 0).then(|| (self.sq / self.n as f64).sqrt()),
+        }
+    }
+}
+
+/// The metrics of a whole run (convergence is judged over the servo phase).
+pub fn metrics(records: &[StepRecord]) -> Metrics {
+    let mut m = MetricsAccumulator::default();
+    records.iter().for_each(|r| m.push(r));
+    m.metrics()
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -118,10 +147,8 @@ pub struct Summary {
 }
 
 impl Summary {
-    pub fn new(scenario: &Scenario, outcome: &RunOutcome, records: &[StepRecord], wall_time_s: f64) -> Summary {
-        let m = metrics(records);
+    pub fn new(scenario: &Scenario, outcome: &RunOutcome, m: &Metrics, steps: usize, wall_time_s: f64) -> Summary {
         let c = &scenario.camera;
-        let steps = records.len();
         Summary {
             scenario: scenario.name.clone(),
             controller: scenario.controller.kind.as_str().to_string(),
