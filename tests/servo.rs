@@ -205,7 +205,7 @@ fn predictor_bridges_short_gaps_and_reports_the_target_lost_after_its_limit() {
     let cfg = ControllerConfig::default();
     let mut ctl = Ibvs::new(cfg, rig, goal).unwrap();
     let start = world_from_rig_goal() * Isometry3::translation(0.02, 0.0, 0.0);
-    let (obs, _, _) = servo_sim::observe(&rig, &start.inverse());
+    let obs = servo_sim::observe(&rig, &start.inverse());
     for _ in 0..5 {
         ctl.step(&obs, 0.02);
     }
@@ -287,7 +287,7 @@ fn arm_servoing_respects_joint_limits_on_exact_projections() {
         let mut last_err = f64::INFINITY;
         for _ in 0..600 {
             let world_from_rig = prbt.forward(&q, "rig").unwrap();
-            let (mut obs, _, _) = servo_sim::observe(&rig, &(world_from_rig.inverse() * world_from_cube));
+            let mut obs = servo_sim::observe(&rig, &(world_from_rig.inverse() * world_from_cube));
             // The rig's executed twist over the last period, as the encoders report it.
             obs.rig_twist = Some(executed);
             let out = ctl.step(&obs, dt);

@@ -99,16 +99,6 @@ pub fn metrics(records: &[StepRecord]) -> Metrics {
 }
 
 #[derive(Debug, Clone, Serialize)]
-pub struct CameraSummary {
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-}
-
-#[derive(Debug, Clone, Serialize)]
 pub struct Event {
     pub t: f64,
     pub what: String,
@@ -137,7 +127,8 @@ pub struct Summary {
     pub wall_time_s: f64,
     pub loop_rate_hz: f64,
     pub renderer: String,
-    pub camera: CameraSummary,
+    /// The true cameras' intrinsics (width, height, fx, fy, cx, cy; and distortion when any).
+    pub camera: crate::camera::Intrinsics,
     pub baseline_m: f64,
     pub cube_size_m: f64,
     pub seed: u64,
@@ -170,7 +161,7 @@ impl Summary {
             wall_time_s,
             loop_rate_hz: if wall_time_s > 0.0 { steps as f64 / wall_time_s } else { 0.0 },
             renderer: outcome.renderer.clone(),
-            camera: CameraSummary { width: c.width, height: c.height, fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy },
+            camera: c.intrinsics(),
             baseline_m: c.baseline_m,
             cube_size_m: scenario.cube.size_m,
             seed: scenario.seed,

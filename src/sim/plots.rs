@@ -49,6 +49,19 @@ fn save(path: &Path, size: (u32, u32), rgb: Vec<u8>) -> PlotResult {
     Ok(())
 }
 
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(chart: &mut ChartContext<'a, DB, CT>) -> PlotResult
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+    Ok(())
+}
+
 /// Lines over time, one per series; NaN breaks a line.
 fn time_plot(
     path: &Path,
@@ -76,24 +89,20 @@ fn time_plot(
     chart.configure_mesh().x_desc("t (s)").y_desc(y_label).label_style(("sans-serif", 15)).draw()?;
     for (k, (name, values)) in series.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
-        let mut segment = Vec::new();
-        let mut first = true;
+        // NaN breaks the line: one segment per run of finite values (at least one, for the legend).
+        let mut segments = vec![Vec::new()];
         for (&ti, &v) in t.iter().zip(values) {
-            if v.is_finite() {
-                segment.push((ti, v));
-            } else if !segment.is_empty() {
-                let s = chart.draw_series(LineSeries::new(std::mem::take(&mut segment), color.stroke_width(2)))?;
-                if first {
-                    s.label(name.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
-                    first = false;
-                }
+            match (v.is_finite(), segments.last().map_or(true, Vec::is_empty)) {
+                (true, _) => segments.last_mut().expect("one").push((ti, v)),
+                (false, false) => segments.push(Vec::new()),
+                (false, true) => {}
             }
         }
-        if !segment.is_empty() || first {
-            let s = chart.draw_series(LineSeries::new(segment, color.stroke_width(2)))?;
-            if first {
-                s.label(name.clone())
+        for (i, segment) in segments.into_iter().enumerate() {
+            let drawn = chart.draw_series(LineSeries::new(segment, color.stroke_width(2)))?;
+            if i == 0 {
+                drawn
+                    .label(name.clone())
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
             }
         }
@@ -104,12 +113,7 @@ fn time_plot(
             .label(name.to_string())
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.5)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()?;
+    legend(&mut chart)?;
     root.present()?;
     drop(chart);
     drop(root);
@@ -153,12 +157,7 @@ fn image_plot(
         let g = (goal[i][2 * cam], goal[i][2 * cam + 1]);
         chart.draw_series(std::iter::once(Cross::new(g, 8, color.stroke_width(3))))?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()?;
+    legend(&mut chart)?;
     root.present()?;
     drop(chart);
     drop(root);

@@ -10,9 +10,7 @@ use super::world::{cube_object, face_corners, push_arm, table_object, Table};
 use crate::camera::{Intrinsics, StereoRig};
 use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, ViewId};
 use crate::robot::{urdf, Chain, RobotError};
-use crate::servo::{
-    joints, Controller, ControllerKind, FreeFlyer, Goal, Ibvs, Observation, PredictorKind, Stage, POINTS,
-};
+use crate::servo::{joints, Controller, FreeFlyer, Goal, Ibvs, Observation, PredictorKind, Stage, POINTS};
 use crate::vision::{FeatureSource, IdealSource, PixelPipeline, StereoMeasurement, Truth};
 
 /// Why a run could not start.
@@ -792,19 +790,6 @@ impl<'r> Simulator<'r> {
             self.outcome.events.push((t, "lifted: done".into()));
         }
         self.cartesian_twist(world_from_rig, &target, Vector3::zeros())
-    }
-
-    /// Which controller and predictor this run uses, as SPEC §10 names them.
-    pub fn controller_names(&self) -> (&'static str, &'static str) {
-        let c = &self.scenario.controller;
-        (
-            match c.kind {
-                ControllerKind::Mono => "mono",
-                ControllerKind::Stereo => "stereo",
-                ControllerKind::Switched => "switched",
-            },
-            c.predictor.as_str(),
-        )
     }
 }
 

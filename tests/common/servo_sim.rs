@@ -44,36 +44,29 @@ impl Trace {
     }
 }
 
-/// Exact features of the corners in both images, or None for any that leave an image.
-pub fn observe(
-    rig: &StereoRig,
-    rig_from_cube: &Isometry3<f64>,
-) -> (Observation, f64, [(Vector2<f64>, Vector2<f64>); POINTS]) {
+/// Exact features of the corners in both images, or None for any that leave an image; the true
+/// depths ride along for the oracle depth policy.
+pub fn observe(rig: &StereoRig, rig_from_cube: &Isometry3<f64>) -> Observation {
     let mut obs = Observation::default();
     let mut depth = [0.0; POINTS];
-    let mut px = [(Vector2::zeros(), Vector2::zeros()); POINTS];
     for (i, c) in corners_in_cube().iter().enumerate() {
         let p = rig_from_cube * c;
         depth[i] = p.z;
         for cam in 0..2 {
             let pc = p - rig.camera_offset(cam);
             let intr = rig.camera(cam);
-            if let Some(pix) = intr.project(&pc) {
-                if intr.contains(&pix, 0.0) {
-                    let n = Vector2::new(pc.x / pc.z, pc.y / pc.z);
-                    if cam == 0 {
-                        obs.left[i] = Some(n);
-                        px[i].0 = pix.coords;
-                    } else {
-                        obs.right[i] = Some(n);
-                        px[i].1 = pix.coords;
-                    }
+            if intr.project(&pc).is_some_and(|pix| intr.contains(&pix, 0.0)) {
+                let n = Some(Vector2::new(pc.x / pc.z, pc.y / pc.z));
+                if cam == 0 {
+                    obs.left[i] = n;
+                } else {
+                    obs.right[i] = n;
                 }
             }
         }
     }
     obs.true_depth = Some(depth);
-    (obs, 0.0, px)
+    obs
 }
 
 /// Runs a controller on a free-flying rig for `steps` of `dt`, with `latency` frames between
@@ -106,7 +99,7 @@ pub fn run_free_goal(
     for k in 0..steps {
         let t = k as f64 * dt;
         let rig_from_cube = pose.inverse() * world_from_cube(t);
-        let (obs, _, _) = observe(&rig, &rig_from_cube);
+        let obs = observe(&rig, &rig_from_cube);
         let mut err: f64 = 0.0;
         for i in 0..POINTS {
             for (m, g) in [(obs.left[i], goal.left[i]), (obs.right[i], goal.right[i])] {
@@ -150,7 +143,7 @@ pub fn random_starts(n: usize, seed: u64) -> Vec<Isometry3<f64>> {
             ),
         );
         let start = world_from_rig_goal() * perturb;
-        let (obs, _, _) = observe(&rig, &start.inverse());
+        let obs = observe(&rig, &start.inverse());
         if obs.left.iter().chain(obs.right.iter()).all(|f| f.is_some()) {
             starts.push(start);
         }
