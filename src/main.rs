@@ -9,6 +9,7 @@ use stereo_servo::render::{self, Renderer};
 use stereo_servo::servo::{ControllerKind, PredictorKind};
 use stereo_servo::sim::driver::{self, RunOptions};
 use stereo_servo::sim::scenario::{Scenario, SourceKind, DEFAULT};
+use stereo_servo::sim::sweep;
 
 #[derive(Parser)]
 #[command(name = "stereo-servo", version, about = "Renderer-in-the-loop stereo visual servoing of a PILZ PRBT arm")]
@@ -51,8 +52,40 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Run a sweep: many trials of a scenario over grids and random draws of its parameters;
+    /// write trials.csv, cells.csv and plots. Rerun with the same --out to resume.
+    Sweep {
+        /// A built-in sweep name (see `stereo-servo sweeps`) or a path to a sweep TOML file.
+        sweep: String,
+        /// Output folder (default: out/sweep-<name>-NNN). A folder of the same sweep resumes.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads, each with its own renderer.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Run only shard K of N (0 ≤ K < N: trials K, K+N, K+2N, …), e.g. --shard $SLURM_ARRAY_TASK_ID/16.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<sweep::Shard>,
+        /// Replace the contents of an output folder that holds something else.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Merge the folders of a sweep's shards into one result (the same as an unsharded run).
+    Merge {
+        /// The shards' output folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder (default: out/sweep-<name>-merged-NNN).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace the contents of an existing output folder.
+        #[arg(long)]
+        force: bool,
+    },
     /// List the built-in scenarios.
     Scenarios,
+    /// List the built-in sweeps.
+    Sweeps,
 }
 
 fn main() {
@@ -75,6 +108,19 @@ fn run_cli() -> Result<()> {
         }
         Some(Command::Run { common, frames }) => run(&common, frames),
         Some(Command::Compare { common }) => compare(&common),
+        Some(Command::Sweep { sweep, out, jobs, shard, force }) => {
+            run_sweep(&sweep, out, jobs, shard.unwrap_or_default(), force)
+        }
+        Some(Command::Merge { dirs, out, force }) => merge(&dirs, out, force),
+        Some(Command::Sweeps) => {
+            for (name, text) in sweep::spec::BUILT_IN {
+                let d = sweep::Sweep::parse(text, name, None)
+                    .map(|s| format!("{} ({} trials)", s.description, s.total_trials()))
+                    .unwrap_or_else(|e| format!("(invalid: {e})"));
+                println!("{name:<14} {d}");
+            }
+            Ok(())
+        }
         Some(Command::Scenarios) => {
             for (name, description) in Scenario::built_ins() {
                 println!("{name:<20} {description}");
@@ -251,5 +297,182 @@ fn compare(common: &Common) -> Result<()> {
     println!("{table}");
     stereo_servo::sim::compare::write(&dir, &rows)?;
     println!("wrote {}", dir.display());
+    Ok(())
+}
+
+/// The first unused out/<stem>-NNN.
+fn numbered_dir(stem: &str) -> Result<PathBuf> {
+    (1..10_000)
+        .map(|k| Path::new("out").join(format!("{stem}-{k:03}")))
+        .find(|p| !p.exists())
+        .context("no free output folder name under out/")
+}
+
+/// Empties a folder that --force allows to be replaced.
+fn clear_dir(dir: &Path) -> Result<()> {
+    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))? {
+        let path = entry?.path();
+        let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+        removed.with_context(|| format!("cannot remove {}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn is_empty_dir(dir: &Path) -> Result<bool> {
+    Ok(!dir.exists()
+        || std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?.next().is_none())
+}
+
+/// Opens one renderer per sweep worker; names the adapter once.
+fn renderer_factory() -> impl Fn() -> std::result::Result<Renderer, String> + Sync {
+    let said = std::sync::Once::new();
+    move || {
+        let gpu = render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?;
+        said.call_once(|| eprintln!("renderer: {}", gpu.describe()));
+        Ok(Renderer::new(gpu))
+    }
+}
+
+/// A progress bar on a terminal; otherwise a line every tenth of the trials.
+fn sweep_progress(label: &str) -> (Option<indicatif::ProgressBar>, impl Fn(sweep::Progress) + Sync) {
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{msg:>16} {bar:40} {pos}/{len} trials ({per_sec}, eta {eta})")
+                .expect("template"),
+        );
+        b.set_message(label.to_string());
+        b
+    });
+    let shown = bar.clone();
+    let last_tenth = std::sync::atomic::AtomicUsize::new(usize::MAX);
+    let tick = move |p: sweep::Progress| match &shown {
+        Some(b) => {
+            b.set_length(p.total as u64);
+            b.set_position(p.done as u64);
+        }
+        None => {
+            let tenth = if p.total == 0 { 10 } else { p.done * 10 / p.total };
+            if last_tenth.swap(tenth, std::sync::atomic::Ordering::Relaxed) != tenth {
+                eprintln!("trials: {}/{}", p.done, p.total);
+            }
+        }
+    };
+    (bar, tick)
+}
+
+fn print_cells(dir: &Path) {
+    if let Ok(text) = std::fs::read_to_string(dir.join("cells.csv")) {
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name);
+        let (Some(rate), Some(median), Some(p90)) =
+            (col("success_rate"), col("convergence_time_median_s"), col("convergence_time_p90_s"))
+        else {
+            return;
+        };
+        let params = col("controller").unwrap_or(1);
+        println!("{:<52} {:>8} {:>12} {:>10}", "cell", "success", "t50 conv (s)", "t90 (s)");
+        for line in lines {
+            let f: Vec<&str> = line.split(',').collect();
+            let name: Vec<String> = (1..params.min(f.len()))
+                .map(|i| format!("{}={}", header[i], f[i]))
+                .chain([f[params].to_string() + "+" + f[params + 1]])
+                .collect();
+            println!("{:<52} {:>8} {:>12} {:>10}", name.join(" "), f[rate], f[median], f[p90]);
+        }
+    }
+}
+
+fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard, force: bool) -> Result<()> {
+    let spec = sweep::Sweep::load(name)?;
+    if jobs == 0 {
+        bail!("--jobs 0: give at least one worker");
+    }
+    let dir = match out {
+        Some(d) => d,
+        None => numbered_dir(&format!("sweep-{}", spec.name))?,
+    };
+    if !is_empty_dir(&dir)? && !sweep::exec::is_sweep_dir(&dir) {
+        if !force {
+            bail!("output folder {} exists and holds something other than a sweep: choose another --out, or pass --force to replace its contents", dir.display());
+        }
+        clear_dir(&dir)?;
+    }
+    if force && sweep::exec::is_sweep_dir(&dir) {
+        // --force on a sweep folder starts that folder over only if it holds another sweep.
+        if sweep::exec::load_dir(&dir)
+            .map(|s| s.text != spec.text || s.base_resolved != spec.base_resolved)
+            .unwrap_or(true)
+        {
+            clear_dir(&dir)?;
+        }
+    }
+    let trials = spec.shard(shard).count();
+    eprintln!(
+        "sweep {}: {} cells × {} trials = {} trials{}; output {}",
+        spec.name,
+        spec.cells.len(),
+        spec.trials_per_cell,
+        spec.total_trials(),
+        if shard.count > 1 {
+            format!(", shard {}/{}: {trials} of them", shard.index, shard.count)
+        } else {
+            String::new()
+        },
+        dir.display()
+    );
+    let factory = renderer_factory();
+    let (bar, tick) = sweep_progress(&spec.name);
+    let options = sweep::Options { jobs, shard, progress: Some(&tick) };
+    let outcome = sweep::run(&spec, &dir, &options, &factory);
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let outcome = outcome.with_context(|| {
+        format!("the sweep stopped; finished trials are kept: rerun with --out {} to resume", dir.display())
+    })?;
+    let ran = outcome.ran;
+    let rate = if outcome.wall_s > 0.0 { ran as f64 * 60.0 / outcome.wall_s } else { 0.0 };
+    println!(
+        "{} trials of {} run in {:.1} s ({rate:.1} trials/min, {jobs} job{}){}; {} invalid",
+        ran,
+        outcome.planned,
+        outcome.wall_s,
+        if jobs == 1 { "" } else { "s" },
+        if outcome.already_done > 0 { format!(", {} already done", outcome.already_done) } else { String::new() },
+        outcome.invalid
+    );
+    if outcome.complete {
+        print_cells(&dir);
+        println!("wrote {} (trials.csv, cells.csv, plots/)", dir.display());
+    } else {
+        println!(
+            "wrote {}/trials.csv for this shard; when every shard is done: stereo-servo merge <the shards' folders> --out DIR",
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
+    let first = sweep::exec::load_dir(&dirs[0])?;
+    let out = match out {
+        Some(d) => d,
+        None => numbered_dir(&format!("sweep-{}-merged", first.name))?,
+    };
+    if dirs.iter().any(|d| d == &out) {
+        bail!("--out {} is one of the folders to merge: choose a new folder", out.display());
+    }
+    if !is_empty_dir(&out)? {
+        if !force {
+            bail!("output folder {} exists and is not empty: choose another --out, or pass --force to replace its contents", out.display());
+        }
+        clear_dir(&out)?;
+    }
+    let outcome = sweep::merge(dirs, &out)?;
+    println!("merged {} trials from {} folders; {} invalid", outcome.planned, dirs.len(), outcome.invalid);
+    print_cells(&out);
+    println!("wrote {} (trials.csv, cells.csv, plots/)", out.display());
     Ok(())
 }

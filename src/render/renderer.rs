@@ -94,6 +94,8 @@ struct View {
     readback: [Readback; 2],
     /// The last frame read back, without padding.
     pixels: Vec<u8>,
+    /// Given back by its user (see [`Renderer::release_view`]); `add_view` reuses it.
+    released: bool,
 }
 
 struct GpuMesh {
@@ -378,6 +380,12 @@ impl Renderer {
         if !(config.near > 0.0 && config.far > config.near) {
             return Err(RenderError::Invalid(format!("near {} and far {} planes", config.near, config.far)));
         }
+        // A view given back with the same settings is reused as it is: a program that runs many
+        // simulations on one renderer (a sweep) allocates its targets once.
+        if let Some(k) = self.views.iter().position(|v| v.released && v.config == config) {
+            self.views[k].released = false;
+            return Ok(ViewId(k));
+        }
         let max = self.gpu.device.limits().max_texture_dimension_2d;
         if config.camera.width > max || config.camera.height > max {
             return Err(RenderError::Invalid(format!(
@@ -459,8 +467,22 @@ impl Renderer {
             padding,
             readback,
             pixels,
+            released: false,
         });
         Ok(ViewId(self.views.len() - 1))
+    }
+
+    /// Gives a view back: its id must not be used again; a later `add_view` with the same
+    /// settings reuses its textures and buffers.
+    pub fn release_view(&mut self, view: ViewId) {
+        if let Some(v) = self.views.get_mut(view.0) {
+            v.released = true;
+        }
+    }
+
+    /// Views allocated (in use or given back for reuse).
+    pub fn allocated_views(&self) -> usize {
+        self.views.len()
     }
 
     pub fn view_config(&self, view: ViewId) -> &RenderConfig {

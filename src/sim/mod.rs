@@ -7,4 +7,5 @@ pub mod output;
 pub mod plots;
 pub mod run;
 pub mod scenario;
+pub mod sweep;
 pub mod world;

@@ -20,7 +20,7 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
-type PlotResult = Result<(), Box<dyn std::error::Error>>;
+pub type PlotResult = Result<(), Box<dyn std::error::Error>>;
 
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
@@ -112,6 +112,46 @@ fn time_plot(
             .draw_series(LineSeries::new(vec![(0.0, *v), (t_max, *v)], BLACK.mix(0.5).stroke_width(1)))?
             .label(name.to_string())
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.5)));
+    }
+    legend(&mut chart)?;
+    root.present()?;
+    drop(chart);
+    drop(root);
+    save(path, SIZE, buffer)
+}
+
+/// Lines through points (x, y), with a marker at each point, one line per series (a sweep's
+/// metrics against a parameter); `y_range` fixes the y axis (a rate in [0, 1]).
+pub fn xy_plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+    y_range: Option<(f64, f64)>,
+) -> PlotResult {
+    register_font();
+    let mut buffer = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+    let root = BitMapBackend::with_buffer(&mut buffer, SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let points = || series.iter().flat_map(|(_, p)| p.iter());
+    let (x_lo, x_hi) = range(points().map(|p| p.0));
+    let (y_lo, y_hi) = y_range.unwrap_or_else(|| range(points().map(|p| p.1).chain([0.0])));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)?;
+    chart.configure_mesh().x_desc(x_label).y_desc(y_label).label_style(("sans-serif", 15)).draw()?;
+    for (k, (name, pts)) in series.iter().enumerate() {
+        let color = COLORS[k % COLORS.len()];
+        let pts: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
     }
     legend(&mut chart)?;
     root.present()?;

@@ -62,6 +62,7 @@ pub struct StepRecord {
     pub q: [f64; 6],
     pub dq: [f64; 6],
     pub world_from_flange: Option<Isometry3<f64>>,
+    /// The true camera rig (off the robot description's `rig` frame by any hand–eye error).
     pub world_from_rig: Isometry3<f64>,
     pub world_from_cube: Isometry3<f64>,
     /// Measured (ul, vl, ur, vr) per corner, NaN where missing.
@@ -175,6 +176,8 @@ pub struct Simulator<'r> {
     true_rig: StereoRig,
     model_rig: StereoRig,
     table: Table,
+    /// The true camera rig in the modelled `rig` frame (the hand–eye error).
+    mount: Isometry3<f64>,
     /// cube_from_rig at the pre-grasp pose, and rig_from_tcp.
     cube_from_rig_goal: Isometry3<f64>,
     rig_from_tcp: Isometry3<f64>,
@@ -266,7 +269,10 @@ impl<'r> Simulator<'r> {
         // The goal image is taught by showing: the true cameras' view at the pre-grasp pose, read
         // through the controller's camera model.
         let corners = face_corners(sc.cube.size_m);
-        let rig_from_cube_goal = cube_from_rig_goal.inverse();
+        // The cameras sit where the mount really puts them (a hand–eye error moves them off the
+        // robot description's `rig` frame, which is all the controller knows).
+        let mount = sc.calibration.model_rig_from_true_rig();
+        let rig_from_cube_goal = mount.inverse() * cube_from_rig_goal.inverse();
         let mut goal_px = [nan4(); POINTS];
         let (mut left_px, mut right_px) = ([Point2::origin(); POINTS], [Point2::origin(); POINTS]);
         for (i, c) in corners.iter().enumerate() {
@@ -301,16 +307,24 @@ impl<'r> Simulator<'r> {
                     c.check_within_limits(&q).map_err(SimError::StartUnreachable)?;
                     world_from_rig0 = c.forward_index(&q, rig_link);
                 }
-                // A start turned far about the tool axis may need the last joint on its other side.
+                // A start turned far about the tool axis may need the last joint on its other side,
+                // or the wrist flipped (q4 + π, −q5, q6 + π: the same flange pose).
                 let mut first_error = None;
                 let mut found = None;
-                for shift in [0.0, std::f64::consts::PI, -std::f64::consts::PI] {
+                let pi = std::f64::consts::PI;
+                let seeds = [(0.0, 1.0, 0.0), (0.0, 1.0, pi), (0.0, 1.0, -pi), (pi, -1.0, pi), (-pi, -1.0, -pi)];
+                for (d4, s5, d6) in seeds {
                     if let Some(q) = sc.robot.start_q {
                         found = Some(q.to_vec());
                         break;
                     }
                     let mut seed = pre.clone();
-                    seed[c.dof() - 1] += shift;
+                    let n = c.dof();
+                    if n >= 3 {
+                        seed[n - 3] += d4;
+                        seed[n - 2] *= s5;
+                        seed[n - 1] += d6;
+                    }
                     match c.inverse_kinematics("rig", &world_from_rig0, &seed) {
                         Ok(q) => {
                             found = Some(q);
@@ -329,7 +343,7 @@ impl<'r> Simulator<'r> {
             None => vec![0.0; 6],
         };
         for (i, c) in corners.iter().enumerate() {
-            let p = world_from_rig0.inverse() * world_from_cube0 * c;
+            let p = (world_from_rig0 * mount).inverse() * world_from_cube0 * c;
             for (cam, name) in [(0, "left"), (1, "right")] {
                 let intr = true_rig.camera(cam);
                 let seen = intr.project(&(p - true_rig.camera_offset(cam))).filter(|px| intr.contains(px, 2.0));
@@ -387,6 +401,7 @@ impl<'r> Simulator<'r> {
             true_rig,
             model_rig,
             table: Table::default(),
+            mount,
             cube_from_rig_goal,
             rig_from_tcp,
             grasp_turn,
@@ -459,7 +474,8 @@ impl<'r> Simulator<'r> {
         let t = self.step as f64 * dt;
         let world_from_rig = self.world_from_rig();
         let world_from_cube = self.world_from_cube(t, &world_from_rig);
-        let rig_from_cube = world_from_rig.inverse() * world_from_cube;
+        let world_from_cameras = world_from_rig * self.mount;
+        let rig_from_cube = world_from_cameras.inverse() * world_from_cube;
         let corners = face_corners(sc.cube.size_m);
 
         // Exact projections, the truth beside the measurement.
@@ -492,8 +508,8 @@ impl<'r> Simulator<'r> {
             let scene = self.scene(t, &world_from_cube);
             if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
                 let mut list = vec![
-                    (v.left, world_from_rig * self.true_rig.rig_from_left()),
-                    (v.right, world_from_rig * self.true_rig.rig_from_right()),
+                    (v.left, world_from_cameras * self.true_rig.rig_from_left()),
+                    (v.right, world_from_cameras * self.true_rig.rig_from_right()),
                 ];
                 let overview =
                     super::world::look_at(&Point3::new(1.25, -1.0, 0.95), &Point3::new(0.3, 0.0, 0.2), &Vector3::z());
@@ -630,7 +646,7 @@ impl<'r> Simulator<'r> {
             q: q_row,
             dq: dq_row,
             world_from_flange,
-            world_from_rig,
+            world_from_rig: world_from_cameras,
             world_from_cube,
             measured,
             truth: truth_row,
@@ -790,6 +806,17 @@ impl<'r> Simulator<'r> {
             self.outcome.events.push((t, "lifted: done".into()));
         }
         self.cartesian_twist(world_from_rig, &target, Vector3::zeros())
+    }
+}
+
+impl Drop for Simulator<'_> {
+    /// Gives the views back to the renderer, which reuses them for the next run.
+    fn drop(&mut self) {
+        if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
+            for id in [Some(v.left), Some(v.right), v.external].into_iter().flatten() {
+                r.release_view(id);
+            }
+        }
     }
 }
 

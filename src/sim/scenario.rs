@@ -98,6 +98,46 @@ impl Motion {
         }
     }
 
+    /// The largest speed of the motion, m/s.
+    pub fn peak_speed(&self) -> f64 {
+        let tau = std::f64::consts::TAU;
+        match self {
+            Motion::Static => 0.0,
+            Motion::Linear { velocity } => Vector3::from(*velocity).norm(),
+            Motion::Sinusoidal { amplitude, frequency_hz, .. } => tau * frequency_hz * Vector3::from(*amplitude).norm(),
+            Motion::Circular { radius, frequency_hz } => tau * frequency_hz * radius.abs(),
+            Motion::Waypoints { points } => points
+                .windows(2)
+                .map(|w| {
+                    let d = Vector3::new(w[1][1] - w[0][1], w[1][2] - w[0][2], w[1][3] - w[0][3]);
+                    d.norm() / (w[1][0] - w[0][0])
+                })
+                .fold(0.0, f64::max),
+        }
+    }
+
+    /// The same path scaled in space so that its peak speed becomes `speed` (m/s); `None` for a
+    /// static cube, which has no path to scale.
+    pub fn with_peak_speed(&self, speed: f64) -> Option<Motion> {
+        let peak = self.peak_speed();
+        if !(peak > 0.0) {
+            return None;
+        }
+        let k = speed / peak;
+        let scale = |v: [f64; 3]| v.map(|x| x * k);
+        Some(match self.clone() {
+            Motion::Static => return None,
+            Motion::Linear { velocity } => Motion::Linear { velocity: scale(velocity) },
+            Motion::Sinusoidal { amplitude, frequency_hz, phase_rad } => {
+                Motion::Sinusoidal { amplitude: scale(amplitude), frequency_hz, phase_rad }
+            }
+            Motion::Circular { radius, frequency_hz } => Motion::Circular { radius: radius * k, frequency_hz },
+            Motion::Waypoints { points } => {
+                Motion::Waypoints { points: points.into_iter().map(|p| [p[0], p[1] * k, p[2] * k, p[3] * k]).collect() }
+            }
+        })
+    }
+
     fn validate(&self) -> Result<(), (String, String, String)> {
         match self {
             Motion::Sinusoidal { frequency_hz, .. } | Motion::Circular { frequency_hz, .. }
@@ -178,6 +218,20 @@ pub struct CalibrationSection {
     pub baseline_error: f64,
     /// Whether the controller knows the lens distortion (false: it assumes a pinhole).
     pub distortion_modelled: bool,
+    /// Hand–eye error: where the camera pair really sits relative to where the robot description
+    /// (and so the controller) puts it, in the modelled rig frame: a translation in mm, then roll,
+    /// pitch, yaw in degrees.
+    pub mount_translation_mm: [f64; 3],
+    pub mount_rotation_deg: [f64; 3],
+}
+
+impl CalibrationSection {
+    /// The true rig in the modelled rig's frame (identity without a hand–eye error).
+    pub fn model_rig_from_true_rig(&self) -> Isometry3<f64> {
+        let [x, y, z] = self.mount_translation_mm.map(|v| v / 1000.0);
+        let [r, p, w] = self.mount_rotation_deg.map(f64::to_radians);
+        Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, w))
+    }
 }
 
 impl Default for CalibrationSection {
@@ -187,6 +241,8 @@ impl Default for CalibrationSection {
             principal_point_error_px: [0.0, 0.0],
             baseline_error: 0.0,
             distortion_modelled: true,
+            mount_translation_mm: [0.0; 3],
+            mount_rotation_deg: [0.0; 3],
         }
     }
 }
@@ -408,18 +464,23 @@ impl Default for Scenario {
 }
 
 /// Sets `key` (dotted path) in a TOML table to `value` (parsed as TOML, else taken as a string).
-fn set_key(root: &mut toml::Table, key: &str, value: &str) -> Result<(), ScenarioError> {
+pub fn set_key(root: &mut toml::Table, key: &str, value: &str) -> Result<(), ScenarioError> {
     let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
         .ok()
         .and_then(|mut t| t.remove("v"))
         .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    set_value(root, key, parsed)
+}
+
+/// Sets `key` (dotted path) in a TOML table to `value`, creating the tables on the way.
+pub fn set_value(root: &mut toml::Table, key: &str, parsed: toml::Value) -> Result<(), ScenarioError> {
     let parts: Vec<&str> = key.split('.').collect();
     let mut table = root;
     for part in &parts[..parts.len() - 1] {
         let entry = table.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
         table = entry
             .as_table_mut()
-            .ok_or_else(|| ScenarioError::BadOverride(format!("{key}={value} ({part} is not a table)")))?;
+            .ok_or_else(|| ScenarioError::BadOverride(format!("{key}={parsed} ({part} is not a table)")))?;
     }
     table.insert(parts[parts.len() - 1].to_string(), parsed);
     Ok(())
@@ -428,6 +489,12 @@ fn set_key(root: &mut toml::Table, key: &str, value: &str) -> Result<(), Scenari
 impl Scenario {
     /// A built-in scenario by name, or a TOML file by path, with `KEY=VALUE` overrides applied.
     pub fn load(name_or_path: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        let (text, source_name) = Self::text(name_or_path)?;
+        Self::parse(&text, &source_name, overrides)
+    }
+
+    /// The text of a built-in scenario or a scenario file, and the name errors call it by.
+    pub fn text(name_or_path: &str) -> Result<(String, String), ScenarioError> {
         let (text, source_name) = match BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
             Some((n, t)) => (t.to_string(), format!("built-in '{n}'")),
             None => {
@@ -443,7 +510,16 @@ impl Scenario {
                 (text, path.display().to_string())
             }
         };
-        Self::parse(&text, &source_name, overrides)
+        Ok((text, source_name))
+    }
+
+    /// A scenario from a TOML table (a scenario document with values set in it).
+    pub fn from_table(table: &toml::Table, source_name: &str) -> Result<Scenario, ScenarioError> {
+        let parse_err = |message: String| ScenarioError::Parse { source_name: source_name.to_string(), message };
+        let merged = toml::to_string(table).map_err(|e| parse_err(e.to_string()))?;
+        let scenario: Scenario = toml::from_str(&merged).map_err(|e| parse_err(e.to_string()))?;
+        scenario.validate(source_name)?;
+        Ok(scenario)
     }
 
     /// Parses scenario text; `source_name` names it in errors.
@@ -514,6 +590,28 @@ impl Scenario {
                 "calibration.baseline_error",
                 self.calibration.baseline_error.to_string(),
                 "must lie in (−0.5, 0.5)",
+            ));
+        }
+        let e = &self.calibration;
+        if e.principal_point_error_px.iter().any(|v| !(v.abs() < 1000.0)) {
+            return Err(bad(
+                "calibration.principal_point_error_px",
+                format!("{:?}", e.principal_point_error_px),
+                "must be finite and within ±1000 px",
+            ));
+        }
+        if e.mount_translation_mm.iter().any(|v| !(v.abs() <= 100.0)) {
+            return Err(bad(
+                "calibration.mount_translation_mm",
+                format!("{:?}", e.mount_translation_mm),
+                "each component must lie within ±100 mm",
+            ));
+        }
+        if e.mount_rotation_deg.iter().any(|v| !(v.abs() <= 45.0)) {
+            return Err(bad(
+                "calibration.mount_rotation_deg",
+                format!("{:?}", e.mount_rotation_deg),
+                "each angle must lie within ±45°",
             ));
         }
         positive("cube.size_m", self.cube.size_m)?;

@@ -1,0 +1,397 @@
+//! Running a sweep: trials in parallel (one renderer per worker), one file per finished trial
+//! (written whole, then renamed), so that a killed sweep resumes where it stopped and shards run
+//! on different machines merge into the same result as one run.
+//!
+//! A sweep's folder holds `sweep.toml` (the sweep file as given), `base-scenario.toml` (its base
+//! scenario, resolved), `trials/NNNNNNNN.json` (one per finished trial), and, once every trial is
+//! there, `trials.csv`, `cells.csv` and `plots/`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::report;
+use super::spec::{Shard, Sweep, SweepError, Value};
+use crate::render::Renderer;
+use crate::sim::driver::{self, RunOptions};
+use crate::sim::output::{write_atomic, Summary};
+use crate::sim::run::SimError;
+use crate::sim::scenario::{SourceKind, TaskKind};
+
+/// The summary metrics of a trial (SPEC §10 names), less the wall-clock ones, which differ
+/// from run to run: the same trial gives the same metrics on every run, machine and shard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialMetrics {
+    pub converged: bool,
+    pub convergence_time_s: Option<f64>,
+    pub max_tracking_error_px: Option<f64>,
+    pub max_joint_velocity_deg_s: Option<f64>,
+    pub final_feature_error_px: Option<f64>,
+    pub vision_rms_error_px: Option<f64>,
+    pub grasped: bool,
+    pub grasp_position_error_mm: Option<f64>,
+    pub grasp_orientation_error_deg: Option<f64>,
+    pub grasp_time_s: Option<f64>,
+    pub target_lost_s: Option<f64>,
+    pub steps: usize,
+    pub sim_time_s: f64,
+    pub renderer: String,
+}
+
+impl From<&Summary> for TrialMetrics {
+    fn from(s: &Summary) -> Self {
+        TrialMetrics {
+            converged: s.converged,
+            convergence_time_s: s.convergence_time_s,
+            max_tracking_error_px: s.max_tracking_error_px,
+            max_joint_velocity_deg_s: s.max_joint_velocity_deg_s,
+            final_feature_error_px: s.final_feature_error_px,
+            vision_rms_error_px: s.vision_rms_error_px,
+            grasped: s.grasped,
+            grasp_position_error_mm: s.grasp_position_error_mm,
+            grasp_orientation_error_deg: s.grasp_orientation_error_deg,
+            grasp_time_s: s.grasp_time_s,
+            target_lost_s: s.target_lost_s,
+            steps: s.steps,
+            sim_time_s: s.sim_time_s,
+            renderer: s.renderer.clone(),
+        }
+    }
+}
+
+/// One finished trial (a file in `trials/`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    pub trial: usize,
+    pub cell: usize,
+    pub repeat: usize,
+    /// The scenario's seed: `stereo-servo run BASE --seed S --set …` reruns the trial.
+    pub seed: u64,
+    /// One per parameter of the sweep, in its order.
+    pub values: Vec<Value>,
+    /// "ok", or "invalid: why" (the values make no valid scenario, or the run cannot start).
+    pub status: String,
+    pub controller: String,
+    pub predictor: String,
+    /// Grasp scenarios: grasped; tracking scenarios: converged.
+    pub success: bool,
+    pub metrics: Option<TrialMetrics>,
+    /// Wall-clock seconds of the trial (kept out of trials.csv: it differs from run to run).
+    pub wall_time_s: f64,
+}
+
+impl TrialRecord {
+    /// Equal as results (the wall time aside).
+    fn same_result(&self, other: &TrialRecord) -> bool {
+        TrialRecord { wall_time_s: 0.0, ..self.clone() } == TrialRecord { wall_time_s: 0.0, ..other.clone() }
+    }
+}
+
+/// Progress of a sweep, for a progress bar.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    pub done: usize,
+    pub total: usize,
+}
+
+pub struct Options<'a> {
+    /// Worker threads, each with its own renderer.
+    pub jobs: usize,
+    pub shard: Shard,
+    pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
+}
+
+impl Default for Options<'_> {
+    fn default() -> Self {
+        Options { jobs: 1, shard: Shard::default(), progress: None }
+    }
+}
+
+/// Opens a renderer for a worker (called at most once per worker, and only if a trial renders).
+pub type RendererFactory<'a> = &'a (dyn Fn() -> Result<Renderer, String> + Sync);
+
+/// What a call of [`run`] did.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// Trials of this shard.
+    pub planned: usize,
+    /// Of those, finished before this call (resumed).
+    pub already_done: usize,
+    /// Run by this call.
+    pub ran: usize,
+    pub invalid: usize,
+    pub wall_s: f64,
+    /// Whether the folder now holds every trial of the sweep (then trials.csv, cells.csv and the
+    /// plots describe the whole sweep).
+    pub complete: bool,
+}
+
+fn io_err(path: &Path, what: &str, e: impl std::fmt::Display) -> SweepError {
+    SweepError::Io { path: path.to_path_buf(), message: format!("{what}: {e}") }
+}
+
+const SWEEP_FILE: &str = "sweep.toml";
+const BASE_FILE: &str = "base-scenario.toml";
+const TRIALS_DIR: &str = "trials";
+
+fn trial_path(dir: &Path, id: usize) -> PathBuf {
+    dir.join(TRIALS_DIR).join(format!("{id:08}.json"))
+}
+
+/// Whether `dir` holds (part of) a sweep.
+pub fn is_sweep_dir(dir: &Path) -> bool {
+    dir.join(SWEEP_FILE).is_file()
+}
+
+/// Makes `dir` a folder of this sweep, or checks that it already is one.
+fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
+    std::fs::create_dir_all(dir.join(TRIALS_DIR)).map_err(|e| io_err(dir, "cannot create the sweep folder", e))?;
+    let (spec, base) = (dir.join(SWEEP_FILE), dir.join(BASE_FILE));
+    if spec.exists() {
+        let same = |p: &Path, text: &str| std::fs::read_to_string(p).map(|t| t == text).unwrap_or(false);
+        if !same(&spec, &sweep.text) || !same(&base, &sweep.base_resolved) {
+            return Err(io_err(
+                dir,
+                "holds another sweep",
+                "its sweep.toml or base-scenario.toml differs from this one; choose another --out \
+                 (a folder resumes only the sweep that started it)",
+            ));
+        }
+        return Ok(());
+    }
+    write_atomic(&spec, sweep.text.as_bytes()).map_err(|e| io_err(&spec, "cannot write", e))?;
+    write_atomic(&base, sweep.base_resolved.as_bytes()).map_err(|e| io_err(&base, "cannot write", e))?;
+    Ok(())
+}
+
+/// The finished trials in a sweep folder, by id (left-over temporary files are removed).
+pub fn load_records(dir: &Path) -> Result<BTreeMap<usize, TrialRecord>, SweepError> {
+    let trials = dir.join(TRIALS_DIR);
+    let mut out = BTreeMap::new();
+    let entries = std::fs::read_dir(&trials).map_err(|e| io_err(&trials, "cannot read", e))?;
+    for entry in entries {
+        let path = entry.map_err(|e| io_err(&trials, "cannot read", e))?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+        if name.ends_with(".tmp") {
+            // A trial interrupted while its file was being written: it is run again.
+            let _ = std::fs::remove_file(&path);
+            continue;
+        }
+        let Some(id) = name.strip_suffix(".json").and_then(|n| n.parse::<usize>().ok()) else { continue };
+        let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, "cannot read", e))?;
+        let record: TrialRecord = serde_json::from_str(&text)
+            .map_err(|e| io_err(&path, "is not a trial record (delete it to run the trial again)", e))?;
+        if record.trial != id {
+            return Err(io_err(&path, "holds another trial", format!("trial {}", record.trial)));
+        }
+        out.insert(id, record);
+    }
+    Ok(out)
+}
+
+/// Runs one trial.
+fn run_trial(
+    sweep: &Sweep,
+    id: usize,
+    renderer: &mut Option<Renderer>,
+    factory: RendererFactory,
+) -> Result<TrialRecord, SweepError> {
+    let plan = sweep.trial(id);
+    let started = Instant::now();
+    let base = sweep.base_scenario();
+    let mut record = TrialRecord {
+        trial: id,
+        cell: plan.cell,
+        repeat: plan.repeat,
+        seed: plan.seed,
+        values: plan.values.clone(),
+        status: "ok".into(),
+        controller: base.controller.kind.as_str().into(),
+        predictor: base.controller.predictor.as_str().into(),
+        success: false,
+        metrics: None,
+        wall_time_s: 0.0,
+    };
+    match &plan.scenario {
+        Err(e) => record.status = format!("invalid: {e}"),
+        Ok(sc) => {
+            record.controller = sc.controller.kind.as_str().into();
+            record.predictor = sc.controller.predictor.as_str().into();
+            if sc.vision.source == SourceKind::Pixels && renderer.is_none() {
+                *renderer = Some(factory().map_err(SweepError::Render)?);
+            }
+            let r = if sc.vision.source == SourceKind::Pixels { renderer.as_mut() } else { None };
+            match driver::run(sc, r, RunOptions { keep_every: 0, ..RunOptions::default() }) {
+                Ok(finished) => {
+                    let m = TrialMetrics::from(&finished.summary);
+                    record.success = match sc.task.kind {
+                        TaskKind::Grasp => m.grasped,
+                        TaskKind::Track => m.converged,
+                    };
+                    record.metrics = Some(m);
+                }
+                // A broken renderer is not an outcome of the trial: stop, and resume later.
+                Err(SimError::Render(e)) => return Err(SweepError::Render(e.to_string())),
+                Err(e) => record.status = format!("invalid: {e}"),
+            }
+        }
+    }
+    record.wall_time_s = started.elapsed().as_secs_f64();
+    Ok(record)
+}
+
+/// Runs the trials of `options.shard` that `dir` does not hold yet, then writes the results.
+pub fn run(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFactory) -> Result<Outcome, SweepError> {
+    let started = Instant::now();
+    prepare(sweep, dir)?;
+    let done = load_records(dir)?;
+    let planned: Vec<usize> = sweep.shard(options.shard).collect();
+    let todo: Vec<usize> = planned.iter().copied().filter(|id| !done.contains_key(id)).collect();
+    let already_done = planned.len() - todo.len();
+    let next = AtomicUsize::new(0);
+    let finished = AtomicUsize::new(already_done);
+    let invalid = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let first_error: Mutex<Option<SweepError>> = Mutex::new(None);
+    if let Some(p) = options.progress {
+        p(Progress { done: already_done, total: planned.len() });
+    }
+    let workers = options.jobs.clamp(1, todo.len().max(1));
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| {
+                let mut renderer = None;
+                while !stop.load(Ordering::Relaxed) {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&id) = todo.get(k) else { break };
+                    let result = run_trial(sweep, id, &mut renderer, factory).and_then(|record| {
+                        if record.status != "ok" {
+                            invalid.fetch_add(1, Ordering::Relaxed);
+                        }
+                        let path = trial_path(dir, id);
+                        let json = serde_json::to_string_pretty(&record).expect("records serialize");
+                        write_atomic(&path, json.as_bytes()).map_err(|e| io_err(&path, "cannot write", e))
+                    });
+                    match result {
+                        Ok(()) => {
+                            let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
+                            if let Some(p) = options.progress {
+                                p(Progress { done: n, total: planned.len() });
+                            }
+                        }
+                        Err(e) => {
+                            stop.store(true, Ordering::Relaxed);
+                            first_error.lock().expect("no panics hold it").get_or_insert(e);
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().expect("no panics hold it") {
+        return Err(e);
+    }
+    let records = load_records(dir)?;
+    let complete = records.len() == sweep.total_trials();
+    report::write(sweep, dir, &records, complete)?;
+    Ok(Outcome {
+        planned: planned.len(),
+        already_done,
+        ran: todo.len(),
+        invalid: invalid.into_inner(),
+        wall_s: started.elapsed().as_secs_f64(),
+        complete,
+    })
+}
+
+/// Reads a sweep back from its folder (the stored sweep file, on its stored base scenario).
+pub fn load_dir(dir: &Path) -> Result<Sweep, SweepError> {
+    let read = |name: &str| {
+        let p = dir.join(name);
+        std::fs::read_to_string(&p).map_err(|e| {
+            io_err(
+                &p,
+                "cannot read (is this a sweep's output folder? it holds sweep.toml, base-scenario.toml, trials/)",
+                e,
+            )
+        })
+    };
+    let (text, base) = (read(SWEEP_FILE)?, read(BASE_FILE)?);
+    let mut sweep = Sweep::parse_on_base(&text, &dir.join(SWEEP_FILE).display().to_string(), &base)?;
+    // The identity of the sweep is what its folder says, as written by the run that started it.
+    sweep.base_resolved = base;
+    Ok(sweep)
+}
+
+/// Merges the folders of a sweep's shards into `out`: the same trials.csv, cells.csv and plots as
+/// one unsharded run. Every trial must be in one of the folders (the same trial in two must have
+/// the same result).
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError> {
+    let started = Instant::now();
+    let first = dirs.first().ok_or_else(|| io_err(out, "nothing to merge", "name the shards' folders"))?;
+    let sweep = load_dir(first)?;
+    let mut all: BTreeMap<usize, (TrialRecord, &Path)> = BTreeMap::new();
+    for dir in dirs {
+        let other = load_dir(dir)?;
+        if other.text != sweep.text || other.base_resolved != sweep.base_resolved {
+            return Err(io_err(
+                dir,
+                "holds another sweep",
+                format!("its sweep.toml or base-scenario.toml differs from {}'s", first.display()),
+            ));
+        }
+        for (id, record) in load_records(dir)? {
+            if let Some((seen, where_)) = all.get(&id) {
+                if !seen.same_result(&record) {
+                    return Err(io_err(
+                        dir,
+                        "disagrees with another shard",
+                        format!(
+                            "trial {id} has another result in {} (different builds or renderers?)",
+                            where_.display()
+                        ),
+                    ));
+                }
+                continue;
+            }
+            all.insert(id, (record, dir.as_path()));
+        }
+    }
+    let missing: Vec<usize> = (0..sweep.total_trials()).filter(|id| !all.contains_key(id)).collect();
+    if !missing.is_empty() {
+        let first: Vec<String> = missing.iter().take(8).map(|i| i.to_string()).collect();
+        return Err(io_err(
+            out,
+            "cannot merge yet",
+            format!(
+                "{} of {} trials are in none of the folders (trials {}{}): finish the shards that hold them \
+                 (rerunning a shard with the same --out resumes it)",
+                missing.len(),
+                sweep.total_trials(),
+                first.join(", "),
+                if missing.len() > 8 { ", …" } else { "" }
+            ),
+        ));
+    }
+    prepare(&sweep, out)?;
+    let records: BTreeMap<usize, TrialRecord> = all.into_iter().map(|(id, (r, _))| (id, r)).collect();
+    for (id, record) in &records {
+        let path = trial_path(out, *id);
+        let json = serde_json::to_string_pretty(record).expect("records serialize");
+        write_atomic(&path, json.as_bytes()).map_err(|e| io_err(&path, "cannot write", e))?;
+    }
+    report::write(&sweep, out, &records, true)?;
+    let invalid = records.values().filter(|r| r.status != "ok").count();
+    Ok(Outcome {
+        planned: records.len(),
+        already_done: records.len(),
+        ran: 0,
+        invalid,
+        wall_s: started.elapsed().as_secs_f64(),
+        complete: true,
+    })
+}

@@ -1,0 +1,361 @@
+//! What a sweep writes: `trials.csv` (every trial: its cell's parameters, its seed, the summary
+//! metrics under SPEC §10's names), `cells.csv` (per cell: success rate, convergence-time and
+//! tracking-error percentiles) and plots of success rate and convergence time against each swept
+//! parameter, one line per controller.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::exec::{TrialMetrics, TrialRecord};
+use super::spec::{Shape, Source, Sweep, SweepError, Value, CONTROLLER};
+use crate::sim::output::write_atomic;
+use crate::sim::plots;
+
+/// The metric columns of trials.csv, after the parameters (summary.json's names).
+pub const METRIC_COLUMNS: [&str; 14] = [
+    "converged",
+    "convergence_time_s",
+    "max_tracking_error_px",
+    "max_joint_velocity_deg_s",
+    "final_feature_error_px",
+    "vision_rms_error_px",
+    "grasped",
+    "grasp_position_error_mm",
+    "grasp_orientation_error_deg",
+    "grasp_time_s",
+    "target_lost_s",
+    "steps",
+    "sim_time_s",
+    "renderer",
+];
+
+/// The columns of cells.csv, after the cell's grid parameters.
+pub const CELL_COLUMNS: [&str; 15] = [
+    "controller",
+    "predictor",
+    "trials",
+    "invalid",
+    "successes",
+    "success_rate",
+    "converged_rate",
+    "convergence_time_median_s",
+    "convergence_time_p90_s",
+    "tracking_error_median_px",
+    "tracking_error_p90_px",
+    "grasp_position_error_median_mm",
+    "grasp_orientation_error_median_deg",
+    "vision_rms_median_px",
+    "max_joint_velocity_deg_s",
+];
+
+/// A CSV field: quoted when it holds a comma, a quote or a line break.
+fn field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn opt(v: Option<f64>) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x}"),
+        _ => "nan".into(),
+    }
+}
+
+/// The parameters that get columns in trials.csv (the controller has its own two columns).
+fn param_columns(sweep: &Sweep) -> Vec<(usize, String)> {
+    sweep
+        .params
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.key != CONTROLLER)
+        .flat_map(|(i, p)| p.columns().into_iter().map(move |c| (i, c)))
+        .collect()
+}
+
+pub fn trials_header(sweep: &Sweep) -> String {
+    let mut cols: Vec<String> = ["trial", "cell", "repeat", "seed"].map(String::from).to_vec();
+    cols.extend(param_columns(sweep).into_iter().map(|(_, c)| c));
+    cols.extend(["status", "success", "controller", "predictor"].map(String::from));
+    cols.extend(METRIC_COLUMNS.map(String::from));
+    cols.iter().map(|c| field(c)).collect::<Vec<_>>().join(",")
+}
+
+fn metric_fields(m: Option<&TrialMetrics>) -> Vec<String> {
+    let Some(m) = m else { return METRIC_COLUMNS.iter().map(|_| "nan".to_string()).collect() };
+    vec![
+        m.converged.to_string(),
+        opt(m.convergence_time_s),
+        opt(m.max_tracking_error_px),
+        opt(m.max_joint_velocity_deg_s),
+        opt(m.final_feature_error_px),
+        opt(m.vision_rms_error_px),
+        m.grasped.to_string(),
+        opt(m.grasp_position_error_mm),
+        opt(m.grasp_orientation_error_deg),
+        opt(m.grasp_time_s),
+        opt(m.target_lost_s),
+        m.steps.to_string(),
+        format!("{}", m.sim_time_s),
+        m.renderer.clone(),
+    ]
+}
+
+pub fn trials_row(sweep: &Sweep, r: &TrialRecord) -> String {
+    let mut f: Vec<String> = vec![r.trial.to_string(), r.cell.to_string(), r.repeat.to_string(), r.seed.to_string()];
+    for p_index in sweep.params.iter().enumerate().filter(|(_, p)| p.key != CONTROLLER).map(|(i, _)| i) {
+        let (p, v) = (&sweep.params[p_index], &r.values[p_index]);
+        match (p.shape, v) {
+            (Shape::Vector(n), Value::Vector(x)) => (0..n).for_each(|i| f.push(opt(x.get(i).copied()))),
+            (Shape::Vector(n), v) => (0..n).for_each(|_| f.push(v.to_string())),
+            (_, v) => f.push(v.to_string()),
+        }
+    }
+    f.extend([r.status.clone(), r.success.to_string(), r.controller.clone(), r.predictor.clone()]);
+    f.extend(metric_fields(r.metrics.as_ref()));
+    f.iter().map(|s| field(s)).collect::<Vec<_>>().join(",")
+}
+
+/// trials.csv as text, rows by trial id.
+pub fn trials_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> String {
+    let mut s = trials_header(sweep);
+    s.push('\n');
+    for r in records.values() {
+        s.push_str(&trials_row(sweep, r));
+        s.push('\n');
+    }
+    s
+}
+
+/// The q-quantile (0–1) with linear interpolation between order statistics (NumPy's default).
+pub fn quantile(values: &[f64], q: f64) -> Option<f64> {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let h = (v.len() - 1) as f64 * q.clamp(0.0, 1.0);
+    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+    Some(v[lo] + (v[hi] - v[lo]) * (h - lo as f64))
+}
+
+/// Aggregates of a group of trials.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stats {
+    pub trials: usize,
+    pub invalid: usize,
+    pub successes: usize,
+    /// Successes over valid trials.
+    pub success_rate: Option<f64>,
+    pub converged_rate: Option<f64>,
+    pub convergence_time_median_s: Option<f64>,
+    pub convergence_time_p90_s: Option<f64>,
+    pub tracking_error_median_px: Option<f64>,
+    pub tracking_error_p90_px: Option<f64>,
+    pub grasp_position_error_median_mm: Option<f64>,
+    pub grasp_orientation_error_median_deg: Option<f64>,
+    pub vision_rms_median_px: Option<f64>,
+    pub max_joint_velocity_deg_s: Option<f64>,
+}
+
+pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
+    let records: Vec<&TrialRecord> = records.into_iter().collect();
+    let valid: Vec<&TrialMetrics> = records.iter().filter_map(|r| r.metrics.as_ref()).collect();
+    let of = |f: &dyn Fn(&TrialMetrics) -> Option<f64>| valid.iter().filter_map(|m| f(m)).collect::<Vec<f64>>();
+    let n = valid.len();
+    let rate = |k: usize| (n > 0).then(|| k as f64 / n as f64);
+    let successes = records.iter().filter(|r| r.success).count();
+    let conv = of(&|m| m.convergence_time_s);
+    let track = of(&|m| m.max_tracking_error_px);
+    Stats {
+        trials: records.len(),
+        invalid: records.len() - n,
+        successes,
+        success_rate: rate(successes),
+        converged_rate: rate(valid.iter().filter(|m| m.converged).count()),
+        convergence_time_median_s: quantile(&conv, 0.5),
+        convergence_time_p90_s: quantile(&conv, 0.9),
+        tracking_error_median_px: quantile(&track, 0.5),
+        tracking_error_p90_px: quantile(&track, 0.9),
+        grasp_position_error_median_mm: quantile(&of(&|m| m.grasp_position_error_mm), 0.5),
+        grasp_orientation_error_median_deg: quantile(&of(&|m| m.grasp_orientation_error_deg), 0.5),
+        vision_rms_median_px: quantile(&of(&|m| m.vision_rms_error_px), 0.5),
+        max_joint_velocity_deg_s: of(&|m| m.max_joint_velocity_deg_s).into_iter().reduce(f64::max),
+    }
+}
+
+fn one_or_mixed<'a>(mut it: impl Iterator<Item = &'a str>) -> String {
+    let first = it.next().unwrap_or("");
+    if it.all(|x| x == first) {
+        first.to_string()
+    } else {
+        "mixed".into()
+    }
+}
+
+/// cells.csv as text, one row per cell.
+pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> String {
+    let mut cols: Vec<String> = vec!["cell".into()];
+    cols.extend(sweep.grid_params().filter(|p| p.key != CONTROLLER).map(|p| p.key.clone()));
+    cols.extend(CELL_COLUMNS.map(String::from));
+    let mut s = cols.iter().map(|c| field(c)).collect::<Vec<_>>().join(",");
+    s.push('\n');
+    let mut by_cell: BTreeMap<usize, Vec<&TrialRecord>> = BTreeMap::new();
+    records.values().for_each(|r| by_cell.entry(r.cell).or_default().push(r));
+    for (cell, rs) in by_cell {
+        let mut f = vec![cell.to_string()];
+        for (p, v) in sweep.grid_params().zip(&sweep.cells[cell]) {
+            if p.key != CONTROLLER {
+                f.push(v.to_string());
+            }
+        }
+        let st = stats(rs.iter().copied());
+        f.push(one_or_mixed(rs.iter().map(|r| r.controller.as_str())));
+        f.push(one_or_mixed(rs.iter().map(|r| r.predictor.as_str())));
+        f.extend([st.trials.to_string(), st.invalid.to_string(), st.successes.to_string()]);
+        for v in [
+            st.success_rate,
+            st.converged_rate,
+            st.convergence_time_median_s,
+            st.convergence_time_p90_s,
+            st.tracking_error_median_px,
+            st.tracking_error_p90_px,
+            st.grasp_position_error_median_mm,
+            st.grasp_orientation_error_median_deg,
+            st.vision_rms_median_px,
+            st.max_joint_velocity_deg_s,
+        ] {
+            f.push(opt(v));
+        }
+        s.push_str(&f.iter().map(|x| field(x)).collect::<Vec<_>>().join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// A parameter's value in a trial as a number on a plot's axis: the cell's grid value (a length
+/// given for a vector stays that length), or the drawn value (a vector: its length).
+fn x_of(sweep: &Sweep, p_index: usize, r: &TrialRecord) -> Option<f64> {
+    let p = &sweep.params[p_index];
+    match &p.source {
+        Source::Grid(_) => {
+            let g = sweep.grid_params().position(|q| q.key == p.key)?;
+            sweep.cells[r.cell][g].magnitude()
+        }
+        Source::Random(_) => r.values[p_index].magnitude(),
+        // A perturbation: how far the trial is from the base value.
+        Source::Perturb { base, .. } => match (&r.values[p_index], base) {
+            (Value::Vector(v), Value::Vector(b)) => {
+                Some(v.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt())
+            }
+            (Value::Number(v), Value::Number(b)) => Some(v - b),
+            _ => None,
+        },
+    }
+}
+
+/// Points (x, success rate) and (x, median convergence time) per controller for one parameter:
+/// grid parameters at their values, random ones in up to eight bins of equal count.
+#[allow(clippy::type_complexity)]
+pub fn curves(
+    sweep: &Sweep,
+    p_index: usize,
+    records: &BTreeMap<usize, TrialRecord>,
+) -> (Vec<(String, Vec<(f64, f64)>)>, Vec<(String, Vec<(f64, f64)>)>) {
+    let xs: Vec<(f64, &TrialRecord)> =
+        records.values().filter_map(|r| x_of(sweep, p_index, r).map(|x| (x, r))).collect();
+    // The bin (by its representative x) of each trial.
+    let key_of: Box<dyn Fn(f64) -> f64> = match sweep.params[p_index].source {
+        Source::Grid(_) => Box::new(|x| x),
+        Source::Random(_) | Source::Perturb { .. } => {
+            let mut sorted: Vec<f64> = xs.iter().map(|p| p.0).collect();
+            sorted.sort_by(f64::total_cmp);
+            let bins = (sorted.len() / 10).clamp(1, 8);
+            let edges: Vec<f64> = (1..bins).map(|b| sorted[b * sorted.len() / bins]).collect();
+            let centres: Vec<f64> = (0..bins)
+                .map(|b| {
+                    let part = &sorted[b * sorted.len() / bins..(b + 1) * sorted.len() / bins];
+                    part.iter().sum::<f64>() / part.len().max(1) as f64
+                })
+                .collect();
+            Box::new(move |x| centres[edges.iter().filter(|&&e| x >= e).count()])
+        }
+    };
+    let mut groups: BTreeMap<String, BTreeMap<u64, (f64, Vec<&TrialRecord>)>> = BTreeMap::new();
+    for (x, r) in &xs {
+        let k = key_of(*x);
+        let label = format!("{}+{}", r.controller, r.predictor);
+        groups.entry(label).or_default().entry(k.to_bits()).or_insert_with(|| (k, Vec::new())).1.push(r);
+    }
+    let mut success = Vec::new();
+    let mut time = Vec::new();
+    for (label, bins) in groups {
+        let mut pts: Vec<(f64, Stats)> = bins.into_values().map(|(x, rs)| (x, stats(rs))).collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        success.push((label.clone(), pts.iter().filter_map(|(x, s)| s.success_rate.map(|v| (*x, v))).collect()));
+        time.push((label, pts.iter().filter_map(|(x, s)| s.convergence_time_median_s.map(|v| (*x, v))).collect()));
+    }
+    (success, time)
+}
+
+fn file_safe(key: &str) -> String {
+    key.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect()
+}
+
+/// Writes trials.csv (the trials present) and, for a complete sweep, cells.csv and the plots.
+pub fn write(
+    sweep: &Sweep,
+    dir: &Path,
+    records: &BTreeMap<usize, TrialRecord>,
+    complete: bool,
+) -> Result<(), SweepError> {
+    let io =
+        |p: &Path, e: std::io::Error| SweepError::Io { path: p.to_path_buf(), message: format!("cannot write: {e}") };
+    let p = dir.join("trials.csv");
+    write_atomic(&p, trials_csv(sweep, records).as_bytes()).map_err(|e| io(&p, e))?;
+    if !complete {
+        return Ok(());
+    }
+    let p = dir.join("cells.csv");
+    write_atomic(&p, cells_csv(sweep, records).as_bytes()).map_err(|e| io(&p, e))?;
+    let plot_dir = dir.join("plots");
+    std::fs::create_dir_all(&plot_dir).map_err(|e| io(&plot_dir, e))?;
+    for (i, p) in sweep.params.iter().enumerate() {
+        if p.key == CONTROLLER || !matches!(p.shape, Shape::Scalar { .. } | Shape::Vector(_)) {
+            continue;
+        }
+        let (success, time) = curves(sweep, i, records);
+        let label = match (&p.source, p.shape) {
+            (Source::Perturb { .. }, Shape::Vector(_)) => format!("{}: distance from the base value", p.key),
+            (Source::Perturb { .. }, _) => format!("{}: change from the base value", p.key),
+            (_, Shape::Vector(_)) => format!("{} (length)", p.key),
+            _ => p.key.clone(),
+        };
+        let plot_err = |e: Box<dyn std::error::Error>| SweepError::Io {
+            path: plot_dir.clone(),
+            message: format!("cannot draw: {e}"),
+        };
+        let name = file_safe(&p.key);
+        plots::xy_plot(
+            &plot_dir.join(format!("success_vs_{name}.png")),
+            &format!("Success rate against {}", p.key),
+            &label,
+            "success rate",
+            &success,
+            Some((-0.02, 1.02)),
+        )
+        .map_err(plot_err)?;
+        plots::xy_plot(
+            &plot_dir.join(format!("convergence_vs_{name}.png")),
+            &format!("Median convergence time against {}", p.key),
+            &label,
+            "convergence time (s)",
+            &time,
+            None,
+        )
+        .map_err(plot_err)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,451 @@
+//! Sweeps: trial numbering and seeds, the values a trial gets, shards that merge into the same
+//! result as one run, a killed sweep that resumes with every trial exactly once, and bad sweep
+//! files.
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use stereo_servo::sim::sweep::{self, Shard, Sweep, Value};
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stereo-servo-sweep-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Ideal features (no renderer needed), a few seconds of simulated time.
+const TINY: &str = r#"
+name = "tiny"
+scenario = "grasp-moving"
+set = ["vision.source=\"ideal\"", "vision.ideal_noise_px=0.05", "duration_s=5.0"]
+seed = 11
+trials = 3
+
+[grid]
+"calibration.focal_error" = [0.0, 0.03]
+controller = ["stereo+rls", "switched+rls"]
+"calibration.principal_point_error_px" = [2.0]
+
+[random]
+"calibration.baseline_error" = { normal = [0.0, 0.02] }
+"task.approach_speed" = { add_uniform = [-0.02, 0.02] }
+latency_frames = { uniform = [0.0, 2.0] }
+"#;
+
+fn tiny() -> Sweep {
+    Sweep::parse(TINY, "tiny.toml", None).unwrap()
+}
+
+fn no_renderer() -> Result<stereo_servo::render::Renderer, String> {
+    Err("these trials use ideal features and never render".into())
+}
+
+#[test]
+fn trials_are_numbered_by_cell_and_repeat_with_common_random_numbers() {
+    let s = tiny();
+    // Axes alphabetical: calibration.focal_error (2) × calibration.principal_point_error_px (1) × controller (2).
+    assert_eq!(s.cells.len(), 4);
+    assert_eq!(s.total_trials(), 12);
+    let keys: Vec<&str> = s.params.iter().map(|p| p.key.as_str()).collect();
+    assert_eq!(
+        keys,
+        [
+            "calibration.focal_error",
+            "calibration.principal_point_error_px",
+            "controller",
+            "calibration.baseline_error",
+            "latency_frames",
+            "task.approach_speed"
+        ]
+    );
+    for id in 0..s.total_trials() {
+        let t = s.trial(id);
+        assert_eq!((t.cell, t.repeat), (id / 3, id % 3));
+        let sc = t.scenario.as_ref().unwrap();
+        assert_eq!(sc.seed, t.seed);
+        // The grid values of its cell.
+        assert_eq!(sc.calibration.focal_error, [0.0, 0.0, 0.03, 0.03][t.cell]);
+        assert_eq!(sc.controller.kind.as_str(), ["stereo", "switched"][t.cell % 2]);
+        // A length given for a vector: that length, in a direction drawn per repeat.
+        let pp = sc.calibration.principal_point_error_px;
+        assert!((pp[0].hypot(pp[1]) - 2.0).abs() < 1e-12, "{pp:?}");
+        // Integer keys get whole numbers.
+        assert!(sc.latency_frames <= 2);
+        // A perturbation stays around the base value.
+        assert!((sc.task.approach_speed - 0.25).abs() <= 0.02 + 1e-12, "{}", sc.task.approach_speed);
+        // Repeat k of every cell: the same seed and the same draws.
+        let first = s.trial(t.repeat);
+        assert_eq!(t.seed, first.seed);
+        assert_eq!(t.values[1], first.values[1]);
+        assert_eq!(t.values[3..], first.values[3..]);
+    }
+    assert_ne!(s.trial(0).seed, s.trial(1).seed);
+    assert_ne!(s.trial(0).values[3], s.trial(1).values[3]);
+}
+
+#[test]
+fn adding_a_parameter_leaves_the_draws_of_the_others_alone() {
+    let more = TINY.replace("[random]", "[random]\n\"camera.noise_sigma\" = { uniform = [0.0, 3.0] }");
+    let (a, b) = (tiny(), Sweep::parse(&more, "more.toml", None).unwrap());
+    let value = |s: &Sweep, id: usize, key: &str| {
+        let i = s.params.iter().position(|p| p.key == key).unwrap();
+        s.trial(id).values[i].clone()
+    };
+    for id in 0..a.total_trials() {
+        for key in ["calibration.baseline_error", "task.approach_speed", "calibration.principal_point_error_px"] {
+            assert_eq!(value(&a, id, key), value(&b, id, key), "{key}, trial {id}");
+        }
+        assert_eq!(a.trial(id).seed, b.trial(id).seed);
+    }
+}
+
+#[test]
+fn target_speed_scales_the_motion_to_the_peak_speed_asked() {
+    let text = r#"
+name = "speed"
+scenario = "grasp-moving"
+trials = 1
+[grid]
+target_speed = [0.02, 0.08]
+"#;
+    let s = Sweep::parse(text, "speed.toml", None).unwrap();
+    for (id, v) in [(0, 0.02), (1, 0.08)] {
+        let m = &s.trial(id).scenario.unwrap().cube.motion;
+        assert!((m.peak_speed() - v).abs() < 1e-12);
+        // Independently: the largest finite-difference speed of the path over a period.
+        let dt = 1e-4;
+        let fd = (0..80_000)
+            .map(|k| (m.offset((k + 1) as f64 * dt) - m.offset(k as f64 * dt)).norm() / dt)
+            .fold(0.0, f64::max);
+        assert!((fd - v).abs() < 1e-5 * v.max(1.0), "{fd} vs {v}");
+    }
+    let on_static = text.replace("grasp-moving", "grasp-static");
+    let e = Sweep::parse(&on_static, "speed.toml", None).unwrap_err().to_string();
+    assert!(e.contains("static") && e.contains("cube.motion"), "{e}");
+}
+
+#[test]
+fn bad_sweep_files_say_what_is_wrong() {
+    let cases: [(&str, &str); 9] = [
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 0\n", "at least one trial"),
+        ("name = \"x\"\nscenario = \"nope\"\ntrials = 1\n", "no built-in scenario 'nope'"),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.nosie_sigma\" = [1.0]\n", "camera.nosie_sigma' is not a key"),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.noise_sigma\" = []\n", "non-empty list"),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.noise_sigma\" = [-1.0]\n", "camera.noise_sigma"),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[random]\n\"camera.noise_sigma\" = { gauss = [0, 1] }\n", "normal = [mean, sd]"),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[random]\n\"camera.noise_sigma\" = { uniform = [2, 1] }\n", "low ≤ high"),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\nlatency_frames = [1.5]\n", "whole number"),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\nspeed = 3\n", "unknown field `speed`"),
+    ];
+    for (text, expected) in cases {
+        let e = Sweep::parse(text, "bad.toml", None).unwrap_err().to_string();
+        assert!(e.contains(expected), "expected '{expected}' in: {e}");
+        assert!(e.contains("bad.toml"), "names the file: {e}");
+    }
+    for s in ["3/3", "1", "a/2", "0/0"] {
+        assert!(s.parse::<Shard>().is_err(), "{s}");
+    }
+    assert_eq!("2/5".parse::<Shard>().unwrap(), Shard { index: 2, count: 5 });
+}
+
+#[test]
+fn the_built_in_sweeps_parse() {
+    for (name, _) in sweep::spec::BUILT_IN {
+        let s = Sweep::load(name).unwrap();
+        assert!(s.total_trials() >= 20, "{name}");
+        assert_eq!(s.base_scenario().name, "grasp-moving");
+    }
+}
+
+/// The fields of a CSV line (quoted fields may hold commas).
+fn fields(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match (c, quoted) {
+            ('"', true) if chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            ('"', _) => quoted = !quoted,
+            (',', false) => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+fn csv_rows(path: &Path) -> (String, BTreeMap<usize, String>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().to_string();
+    let rows = lines.map(|l| (l.split(',').next().unwrap().parse().unwrap(), l.to_string())).collect();
+    (header, rows)
+}
+
+#[test]
+fn shards_merge_into_the_same_result_as_one_run() {
+    let s = tiny();
+    let whole = temp("whole");
+    let outcome = sweep::run(&s, &whole, &sweep::Options { jobs: 2, ..Default::default() }, &no_renderer).unwrap();
+    assert!(outcome.complete);
+    assert_eq!((outcome.ran, outcome.planned), (12, 12));
+    let shards: Vec<PathBuf> = (0..3).map(|k| temp(&format!("shard{k}"))).collect();
+    for (k, dir) in shards.iter().enumerate() {
+        let o = sweep::run(
+            &s,
+            dir,
+            &sweep::Options { shard: Shard { index: k, count: 3 }, ..Default::default() },
+            &no_renderer,
+        )
+        .unwrap();
+        assert_eq!(o.planned, 4);
+        assert!(!o.complete);
+        // Shard k holds trials k, k+3, k+6, k+9.
+        let (_, rows) = csv_rows(&dir.join("trials.csv"));
+        assert_eq!(rows.keys().copied().collect::<Vec<_>>(), (k..12).step_by(3).collect::<Vec<_>>());
+    }
+    // Merging before every shard is done names what is missing.
+    let early = temp("early");
+    let e = sweep::merge(&shards[..2], &early).unwrap_err().to_string();
+    assert!(e.contains("4 of 12 trials are in none") && e.contains("trials 2, 5, 8, 11"), "{e}");
+    let merged = temp("merged");
+    sweep::merge(&shards, &merged).unwrap();
+    // The same trials.csv, byte for byte (rows are in trial order), and the same cells.csv.
+    for f in ["trials.csv", "cells.csv"] {
+        let (a, b) = (std::fs::read(whole.join(f)).unwrap(), std::fs::read(merged.join(f)).unwrap());
+        assert!(a == b, "{f} differs");
+    }
+    let (header, rows) = csv_rows(&whole.join("trials.csv"));
+    assert_eq!(rows.len(), 12);
+    // SPEC §10 names, and the values of the records behind them.
+    for col in [
+        "trial",
+        "seed",
+        "calibration.focal_error",
+        "calibration.principal_point_error_px[1]",
+        "controller",
+        "predictor",
+        "converged",
+        "convergence_time_s",
+        "max_tracking_error_px",
+        "grasped",
+        "grasp_position_error_mm",
+        "vision_rms_error_px",
+        "status",
+        "success",
+    ] {
+        assert!(header.split(',').any(|h| h == col), "{col} in {header}");
+    }
+    let records = sweep::exec::load_records(&whole).unwrap();
+    for (id, r) in &records {
+        let plan = s.trial(*id);
+        assert_eq!(r.values, plan.values);
+        assert_eq!(r.seed, plan.seed);
+        // Rerunning the trial's scenario alone gives the same result.
+        if *id % 5 == 0 && r.status == "ok" {
+            let sc = plan.scenario.unwrap();
+            let f = stereo_servo::sim::driver::run(&sc, None, Default::default()).unwrap();
+            let m = r.metrics.as_ref().unwrap();
+            assert_eq!(m.convergence_time_s, f.summary.convergence_time_s);
+            assert_eq!(m.vision_rms_error_px, f.summary.vision_rms_error_px);
+            assert_eq!(m.grasped, f.summary.grasped);
+        }
+    }
+    // cells.csv: per cell, the success rate and percentiles, recomputed here from trials.csv.
+    let (ch, cells) = csv_rows(&whole.join("cells.csv"));
+    let ch: Vec<&str> = ch.split(',').collect();
+    let col = |name: &str| ch.iter().position(|h| *h == name).unwrap();
+    let th: Vec<&str> = header.split(',').collect();
+    let tcol = |name: &str| th.iter().position(|h| *h == name).unwrap();
+    let mut converged_cells = 0;
+    for (cell, line) in &cells {
+        let f = fields(line);
+        let trials: Vec<Vec<String>> =
+            rows.values().map(|l| fields(l)).filter(|t| t[tcol("cell")] == cell.to_string()).collect();
+        assert_eq!(f[col("trials")], trials.len().to_string());
+        let successes = trials.iter().filter(|t| t[tcol("success")] == "true").count();
+        assert_eq!(f[col("successes")], successes.to_string());
+        let valid = trials.iter().filter(|t| t[tcol("status")] == "ok").count();
+        assert_eq!(f[col("invalid")], (trials.len() - valid).to_string());
+        if valid > 0 {
+            let rate: f64 = f[col("success_rate")].parse().unwrap();
+            assert!((rate - successes as f64 / valid as f64).abs() < 1e-12);
+        }
+        let mut times: Vec<f64> = trials
+            .iter()
+            .map(|t| t[tcol("convergence_time_s")].parse::<f64>().unwrap())
+            .filter(|x| !x.is_nan())
+            .collect();
+        times.sort_by(f64::total_cmp);
+        converged_cells += usize::from(times.len() == 3);
+        if times.len() == 3 {
+            assert_eq!(f[col("convergence_time_median_s")].parse::<f64>().unwrap(), times[1]);
+            // 90th percentile of three: 80 % of the way from the second to the third.
+            let p90 = times[1] + 0.8 * (times[2] - times[1]);
+            assert!((f[col("convergence_time_p90_s")].parse::<f64>().unwrap() - p90).abs() < 1e-12);
+        }
+    }
+    assert!(converged_cells >= 2, "the percentile checks ran on {converged_cells} cells");
+    for p in ["success_vs_calibration_focal_error.png", "convergence_vs_calibration_baseline_error.png"] {
+        assert!(whole.join("plots").join(p).exists(), "{p}");
+    }
+    // A second run on the finished folder runs nothing and changes nothing.
+    let again = sweep::run(&s, &whole, &Default::default(), &no_renderer).unwrap();
+    assert_eq!((again.ran, again.already_done), (0, 12));
+    // A folder of another sweep is refused.
+    let other = Sweep::parse(&TINY.replace("seed = 11", "seed = 12"), "other.toml", None).unwrap();
+    let e = sweep::run(&other, &whole, &Default::default(), &no_renderer).unwrap_err().to_string();
+    assert!(e.contains("holds another sweep"), "{e}");
+    for d in [whole, early, merged].iter().chain(&shards) {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn rendered_trials_give_the_same_results_on_one_worker_or_two() {
+    let Some(probe) = common::gpu::renderer() else { return };
+    drop(probe);
+    let text = r#"
+name = "rendered"
+scenario = "grasp-moving"
+set = ["duration_s=0.6"]
+trials = 2
+[grid]
+"camera.noise_sigma" = [0.0, 8.0]
+"#;
+    let s = Sweep::parse(text, "rendered.toml", None).unwrap();
+    let factory = || {
+        stereo_servo::render::open(&stereo_servo::render::AdapterChoice::from_env())
+            .map(stereo_servo::render::Renderer::new)
+            .map_err(|e| e.to_string())
+    };
+    let (a, b) = (temp("r1"), temp("r2"));
+    sweep::run(&s, &a, &sweep::Options { jobs: 1, ..Default::default() }, &factory).unwrap();
+    sweep::run(&s, &b, &sweep::Options { jobs: 2, ..Default::default() }, &factory).unwrap();
+    let ta = std::fs::read_to_string(a.join("trials.csv")).unwrap();
+    assert_eq!(ta, std::fs::read_to_string(b.join("trials.csv")).unwrap());
+    let records = sweep::exec::load_records(&a).unwrap();
+    assert!(records.values().all(|r| r.status == "ok"), "{ta}");
+    // Noise shows in the vision error: the trials really ran on rendered pixels.
+    let rms = |id: usize| records[&id].metrics.as_ref().unwrap().vision_rms_error_px.unwrap();
+    assert!(rms(2) > rms(0) && rms(0) < 0.1, "{} {}", rms(0), rms(2));
+    let _ = (std::fs::remove_dir_all(a), std::fs::remove_dir_all(b));
+}
+
+#[test]
+fn a_killed_sweep_resumes_and_finishes_every_trial_exactly_once() {
+    // Long ideal-feature tracking trials (~0.1–0.3 s each), so that the kill lands mid-sweep.
+    let dir = temp("killed");
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = dir.with_extension("toml");
+    std::fs::write(
+        &spec,
+        r#"
+name = "killed"
+scenario = "track-circle"
+set = ["vision.source=\"ideal\"", "vision.ideal_noise_px=0.05", "duration_s=120.0"]
+trials = 6
+[grid]
+"camera.noise_sigma" = [0.0, 1.0]
+"#,
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let sweep_cmd = || {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_stereo-servo"));
+        c.arg("sweep").arg(&spec).arg("--out").arg(&out);
+        c
+    };
+    let mut child =
+        sweep_cmd().stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let trials = out.join("trials");
+    let count = || {
+        std::fs::read_dir(&trials)
+            .map(|d| d.filter_map(Result::ok).filter(|e| e.path().extension().is_some_and(|x| x == "json")).count())
+            .unwrap_or(0)
+    };
+    let started = std::time::Instant::now();
+    while count() < 3 && started.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let before: BTreeMap<PathBuf, Vec<u8>> = std::fs::read_dir(&trials)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .map(|p| (p.clone(), std::fs::read(&p).unwrap()))
+        .collect();
+    assert!(before.len() >= 3 && before.len() < 12, "killed after {} trials: make the trials longer", before.len());
+    assert!(!out.join("cells.csv").exists(), "an interrupted sweep writes no cells.csv");
+    let resumed = sweep_cmd().output().unwrap();
+    let stdout = String::from_utf8_lossy(&resumed.stdout);
+    assert!(resumed.status.success(), "{stdout}{}", String::from_utf8_lossy(&resumed.stderr));
+    assert!(stdout.contains(&format!("{} trials of 12 run", 12 - before.len())), "{stdout}");
+    assert!(stdout.contains(&format!("{} already done", before.len())), "{stdout}");
+    // The trials finished before the kill were kept as they were, not run again.
+    for (p, bytes) in &before {
+        assert_eq!(&std::fs::read(p).unwrap(), bytes, "{}", p.display());
+    }
+    // Every trial exactly once.
+    let (_, rows) = csv_rows(&out.join("trials.csv"));
+    assert_eq!(rows.keys().copied().collect::<Vec<_>>(), (0..12).collect::<Vec<_>>());
+    let text = std::fs::read_to_string(out.join("trials.csv")).unwrap();
+    assert_eq!(text.lines().count(), 13);
+    assert!(out.join("cells.csv").exists());
+    // And the result equals an uninterrupted run's.
+    let fresh = dir.join("fresh");
+    let mut c = Command::new(env!("CARGO_BIN_EXE_stereo-servo"));
+    assert!(c
+        .arg("sweep")
+        .arg(&spec)
+        .arg("--out")
+        .arg(&fresh)
+        .arg("--jobs")
+        .arg("2")
+        .output()
+        .unwrap()
+        .status
+        .success());
+    assert_eq!(text, std::fs::read_to_string(fresh.join("trials.csv")).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&spec);
+}
+
+#[test]
+fn the_sweep_command_never_replaces_what_a_user_has() {
+    let dir = temp("cli");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_stereo-servo")).args(["sweep", "noise", "--out"]).arg(&dir).output().unwrap();
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("holds something other than a sweep") && e.contains("--force"), "{e}");
+    assert_eq!(std::fs::read_to_string(dir.join("notes.txt")).unwrap(), "mine");
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_stereo-servo")).args(["sweep", "noise", "--shard", "4/4"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("0 ≤ K < N"));
+    let out = Command::new(env!("CARGO_BIN_EXE_stereo-servo")).args(["merge"]).arg(&dir).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is this a sweep's output folder"));
+    let out = Command::new(env!("CARGO_BIN_EXE_stereo-servo")).arg("sweeps").output().unwrap();
+    let listed = String::from_utf8_lossy(&out.stdout);
+    assert!(listed.contains("noise") && listed.contains("calibration"), "{listed}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn values_print_as_trials_csv_writes_them() {
+    assert_eq!(Value::Number(0.5).to_string(), "0.5");
+    assert_eq!(Value::Vector(vec![1.0, -2.5]).to_string(), "[1 -2.5]");
+    assert_eq!(sweep::report::quantile(&[3.0, 1.0, 2.0, 4.0], 0.5), Some(2.5));
+    assert_eq!(sweep::report::quantile(&[1.0, 2.0, 3.0, 4.0, 5.0], 0.9), Some(4.6));
+    assert_eq!(sweep::report::quantile(&[f64::NAN], 0.5), None);
+}
