@@ -1,13 +1,86 @@
 //! The sensor model applied to rendered gray images before vision: seeded Gaussian pixel noise.
 
-use rand::SeedableRng;
+use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 
 /// Seeded additive Gaussian noise of σ gray levels, rounded and clamped to 0..255.
+///
+/// Each sample is the normal quantile at a 16-bit uniform level, read from a table (one random
+/// 64-bit word gives four samples): a quarter-million pixels per image make a per-sample
+/// Gaussian draw the costliest step of a noisy closed loop. The distribution is the normal one
+/// quantized to 65 536 equally likely values, tails cut at ±4.3 σ.
 pub struct PixelNoise {
     rng: ChaCha8Rng,
-    normal: Option<Normal<f32>>,
+    /// σ·Φ⁻¹((k + ½) / 65 536) + ½ (the ½ rounds by truncation), or None without noise.
+    table: Option<Box<[f32; 65_536]>>,
+}
+
+/// The standard normal quantile (Acklam's rational approximation, refined by one Halley step
+/// on the complementary error function): accurate to about 1e-7, far below a gray level.
+fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e+01,
+        2.209460984245205e+02,
+        -2.759285104469687e+02,
+        1.383577518672690e+02,
+        -3.066479806614716e+01,
+        2.506628277459239e+00,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e+01,
+        1.615858368580409e+02,
+        -1.556989798598866e+02,
+        6.680131188771972e+01,
+        -1.328068155288572e+01,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-03,
+        -3.223964580411365e-01,
+        -2.400758277161838e+00,
+        -2.549732539343734e+00,
+        4.374664141464968e+00,
+        2.938163982698783e+00,
+    ];
+    const D: [f64; 4] = [7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00, 3.754408661907416e+00];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    let x = if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    };
+    // One Halley step: e = Φ(x) − p.
+    let e = 0.5 * erfc(-x / std::f64::consts::SQRT_2) - p;
+    let u = e * (2.0 * std::f64::consts::PI).sqrt() * (x * x / 2.0).exp();
+    x - u / (1.0 + x * u / 2.0)
+}
+
+/// The complementary error function (Numerical Recipes' Chebyshev fit: |error| < 1.2e-7).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 {
+        r
+    } else {
+        2.0 - r
+    }
 }
 
 impl PixelNoise {
@@ -16,15 +89,78 @@ impl PixelNoise {
         if !(sigma >= 0.0 && sigma.is_finite()) {
             return Err(format!("pixel noise σ = {sigma} must be a non-negative number of gray levels"));
         }
-        let normal = (sigma > 0.0).then(|| Normal::new(0.0, sigma as f32).expect("σ > 0"));
-        Ok(PixelNoise { rng: ChaCha8Rng::seed_from_u64(seed), normal })
+        let table = (sigma > 0.0).then(|| {
+            let mut t = Box::new([0f32; 65_536]);
+            for (k, v) in t.iter_mut().enumerate() {
+                *v = (sigma * normal_quantile((k as f64 + 0.5) / 65_536.0) + 0.5) as f32;
+            }
+            t
+        });
+        Ok(PixelNoise { rng: ChaCha8Rng::seed_from_u64(seed), table })
     }
 
     pub fn apply(&mut self, pixels: &mut [u8]) {
-        let Some(normal) = self.normal else { return };
-        for p in pixels {
-            let v = *p as f32 + normal.sample(&mut self.rng);
-            *p = v.round().clamp(0.0, 255.0) as u8;
+        let Some(table) = &self.table else { return };
+        let add = |p: &mut u8, bits: u64| {
+            // Round half up by truncation after the clamp (the table holds the ½).
+            *p = (*p as f32 + table[(bits & 0xffff) as usize]).clamp(0.0, 255.0) as u8;
+        };
+        let mut chunks = pixels.chunks_exact_mut(4);
+        for c in &mut chunks {
+            let w = self.rng.next_u64();
+            for (i, p) in c.iter_mut().enumerate() {
+                add(p, w >> (16 * i));
+            }
         }
+        let rest = chunks.into_remainder();
+        if !rest.is_empty() {
+            let w = self.rng.next_u64();
+            for (i, p) in rest.iter_mut().enumerate() {
+                add(p, w >> (16 * i));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_match_reference_values() {
+        // Φ⁻¹ at reference probabilities (published tables).
+        for (p, x) in [
+            (0.5, 0.0),
+            (0.975, 1.959_963_984_540_054),
+            (0.841_344_746_068_542_9, 1.0),
+            (0.001, -3.090_232_306_167_813_5),
+            (1e-5, -4.264_890_793_922_602),
+        ] {
+            assert!((normal_quantile(p) - x).abs() < 1e-6, "{p}: {} vs {x}", normal_quantile(p));
+        }
+    }
+
+    #[test]
+    fn noise_has_the_asked_sigma_and_normal_tails_and_repeats_with_its_seed() {
+        let sigma = 7.0;
+        let mut img = vec![128u8; 1 << 20];
+        PixelNoise::new(sigma, 5).unwrap().apply(&mut img);
+        let n = img.len() as f64;
+        let d: Vec<f64> = img.iter().map(|&p| p as f64 - 128.0).collect();
+        let mean = d.iter().sum::<f64>() / n;
+        // Rounding to whole gray levels adds 1/12 to the variance (Sheppard).
+        let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n - 1.0 / 12.0).sqrt();
+        assert!(mean.abs() < 0.03, "mean {mean}");
+        assert!((sd - sigma).abs() < 0.03, "sd {sd}");
+        // P(|x| > 2σ) = 4.55 %; with whole levels, |d| ≥ 15 is |x| > 14.5 = 2.07σ: 3.84 %.
+        let beyond = d.iter().filter(|x| x.abs() >= 15.0).count() as f64 / n;
+        assert!((beyond - 0.0384).abs() < 0.002, "tail {beyond}");
+        let mut again = vec![128u8; 1 << 20];
+        PixelNoise::new(sigma, 5).unwrap().apply(&mut again);
+        assert_eq!(img, again);
+        let mut other = vec![128u8; 1 << 20];
+        PixelNoise::new(sigma, 6).unwrap().apply(&mut other);
+        assert_ne!(img, other);
+        assert!(PixelNoise::new(-1.0, 0).is_err() && PixelNoise::new(f64::NAN, 0).is_err());
     }
 }
