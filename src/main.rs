@@ -379,7 +379,8 @@ fn print_cells(dir: &Path) {
                 .map(|i| format!("{}={}", header[i], f[i]))
                 .chain([f[params].to_string() + "+" + f[params + 1]])
                 .collect();
-            println!("{:<52} {:>8} {:>12} {:>10}", name.join(" "), f[rate], f[median], f[p90]);
+            let short = |v: &str| v.parse::<f64>().map_or(v.to_string(), |x| format!("{x:.2}"));
+            println!("{:<52} {:>8} {:>12} {:>10}", name.join(" "), short(f[rate]), short(f[median]), short(f[p90]));
         }
     }
 }

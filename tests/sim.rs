@@ -191,6 +191,12 @@ fn bad_scenarios_are_clear_errors() {
     assert!(e.contains("baseline"), "{e}");
     let e = err("dt = 0.02\nduration_s = [");
     assert!(e.contains("test.toml"), "{e}");
+    // A control period shorter than a frame period: no new frame for every step.
+    let e = err("dt = 0.01");
+    assert!(e.contains("dt = 0.01") && e.contains("frame period") && e.contains("frame_rate_hz"), "{e}");
+    assert!(Scenario::parse("dt = 0.01\n[camera]\nframe_rate_hz = 100.0", "test.toml", &[]).is_ok());
+    let e = err("[calibration]\nmount_rotation_deg = [0.0, 90.0, 0.0]");
+    assert!(e.contains("mount_rotation_deg") && e.contains("45"), "{e}");
     let e = err("[controller]\nkind = \"fast\"");
     assert!(e.contains("fast") && e.contains("mono"), "allowed values are named: {e}");
     let e = Scenario::load("no-such-scenario", &[]).unwrap_err().to_string();

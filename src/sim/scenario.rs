@@ -170,6 +170,9 @@ pub struct CameraSection {
     pub samples: u32,
     /// Gaussian pixel noise, gray levels.
     pub noise_sigma: f64,
+    /// Frames per second the cameras deliver: the control period `dt` cannot be shorter than a
+    /// frame period (each control step acts on a new frame).
+    pub frame_rate_hz: f64,
     /// The lens's true Brown–Conrady distortion (k1, k2, p1, p2, k3); rendered by a remap pass.
     pub distortion: crate::camera::Distortion,
 }
@@ -187,6 +190,7 @@ impl Default for CameraSection {
             baseline_m: 0.10,
             samples: 1,
             noise_sigma: 0.0,
+            frame_rate_hz: 50.0,
             distortion: crate::camera::Distortion::default(),
         }
     }
@@ -568,6 +572,21 @@ impl Scenario {
         positive("camera.fx", c.fx)?;
         positive("camera.fy", c.fy)?;
         positive("camera.baseline_m", c.baseline_m)?;
+        positive("camera.frame_rate_hz", c.frame_rate_hz)?;
+        if self.dt * c.frame_rate_hz < 1.0 - 1e-9 {
+            return Err(bad(
+                "dt",
+                self.dt.to_string(),
+                &format!(
+                    "the control period is shorter than the cameras' frame period (1 / camera.frame_rate_hz = {} s): \
+                     the controller would act on frames that do not exist; make dt ≥ {} s or raise camera.frame_rate_hz \
+                     to ≥ {}",
+                    1.0 / c.frame_rate_hz,
+                    1.0 / c.frame_rate_hz,
+                    1.0 / self.dt
+                ),
+            ));
+        }
         if !(c.noise_sigma >= 0.0 && c.noise_sigma.is_finite()) {
             return Err(bad("camera.noise_sigma", c.noise_sigma.to_string(), "must be ≥ 0 gray levels"));
         }
