@@ -253,6 +253,15 @@ fn run(common: &Common, frames: bool) -> Result<()> {
         s.steps,
         s.loop_rate_hz
     );
+    if scenario.fixture.is_some() {
+        println!(
+            "  placed {} ({} / {}), cycle time {}",
+            s.placed,
+            show(s.placement_position_error_mm, "mm"),
+            show(s.placement_orientation_error_deg, "deg"),
+            show(s.cycle_time_s, "s")
+        );
+    }
     for e in &s.events {
         println!("  t = {:6.2} s: {}", e.t, e.what);
     }

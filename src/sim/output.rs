@@ -122,6 +122,15 @@ pub struct Summary {
     pub grasp_time_s: Option<f64>,
     pub approach_started_s: Option<f64>,
     pub target_lost_s: Option<f64>,
+    /// Assembly: the cube put on the fixture's seat within its tolerances (false otherwise).
+    pub placed: bool,
+    pub placement_position_error_mm: Option<f64>,
+    pub placement_orientation_error_deg: Option<f64>,
+    pub place_servo_started_s: Option<f64>,
+    pub insert_started_s: Option<f64>,
+    pub place_time_s: Option<f64>,
+    /// Assembly: from the start until the arm is clear of the placed cube.
+    pub cycle_time_s: Option<f64>,
     pub steps: usize,
     pub sim_time_s: f64,
     pub wall_time_s: f64,
@@ -156,6 +165,13 @@ impl Summary {
             grasp_time_s: outcome.grasp_time_s,
             approach_started_s: outcome.approach_started_s,
             target_lost_s: outcome.target_lost_s,
+            placed: outcome.placed,
+            placement_position_error_mm: outcome.placement_position_error_mm,
+            placement_orientation_error_deg: outcome.placement_orientation_error_deg,
+            place_servo_started_s: outcome.place_servo_started_s,
+            insert_started_s: outcome.insert_started_s,
+            place_time_s: outcome.place_time_s,
+            cycle_time_s: outcome.cycle_time_s,
             steps,
             sim_time_s: steps as f64 * scenario.dt,
             wall_time_s,
@@ -177,7 +193,7 @@ pub fn csv_header() -> String {
     let mut cols: Vec<String> = vec!["t".into(), "phase".into(), "stage".into()];
     cols.extend((1..=6).map(|i| format!("q{i}")));
     cols.extend((1..=6).map(|i| format!("dq{i}")));
-    for frame in ["flange", "rig", "cube"] {
+    for frame in ["flange", "rig", "cube", "fixture"] {
         for c in ["x", "y", "z", "qw", "qx", "qy", "qz"] {
             cols.push(format!("{frame}_{c}"));
         }
@@ -228,6 +244,7 @@ pub fn csv_row(r: &StepRecord) -> String {
     pose(&mut s, r.world_from_flange.as_ref());
     pose(&mut s, Some(&r.world_from_rig));
     pose(&mut s, Some(&r.world_from_cube));
+    pose(&mut s, r.world_from_fixture.as_ref());
     for i in 0..POINTS {
         r.measured[i].iter().for_each(|&v| num(&mut s, v));
         r.truth[i].iter().for_each(|&v| num(&mut s, v));

@@ -23,6 +23,8 @@ pub enum SimError {
     StartUnreachable(RobotError),
     #[error("the pre-grasp pose cannot be reached: {0}")]
     GoalUnreachable(RobotError),
+    #[error("the pre-place pose above the fixture at ({0:.3}, {1:.3}) cannot be reached within the joint limits at any quarter turn: move the fixture (fixture.position) closer to the arm")]
+    PlaceUnreachable(f64, f64),
     #[error("the robot description has no '{0}' link (the simulator needs 'rig' and 'tcp')")]
     MissingLink(String),
     #[error("at the start, corner {corner} of the cube is not in view of the {camera} camera: move the cube or change task.start_offset")]
@@ -39,6 +41,14 @@ pub enum Phase {
     Servo,
     Approach,
     Lift,
+    /// Assembly: carrying the cube to the taught place location above the fixture.
+    Transfer,
+    /// Assembly: visual servo on the fixture's seat, the cube in the gripper.
+    Place,
+    /// Assembly: lowering the cube onto the seat along the tool axis.
+    Insert,
+    /// Assembly: the gripper opened; moving up and away.
+    Retreat,
     Done,
 }
 
@@ -48,6 +58,10 @@ impl Phase {
             Phase::Servo => "servo",
             Phase::Approach => "approach",
             Phase::Lift => "lift",
+            Phase::Transfer => "transfer",
+            Phase::Place => "place",
+            Phase::Insert => "insert",
+            Phase::Retreat => "retreat",
             Phase::Done => "done",
         }
     }
@@ -65,7 +79,10 @@ pub struct StepRecord {
     /// The true camera rig (off the robot description's `rig` frame by any hand–eye error).
     pub world_from_rig: Isometry3<f64>,
     pub world_from_cube: Isometry3<f64>,
-    /// Measured (ul, vl, ur, vr) per corner, NaN where missing.
+    /// The fixture block (assembly tasks).
+    pub world_from_fixture: Option<Isometry3<f64>>,
+    /// Measured (ul, vl, ur, vr) per corner, NaN where missing: the cube's top face, or in the
+    /// place phases the fixture's seat.
     pub measured: [[f64; 4]; POINTS],
     /// Exact projections, NaN where outside an image or behind a camera.
     pub truth: [[f64; 4]; POINTS],
@@ -90,6 +107,19 @@ pub struct RunOutcome {
     pub events: Vec<(f64, String)>,
     /// The desired features in pixels (ul, vl, ur, vr) per corner.
     pub goal_px: [[f64; 4]; POINTS],
+    /// Assembly: the cube sits on the seat within the fixture's tolerances.
+    pub placed: bool,
+    /// Assembly: where the cube came to rest on the seat (horizontal distance of its centre from
+    /// the seat's centre, and its turn about the vertical modulo a quarter turn).
+    pub placement_position_error_mm: Option<f64>,
+    pub placement_orientation_error_deg: Option<f64>,
+    pub place_servo_started_s: Option<f64>,
+    pub insert_started_s: Option<f64>,
+    /// When the gripper opened on the seat, and when the arm was clear of it (the cycle time).
+    pub place_time_s: Option<f64>,
+    pub cycle_time_s: Option<f64>,
+    /// The place servo's desired features (the fixture's seat) in pixels.
+    pub place_goal_px: Option<[[f64; 4]; POINTS]>,
 }
 
 /// The frames a run renders, if asked: (step, left, right, external).
@@ -148,6 +178,61 @@ impl CubeTrack {
     }
 }
 
+/// The place phases of an assembly: the seat's goal image, its own vision and controller, and
+/// the track of the fixture. The seat frame is where the cube's centre sits when placed: the
+/// fixture's frame raised by half the fixture and half the cube.
+struct Place {
+    /// Which way round the gripper holds the cube over the seat (a quarter turn about the vertical).
+    turn: f64,
+    seat_from_rig_goal: Isometry3<f64>,
+    fixture_from_seat: Isometry3<f64>,
+    /// The taught place location: the pre-place rig pose over the fixture where it starts.
+    world_from_rig_preplace: Isometry3<f64>,
+    goal_px: [[f64; 4]; POINTS],
+    controller: Ibvs,
+    source: Box<dyn FeatureSource>,
+    track: CubeTrack,
+    lost: bool,
+    transfer_from: Option<f64>,
+    settled_since: Option<f64>,
+    insert: Option<(f64, Isometry3<f64>)>,
+    /// The cube on the seat, in the fixture frame, once released.
+    fixture_from_cube: Option<Isometry3<f64>>,
+}
+
+/// Triangulates a top face's corners (through the camera model) and tracks its centre in world.
+fn track_face(track: &mut CubeTrack, rig: &StereoRig, t: f64, m: &StereoMeasurement, world_from_rig: &Isometry3<f64>) {
+    let mut pts = Vec::with_capacity(POINTS);
+    for i in 0..POINTS {
+        if let (Some(l), Some(r)) = (m.left[i], m.right[i]) {
+            if let Ok(tri) = rig.triangulate(l, r) {
+                pts.push(world_from_rig * tri.point_in_rig);
+            }
+        }
+    }
+    if pts.len() == POINTS {
+        let centre = pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / POINTS as f64;
+        track.push(t, centre);
+    }
+}
+
+/// An object's pose at time `at` as the vision predicts it: the orientation the converged servo
+/// implies (the rig sits at `object_from_rig_goal`), the position from the tracked centre of the
+/// top face, which lies `top_above_origin` above the object's origin.
+fn predicted_pose(
+    world_from_rig_at_convergence: &Isometry3<f64>,
+    object_from_rig_goal: &Isometry3<f64>,
+    track: &CubeTrack,
+    top_above_origin: f64,
+    at: f64,
+) -> Isometry3<f64> {
+    let mut est = world_from_rig_at_convergence * object_from_rig_goal.inverse();
+    if let Some(p) = track.predict(at) {
+        est.translation.vector = p - est.rotation * Vector3::new(0.0, 0.0, top_above_origin);
+    }
+    est
+}
+
 fn nan4() -> [f64; 4] {
     [f64::NAN; 4]
 }
@@ -200,6 +285,7 @@ pub struct Simulator<'r> {
     cube_track: CubeTrack,
     tcp_from_cube: Option<Isometry3<f64>>,
     lift_from: Option<(f64, Isometry3<f64>)>,
+    place: Option<Place>,
     pub outcome: RunOutcome,
 }
 
@@ -382,6 +468,92 @@ impl<'r> Simulator<'r> {
             (None, true) => return Err(SimError::Invalid("rendered features need a renderer".into())),
             _ => None,
         };
+        let place = match (&sc.fixture, sc.task.kind) {
+            (Some(f), TaskKind::Assemble) => {
+                let world_from_fixture0 = sc.world_from_fixture(0.0).expect("a fixture");
+                let fixture_from_seat = Isometry3::translation(0.0, 0.0, (f.size_m + sc.cube.size_m) / 2.0);
+                let seat0 = world_from_fixture0 * fixture_from_seat;
+                // The quarter turn over the seat that leaves the joints the most room.
+                let mut best = (f64::INFINITY, None);
+                for k in 0..4 {
+                    let turn = k as f64 * std::f64::consts::FRAC_PI_2;
+                    let pre = seat0 * cube_from_tcp(f.standoff_m, turn) * rig_from_tcp.inverse();
+                    let worst = match &chain {
+                        Some(c) => match c.inverse_kinematics("rig", &pre, &sc.robot.seed) {
+                            Ok(q) => {
+                                let limits = c.limits();
+                                q.iter()
+                                    .zip(&limits)
+                                    .map(|(q, l)| (q / l.upper.max(-l.lower)).abs())
+                                    .fold(0.0, f64::max)
+                            }
+                            Err(_) => continue,
+                        },
+                        None => k as f64,
+                    };
+                    if worst < best.0 {
+                        best = (worst, Some(turn));
+                    }
+                }
+                let turn = best.1.ok_or(SimError::PlaceUnreachable(f.position[0], f.position[1]))?;
+                let seat_from_rig_goal = cube_from_tcp(f.standoff_m, turn) * rig_from_tcp.inverse();
+                // The seat's goal image, taught by showing: the true cameras at the pre-place pose.
+                let cameras_from_fixture = (seat_from_rig_goal * mount).inverse() * fixture_from_seat.inverse();
+                let mut goal_px = [nan4(); POINTS];
+                let (mut left_px, mut right_px) = ([Point2::origin(); POINTS], [Point2::origin(); POINTS]);
+                for (i, c) in face_corners(f.size_m).iter().enumerate() {
+                    let (l, r) = true_rig.project(&(cameras_from_fixture * c)).ok_or_else(|| {
+                        SimError::Invalid("the seat is behind the cameras at the pre-place pose".into())
+                    })?;
+                    goal_px[i] = [l.x, l.y, r.x, r.y];
+                    left_px[i] = l;
+                    right_px[i] = r;
+                }
+                let goal = goal_from_pixels(&model_rig, &left_px, &right_px).ok_or_else(|| {
+                    SimError::Invalid("the seat's goal image cannot be read through the camera model".into())
+                })?;
+                // At the start only the cube may be in view: two marked faces would leave the
+                // vision stage to guess which one to servo on.
+                for c in face_corners(f.size_m) {
+                    let p = (world_from_rig0 * mount).inverse() * world_from_fixture0 * c;
+                    for cam in 0..2 {
+                        let intr = true_rig.camera(cam);
+                        if intr.project(&(p - true_rig.camera_offset(cam))).is_some_and(|px| intr.contains(&px, -20.0))
+                        {
+                            return Err(SimError::Invalid(
+                                "the fixture is in view at the start, beside the cube: move it (fixture.position) out of the cameras' view"
+                                    .into(),
+                            ));
+                        }
+                    }
+                }
+                let source: Box<dyn FeatureSource> = match sc.vision.source {
+                    SourceKind::Pixels => {
+                        Box::new(PixelPipeline::new(model_rig, sc.vision.detector, sc.vision.row_tolerance_px))
+                    }
+                    SourceKind::Ideal => Box::new(
+                        IdealSource::new(sc.vision.ideal_noise_px, sc.seed ^ 0xf1c7).map_err(SimError::Invalid)?,
+                    ),
+                };
+                Some(Place {
+                    turn,
+                    seat_from_rig_goal,
+                    fixture_from_seat,
+                    world_from_rig_preplace: seat0 * seat_from_rig_goal,
+                    goal_px,
+                    controller: Ibvs::new(controller_cfg, model_rig, goal).map_err(SimError::Invalid)?,
+                    source,
+                    track: CubeTrack::default(),
+                    lost: false,
+                    transfer_from: None,
+                    settled_since: None,
+                    insert: None,
+                    fixture_from_cube: None,
+                })
+            }
+            _ => None,
+        };
+        let place_goal_px = place.as_ref().map(|p| p.goal_px);
         let renderer_name = renderer.as_ref().map(|r| r.adapter()).unwrap_or_else(|| "none (ideal features)".into());
         let noise = PixelNoise::new(sc.camera.noise_sigma, sc.seed ^ 0x5eed).map_err(SimError::Invalid)?;
         let dof = chain.as_ref().map_or(6, |c| c.dof());
@@ -417,7 +589,8 @@ impl<'r> Simulator<'r> {
             cube_track: CubeTrack::default(),
             tcp_from_cube: None,
             lift_from: None,
-            outcome: RunOutcome { renderer: renderer_name, goal_px, ..Default::default() },
+            place,
+            outcome: RunOutcome { renderer: renderer_name, goal_px, place_goal_px, ..Default::default() },
         })
     }
 
@@ -437,16 +610,29 @@ impl<'r> Simulator<'r> {
     }
 
     fn world_from_cube(&self, t: f64, world_from_rig: &Isometry3<f64>) -> Isometry3<f64> {
+        if let (Some(f), Some(fixture_from_cube)) =
+            (self.scenario.world_from_fixture(t), self.place.as_ref().and_then(|p| p.fixture_from_cube))
+        {
+            return f * fixture_from_cube;
+        }
         match self.tcp_from_cube {
             Some(tcp_from_cube) => world_from_rig * self.rig_from_tcp * tcp_from_cube,
             None => self.scenario.world_from_cube(t),
         }
     }
 
+    /// Whether the cameras work on the fixture's seat (the place phases) rather than the cube.
+    fn placing(&self) -> bool {
+        matches!(self.phase, Phase::Transfer | Phase::Place | Phase::Insert)
+    }
+
     fn scene(&self, t: f64, world_from_cube: &Isometry3<f64>) -> Scene {
         let mut scene = Scene::default();
         scene.objects.push(table_object(&self.table));
         scene.objects.push(cube_object(*world_from_cube, self.scenario.cube.size_m));
+        if let (Some(f), Some(pose)) = (&self.scenario.fixture, self.scenario.world_from_fixture(t)) {
+            scene.objects.push(cube_object(pose, f.size_m));
+        }
         let size = self.scenario.cube.size_m;
         for o in self.scenario.faults.occluders.iter().filter(|o| t >= o.start_s && t < o.start_s + o.duration_s) {
             let c = face_corners(size)[o.corner];
@@ -472,11 +658,24 @@ impl<'r> Simulator<'r> {
         let sc = self.scenario.clone();
         let dt = sc.dt;
         let t = self.step as f64 * dt;
+        // The record carries the phase the step ran in (a step may end it).
+        let phase = self.phase;
         let world_from_rig = self.world_from_rig();
         let world_from_cube = self.world_from_cube(t, &world_from_rig);
         let world_from_cameras = world_from_rig * self.mount;
-        let rig_from_cube = world_from_cameras.inverse() * world_from_cube;
-        let corners = face_corners(sc.cube.size_m);
+        let world_from_fixture = sc.world_from_fixture(t);
+        // The features: the cube's top face, or in the place phases the fixture's seat.
+        let placing = self.placing();
+        let (world_from_target, target_size) = match (&sc.fixture, world_from_fixture, placing) {
+            (Some(f), Some(w), true) => (w, f.size_m),
+            _ => (world_from_cube, sc.cube.size_m),
+        };
+        let goal_px = match (&self.place, placing) {
+            (Some(p), true) => p.goal_px,
+            _ => self.goal_px,
+        };
+        let rig_from_cube = world_from_cameras.inverse() * world_from_target;
+        let corners = face_corners(target_size);
 
         // Exact projections, the truth beside the measurement.
         let mut truth = Truth::default();
@@ -502,10 +701,14 @@ impl<'r> Simulator<'r> {
         }
 
         // Pixels and features: every frame while servoing (and, with --frames, always).
-        let looking = matches!(self.phase, Phase::Servo | Phase::Approach);
+        let looking = matches!(self.phase, Phase::Servo | Phase::Approach | Phase::Place | Phase::Insert);
         let mut measurement = StereoMeasurement::default();
         if looking || frames.is_some() {
             let scene = self.scene(t, &world_from_cube);
+            let source = match (&mut self.place, placing) {
+                (Some(p), true) => &mut p.source,
+                _ => &mut self.source,
+            };
             if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
                 let mut list = vec![
                     (v.left, world_from_cameras * self.true_rig.rig_from_left()),
@@ -531,14 +734,14 @@ impl<'r> Simulator<'r> {
                 self.noise.apply(&mut left);
                 self.noise.apply(&mut right);
                 if looking && !sc.faults.frame_dropped(t, dt) {
-                    measurement = self.source.measure(Some(&left), Some(&right), &truth);
+                    measurement = source.measure(Some(&left), Some(&right), &truth);
                 }
                 if let Some(sink) = frames {
                     let ext = v.external.filter(|_| true).map(|e| r.rgba_image(e));
                     sink(self.step, &left, &right, ext.as_ref());
                 }
             } else if looking && !sc.faults.frame_dropped(t, dt) {
-                measurement = self.source.measure(None, None, &truth);
+                measurement = source.measure(None, None, &truth);
             }
         }
         let mut measured = [nan4(); POINTS];
@@ -555,11 +758,11 @@ impl<'r> Simulator<'r> {
         let mut err_px: f64 = 0.0;
         for i in 0..POINTS {
             for k in 0..4 {
-                err_px = err_px.max((measured[i][k] - self.goal_px[i][k]).abs());
+                err_px = err_px.max((measured[i][k] - goal_px[i][k]).abs());
             }
             for cam in 0..2 {
-                let d = ((measured[i][2 * cam] - self.goal_px[i][2 * cam]).powi(2)
-                    + (measured[i][2 * cam + 1] - self.goal_px[i][2 * cam + 1]).powi(2))
+                let d = ((measured[i][2 * cam] - goal_px[i][2 * cam]).powi(2)
+                    + (measured[i][2 * cam + 1] - goal_px[i][2 * cam + 1]).powi(2))
                 .sqrt();
                 err_px = err_px.max(d);
             }
@@ -588,7 +791,7 @@ impl<'r> Simulator<'r> {
                     self.outcome.events.push((t, "target found again: servoing resumes".into()));
                 }
                 self.track_cube(t, &measurement, &world_from_rig);
-                if sc.task.kind == TaskKind::Grasp && self.chain.is_some() {
+                if matches!(sc.task.kind, TaskKind::Grasp | TaskKind::Assemble) && self.chain.is_some() {
                     self.check_settled(t, err_px, world_from_rig);
                 }
                 out.twist
@@ -598,7 +801,31 @@ impl<'r> Simulator<'r> {
                 self.track_cube(t, &measurement, &world_from_rig);
                 self.approach_twist(t, &world_from_rig)
             }
-            Phase::Lift => self.lift_twist(t, &world_from_rig),
+            Phase::Lift | Phase::Retreat => self.lift_twist(t, &world_from_rig),
+            Phase::Transfer => self.transfer_twist(t, &world_from_rig),
+            Phase::Place => {
+                let obs = self.observation(&measurement, &depth_true);
+                let place = self.place.as_mut().expect("placing");
+                let out = place.controller.step(&obs, dt);
+                stage = out.stage.as_str();
+                cond = out.cond;
+                depth = out.depth;
+                let was_lost = place.lost;
+                place.lost = out.stage == Stage::Lost;
+                if place.lost && !was_lost {
+                    self.outcome.events.push((t, "fixture lost: the arm stops".into()));
+                } else if was_lost && !place.lost {
+                    self.outcome.events.push((t, "fixture found again: servoing resumes".into()));
+                }
+                track_face(&mut place.track, &self.model_rig, t, &measurement, &world_from_rig);
+                self.check_place_settled(t, err_px, world_from_rig);
+                out.twist
+            }
+            Phase::Insert => {
+                let place = self.place.as_mut().expect("placing");
+                track_face(&mut place.track, &self.model_rig, t, &measurement, &world_from_rig);
+                self.insert_twist(t, &world_from_rig)
+            }
             Phase::Done => Vector6::zeros(),
         };
 
@@ -606,7 +833,7 @@ impl<'r> Simulator<'r> {
         // The visual servo's twist is held within the Cartesian limits (the approach and lift
         // follow their own speed).
         let j = &sc.robot.joints;
-        let twist = if self.phase == Phase::Servo {
+        let twist = if matches!(self.phase, Phase::Servo | Phase::Place | Phase::Transfer) {
             joints::saturate_twist(&twist, j.max_linear_speed, j.max_angular_speed)
         } else {
             twist
@@ -641,13 +868,14 @@ impl<'r> Simulator<'r> {
         self.step += 1;
         Ok(Some(StepRecord {
             t,
-            phase: self.phase,
+            phase,
             stage,
             q: q_row,
             dq: dq_row,
             world_from_flange,
             world_from_rig: world_from_cameras,
             world_from_cube,
+            world_from_fixture,
             measured,
             truth: truth_row,
             depth,
@@ -671,18 +899,7 @@ impl<'r> Simulator<'r> {
 
     /// Triangulates the cube's corners (through the camera model) and tracks its centre in world.
     fn track_cube(&mut self, t: f64, m: &StereoMeasurement, world_from_rig: &Isometry3<f64>) {
-        let mut pts = Vec::with_capacity(POINTS);
-        for i in 0..POINTS {
-            if let (Some(l), Some(r)) = (m.left[i], m.right[i]) {
-                if let Ok(tri) = self.model_rig.triangulate(l, r) {
-                    pts.push(world_from_rig * tri.point_in_rig);
-                }
-            }
-        }
-        if pts.len() == POINTS {
-            let centre = pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / POINTS as f64;
-            self.cube_track.push(t, centre);
-        }
+        track_face(&mut self.cube_track, &self.model_rig, t, m, world_from_rig);
     }
 
     fn check_settled(&mut self, t: f64, err_px: f64, world_from_rig: Isometry3<f64>) {
@@ -705,17 +922,23 @@ impl<'r> Simulator<'r> {
     /// servo implies (the rig sits at cube_from_rig_goal), the position from the tracked top-face
     /// centre, extrapolated (without the predictor: where it was last seen).
     fn predicted_cube(&self, world_from_rig_at_convergence: &Isometry3<f64>, t: f64) -> Isometry3<f64> {
-        let mut est = world_from_rig_at_convergence * self.cube_from_rig_goal.inverse();
-        let at = if self.scenario.controller.predictor == PredictorKind::None {
-            self.cube_track.samples.back().map(|s| s.0).unwrap_or(t)
+        let at = self.prediction_time(&self.cube_track, t);
+        predicted_pose(
+            world_from_rig_at_convergence,
+            &self.cube_from_rig_goal,
+            &self.cube_track,
+            self.scenario.cube.size_m / 2.0,
+            at,
+        )
+    }
+
+    /// With a predictor, the time asked; without one, the last time the object was seen.
+    fn prediction_time(&self, track: &CubeTrack, t: f64) -> f64 {
+        if self.scenario.controller.predictor == PredictorKind::None {
+            track.samples.back().map(|s| s.0).unwrap_or(t)
         } else {
             t
-        };
-        if let Some(p) = self.cube_track.predict(at) {
-            let top = est.rotation * Vector3::new(0.0, 0.0, self.scenario.cube.size_m / 2.0);
-            est.translation.vector = p - top;
         }
-        est
     }
 
     /// A Cartesian servo of the rig onto the moving reference: the pre-grasp pose closing along
@@ -742,18 +965,142 @@ impl<'r> Simulator<'r> {
         let lead = (sc.latency_frames as f64 + 1.0) * sc.dt;
         let cube_pred = self.predicted_cube(&rig_at_convergence, t + lead);
         let cube_next = self.predicted_cube(&rig_at_convergence, t + lead + sc.dt);
-        let v = (cube_next.translation.vector - cube_pred.translation.vector) / sc.dt;
         let standoff = (sc.task.standoff_m - sc.task.approach_speed * (t - t0)).max(0.0);
-        let world_from_rig_ref = cube_pred * cube_from_tcp(standoff, self.grasp_turn) * self.rig_from_tcp.inverse();
-        let axis = world_from_rig_ref.rotation * (self.rig_from_tcp.rotation * Vector3::z());
-        let closing = if standoff > 0.0 { sc.task.approach_speed } else { 0.0 };
-        let twist = self.cartesian_twist(world_from_rig, &world_from_rig_ref, v + axis * closing);
-        let (ep, er) = pose_error(world_from_rig, &world_from_rig_ref);
+        let (twist, arrived) = self.closing_twist(
+            world_from_rig,
+            &cube_pred,
+            &cube_next,
+            standoff,
+            sc.task.approach_speed,
+            self.grasp_turn,
+        );
         let timeout = t - t0 > sc.task.standoff_m / sc.task.approach_speed + 2.0;
-        if standoff == 0.0 && ((ep.norm() < 2e-3 && er.norm() < 0.5f64.to_radians()) || timeout) {
+        if standoff == 0.0 && (arrived || timeout) {
             self.close_gripper(t, world_from_rig);
         }
         twist
+    }
+
+    /// Closing in along the tool axis on an object (the cube, or the seat) whose motion is
+    /// predicted: the tool centre point `standoff` above it, coming down at `speed`. Also says
+    /// whether the rig is on its reference (2 mm, 0.5°).
+    fn closing_twist(
+        &self,
+        world_from_rig: &Isometry3<f64>,
+        object_pred: &Isometry3<f64>,
+        object_next: &Isometry3<f64>,
+        standoff: f64,
+        speed: f64,
+        turn: f64,
+    ) -> (Vector6<f64>, bool) {
+        let dt = self.scenario.dt;
+        let v = (object_next.translation.vector - object_pred.translation.vector) / dt;
+        let world_from_rig_ref = object_pred * cube_from_tcp(standoff, turn) * self.rig_from_tcp.inverse();
+        let axis = world_from_rig_ref.rotation * (self.rig_from_tcp.rotation * Vector3::z());
+        let closing = if standoff > 0.0 { speed } else { 0.0 };
+        let twist = self.cartesian_twist(world_from_rig, &world_from_rig_ref, v + axis * closing);
+        let (ep, er) = pose_error(world_from_rig, &world_from_rig_ref);
+        (twist, ep.norm() < 2e-3 && er.norm() < 0.5f64.to_radians())
+    }
+
+    /// Assembly: to the taught place location over the fixture, within the Cartesian limits.
+    fn transfer_twist(&mut self, t: f64, world_from_rig: &Isometry3<f64>) -> Vector6<f64> {
+        let place = self.place.as_mut().expect("assembling");
+        let t0 = *place.transfer_from.get_or_insert(t);
+        let target = place.world_from_rig_preplace;
+        let (ep, er) = pose_error(world_from_rig, &target);
+        if ep.norm() < 2e-3 && er.norm() < 0.3f64.to_radians() {
+            self.phase = Phase::Place;
+            self.outcome.place_servo_started_s = Some(t);
+            self.outcome.events.push((t, "over the fixture: servoing on its seat".into()));
+        } else if t - t0 > 8.0 {
+            self.phase = Phase::Done;
+            self.outcome.events.push((t, "the arm did not reach the place location in 8 s: stopped".into()));
+            return Vector6::zeros();
+        }
+        self.cartesian_twist(world_from_rig, &target, Vector3::zeros())
+    }
+
+    fn check_place_settled(&mut self, t: f64, err_px: f64, world_from_rig: Isometry3<f64>) {
+        let (converged_px, settle_s) = (self.scenario.task.converged_px, self.scenario.task.settle_s);
+        let place = self.place.as_mut().expect("assembling");
+        if err_px <= converged_px {
+            let since = *place.settled_since.get_or_insert(t);
+            if t - since >= settle_s {
+                place.insert = Some((t, world_from_rig));
+                self.phase = Phase::Insert;
+                self.outcome.insert_started_s = Some(t);
+                self.outcome
+                    .events
+                    .push((t, "on the seat's features: putting the cube down along the tool axis".into()));
+            }
+        } else {
+            place.settled_since = None;
+        }
+    }
+
+    /// Assembly: lowering the cube onto the seat where its predicted motion puts it.
+    fn insert_twist(&mut self, t: f64, world_from_rig: &Isometry3<f64>) -> Vector6<f64> {
+        let sc = &self.scenario;
+        let f = sc.fixture.as_ref().expect("a fixture");
+        let place = self.place.as_ref().expect("assembling");
+        let (t0, rig_at_convergence) = place.insert.expect("inserting");
+        let lead = (sc.latency_frames as f64 + 1.0) * sc.dt;
+        let seat = |at: f64| {
+            let at = self.prediction_time(&place.track, at);
+            predicted_pose(&rig_at_convergence, &place.seat_from_rig_goal, &place.track, -sc.cube.size_m / 2.0, at)
+        };
+        let (pred, next) = (seat(t + lead), seat(t + lead + sc.dt));
+        let standoff = (f.standoff_m - f.insert_speed * (t - t0)).max(0.0);
+        let (twist, arrived) = self.closing_twist(world_from_rig, &pred, &next, standoff, f.insert_speed, place.turn);
+        let timeout = t - t0 > f.standoff_m / f.insert_speed + 2.0;
+        if standoff == 0.0 && (arrived || timeout) {
+            self.release(t, world_from_rig);
+        }
+        twist
+    }
+
+    /// Opens the gripper on the seat: the cube comes to rest on it (contact takes up any height
+    /// error, the seat's flat top any tilt) and the placement is judged against the truth.
+    fn release(&mut self, t: f64, world_from_rig: &Isometry3<f64>) {
+        let sc = &self.scenario;
+        let f = sc.fixture.as_ref().expect("a fixture");
+        let place = self.place.as_mut().expect("assembling");
+        let world_from_fixture = sc.world_from_fixture(t).expect("a fixture");
+        let seat = world_from_fixture * place.fixture_from_seat;
+        let carried = match self.tcp_from_cube {
+            Some(tcp_from_cube) => world_from_rig * self.rig_from_tcp * tcp_from_cube,
+            None => return,
+        };
+        let rel = seat.inverse() * carried;
+        let x = rel.rotation * Vector3::x();
+        let yaw = x.y.atan2(x.x);
+        let rest = Isometry3::from_parts(
+            Translation3::new(rel.translation.x, rel.translation.y, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        let quarter = std::f64::consts::FRAC_PI_2;
+        let yaw_error = (yaw - (yaw / quarter).round() * quarter).abs().to_degrees();
+        let mm = rel.translation.x.hypot(rel.translation.y) * 1000.0;
+        place.fixture_from_cube = Some(place.fixture_from_seat * rest);
+        self.tcp_from_cube = None;
+        self.outcome.placement_position_error_mm = Some(mm);
+        self.outcome.placement_orientation_error_deg = Some(yaw_error);
+        self.outcome.place_time_s = Some(t);
+        if mm <= f.tolerance_mm && yaw_error <= f.tolerance_deg {
+            self.outcome.placed = true;
+            self.outcome.events.push((t, format!("placed: {mm:.2} mm, {yaw_error:.2}° from the seat")));
+        } else {
+            self.outcome.events.push((
+                t,
+                format!(
+                    "placement missed: {mm:.2} mm, {yaw_error:.2}° from the seat (tolerance {} mm, {}°)",
+                    f.tolerance_mm, f.tolerance_deg
+                ),
+            ));
+        }
+        self.lift_from = Some((t, *world_from_rig));
+        self.phase = Phase::Retreat;
     }
 
     /// Closes the gripper and judges the grasp against the truth.
@@ -781,7 +1128,16 @@ impl<'r> Simulator<'r> {
         self.outcome.grasp_time_s = Some(t);
         if mm <= sc.task.grasp_tolerance_mm && deg <= sc.task.grasp_tolerance_deg {
             self.outcome.grasped = true;
-            self.tcp_from_cube = Some(world_from_tcp.inverse() * world_from_cube);
+            // A parallel gripper centres the cube between its jaws (along the tool's x axis, the
+            // closing direction) and squares it to them; the offset along the jaws and in height
+            // stays as the grasp left it.
+            let mut tcp_from_cube = world_from_tcp.inverse() * world_from_cube;
+            tcp_from_cube.translation.vector.x = 0.0;
+            tcp_from_cube.rotation = (0..4)
+                .map(|k| cube_from_tcp(0.0, k as f64 * std::f64::consts::FRAC_PI_2).inverse().rotation)
+                .min_by(|a, b| a.angle_to(&tcp_from_cube.rotation).total_cmp(&b.angle_to(&tcp_from_cube.rotation)))
+                .expect("four");
+            self.tcp_from_cube = Some(tcp_from_cube);
             self.outcome.events.push((t, format!("grasped: {mm:.2} mm, {deg:.2}° from the grasp pose")));
         } else {
             self.outcome.events.push((
@@ -802,8 +1158,22 @@ impl<'r> Simulator<'r> {
         let mut target = start;
         target.translation.vector.z += rise;
         if t - t0 > 0.05 / self.scenario.task.approach_speed + 0.5 {
-            self.phase = Phase::Done;
-            self.outcome.events.push((t, "lifted: done".into()));
+            let assemble = self.place.is_some() && self.outcome.grasped;
+            match self.phase {
+                Phase::Lift if assemble => {
+                    self.phase = Phase::Transfer;
+                    self.outcome.events.push((t, "lifted: carrying the cube to the fixture".into()));
+                }
+                Phase::Retreat => {
+                    self.phase = Phase::Done;
+                    self.outcome.cycle_time_s = Some(t);
+                    self.outcome.events.push((t, "clear of the fixture: done".into()));
+                }
+                _ => {
+                    self.phase = Phase::Done;
+                    self.outcome.events.push((t, "lifted: done".into()));
+                }
+            }
         }
         self.cartesian_twist(world_from_rig, &target, Vector3::zeros())
     }

@@ -23,6 +23,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("fault-dropout", include_str!("../../assets/scenarios/fault-dropout.toml")),
     ("fault-jump", include_str!("../../assets/scenarios/fault-jump.toml")),
     ("fault-leave-view", include_str!("../../assets/scenarios/fault-leave-view.toml")),
+    ("assemble", include_str!("../../assets/scenarios/assemble.toml")),
 ];
 
 /// The scenario `cargo run --release` runs.
@@ -276,6 +277,9 @@ pub enum TaskKind {
     Grasp,
     /// Servo to the pre-grasp features and keep tracking them.
     Track,
+    /// Grasp, then carry the cube to the fixture, servo on the fixture's seat and put the cube
+    /// on it (needs a `[fixture]`).
+    Assemble,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -310,6 +314,43 @@ impl Default for TaskSection {
             grasp_tolerance_deg: 3.0,
             start_offset: [0.06, 0.05, -0.14],
             start_rotation_deg: [8.0, -6.0, 35.0],
+        }
+    }
+}
+
+/// A fixture on the table: a block whose top face, marked like the cube's, is the seat the cube
+/// is put on (the vision stage finds its corners as it finds the cube's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FixtureSection {
+    /// Edge of the block, m (its top, the seat, is this high above the table).
+    pub size_m: f64,
+    /// Start position of the block's centre on the table, world x, y (m): also where the arm
+    /// carries the cube before it looks for the seat (the taught place location).
+    pub position: [f64; 2],
+    pub yaw_deg: f64,
+    /// A conveyor, as for the cube.
+    pub motion: Motion,
+    /// Distance of the tool centre point above the seated cube's centre at the pre-place pose, m.
+    pub standoff_m: f64,
+    /// Speed of the insertion along the tool axis, m/s.
+    pub insert_speed: f64,
+    /// The cube is placed when it sits within these of the seat.
+    pub tolerance_mm: f64,
+    pub tolerance_deg: f64,
+}
+
+impl Default for FixtureSection {
+    fn default() -> Self {
+        FixtureSection {
+            size_m: 0.05,
+            position: [0.3, 0.3],
+            yaw_deg: 0.0,
+            motion: Motion::Static,
+            standoff_m: 0.25,
+            insert_speed: 0.1,
+            tolerance_mm: 2.0,
+            tolerance_deg: 2.0,
         }
     }
 }
@@ -403,6 +444,8 @@ pub struct Scenario {
     pub vision: VisionSection,
     pub controller: ControllerConfig,
     pub faults: FaultsSection,
+    /// The fixture of an assembly task (none by default).
+    pub fixture: Option<FixtureSection>,
 }
 
 /// A dark plate hovering over one corner of the cube's top face for a while (a finger, a tool).
@@ -463,6 +506,7 @@ impl Default for Scenario {
             vision: VisionSection::default(),
             controller: ControllerConfig::default(),
             faults: FaultsSection::default(),
+            fixture: None,
         }
     }
 }
@@ -642,6 +686,30 @@ impl Scenario {
             return Err(bad("vision.ideal_noise_px", self.vision.ideal_noise_px.to_string(), "must be ≥ 0"));
         }
         positive("robot.acceleration_limit", self.robot.acceleration_limit)?;
+        match (&self.fixture, self.task.kind) {
+            (None, TaskKind::Assemble) => {
+                return Err(bad("task.kind", "\"assemble\"".into(), "an assembly needs a [fixture] section"))
+            }
+            (Some(f), _) => {
+                positive("fixture.size_m", f.size_m)?;
+                positive("fixture.standoff_m", f.standoff_m)?;
+                positive("fixture.insert_speed", f.insert_speed)?;
+                positive("fixture.tolerance_mm", f.tolerance_mm)?;
+                positive("fixture.tolerance_deg", f.tolerance_deg)?;
+                f.motion.validate().map_err(|(k, v, m)| bad(&k.replace("cube.", "fixture."), v, &m))?;
+                let d = (Vector3::new(f.position[0], f.position[1], 0.0)
+                    - Vector3::new(self.cube.position[0], self.cube.position[1], 0.0))
+                .norm();
+                if d < (f.size_m + self.cube.size_m) {
+                    return Err(bad(
+                        "fixture.position",
+                        format!("{:?}", f.position),
+                        "the fixture overlaps the cube: move it at least a cube and a fixture apart",
+                    ));
+                }
+            }
+            _ => {}
+        }
         for o in &self.faults.occluders {
             if o.corner > 3 || !(o.duration_s >= 0.0) || !(o.size_m > 0.0) {
                 return Err(bad("faults.occluders", format!("{o:?}"), "corner must be 0–3, duration ≥ 0, size > 0"));
@@ -687,6 +755,16 @@ impl Scenario {
             Translation3::from(p),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.cube.yaw_deg.to_radians()),
         )
+    }
+
+    /// The fixture block's pose at time t (its centre; the seat is its top face).
+    pub fn world_from_fixture(&self, t: f64) -> Option<Isometry3<f64>> {
+        let f = self.fixture.as_ref()?;
+        let p = Vector3::new(f.position[0], f.position[1], f.size_m / 2.0) + f.motion.offset(t);
+        Some(Isometry3::from_parts(
+            Translation3::from(p),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), f.yaw_deg.to_radians()),
+        ))
     }
 
     /// The built-in scenario names with their descriptions.

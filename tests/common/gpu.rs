@@ -5,6 +5,11 @@
 use stereo_servo::render::{self, Renderer};
 
 pub fn renderer() -> Option<Renderer> {
+    // As the binary does: Mesa complains when XDG_RUNTIME_DIR is unset, though off-screen
+    // rendering never needs it.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     match render::open(&render::AdapterChoice::from_env()) {
         Ok(gpu) => {
             eprintln!("renderer: {}", gpu.describe());

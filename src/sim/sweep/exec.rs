@@ -37,6 +37,10 @@ pub struct TrialMetrics {
     pub grasp_orientation_error_deg: Option<f64>,
     pub grasp_time_s: Option<f64>,
     pub target_lost_s: Option<f64>,
+    pub placed: bool,
+    pub placement_position_error_mm: Option<f64>,
+    pub placement_orientation_error_deg: Option<f64>,
+    pub cycle_time_s: Option<f64>,
     pub steps: usize,
     pub sim_time_s: f64,
     pub renderer: String,
@@ -56,6 +60,10 @@ impl From<&Summary> for TrialMetrics {
             grasp_orientation_error_deg: s.grasp_orientation_error_deg,
             grasp_time_s: s.grasp_time_s,
             target_lost_s: s.target_lost_s,
+            placed: s.placed,
+            placement_position_error_mm: s.placement_position_error_mm,
+            placement_orientation_error_deg: s.placement_orientation_error_deg,
+            cycle_time_s: s.cycle_time_s,
             steps: s.steps,
             sim_time_s: s.sim_time_s,
             renderer: s.renderer.clone(),
@@ -77,7 +85,7 @@ pub struct TrialRecord {
     pub status: String,
     pub controller: String,
     pub predictor: String,
-    /// Grasp scenarios: grasped; tracking scenarios: converged.
+    /// Grasp scenarios: grasped; tracking scenarios: converged; assembly: placed.
     pub success: bool,
     pub metrics: Option<TrialMetrics>,
     /// Wall-clock seconds of the trial (kept out of trials.csv: it differs from run to run).
@@ -231,6 +239,7 @@ fn run_trial(
                     record.success = match sc.task.kind {
                         TaskKind::Grasp => m.grasped,
                         TaskKind::Track => m.converged,
+                        TaskKind::Assemble => m.placed,
                     };
                     record.metrics = Some(m);
                 }

@@ -12,7 +12,7 @@ use crate::sim::output::write_atomic;
 use crate::sim::plots;
 
 /// The metric columns of trials.csv, after the parameters (summary.json's names).
-pub const METRIC_COLUMNS: [&str; 14] = [
+pub const METRIC_COLUMNS: [&str; 18] = [
     "converged",
     "convergence_time_s",
     "max_tracking_error_px",
@@ -24,6 +24,10 @@ pub const METRIC_COLUMNS: [&str; 14] = [
     "grasp_orientation_error_deg",
     "grasp_time_s",
     "target_lost_s",
+    "placed",
+    "placement_position_error_mm",
+    "placement_orientation_error_deg",
+    "cycle_time_s",
     "steps",
     "sim_time_s",
     "renderer",
@@ -97,6 +101,10 @@ fn metric_fields(m: Option<&TrialMetrics>) -> Vec<String> {
         opt(m.grasp_orientation_error_deg),
         opt(m.grasp_time_s),
         opt(m.target_lost_s),
+        m.placed.to_string(),
+        opt(m.placement_position_error_mm),
+        opt(m.placement_orientation_error_deg),
+        opt(m.cycle_time_s),
         m.steps.to_string(),
         format!("{}", m.sim_time_s),
         m.renderer.clone(),
