@@ -249,7 +249,7 @@ fn shards_merge_into_the_same_result_as_one_run() {
         if *id % 5 == 0 && r.status == "ok" {
             let sc = plan.scenario.unwrap();
             let f = stereo_servo::sim::driver::run(&sc, None, Default::default()).unwrap();
-            let m = r.metrics.as_ref().unwrap();
+            let m = r.summary.as_ref().unwrap();
             assert_eq!(m.convergence_time_s, f.summary.convergence_time_s);
             assert_eq!(m.vision_rms_error_px, f.summary.vision_rms_error_px);
             assert_eq!(m.grasped, f.summary.grasped);
@@ -293,6 +293,14 @@ fn shards_merge_into_the_same_result_as_one_run() {
     for p in ["success_vs_calibration_focal_error.png", "convergence_vs_calibration_baseline_error.png"] {
         assert!(whole.join("plots").join(p).exists(), "{p}");
     }
+    // The same trial with another result in two shards is refused, naming both.
+    let t0 = std::fs::read_to_string(shards[0].join("trials/00000000.json")).unwrap();
+    let mut tampered: serde_json::Value = serde_json::from_str(&t0).unwrap();
+    let flipped = !tampered["success"].as_bool().unwrap();
+    tampered["success"] = serde_json::Value::Bool(flipped);
+    std::fs::write(shards[1].join("trials/00000000.json"), tampered.to_string()).unwrap();
+    let e = sweep::merge(&shards, &temp("tampered")).unwrap_err().to_string();
+    assert!(e.contains("trial 0 has another result"), "{e}");
     // A second run on the finished folder runs nothing and changes nothing.
     let again = sweep::run(&s, &whole, &Default::default(), &no_renderer).unwrap();
     assert_eq!((again.ran, again.already_done), (0, 12));
@@ -331,7 +339,7 @@ trials = 2
     let records = sweep::exec::load_records(&a).unwrap();
     assert!(records.values().all(|r| r.status == "ok"), "{ta}");
     // Noise shows in the vision error: the trials really ran on rendered pixels.
-    let rms = |id: usize| records[&id].metrics.as_ref().unwrap().vision_rms_error_px.unwrap();
+    let rms = |id: usize| records[&id].summary.as_ref().unwrap().vision_rms_error_px.unwrap();
     assert!(rms(2) > rms(0) && rms(0) < 0.1, "{} {}", rms(0), rms(2));
     let _ = (std::fs::remove_dir_all(a), std::fs::remove_dir_all(b));
 }

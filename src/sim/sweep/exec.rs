@@ -22,55 +22,6 @@ use crate::sim::output::{write_atomic, Summary};
 use crate::sim::run::SimError;
 use crate::sim::scenario::{SourceKind, TaskKind};
 
-/// The summary metrics of a trial (SPEC §10 names), less the wall-clock ones, which differ
-/// from run to run: the same trial gives the same metrics on every run, machine and shard.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrialMetrics {
-    pub converged: bool,
-    pub convergence_time_s: Option<f64>,
-    pub max_tracking_error_px: Option<f64>,
-    pub max_joint_velocity_deg_s: Option<f64>,
-    pub final_feature_error_px: Option<f64>,
-    pub vision_rms_error_px: Option<f64>,
-    pub grasped: bool,
-    pub grasp_position_error_mm: Option<f64>,
-    pub grasp_orientation_error_deg: Option<f64>,
-    pub grasp_time_s: Option<f64>,
-    pub target_lost_s: Option<f64>,
-    pub placed: bool,
-    pub placement_position_error_mm: Option<f64>,
-    pub placement_orientation_error_deg: Option<f64>,
-    pub cycle_time_s: Option<f64>,
-    pub steps: usize,
-    pub sim_time_s: f64,
-    pub renderer: String,
-}
-
-impl From<&Summary> for TrialMetrics {
-    fn from(s: &Summary) -> Self {
-        TrialMetrics {
-            converged: s.converged,
-            convergence_time_s: s.convergence_time_s,
-            max_tracking_error_px: s.max_tracking_error_px,
-            max_joint_velocity_deg_s: s.max_joint_velocity_deg_s,
-            final_feature_error_px: s.final_feature_error_px,
-            vision_rms_error_px: s.vision_rms_error_px,
-            grasped: s.grasped,
-            grasp_position_error_mm: s.grasp_position_error_mm,
-            grasp_orientation_error_deg: s.grasp_orientation_error_deg,
-            grasp_time_s: s.grasp_time_s,
-            target_lost_s: s.target_lost_s,
-            placed: s.placed,
-            placement_position_error_mm: s.placement_position_error_mm,
-            placement_orientation_error_deg: s.placement_orientation_error_deg,
-            cycle_time_s: s.cycle_time_s,
-            steps: s.steps,
-            sim_time_s: s.sim_time_s,
-            renderer: s.renderer.clone(),
-        }
-    }
-}
-
 /// One finished trial (a file in `trials/`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialRecord {
@@ -87,15 +38,24 @@ pub struct TrialRecord {
     pub predictor: String,
     /// Grasp scenarios: grasped; tracking scenarios: converged; assembly: placed.
     pub success: bool,
-    pub metrics: Option<TrialMetrics>,
+    /// The run's summary.json (none for an invalid trial).
+    pub summary: Option<Summary>,
     /// Wall-clock seconds of the trial (kept out of trials.csv: it differs from run to run).
     pub wall_time_s: f64,
 }
 
 impl TrialRecord {
-    /// Equal as results (the wall time aside).
+    /// Equal as results: the wall-clock figures aside, which differ from run to run.
     fn same_result(&self, other: &TrialRecord) -> bool {
-        TrialRecord { wall_time_s: 0.0, ..self.clone() } == TrialRecord { wall_time_s: 0.0, ..other.clone() }
+        let deterministic = |r: &TrialRecord| {
+            let mut r = r.clone();
+            r.wall_time_s = 0.0;
+            if let Some(s) = r.summary.as_mut() {
+                (s.wall_time_s, s.loop_rate_hz) = (0.0, 0.0);
+            }
+            r
+        };
+        deterministic(self) == deterministic(other)
     }
 }
 
@@ -221,7 +181,7 @@ fn run_trial(
         controller: base.controller.kind.as_str().into(),
         predictor: base.controller.predictor.as_str().into(),
         success: false,
-        metrics: None,
+        summary: None,
         wall_time_s: 0.0,
     };
     match &plan.scenario {
@@ -235,13 +195,13 @@ fn run_trial(
             let r = if sc.vision.source == SourceKind::Pixels { renderer.as_mut() } else { None };
             match driver::run(sc, r, RunOptions { keep_every: 0, ..RunOptions::default() }) {
                 Ok(finished) => {
-                    let m = TrialMetrics::from(&finished.summary);
+                    let m = finished.summary;
                     record.success = match sc.task.kind {
                         TaskKind::Grasp => m.grasped,
                         TaskKind::Track => m.converged,
                         TaskKind::Assemble => m.placed,
                     };
-                    record.metrics = Some(m);
+                    record.summary = Some(m);
                 }
                 // A broken renderer is not an outcome of the trial: stop, and resume later.
                 Err(SimError::Render(e)) => return Err(SweepError::Render(e.to_string())),

@@ -6,5 +6,5 @@ pub mod exec;
 pub mod report;
 pub mod spec;
 
-pub use exec::{merge, run, Options, Outcome, Progress, TrialMetrics, TrialRecord};
+pub use exec::{merge, run, Options, Outcome, Progress, TrialRecord};
 pub use spec::{Shard, Sweep, SweepError, Value};

@@ -6,12 +6,14 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::exec::{TrialMetrics, TrialRecord};
+use super::exec::TrialRecord;
 use super::spec::{Shape, Source, Sweep, SweepError, Value, CONTROLLER};
 use crate::sim::output::write_atomic;
+use crate::sim::output::Summary;
 use crate::sim::plots;
 
-/// The metric columns of trials.csv, after the parameters (summary.json's names).
+/// The metric columns of trials.csv, after the parameters: summary.json's keys, less the
+/// wall-clock ones (`wall_time_s`, `loop_rate_hz`), which differ from run to run.
 pub const METRIC_COLUMNS: [&str; 18] = [
     "converged",
     "convergence_time_s",
@@ -87,28 +89,22 @@ pub fn trials_header(sweep: &Sweep) -> String {
     cols.iter().map(|c| field(c)).collect::<Vec<_>>().join(",")
 }
 
-fn metric_fields(m: Option<&TrialMetrics>) -> Vec<String> {
-    let Some(m) = m else { return METRIC_COLUMNS.iter().map(|_| "nan".to_string()).collect() };
-    vec![
-        m.converged.to_string(),
-        opt(m.convergence_time_s),
-        opt(m.max_tracking_error_px),
-        opt(m.max_joint_velocity_deg_s),
-        opt(m.final_feature_error_px),
-        opt(m.vision_rms_error_px),
-        m.grasped.to_string(),
-        opt(m.grasp_position_error_mm),
-        opt(m.grasp_orientation_error_deg),
-        opt(m.grasp_time_s),
-        opt(m.target_lost_s),
-        m.placed.to_string(),
-        opt(m.placement_position_error_mm),
-        opt(m.placement_orientation_error_deg),
-        opt(m.cycle_time_s),
-        m.steps.to_string(),
-        format!("{}", m.sim_time_s),
-        m.renderer.clone(),
-    ]
+/// The metric fields of a trial, read from its summary by name ("nan" for null or absent).
+fn metric_fields(summary: Option<&Summary>) -> Vec<String> {
+    let json = summary.map(|s| serde_json::to_value(s).expect("summaries serialize"));
+    METRIC_COLUMNS
+        .iter()
+        .map(|k| match json.as_ref().and_then(|j| j.get(k)) {
+            Some(serde_json::Value::Bool(b)) => b.to_string(),
+            Some(serde_json::Value::String(s)) => s.clone(),
+            Some(serde_json::Value::Number(n)) => match (n.as_u64(), n.as_f64()) {
+                (Some(u), _) => u.to_string(),
+                (None, Some(x)) => opt(Some(x)),
+                _ => "nan".into(),
+            },
+            _ => "nan".into(),
+        })
+        .collect()
 }
 
 pub fn trials_row(sweep: &Sweep, r: &TrialRecord) -> String {
@@ -122,7 +118,7 @@ pub fn trials_row(sweep: &Sweep, r: &TrialRecord) -> String {
         }
     }
     f.extend([r.status.clone(), r.success.to_string(), r.controller.clone(), r.predictor.clone()]);
-    f.extend(metric_fields(r.metrics.as_ref()));
+    f.extend(metric_fields(r.summary.as_ref()));
     f.iter().map(|s| field(s)).collect::<Vec<_>>().join(",")
 }
 
@@ -170,8 +166,8 @@ pub struct Stats {
 
 pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
     let records: Vec<&TrialRecord> = records.into_iter().collect();
-    let valid: Vec<&TrialMetrics> = records.iter().filter_map(|r| r.metrics.as_ref()).collect();
-    let of = |f: &dyn Fn(&TrialMetrics) -> Option<f64>| valid.iter().filter_map(|m| f(m)).collect::<Vec<f64>>();
+    let valid: Vec<&Summary> = records.iter().filter_map(|r| r.summary.as_ref()).collect();
+    let of = |f: &dyn Fn(&Summary) -> Option<f64>| valid.iter().filter_map(|m| f(m)).collect::<Vec<f64>>();
     let n = valid.len();
     let rate = |k: usize| (n > 0).then(|| k as f64 / n as f64);
     let successes = records.iter().filter(|r| r.success).count();
