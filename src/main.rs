@@ -370,28 +370,10 @@ fn sweep_progress(label: &str) -> (Option<indicatif::ProgressBar>, impl Fn(sweep
     (bar, tick)
 }
 
-fn print_cells(dir: &Path) {
-    if let Ok(text) = std::fs::read_to_string(dir.join("cells.csv")) {
-        let mut lines = text.lines();
-        let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-        let col = |name: &str| header.iter().position(|h| *h == name);
-        let (Some(rate), Some(median), Some(p90)) =
-            (col("success_rate"), col("convergence_time_median_s"), col("convergence_time_p90_s"))
-        else {
-            return;
-        };
-        let params = col("controller").unwrap_or(1);
-        println!("{:<52} {:>8} {:>12} {:>10}", "cell", "success", "t50 conv (s)", "t90 (s)");
-        for line in lines {
-            let f: Vec<&str> = line.split(',').collect();
-            let name: Vec<String> = (1..params.min(f.len()))
-                .map(|i| format!("{}={}", header[i], f[i]))
-                .chain([f[params].to_string() + "+" + f[params + 1]])
-                .collect();
-            let short = |v: &str| v.parse::<f64>().map_or(v.to_string(), |x| format!("{x:.2}"));
-            println!("{:<52} {:>8} {:>12} {:>10}", name.join(" "), short(f[rate]), short(f[median]), short(f[p90]));
-        }
-    }
+fn print_cells(spec: &sweep::Sweep, dir: &Path) -> Result<()> {
+    let records = sweep::exec::load_records(dir)?;
+    print!("{}", sweep::report::cells_table(spec, &records));
+    Ok(())
 }
 
 fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard, force: bool) -> Result<()> {
@@ -454,7 +436,7 @@ fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard,
         outcome.invalid
     );
     if outcome.complete {
-        print_cells(&dir);
+        print_cells(&spec, &dir)?;
         println!("wrote {} (trials.csv, cells.csv, plots/)", dir.display());
     } else {
         println!(
@@ -482,7 +464,7 @@ fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
     }
     let outcome = sweep::merge(dirs, &out)?;
     println!("merged {} trials from {} folders; {} invalid", outcome.planned, dirs.len(), outcome.invalid);
-    print_cells(&out);
+    print_cells(&first, &out)?;
     println!("wrote {} (trials.csv, cells.csv, plots/)", out.display());
     Ok(())
 }

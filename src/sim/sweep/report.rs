@@ -239,6 +239,37 @@ pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Strin
     s
 }
 
+/// The cells for a terminal: grid values and controller, success rate, median and 90th
+/// percentile convergence time.
+pub fn cells_table(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> String {
+    let show = |v: Option<f64>| v.map_or("—".to_string(), |x| format!("{x:.2}"));
+    let mut by_cell: BTreeMap<usize, Vec<&TrialRecord>> = BTreeMap::new();
+    records.values().for_each(|r| by_cell.entry(r.cell).or_default().push(r));
+    let mut s = format!("{:<56} {:>8} {:>14} {:>10}\n", "cell", "success", "t conv 50 %", "90 % (s)");
+    for (cell, rs) in by_cell {
+        let st = stats(rs.iter().copied());
+        let grid: Vec<String> = sweep
+            .grid_params()
+            .zip(&sweep.cells[cell])
+            .filter(|(p, _)| p.key != CONTROLLER)
+            .map(|(p, v)| format!("{}={v}", p.key))
+            .collect();
+        let who = format!(
+            "{}+{}",
+            one_or_mixed(rs.iter().map(|r| r.controller.as_str())),
+            one_or_mixed(rs.iter().map(|r| r.predictor.as_str()))
+        );
+        s.push_str(&format!(
+            "{:<56} {:>8} {:>14} {:>10}\n",
+            format!("{} {who}", grid.join(" ")).trim(),
+            show(st.success_rate),
+            show(st.convergence_time_median_s),
+            show(st.convergence_time_p90_s)
+        ));
+    }
+    s
+}
+
 /// A parameter's value in a trial as a number on a plot's axis: the cell's grid value (a length
 /// given for a vector stays that length), or the drawn value (a vector: its length).
 fn x_of(sweep: &Sweep, p_index: usize, r: &TrialRecord) -> Option<f64> {
