@@ -114,6 +114,8 @@ fn bad_assemblies_are_clear_errors() {
     assert!(e.contains("task.kind") && e.contains("[fixture]"), "{e}");
     let e = Scenario::load("assemble", &["fixture.position=[0.52, 0.02]".into()]).unwrap_err().to_string();
     assert!(e.contains("fixture.position") && e.contains("overlaps"), "{e}");
+    let e = Scenario::load("assemble", &["robot.platform=\"free\"".into()]).unwrap_err().to_string();
+    assert!(e.contains("robot.platform") && e.contains("needs the arm"), "{e}");
     let e = Scenario::load("assemble", &["fixture.tolerance_mm=0".into()]).unwrap_err().to_string();
     assert!(e.contains("fixture.tolerance_mm"), "{e}");
     let ideal = |o: &str| {

@@ -327,29 +327,17 @@ impl<'r> Simulator<'r> {
         let world_from_cube0 = sc.world_from_cube(0.0);
         let mut grasp_turn = 0.0;
         if let Some(c) = &chain {
-            let limits = c.limits();
-            let mut best = (f64::INFINITY, None);
-            for k in 0..4 {
-                let turn = k as f64 * std::f64::consts::FRAC_PI_2;
-                let pre = world_from_cube0 * cube_from_tcp(sc.task.standoff_m, turn) * rig_from_tcp.inverse();
-                if let Ok(q) = c.inverse_kinematics("rig", &pre, &sc.robot.seed) {
-                    let worst =
-                        q.iter().zip(&limits).map(|(q, l)| (q / l.upper.max(-l.lower)).abs()).fold(0.0, f64::max);
-                    if worst < best.0 {
-                        best = (worst, Some(turn));
-                    }
-                }
-            }
-            grasp_turn = best.1.ok_or_else(|| {
-                SimError::GoalUnreachable(RobotError::Unreachable {
-                    link: "rig".into(),
-                    target: format!(
-                        "the pre-grasp pose above the cube at ({:.3}, {:.3})",
-                        sc.cube.position[0], sc.cube.position[1]
-                    ),
-                    residual: f64::NAN,
-                })
-            })?;
+            grasp_turn = roomiest_turn(c, &world_from_cube0, sc.task.standoff_m, &rig_from_tcp, &sc.robot.seed)
+                .ok_or_else(|| {
+                    SimError::GoalUnreachable(RobotError::Unreachable {
+                        link: "rig".into(),
+                        target: format!(
+                            "the pre-grasp pose above the cube at ({:.3}, {:.3})",
+                            sc.cube.position[0], sc.cube.position[1]
+                        ),
+                        residual: f64::NAN,
+                    })
+                })?;
         }
         let cube_from_rig_goal = cube_from_tcp(sc.task.standoff_m, grasp_turn) * rig_from_tcp.inverse();
         // The goal image is taught by showing: the true cameras' view at the pre-grasp pose, read
@@ -474,28 +462,11 @@ impl<'r> Simulator<'r> {
                 let fixture_from_seat = Isometry3::translation(0.0, 0.0, (f.size_m + sc.cube.size_m) / 2.0);
                 let seat0 = world_from_fixture0 * fixture_from_seat;
                 // The quarter turn over the seat that leaves the joints the most room.
-                let mut best = (f64::INFINITY, None);
-                for k in 0..4 {
-                    let turn = k as f64 * std::f64::consts::FRAC_PI_2;
-                    let pre = seat0 * cube_from_tcp(f.standoff_m, turn) * rig_from_tcp.inverse();
-                    let worst = match &chain {
-                        Some(c) => match c.inverse_kinematics("rig", &pre, &sc.robot.seed) {
-                            Ok(q) => {
-                                let limits = c.limits();
-                                q.iter()
-                                    .zip(&limits)
-                                    .map(|(q, l)| (q / l.upper.max(-l.lower)).abs())
-                                    .fold(0.0, f64::max)
-                            }
-                            Err(_) => continue,
-                        },
-                        None => k as f64,
-                    };
-                    if worst < best.0 {
-                        best = (worst, Some(turn));
-                    }
-                }
-                let turn = best.1.ok_or(SimError::PlaceUnreachable(f.position[0], f.position[1]))?;
+                let turn = match &chain {
+                    Some(c) => roomiest_turn(c, &seat0, f.standoff_m, &rig_from_tcp, &sc.robot.seed)
+                        .ok_or(SimError::PlaceUnreachable(f.position[0], f.position[1]))?,
+                    None => 0.0,
+                };
                 let seat_from_rig_goal = cube_from_tcp(f.standoff_m, turn) * rig_from_tcp.inverse();
                 // The seat's goal image, taught by showing: the true cameras at the pre-place pose.
                 let cameras_from_fixture = (seat_from_rig_goal * mount).inverse() * fixture_from_seat.inverse();
@@ -1188,6 +1159,31 @@ impl Drop for Simulator<'_> {
             }
         }
     }
+}
+
+/// Of the four quarter turns of the gripper over an object (the cube looks the same to it every
+/// quarter turn), the one whose pose `standoff` above the object leaves the joints furthest from
+/// their limits; None when none is reachable.
+fn roomiest_turn(
+    chain: &Chain,
+    world_from_object: &Isometry3<f64>,
+    standoff: f64,
+    rig_from_tcp: &Isometry3<f64>,
+    seed: &[f64],
+) -> Option<f64> {
+    let limits = chain.limits();
+    let mut best = (f64::INFINITY, None);
+    for k in 0..4 {
+        let turn = k as f64 * std::f64::consts::FRAC_PI_2;
+        let pre = world_from_object * cube_from_tcp(standoff, turn) * rig_from_tcp.inverse();
+        if let Ok(q) = chain.inverse_kinematics("rig", &pre, seed) {
+            let worst = q.iter().zip(&limits).map(|(q, l)| (q / l.upper.max(-l.lower)).abs()).fold(0.0, f64::max);
+            if worst < best.0 {
+                best = (worst, Some(turn));
+            }
+        }
+    }
+    best.1
 }
 
 /// The grasp frame in the cube: the tool centre point `standoff` above the cube's centre, its z axis

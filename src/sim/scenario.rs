@@ -690,6 +690,13 @@ impl Scenario {
             (None, TaskKind::Assemble) => {
                 return Err(bad("task.kind", "\"assemble\"".into(), "an assembly needs a [fixture] section"))
             }
+            (Some(_), TaskKind::Assemble) if self.robot.platform == Platform::Free => {
+                return Err(bad(
+                    "robot.platform",
+                    "\"free\"".into(),
+                    "an assembly needs the arm (a free-flying rig has no gripper)",
+                ))
+            }
             (Some(f), _) => {
                 positive("fixture.size_m", f.size_m)?;
                 positive("fixture.standoff_m", f.standoff_m)?;
