@@ -224,3 +224,33 @@ fn matching_rejects_wrong_pairs_and_depth_is_accurate_at_half_a_metre() {
     eprintln!("worst relative depth error at 0.5 m: {:.4} %", worst * 100.0);
     assert!(worst <= 0.002, "depth error {:.3} %", worst * 100.0);
 }
+
+/// The corner extractor on the inputs the fuzzer (fuzz/fuzz_targets/corners.rs) found to fail,
+/// rebuilt the way that target builds them: corners found lie inside the image, or a typed failure.
+#[test]
+fn fuzzer_findings_give_corners_inside_the_image_or_a_failure() {
+    let dir = common::data("fuzz-corners");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let data = std::fs::read(entry.unwrap().path()).unwrap();
+        let w = 1 + u16::from_le_bytes([data[0], data[1]]) as u32 % 320;
+        let h = 1 + u16::from_le_bytes([data[2], data[3]]) as u32 % 240;
+        let predicted: [Point2<f64>; 4] = std::array::from_fn(|i| {
+            Point2::new(data[4 + 2 * i] as f64 * w as f64 / 255.0, data[5 + 2 * i] as f64 * h as f64 / 255.0)
+        });
+        let body = &data[12..];
+        let pixels: Vec<u8> = (0..(w * h) as usize).map(|k| body[k % body.len()]).collect();
+        let img = image::GrayImage::from_raw(w, h, pixels).unwrap();
+        let mut detector = CornerDetector::new(Default::default());
+        let inside = |q: &[Point2<f64>; 4]| {
+            q.iter().all(|p| p.x >= -1.0 && p.y >= -1.0 && p.x <= w as f64 + 1.0 && p.y <= h as f64 + 1.0)
+        };
+        for found in [detector.detect(&img), detector.track(&img, &predicted)] {
+            if let Ok(q) = found {
+                assert!(inside(&q.corners), "{:?} outside {w}x{h}", q.corners);
+            }
+        }
+        n += 1;
+    }
+    assert!(n >= 1);
+}

@@ -40,6 +40,8 @@ pub enum DetectionFailure {
     MarkNotFound,
     #[error("too noisy: contrast {contrast:.1} gray levels, edge residual {edge_rms:.2} px")]
     TooNoisy { contrast: f64, edge_rms: f64 },
+    #[error("the edge fit moved a corner {moved_px:.1} px from the outline (or out of the image): not a clean quadrilateral")]
+    BadFit { moved_px: f64 },
 }
 
 /// Tuning of the detector.
@@ -326,6 +328,17 @@ impl CornerDetector {
         let (_, edge_rms, face_level, contrast) = result.expect("refined");
         if contrast < cfg.min_contrast || edge_rms > cfg.max_edge_rms {
             return Err(DetectionFailure::TooNoisy { contrast, edge_rms });
+        }
+        // The fitted corners must stay inside the image and near the outline's (a fit on a
+        // degenerate outline can put its lines' crossing far away; found by fuzzing).
+        let side = (0..4).map(|k| (coarse[k] - coarse[(k + 1) % 4]).norm()).fold(f64::INFINITY, f64::min);
+        let moved = corners
+            .iter()
+            .map(|c| coarse.iter().map(|o| (c - o).norm()).fold(f64::INFINITY, f64::min))
+            .fold(0.0, f64::max);
+        let inside = corners.iter().all(|c| c.x >= 0.0 && c.y >= 0.0 && c.x <= iw as f64 && c.y <= ih as f64);
+        if !inside || moved > (0.25 * side).max(3.0) {
+            return Err(DetectionFailure::BadFit { moved_px: moved });
         }
         let zero = self.mark_corner(img, &corners, face_level, face_level - contrast)?;
         let c = |k: usize| {
