@@ -457,3 +457,15 @@ fn values_print_as_trials_csv_writes_them() {
     assert_eq!(sweep::report::quantile(&[1.0, 2.0, 3.0, 4.0, 5.0], 0.9), Some(4.6));
     assert_eq!(sweep::report::quantile(&[f64::NAN], 0.5), None);
 }
+
+#[test]
+fn every_built_in_scenario_survives_the_round_trip_a_sweep_folder_stores() {
+    // A sweep folder keeps its base scenario resolved (every key written out); merging shards
+    // reads it back, so it must parse to the same scenario.
+    for (name, _) in stereo_servo::sim::scenario::BUILT_IN {
+        let s = stereo_servo::sim::scenario::Scenario::load(name, &[]).unwrap();
+        let text = toml::to_string(&toml::Value::try_from(&s).unwrap()).unwrap();
+        let back = stereo_servo::sim::scenario::Scenario::parse(&text, "resolved", &[]).unwrap();
+        assert_eq!(s, back, "{name}");
+    }
+}
