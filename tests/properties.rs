@@ -9,8 +9,17 @@ use stereo_servo::robot::urdf;
 use stereo_servo::servo::interaction::{point, rig_to_camera, skew, stereo_point};
 use stereo_servo::servo::lie::exp_twist;
 
+/// 256 cases each, from a fixed seed so that CI is repeatable (set PROPTEST_RNG_SEED, and
+/// PROPTEST_CASES, for other and deeper runs); failures are reported, not written into the tree.
 fn config() -> ProptestConfig {
-    ProptestConfig { cases: 256, ..ProptestConfig::default() }
+    let mut c = ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() };
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        c.rng_seed = proptest::test_runner::RngSeed::Fixed(2026);
+    }
+    if let Some(n) = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()) {
+        c.cases = n;
+    }
+    c
 }
 
 /// Lenses of a realistic range, monotonic over the normalized disc of radius 0.6.
@@ -50,9 +59,13 @@ proptest! {
     }
 
     #[test]
-    fn pixels_and_normalized_coordinates_round_trip(c in camera(), u in 0.0..640.0f64, v in 0.0..480.0f64) {
-        let px = nalgebra::Point2::new(u, v);
-        let n = c.normalized_from_pixel(px).expect("inside the image");
+    fn pixels_and_normalized_coordinates_round_trip(c in camera(), r in 0.0..0.6f64, a in 0.0..std::f64::consts::TAU) {
+        // Inside the disc where the lenses drawn are invertible (a wide short-focal camera's
+        // image corners may lie beyond it: there the lens folds back and no inverse exists).
+        let n0 = Vector2::new(r * a.cos(), r * a.sin());
+        let px = c.pixel_from_normalized(n0);
+        let n = c.normalized_from_pixel(px).expect("invertible inside the disc");
+        prop_assert!((n - n0).norm() < 1e-10, "{n0:?} → {n:?}");
         let again = c.pixel_from_normalized(n);
         prop_assert!((again - px).norm() < 1e-7, "{px:?} → {again:?}");
         let p = c.unproject(px, 0.7).unwrap();
