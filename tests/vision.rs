@@ -245,10 +245,8 @@ fn fuzzer_findings_give_corners_inside_the_image_or_a_failure() {
         let inside = |q: &[Point2<f64>; 4]| {
             q.iter().all(|p| p.x >= -1.0 && p.y >= -1.0 && p.x <= w as f64 + 1.0 && p.y <= h as f64 + 1.0)
         };
-        for found in [detector.detect(&img), detector.track(&img, &predicted)] {
-            if let Ok(q) = found {
-                assert!(inside(&q.corners), "{:?} outside {w}x{h}", q.corners);
-            }
+        for q in [detector.detect(&img), detector.track(&img, &predicted)].into_iter().flatten() {
+            assert!(inside(&q.corners), "{:?} outside {w}x{h}", q.corners);
         }
         n += 1;
     }

@@ -17,6 +17,7 @@ pub struct PixelNoise {
 
 /// The standard normal quantile (Acklam's rational approximation, refined by one Halley step
 /// on the complementary error function): accurate to about 1e-7, far below a gray level.
+#[allow(clippy::excessive_precision)] // Acklam's published coefficients, as published.
 fn normal_quantile(p: f64) -> f64 {
     const A: [f64; 6] = [
         -3.969683028665376e+01,
