@@ -13,7 +13,7 @@ fn cell(v: Option<f64>, digits: usize) -> String {
 }
 
 /// The columns of compare.csv, in order.
-pub const COLUMNS: [&str; 13] = [
+pub const COLUMNS: [&str; 17] = [
     "controller",
     "predictor",
     "converged",
@@ -27,15 +27,24 @@ pub const COLUMNS: [&str; 13] = [
     "grasp_orientation_error_deg",
     "steps",
     "loop_rate_hz",
+    "placed",
+    "placement_position_error_mm",
+    "placement_orientation_error_deg",
+    "cycle_time_s",
 ];
 
+/// The table for a terminal; assemblies (any row that got to the seat) add the placement.
 pub fn markdown(rows: &[Summary]) -> String {
+    let assembly = rows.iter().any(|r| r.place_servo_started_s.is_some());
     let mut s = String::from(
-        "| controller | predictor | converged | convergence time (s) | max tracking error (px) | max joint velocity (deg/s) | grasped | grasp error (mm / deg) | vision RMS (px) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| controller | predictor | converged | convergence time (s) | max tracking error (px) | max joint velocity (deg/s) | grasped | grasp error (mm / deg) | vision RMS (px) |",
     );
+    s.push_str(if assembly { " placed | placement error (mm / deg) | cycle time (s) |\n" } else { "\n" });
+    s.push_str("|---|---|---|---|---|---|---|---|---|");
+    s.push_str(if assembly { "---|---|---|\n" } else { "\n" });
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} / {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} / {} | {} |",
             r.controller,
             r.predictor,
             r.converged,
@@ -47,6 +56,16 @@ pub fn markdown(rows: &[Summary]) -> String {
             cell(r.grasp_orientation_error_deg, 2),
             cell(r.vision_rms_error_px, 3),
         ));
+        if assembly {
+            s.push_str(&format!(
+                " {} | {} / {} | {} |",
+                r.placed,
+                cell(r.placement_position_error_mm, 2),
+                cell(r.placement_orientation_error_deg, 2),
+                cell(r.cycle_time_s, 2)
+            ));
+        }
+        s.push('\n');
     }
     s
 }
@@ -69,6 +88,10 @@ pub fn csv(rows: &[Summary]) -> String {
             opt(r.grasp_orientation_error_deg),
             r.steps.to_string(),
             format!("{}", r.loop_rate_hz),
+            r.placed.to_string(),
+            opt(r.placement_position_error_mm),
+            opt(r.placement_orientation_error_deg),
+            opt(r.cycle_time_s),
         ];
         s.push_str(&fields.join(","));
         s.push('\n');
