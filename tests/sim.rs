@@ -122,6 +122,8 @@ fn same_scenario_seed_and_backend_give_a_byte_identical_log() {
     let a = output::csv(&run("grasp-moving", &overrides, Some(&mut r)).records);
     let b = output::csv(&run("grasp-moving", &overrides, Some(&mut r)).records);
     assert!(a == b, "two runs differ");
+    // The second run drew on the first run's views, given back when it ended.
+    assert_eq!(r.allocated_views(), 2);
     let c = output::csv(
         &run("grasp-moving", &["duration_s=0.6", "camera.noise_sigma=4.0", "seed=2"], Some(&mut r)).records,
     );

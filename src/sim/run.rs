@@ -233,6 +233,18 @@ fn predicted_pose(
     est
 }
 
+/// Records a servo's change between tracking and lost (`what` it servos on) as an event; true
+/// when it was lost at this step.
+fn note_lost(events: &mut Vec<(f64, String)>, lost: &mut bool, now_lost: bool, t: f64, what: &str) -> bool {
+    let was_lost = std::mem::replace(lost, now_lost);
+    if now_lost && !was_lost {
+        events.push((t, format!("{what} lost: the arm stops")));
+    } else if was_lost && !now_lost {
+        events.push((t, format!("{what} found again: servoing resumes")));
+    }
+    now_lost && !was_lost
+}
+
 fn nan4() -> [f64; 4] {
     [f64::NAN; 4]
 }
@@ -753,13 +765,8 @@ impl<'r> Simulator<'r> {
                 stage = out.stage.as_str();
                 cond = out.cond;
                 depth = out.depth;
-                let was_lost = self.lost;
-                self.lost = out.stage == Stage::Lost;
-                if self.lost && !was_lost {
+                if note_lost(&mut self.outcome.events, &mut self.lost, out.stage == Stage::Lost, t, "target") {
                     self.outcome.target_lost_s.get_or_insert(t);
-                    self.outcome.events.push((t, "target lost: the arm stops".into()));
-                } else if was_lost && !self.lost {
-                    self.outcome.events.push((t, "target found again: servoing resumes".into()));
                 }
                 self.track_cube(t, &measurement, &world_from_rig);
                 if matches!(sc.task.kind, TaskKind::Grasp | TaskKind::Assemble) && self.chain.is_some() {
@@ -781,13 +788,7 @@ impl<'r> Simulator<'r> {
                 stage = out.stage.as_str();
                 cond = out.cond;
                 depth = out.depth;
-                let was_lost = place.lost;
-                place.lost = out.stage == Stage::Lost;
-                if place.lost && !was_lost {
-                    self.outcome.events.push((t, "fixture lost: the arm stops".into()));
-                } else if was_lost && !place.lost {
-                    self.outcome.events.push((t, "fixture found again: servoing resumes".into()));
-                }
+                note_lost(&mut self.outcome.events, &mut place.lost, out.stage == Stage::Lost, t, "fixture");
                 track_face(&mut place.track, &self.model_rig, t, &measurement, &world_from_rig);
                 self.check_place_settled(t, err_px, world_from_rig);
                 out.twist
