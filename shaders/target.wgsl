@@ -1,14 +1,23 @@
 // The target cube drawn with analytic pixel coverage: a sensor that integrates light over each
 // pixel's square (a box filter), at the cost of one sample per pixel.
 //
-// The CPU projects the cube's visible faces (and the mark on the top face) into the image; this
-// shader draws one screen-space rectangle around them and, per pixel, computes the fraction of the
-// pixel's square that each face covers. Along an edge that fraction is the exact box filter of a
-// half-plane (a closed form in the pixel centre's distance to the edge and the edge's direction);
-// where two edges of one face meet inside a pixel (its corners) the two fractions multiply, an
-// approximation confined to the few pixels at the corners, which the corner detector's line fits
-// leave out. Visible faces of a convex body do not overlap, so the pixel's colour is
-// Σ coverage·colour plus (1 − Σ coverage) of what lies behind: premultiplied "over" blending.
+// The CPU projects the cube's visible faces (and the mark on the top face) into the image. Per
+// pixel, this shader computes the fraction of the pixel's square that each face covers. Along an
+// edge that fraction is the exact box filter of a half-plane (a closed form in the pixel centre's
+// distance to the edge and the edge's direction); where two edges of one face meet inside a pixel
+// (its corners) the two fractions multiply, an approximation confined to the few pixels at the
+// corners, which the corner detector's line fits leave out. Visible faces of a convex body do not
+// overlap, so the pixel's colour is Σ coverage·colour plus (1 − Σ coverage) of what lies behind:
+// premultiplied "over" blending.
+//
+// Only the pixels that an edge crosses need that arithmetic. The CPU (src/render/overlay.rs)
+// draws two sets of triangles: the interior of each polygon, the pixels it wholly covers, with
+// its flat colour and interpolated depth (fs_interior*: the rasterizer's fast path); and a rim a
+// pixel wide on either side of every edge with the coverage shader (fs_overlay*). Rim and
+// interior overlap only on wholly covered pixels, where both give the same bytes. Rims overlap
+// one another at corners and along shared edges: the rim pass writes its depth and tests Less, so
+// the first rim triangle to reach a pixel draws it and the others (same depth) do not blend it a
+// second time.
 // The code is straight-line on purpose: a software rasterizer runs every branch for every pixel.
 
 struct Target {
@@ -17,9 +26,7 @@ struct Target {
     pts: array<vec4<f32>, 8>,
     // rgb colour, w = 1 when the polygon is present.
     colors: array<vec4<f32>, 4>,
-    // The rectangle to draw: x0, y0, x1, y1 (framebuffer pixels).
-    bbox: vec4<f32>,
-    // x: depth (0..1) of the cube's nearest vertex (the rectangle's depth).
+    // x: depth (0..1) of the cube's nearest vertex.
     depth: vec4<f32>,
     // Plane of each face polygon in the camera's optical frame: n·X = w.
     planes: array<vec4<f32>, 3>,
@@ -45,19 +52,44 @@ struct Out {
     @location(0) @interpolate(flat) target_index: u32,
 };
 
+struct VertexIn {
+    // Clip-space position, w = 1.
+    @location(0) position: vec4<f32>,
+    // x: target index, y: polygon (the interior's colour).
+    @location(1) ids: vec4<u32>,
+};
+
 @vertex
-fn vs_overlay(@builtin(vertex_index) v: u32, @builtin(instance_index) i: u32) -> Out {
-    let t = overlay.targets[i];
-    let corner = array<vec2<f32>, 6>(
-        vec2<f32>(0.0, 0.0), vec2<f32>(1.0, 0.0), vec2<f32>(1.0, 1.0),
-        vec2<f32>(0.0, 0.0), vec2<f32>(1.0, 1.0), vec2<f32>(0.0, 1.0),
-    );
-    let c = corner[v];
-    let p = mix(t.bbox.xy, t.bbox.zw, c);
+fn vs_overlay(in: VertexIn) -> Out {
     var out: Out;
-    out.clip = vec4<f32>(2.0 * p.x / overlay.size.x - 1.0, 1.0 - 2.0 * p.y / overlay.size.y, t.depth.x, 1.0);
-    out.target_index = i;
+    out.clip = in.position;
+    out.target_index = in.ids.x;
     return out;
+}
+
+struct InteriorOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) @interpolate(flat) color: vec3<f32>,
+};
+
+@vertex
+fn vs_interior(in: VertexIn) -> InteriorOut {
+    var out: InteriorOut;
+    out.clip = in.position;
+    out.color = overlay.targets[in.ids.x].colors[in.ids.y].rgb;
+    return out;
+}
+
+// A wholly covered pixel: the coverage shader would give this polygon's colour with alpha 1.
+@fragment
+fn fs_interior(in: InteriorOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(in.color, 1.0);
+}
+
+@fragment
+fn fs_interior_gray(in: InteriorOut) -> @location(0) vec4<f32> {
+    let y = dot(in.color, vec3<f32>(0.299, 0.587, 0.114));
+    return vec4<f32>(y, y, y, 1.0);
 }
 
 // Targets are read in place through their index: copying the 272-byte struct into each call is

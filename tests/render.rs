@@ -208,6 +208,56 @@ fn analytic_and_rasterized_targets_agree_away_from_edges() {
     assert!(pa.iter().zip(pb).any(|(x, y)| x != y), "the analytic path does anti-alias");
 }
 
+/// Two target cubes, one partly hiding the other: the analytic path must draw the nearer one in
+/// front whatever their order in the scene, and agree with ordinary rasterization away from
+/// edges.
+#[test]
+fn overlapping_targets_hide_each_other_by_depth_in_any_order() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let a = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let b =
+        r.add_view(RenderConfig { analytic_target: false, ..RenderConfig::new(cam, PixelFormat::Gray, 1) }).unwrap();
+    let near = views::world_from_cube(0.4);
+    let far = Isometry3::translation(0.07, 0.03, 0.0) * views::world_from_cube(-0.2);
+    // Looking from the near cube's side over it at the far one.
+    let pose =
+        views::camera_pose(&near, 0.25, 0.9, std::f64::consts::PI + 0.4, 0.0, nalgebra::Vector3::new(0.04, 0.015, 0.0));
+    let mut images = Vec::new();
+    for order in [[near, far], [far, near]] {
+        let mut scene = views::scene(&order[0]);
+        scene.objects.push(stereo_servo::sim::world::cube_object(order[1], views::SIZE));
+        r.render(&scene, &[(a, pose), (b, pose)]).unwrap();
+        let (pa, pb) = (r.pixels(a), r.pixels(b));
+        let differ = pa.iter().zip(pb).filter(|(x, y)| (**x as i32 - **y as i32).abs() > 1).count();
+        // Both cubes' projected edges (12 each, seen or not) bound the pixels that may differ.
+        let h = views::SIZE / 2.0;
+        let mut length = 0.0;
+        let mut hulls = Vec::new();
+        for cube in [near, far] {
+            let v = |i: usize| {
+                let p = Point3::new(
+                    if i & 1 == 0 { -h } else { h },
+                    if i & 2 == 0 { -h } else { h },
+                    if i & 4 == 0 { -h } else { h },
+                );
+                cam.project(&(pose.inverse() * cube * p)).unwrap().coords
+            };
+            for (i, j) in
+                [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
+            {
+                length += (v(i) - v(j)).norm();
+            }
+            hulls.push(convex_hull((0..8).map(v).collect()));
+        }
+        // The view is one of occlusion: a vertex of the far cube lies well inside the near one's outline.
+        assert!(hulls[1].iter().any(|p| signed_distance(*p, &hulls[0]) < -5.0), "the cubes do not overlap in view");
+        assert!((differ as f64) < 2.0 * length, "{differ} pixels differ, edges {length:.0} px long");
+        images.push(pa.to_vec());
+    }
+    assert_eq!(images[0], images[1], "the scene order changed the image");
+}
+
 // ---- image regression against per-backend references --------------------------------------
 
 fn reference_dir(backend: &str) -> std::path::PathBuf {

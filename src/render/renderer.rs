@@ -5,7 +5,7 @@ use nalgebra::{Isometry3, Matrix4, Vector3};
 use wgpu::util::DeviceExt;
 
 use super::mesh::{self, MeshData, Vertex};
-use super::overlay::{project_target, OverlayGpu, MAX_TARGETS};
+use super::overlay::{project_target, OverlayGpu, OverlayVertex, MAX_TARGETS, MAX_VERTICES_PER_TARGET};
 use super::scene::{Material, Scene, Shape};
 use super::{Gpu, RenderError};
 use crate::camera::Intrinsics;
@@ -89,6 +89,8 @@ struct View {
     bind_group: wgpu::BindGroup,
     overlay_uniform: wgpu::Buffer,
     overlay_bind_group: wgpu::BindGroup,
+    /// The targets' interior and rim triangles (see shaders/target.wgsl), rewritten each frame.
+    overlay_vertices: wgpu::Buffer,
     padding: RowPadding,
     /// Two read-back buffers, so frame k can be read while frame k+1 renders.
     readback: [Readback; 2],
@@ -139,7 +141,13 @@ pub struct Renderer {
     overlay_layout: wgpu::BindGroupLayout,
     overlay_shader: wgpu::ShaderModule,
     overlay_pipeline_layout: wgpu::PipelineLayout,
-    overlay_pipelines: Vec<((PixelFormat, u32), wgpu::RenderPipeline)>,
+    /// Pipelines keyed by (format, samples): the targets' interiors, then their rims.
+    overlay_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
+    /// Scratch for the overlay's vertices and its draws (per target, far to near: the vertex
+    /// ranges of its interior and of its rim), kept to allocate nothing per frame.
+    overlay_vertices: Vec<OverlayVertex>,
+    overlay_draws: Vec<(f32, std::ops::Range<u32>, std::ops::Range<u32>)>,
+    rim_scratch: Vec<OverlayVertex>,
     /// Target cubes of the current scene: (world_from_cube, edge length).
     targets: Vec<(Isometry3<f64>, f64)>,
     meshes: [GpuMesh; 3],
@@ -228,6 +236,9 @@ impl Renderer {
             overlay_shader,
             overlay_pipeline_layout,
             overlay_pipelines: Vec::new(),
+            overlay_vertices: Vec::with_capacity(MAX_TARGETS * MAX_VERTICES_PER_TARGET),
+            overlay_draws: Vec::with_capacity(MAX_TARGETS),
+            rim_scratch: Vec::with_capacity(MAX_VERTICES_PER_TARGET),
             targets: Vec::new(),
             meshes,
             instances,
@@ -334,41 +345,61 @@ impl Renderer {
             dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
             operation: wgpu::BlendOperation::Add,
         };
-        let pipeline = self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("target overlay"),
-            layout: Some(&self.overlay_pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &self.overlay_shader,
-                entry_point: Some("vs_overlay"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(false),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
-            fragment: Some(wgpu::FragmentState {
-                module: &self.overlay_shader,
-                entry_point: Some(match format {
-                    PixelFormat::Gray => "fs_overlay_gray",
-                    PixelFormat::Rgba => "fs_overlay",
+        let attributes = [
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x4, offset: 0, shader_location: 0 },
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x4, offset: 16, shader_location: 1 },
+        ];
+        let gray = format == PixelFormat::Gray;
+        // Interiors: flat colour, interpolated depth, no blending (the fast path); the depth
+        // buffer is left to the rims. Rims: the coverage shader, blended, writing its depth so
+        // that overlapping rims draw a pixel once.
+        let make = |label: &str, vs: &str, fs: &str, blend: Option<wgpu::BlendState>, depth_write: bool| {
+            self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&self.overlay_pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &self.overlay_shader,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<OverlayVertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &attributes,
+                    })],
+                },
+                primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(depth_write),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
                 }),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: format.texture(),
-                    blend: Some(wgpu::BlendState { color: premultiplied_over, alpha: premultiplied_over }),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        self.overlay_pipelines.push(((format, samples), pipeline));
+                multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
+                fragment: Some(wgpu::FragmentState {
+                    module: &self.overlay_shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: format.texture(),
+                        blend,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let interior =
+            make("target interior", "vs_interior", if gray { "fs_interior_gray" } else { "fs_interior" }, None, false);
+        let rim = make(
+            "target rim",
+            "vs_overlay",
+            if gray { "fs_overlay_gray" } else { "fs_overlay" },
+            Some(wgpu::BlendState { color: premultiplied_over, alpha: premultiplied_over }),
+            true,
+        );
+        self.overlay_pipelines.push(((format, samples), [interior, rim]));
     }
 
     /// Registers a view (a camera with its own targets and read-back buffers).
@@ -443,6 +474,12 @@ impl Renderer {
             layout: &self.overlay_layout,
             entries: &[wgpu::BindGroupEntry { binding: 0, resource: overlay_uniform.as_entire_binding() }],
         });
+        let overlay_vertices = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("overlay vertices"),
+            size: (MAX_TARGETS * MAX_VERTICES_PER_TARGET * std::mem::size_of::<OverlayVertex>()) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let padding = RowPadding::new(config.camera.width, config.format.channels() as u32);
         let readback = [0, 1].map(|_| Readback {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
@@ -464,6 +501,7 @@ impl Renderer {
             bind_group,
             overlay_uniform,
             overlay_bind_group,
+            overlay_vertices,
             padding,
             readback,
             pixels,
@@ -554,19 +592,33 @@ impl Renderer {
             let camera_from_world = world_from_camera.inverse();
             let mut overlay = OverlayGpu::default();
             let mut overlay_ok = view.config.analytic_target && self.targets.len() <= MAX_TARGETS;
+            let (vertices, draws, rim) = (&mut self.overlay_vertices, &mut self.overlay_draws, &mut self.rim_scratch);
+            vertices.clear();
+            draws.clear();
             for (i, (world_from_cube, size)) in self.targets.iter().enumerate().take(MAX_TARGETS) {
                 let c = &view.config;
                 match project_target(&c.camera, &camera_from_world, world_from_cube, *size, scene, c.near, c.far) {
-                    Some(t) => overlay.targets[i] = t,
+                    Some(t) => {
+                        overlay.targets[i] = t.gpu;
+                        rim.clear();
+                        let start = vertices.len() as u32;
+                        t.push_geometry(i as u32, &c.camera, c.near, c.far, vertices, rim);
+                        let middle = vertices.len() as u32;
+                        vertices.extend_from_slice(rim);
+                        draws.push((t.gpu.depth[0], start..middle, middle..vertices.len() as u32));
+                    }
                     None => overlay_ok = false,
                 }
             }
+            // Far to near: a target's rim blends over the targets behind it, drawn before.
+            draws.sort_by(|a, b| b.0.total_cmp(&a.0));
             let cam = &view.config.camera;
             overlay.size = [cam.width as f32, cam.height as f32, self.targets.len() as f32, 0.0];
             overlay.intrinsics = [cam.fx as f32, cam.fy as f32, cam.cx as f32, cam.cy as f32];
             overlay.clip = [view.config.near as f32, view.config.far as f32, 0.0, 0.0];
             if overlay_ok && !self.targets.is_empty() {
                 self.gpu.queue.write_buffer(&view.overlay_uniform, 0, bytemuck::bytes_of(&overlay));
+                self.gpu.queue.write_buffer(&view.overlay_vertices, 0, bytemuck::cast_slice(vertices));
             }
             let pipeline =
                 &self.pipelines.iter().find(|(k, _)| *k == (view.config.format, view.config.samples)).unwrap().1;
@@ -612,15 +664,20 @@ impl Renderer {
                     pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
                 }
                 if overlay_ok && !self.targets.is_empty() {
-                    let overlay_pipeline = &self
+                    let [interior_pipeline, rim_pipeline] = &self
                         .overlay_pipelines
                         .iter()
                         .find(|(k, _)| *k == (view.config.format, view.config.samples))
                         .expect("made with the view")
                         .1;
-                    pass.set_pipeline(overlay_pipeline);
                     pass.set_bind_group(0, &view.overlay_bind_group, &[]);
-                    pass.draw(0..6, 0..self.targets.len() as u32);
+                    pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
+                    for (_, interior, rim) in self.overlay_draws.iter() {
+                        pass.set_pipeline(interior_pipeline);
+                        pass.draw(interior.clone(), 0..1);
+                        pass.set_pipeline(rim_pipeline);
+                        pass.draw(rim.clone(), 0..1);
+                    }
                 }
             }
             encoder.copy_texture_to_buffer(
