@@ -1,5 +1,6 @@
 // The scene shader: unit meshes instanced with a model matrix, ambient + directional lighting,
-// and procedural materials (the target cube's shaded faces and mark, the table's checker).
+// and procedural materials (the target cube's shaded faces and mark, a checker); and flat
+// triangles given in world coordinates (the table's checker squares, built on the CPU).
 
 struct View {
     clip_from_world: mat4x4<f32>,
@@ -109,5 +110,39 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
 fn fs_gray(in: VertexOut) -> @location(0) vec4<f32> {
     let c = shade(in);
     let y = dot(c, vec3<f32>(0.299, 0.587, 0.114));
+    return vec4<f32>(y, y, y, 1.0);
+}
+
+// Flat triangles in world coordinates, one albedo each (src/render/mesh.rs: checker_box): the
+// colour is constant over a triangle, so nothing is interpolated per pixel.
+struct WorldIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) albedo: vec3<f32>,
+};
+
+struct FlatOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) @interpolate(flat) color: vec3<f32>,
+};
+
+@vertex
+fn vs_world(in: WorldIn) -> FlatOut {
+    let ambient = view.light.w;
+    let light = ambient + (1.0 - ambient) * max(dot(normalize(in.normal), normalize(view.light.xyz)), 0.0);
+    var out: FlatOut;
+    out.clip = view.clip_from_world * vec4<f32>(in.position, 1.0);
+    out.color = in.albedo * light;
+    return out;
+}
+
+@fragment
+fn fs_flat(in: FlatOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(in.color, 1.0);
+}
+
+@fragment
+fn fs_flat_gray(in: FlatOut) -> @location(0) vec4<f32> {
+    let y = dot(in.color, vec3<f32>(0.299, 0.587, 0.114));
     return vec4<f32>(y, y, y, 1.0);
 }

@@ -258,6 +258,69 @@ fn overlapping_targets_hide_each_other_by_depth_in_any_order() {
     assert_eq!(images[0], images[1], "the scene order changed the image");
 }
 
+/// The table drawn the fast way (the view cleared to its light squares, the dark ones in sight
+/// drawn without depth writes) gives the image of the general way (every square, depth written:
+/// forced here by a second table far out of sight), but for pixels whose centre lies on a
+/// square's edge; and a cube sunk into the table is hidden below its top either way.
+#[test]
+fn the_table_drawn_fast_matches_the_table_drawn_in_full() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let table = stereo_servo::sim::world::table_object(&stereo_servo::sim::world::Table::default());
+    let far_table = SceneObject { world_from_object: Isometry3::translation(30.0, 0.0, -0.02), ..table };
+    for sink in [0.0, 0.02] {
+        let cube = Isometry3::translation(0.0, 0.0, -sink) * views::world_from_cube(0.5);
+        let pose = views::camera_pose(&cube, 0.3, 0.5, 0.7, 0.2, nalgebra::Vector3::zeros());
+        let fast = views::scene(&cube);
+        let mut full = fast.clone();
+        full.objects.push(far_table);
+        r.render(&fast, &[(view, pose)]).unwrap();
+        let a = r.pixels(view).to_vec();
+        r.render(&full, &[(view, pose)]).unwrap();
+        let b = r.pixels(view).to_vec();
+        // The cube's outline: where it stands on the table, the fast way anti-aliases its
+        // bottom edges (the general way's table depth hides the coverage shader's pixels just
+        // outside them); elsewhere the two must agree.
+        let h = views::SIZE / 2.0;
+        let outline = convex_hull(
+            (0..8)
+                .map(|i| {
+                    let c = |bit: usize| if i & bit == 0 { -h } else { h };
+                    cam.project(&(pose.inverse() * cube * Point3::new(c(1), c(2), c(4)))).unwrap().coords
+                })
+                .collect(),
+        );
+        let differ: Vec<(u32, u32)> = a
+            .iter()
+            .zip(&b)
+            .enumerate()
+            .filter(|(_, (x, y))| x != y)
+            .map(|(i, _)| (i as u32 % cam.width, i as u32 / cam.width))
+            .filter(|&(x, y)| signed_distance(Vector2::new(x as f64, y as f64), &outline).abs() > 2.0)
+            .collect();
+        // A 640 × 480 view of 5 cm squares from 0.3 m: some 4000 pixels of square edges, of
+        // which only those with a centre within rounding of the edge may differ.
+        assert!(
+            differ.len() < 40,
+            "sunk {sink}: {} pixels differ: {:?}",
+            differ.len(),
+            &differ[..differ.len().min(10)]
+        );
+        if sink > 0.0 {
+            // Pixels just above the table's top on the sunk cube's sides are the table's, not
+            // the cube's: compare with the cube drawn as ordinary (depth-tested) geometry.
+            let raster = r
+                .add_view(RenderConfig { analytic_target: false, ..RenderConfig::new(cam, PixelFormat::Gray, 1) })
+                .unwrap();
+            r.render(&fast, &[(raster, pose)]).unwrap();
+            let c = r.pixels(raster);
+            let far_apart = a.iter().zip(c).filter(|(x, y)| (**x as i32 - **y as i32).abs() > 1).count();
+            assert!(far_apart < 1500, "{far_apart} pixels differ from the rasterized cube");
+        }
+    }
+}
+
 // ---- image regression against per-backend references --------------------------------------
 
 fn reference_dir(backend: &str) -> std::path::PathBuf {

@@ -1,10 +1,10 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use nalgebra::{Isometry3, Matrix4, Vector3};
+use nalgebra::{Isometry3, Matrix4, Point3, Vector3};
 use wgpu::util::DeviceExt;
 
-use super::mesh::{self, MeshData, Vertex};
+use super::mesh::{self, MeshData, Vertex, WorldVertex};
 use super::overlay::{project_target, OverlayGpu, OverlayVertex, MAX_TARGETS, MAX_VERTICES_PER_TARGET};
 use super::scene::{Material, Scene, Shape};
 use super::{Gpu, RenderError};
@@ -91,6 +91,10 @@ struct View {
     overlay_bind_group: wgpu::BindGroup,
     /// The targets' interior and rim triangles (see shaders/target.wgsl), rewritten each frame.
     overlay_vertices: wgpu::Buffer,
+    /// The dark checker squares in sight when the table fills this view (see
+    /// `mesh::checker_top_cover`), rewritten each frame, and its capacity in vertices.
+    cover: wgpu::Buffer,
+    cover_capacity: usize,
     padding: RowPadding,
     /// Two read-back buffers, so frame k can be read while frame k+1 renders.
     readback: [Readback; 2],
@@ -138,6 +142,17 @@ pub struct Renderer {
     pipeline_layout: wgpu::PipelineLayout,
     /// Pipelines keyed by (format, samples).
     pipelines: Vec<((PixelFormat, u32), wgpu::RenderPipeline)>,
+    /// The backdrop's pipelines (checker objects, drawn flat after the other opaque geometry),
+    /// keyed by (format, samples): without depth writes, and with them (for views where a
+    /// target cube could lie behind the backdrop).
+    backdrop_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
+    /// The checker objects the backdrop mesh was built from, the mesh's buffer, its capacity
+    /// and vertex count: rebuilt only when those objects change (the table never does).
+    backdrop_objects: Vec<super::SceneObject>,
+    backdrop: wgpu::Buffer,
+    backdrop_capacity: usize,
+    backdrop_count: u32,
+    cover_scratch: Vec<WorldVertex>,
     overlay_layout: wgpu::BindGroupLayout,
     overlay_shader: wgpu::ShaderModule,
     overlay_pipeline_layout: wgpu::PipelineLayout,
@@ -226,12 +241,19 @@ impl Renderer {
         ];
         let instance_capacity = 64;
         let instances = Self::instance_buffer(device, instance_capacity);
+        let backdrop = Self::backdrop_buffer(device, 1024);
         Renderer {
             gpu,
             layout,
             shader,
             pipeline_layout,
             pipelines: Vec::new(),
+            backdrop_pipelines: Vec::new(),
+            backdrop_objects: Vec::new(),
+            backdrop,
+            backdrop_capacity: 1024,
+            backdrop_count: 0,
+            cover_scratch: Vec::new(),
             overlay_layout,
             overlay_shader,
             overlay_pipeline_layout,
@@ -265,6 +287,77 @@ impl Renderer {
             size: (capacity * std::mem::size_of::<Instance>()) as u64,
             usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
+        })
+    }
+
+    fn backdrop_buffer(device: &wgpu::Device, capacity: usize) -> wgpu::Buffer {
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("backdrop vertices"),
+            size: (capacity * std::mem::size_of::<WorldVertex>()) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// The backdrop: flat triangles in world coordinates. It is the scene's backmost surface
+    /// (the table), drawn after the ordinary geometry, so it tests depth against it; it writes
+    /// depth only where a target cube drawn after it could lie behind it (the depth writes of a
+    /// full-frame surface are a large share of a software rasterizer's time).
+    fn backdrop_pipeline(&mut self, format: PixelFormat, samples: u32) {
+        if self.backdrop_pipelines.iter().any(|(k, _)| *k == (format, samples)) {
+            return;
+        }
+        let pipelines = [false, true].map(|write| self.backdrop_pipeline_writing(format, samples, write));
+        self.backdrop_pipelines.push(((format, samples), pipelines));
+    }
+
+    fn backdrop_pipeline_writing(&self, format: PixelFormat, samples: u32, write: bool) -> wgpu::RenderPipeline {
+        let attrs = [
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 24, shader_location: 2 },
+        ];
+        self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("backdrop"),
+            layout: Some(&self.pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &self.shader,
+                entry_point: Some("vs_world"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<WorldVertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &attrs,
+                })],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: Some(wgpu::Face::Back),
+                front_face: FRONT_FACE,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(write),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
+            fragment: Some(wgpu::FragmentState {
+                module: &self.shader,
+                entry_point: Some(match format {
+                    PixelFormat::Gray => "fs_flat_gray",
+                    PixelFormat::Rgba => "fs_flat",
+                }),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: format.texture(),
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
         })
     }
 
@@ -425,6 +518,7 @@ impl Renderer {
             )));
         }
         self.pipeline(config.format, config.samples);
+        self.backdrop_pipeline(config.format, config.samples);
         self.overlay_pipeline(config.format, config.samples);
         let device = &self.gpu.device;
         let size =
@@ -480,6 +574,8 @@ impl Renderer {
             usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let cover_capacity = 1024;
+        let cover = Self::backdrop_buffer(device, cover_capacity);
         let padding = RowPadding::new(config.camera.width, config.format.channels() as u32);
         let readback = [0, 1].map(|_| Readback {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
@@ -502,6 +598,8 @@ impl Renderer {
             overlay_uniform,
             overlay_bind_group,
             overlay_vertices,
+            cover,
+            cover_capacity,
             padding,
             readback,
             pixels,
@@ -530,16 +628,34 @@ impl Renderer {
     fn upload_scene(&mut self, scene: &Scene) {
         self.instance_data.clear();
         self.targets.clear();
-        let is_target =
-            |o: &&super::SceneObject| o.material == Material::TargetCube && matches!(o.shape, Shape::Box { .. });
+        let is_box = |o: &super::SceneObject| matches!(o.shape, Shape::Box { .. });
+        let is_target = |o: &super::SceneObject| o.material == Material::TargetCube && is_box(o);
+        let is_backdrop = |o: &super::SceneObject| o.material == Material::Checker && is_box(o);
+        // The backdrop (checker boxes: the table), rebuilt when it changes.
+        if !scene.objects.iter().filter(|o| is_backdrop(o)).eq(self.backdrop_objects.iter()) {
+            self.backdrop_objects = scene.objects.iter().filter(|o| is_backdrop(o)).copied().collect();
+            let mut vertices = Vec::new();
+            for o in &self.backdrop_objects {
+                let Shape::Box { size } = o.shape else { unreachable!("backdrop objects are boxes") };
+                vertices.extend(mesh::checker_box(&o.world_from_object, &size, [o.rgba[0], o.rgba[1], o.rgba[2]]));
+            }
+            if vertices.len() > self.backdrop_capacity {
+                self.backdrop_capacity = vertices.len().next_power_of_two();
+                self.backdrop = Self::backdrop_buffer(&self.gpu.device, self.backdrop_capacity);
+            }
+            self.gpu.queue.write_buffer(&self.backdrop, 0, bytemuck::cast_slice(&vertices));
+            self.backdrop_count = vertices.len() as u32;
+        }
         // Ranges 0–2: boxes, cylinders, spheres; range 3: the target cubes (fallback only).
         for k in 0..4 {
             let start = self.instance_data.len() as u32;
-            let objects: Vec<&super::SceneObject> = if k == 3 {
-                scene.objects.iter().filter(is_target).collect()
-            } else {
-                scene.objects.iter().filter(|o| !is_target(o) && shape_kind(&o.shape) == k).collect()
-            };
+            let objects = scene.objects.iter().filter(|o| {
+                if k == 3 {
+                    is_target(o)
+                } else {
+                    !is_target(o) && !is_backdrop(o) && shape_kind(&o.shape) == k
+                }
+            });
             for o in objects {
                 let scale = match o.shape {
                     Shape::Box { size } => size,
@@ -622,7 +738,60 @@ impl Renderer {
             }
             let pipeline =
                 &self.pipelines.iter().find(|(k, _)| *k == (view.config.format, view.config.samples)).unwrap().1;
-            let [r, g, b] = scene.background;
+            // The table filling the view: clear to its light squares, draw the dark ones in sight.
+            let mut clear = scene.background;
+            let mut cover_count = None;
+            // Whether no target cube can lie behind the backdrop in this view (then the backdrop
+            // need not write depth).
+            let eye = Point3::from(world_from_camera.translation.vector);
+            let targets_clear = match self.backdrop_objects.as_slice() {
+                [] => true,
+                [table] => {
+                    let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
+                    let corners = self.targets.iter().flat_map(|(pose, s)| {
+                        (0..8).map(move |i| {
+                            let h = s / 2.0;
+                            let c = |bit: usize| if i & bit == 0 { -h } else { h };
+                            pose * Point3::new(c(1), c(2), c(4))
+                        })
+                    });
+                    mesh::clear_of_box(&table.world_from_object, &size, &eye, corners)
+                }
+                _ => false,
+            };
+            if let (true, [table]) = (targets_clear, self.backdrop_objects.as_slice()) {
+                let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
+                let albedo = [table.rgba[0], table.rgba[1], table.rgba[2]];
+                let c = &view.config;
+                self.cover_scratch.clear();
+                if let Some(n) = mesh::checker_top_cover(
+                    &table.world_from_object,
+                    &size,
+                    albedo,
+                    &c.camera,
+                    &world_from_camera,
+                    c.near,
+                    c.far,
+                    &mut self.cover_scratch,
+                ) {
+                    // Lit as shaders/scene.wgsl's vs_world lights the squares.
+                    let light = scene.ambient + (1.0 - scene.ambient) * n.dot(&scene.light_toward.normalize()).max(0.0);
+                    let rgb = albedo.map(|a| a as f64 * light);
+                    clear = match c.format {
+                        PixelFormat::Gray => [0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]; 3],
+                        PixelFormat::Rgba => rgb,
+                    };
+                    let view = &mut self.views[id.0];
+                    if self.cover_scratch.len() > view.cover_capacity {
+                        view.cover_capacity = self.cover_scratch.len().next_power_of_two();
+                        view.cover = Self::backdrop_buffer(&self.gpu.device, view.cover_capacity);
+                    }
+                    self.gpu.queue.write_buffer(&view.cover, 0, bytemuck::cast_slice(&self.cover_scratch));
+                    cover_count = Some(self.cover_scratch.len() as u32);
+                }
+            }
+            let view = &self.views[id.0];
+            let [r, g, b] = clear;
             let (target, resolve) = match &view.msaa_view {
                 Some(msaa) => (msaa, Some(&view.color_view)),
                 None => (&view.color_view, None),
@@ -662,6 +831,26 @@ impl Renderer {
                     pass.set_vertex_buffer(0, mesh.vertices.slice(..));
                     pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
+                }
+                let backdrop = &self
+                    .backdrop_pipelines
+                    .iter()
+                    .find(|(k, _)| *k == (view.config.format, view.config.samples))
+                    .expect("made with the view")
+                    .1[usize::from(!targets_clear)];
+                match cover_count {
+                    Some(count) if count > 0 => {
+                        pass.set_pipeline(backdrop);
+                        pass.set_vertex_buffer(0, view.cover.slice(..));
+                        pass.draw(0..count, 0..1);
+                    }
+                    Some(_) => {}
+                    None if self.backdrop_count > 0 => {
+                        pass.set_pipeline(backdrop);
+                        pass.set_vertex_buffer(0, self.backdrop.slice(..));
+                        pass.draw(0..self.backdrop_count, 0..1);
+                    }
+                    None => {}
                 }
                 if overlay_ok && !self.targets.is_empty() {
                     let [interior_pipeline, rim_pipeline] = &self
