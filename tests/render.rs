@@ -321,6 +321,34 @@ fn the_table_drawn_fast_matches_the_table_drawn_in_full() {
     }
 }
 
+/// A plain box sunk into the table shows only what is above the table's top: its image equals
+/// that of the box cut off at the top (but for pixels on the line where it meets the table).
+#[test]
+fn geometry_below_the_table_top_is_hidden() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let (side, sunk) = (0.06, 0.025);
+    let block = |height: f64, z: f64| SceneObject {
+        world_from_object: Isometry3::new(nalgebra::Vector3::new(0.45, 0.0, z), nalgebra::Vector3::z() * 0.3),
+        shape: Shape::Box { size: nalgebra::Vector3::new(side, side, height) },
+        rgba: [0.9, 0.3, 0.2, 1.0],
+        material: Material::Plain,
+    };
+    let cube = views::world_from_cube(0.5);
+    let pose = views::camera_pose(&cube, 0.3, 0.6, 0.7, 0.2, nalgebra::Vector3::zeros());
+    let mut images = Vec::new();
+    for b in [block(side, side / 2.0 - sunk), block(side - sunk, (side - sunk) / 2.0)] {
+        let mut scene = views::scene(&Isometry3::translation(5.0, 0.0, 0.025));
+        scene.objects.push(b);
+        r.render(&scene, &[(view, pose)]).unwrap();
+        images.push(r.pixels(view).to_vec());
+    }
+    let differ = images[0].iter().zip(&images[1]).filter(|(a, b)| (**a as i32 - **b as i32).abs() > 1).count();
+    // The block's footprint on the table is some 4 × 110 px of outline in this view.
+    assert!(differ < 200, "{differ} pixels differ");
+}
+
 // ---- image regression against per-backend references --------------------------------------
 
 fn reference_dir(backend: &str) -> std::path::PathBuf {

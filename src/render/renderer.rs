@@ -142,9 +142,8 @@ pub struct Renderer {
     pipeline_layout: wgpu::PipelineLayout,
     /// Pipelines keyed by (format, samples).
     pipelines: Vec<((PixelFormat, u32), wgpu::RenderPipeline)>,
-    /// The backdrop's pipelines (checker objects, drawn flat after the other opaque geometry),
-    /// keyed by (format, samples): without depth writes, and with them (for views where a
-    /// target cube could lie behind the backdrop).
+    /// The backdrop's pipelines (checker objects, drawn flat), keyed by (format, samples): drawn
+    /// first with no depth work, and drawn after the other geometry with depth.
     backdrop_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
     /// The checker objects the backdrop mesh was built from, the mesh's buffer, its capacity
     /// and vertex count: rebuilt only when those objects change (the table never does).
@@ -153,6 +152,8 @@ pub struct Renderer {
     backdrop_capacity: usize,
     backdrop_count: u32,
     cover_scratch: Vec<WorldVertex>,
+    /// Corners of every non-backdrop object's bounding box (world), for `mesh::clear_of_box`.
+    bounds: Vec<Point3<f64>>,
     overlay_layout: wgpu::BindGroupLayout,
     overlay_shader: wgpu::ShaderModule,
     overlay_pipeline_layout: wgpu::PipelineLayout,
@@ -254,6 +255,7 @@ impl Renderer {
             backdrop_capacity: 1024,
             backdrop_count: 0,
             cover_scratch: Vec::new(),
+            bounds: Vec::new(),
             overlay_layout,
             overlay_shader,
             overlay_pipeline_layout,
@@ -299,19 +301,21 @@ impl Renderer {
         })
     }
 
-    /// The backdrop: flat triangles in world coordinates. It is the scene's backmost surface
-    /// (the table), drawn after the ordinary geometry, so it tests depth against it; it writes
-    /// depth only where a target cube drawn after it could lie behind it (the depth writes of a
-    /// full-frame surface are a large share of a software rasterizer's time).
+    /// The backdrop: flat triangles in world coordinates, the scene's backmost surface (the
+    /// table). Where everything else lies above it, it is drawn first without depth test or
+    /// writes (the depth work of a full-frame surface is a large share of a software
+    /// rasterizer's time); otherwise after the other geometry, testing and writing depth.
     fn backdrop_pipeline(&mut self, format: PixelFormat, samples: u32) {
         if self.backdrop_pipelines.iter().any(|(k, _)| *k == (format, samples)) {
             return;
         }
-        let pipelines = [false, true].map(|write| self.backdrop_pipeline_writing(format, samples, write));
+        let pipelines = [false, true].map(|after| self.backdrop_pipeline_variant(format, samples, after));
         self.backdrop_pipelines.push(((format, samples), pipelines));
     }
 
-    fn backdrop_pipeline_writing(&self, format: PixelFormat, samples: u32, write: bool) -> wgpu::RenderPipeline {
+    /// `after`: drawn after the other geometry, testing and writing depth; else drawn first,
+    /// with neither (nothing lies behind it).
+    fn backdrop_pipeline_variant(&self, format: PixelFormat, samples: u32, after: bool) -> wgpu::RenderPipeline {
         let attrs = [
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
@@ -337,8 +341,8 @@ impl Renderer {
             },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
-                depth_write_enabled: Some(write),
-                depth_compare: Some(wgpu::CompareFunction::Less),
+                depth_write_enabled: Some(after),
+                depth_compare: Some(if after { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always }),
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
@@ -628,6 +632,7 @@ impl Renderer {
     fn upload_scene(&mut self, scene: &Scene) {
         self.instance_data.clear();
         self.targets.clear();
+        self.bounds.clear();
         let is_box = |o: &super::SceneObject| matches!(o.shape, Shape::Box { .. });
         let is_target = |o: &super::SceneObject| o.material == Material::TargetCube && is_box(o);
         let is_backdrop = |o: &super::SceneObject| o.material == Material::Checker && is_box(o);
@@ -664,6 +669,16 @@ impl Renderer {
                 };
                 if k == 3 {
                     self.targets.push((o.world_from_object, scale.x));
+                }
+                // The unit meshes span ±½ (box) or ±1 (cylinder radius, sphere) times the scale.
+                let half = match o.shape {
+                    Shape::Box { .. } => scale / 2.0,
+                    Shape::Cylinder { .. } => Vector3::new(scale.x, scale.y, scale.z / 2.0),
+                    Shape::Sphere { .. } => scale,
+                };
+                for i in 0..8 {
+                    let c = |bit: usize, h: f64| if i & bit == 0 { -h } else { h };
+                    self.bounds.push(o.world_from_object * Point3::new(c(1, half.x), c(2, half.y), c(4, half.z)));
                 }
                 let model = o.world_from_object.to_homogeneous() * Matrix4::new_nonuniform_scaling(&scale);
                 let material = match o.material {
@@ -741,25 +756,19 @@ impl Renderer {
             // The table filling the view: clear to its light squares, draw the dark ones in sight.
             let mut clear = scene.background;
             let mut cover_count = None;
-            // Whether no target cube can lie behind the backdrop in this view (then the backdrop
-            // need not write depth).
+            // Whether nothing else can lie behind the table in this view (every object's bounding
+            // box above its top, the camera too): then the table is drawn first, with no depth
+            // test or writes, and the rest over it; otherwise after the rest, writing depth.
             let eye = Point3::from(world_from_camera.translation.vector);
-            let targets_clear = match self.backdrop_objects.as_slice() {
+            let clear_of_table = match self.backdrop_objects.as_slice() {
                 [] => true,
                 [table] => {
                     let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
-                    let corners = self.targets.iter().flat_map(|(pose, s)| {
-                        (0..8).map(move |i| {
-                            let h = s / 2.0;
-                            let c = |bit: usize| if i & bit == 0 { -h } else { h };
-                            pose * Point3::new(c(1), c(2), c(4))
-                        })
-                    });
-                    mesh::clear_of_box(&table.world_from_object, &size, &eye, corners)
+                    mesh::clear_of_box(&table.world_from_object, &size, &eye, self.bounds.iter().copied())
                 }
                 _ => false,
             };
-            if let (true, [table]) = (targets_clear, self.backdrop_objects.as_slice()) {
+            if let (true, [table]) = (clear_of_table, self.backdrop_objects.as_slice()) {
                 let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
                 let albedo = [table.rgba[0], table.rgba[1], table.rgba[2]];
                 let c = &view.config;
@@ -820,8 +829,23 @@ impl Renderer {
                     occlusion_query_set: None,
                     multiview_mask: None,
                 });
-                pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &view.bind_group, &[]);
+                let [backdrop_first, backdrop_after] = &self
+                    .backdrop_pipelines
+                    .iter()
+                    .find(|(k, _)| *k == (view.config.format, view.config.samples))
+                    .expect("made with the view")
+                    .1;
+                let (buffer, count) = match cover_count {
+                    Some(count) => (&view.cover, count),
+                    None => (&self.backdrop, self.backdrop_count),
+                };
+                if clear_of_table && count > 0 {
+                    pass.set_pipeline(backdrop_first);
+                    pass.set_vertex_buffer(0, buffer.slice(..));
+                    pass.draw(0..count, 0..1);
+                }
+                pass.set_pipeline(pipeline);
                 pass.set_vertex_buffer(1, self.instances.slice(..));
                 for k in 0..4 {
                     if self.ranges[k].is_empty() || (k == 3 && overlay_ok) {
@@ -832,25 +856,10 @@ impl Renderer {
                     pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
                     pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
                 }
-                let backdrop = &self
-                    .backdrop_pipelines
-                    .iter()
-                    .find(|(k, _)| *k == (view.config.format, view.config.samples))
-                    .expect("made with the view")
-                    .1[usize::from(!targets_clear)];
-                match cover_count {
-                    Some(count) if count > 0 => {
-                        pass.set_pipeline(backdrop);
-                        pass.set_vertex_buffer(0, view.cover.slice(..));
-                        pass.draw(0..count, 0..1);
-                    }
-                    Some(_) => {}
-                    None if self.backdrop_count > 0 => {
-                        pass.set_pipeline(backdrop);
-                        pass.set_vertex_buffer(0, self.backdrop.slice(..));
-                        pass.draw(0..self.backdrop_count, 0..1);
-                    }
-                    None => {}
+                if !clear_of_table && count > 0 {
+                    pass.set_pipeline(backdrop_after);
+                    pass.set_vertex_buffer(0, buffer.slice(..));
+                    pass.draw(0..count, 0..1);
                 }
                 if overlay_ok && !self.targets.is_empty() {
                     let [interior_pipeline, rim_pipeline] = &self

@@ -11,7 +11,7 @@ use rand_distr::{Distribution, Normal};
 use super::corners::{CornerDetector, DetectionFailure, DetectorConfig};
 use super::stereo::{match_stereo, MatchFailure};
 use crate::camera::remap::Remap;
-use crate::camera::StereoRig;
+use crate::camera::{Intrinsics, StereoRig};
 
 /// Exact projections of the four corners into both images, pixels (None where a corner is behind
 /// a camera or outside its image). The ideal source measures from these; the pixel pipeline
@@ -68,50 +68,39 @@ pub trait FeatureSource {
 }
 
 /// The pixel pipeline: corner detection in each image (tracking around the last corners, full
-/// detection as the fallback), then left–right matching.
+/// detection as the fallback), then left–right matching. The two images are searched at once,
+/// on two threads (a software renderer leaves the second core idle meanwhile).
 pub struct PixelPipeline {
     rig: StereoRig,
-    detectors: [CornerDetector; 2],
-    previous: [Option<[Point2<f64>; 4]>; 2],
+    cameras: [CameraVision; 2],
     pub row_tolerance_px: f64,
-    /// With a distorted lens model: each image is rectified to a pinhole one first (straight
-    /// edges stay straight there), and the corners mapped back to raw pixels.
-    rectify: Option<[(Remap, GrayImage); 2]>,
 }
 
-impl PixelPipeline {
-    /// `rig` is the controller's model of the cameras (used to undistort for matching).
-    pub fn new(rig: StereoRig, config: DetectorConfig, row_tolerance_px: f64) -> Self {
-        let rectify = (!rig.left.distortion.is_zero() || !rig.right.distortion.is_zero()).then(|| {
-            [0, 1].map(|c| {
-                let cam = rig.camera(c);
-                (Remap::rectifying(cam), GrayImage::new(cam.width, cam.height))
-            })
-        });
-        PixelPipeline {
-            rig,
-            detectors: [CornerDetector::new(config), CornerDetector::new(config)],
-            previous: [None, None],
-            row_tolerance_px,
-            rectify,
-        }
-    }
+/// One camera's part of the pipeline: its detector and last corners, and, with a distorted lens
+/// model, the rectification to a pinhole image (straight edges stay straight there; the corners
+/// are mapped back to raw pixels).
+struct CameraVision {
+    intrinsics: Intrinsics,
+    detector: CornerDetector,
+    previous: Option<[Point2<f64>; 4]>,
+    rectify: Option<(Remap, GrayImage)>,
+}
 
-    fn detect(&mut self, cam: usize, img: &GrayImage) -> Result<[Point2<f64>; 4], DetectionFailure> {
+impl CameraVision {
+    fn detect(&mut self, img: &GrayImage) -> Result<[Point2<f64>; 4], DetectionFailure> {
         let img = match &mut self.rectify {
-            Some(r) => {
-                let (remap, out) = &mut r[cam];
+            Some((remap, out)) => {
                 remap.apply(img.as_raw(), out);
                 &*out
             }
             None => img,
         };
-        let result = match self.previous[cam] {
-            Some(prev) => self.detectors[cam].track(img, &prev),
-            None => self.detectors[cam].detect(img),
+        let result = match self.previous {
+            Some(prev) => self.detector.track(img, &prev),
+            None => self.detector.detect(img),
         };
-        self.previous[cam] = result.as_ref().ok().map(|q| q.corners);
-        let intr = *self.rig.camera(cam);
+        self.previous = result.as_ref().ok().map(|q| q.corners);
+        let intr = self.intrinsics;
         result.map(|q| match &self.rectify {
             // Rectified pinhole pixels back to the raw (distorted) image.
             Some(_) => q.corners.map(|p| {
@@ -123,6 +112,23 @@ impl PixelPipeline {
     }
 }
 
+impl PixelPipeline {
+    /// `rig` is the controller's model of the cameras (used to undistort for matching).
+    pub fn new(rig: StereoRig, config: DetectorConfig, row_tolerance_px: f64) -> Self {
+        let distorted = !rig.left.distortion.is_zero() || !rig.right.distortion.is_zero();
+        let cameras = [0, 1].map(|c| {
+            let cam = rig.camera(c);
+            CameraVision {
+                intrinsics: *cam,
+                detector: CornerDetector::new(config),
+                previous: None,
+                rectify: distorted.then(|| (Remap::rectifying(cam), GrayImage::new(cam.width, cam.height))),
+            }
+        });
+        PixelPipeline { rig, cameras, row_tolerance_px }
+    }
+}
+
 impl FeatureSource for PixelPipeline {
     fn name(&self) -> &str {
         "pixels"
@@ -130,20 +136,23 @@ impl FeatureSource for PixelPipeline {
 
     fn measure(&mut self, left: Option<&GrayImage>, right: Option<&GrayImage>, _truth: &Truth) -> StereoMeasurement {
         let mut m = StereoMeasurement::default();
-        for (cam, img) in [(0, left), (1, right)] {
-            let Some(img) = img else { continue };
-            match self.detect(cam, img) {
-                Ok(c) => {
-                    let out = if cam == 0 { &mut m.left } else { &mut m.right };
-                    *out = c.map(Some);
-                }
-                Err(e) => {
-                    if cam == 0 {
-                        m.left_failure = Some(e);
-                    } else {
-                        m.right_failure = Some(e);
-                    }
-                }
+        let [cam_left, cam_right] = &mut self.cameras;
+        let detect = |cam: &mut CameraVision, img: Option<&GrayImage>| img.map(|img| cam.detect(img));
+        // The right image on a second thread, the left on this one; each camera's state is its own,
+        // so the result does not depend on which finishes first.
+        let (l, r) = match (left, right) {
+            (Some(_), Some(_)) => std::thread::scope(|s| {
+                let r = s.spawn(|| detect(cam_right, right));
+                let l = detect(cam_left, left);
+                (l, r.join().expect("corner detection does not panic"))
+            }),
+            _ => (detect(cam_left, left), detect(cam_right, right)),
+        };
+        for (result, out, failure) in [(l, &mut m.left, &mut m.left_failure), (r, &mut m.right, &mut m.right_failure)] {
+            match result {
+                Some(Ok(c)) => *out = c.map(Some),
+                Some(Err(e)) => *failure = Some(e),
+                None => {}
             }
         }
         for (i, r) in match_stereo(&self.rig, &m.left, &m.right, self.row_tolerance_px).into_iter().enumerate() {
