@@ -43,6 +43,8 @@ struct Overlay {
     intrinsics: vec4<f32>,
     // near, far planes.
     clip: vec4<f32>,
+    // x, y: the view's top-left corner in its target (a stereo pair shares one, side by side).
+    origin: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> overlay: Overlay;
@@ -124,7 +126,7 @@ struct Shaded {
 
 fn shade(in: Out) -> Shaded {
     let ti = in.target_index;
-    let x = in.clip.xy;
+    let x = in.clip.xy - overlay.origin.xy;
     let mark = coverage(ti, 3u, x) * overlay.targets[ti].colors[3].w;
     var rgb = mark * overlay.targets[ti].colors[3].rgb;
     var alpha = 0.0;
@@ -152,7 +154,8 @@ fn finish(in: Out, color: vec4<f32>, plane: vec4<f32>) -> Shaded {
     // Depth of the most covering face's plane along this pixel's ray, so that anything in front
     // of the cube (a finger, a plate) hides it pixel by pixel.
     let k = overlay.intrinsics;
-    let ray = vec3<f32>((in.clip.x - 0.5 - k.z) / k.x, (in.clip.y - 0.5 - k.w) / k.y, 1.0);
+    let x = in.clip.xy - overlay.origin.xy;
+    let ray = vec3<f32>((x.x - 0.5 - k.z) / k.x, (x.y - 0.5 - k.w) / k.y, 1.0);
     let z = plane.w / dot(plane.xyz, ray);
     let n = overlay.clip.x;
     let f = overlay.clip.y;

@@ -349,6 +349,43 @@ fn geometry_below_the_table_top_is_hidden() {
     assert!(differ < 200, "{differ} pixels differ");
 }
 
+/// A stereo pair sharing one target (one pass, side by side) renders what two separate views
+/// render, but for pixel centres within rounding of a triangle's edge: with the table filling
+/// both views, and with one eye seeing past its edge (the pair then cannot clear to the table's
+/// colour and draws it in full).
+#[test]
+fn stereo_views_in_one_target_match_separate_views() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let config = RenderConfig::new(cam, PixelFormat::Gray, 1);
+    let pair = r.add_stereo_views(config).unwrap();
+    let single = [r.add_view(config).unwrap(), r.add_view(config).unwrap()];
+    let cube = views::world_from_cube(0.3);
+    let scene = views::scene(&cube);
+    // Near the table's edge (y = 0.6 m) the right eye, 10 cm further along +y, sees past it.
+    let edge = Isometry3::translation(0.0, 0.4, 0.0) * cube;
+    for (k, (world_from_cube, tilt)) in [(cube, 0.4), (edge, 0.01)].into_iter().enumerate() {
+        let left = views::camera_pose(&world_from_cube, 0.3, tilt, 0.0, 0.0, nalgebra::Vector3::zeros());
+        let right = left * Isometry3::translation(0.1, 0.0, 0.0);
+        let scene = if k == 0 { scene.clone() } else { views::scene(&world_from_cube) };
+        r.render(&scene, &[(pair[0], left), (pair[1], right)]).unwrap();
+        let a = [r.pixels(pair[0]).to_vec(), r.pixels(pair[1]).to_vec()];
+        r.render(&scene, &[(single[0], left), (single[1], right)]).unwrap();
+        for eye in 0..2 {
+            // The right eye's triangles land 640 px further right, in f32: a pixel centre within
+            // rounding of a triangle's edge may fall to the other side.
+            let differ = a[eye].iter().zip(r.pixels(single[eye])).filter(|(x, y)| x != y).count();
+            assert!(differ <= 20, "case {k}, eye {eye}: {differ} pixels differ");
+        }
+        assert!(a[0] != a[1], "the eyes see differently");
+        // The background's grays: only the second case's right eye sees past the table.
+        let background = |img: &[u8]| img.iter().filter(|&&v| (30..=36).contains(&v)).count();
+        if k == 1 {
+            assert!(background(&a[1]) > 20 * background(&a[0]).max(100), "{} {}", background(&a[0]), background(&a[1]));
+        }
+    }
+}
+
 // ---- image regression against per-backend references --------------------------------------
 
 fn reference_dir(backend: &str) -> std::path::PathBuf {

@@ -25,6 +25,7 @@ pub struct OverlayGpu {
     pub size: [f32; 4],
     pub intrinsics: [f32; 4],
     pub clip: [f32; 4],
+    pub origin: [f32; 4],
 }
 
 /// One vertex of the overlay's geometry: a clip-space position (w = 1) and the target and

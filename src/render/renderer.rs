@@ -59,18 +59,16 @@ impl RenderConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ViewId(usize);
 
-/// Rows of a texture copy are padded to 256 bytes; keep both sizes side by side.
+/// Rows of a texture copy are padded to 256 bytes.
 #[derive(Debug, Clone, Copy)]
 struct RowPadding {
-    unpadded: u32,
     padded: u32,
 }
 
 impl RowPadding {
     fn new(width: u32, bytes_per_pixel: u32) -> Self {
-        let unpadded = width * bytes_per_pixel;
         let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        RowPadding { unpadded, padded: unpadded.div_ceil(align) * align }
+        RowPadding { padded: (width * bytes_per_pixel).div_ceil(align) * align }
     }
 }
 
@@ -79,12 +77,42 @@ struct Readback {
     ready: Arc<AtomicBool>,
 }
 
-struct View {
-    config: RenderConfig,
+/// What views render into: a colour target (and its multisampled twin), a depth buffer and two
+/// read-back buffers. A stereo pair shares one, side by side: one render pass and one copy for
+/// both eyes (a software rasterizer spends much of a small frame on each pass's setup and
+/// synchronisation, and shares the pair's tiles between its threads).
+struct Surface {
     color: wgpu::Texture,
     color_view: wgpu::TextureView,
     msaa_view: Option<wgpu::TextureView>,
     depth_view: wgpu::TextureView,
+    width: u32,
+    height: u32,
+    padding: RowPadding,
+    /// Two read-back buffers, so frame k can be read while frame k+1 renders.
+    readback: [Readback; 2],
+}
+
+/// How one view draws the current frame, decided before its surface's pass.
+#[derive(Default)]
+struct ViewFrame {
+    /// The target cubes drawn with analytic coverage (else as boxes).
+    overlay_ok: bool,
+    /// Per target cube, far to near: the vertex ranges of its interior and of its rim.
+    draws: Vec<(f32, std::ops::Range<u32>, std::ops::Range<u32>)>,
+    /// Everything lies above the table's top: the table is drawn first, without depth.
+    clear_of_table: bool,
+    /// The table fills the view: the dark squares' vertex count in `cover`.
+    cover: Option<u32>,
+    /// The clear colour this view wants (the background, or the table's light squares).
+    clear: [f64; 3],
+}
+
+struct View {
+    config: RenderConfig,
+    /// Its surface and where in it the view lies (its left edge, pixels).
+    surface: usize,
+    origin_x: u32,
     uniform: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
     overlay_uniform: wgpu::Buffer,
@@ -95,9 +123,7 @@ struct View {
     /// `mesh::checker_top_cover`), rewritten each frame, and its capacity in vertices.
     cover: wgpu::Buffer,
     cover_capacity: usize,
-    padding: RowPadding,
-    /// Two read-back buffers, so frame k can be read while frame k+1 renders.
-    readback: [Readback; 2],
+    frame: ViewFrame,
     /// The last frame read back, without padding.
     pixels: Vec<u8>,
     /// Given back by its user (see [`Renderer::release_view`]); `add_view` reuses it.
@@ -131,6 +157,7 @@ struct ViewUniform {
 pub struct Submission {
     slot: usize,
     views: Vec<ViewId>,
+    surfaces: Vec<usize>,
 }
 
 /// The off-screen renderer. Keeps the device, pipelines, targets and buffers alive across frames
@@ -162,7 +189,6 @@ pub struct Renderer {
     /// Scratch for the overlay's vertices and its draws (per target, far to near: the vertex
     /// ranges of its interior and of its rim), kept to allocate nothing per frame.
     overlay_vertices: Vec<OverlayVertex>,
-    overlay_draws: Vec<(f32, std::ops::Range<u32>, std::ops::Range<u32>)>,
     rim_scratch: Vec<OverlayVertex>,
     /// Target cubes of the current scene: (world_from_cube, edge length).
     targets: Vec<(Isometry3<f64>, f64)>,
@@ -174,6 +200,7 @@ pub struct Renderer {
     /// cubes, drawn as boxes only where the analytic overlay cannot draw them (near plane).
     ranges: [std::ops::Range<u32>; 4],
     views: Vec<View>,
+    surfaces: Vec<Surface>,
     next_slot: usize,
 }
 
@@ -261,7 +288,6 @@ impl Renderer {
             overlay_pipeline_layout,
             overlay_pipelines: Vec::new(),
             overlay_vertices: Vec::with_capacity(MAX_TARGETS * MAX_VERTICES_PER_TARGET),
-            overlay_draws: Vec::with_capacity(MAX_TARGETS),
             rim_scratch: Vec::with_capacity(MAX_VERTICES_PER_TARGET),
             targets: Vec::new(),
             meshes,
@@ -270,6 +296,7 @@ impl Renderer {
             instance_data: Vec::with_capacity(instance_capacity),
             ranges: [0..0, 0..0, 0..0, 0..0],
             views: Vec::new(),
+            surfaces: Vec::new(),
             next_slot: 0,
         }
     }
@@ -499,8 +526,25 @@ impl Renderer {
         self.overlay_pipelines.push(((format, samples), [interior, rim]));
     }
 
-    /// Registers a view (a camera with its own targets and read-back buffers).
+    /// Registers a view (a camera with its own target and read-back buffers).
     pub fn add_view(&mut self, config: RenderConfig) -> Result<ViewId, RenderError> {
+        Ok(self.add_views(config, 1)?[0])
+    }
+
+    /// Registers the two views of a stereo pair, with the same settings: they share one target
+    /// side by side and render in one pass (two separate targets where the adapter's textures
+    /// are too narrow for both).
+    pub fn add_stereo_views(&mut self, config: RenderConfig) -> Result<[ViewId; 2], RenderError> {
+        let max = self.gpu.device.limits().max_texture_dimension_2d;
+        if config.camera.width.checked_mul(2).is_some_and(|w| w <= max) {
+            let ids = self.add_views(config, 2)?;
+            Ok([ids[0], ids[1]])
+        } else {
+            Ok([self.add_view(config)?, self.add_view(config)?])
+        }
+    }
+
+    fn add_views(&mut self, config: RenderConfig, count: u32) -> Result<Vec<ViewId>, RenderError> {
         config.camera.validate().map_err(|e| RenderError::Invalid(e.to_string()))?;
         if config.samples != 1 && config.samples != 4 {
             return Err(RenderError::Invalid(format!("samples = {} (use 1 or 4)", config.samples)));
@@ -508,25 +552,34 @@ impl Renderer {
         if !(config.near > 0.0 && config.far > config.near) {
             return Err(RenderError::Invalid(format!("near {} and far {} planes", config.near, config.far)));
         }
-        // A view given back with the same settings is reused as it is: a program that runs many
-        // simulations on one renderer (a sweep) allocates its targets once.
-        if let Some(k) = self.views.iter().position(|v| v.released && v.config == config) {
-            self.views[k].released = false;
-            return Ok(ViewId(k));
+        // Views given back with the same settings are reused as they are, a whole surface at a
+        // time: a program that runs many simulations on one renderer (a sweep) allocates its
+        // targets once.
+        for surface in 0..self.surfaces.len() {
+            let ids: Vec<usize> = (0..self.views.len()).filter(|&k| self.views[k].surface == surface).collect();
+            if ids.len() == count as usize
+                && ids.iter().all(|&k| self.views[k].released && self.views[k].config == config)
+            {
+                for &k in &ids {
+                    self.views[k].released = false;
+                }
+                return Ok(ids.into_iter().map(ViewId).collect());
+            }
         }
         let max = self.gpu.device.limits().max_texture_dimension_2d;
-        if config.camera.width > max || config.camera.height > max {
+        if config.camera.width * count > max || config.camera.height > max {
             return Err(RenderError::Invalid(format!(
                 "image {}x{} exceeds the adapter's {max}",
-                config.camera.width, config.camera.height
+                config.camera.width * count,
+                config.camera.height
             )));
         }
         self.pipeline(config.format, config.samples);
         self.backdrop_pipeline(config.format, config.samples);
         self.overlay_pipeline(config.format, config.samples);
         let device = &self.gpu.device;
-        let size =
-            wgpu::Extent3d { width: config.camera.width, height: config.camera.height, depth_or_array_layers: 1 };
+        let (width, height) = (config.camera.width * count, config.camera.height);
+        let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
         let texture = |label, format, samples, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -550,66 +603,78 @@ impl Renderer {
                 .create_view(&Default::default())
         });
         let depth = texture("depth", DEPTH_FORMAT, config.samples, wgpu::TextureUsages::RENDER_ATTACHMENT);
-        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("view"),
-            size: std::mem::size_of::<ViewUniform>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("view"),
-            layout: &self.layout,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }],
-        });
-        let overlay_uniform = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("overlay"),
-            size: std::mem::size_of::<OverlayGpu>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let overlay_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("overlay"),
-            layout: &self.overlay_layout,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: overlay_uniform.as_entire_binding() }],
-        });
-        let overlay_vertices = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("overlay vertices"),
-            size: (MAX_TARGETS * MAX_VERTICES_PER_TARGET * std::mem::size_of::<OverlayVertex>()) as u64,
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let cover_capacity = 1024;
-        let cover = Self::backdrop_buffer(device, cover_capacity);
-        let padding = RowPadding::new(config.camera.width, config.format.channels() as u32);
+        let padding = RowPadding::new(width, config.format.channels() as u32);
         let readback = [0, 1].map(|_| Readback {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("readback"),
-                size: padding.padded as u64 * config.camera.height as u64,
+                size: padding.padded as u64 * height as u64,
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             }),
             ready: Arc::new(AtomicBool::new(false)),
         });
-        let pixels = vec![0; (padding.unpadded * config.camera.height) as usize];
-        self.views.push(View {
-            config,
+        self.surfaces.push(Surface {
             color_view: color.create_view(&Default::default()),
             color,
             msaa_view,
             depth_view: depth.create_view(&Default::default()),
-            uniform,
-            bind_group,
-            overlay_uniform,
-            overlay_bind_group,
-            overlay_vertices,
-            cover,
-            cover_capacity,
+            width,
+            height,
             padding,
             readback,
-            pixels,
-            released: false,
         });
-        Ok(ViewId(self.views.len() - 1))
+        let surface = self.surfaces.len() - 1;
+        let mut ids = Vec::new();
+        for k in 0..count {
+            let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("view"),
+                size: std::mem::size_of::<ViewUniform>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("view"),
+                layout: &self.layout,
+                entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }],
+            });
+            let overlay_uniform = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("overlay"),
+                size: std::mem::size_of::<OverlayGpu>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let overlay_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("overlay"),
+                layout: &self.overlay_layout,
+                entries: &[wgpu::BindGroupEntry { binding: 0, resource: overlay_uniform.as_entire_binding() }],
+            });
+            let overlay_vertices = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("overlay vertices"),
+                size: (MAX_TARGETS * MAX_VERTICES_PER_TARGET * std::mem::size_of::<OverlayVertex>()) as u64,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let cover_capacity = 1024;
+            let cover = Self::backdrop_buffer(device, cover_capacity);
+            let row = (config.camera.width * config.format.channels() as u32) as usize;
+            self.views.push(View {
+                config,
+                surface,
+                origin_x: k * config.camera.width,
+                uniform,
+                bind_group,
+                overlay_uniform,
+                overlay_bind_group,
+                overlay_vertices,
+                cover,
+                cover_capacity,
+                frame: ViewFrame { draws: Vec::with_capacity(MAX_TARGETS), ..Default::default() },
+                pixels: vec![0; row * config.camera.height as usize],
+                released: false,
+            });
+            ids.push(ViewId(self.views.len() - 1));
+        }
+        Ok(ids)
     }
 
     /// Gives a view back: its id must not be used again; a later `add_view` with the same
@@ -701,109 +766,136 @@ impl Renderer {
         self.gpu.queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&self.instance_data));
     }
 
+    /// Writes one view's uniforms and geometry for this frame and decides how it draws
+    /// (`View::frame`).
+    fn prepare_view(&mut self, id: ViewId, world_from_camera: &Isometry3<f64>, scene: &Scene) {
+        let view = &self.views[id.0];
+        let c = view.config;
+        let clip = c.camera.clip_from_camera(c.near, c.far) * world_from_camera.inverse().to_homogeneous();
+        let light = scene.light_toward.normalize();
+        let uniform = ViewUniform {
+            clip_from_world: to_cols(&clip),
+            light: [light.x as f32, light.y as f32, light.z as f32, scene.ambient as f32],
+        };
+        self.gpu.queue.write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
+        // The target cubes with analytic coverage, unless one is too close to the near plane
+        // (then all of them are drawn as ordinary boxes in this view).
+        let camera_from_world = world_from_camera.inverse();
+        let mut overlay = OverlayGpu::default();
+        let mut frame = std::mem::take(&mut self.views[id.0].frame);
+        frame.overlay_ok = c.analytic_target && self.targets.len() <= MAX_TARGETS;
+        frame.draws.clear();
+        let (vertices, rim) = (&mut self.overlay_vertices, &mut self.rim_scratch);
+        vertices.clear();
+        for (i, (world_from_cube, size)) in self.targets.iter().enumerate().take(MAX_TARGETS) {
+            match project_target(&c.camera, &camera_from_world, world_from_cube, *size, scene, c.near, c.far) {
+                Some(t) => {
+                    overlay.targets[i] = t.gpu;
+                    rim.clear();
+                    let start = vertices.len() as u32;
+                    t.push_geometry(i as u32, &c.camera, c.near, c.far, vertices, rim);
+                    let middle = vertices.len() as u32;
+                    vertices.extend_from_slice(rim);
+                    frame.draws.push((t.gpu.depth[0], start..middle, middle..vertices.len() as u32));
+                }
+                None => frame.overlay_ok = false,
+            }
+        }
+        // Far to near: a target's rim blends over the targets behind it, drawn before.
+        frame.draws.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let view = &self.views[id.0];
+        overlay.size = [c.camera.width as f32, c.camera.height as f32, self.targets.len() as f32, 0.0];
+        overlay.intrinsics = [c.camera.fx as f32, c.camera.fy as f32, c.camera.cx as f32, c.camera.cy as f32];
+        overlay.clip = [c.near as f32, c.far as f32, 0.0, 0.0];
+        overlay.origin = [view.origin_x as f32, 0.0, 0.0, 0.0];
+        if frame.overlay_ok && !self.targets.is_empty() {
+            self.gpu.queue.write_buffer(&view.overlay_uniform, 0, bytemuck::bytes_of(&overlay));
+            self.gpu.queue.write_buffer(&view.overlay_vertices, 0, bytemuck::cast_slice(vertices));
+        }
+        // Whether nothing else can lie behind the table in this view (every object's bounding
+        // box above its top, the camera too): then the table is drawn first, with no depth test
+        // or writes, and the rest over it; otherwise after the rest, writing depth.
+        let eye = Point3::from(world_from_camera.translation.vector);
+        frame.clear_of_table = match self.backdrop_objects.as_slice() {
+            [] => true,
+            [table] => {
+                let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
+                mesh::clear_of_box(&table.world_from_object, &size, &eye, self.bounds.iter().copied())
+            }
+            _ => false,
+        };
+        // The table filling the view: clear to its light squares, draw the dark ones in sight.
+        frame.clear = scene.background;
+        frame.cover = None;
+        if let (true, [table]) = (frame.clear_of_table, self.backdrop_objects.as_slice()) {
+            let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
+            let albedo = [table.rgba[0], table.rgba[1], table.rgba[2]];
+            self.cover_scratch.clear();
+            if let Some(n) = mesh::checker_top_cover(
+                &table.world_from_object,
+                &size,
+                albedo,
+                &c.camera,
+                world_from_camera,
+                c.near,
+                c.far,
+                &mut self.cover_scratch,
+            ) {
+                // Lit as shaders/scene.wgsl's vs_world lights the squares.
+                let light = scene.ambient + (1.0 - scene.ambient) * n.dot(&scene.light_toward.normalize()).max(0.0);
+                let rgb = albedo.map(|a| a as f64 * light);
+                frame.clear = match c.format {
+                    PixelFormat::Gray => [0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]; 3],
+                    PixelFormat::Rgba => rgb,
+                };
+                let view = &mut self.views[id.0];
+                if self.cover_scratch.len() > view.cover_capacity {
+                    view.cover_capacity = self.cover_scratch.len().next_power_of_two();
+                    view.cover = Self::backdrop_buffer(&self.gpu.device, view.cover_capacity);
+                }
+                self.gpu.queue.write_buffer(&view.cover, 0, bytemuck::cast_slice(&self.cover_scratch));
+                frame.cover = Some(self.cover_scratch.len() as u32);
+            }
+        }
+        self.views[id.0].frame = frame;
+    }
+
     /// Renders `scene` from each (view, world_from_camera) pair in one submission and starts the
     /// read-back. World-from-camera poses are optical frames (x right, y down, z forward).
     pub fn submit(&mut self, scene: &Scene, views: &[(ViewId, Isometry3<f64>)]) -> Submission {
         self.upload_scene(scene);
         let slot = self.next_slot;
         self.next_slot = 1 - slot;
+        for (id, world_from_camera) in views {
+            self.prepare_view(*id, world_from_camera, scene);
+        }
+        // The surfaces, in the order their views come.
+        let mut surfaces: Vec<usize> = Vec::with_capacity(views.len());
+        for (id, _) in views {
+            let s = self.views[id.0].surface;
+            if !surfaces.contains(&s) {
+                surfaces.push(s);
+            }
+        }
         let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-        for &(id, world_from_camera) in views {
-            let view = &self.views[id.0];
-            let clip = view.config.camera.clip_from_camera(view.config.near, view.config.far)
-                * world_from_camera.inverse().to_homogeneous();
-            let light = scene.light_toward.normalize();
-            let uniform = ViewUniform {
-                clip_from_world: to_cols(&clip),
-                light: [light.x as f32, light.y as f32, light.z as f32, scene.ambient as f32],
-            };
-            self.gpu.queue.write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
-            // The target cubes with analytic coverage, unless one is too close to the near plane
-            // (then all of them are drawn as ordinary boxes in this view).
-            let camera_from_world = world_from_camera.inverse();
-            let mut overlay = OverlayGpu::default();
-            let mut overlay_ok = view.config.analytic_target && self.targets.len() <= MAX_TARGETS;
-            let (vertices, draws, rim) = (&mut self.overlay_vertices, &mut self.overlay_draws, &mut self.rim_scratch);
-            vertices.clear();
-            draws.clear();
-            for (i, (world_from_cube, size)) in self.targets.iter().enumerate().take(MAX_TARGETS) {
-                let c = &view.config;
-                match project_target(&c.camera, &camera_from_world, world_from_cube, *size, scene, c.near, c.far) {
-                    Some(t) => {
-                        overlay.targets[i] = t.gpu;
-                        rim.clear();
-                        let start = vertices.len() as u32;
-                        t.push_geometry(i as u32, &c.camera, c.near, c.far, vertices, rim);
-                        let middle = vertices.len() as u32;
-                        vertices.extend_from_slice(rim);
-                        draws.push((t.gpu.depth[0], start..middle, middle..vertices.len() as u32));
-                    }
-                    None => overlay_ok = false,
+        for &surface_index in &surfaces {
+            let members: Vec<ViewId> =
+                views.iter().map(|(id, _)| *id).filter(|id| self.views[id.0].surface == surface_index).collect();
+            // One pass clears the whole surface: views that want different colours (one eye
+            // sees past the table's edge) all draw the table in full on the background.
+            let first = &self.views[members[0].0].frame;
+            if members.iter().any(|id| self.views[id.0].frame.clear != first.clear) {
+                for id in &members {
+                    let frame = &mut self.views[id.0].frame;
+                    frame.cover = None;
+                    frame.clear = scene.background;
                 }
             }
-            // Far to near: a target's rim blends over the targets behind it, drawn before.
-            draws.sort_by(|a, b| b.0.total_cmp(&a.0));
-            let cam = &view.config.camera;
-            overlay.size = [cam.width as f32, cam.height as f32, self.targets.len() as f32, 0.0];
-            overlay.intrinsics = [cam.fx as f32, cam.fy as f32, cam.cx as f32, cam.cy as f32];
-            overlay.clip = [view.config.near as f32, view.config.far as f32, 0.0, 0.0];
-            if overlay_ok && !self.targets.is_empty() {
-                self.gpu.queue.write_buffer(&view.overlay_uniform, 0, bytemuck::bytes_of(&overlay));
-                self.gpu.queue.write_buffer(&view.overlay_vertices, 0, bytemuck::cast_slice(vertices));
-            }
-            let pipeline =
-                &self.pipelines.iter().find(|(k, _)| *k == (view.config.format, view.config.samples)).unwrap().1;
-            // The table filling the view: clear to its light squares, draw the dark ones in sight.
-            let mut clear = scene.background;
-            let mut cover_count = None;
-            // Whether nothing else can lie behind the table in this view (every object's bounding
-            // box above its top, the camera too): then the table is drawn first, with no depth
-            // test or writes, and the rest over it; otherwise after the rest, writing depth.
-            let eye = Point3::from(world_from_camera.translation.vector);
-            let clear_of_table = match self.backdrop_objects.as_slice() {
-                [] => true,
-                [table] => {
-                    let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
-                    mesh::clear_of_box(&table.world_from_object, &size, &eye, self.bounds.iter().copied())
-                }
-                _ => false,
-            };
-            if let (true, [table]) = (clear_of_table, self.backdrop_objects.as_slice()) {
-                let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
-                let albedo = [table.rgba[0], table.rgba[1], table.rgba[2]];
-                let c = &view.config;
-                self.cover_scratch.clear();
-                if let Some(n) = mesh::checker_top_cover(
-                    &table.world_from_object,
-                    &size,
-                    albedo,
-                    &c.camera,
-                    &world_from_camera,
-                    c.near,
-                    c.far,
-                    &mut self.cover_scratch,
-                ) {
-                    // Lit as shaders/scene.wgsl's vs_world lights the squares.
-                    let light = scene.ambient + (1.0 - scene.ambient) * n.dot(&scene.light_toward.normalize()).max(0.0);
-                    let rgb = albedo.map(|a| a as f64 * light);
-                    clear = match c.format {
-                        PixelFormat::Gray => [0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]; 3],
-                        PixelFormat::Rgba => rgb,
-                    };
-                    let view = &mut self.views[id.0];
-                    if self.cover_scratch.len() > view.cover_capacity {
-                        view.cover_capacity = self.cover_scratch.len().next_power_of_two();
-                        view.cover = Self::backdrop_buffer(&self.gpu.device, view.cover_capacity);
-                    }
-                    self.gpu.queue.write_buffer(&view.cover, 0, bytemuck::cast_slice(&self.cover_scratch));
-                    cover_count = Some(self.cover_scratch.len() as u32);
-                }
-            }
-            let view = &self.views[id.0];
-            let [r, g, b] = clear;
-            let (target, resolve) = match &view.msaa_view {
-                Some(msaa) => (msaa, Some(&view.color_view)),
-                None => (&view.color_view, None),
+            let [r, g, b] = self.views[members[0].0].frame.clear;
+            let surface = &self.surfaces[surface_index];
+            let (target, resolve) = match &surface.msaa_view {
+                Some(msaa) => (msaa, Some(&surface.color_view)),
+                None => (&surface.color_view, None),
             };
             {
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -818,7 +910,7 @@ impl Renderer {
                         },
                     })],
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &view.depth_view,
+                        view: &surface.depth_view,
                         depth_ops: Some(wgpu::Operations {
                             load: wgpu::LoadOp::Clear(1.0),
                             store: wgpu::StoreOp::Discard,
@@ -829,80 +921,31 @@ impl Renderer {
                     occlusion_query_set: None,
                     multiview_mask: None,
                 });
-                pass.set_bind_group(0, &view.bind_group, &[]);
-                let [backdrop_first, backdrop_after] = &self
-                    .backdrop_pipelines
-                    .iter()
-                    .find(|(k, _)| *k == (view.config.format, view.config.samples))
-                    .expect("made with the view")
-                    .1;
-                let (buffer, count) = match cover_count {
-                    Some(count) => (&view.cover, count),
-                    None => (&self.backdrop, self.backdrop_count),
-                };
-                if clear_of_table && count > 0 {
-                    pass.set_pipeline(backdrop_first);
-                    pass.set_vertex_buffer(0, buffer.slice(..));
-                    pass.draw(0..count, 0..1);
-                }
-                pass.set_pipeline(pipeline);
-                pass.set_vertex_buffer(1, self.instances.slice(..));
-                for k in 0..4 {
-                    if self.ranges[k].is_empty() || (k == 3 && overlay_ok) {
-                        continue;
-                    }
-                    let mesh = &self.meshes[if k == 3 { 0 } else { k }];
-                    pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-                    pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-                    pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
-                }
-                if !clear_of_table && count > 0 {
-                    pass.set_pipeline(backdrop_after);
-                    pass.set_vertex_buffer(0, buffer.slice(..));
-                    pass.draw(0..count, 0..1);
-                }
-                if overlay_ok && !self.targets.is_empty() {
-                    let [interior_pipeline, rim_pipeline] = &self
-                        .overlay_pipelines
-                        .iter()
-                        .find(|(k, _)| *k == (view.config.format, view.config.samples))
-                        .expect("made with the view")
-                        .1;
-                    pass.set_bind_group(0, &view.overlay_bind_group, &[]);
-                    pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
-                    for (_, interior, rim) in self.overlay_draws.iter() {
-                        pass.set_pipeline(interior_pipeline);
-                        pass.draw(interior.clone(), 0..1);
-                        pass.set_pipeline(rim_pipeline);
-                        pass.draw(rim.clone(), 0..1);
-                    }
+                for id in &members {
+                    self.draw_view(&mut pass, *id);
                 }
             }
             encoder.copy_texture_to_buffer(
                 wgpu::TexelCopyTextureInfo {
-                    texture: &view.color,
+                    texture: &surface.color,
                     mip_level: 0,
                     origin: wgpu::Origin3d::ZERO,
                     aspect: wgpu::TextureAspect::All,
                 },
                 wgpu::TexelCopyBufferInfo {
-                    buffer: &view.readback[slot].buffer,
+                    buffer: &surface.readback[slot].buffer,
                     layout: wgpu::TexelCopyBufferLayout {
                         offset: 0,
-                        bytes_per_row: Some(view.padding.padded),
+                        bytes_per_row: Some(surface.padding.padded),
                         rows_per_image: None,
                     },
                 },
-                wgpu::Extent3d {
-                    width: view.config.camera.width,
-                    height: view.config.camera.height,
-                    depth_or_array_layers: 1,
-                },
+                wgpu::Extent3d { width: surface.width, height: surface.height, depth_or_array_layers: 1 },
             );
         }
         self.gpu.queue.submit(Some(encoder.finish()));
-        for &(id, _) in views {
-            let rb = &self.views[id.0].readback[slot];
+        for &s in &surfaces {
+            let rb = &self.surfaces[s].readback[slot];
             rb.ready.store(false, Ordering::Release);
             let ready = rb.ready.clone();
             rb.buffer.map_async(wgpu::MapMode::Read, .., move |r| {
@@ -911,24 +954,84 @@ impl Renderer {
                 }
             });
         }
-        Submission { slot, views: views.iter().map(|(v, _)| *v).collect() }
+        Submission { slot, views: views.iter().map(|(v, _)| *v).collect(), surfaces }
+    }
+
+    /// Records one view's draws into its surface's pass, within its viewport.
+    fn draw_view(&self, pass: &mut wgpu::RenderPass<'_>, id: ViewId) {
+        let view = &self.views[id.0];
+        let frame = &view.frame;
+        let (w, h) = (view.config.camera.width, view.config.camera.height);
+        pass.set_viewport(view.origin_x as f32, 0.0, w as f32, h as f32, 0.0, 1.0);
+        pass.set_scissor_rect(view.origin_x, 0, w, h);
+        pass.set_bind_group(0, &view.bind_group, &[]);
+        let key = (view.config.format, view.config.samples);
+        let [backdrop_first, backdrop_after] =
+            &self.backdrop_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+        let (buffer, count) = match frame.cover {
+            Some(count) => (&view.cover, count),
+            None => (&self.backdrop, self.backdrop_count),
+        };
+        if frame.clear_of_table && count > 0 {
+            pass.set_pipeline(backdrop_first);
+            pass.set_vertex_buffer(0, buffer.slice(..));
+            pass.draw(0..count, 0..1);
+        }
+        let pipeline = &self.pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+        pass.set_pipeline(pipeline);
+        pass.set_vertex_buffer(1, self.instances.slice(..));
+        for k in 0..4 {
+            if self.ranges[k].is_empty() || (k == 3 && frame.overlay_ok) {
+                continue;
+            }
+            let mesh = &self.meshes[if k == 3 { 0 } else { k }];
+            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
+        }
+        if !frame.clear_of_table && count > 0 {
+            pass.set_pipeline(backdrop_after);
+            pass.set_vertex_buffer(0, buffer.slice(..));
+            pass.draw(0..count, 0..1);
+        }
+        if frame.overlay_ok && !self.targets.is_empty() {
+            let [interior_pipeline, rim_pipeline] =
+                &self.overlay_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+            pass.set_bind_group(0, &view.overlay_bind_group, &[]);
+            pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
+            for (_, interior, rim) in &frame.draws {
+                pass.set_pipeline(interior_pipeline);
+                pass.draw(interior.clone(), 0..1);
+                pass.set_pipeline(rim_pipeline);
+                pass.draw(rim.clone(), 0..1);
+            }
+        }
     }
 
     /// Waits for a submission and copies its pixels out of the padded buffers; afterwards
     /// [`Renderer::pixels`] returns them.
     pub fn collect(&mut self, submission: Submission) -> Result<(), RenderError> {
         self.gpu.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| RenderError::Readback(e.to_string()))?;
-        for id in submission.views {
-            let view = &mut self.views[id.0];
-            let rb = &view.readback[submission.slot];
+        for &s in &submission.surfaces {
+            let surface = &self.surfaces[s];
+            let rb = &surface.readback[submission.slot];
             if !rb.ready.load(Ordering::Acquire) {
                 return Err(RenderError::Readback("the read-back buffer was not mapped".into()));
             }
             {
                 let data = rb.buffer.get_mapped_range(..).map_err(|e| RenderError::Readback(e.to_string()))?;
-                let (src, dst) = (view.padding.padded as usize, view.padding.unpadded as usize);
-                for (row_out, row_in) in view.pixels.chunks_exact_mut(dst).zip(data.chunks_exact(src)) {
-                    row_out.copy_from_slice(&row_in[..dst]);
+                let stride = surface.padding.padded as usize;
+                for id in &submission.views {
+                    let view = &mut self.views[id.0];
+                    if view.surface != s {
+                        continue;
+                    }
+                    let channels = view.config.format.channels();
+                    let (start, row) =
+                        (view.origin_x as usize * channels, view.config.camera.width as usize * channels);
+                    for (row_out, row_in) in view.pixels.chunks_exact_mut(row).zip(data.chunks_exact(stride)) {
+                        row_out.copy_from_slice(&row_in[start..start + row]);
+                    }
                 }
             }
             rb.buffer.unmap();

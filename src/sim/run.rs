@@ -456,8 +456,7 @@ impl<'r> Simulator<'r> {
                     None => true_cam,
                 };
                 let cfg = RenderConfig::new(render_cam, PixelFormat::Gray, sc.camera.samples);
-                let left = r.add_view(cfg)?;
-                let right = r.add_view(cfg)?;
+                let [left, right] = r.add_stereo_views(cfg)?;
                 let external = if external_view {
                     Some(r.add_view(RenderConfig::new(Intrinsics::default(), PixelFormat::Rgba, 4))?)
                 } else {
