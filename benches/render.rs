@@ -1,5 +1,6 @@
 //! One stereo pair, render plus read back, at 640 × 480 and 1280 × 960, gray, 1 and 4 samples;
-//! and the same pipelined (frame k+1 submitted before frame k is read).
+//! and the same pipelined (frame k+1 submitted before frame k is read). The view is the
+//! simulator's: the table filling it, the cube, the arm.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use stereo_servo::camera::Intrinsics;
@@ -39,8 +40,8 @@ fn bench(c: &mut Criterion) {
                 cy: (h as f64 - 1.0) / 2.0,
                 ..Intrinsics::default()
             };
-            let l = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, samples)).unwrap();
-            let rr = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, samples)).unwrap();
+            // The pair as the simulator renders it: one target, side by side, one pass.
+            let [l, rr] = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, samples)).unwrap();
             let views = [(l, off(-0.05)), (rr, off(0.05))];
             group.bench_function(BenchmarkId::new(format!("{w}x{h}"), format!("{samples} spp")), |b| {
                 b.iter(|| r.render(&scene, &views).unwrap())

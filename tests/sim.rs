@@ -130,6 +130,27 @@ fn same_scenario_seed_and_backend_give_a_byte_identical_log() {
     assert!(a != c, "another seed gives other noise");
 }
 
+/// Rendering the next frame ahead (while this frame's vision runs) changes nothing: the log of
+/// an assembly — whose grasp, lift and transfer make some foreseen frames wrong, to be rendered
+/// afresh — is byte-identical with it off.
+#[test]
+fn rendering_the_next_frame_ahead_gives_the_same_log() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let scenario = Scenario::load("assemble", &["camera.noise_sigma=2.0".into()]).unwrap();
+    let mut logs = Vec::new();
+    for ahead in [true, false] {
+        let mut sim = stereo_servo::sim::run::Simulator::new(scenario.clone(), Some(&mut r), false).unwrap();
+        sim.set_render_ahead(ahead);
+        let mut records = Vec::new();
+        while let Some(rec) = sim.step(None).unwrap() {
+            records.push(rec);
+        }
+        assert!(records.iter().any(|r| r.phase == stereo_servo::sim::run::Phase::Place), "reaches the place phase");
+        logs.push(output::csv(&records));
+    }
+    assert!(logs[0] == logs[1], "the logs differ");
+}
+
 #[test]
 fn switched_stereo_with_prediction_tracks_and_grasps_the_moving_cube_on_rendered_pixels() {
     let Some(mut r) = common::gpu::renderer() else { return };

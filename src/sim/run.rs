@@ -8,7 +8,7 @@ use nalgebra::{DVector, Isometry3, Point2, Point3, Translation3, UnitQuaternion,
 use super::scenario::{Platform, Scenario, SourceKind, TaskKind};
 use super::world::{cube_object, face_corners, push_arm, table_object, Table};
 use crate::camera::{Intrinsics, StereoRig};
-use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, ViewId};
+use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, Submission, ViewId};
 use crate::robot::{urdf, Chain, RobotError};
 use crate::servo::{joints, Controller, FreeFlyer, Goal, Ibvs, Observation, PredictorKind, Stage, POINTS};
 use crate::vision::{FeatureSource, IdealSource, PixelPipeline, StereoMeasurement, Truth};
@@ -298,6 +298,11 @@ pub struct Simulator<'r> {
     tcp_from_cube: Option<Isometry3<f64>>,
     lift_from: Option<(f64, Isometry3<f64>)>,
     place: Option<Place>,
+    /// The next frame, submitted before this frame's vision and control ran (see
+    /// `Simulator::predicted_frame`), with the scene and views it was rendered from: used only
+    /// if the next step's scene and views turn out equal to them.
+    speculative: Option<(Scene, Vec<(ViewId, Isometry3<f64>)>, Submission)>,
+    render_ahead: bool,
     pub outcome: RunOutcome,
 }
 
@@ -572,12 +577,22 @@ impl<'r> Simulator<'r> {
             tcp_from_cube: None,
             lift_from: None,
             place,
+            speculative: None,
+            render_ahead: true,
             outcome: RunOutcome { renderer: renderer_name, goal_px, place_goal_px, ..Default::default() },
         })
     }
 
     pub fn phase(&self) -> Phase {
         self.phase
+    }
+
+    /// Whether each step submits the next frame before its own vision and control run (on by
+    /// default). The results are the same either way; off, each frame renders only when its step
+    /// needs it, which is slower wherever the renderer works beside the CPU (a GPU, or
+    /// lavapipe's threads).
+    pub fn set_render_ahead(&mut self, on: bool) {
+        self.render_ahead = on;
     }
 
     pub fn steps(&self) -> usize {
@@ -608,7 +623,8 @@ impl<'r> Simulator<'r> {
         matches!(self.phase, Phase::Transfer | Phase::Place | Phase::Insert)
     }
 
-    fn scene(&self, t: f64, world_from_cube: &Isometry3<f64>) -> Scene {
+    /// The scene at time `t` with the arm at `q`.
+    fn scene(&self, t: f64, world_from_cube: &Isometry3<f64>, q: &[f64]) -> Scene {
         let mut scene = Scene::default();
         scene.objects.push(table_object(&self.table));
         scene.objects.push(cube_object(*world_from_cube, self.scenario.cube.size_m));
@@ -627,9 +643,69 @@ impl<'r> Simulator<'r> {
             });
         }
         if let Some(c) = &self.chain {
-            push_arm(&mut scene, c, &self.q, &Isometry3::identity());
+            push_arm(&mut scene, c, q, &Isometry3::identity());
         }
         scene
+    }
+
+    /// The views to render with the rig at `world_from_rig`.
+    fn view_list(&self, v: &Views, world_from_rig: &Isometry3<f64>, frames: bool) -> Vec<(ViewId, Isometry3<f64>)> {
+        let world_from_cameras = world_from_rig * self.mount;
+        let mut list = vec![
+            (v.left, world_from_cameras * self.true_rig.rig_from_left()),
+            (v.right, world_from_cameras * self.true_rig.rig_from_right()),
+        ];
+        let overview =
+            super::world::look_at(&Point3::new(1.25, -1.0, 0.95), &Point3::new(0.3, 0.0, 0.2), &Vector3::z());
+        if let (Some(e), true) = (v.external, frames) {
+            list.push((e, overview));
+        }
+        list
+    }
+
+    /// The arm's joints after one control period commanded with `applied` (as `step` moves
+    /// them), or the free rig's pose.
+    fn joints_after(&self, applied: &Vector6<f64>) -> (Vec<f64>, FreeFlyer) {
+        let sc = &self.scenario;
+        let mut q = self.q.clone();
+        let mut flyer = self.flyer;
+        match &self.chain {
+            Some(c) => {
+                let jac = c.jacobian_local(&self.q, "rig").expect("rig exists");
+                let (dq_des, _) = joints::damped_inverse(&jac, applied, &sc.robot.joints);
+                let (dq, _) = joints::limit(&self.q, &dq_des, &self.dq, &c.limits(), sc.dt, &sc.robot.joints);
+                for (qi, d) in q.iter_mut().zip(dq.iter()) {
+                    *qi += d * sc.dt;
+                }
+            }
+            None => flyer.step(applied, sc.dt),
+        }
+        (q, flyer)
+    }
+
+    /// What the next step will most likely render, known before this step's vision runs: with
+    /// a command latency of a frame or more, the twist the arm executes over this period was
+    /// decided by an earlier frame. None when the next step cannot be foreseen (no latency, or
+    /// the run ends). A phase change, a grasp or a release in this step makes the guess wrong;
+    /// the next step then sees that its scene differs and renders afresh.
+    fn predicted_frame(&self, t: f64, frames: bool) -> Option<(Scene, Vec<(ViewId, Isometry3<f64>)>)> {
+        if !self.render_ahead {
+            return None;
+        }
+        let v = self.views.as_ref()?;
+        let applied = self.pending.front()?;
+        if self.step + 1 >= self.steps() {
+            return None;
+        }
+        let (q, flyer) = self.joints_after(applied);
+        let world_from_rig = match &self.chain {
+            Some(c) => c.forward_index(&q, self.rig_link),
+            None => flyer.world_from_frame,
+        };
+        let t_next = (self.step + 1) as f64 * self.scenario.dt;
+        debug_assert!(t_next > t);
+        let world_from_cube = self.world_from_cube(t_next, &world_from_rig);
+        Some((self.scene(t_next, &world_from_cube, &q), self.view_list(v, &world_from_rig, frames)))
     }
 
     /// Advances one control period. Returns None when the run is over.
@@ -686,22 +762,30 @@ impl<'r> Simulator<'r> {
         let looking = matches!(self.phase, Phase::Servo | Phase::Approach | Phase::Place | Phase::Insert);
         let mut measurement = StereoMeasurement::default();
         if looking || frames.is_some() {
-            let scene = self.scene(t, &world_from_cube);
+            let scene = self.scene(t, &world_from_cube, &self.q);
+            let list = self.views.as_ref().map(|v| self.view_list(v, &world_from_rig, frames.is_some()));
+            let next = self.predicted_frame(t, frames.is_some());
+            let speculative = self.speculative.take();
             let source = match (&mut self.place, placing) {
                 (Some(p), true) => &mut p.source,
                 _ => &mut self.source,
             };
-            if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
-                let mut list = vec![
-                    (v.left, world_from_cameras * self.true_rig.rig_from_left()),
-                    (v.right, world_from_cameras * self.true_rig.rig_from_right()),
-                ];
-                let overview =
-                    super::world::look_at(&Point3::new(1.25, -1.0, 0.95), &Point3::new(0.3, 0.0, 0.2), &Vector3::z());
-                if let (Some(e), true) = (v.external, frames.is_some()) {
-                    list.push((e, overview));
-                }
-                r.render(&scene, &list)?;
+            if let (Some(r), Some(v), Some(list)) = (self.renderer.as_deref_mut(), &self.views, list) {
+                // This frame: the one submitted at the last step if it was foreseen right.
+                let submission = match speculative {
+                    Some((s, l, sub)) if s == scene && l == list => sub,
+                    Some((_, _, stale)) => {
+                        r.collect(stale)?;
+                        r.submit(&scene, &list)
+                    }
+                    None => r.submit(&scene, &list),
+                };
+                r.collect(submission)?;
+                // The next frame renders while this one's pixels are searched.
+                let next = next.map(|(s, l)| {
+                    let sub = r.submit(&s, &l);
+                    (s, l, sub)
+                });
                 let (mut left, mut right) = match &self.lens {
                     Some((_, remap)) => {
                         let c = &self.true_rig.left;
@@ -722,6 +806,7 @@ impl<'r> Simulator<'r> {
                     let ext = v.external.filter(|_| true).map(|e| r.rgba_image(e));
                     sink(self.step, &left, &right, ext.as_ref());
                 }
+                self.speculative = next;
             } else if looking && !sc.faults.frame_dropped(t, dt) {
                 measurement = source.measure(None, None, &truth);
             }
@@ -1154,6 +1239,10 @@ impl Drop for Simulator<'_> {
     /// Gives the views back to the renderer, which reuses them for the next run.
     fn drop(&mut self) {
         if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
+            // A frame foreseen for a step that never came: read it back, freeing its buffers.
+            if let Some((_, _, sub)) = self.speculative.take() {
+                let _ = r.collect(sub);
+            }
             for id in [Some(v.left), Some(v.right), v.external].into_iter().flatten() {
                 r.release_view(id);
             }

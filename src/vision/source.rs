@@ -68,8 +68,7 @@ pub trait FeatureSource {
 }
 
 /// The pixel pipeline: corner detection in each image (tracking around the last corners, full
-/// detection as the fallback), then left–right matching. The two images are searched at once,
-/// on two threads (a software renderer leaves the second core idle meanwhile).
+/// detection as the fallback), then left–right matching.
 pub struct PixelPipeline {
     rig: StereoRig,
     cameras: [CameraVision; 2],
@@ -136,18 +135,11 @@ impl FeatureSource for PixelPipeline {
 
     fn measure(&mut self, left: Option<&GrayImage>, right: Option<&GrayImage>, _truth: &Truth) -> StereoMeasurement {
         let mut m = StereoMeasurement::default();
+        // (Searching the two images on two threads is slower in the simulator, whose next frame
+        // renders on the renderer's threads meanwhile.)
         let [cam_left, cam_right] = &mut self.cameras;
-        let detect = |cam: &mut CameraVision, img: Option<&GrayImage>| img.map(|img| cam.detect(img));
-        // The right image on a second thread, the left on this one; each camera's state is its own,
-        // so the result does not depend on which finishes first.
-        let (l, r) = match (left, right) {
-            (Some(_), Some(_)) => std::thread::scope(|s| {
-                let r = s.spawn(|| detect(cam_right, right));
-                let l = detect(cam_left, left);
-                (l, r.join().expect("corner detection does not panic"))
-            }),
-            _ => (detect(cam_left, left), detect(cam_right, right)),
-        };
+        let l = left.map(|img| cam_left.detect(img));
+        let r = right.map(|img| cam_right.detect(img));
         for (result, out, failure) in [(l, &mut m.left, &mut m.left_failure), (r, &mut m.right, &mut m.right_failure)] {
             match result {
                 Some(Ok(c)) => *out = c.map(Some),
