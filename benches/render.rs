@@ -4,7 +4,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use stereo_servo::camera::Intrinsics;
-use stereo_servo::render::{self, PixelFormat, RenderConfig, Renderer, Scene};
+use stereo_servo::render::{self, Material, PixelFormat, RenderConfig, Renderer, Scene};
 use stereo_servo::robot::urdf;
 use stereo_servo::sim::world::{cube_object, look_at, push_arm, table_object, Table};
 
@@ -57,6 +57,15 @@ fn bench(c: &mut Criterion) {
         }
     }
     group.finish();
+    // SPEC §3's naive trial drew a lit cube alone: the same view with only the cube (drawn
+    // with analytic coverage) on the background.
+    let mut cube_only = Scene::default();
+    cube_only.objects.extend(scene.objects.iter().filter(|o| o.material == Material::TargetCube).copied());
+    let cam =
+        Intrinsics { width: 640, height: 480, fx: 600.0, fy: 600.0, cx: 319.5, cy: 239.5, ..Intrinsics::default() };
+    let [l, rr] = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let views = [(l, off(-0.05)), (rr, off(0.05))];
+    c.bench_function("stereo pair, cube only/640x480/1 spp", |b| b.iter(|| r.render(&cube_only, &views).unwrap()));
 }
 
 criterion_group!(benches, bench);

@@ -22,7 +22,7 @@ fn main() -> anyhow::Result<()> {
     println!("renderer: {}", r.adapter());
     let rig = StereoRig::new(Intrinsics::default(), 0.1)?;
     let cfg = RenderConfig::new(Intrinsics::default(), PixelFormat::Gray, 1);
-    let (l, rv) = (r.add_view(cfg)?, r.add_view(cfg)?);
+    let [l, rv] = r.add_stereo_views(cfg)?;
     let prbt = urdf::prbt();
     let mut start = 0;
     let t0 = std::time::Instant::now();

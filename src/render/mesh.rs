@@ -201,17 +201,16 @@ pub fn clear_of_box(
 /// not fill the view: the camera below it, an image corner's ray missing it, or hitting it
 /// outside the near–far range.
 ///
-/// `world_from_camera` is the optical frame; the view is `cam`'s whole image.
+/// `world_from_camera` is the optical frame; the view is the camera's whole image.
 pub fn checker_top_cover(
     world_from_box: &nalgebra::Isometry3<f64>,
     size: &nalgebra::Vector3<f64>,
     albedo: [f32; 3],
-    cam: &crate::camera::Intrinsics,
+    view: &super::RenderConfig,
     world_from_camera: &nalgebra::Isometry3<f64>,
-    near: f64,
-    far: f64,
     dark: &mut Vec<WorldVertex>,
 ) -> Option<nalgebra::Vector3<f64>> {
+    let (cam, near, far) = (&view.camera, view.near, view.far);
     use nalgebra::{Point3, Vector3};
     let (axis, normal, centre) = upward_face(world_from_box, size)?;
     let eye = world_from_camera.translation.vector;
@@ -317,7 +316,11 @@ mod tests {
         };
         let mut dark = Vec::new();
         let pose = down(0.5, 0.05, 0.3, 0.2);
-        let n = checker_top_cover(&table, &size, [0.5; 3], &cam, &pose, 0.01, 20.0, &mut dark).expect("covers");
+        let config = |far: f64| crate::render::RenderConfig {
+            far,
+            ..crate::render::RenderConfig::new(cam, crate::render::PixelFormat::Gray, 1)
+        };
+        let n = checker_top_cover(&table, &size, [0.5; 3], &config(20.0), &pose, &mut dark).expect("covers");
         assert!((n - Vector3::z()).norm() < 1e-12);
         assert!(!dark.is_empty() && dark.len() < 600, "{} vertices", dark.len());
         let inside = |t: &[WorldVertex], p: (f64, f64)| {
@@ -347,7 +350,7 @@ mod tests {
         let mut none = Vec::new();
         // Past the table's edge (x = 1.15), from below it, and with the far plane too near.
         for (pose, far) in [(down(1.1, 0.0, 0.3, 0.0), 20.0), (down(0.5, 0.0, -0.1, 0.0), 20.0), (pose, 0.2)] {
-            assert!(checker_top_cover(&table, &size, [0.5; 3], &cam, &pose, 0.01, far, &mut none).is_none());
+            assert!(checker_top_cover(&table, &size, [0.5; 3], &config(far), &pose, &mut none).is_none());
         }
         assert!(none.is_empty());
         // A cube resting on the top is clear of the table; one sunk into it is not.

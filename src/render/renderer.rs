@@ -835,10 +835,8 @@ impl Renderer {
                 &table.world_from_object,
                 &size,
                 albedo,
-                &c.camera,
+                &c,
                 world_from_camera,
-                c.near,
-                c.far,
                 &mut self.cover_scratch,
             ) {
                 // Lit as shaders/scene.wgsl's vs_world lights the squares.

@@ -256,6 +256,9 @@ fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (Vector3<f64
     )
 }
 
+/// The views a frame renders, each with its world-from-camera pose (optical frame).
+type ViewList = Vec<(ViewId, Isometry3<f64>)>;
+
 /// One run of a scenario.
 pub struct Simulator<'r> {
     pub scenario: Scenario,
@@ -301,7 +304,7 @@ pub struct Simulator<'r> {
     /// The next frame, submitted before this frame's vision and control ran (see
     /// `Simulator::predicted_frame`), with the scene and views it was rendered from: used only
     /// if the next step's scene and views turn out equal to them.
-    speculative: Option<(Scene, Vec<(ViewId, Isometry3<f64>)>, Submission)>,
+    speculative: Option<(Scene, ViewList, Submission)>,
     render_ahead: bool,
     pub outcome: RunOutcome,
 }
@@ -649,7 +652,7 @@ impl<'r> Simulator<'r> {
     }
 
     /// The views to render with the rig at `world_from_rig`.
-    fn view_list(&self, v: &Views, world_from_rig: &Isometry3<f64>, frames: bool) -> Vec<(ViewId, Isometry3<f64>)> {
+    fn view_list(&self, v: &Views, world_from_rig: &Isometry3<f64>, frames: bool) -> ViewList {
         let world_from_cameras = world_from_rig * self.mount;
         let mut list = vec![
             (v.left, world_from_cameras * self.true_rig.rig_from_left()),
@@ -688,7 +691,7 @@ impl<'r> Simulator<'r> {
     /// decided by an earlier frame. None when the next step cannot be foreseen (no latency, or
     /// the run ends). A phase change, a grasp or a release in this step makes the guess wrong;
     /// the next step then sees that its scene differs and renders afresh.
-    fn predicted_frame(&self, t: f64, frames: bool) -> Option<(Scene, Vec<(ViewId, Isometry3<f64>)>)> {
+    fn predicted_frame(&self, t: f64, frames: bool) -> Option<(Scene, ViewList)> {
         if !self.render_ahead {
             return None;
         }
