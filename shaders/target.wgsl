@@ -12,9 +12,10 @@
 //
 // Only the pixels that an edge crosses need that arithmetic. The CPU (src/render/overlay.rs)
 // draws two sets of triangles: the interior of each polygon, the pixels it wholly covers, with
-// its flat colour and interpolated depth (fs_interior*: the rasterizer's fast path); and a rim a
-// pixel wide on either side of every edge with the coverage shader (fs_overlay*). Rim and
-// interior overlap only on wholly covered pixels, where both give the same bytes. Rims overlap
+// its flat colour and interpolated depth (fs_interior*: the rasterizer's fast path); and a rim
+// three quarters of a pixel wide on either side of every edge with the coverage shader
+// (fs_overlay*). Rim and interior meet edge to edge; where a pixel's square is wholly inside a
+// polygon both would give it the same bytes. Rims overlap
 // one another at corners and along shared edges: the rim pass writes its depth and tests Less, so
 // the first rim triangle to reach a pixel draws it and the others (same depth) do not blend it a
 // second time.
@@ -35,9 +36,12 @@ struct Target {
     lines: array<vec4<f32>, 16>,
 };
 
+// One target as one view sees it. Each target is drawn with its own slot of the view's uniform
+// buffer (a dynamic offset): read without an index, the same for every pixel of a draw, so a
+// software rasterizer loads it once rather than per pixel.
 struct Overlay {
-    targets: array<Target, 4>,
-    // x, y: framebuffer size; z: number of targets.
+    cube: Target,
+    // x, y: the view's size.
     size: vec4<f32>,
     // fx, fy, cx, cy of the view.
     intrinsics: vec4<f32>,
@@ -51,13 +55,12 @@ struct Overlay {
 
 struct Out {
     @builtin(position) clip: vec4<f32>,
-    @location(0) @interpolate(flat) target_index: u32,
 };
 
 struct VertexIn {
     // Clip-space position, w = 1.
     @location(0) position: vec4<f32>,
-    // x: target index, y: polygon (the interior's colour).
+    // x: target index (its uniform slot), y: polygon (the interior's colour).
     @location(1) ids: vec4<u32>,
 };
 
@@ -65,7 +68,6 @@ struct VertexIn {
 fn vs_overlay(in: VertexIn) -> Out {
     var out: Out;
     out.clip = in.position;
-    out.target_index = in.ids.x;
     return out;
 }
 
@@ -78,7 +80,7 @@ struct InteriorOut {
 fn vs_interior(in: VertexIn) -> InteriorOut {
     var out: InteriorOut;
     out.clip = in.position;
-    out.color = overlay.targets[in.ids.x].colors[in.ids.y].rgb;
+    out.color = overlay.cube.colors[in.ids.y].rgb;
     return out;
 }
 
@@ -94,8 +96,6 @@ fn fs_interior_gray(in: InteriorOut) -> @location(0) vec4<f32> {
     return vec4<f32>(y, y, y, 1.0);
 }
 
-// Targets are read in place through their index: copying the 272-byte struct into each call is
-// what a software rasterizer would otherwise spend its time on.
 // The box-filtered coverage of the pixel square centred at distance d inside a half-plane whose
 // unit normal is n: 0 far outside, 1 far inside, quadratic where a pixel corner crosses the edge.
 fn half_plane(d: f32, n: vec2<f32>) -> f32 {
@@ -110,10 +110,10 @@ fn half_plane(d: f32, n: vec2<f32>) -> f32 {
 }
 
 // Coverage of the pixel centred at x by polygon p: the product of its four edges' half-planes.
-fn coverage(ti: u32, p: u32, x: vec2<f32>) -> f32 {
+fn coverage(p: u32, x: vec2<f32>) -> f32 {
     var c = 1.0;
     for (var k = 0u; k < 4u; k = k + 1u) {
-        let l = overlay.targets[ti].lines[4u * p + k];
+        let l = overlay.cube.lines[4u * p + k];
         c = c * half_plane(dot(l.xy, x) + l.z, l.xy);
     }
     return c;
@@ -125,16 +125,15 @@ struct Shaded {
 };
 
 fn shade(in: Out) -> Shaded {
-    let ti = in.target_index;
     let x = in.clip.xy - overlay.origin.xy;
-    let mark = coverage(ti, 3u, x) * overlay.targets[ti].colors[3].w;
-    var rgb = mark * overlay.targets[ti].colors[3].rgb;
+    let mark = coverage(3u, x) * overlay.cube.colors[3].w;
+    var rgb = mark * overlay.cube.colors[3].rgb;
     var alpha = 0.0;
     var best = 0.0;
     var best_face = 0u;
     for (var f = 0u; f < 3u; f = f + 1u) {
-        let color = overlay.targets[ti].colors[f];
-        let a = coverage(ti, f, x) * color.w;
+        let color = overlay.cube.colors[f];
+        let a = coverage(f, x) * color.w;
         alpha = alpha + a;
         if (a > best) {
             best = a;
@@ -147,7 +146,7 @@ fn shade(in: Out) -> Shaded {
     if (alpha <= 0.0) {
         discard;
     }
-    return finish(in, vec4<f32>(rgb, min(alpha, 1.0)), overlay.targets[ti].planes[best_face]);
+    return finish(in, vec4<f32>(rgb, min(alpha, 1.0)), overlay.cube.planes[best_face]);
 }
 
 fn finish(in: Out, color: vec4<f32>, plane: vec4<f32>) -> Shaded {

@@ -21,7 +21,7 @@ pub struct TargetGpu {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct OverlayGpu {
-    pub targets: [TargetGpu; MAX_TARGETS],
+    pub target: TargetGpu,
     pub size: [f32; 4],
     pub intrinsics: [f32; 4],
     pub clip: [f32; 4],
@@ -60,16 +60,17 @@ pub struct ProjectedTarget {
 /// Pixels whose centre lies at least this far inside every edge of a polygon are wholly covered
 /// by it: the box filter of a unit pixel reaches at most ½(|nx| + |ny|) ≤ 1/√2 across an edge.
 const WHOLLY_INSIDE: f64 = 0.75;
-/// The rim drawn with the coverage shader: from this far outside each edge (beyond the reach of
-/// any partly covered pixel, 1/√2) to this far inside it (past `WHOLLY_INSIDE`, so that rim and
-/// interior overlap only on wholly covered pixels, which both draw alike).
-const RIM_OUTSIDE: f64 = 1.0;
-const RIM_INSIDE: f64 = 1.0;
+/// The rim drawn with the coverage shader: from this far outside each edge to this far inside
+/// it, beyond the reach of any partly covered pixel (1/√2) by more than the rasterizer's
+/// sub-pixel precision. Its inner outline is the interior's own (`WHOLLY_INSIDE`), so the two
+/// meet edge to edge; where they would overlap both draw wholly covered pixels alike.
+const RIM_OUTSIDE: f64 = 0.75;
+const RIM_INSIDE: f64 = 0.75;
 /// The rim's outer corners are cut this far from the polygon's corners (across the corner's
 /// bisector): a pixel that touches the polygon has its centre within 1/√2 of it, and the
 /// product of half-planes, exact along edges, would otherwise spread false coverage along the
 /// mitre of an acute corner (a face seen nearly edge-on).
-const RIM_CORNER: f64 = 1.0;
+const RIM_CORNER: f64 = 0.75;
 
 /// The rim's outer outline: the polygon's edges moved `RIM_OUTSIDE` outward, their acute
 /// meetings cut at `RIM_CORNER` from the corner: per corner k the point on edge k − 1's line and

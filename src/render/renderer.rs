@@ -98,8 +98,9 @@ struct Surface {
 struct ViewFrame {
     /// The target cubes drawn with analytic coverage (else as boxes).
     overlay_ok: bool,
-    /// Per target cube, far to near: the vertex ranges of its interior and of its rim.
-    draws: Vec<(f32, std::ops::Range<u32>, std::ops::Range<u32>)>,
+    /// Per target cube, far to near: its depth, its uniform slot, the vertex ranges of its
+    /// interior and of its rim.
+    draws: Vec<(f32, u32, std::ops::Range<u32>, std::ops::Range<u32>)>,
     /// Everything lies above the table's top: the table is drawn first, without depth.
     clear_of_table: bool,
     /// The table fills the view: the dark squares' vertex count in `cover`.
@@ -182,6 +183,8 @@ pub struct Renderer {
     /// Corners of every non-backdrop object's bounding box (world), for `mesh::clear_of_box`.
     bounds: Vec<Point3<f64>>,
     overlay_layout: wgpu::BindGroupLayout,
+    /// Bytes between the targets' slots in a view's overlay uniform buffer.
+    overlay_stride: u64,
     overlay_shader: wgpu::ShaderModule,
     overlay_pipeline_layout: wgpu::PipelineLayout,
     /// Pipelines keyed by (format, samples): the targets' interiors, then their rims.
@@ -219,8 +222,9 @@ fn shader_module(device: &wgpu::Device, label: &str, source: &str) -> wgpu::Shad
     })
 }
 
-/// A bind group layout of one uniform buffer at binding 0, and the pipeline layout using it.
-fn uniform_layouts(device: &wgpu::Device, label: &str) -> (wgpu::BindGroupLayout, wgpu::PipelineLayout) {
+/// A bind group layout of one uniform buffer at binding 0 (bound at a dynamic offset if
+/// `dynamic`), and the pipeline layout using it.
+fn uniform_layouts(device: &wgpu::Device, label: &str, dynamic: bool) -> (wgpu::BindGroupLayout, wgpu::PipelineLayout) {
     let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some(label),
         entries: &[wgpu::BindGroupLayoutEntry {
@@ -228,7 +232,7 @@ fn uniform_layouts(device: &wgpu::Device, label: &str) -> (wgpu::BindGroupLayout
             visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
             ty: wgpu::BindingType::Buffer {
                 ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
+                has_dynamic_offset: dynamic,
                 min_binding_size: None,
             },
             count: None,
@@ -246,9 +250,11 @@ impl Renderer {
     pub fn new(gpu: Gpu) -> Self {
         let device = &gpu.device;
         let shader = shader_module(device, "scene.wgsl", SHADER);
-        let (layout, pipeline_layout) = uniform_layouts(device, "view");
+        let (layout, pipeline_layout) = uniform_layouts(device, "view", false);
         let overlay_shader = shader_module(device, "target.wgsl", TARGET_SHADER);
-        let (overlay_layout, overlay_pipeline_layout) = uniform_layouts(device, "overlay");
+        let (overlay_layout, overlay_pipeline_layout) = uniform_layouts(device, "overlay", true);
+        let align = device.limits().min_uniform_buffer_offset_alignment as u64;
+        let overlay_stride = (std::mem::size_of::<OverlayGpu>() as u64).div_ceil(align) * align;
         let upload = |m: MeshData, name: &str| GpuMesh {
             vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some(name),
@@ -284,6 +290,7 @@ impl Renderer {
             cover_scratch: Vec::new(),
             bounds: Vec::new(),
             overlay_layout,
+            overlay_stride,
             overlay_shader,
             overlay_pipeline_layout,
             overlay_pipelines: Vec::new(),
@@ -639,14 +646,21 @@ impl Renderer {
             });
             let overlay_uniform = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("overlay"),
-                size: std::mem::size_of::<OverlayGpu>() as u64,
+                size: self.overlay_stride * MAX_TARGETS as u64,
                 usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
             let overlay_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("overlay"),
                 layout: &self.overlay_layout,
-                entries: &[wgpu::BindGroupEntry { binding: 0, resource: overlay_uniform.as_entire_binding() }],
+                entries: &[wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &overlay_uniform,
+                        offset: 0,
+                        size: std::num::NonZeroU64::new(std::mem::size_of::<OverlayGpu>() as u64),
+                    }),
+                }],
             });
             let overlay_vertices = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("overlay vertices"),
@@ -781,7 +795,7 @@ impl Renderer {
         // The target cubes with analytic coverage, unless one is too close to the near plane
         // (then all of them are drawn as ordinary boxes in this view).
         let camera_from_world = world_from_camera.inverse();
-        let mut overlay = OverlayGpu::default();
+        let mut overlay = [OverlayGpu::default(); MAX_TARGETS];
         let mut frame = std::mem::take(&mut self.views[id.0].frame);
         frame.overlay_ok = c.analytic_target && self.targets.len() <= MAX_TARGETS;
         frame.draws.clear();
@@ -790,13 +804,13 @@ impl Renderer {
         for (i, (world_from_cube, size)) in self.targets.iter().enumerate().take(MAX_TARGETS) {
             match project_target(&c.camera, &camera_from_world, world_from_cube, *size, scene, c.near, c.far) {
                 Some(t) => {
-                    overlay.targets[i] = t.gpu;
+                    overlay[i].target = t.gpu;
                     rim.clear();
                     let start = vertices.len() as u32;
                     t.push_geometry(i as u32, &c.camera, c.near, c.far, vertices, rim);
                     let middle = vertices.len() as u32;
                     vertices.extend_from_slice(rim);
-                    frame.draws.push((t.gpu.depth[0], start..middle, middle..vertices.len() as u32));
+                    frame.draws.push((t.gpu.depth[0], i as u32, start..middle, middle..vertices.len() as u32));
                 }
                 None => frame.overlay_ok = false,
             }
@@ -804,12 +818,18 @@ impl Renderer {
         // Far to near: a target's rim blends over the targets behind it, drawn before.
         frame.draws.sort_by(|a, b| b.0.total_cmp(&a.0));
         let view = &self.views[id.0];
-        overlay.size = [c.camera.width as f32, c.camera.height as f32, self.targets.len() as f32, 0.0];
-        overlay.intrinsics = [c.camera.fx as f32, c.camera.fy as f32, c.camera.cx as f32, c.camera.cy as f32];
-        overlay.clip = [c.near as f32, c.far as f32, 0.0, 0.0];
-        overlay.origin = [view.origin_x as f32, 0.0, 0.0, 0.0];
         if frame.overlay_ok && !self.targets.is_empty() {
-            self.gpu.queue.write_buffer(&view.overlay_uniform, 0, bytemuck::bytes_of(&overlay));
+            for (i, slot) in overlay.iter_mut().enumerate().take(self.targets.len()) {
+                slot.size = [c.camera.width as f32, c.camera.height as f32, 0.0, 0.0];
+                slot.intrinsics = [c.camera.fx as f32, c.camera.fy as f32, c.camera.cx as f32, c.camera.cy as f32];
+                slot.clip = [c.near as f32, c.far as f32, 0.0, 0.0];
+                slot.origin = [view.origin_x as f32, 0.0, 0.0, 0.0];
+                self.gpu.queue.write_buffer(
+                    &view.overlay_uniform,
+                    i as u64 * self.overlay_stride,
+                    bytemuck::bytes_of(slot),
+                );
+            }
             self.gpu.queue.write_buffer(&view.overlay_vertices, 0, bytemuck::cast_slice(vertices));
         }
         // Whether nothing else can lie behind the table in this view (every object's bounding
@@ -995,9 +1015,10 @@ impl Renderer {
         if frame.overlay_ok && !self.targets.is_empty() {
             let [interior_pipeline, rim_pipeline] =
                 &self.overlay_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
-            pass.set_bind_group(0, &view.overlay_bind_group, &[]);
             pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
-            for (_, interior, rim) in &frame.draws {
+            for (_, slot, interior, rim) in &frame.draws {
+                let offset = (*slot as u64 * self.overlay_stride) as u32;
+                pass.set_bind_group(0, &view.overlay_bind_group, &[offset]);
                 pass.set_pipeline(interior_pipeline);
                 pass.draw(interior.clone(), 0..1);
                 pass.set_pipeline(rim_pipeline);
