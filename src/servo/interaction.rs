@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix2x6, Matrix3, Matrix4x6, Matrix6, SMatrix, Vector3};
 
-/// Skew-symmetric matrix [r]× with [r]× a = r × a.
+/// Skew-symmetric matrix \[r\]× with \[r\]× a = r × a.
 pub fn skew(r: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
 }
@@ -30,7 +30,7 @@ pub fn point_split(x: f64, y: f64) -> (SMatrix<f64, 2, 3>, SMatrix<f64, 2, 3>) {
 }
 
 /// Maps a twist of the rig to the twist of a camera rigidly offset by `r` in the rig (same
-/// orientation): v_cam = v + ω × r, ω_cam = ω. W(r) = [[I, −[r]×], [0, I]].
+/// orientation): v_cam = v + ω × r, ω_cam = ω. W(r) = \[\[I, −\[r\]×\], \[0, I\]\].
 pub fn rig_to_camera(r: &Vector3<f64>) -> Matrix6<f64> {
     let mut w = Matrix6::identity();
     w.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(r)));
