@@ -162,7 +162,8 @@ pub struct Submission {
 }
 
 /// The off-screen renderer. Keeps the device, pipelines, targets and buffers alive across frames
-/// and allocates nothing per frame once the instance buffer has grown to the scene's size.
+/// and allocates nothing per frame once its buffers have grown to the scene's size, but the
+/// [`Submission`]'s two short lists.
 pub struct Renderer {
     gpu: Gpu,
     layout: wgpu::BindGroupLayout,
@@ -189,10 +190,11 @@ pub struct Renderer {
     overlay_pipeline_layout: wgpu::PipelineLayout,
     /// Pipelines keyed by (format, samples): the targets' interiors, then their rims.
     overlay_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
-    /// Scratch for the overlay's vertices and its draws (per target, far to near: the vertex
-    /// ranges of its interior and of its rim), kept to allocate nothing per frame.
+    /// Scratch for the overlay's vertices and for the views of one surface, kept to allocate
+    /// nothing per frame.
     overlay_vertices: Vec<OverlayVertex>,
     rim_scratch: Vec<OverlayVertex>,
+    member_scratch: Vec<ViewId>,
     /// Target cubes of the current scene: (world_from_cube, edge length).
     targets: Vec<(Isometry3<f64>, f64)>,
     meshes: [GpuMesh; 3],
@@ -296,6 +298,7 @@ impl Renderer {
             overlay_pipelines: Vec::new(),
             overlay_vertices: Vec::with_capacity(MAX_TARGETS * MAX_VERTICES_PER_TARGET),
             rim_scratch: Vec::with_capacity(MAX_VERTICES_PER_TARGET),
+            member_scratch: Vec::new(),
             targets: Vec::new(),
             meshes,
             instances,
@@ -897,8 +900,9 @@ impl Renderer {
         }
         let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
         for &surface_index in &surfaces {
-            let members: Vec<ViewId> =
-                views.iter().map(|(id, _)| *id).filter(|id| self.views[id.0].surface == surface_index).collect();
+            let mut members = std::mem::take(&mut self.member_scratch);
+            members.clear();
+            members.extend(views.iter().map(|(id, _)| *id).filter(|id| self.views[id.0].surface == surface_index));
             // One pass clears the whole surface: views that want different colours (one eye
             // sees past the table's edge) all draw the table in full on the background.
             let first = &self.views[members[0].0].frame;
@@ -960,6 +964,7 @@ impl Renderer {
                 },
                 wgpu::Extent3d { width: surface.width, height: surface.height, depth_or_array_layers: 1 },
             );
+            self.member_scratch = members;
         }
         self.gpu.queue.submit(Some(encoder.finish()));
         for &s in &surfaces {
