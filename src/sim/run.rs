@@ -691,7 +691,7 @@ impl<'r> Simulator<'r> {
     /// decided by an earlier frame. None when the next step cannot be foreseen (no latency, or
     /// the run ends). A phase change, a grasp or a release in this step makes the guess wrong;
     /// the next step then sees that its scene differs and renders afresh.
-    fn predicted_frame(&self, t: f64, frames: bool) -> Option<(Scene, ViewList)> {
+    fn predicted_frame(&self, frames: bool) -> Option<(Scene, ViewList)> {
         if !self.render_ahead {
             return None;
         }
@@ -706,7 +706,6 @@ impl<'r> Simulator<'r> {
             None => flyer.world_from_frame,
         };
         let t_next = (self.step + 1) as f64 * self.scenario.dt;
-        debug_assert!(t_next > t);
         let world_from_cube = self.world_from_cube(t_next, &world_from_rig);
         Some((self.scene(t_next, &world_from_cube, &q), self.view_list(v, &world_from_rig, frames)))
     }
@@ -767,7 +766,7 @@ impl<'r> Simulator<'r> {
         if looking || frames.is_some() {
             let scene = self.scene(t, &world_from_cube, &self.q);
             let list = self.views.as_ref().map(|v| self.view_list(v, &world_from_rig, frames.is_some()));
-            let next = self.predicted_frame(t, frames.is_some());
+            let next = self.predicted_frame(frames.is_some());
             let speculative = self.speculative.take();
             let source = match (&mut self.place, placing) {
                 (Some(p), true) => &mut p.source,
@@ -784,8 +783,9 @@ impl<'r> Simulator<'r> {
                     None => r.submit(&scene, &list),
                 };
                 r.collect(submission)?;
-                // The next frame renders while this one's pixels are searched.
-                let next = next.map(|(s, l)| {
+                // The next frame renders while this one's pixels are searched. (Kept at once: a
+                // submission must be collected, here or when the simulator is dropped.)
+                self.speculative = next.map(|(s, l)| {
                     let sub = r.submit(&s, &l);
                     (s, l, sub)
                 });
@@ -809,7 +809,6 @@ impl<'r> Simulator<'r> {
                     let ext = v.external.filter(|_| true).map(|e| r.rgba_image(e));
                     sink(self.step, &left, &right, ext.as_ref());
                 }
-                self.speculative = next;
             } else if looking && !sc.faults.frame_dropped(t, dt) {
                 measurement = source.measure(None, None, &truth);
             }
