@@ -59,19 +59,6 @@ impl RenderConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ViewId(usize);
 
-/// Rows of a texture copy are padded to 256 bytes.
-#[derive(Debug, Clone, Copy)]
-struct RowPadding {
-    padded: u32,
-}
-
-impl RowPadding {
-    fn new(width: u32, bytes_per_pixel: u32) -> Self {
-        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        RowPadding { padded: (width * bytes_per_pixel).div_ceil(align) * align }
-    }
-}
-
 struct Readback {
     buffer: wgpu::Buffer,
     ready: Arc<AtomicBool>,
@@ -88,7 +75,8 @@ struct Surface {
     depth_view: wgpu::TextureView,
     width: u32,
     height: u32,
-    padding: RowPadding,
+    /// Bytes per row of the read-back buffers: a copy pads rows to 256 bytes.
+    padded_row: u32,
     /// Two read-back buffers, so frame k can be read while frame k+1 renders.
     readback: [Readback; 2],
 }
@@ -248,6 +236,61 @@ fn uniform_layouts(device: &wgpu::Device, label: &str, dynamic: bool) -> (wgpu::
     (layout, pipeline_layout)
 }
 
+/// What sets the renderer's pipelines apart; the rest (depth format, front face, write mask)
+/// they share.
+struct PipelineSpec<'a> {
+    label: &'a str,
+    layout: &'a wgpu::PipelineLayout,
+    module: &'a wgpu::ShaderModule,
+    vertex: &'a str,
+    buffers: &'a [Option<wgpu::VertexBufferLayout<'a>>],
+    cull: Option<wgpu::Face>,
+    depth_write: bool,
+    depth_compare: wgpu::CompareFunction,
+    /// Fragment entry points for gray and for RGBA targets.
+    fragment: [&'a str; 2],
+    format: PixelFormat,
+    samples: u32,
+    blend: Option<wgpu::BlendState>,
+}
+
+fn render_pipeline(device: &wgpu::Device, spec: &PipelineSpec) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(spec.label),
+        layout: Some(spec.layout),
+        vertex: wgpu::VertexState {
+            module: spec.module,
+            entry_point: Some(spec.vertex),
+            compilation_options: Default::default(),
+            buffers: spec.buffers,
+        },
+        primitive: wgpu::PrimitiveState { cull_mode: spec.cull, front_face: FRONT_FACE, ..Default::default() },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(spec.depth_write),
+            depth_compare: Some(spec.depth_compare),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: wgpu::MultisampleState { count: spec.samples, ..Default::default() },
+        fragment: Some(wgpu::FragmentState {
+            module: spec.module,
+            entry_point: Some(match spec.format {
+                PixelFormat::Gray => spec.fragment[0],
+                PixelFormat::Rgba => spec.fragment[1],
+            }),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: spec.format.texture(),
+                blend: spec.blend,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
 impl Renderer {
     pub fn new(gpu: Gpu) -> Self {
         let device = &gpu.device;
@@ -358,53 +401,32 @@ impl Renderer {
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 24, shader_location: 2 },
         ];
-        self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("backdrop"),
-            layout: Some(&self.pipeline_layout),
-            vertex: wgpu::VertexState {
+        render_pipeline(
+            &self.gpu.device,
+            &PipelineSpec {
+                label: "backdrop",
+                layout: &self.pipeline_layout,
                 module: &self.shader,
-                entry_point: Some("vs_world"),
-                compilation_options: Default::default(),
+                vertex: "vs_world",
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: std::mem::size_of::<WorldVertex>() as u64,
                     step_mode: wgpu::VertexStepMode::Vertex,
                     attributes: &attrs,
                 })],
+                cull: Some(wgpu::Face::Back),
+                depth_write: after,
+                depth_compare: if after { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always },
+                fragment: ["fs_flat_gray", "fs_flat"],
+                format,
+                samples,
+                blend: None,
             },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: Some(wgpu::Face::Back),
-                front_face: FRONT_FACE,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(after),
-                depth_compare: Some(if after { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always }),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
-            fragment: Some(wgpu::FragmentState {
-                module: &self.shader,
-                entry_point: Some(match format {
-                    PixelFormat::Gray => "fs_flat_gray",
-                    PixelFormat::Rgba => "fs_flat",
-                }),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: format.texture(),
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        })
+        )
     }
 
-    fn pipeline(&mut self, format: PixelFormat, samples: u32) -> usize {
-        if let Some(i) = self.pipelines.iter().position(|(k, _)| *k == (format, samples)) {
-            return i;
+    fn pipeline(&mut self, format: PixelFormat, samples: u32) {
+        if self.pipelines.iter().any(|(k, _)| *k == (format, samples)) {
+            return;
         }
         let f32x4 = |loc: u32, off: u64| wgpu::VertexAttribute {
             format: wgpu::VertexFormat::Float32x4,
@@ -416,13 +438,13 @@ impl Renderer {
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
         ];
         let instance_attrs = [f32x4(2, 0), f32x4(3, 16), f32x4(4, 32), f32x4(5, 48), f32x4(6, 64), f32x4(7, 80)];
-        let pipeline = self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&self.pipeline_layout),
-            vertex: wgpu::VertexState {
+        let pipeline = render_pipeline(
+            &self.gpu.device,
+            &PipelineSpec {
+                label: "scene",
+                layout: &self.pipeline_layout,
                 module: &self.shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
+                vertex: "vs_main",
                 buffers: &[
                     Some(wgpu::VertexBufferLayout {
                         array_stride: std::mem::size_of::<Vertex>() as u64,
@@ -435,39 +457,17 @@ impl Renderer {
                         attributes: &instance_attrs,
                     }),
                 ],
+                // Closed meshes, counter-clockwise from outside: back faces never show, so skip them.
+                cull: Some(wgpu::Face::Back),
+                depth_write: true,
+                depth_compare: wgpu::CompareFunction::Less,
+                fragment: ["fs_gray", "fs_main"],
+                format,
+                samples,
+                blend: None,
             },
-            // Closed meshes, counter-clockwise from outside: back faces never show, so skip them.
-            primitive: wgpu::PrimitiveState {
-                cull_mode: Some(wgpu::Face::Back),
-                front_face: FRONT_FACE,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
-            fragment: Some(wgpu::FragmentState {
-                module: &self.shader,
-                entry_point: Some(match format {
-                    PixelFormat::Gray => "fs_gray",
-                    PixelFormat::Rgba => "fs_main",
-                }),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: format.texture(),
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        );
         self.pipelines.push(((format, samples), pipeline));
-        self.pipelines.len() - 1
     }
 
     fn overlay_pipeline(&mut self, format: PixelFormat, samples: u32) {
@@ -483,53 +483,38 @@ impl Renderer {
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x4, offset: 0, shader_location: 0 },
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x4, offset: 16, shader_location: 1 },
         ];
-        let gray = format == PixelFormat::Gray;
         // Interiors: flat colour, interpolated depth, no blending (the fast path); the depth
         // buffer is left to the rims. Rims: the coverage shader, blended, writing its depth so
         // that overlapping rims draw a pixel once.
-        let make = |label: &str, vs: &str, fs: &str, blend: Option<wgpu::BlendState>, depth_write: bool| {
-            self.gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(&self.overlay_pipeline_layout),
-                vertex: wgpu::VertexState {
+        let buffers = [Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<OverlayVertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &attributes,
+        })];
+        let make = |label, vertex, fragment, blend, depth_write| {
+            render_pipeline(
+                &self.gpu.device,
+                &PipelineSpec {
+                    label,
+                    layout: &self.overlay_pipeline_layout,
                     module: &self.overlay_shader,
-                    entry_point: Some(vs),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<OverlayVertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &attributes,
-                    })],
+                    vertex,
+                    buffers: &buffers,
+                    cull: None,
+                    depth_write,
+                    depth_compare: wgpu::CompareFunction::Less,
+                    fragment,
+                    format,
+                    samples,
+                    blend,
                 },
-                primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(depth_write),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
-                fragment: Some(wgpu::FragmentState {
-                    module: &self.overlay_shader,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: format.texture(),
-                        blend,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+            )
         };
-        let interior =
-            make("target interior", "vs_interior", if gray { "fs_interior_gray" } else { "fs_interior" }, None, false);
+        let interior = make("target interior", "vs_interior", ["fs_interior_gray", "fs_interior"], None, false);
         let rim = make(
             "target rim",
             "vs_overlay",
-            if gray { "fs_overlay_gray" } else { "fs_overlay" },
+            ["fs_overlay_gray", "fs_overlay"],
             Some(wgpu::BlendState { color: premultiplied_over, alpha: premultiplied_over }),
             true,
         );
@@ -613,11 +598,12 @@ impl Renderer {
                 .create_view(&Default::default())
         });
         let depth = texture("depth", DEPTH_FORMAT, config.samples, wgpu::TextureUsages::RENDER_ATTACHMENT);
-        let padding = RowPadding::new(width, config.format.channels() as u32);
+        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_row = (width * config.format.channels() as u32).div_ceil(align) * align;
         let readback = [0, 1].map(|_| Readback {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("readback"),
-                size: padding.padded as u64 * height as u64,
+                size: padded_row as u64 * height as u64,
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             }),
@@ -630,7 +616,7 @@ impl Renderer {
             depth_view: depth.create_view(&Default::default()),
             width,
             height,
-            padding,
+            padded_row,
             readback,
         });
         let surface = self.surfaces.len() - 1;
@@ -958,7 +944,7 @@ impl Renderer {
                     buffer: &surface.readback[slot].buffer,
                     layout: wgpu::TexelCopyBufferLayout {
                         offset: 0,
-                        bytes_per_row: Some(surface.padding.padded),
+                        bytes_per_row: Some(surface.padded_row),
                         rows_per_image: None,
                     },
                 },
@@ -1044,7 +1030,7 @@ impl Renderer {
             }
             {
                 let data = rb.buffer.get_mapped_range(..).map_err(|e| RenderError::Readback(e.to_string()))?;
-                let stride = surface.padding.padded as usize;
+                let stride = surface.padded_row as usize;
                 for id in &submission.views {
                     let view = &mut self.views[id.0];
                     if view.surface != s {

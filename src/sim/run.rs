@@ -3,7 +3,9 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{DVector, Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3, Vector6};
+use nalgebra::{
+    DVector, Isometry3, Matrix6xX, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3, Vector6,
+};
 
 use super::scenario::{Platform, Scenario, SourceKind, TaskKind};
 use super::world::{cube_object, face_corners, push_arm, table_object, Table};
@@ -666,22 +668,30 @@ impl<'r> Simulator<'r> {
         list
     }
 
+    /// The arm's joint rates over one control period commanded with `applied`, within its
+    /// limits, and the rig's Jacobian they were solved with.
+    fn joint_rates(&self, chain: &Chain, applied: &Vector6<f64>) -> (Matrix6xX<f64>, DVector<f64>) {
+        let j = &self.scenario.robot.joints;
+        let jac = chain.jacobian_local(&self.q, "rig").expect("rig exists");
+        let (dq_des, _) = joints::damped_inverse(&jac, applied, j);
+        let (dq, _) = joints::limit(&self.q, &dq_des, &self.dq, &chain.limits(), self.scenario.dt, j);
+        (jac, dq)
+    }
+
     /// The arm's joints after one control period commanded with `applied` (as `step` moves
     /// them), or the free rig's pose.
     fn joints_after(&self, applied: &Vector6<f64>) -> (Vec<f64>, FreeFlyer) {
-        let sc = &self.scenario;
+        let dt = self.scenario.dt;
         let mut q = self.q.clone();
         let mut flyer = self.flyer;
         match &self.chain {
             Some(c) => {
-                let jac = c.jacobian_local(&self.q, "rig").expect("rig exists");
-                let (dq_des, _) = joints::damped_inverse(&jac, applied, &sc.robot.joints);
-                let (dq, _) = joints::limit(&self.q, &dq_des, &self.dq, &c.limits(), sc.dt, &sc.robot.joints);
+                let (_, dq) = self.joint_rates(c, applied);
                 for (qi, d) in q.iter_mut().zip(dq.iter()) {
-                    *qi += d * sc.dt;
+                    *qi += d * dt;
                 }
             }
-            None => flyer.step(applied, sc.dt),
+            None => flyer.step(applied, dt),
         }
         (q, flyer)
     }
@@ -902,9 +912,7 @@ impl<'r> Simulator<'r> {
         let mut dq_row = [f64::NAN; 6];
         let world_from_flange = match (&self.chain, self.flange_link) {
             (Some(c), f) => {
-                let jac = c.jacobian_local(&self.q, "rig").expect("rig exists");
-                let (dq_des, _) = joints::damped_inverse(&jac, &applied, &sc.robot.joints);
-                let (dq, _) = joints::limit(&self.q, &dq_des, &self.dq, &c.limits(), dt, &sc.robot.joints);
+                let (jac, dq) = self.joint_rates(c, &applied);
                 q_row.copy_from_slice(&self.q[..6]);
                 dq_row.copy_from_slice(&dq.as_slice()[..6]);
                 let flange = f.map(|f| c.forward_index(&self.q, f));
