@@ -88,7 +88,7 @@ pub fn run(
             return Err(SimError::Invalid(format!("cannot write frames: {e}")));
         }
     }
-    let outcome = sim.outcome.clone();
+    let outcome = sim.outcome().clone();
     let summary =
         Summary::new(scenario, &outcome, &metrics.metrics(), metrics.steps(), started.elapsed().as_secs_f64());
     Ok(Finished { records, outcome, summary })

@@ -300,6 +300,16 @@ pub struct TaskSection {
     /// the pre-grasp rig frame, m; then roll, pitch, yaw in degrees).
     pub start_offset: [f64; 3],
     pub start_rotation_deg: [f64; 3],
+    /// Gain of the Cartesian servo that drives the approach, the lift and the transfer, 1/s.
+    pub cartesian_gain: f64,
+    /// A closing motion (the approach, the insertion) is on its reference within these.
+    pub arrival_tolerance_mm: f64,
+    pub arrival_tolerance_deg: f64,
+    /// The gripper closes (or opens) anyway this long after a closing motion's nominal duration.
+    pub closing_timeout_s: f64,
+    /// After the grasp (or the release) the gripper rises this far, m, and holds this long, s.
+    pub lift_m: f64,
+    pub lift_hold_s: f64,
 }
 
 impl Default for TaskSection {
@@ -314,6 +324,12 @@ impl Default for TaskSection {
             grasp_tolerance_deg: 3.0,
             start_offset: [0.06, 0.05, -0.14],
             start_rotation_deg: [8.0, -6.0, 35.0],
+            cartesian_gain: 4.0,
+            arrival_tolerance_mm: 2.0,
+            arrival_tolerance_deg: 0.5,
+            closing_timeout_s: 2.0,
+            lift_m: 0.05,
+            lift_hold_s: 0.5,
         }
     }
 }
@@ -338,6 +354,11 @@ pub struct FixtureSection {
     /// The cube is placed when it sits within these of the seat.
     pub tolerance_mm: f64,
     pub tolerance_deg: f64,
+    /// The transfer ends over the place location within these, or stops the run after
+    /// `transfer_timeout_s`.
+    pub transfer_tolerance_mm: f64,
+    pub transfer_tolerance_deg: f64,
+    pub transfer_timeout_s: f64,
 }
 
 impl Default for FixtureSection {
@@ -351,6 +372,9 @@ impl Default for FixtureSection {
             insert_speed: 0.1,
             tolerance_mm: 2.0,
             tolerance_deg: 2.0,
+            transfer_tolerance_mm: 2.0,
+            transfer_tolerance_deg: 0.3,
+            transfer_timeout_s: 8.0,
         }
     }
 }
@@ -682,6 +706,19 @@ impl Scenario {
         positive("task.standoff_m", self.task.standoff_m)?;
         positive("task.approach_speed", self.task.approach_speed)?;
         positive("task.converged_px", self.task.converged_px)?;
+        positive("task.cartesian_gain", self.task.cartesian_gain)?;
+        positive("task.arrival_tolerance_mm", self.task.arrival_tolerance_mm)?;
+        positive("task.arrival_tolerance_deg", self.task.arrival_tolerance_deg)?;
+        positive("task.lift_m", self.task.lift_m)?;
+        for (key, v) in [
+            ("task.settle_s", self.task.settle_s),
+            ("task.closing_timeout_s", self.task.closing_timeout_s),
+            ("task.lift_hold_s", self.task.lift_hold_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(key, v.to_string(), "must be a number of seconds ≥ 0"));
+            }
+        }
         if !(self.vision.ideal_noise_px >= 0.0) {
             return Err(bad("vision.ideal_noise_px", self.vision.ideal_noise_px.to_string(), "must be ≥ 0"));
         }
@@ -703,6 +740,9 @@ impl Scenario {
                 positive("fixture.insert_speed", f.insert_speed)?;
                 positive("fixture.tolerance_mm", f.tolerance_mm)?;
                 positive("fixture.tolerance_deg", f.tolerance_deg)?;
+                positive("fixture.transfer_tolerance_mm", f.transfer_tolerance_mm)?;
+                positive("fixture.transfer_tolerance_deg", f.transfer_tolerance_deg)?;
+                positive("fixture.transfer_timeout_s", f.transfer_timeout_s)?;
                 f.motion.validate().map_err(|(k, v, m)| bad(&k.replace("cube.", "fixture."), v, &m))?;
                 let d = (Vector3::new(f.position[0], f.position[1], 0.0)
                     - Vector3::new(self.cube.position[0], self.cube.position[1], 0.0))

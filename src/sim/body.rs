@@ -1,0 +1,165 @@
+//! The body that carries the cameras: the arm, or a free-flying rig, behind one type. It says
+//! where the rig is, advances by a commanded twist (after the command latency, within the
+//! arm's limits), and foresees where the next advance will put it with the same code, so that
+//! the render-ahead frame and the step cannot drift apart.
+
+use std::collections::VecDeque;
+
+use nalgebra::{DVector, Isometry3, Matrix6xX, Vector6};
+
+use super::plan::Plan;
+use super::scenario::Scenario;
+use super::world::push_arm;
+use crate::render::Scene;
+use crate::robot::Chain;
+use crate::servo::{joints, FreeFlyer, JointConfig};
+
+enum Kind {
+    Arm { chain: Chain, rig_link: usize, flange_link: Option<usize>, q: Vec<f64>, dq: DVector<f64> },
+    Free(FreeFlyer),
+}
+
+/// Where the body will be: its joints (none for a free rig) and its rig's pose.
+#[derive(Debug, Clone)]
+pub struct Posture {
+    pub q: Vec<f64>,
+    pub world_from_rig: Isometry3<f64>,
+}
+
+/// What one advance did, as log.csv records it (NaN where it does not apply).
+#[derive(Debug, Clone, Copy)]
+pub struct Moved {
+    /// Joint positions at the start of the period and the rates held over it.
+    pub q: [f64; 6],
+    pub dq: [f64; 6],
+    /// The flange at the start of the period (arms with a `prbt_flange` link).
+    pub world_from_flange: Option<Isometry3<f64>>,
+}
+
+/// The arm or the free rig, with its command latency queue.
+pub struct Body {
+    kind: Kind,
+    /// Commands decided but not yet acting (`latency_frames` of them).
+    pending: VecDeque<Vector6<f64>>,
+    /// The rig's twist over the last control period (what the encoders report).
+    executed: Vector6<f64>,
+    dt: f64,
+    joints: JointConfig,
+}
+
+impl Body {
+    /// The body a plan starts from: the arm at its start configuration, or (with no chain) the
+    /// free rig at its start pose; commands act `latency_frames` periods after they are decided.
+    pub fn new(plan: &Plan, sc: &Scenario) -> Body {
+        let kind = match &plan.chain {
+            Some(chain) => Kind::Arm {
+                chain: chain.clone(),
+                rig_link: plan.rig_link,
+                flange_link: plan.flange_link,
+                q: plan.start_q.clone(),
+                dq: DVector::zeros(chain.dof()),
+            },
+            None => Kind::Free(FreeFlyer::new(plan.world_from_rig0)),
+        };
+        Body {
+            kind,
+            pending: (0..sc.latency_frames).map(|_| Vector6::zeros()).collect(),
+            executed: Vector6::zeros(),
+            dt: sc.dt,
+            joints: sc.robot.joints,
+        }
+    }
+
+    /// Whether the body has a gripper to grasp with (a free rig only looks).
+    pub fn can_grasp(&self) -> bool {
+        matches!(self.kind, Kind::Arm { .. })
+    }
+
+    pub fn world_from_rig(&self) -> Isometry3<f64> {
+        match &self.kind {
+            Kind::Arm { chain, rig_link, q, .. } => chain.forward_index(q, *rig_link),
+            Kind::Free(flyer) => flyer.world_from_frame,
+        }
+    }
+
+    /// The rig's twist over the last control period, after the arm's limits.
+    pub fn executed(&self) -> Vector6<f64> {
+        self.executed
+    }
+
+    /// Where the next [`Body::advance`] will put the body, known now when the command that will
+    /// act next was decided earlier (a latency of a frame or more); None without latency.
+    pub fn peek(&self) -> Option<Posture> {
+        let applied = self.pending.front()?;
+        Some(match &self.kind {
+            Kind::Arm { chain, rig_link, q, dq, .. } => {
+                let (_, rates) = joint_rates(chain, q, dq, applied, self.dt, &self.joints);
+                let mut q = q.clone();
+                integrate(&mut q, &rates, self.dt);
+                let world_from_rig = chain.forward_index(&q, *rig_link);
+                Posture { q, world_from_rig }
+            }
+            Kind::Free(flyer) => {
+                let mut flyer = *flyer;
+                flyer.step(applied, self.dt);
+                Posture { q: Vec::new(), world_from_rig: flyer.world_from_frame }
+            }
+        })
+    }
+
+    /// Queues `twist` (rig frame) behind the latency and moves by the one that acts now.
+    pub fn advance(&mut self, twist: Vector6<f64>) -> Moved {
+        self.pending.push_back(twist);
+        let applied = self.pending.pop_front().unwrap_or_default();
+        let mut moved = Moved { q: [f64::NAN; 6], dq: [f64::NAN; 6], world_from_flange: None };
+        let (dt, limits) = (self.dt, self.joints);
+        match &mut self.kind {
+            Kind::Arm { chain, flange_link, q, dq, .. } => {
+                let (jac, rates) = joint_rates(chain, q, dq, &applied, dt, &limits);
+                moved.q.copy_from_slice(&q[..6]);
+                moved.dq.copy_from_slice(&rates.as_slice()[..6]);
+                moved.world_from_flange = flange_link.map(|f| chain.forward_index(q, f));
+                // What the rig actually does, as the encoders report it.
+                let executed = &jac * &rates;
+                self.executed = Vector6::from_iterator(executed.iter().copied());
+                integrate(q, &rates, dt);
+                *dq = rates;
+            }
+            Kind::Free(flyer) => {
+                flyer.step(&applied, dt);
+                self.executed = applied;
+            }
+        }
+        moved
+    }
+
+    /// Appends the arm's shapes to a scene: at `posture` (a peeked one), or where it is now.
+    pub fn draw(&self, scene: &mut Scene, posture: Option<&Posture>) {
+        if let Kind::Arm { chain, q, .. } = &self.kind {
+            let q = posture.map_or(q.as_slice(), |p| p.q.as_slice());
+            push_arm(scene, chain, q, &Isometry3::identity());
+        }
+    }
+}
+
+/// The arm's joint rates over one control period commanded with `applied`, within its limits,
+/// and the rig's Jacobian they were solved with.
+fn joint_rates(
+    chain: &Chain,
+    q: &[f64],
+    dq: &DVector<f64>,
+    applied: &Vector6<f64>,
+    dt: f64,
+    j: &JointConfig,
+) -> (Matrix6xX<f64>, DVector<f64>) {
+    let jac = chain.jacobian_local(q, "rig").expect("rig exists");
+    let (dq_des, _) = joints::damped_inverse(&jac, applied, j);
+    let (rates, _) = joints::limit(q, &dq_des, dq, &chain.limits(), dt, j);
+    (jac, rates)
+}
+
+fn integrate(q: &mut [f64], rates: &DVector<f64>, dt: f64) {
+    for (qi, d) in q.iter_mut().zip(rates.iter()) {
+        *qi += d * dt;
+    }
+}

@@ -1,0 +1,211 @@
+//! The cameras as the step sees them: rendering, the lens, sensor noise and the frame rendered
+//! ahead, behind one type that hands the step two gray images and the exact projections.
+
+use image::{GrayImage, RgbaImage};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use super::plan::{sight, CornerPixels};
+use super::run::SimError;
+use super::scenario::Scenario;
+use crate::camera::{remap::Remap, Intrinsics, StereoRig};
+use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, Submission, ViewId};
+use crate::servo::POINTS;
+use crate::vision::Truth;
+
+struct Views {
+    left: ViewId,
+    right: ViewId,
+    external: Option<ViewId>,
+}
+
+/// The views a frame renders, each with its world-from-camera pose (optical frame).
+type ViewList = Vec<(ViewId, Isometry3<f64>)>;
+
+/// One captured stereo frame (noise included), and the overview image when frames are written.
+pub struct Frame {
+    pub left: GrayImage,
+    pub right: GrayImage,
+    pub external: Option<RgbaImage>,
+}
+
+/// The exact projections of a face's corners: what the vision is measured against.
+#[derive(Debug, Clone)]
+pub struct Exact {
+    /// Pixels inside each image (None outside it or behind the camera).
+    pub truth: Truth,
+    /// The same as log.csv writes them (NaN where missing).
+    pub px: CornerPixels,
+    /// Depths in the true rig frame.
+    pub depth: [f64; POINTS],
+}
+
+/// Rendering, lens, noise and render-ahead for one run.
+pub struct Capture<'r> {
+    renderer: Option<&'r mut Renderer>,
+    views: Option<Views>,
+    /// With a distorted lens: the pinhole camera the views render with, and the remap to the lens.
+    lens: Option<(Intrinsics, Remap)>,
+    noise: PixelNoise,
+    true_rig: StereoRig,
+    /// The true cameras in the modelled rig frame (the hand–eye error).
+    mount: Isometry3<f64>,
+    /// The next frame, submitted before this frame's vision and control ran, with the scene and
+    /// views it was rendered from: used only if the next frame's scene and views equal them.
+    speculative: Option<(Scene, ViewList, Submission)>,
+    render_ahead: bool,
+}
+
+impl<'r> Capture<'r> {
+    /// `renderer` is needed when `images` (the feature source reads pixels) or `external_view`.
+    pub fn new(
+        sc: &Scenario,
+        true_rig: StereoRig,
+        mount: Isometry3<f64>,
+        renderer: Option<&'r mut Renderer>,
+        images: bool,
+        external_view: bool,
+    ) -> Result<Capture<'r>, SimError> {
+        let true_cam = sc.camera.intrinsics();
+        let lens = (!true_cam.distortion.is_zero()).then(|| Remap::distorting(&true_cam));
+        let mut renderer = renderer;
+        let views = match (&mut renderer, images || external_view) {
+            (Some(r), true) => {
+                // A distorted lens: render a pinhole image large enough, then remap it.
+                let render_cam = match &lens {
+                    Some((pinhole, _)) => *pinhole,
+                    None => true_cam,
+                };
+                let cfg = RenderConfig::new(render_cam, PixelFormat::Gray, sc.camera.samples);
+                let [left, right] = r.add_stereo_views(cfg)?;
+                let external = if external_view {
+                    Some(r.add_view(RenderConfig::new(Intrinsics::default(), PixelFormat::Rgba, 4))?)
+                } else {
+                    None
+                };
+                Some(Views { left, right, external })
+            }
+            (None, true) => return Err(SimError::Invalid("rendered features need a renderer".into())),
+            _ => None,
+        };
+        let noise = PixelNoise::new(sc.camera.noise_sigma, sc.seed ^ 0x5eed).map_err(SimError::Invalid)?;
+        Ok(Capture { renderer, views, lens, noise, true_rig, mount, speculative: None, render_ahead: true })
+    }
+
+    /// The adapter's name, or what stands in for one.
+    pub fn renderer_name(&self) -> String {
+        self.renderer.as_ref().map(|r| r.adapter()).unwrap_or_else(|| "none (ideal features)".into())
+    }
+
+    pub fn set_render_ahead(&mut self, on: bool) {
+        self.render_ahead = on;
+    }
+
+    /// Whether a frame rendered ahead would be used (render-ahead on, and views to render).
+    pub fn renders_ahead(&self) -> bool {
+        self.render_ahead && self.views.is_some()
+    }
+
+    /// The true cameras with the rig at `world_from_rig`.
+    pub fn world_from_cameras(&self, world_from_rig: &Isometry3<f64>) -> Isometry3<f64> {
+        world_from_rig * self.mount
+    }
+
+    /// The exact projections of the top face (edge `size`) of the object at `world_from_object`.
+    pub fn exact(&self, world_from_cameras: &Isometry3<f64>, world_from_object: &Isometry3<f64>, size: f64) -> Exact {
+        let rig_from_object = world_from_cameras.inverse() * world_from_object;
+        let mut out = Exact { truth: Truth::default(), px: [[f64::NAN; 4]; POINTS], depth: [0.0; POINTS] };
+        for (i, s) in sight(&self.true_rig, &rig_from_object, &super::world::face_corners(size)).iter().enumerate() {
+            out.depth[i] = s.depth;
+            for cam in 0..2 {
+                if let Some(px) = s.in_view(&self.true_rig, cam, 0.0) {
+                    if cam == 0 {
+                        out.truth.left[i] = Some(px);
+                    } else {
+                        out.truth.right[i] = Some(px);
+                    }
+                    out.px[i][2 * cam] = px.x;
+                    out.px[i][2 * cam + 1] = px.y;
+                }
+            }
+        }
+        out
+    }
+
+    /// Renders `scene` with the rig at `world_from_rig` (the frame submitted ahead, when it was
+    /// foreseen right) and submits `next`, the next frame's scene and rig, to render while this
+    /// one is searched. None when there is nothing to render with (the ideal feature source).
+    pub fn frame(
+        &mut self,
+        scene: Scene,
+        world_from_rig: &Isometry3<f64>,
+        next: Option<(Scene, Isometry3<f64>)>,
+        with_external: bool,
+    ) -> Result<Option<Frame>, SimError> {
+        let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) else {
+            return Ok(None);
+        };
+        let list = view_list(v, &self.true_rig, &(world_from_rig * self.mount), with_external);
+        let next = next.map(|(s, rig)| {
+            let l = view_list(v, &self.true_rig, &(rig * self.mount), with_external);
+            (s, l)
+        });
+        // This frame: the one submitted at the last step if it was foreseen right.
+        let submission = match self.speculative.take() {
+            Some((s, l, sub)) if s == scene && l == list => sub,
+            Some((_, _, stale)) => {
+                r.collect(stale)?;
+                r.submit(&scene, &list)
+            }
+            None => r.submit(&scene, &list),
+        };
+        r.collect(submission)?;
+        // The next frame renders while this one's pixels are searched. (Kept at once: a
+        // submission must be collected, here or when the capture is dropped.)
+        self.speculative = next.map(|(s, l)| {
+            let sub = r.submit(&s, &l);
+            (s, l, sub)
+        });
+        let (mut left, mut right) = match &self.lens {
+            Some((_, remap)) => {
+                let c = &self.true_rig.left;
+                let mut l = GrayImage::new(c.width, c.height);
+                let mut rr = GrayImage::new(c.width, c.height);
+                remap.apply(r.pixels(v.left), &mut l);
+                remap.apply(r.pixels(v.right), &mut rr);
+                (l, rr)
+            }
+            None => (r.gray_image(v.left), r.gray_image(v.right)),
+        };
+        self.noise.apply(&mut left);
+        self.noise.apply(&mut right);
+        let external = v.external.filter(|_| with_external).map(|e| r.rgba_image(e));
+        Ok(Some(Frame { left, right, external }))
+    }
+}
+
+/// The views to render with the true cameras at `world_from_cameras`.
+fn view_list(v: &Views, rig: &StereoRig, world_from_cameras: &Isometry3<f64>, with_external: bool) -> ViewList {
+    let mut list =
+        vec![(v.left, world_from_cameras * rig.rig_from_left()), (v.right, world_from_cameras * rig.rig_from_right())];
+    if let (Some(e), true) = (v.external, with_external) {
+        let overview =
+            super::world::look_at(&Point3::new(1.25, -1.0, 0.95), &Point3::new(0.3, 0.0, 0.2), &Vector3::z());
+        list.push((e, overview));
+    }
+    list
+}
+
+impl Drop for Capture<'_> {
+    /// Gives the views back to the renderer, which reuses them for the next run.
+    fn drop(&mut self) {
+        if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
+            // A frame foreseen for a step that never came: read it back, freeing its buffers.
+            if let Some((_, _, sub)) = self.speculative.take() {
+                let _ = r.collect(sub);
+            }
+            for id in [Some(v.left), Some(v.right), v.external].into_iter().flatten() {
+                r.release_view(id);
+            }
+        }
+    }
+}
