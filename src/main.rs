@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use stereo_servo::render::{self, Renderer};
 use stereo_servo::servo::{ControllerKind, PredictorKind};
 use stereo_servo::sim::driver::{self, RunOptions};
+use stereo_servo::sim::output::{metric_text, METRICS};
 use stereo_servo::sim::scenario::{Scenario, SourceKind, DEFAULT};
 use stereo_servo::sim::sweep;
 
@@ -235,33 +236,19 @@ fn run(common: &Common, frames: bool) -> Result<()> {
         .with_context(|| format!("cannot write results into {}", dir.display()))?;
     driver::write_plots(&dir, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
     let s = &finished.summary;
-    let show = |v: Option<f64>, unit: &str| v.map_or("—".to_string(), |v| format!("{v:.2} {unit}"));
     println!("scenario {} ({} / {}), renderer {}", s.scenario, s.controller, s.predictor, s.renderer);
-    println!(
-        "  converged {} at {}, max tracking error {}, max joint velocity {}",
-        s.converged,
-        show(s.convergence_time_s, "s"),
-        show(s.max_tracking_error_px, "px"),
-        show(s.max_joint_velocity_deg_s, "deg/s")
-    );
-    println!(
-        "  grasped {} ({} / {}), vision RMS {}, {} steps at {:.0} steps/s",
-        s.grasped,
-        show(s.grasp_position_error_mm, "mm"),
-        show(s.grasp_orientation_error_deg, "deg"),
-        show(s.vision_rms_error_px, "px"),
-        s.steps,
-        s.loop_rate_hz
-    );
-    if scenario.fixture.is_some() {
-        println!(
-            "  placed {} ({} / {}), cycle time {}",
-            s.placed,
-            show(s.placement_position_error_mm, "mm"),
-            show(s.placement_orientation_error_deg, "deg"),
-            show(s.cycle_time_s, "s")
-        );
-    }
+    let shown = METRICS.iter().filter(|m| !m.label.is_empty() && (scenario.fixture.is_some() || !m.assembly));
+    let parts: Vec<String> = shown
+        .map(|m| {
+            let v = metric_text(s, m);
+            match (v.as_str(), m.unit) {
+                ("—", _) | (_, "") => format!("{} {v}", m.label),
+                (_, unit) => format!("{} {v} {unit}", m.label),
+            }
+        })
+        .collect();
+    println!("  {}", parts.join(", "));
+    println!("  {} steps at {:.0} steps/s", s.steps, s.loop_rate_hz);
     for e in &s.events {
         println!("  t = {:6.2} s: {}", e.t, e.what);
     }

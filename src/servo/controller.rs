@@ -245,7 +245,9 @@ pub struct ControllerConfig {
     /// Whether the predictor runs ("rls") or not ("none").
     pub predictor: PredictorKind,
     pub rls: PredictorConfig,
-    /// Frames of latency between capture and command that the predictor covers.
+    /// Frames of latency between capture and command that the predictor covers. Not a key of
+    /// its own in a scenario: the simulator sets it from the scenario's one `latency_frames`.
+    #[serde(skip)]
     pub latency_frames: usize,
     /// Forgetting factor of the online depth estimator (mono, `depth = "estimated"`).
     pub depth_forgetting: f64,

@@ -188,6 +188,98 @@ impl Summary {
     }
 }
 
+/// One metric of a run: its key in summary.json (and column name everywhere else), and where
+/// it is shown. The summary, compare.csv and compare's table, trials.csv and `run`'s report
+/// are all made from [`METRICS`]: a new metric is a field of [`Summary`] and a line here.
+#[derive(Debug, Clone, Copy)]
+pub struct Metric {
+    pub key: &'static str,
+    /// Its name in a terminal table (empty: not shown there) and its unit.
+    pub label: &'static str,
+    pub unit: &'static str,
+    /// Digits after the point in a terminal table.
+    pub digits: usize,
+    /// Whether it is a wall-clock figure (different from run to run: kept out of trials.csv).
+    pub wall_clock: bool,
+    /// Whether it only means something for an assembly (shown when a run got to the seat).
+    pub assembly: bool,
+}
+
+const fn metric(key: &'static str, label: &'static str, unit: &'static str, digits: usize) -> Metric {
+    Metric { key, label, unit, digits, wall_clock: false, assembly: false }
+}
+
+const fn assembly(m: Metric) -> Metric {
+    Metric { assembly: true, ..m }
+}
+
+/// Every metric of a run, in the order of the CSV columns.
+pub const METRICS: &[Metric] = &[
+    metric("converged", "converged", "", 0),
+    metric("convergence_time_s", "convergence time", "s", 2),
+    metric("max_tracking_error_px", "max tracking error", "px", 2),
+    metric("max_joint_velocity_deg_s", "max joint velocity", "deg/s", 1),
+    metric("final_feature_error_px", "", "px", 2),
+    metric("vision_rms_error_px", "vision RMS", "px", 3),
+    metric("grasped", "grasped", "", 0),
+    metric("grasp_position_error_mm", "grasp error", "mm", 2),
+    metric("grasp_orientation_error_deg", "grasp error", "deg", 2),
+    metric("grasp_time_s", "", "s", 2),
+    metric("target_lost_s", "", "s", 2),
+    assembly(metric("placed", "placed", "", 0)),
+    assembly(metric("placement_position_error_mm", "placement error", "mm", 2)),
+    assembly(metric("placement_orientation_error_deg", "placement error", "deg", 2)),
+    assembly(metric("cycle_time_s", "cycle time", "s", 2)),
+    metric("steps", "", "", 0),
+    metric("sim_time_s", "", "s", 2),
+    Metric { wall_clock: true, ..metric("loop_rate_hz", "", "steps/s", 0) },
+    metric("renderer", "", "", 0),
+];
+
+/// The fields of `keys` in a summary, as CSV writes them: numbers in their shortest exact form,
+/// `missing` for a null (or no summary).
+pub fn metric_fields<'a>(
+    summary: Option<&Summary>,
+    keys: impl Iterator<Item = &'a Metric>,
+    missing: &str,
+) -> Vec<String> {
+    let json = summary.map(|s| serde_json::to_value(s).expect("summaries serialize"));
+    keys.map(|m| match json.as_ref().and_then(|j| j.get(m.key)) {
+        Some(serde_json::Value::Bool(b)) => b.to_string(),
+        Some(serde_json::Value::String(s)) => s.clone(),
+        Some(serde_json::Value::Number(n)) => match (n.as_u64(), n.as_f64()) {
+            (Some(u), _) => u.to_string(),
+            (None, Some(x)) if x.is_finite() => format!("{x}"),
+            _ => missing.to_string(),
+        },
+        _ => missing.to_string(),
+    })
+    .collect()
+}
+
+/// A CSV field: quoted when it holds a comma, a quote or a line break.
+pub fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// A metric for a terminal: rounded to its digits, with its unit; "—" for a null.
+pub fn metric_text(summary: &Summary, m: &Metric) -> String {
+    let json = serde_json::to_value(summary).expect("summaries serialize");
+    match json.get(m.key) {
+        Some(serde_json::Value::Number(n)) => match n.as_u64() {
+            Some(u) => u.to_string(),
+            None => format!("{:.*}", m.digits, n.as_f64().unwrap_or(f64::NAN)),
+        },
+        Some(serde_json::Value::Bool(b)) => b.to_string(),
+        Some(serde_json::Value::String(s)) => s.clone(),
+        _ => "—".to_string(),
+    }
+}
+
 /// The header of log.csv.
 pub fn csv_header() -> String {
     let mut cols: Vec<String> = vec!["t".into(), "phase".into(), "stage".into()];

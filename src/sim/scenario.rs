@@ -535,6 +535,22 @@ impl Default for Scenario {
     }
 }
 
+/// Keys that are not (or no longer) where a user may look for them, with where they are.
+fn refuse_moved_keys(table: &toml::Table, source_name: &str) -> Result<(), ScenarioError> {
+    let controller = table.get("controller").and_then(|c| c.as_table());
+    if let Some(v) = controller.and_then(|c| c.get("latency_frames")) {
+        return Err(ScenarioError::Invalid {
+            source_name: source_name.to_string(),
+            key: "controller.latency_frames".into(),
+            value: v.to_string(),
+            message: "latency is set in one place, the top-level `latency_frames` (the frames between capture and \
+                      the command acting on the arm, which the controller's predictor also covers): move it there"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
 /// Sets `key` (dotted path) in a TOML table to `value` (parsed as TOML, else taken as a string).
 pub fn set_key(root: &mut toml::Table, key: &str, value: &str) -> Result<(), ScenarioError> {
     let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
@@ -588,6 +604,7 @@ impl Scenario {
     /// A scenario from a TOML table (a scenario document with values set in it).
     pub fn from_table(table: &toml::Table, source_name: &str) -> Result<Scenario, ScenarioError> {
         let parse_err = |message: String| ScenarioError::Parse { source_name: source_name.to_string(), message };
+        refuse_moved_keys(table, source_name)?;
         let merged = toml::to_string(table).map_err(|e| parse_err(e.to_string()))?;
         let scenario: Scenario = toml::from_str(&merged).map_err(|e| parse_err(e.to_string()))?;
         scenario.validate(source_name)?;
@@ -602,6 +619,7 @@ impl Scenario {
             let (k, v) = o.split_once('=').ok_or_else(|| ScenarioError::BadOverride(o.clone()))?;
             set_key(&mut table, k.trim(), v.trim())?;
         }
+        refuse_moved_keys(&table, source_name)?;
         // Re-serialize so that errors point at lines of the (overridden) document.
         let merged = toml::to_string(&table).map_err(|e| parse_err(e.to_string()))?;
         let scenario: Scenario = if overrides.is_empty() {

@@ -9,31 +9,14 @@ use std::path::Path;
 use super::exec::TrialRecord;
 use super::spec::{Shape, Source, Sweep, SweepError, Value, CONTROLLER};
 use crate::sim::output::write_atomic;
-use crate::sim::output::Summary;
+use crate::sim::output::{csv_field, metric_fields, Metric, Summary, METRICS};
 use crate::sim::plots;
 
 /// The metric columns of trials.csv, after the parameters: summary.json's keys, less the
-/// wall-clock ones (`wall_time_s`, `loop_rate_hz`), which differ from run to run.
-pub const METRIC_COLUMNS: [&str; 18] = [
-    "converged",
-    "convergence_time_s",
-    "max_tracking_error_px",
-    "max_joint_velocity_deg_s",
-    "final_feature_error_px",
-    "vision_rms_error_px",
-    "grasped",
-    "grasp_position_error_mm",
-    "grasp_orientation_error_deg",
-    "grasp_time_s",
-    "target_lost_s",
-    "placed",
-    "placement_position_error_mm",
-    "placement_orientation_error_deg",
-    "cycle_time_s",
-    "steps",
-    "sim_time_s",
-    "renderer",
-];
+/// wall-clock ones, which differ from run to run.
+pub fn metric_columns() -> impl Iterator<Item = &'static Metric> {
+    METRICS.iter().filter(|m| !m.wall_clock)
+}
 
 /// The columns of cells.csv, after the cell's grid parameters.
 pub const CELL_COLUMNS: [&str; 15] = [
@@ -53,15 +36,6 @@ pub const CELL_COLUMNS: [&str; 15] = [
     "vision_rms_median_px",
     "max_joint_velocity_deg_s",
 ];
-
-/// A CSV field: quoted when it holds a comma, a quote or a line break.
-fn field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
 
 fn opt(v: Option<f64>) -> String {
     match v {
@@ -85,26 +59,8 @@ pub fn trials_header(sweep: &Sweep) -> String {
     let mut cols: Vec<String> = ["trial", "cell", "repeat", "seed"].map(String::from).to_vec();
     cols.extend(param_columns(sweep).into_iter().map(|(_, c)| c));
     cols.extend(["status", "success", "controller", "predictor"].map(String::from));
-    cols.extend(METRIC_COLUMNS.map(String::from));
-    cols.iter().map(|c| field(c)).collect::<Vec<_>>().join(",")
-}
-
-/// The metric fields of a trial, read from its summary by name ("nan" for null or absent).
-fn metric_fields(summary: Option<&Summary>) -> Vec<String> {
-    let json = summary.map(|s| serde_json::to_value(s).expect("summaries serialize"));
-    METRIC_COLUMNS
-        .iter()
-        .map(|k| match json.as_ref().and_then(|j| j.get(k)) {
-            Some(serde_json::Value::Bool(b)) => b.to_string(),
-            Some(serde_json::Value::String(s)) => s.clone(),
-            Some(serde_json::Value::Number(n)) => match (n.as_u64(), n.as_f64()) {
-                (Some(u), _) => u.to_string(),
-                (None, Some(x)) => opt(Some(x)),
-                _ => "nan".into(),
-            },
-            _ => "nan".into(),
-        })
-        .collect()
+    cols.extend(metric_columns().map(|m| m.key.to_string()));
+    cols.iter().map(|c| csv_field(c)).collect::<Vec<_>>().join(",")
 }
 
 pub fn trials_row(sweep: &Sweep, r: &TrialRecord) -> String {
@@ -118,8 +74,8 @@ pub fn trials_row(sweep: &Sweep, r: &TrialRecord) -> String {
         }
     }
     f.extend([r.status.clone(), r.success.to_string(), r.controller.clone(), r.predictor.clone()]);
-    f.extend(metric_fields(r.summary.as_ref()));
-    f.iter().map(|s| field(s)).collect::<Vec<_>>().join(",")
+    f.extend(metric_fields(r.summary.as_ref(), metric_columns(), "nan"));
+    f.iter().map(|s| csv_field(s)).collect::<Vec<_>>().join(",")
 }
 
 /// trials.csv as text, rows by trial id.
@@ -204,7 +160,7 @@ pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Strin
     let mut cols: Vec<String> = vec!["cell".into()];
     cols.extend(sweep.grid_params().filter(|p| p.key != CONTROLLER).map(|p| p.key.clone()));
     cols.extend(CELL_COLUMNS.map(String::from));
-    let mut s = cols.iter().map(|c| field(c)).collect::<Vec<_>>().join(",");
+    let mut s = cols.iter().map(|c| csv_field(c)).collect::<Vec<_>>().join(",");
     s.push('\n');
     let mut by_cell: BTreeMap<usize, Vec<&TrialRecord>> = BTreeMap::new();
     records.values().for_each(|r| by_cell.entry(r.cell).or_default().push(r));
@@ -233,7 +189,7 @@ pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Strin
         ] {
             f.push(opt(v));
         }
-        s.push_str(&f.iter().map(|x| field(x)).collect::<Vec<_>>().join(","));
+        s.push_str(&f.iter().map(|x| csv_field(x)).collect::<Vec<_>>().join(","));
         s.push('\n');
     }
     s
