@@ -1,0 +1,149 @@
+//! SHA-256 of what a run writes, for every built-in scenario (rendered pixels and the ideal
+//! feature source) and for a small sweep's `trials.csv`: proof that a refactoring changed no
+//! result, bit for bit.
+//!
+//! `summary.json` is hashed without its wall-clock keys (`wall_time_s`, `loop_rate_hz`). The
+//! reference list, `tests/references/hashes/outputs.txt`, names the adapter it was made on: the
+//! hashes hold for that adapter (lavapipe's output is byte-identical from run to run; GL differs
+//! by a few edge pixels) and the system libraries that come with it, so on another adapter the
+//! test says so and checks nothing. A change that is meant to change results rewrites the list:
+//! `STEREO_SERVO_UPDATE_REFERENCES=1 cargo test --release --test hashes`, and the commit says
+//! which hashes changed and why (the test prints them).
+
+use std::fmt::Write as _;
+
+use sha2::{Digest, Sha256};
+mod common;
+
+use stereo_servo::render::{self, Renderer};
+use stereo_servo::sim::driver::{self, RunOptions};
+use stereo_servo::sim::scenario::{Scenario, SourceKind};
+use stereo_servo::sim::sweep;
+
+/// A small sweep whose `trials.csv` is hashed: noise × two controllers, two trials per cell,
+/// shortened runs.
+const SWEEP: &str = r#"
+name = "hash-check"
+scenario = "grasp-moving"
+set = ["duration_s=6"]
+seed = 7
+trials = 2
+
+[grid]
+"camera.noise_sigma" = [0.0, 10.0]
+controller = ["stereo+rls", "switched+rls"]
+
+[random]
+"calibration.focal_error" = { normal = [0.0, 0.01] }
+"#;
+
+fn hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().fold(String::new(), |mut s, b| {
+        let _ = write!(s, "{b:02x}");
+        s
+    })
+}
+
+/// The hashes of log.csv and of summary.json (less its wall-clock keys) of one run.
+fn run_hashes(scenario: &Scenario, renderer: Option<&mut Renderer>) -> Result<(String, String), String> {
+    let mut log = Vec::new();
+    let options = RunOptions { log: Some(&mut log), keep_every: 0, ..RunOptions::default() };
+    let finished = driver::run(scenario, renderer, options).map_err(|e| e.to_string())?;
+    let mut json = serde_json::to_value(&finished.summary).map_err(|e| e.to_string())?;
+    if let Some(map) = json.as_object_mut() {
+        map.remove("wall_time_s");
+        map.remove("loop_rate_hz");
+    }
+    let text = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
+    Ok((hex(&log), hex(text.as_bytes())))
+}
+
+const REFERENCE: &str = "tests/references/hashes/outputs.txt";
+
+/// The hash list of this build on `renderer` (its first line names the adapter).
+fn hashes(renderer: &mut Renderer) -> Vec<String> {
+    let mut lines = vec![format!("# adapter {}", renderer.adapter())];
+    for (name, _) in Scenario::built_ins() {
+        let base = Scenario::load(&name, &[]).expect("built-ins load");
+        for (mode, source) in [("pixels", SourceKind::Pixels), ("ideal", SourceKind::Ideal)] {
+            let mut sc = base.clone();
+            sc.vision.source = source;
+            let r = if source == SourceKind::Pixels { Some(&mut *renderer) } else { None };
+            match run_hashes(&sc, r) {
+                Ok((log, summary)) => {
+                    lines.push(format!("{name} {mode} log.csv {log}"));
+                    lines.push(format!("{name} {mode} summary.json {summary}"));
+                }
+                Err(e) => lines.push(format!("{name} {mode} error {}", e.replace(' ', "_"))),
+            }
+        }
+    }
+    let dir = std::env::temp_dir().join(format!("stereo-servo-hash-sweep-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let spec = sweep::Sweep::parse(SWEEP, "hash-check", None).expect("the hash sweep parses");
+    let factory = || render::open(&render::AdapterChoice::from_env()).map(Renderer::new).map_err(|e| e.to_string());
+    let options = sweep::Options { jobs: 2, ..Default::default() };
+    match sweep::exec::run(&spec, &dir, &options, &factory) {
+        Ok(_) => {
+            let csv = std::fs::read(dir.join("trials.csv")).expect("a finished sweep writes trials.csv");
+            lines.push(format!("sweep hash-check trials.csv {}", hex(&csv)));
+        }
+        Err(e) => lines.push(format!("sweep hash-check error {}", e.to_string().replace(' ', "_"))),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    lines
+}
+
+#[test]
+fn every_output_hash_equals_the_reference() {
+    let Some(mut renderer) = common::gpu::renderer() else { return };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(REFERENCE);
+    let got = hashes(&mut renderer);
+    let text = got.join("\n") + "\n";
+    if std::env::var("STEREO_SERVO_UPDATE_REFERENCES").is_ok_and(|v| v == "1") {
+        let old = std::fs::read_to_string(&path).unwrap_or_default();
+        diff(&old, &text).iter().for_each(|d| eprintln!("changed: {d}"));
+        std::fs::write(&path, text).expect("the reference list is writable");
+        return;
+    }
+    let want = std::fs::read_to_string(&path).expect("the reference list exists");
+    if want.lines().next() != got.first().map(String::as_str) {
+        eprintln!(
+            "skipped: the reference hashes were made on '{}', this adapter is '{}'",
+            want.lines().next().unwrap_or(""),
+            got[0]
+        );
+        return;
+    }
+    let differ = diff(&want, &text);
+    assert!(
+        differ.is_empty(),
+        "{} of {} outputs differ from {REFERENCE}:\n  {}\n(a change meant to change results: \
+         STEREO_SERVO_UPDATE_REFERENCES=1 cargo test --release --test hashes, and say why in the commit)",
+        differ.len(),
+        got.len() - 1,
+        differ.join("\n  ")
+    );
+}
+
+/// The lines of `got` (comments aside) whose key (all but the last word) `want` holds with
+/// another value, or does not hold; and the keys `want` has that `got` lacks.
+fn diff(want: &str, got: &str) -> Vec<String> {
+    let parse = |s: &str| -> std::collections::BTreeMap<String, String> {
+        s.lines()
+            .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+            .filter_map(|l| l.rsplit_once(' ').map(|(k, v)| (k.to_string(), v.to_string())))
+            .collect()
+    };
+    let (w, g) = (parse(want), parse(got));
+    let mut out = Vec::new();
+    for (k, v) in &g {
+        match w.get(k) {
+            Some(x) if x == v => {}
+            Some(x) => out.push(format!("{k}: {x} → {v}")),
+            None => out.push(format!("{k}: new ({v})")),
+        }
+    }
+    out.extend(w.keys().filter(|k| !g.contains_key(*k)).map(|k| format!("{k}: missing")));
+    out
+}
