@@ -337,3 +337,48 @@ fn an_explicit_start_configuration_is_used_and_checked_against_the_limits() {
     let e = driver::run(&s, None, RunOptions::default()).err().unwrap().to_string();
     assert!(e.contains("prbt_joint_2") && e.contains("outside its limits"), "{e}");
 }
+
+/// A detector of one's own closes the loop: here the built-in pixel pipeline behind a wrapper
+/// that counts its calls and checks that it is handed both images.
+#[test]
+fn a_feature_source_of_ones_own_closes_the_loop() {
+    use stereo_servo::vision::{FeatureSource, PixelPipeline, StereoMeasurement, Truth};
+    struct Counted(PixelPipeline, std::rc::Rc<std::cell::Cell<usize>>);
+    impl FeatureSource for Counted {
+        fn name(&self) -> &str {
+            "counted"
+        }
+        fn measure(
+            &mut self,
+            left: Option<&image::GrayImage>,
+            right: Option<&image::GrayImage>,
+            truth: &Truth,
+        ) -> StereoMeasurement {
+            assert!(left.is_some() && right.is_some(), "both images are handed over");
+            self.1.set(self.1.get() + 1);
+            self.0.measure(left, right, truth)
+        }
+    }
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let scenario = Scenario::load("grasp-static", &[]).unwrap();
+    let model =
+        stereo_servo::camera::StereoRig::new(scenario.controller_camera(), scenario.controller_baseline()).unwrap();
+    let calls = std::rc::Rc::new(std::cell::Cell::new(0));
+    let own = PixelPipeline::new(model, scenario.vision.detector, scenario.vision.row_tolerance_px);
+    let mut sim = stereo_servo::sim::run::Simulator::new(scenario.clone(), Some(&mut r), false).unwrap();
+    sim.set_feature_source(Box::new(Counted(own, calls.clone()))).unwrap();
+    let mut looking = 0;
+    while let Some(rec) = sim.step(None).unwrap() {
+        looking += usize::from(matches!(
+            rec.phase,
+            stereo_servo::sim::run::Phase::Servo | stereo_servo::sim::run::Phase::Approach
+        ));
+    }
+    assert_eq!(calls.get(), looking, "called once per step that looks");
+    assert!(sim.outcome().grasped, "{:?}", sim.outcome().events);
+    // Without a renderer, a source that reads pixels is refused.
+    let ideal = Scenario::load("grasp-static", &["vision.source=\"ideal\"".into()]).unwrap();
+    let mut sim = stereo_servo::sim::run::Simulator::new(ideal, None, false).unwrap();
+    let own = PixelPipeline::new(model, scenario.vision.detector, scenario.vision.row_tolerance_px);
+    assert!(sim.set_feature_source(Box::new(own)).is_err());
+}

@@ -96,6 +96,11 @@ impl<'r> Capture<'r> {
         self.renderer.as_ref().map(|r| r.adapter()).unwrap_or_else(|| "none (ideal features)".into())
     }
 
+    /// Whether frames are rendered (a renderer and views to render).
+    pub fn renders(&self) -> bool {
+        self.views.is_some()
+    }
+
     pub fn set_render_ahead(&mut self, on: bool) {
         self.render_ahead = on;
     }

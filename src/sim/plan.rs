@@ -182,34 +182,8 @@ impl Plan {
             }
         }
         let seat = match (&sc.fixture, sc.task.kind) {
-            (Some(f), TaskKind::Assemble) => {
-                let world_from_fixture0 = sc.world_from_fixture(0.0).expect("a fixture");
-                let fixture_from_seat = Isometry3::translation(0.0, 0.0, (f.size_m + sc.cube.size_m) / 2.0);
-                let seat0 = world_from_fixture0 * fixture_from_seat;
-                let turn = match &chain {
-                    Some(c) => roomiest_turn(c, &seat0, f.standoff_m, &rig_from_tcp, &sc.robot.seed)
-                        .ok_or(SimError::PlaceUnreachable(f.position[0], f.position[1]))?,
-                    None => 0.0,
-                };
-                let seat_from_rig_goal = cube_from_tcp(f.standoff_m, turn) * rig_from_tcp.inverse();
-                let cameras_from_fixture = (seat_from_rig_goal * mount).inverse() * fixture_from_seat.inverse();
-                let seat_corners = face_corners(f.size_m);
-                let (goal_px, goal) = teach(&true_rig, &model_rig, &cameras_from_fixture, &seat_corners, "the seat")?;
-                // At the start only the cube may be in view: two marked faces would leave the
-                // vision stage to guess which one to servo on.
-                let fixture_view =
-                    sight(&true_rig, &((world_from_rig0 * mount).inverse() * world_from_fixture0), &seat_corners);
-                if fixture_view.iter().any(|s| (0..2).any(|cam| s.in_view(&true_rig, cam, -20.0).is_some())) {
-                    return Err(SimError::Invalid(
-                        "the fixture is in view at the start, beside the cube: move it (fixture.position) out of the cameras' view"
-                            .into(),
-                    ));
-                }
-                Some(SeatPlan {
-                    target: ServoTarget { turn, object_from_rig_goal: seat_from_rig_goal, goal_px, goal },
-                    fixture_from_seat,
-                    world_from_rig_preplace: seat0 * seat_from_rig_goal,
-                })
+            (Some(_), TaskKind::Assemble) => {
+                Some(plan_seat(sc, chain.as_ref(), &rig_from_tcp, &true_rig, &model_rig, &mount, &world_from_rig0)?)
             }
             _ => None,
         };
@@ -227,6 +201,47 @@ impl Plan {
             seat,
         })
     }
+}
+
+/// An assembly's seat: the quarter turn over it with the most joint room, its goal image taught
+/// at the pre-place pose, the taught place location; refused when the fixture is in view at
+/// the start (two marked faces would leave the vision stage to guess which one to servo on).
+fn plan_seat(
+    sc: &Scenario,
+    chain: Option<&Chain>,
+    rig_from_tcp: &Isometry3<f64>,
+    true_rig: &StereoRig,
+    model_rig: &StereoRig,
+    mount: &Isometry3<f64>,
+    world_from_rig0: &Isometry3<f64>,
+) -> Result<SeatPlan, SimError> {
+    let f = sc.fixture.as_ref().expect("an assembly has a fixture");
+    let world_from_fixture0 = sc.world_from_fixture(0.0).expect("a fixture");
+    let fixture_from_seat = Isometry3::translation(0.0, 0.0, (f.size_m + sc.cube.size_m) / 2.0);
+    let seat0 = world_from_fixture0 * fixture_from_seat;
+    let turn = match chain {
+        Some(c) => roomiest_turn(c, &seat0, f.standoff_m, rig_from_tcp, &sc.robot.seed)
+            .ok_or(SimError::PlaceUnreachable(f.position[0], f.position[1]))?,
+        None => 0.0,
+    };
+    let seat_from_rig_goal = cube_from_tcp(f.standoff_m, turn) * rig_from_tcp.inverse();
+    let cameras_from_fixture = (seat_from_rig_goal * mount).inverse() * fixture_from_seat.inverse();
+    let seat_corners = face_corners(f.size_m);
+    let (goal_px, goal) = teach(true_rig, model_rig, &cameras_from_fixture, &seat_corners, "the seat")?;
+    // At the start only the cube may be in view: two marked faces would leave the
+    // vision stage to guess which one to servo on.
+    let fixture_view = sight(true_rig, &((world_from_rig0 * mount).inverse() * world_from_fixture0), &seat_corners);
+    if fixture_view.iter().any(|s| (0..2).any(|cam| s.in_view(true_rig, cam, -20.0).is_some())) {
+        return Err(SimError::Invalid(
+            "the fixture is in view at the start, beside the cube: move it (fixture.position) out of the cameras' view"
+                .into(),
+        ));
+    }
+    Ok(SeatPlan {
+        target: ServoTarget { turn, object_from_rig_goal: seat_from_rig_goal, goal_px, goal },
+        fixture_from_seat,
+        world_from_rig_preplace: seat0 * seat_from_rig_goal,
+    })
 }
 
 /// The start configuration and rig pose: `task.start_offset` and `task.start_rotation_deg`

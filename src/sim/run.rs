@@ -16,7 +16,7 @@ use super::world::{cube_object, face_corners, table_object, Table};
 use crate::render::{Renderer, Scene};
 use crate::robot::RobotError;
 use crate::servo::{joints, POINTS};
-use crate::vision::StereoMeasurement;
+use crate::vision::{FeatureSource, StereoMeasurement};
 
 /// Why a run could not start.
 #[derive(Debug, thiserror::Error)]
@@ -114,6 +114,19 @@ impl<'r> Simulator<'r> {
     /// lavapipe's threads).
     pub fn set_render_ahead(&mut self, on: bool) {
         self.capture.set_render_ahead(on);
+    }
+
+    /// Closes the loop on `source` instead of the built-in detector for the cube (an
+    /// assembly's seat keeps its own). A source that reads pixels needs the renderer.
+    pub fn set_feature_source(&mut self, source: Box<dyn FeatureSource>) -> Result<(), SimError> {
+        if source.needs_images() && !self.capture.renders() {
+            return Err(SimError::Invalid(
+                "a feature source that reads pixels needs rendered frames: a renderer, and vision.source = \"pixels\""
+                    .into(),
+            ));
+        }
+        self.task.set_cube_source(source);
+        Ok(())
     }
 
     pub fn steps(&self) -> usize {
@@ -251,14 +264,14 @@ fn scene(
 /// A measurement as log.csv records it: (ul, vl, ur, vr) per corner, NaN where missing.
 fn measured_row(m: &StereoMeasurement) -> CornerPixels {
     let mut measured = [[f64::NAN; 4]; POINTS];
-    for i in 0..POINTS {
-        if let Some(p) = m.left[i] {
-            measured[i][0] = p.x;
-            measured[i][1] = p.y;
+    for (row, (l, r)) in measured.iter_mut().zip(m.left.iter().zip(&m.right)) {
+        if let Some(p) = l {
+            row[0] = p.x;
+            row[1] = p.y;
         }
-        if let Some(p) = m.right[i] {
-            measured[i][2] = p.x;
-            measured[i][3] = p.y;
+        if let Some(p) = r {
+            row[2] = p.x;
+            row[3] = p.y;
         }
     }
     measured

@@ -273,6 +273,11 @@ impl Task {
         self.state.phase()
     }
 
+    /// The cube's servo measures with `source` from now on.
+    pub fn set_cube_source(&mut self, source: Box<dyn FeatureSource>) {
+        self.cube.source = source;
+    }
+
     /// The servo whose face the cameras work on now (the seat in the place phases).
     pub fn servo_mut(&mut self) -> &mut VisualServo {
         match (&mut self.seat, self.state.phase().on_seat()) {
