@@ -104,7 +104,8 @@ fn log_csv_and_summary_json_follow_the_output_contract() {
 #[test]
 fn metrics_follow_their_definitions() {
     let f = run("grasp-static", &["vision.source=\"ideal\""], None);
-    let m = output::metrics(&f.records);
+    let sc = Scenario::load("grasp-static", &[]).unwrap();
+    let m = output::metrics(&sc, &f.records);
     let servo: Vec<_> = f.records.iter().filter(|r| r.phase == stereo_servo::sim::run::Phase::Servo).collect();
     let tc = m.convergence_time_s.expect("converges");
     // Independently: every servo step from tc on is within 2 px, the one before it is not.

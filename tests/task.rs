@@ -5,7 +5,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use stereo_servo::sim::plan::{cube_from_tcp, sight, Plan};
 use stereo_servo::sim::run::{feature_error, Phase, SimError};
 use stereo_servo::sim::scenario::Scenario;
-use stereo_servo::sim::task::{Context, Task};
+use stereo_servo::sim::task::{Context, Profile, Task};
 use stereo_servo::vision::StereoMeasurement;
 
 fn scenario(name: &str, set: &[&str]) -> Scenario {
@@ -55,8 +55,10 @@ fn step(
     let cx = Context {
         sc,
         plan,
+        step: k,
         t,
         world_from_rig,
+        rig_at_effect: world_from_rig,
         executed: Default::default(),
         depth_true: [0.3; 4],
         err_px,
@@ -144,11 +146,10 @@ fn grasp(sc: &Scenario, plan: &Plan) -> (Task, Vec<Phase>, usize) {
         phases.push(step(&mut task, sc, plan, k, pre, &measure(plan, &pre, &cube, sc.cube.size_m)));
         k += 1;
     }
-    let t0 = (k - 1) as f64 * sc.dt;
+    let k0 = k - 1;
+    let profile = Profile::new(sc.task.standoff_m, sc.task.approach_speed, sc.task.closing_accel, sc.dt);
     while task.phase() == Phase::Approach && k < 1000 {
-        let t = k as f64 * sc.dt;
-        let standoff = (sc.task.standoff_m - sc.task.approach_speed * (t - t0)).max(0.0);
-        let rig = on_reference(plan, &cube, standoff, plan.cube.turn);
+        let rig = on_reference(plan, &cube, profile.remaining(k - k0), plan.cube.turn);
         phases.push(step(&mut task, sc, plan, k, rig, &measure(plan, &rig, &cube, sc.cube.size_m)));
         k += 1;
     }
@@ -160,14 +161,20 @@ fn servo_settles_then_approaches_grasps_and_lifts() {
     let sc = scenario("grasp-static", &[]);
     let plan = Plan::new(&sc).unwrap();
     let (mut task, phases, mut k) = grasp(&sc, &plan);
-    // The error is zero from the first step: the approach starts once it has settled for settle_s.
+    // The error is zero from the first step: the approach starts once it has settled for
+    // settle_s and then tracked for track_s.
     let settle_steps = (sc.task.settle_s / sc.dt).round() as usize;
-    assert_eq!(phases.iter().filter(|p| **p == Phase::Servo).count(), settle_steps);
-    assert_eq!(task.outcome.approach_started_s, Some(settle_steps as f64 * sc.dt));
-    // The closing motion takes standoff / speed, within a frame or two.
-    let approach = phases.iter().filter(|p| **p == Phase::Approach).count() as f64 * sc.dt;
-    let nominal = sc.task.standoff_m / sc.task.approach_speed;
-    assert!(approach >= nominal && approach <= nominal + 2.5 * sc.dt, "approach {approach} s, nominal {nominal} s");
+    let track_steps = (sc.task.track_s / sc.dt).round() as usize;
+    let servo_steps = settle_steps + track_steps - 1;
+    assert_eq!(phases.iter().filter(|p| **p == Phase::Servo).count(), servo_steps);
+    assert_eq!(task.outcome.approach_started_s, Some(servo_steps as f64 * sc.dt));
+    // The closing motion takes its profile's frames (accelerating, at speed, braking), and the
+    // gripper closes on the frame it ends.
+    let approach = phases.iter().filter(|p| **p == Phase::Approach).count();
+    let profile = Profile::new(sc.task.standoff_m, sc.task.approach_speed, sc.task.closing_accel, sc.dt);
+    let nominal = sc.task.standoff_m / sc.task.approach_speed + sc.task.approach_speed / sc.task.closing_accel;
+    assert_eq!(profile.steps, (nominal / sc.dt).ceil() as usize);
+    assert_eq!(approach, profile.steps, "approach {approach} frames, profile {}", profile.steps);
     assert!(task.outcome.grasped, "{:?}", task.outcome.events);
     assert!(task.outcome.grasp_position_error_mm.unwrap() < 1e-3);
     // The lift rises lift_m and holds, then the run is done.
@@ -182,7 +189,7 @@ fn servo_settles_then_approaches_grasps_and_lifts() {
     assert_eq!(task.phase(), Phase::Done);
     let lift_time = lift_steps as f64 * sc.dt;
     let nominal = sc.task.lift_m / sc.task.approach_speed + sc.task.lift_hold_s;
-    assert!(lift_time > nominal && lift_time <= nominal + 1.5 * sc.dt, "lift {lift_time} s after {lift_start} s");
+    assert!((lift_time - nominal).abs() < 0.5 * sc.dt, "lift {lift_time} s after {lift_start} s");
     let events: Vec<&str> = task.outcome.events.iter().map(|(_, e)| e.as_str()).collect();
     assert_eq!(events.len(), 3, "{events:?}");
     assert!(events[0].starts_with("converged") && events[1].starts_with("grasped") && events[2] == "lifted: done");
@@ -190,7 +197,7 @@ fn servo_settles_then_approaches_grasps_and_lifts() {
 
 #[test]
 fn an_error_above_the_threshold_restarts_the_settle_time() {
-    let sc = scenario("grasp-static", &[]);
+    let sc = scenario("grasp-static", &["task.track_s=0"]);
     let plan = Plan::new(&sc).unwrap();
     let mut task = Task::new(&sc, &plan).unwrap();
     let cube = sc.world_from_cube(0.0);
@@ -204,9 +211,9 @@ fn an_error_above_the_threshold_restarts_the_settle_time() {
         step(&mut task, &sc, &plan, k, pre, m);
         k += 1;
     }
-    // Settled from step 11 on: the approach starts settle_s later.
+    // Calm again from step 11 on: the approach starts settle_s / dt frames later.
     let settle_steps = (sc.task.settle_s / sc.dt).round() as usize;
-    assert_eq!(k, 11 + settle_steps + 1, "approach at step {}", k - 1);
+    assert_eq!(k - 1, 11 + settle_steps - 1, "approach at step {}", k - 1);
 }
 
 #[test]
@@ -257,12 +264,12 @@ fn an_assembly_runs_through_every_phase_to_the_seat() {
         k += 1;
     }
     assert_eq!(task.phase(), Phase::Insert);
-    let t0 = (k - 1) as f64 * sc.dt;
+    let k0 = k - 1;
     let seat = fixture * seat_plan.fixture_from_seat;
     let f = sc.fixture.as_ref().unwrap();
+    let profile = Profile::new(f.standoff_m, f.insert_speed, sc.task.closing_accel, sc.dt);
     while task.phase() == Phase::Insert && k < 2000 {
-        let standoff = (f.standoff_m - f.insert_speed * (k as f64 * sc.dt - t0)).max(0.0);
-        let rig = on_reference(&plan, &seat, standoff, seat_plan.target.turn);
+        let rig = on_reference(&plan, &seat, profile.remaining(k - k0), seat_plan.target.turn);
         step(&mut task, &sc, &plan, k, rig, &measure(&plan, &rig, &fixture, size));
         k += 1;
     }

@@ -27,6 +27,9 @@ pub struct Observation {
     /// when known. Without it the predictor assumes the commanded twists were executed, and
     /// attributes any difference (an arm at its acceleration limit, say) to the target.
     pub rig_twist: Option<Vector6<f64>>,
+    /// The target's velocity (m/s, rig frame) while this step's command acts, when the caller
+    /// models the target's world motion; the `world` predictor feeds it forward.
+    pub target_velocity: Option<Vector3<f64>>,
 }
 
 /// The desired features s* in both images and their depths Z* (in the rig frame).
@@ -257,8 +260,14 @@ pub struct ControllerConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum PredictorKind {
+    /// The measurements as they are.
     None,
+    /// The paper's recursive estimator per feature and image: filtering, latency cover, lost
+    /// frames bridged, and the target's image velocity from the image alone.
     Rls,
+    /// The same filter, with the target's image velocity computed from its world motion
+    /// (`Observation::target_velocity`, from a model of its tracked world path) where known.
+    World,
 }
 
 impl PredictorKind {
@@ -266,6 +275,7 @@ impl PredictorKind {
         match self {
             PredictorKind::None => "none",
             PredictorKind::Rls => "rls",
+            PredictorKind::World => "world",
         }
     }
 }
@@ -440,7 +450,7 @@ impl Ibvs {
             for i in 0..POINTS {
                 match self.config.predictor {
                     PredictorKind::None => used.s[c][i] = meas[i],
-                    PredictorKind::Rls => {
+                    PredictorKind::Rls | PredictorKind::World => {
                         let cfg = self.config.rls;
                         let latency = self.config.latency_frames;
                         let depth = self.depth[i];
@@ -462,14 +472,25 @@ impl Ibvs {
                             used.lost = true;
                             continue;
                         }
+                        // The target's own image motion: the filter's estimate, or the one its
+                        // world motion implies (a target moving at V moves the image as the
+                        // rig moving at −V would).
+                        let world = match (self.config.predictor, obs.target_velocity) {
+                            (PredictorKind::World, Some(v)) => Some(Vector6::new(-v.x, -v.y, -v.z, 0.0, 0.0, 0.0)),
+                            _ => None,
+                        };
+                        let target_velocity = |f: &FeatureFilter, p: Vector2<f64>| match &world {
+                            Some(twist) => camera_velocity(p, twist),
+                            None => f.target_velocity(),
+                        };
                         // Cover the capture-to-command latency: where the feature will be when
                         // this command starts to act.
                         let mut p = f.position();
                         for twist in &ahead {
-                            p += dt * (f.target_velocity() + camera_velocity(p, twist));
+                            p += dt * (target_velocity(f, p) + camera_velocity(p, twist));
                         }
                         used.s[c][i] = Some(p);
-                        used.ff[c][i] = f.target_velocity();
+                        used.ff[c][i] = target_velocity(f, p);
                     }
                 }
             }

@@ -12,7 +12,7 @@ use super::scenario::Scenario;
 use super::world::push_arm;
 use crate::render::Scene;
 use crate::robot::Chain;
-use crate::servo::{joints, FreeFlyer, JointConfig};
+use crate::servo::{exp_twist, joints, FreeFlyer, JointConfig};
 
 enum Kind {
     Arm { chain: Chain, rig_link: usize, flange_link: Option<usize>, q: Vec<f64>, dq: DVector<f64> },
@@ -80,6 +80,12 @@ impl Body {
             Kind::Arm { chain, rig_link, q, .. } => chain.forward_index(q, *rig_link),
             Kind::Free(flyer) => flyer.world_from_frame,
         }
+    }
+
+    /// Where the rig will be when a command decided now starts to act: the commands already
+    /// on their way (the latency queue) applied to where it is, as rig twists.
+    pub fn rig_at_effect(&self) -> Isometry3<f64> {
+        self.pending.iter().fold(self.world_from_rig(), |pose, twist| pose * exp_twist(twist, self.dt))
     }
 
     /// The rig's twist over the last control period, after the arm's limits.

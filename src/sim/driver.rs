@@ -44,7 +44,7 @@ pub fn run(
     let mut sim = Simulator::new(scenario.clone(), renderer, options.frames.is_some())?;
     let total = sim.steps();
     let mut records = Vec::with_capacity(if options.keep_every == 0 { 0 } else { total / options.keep_every + 1 });
-    let mut metrics = output::MetricsAccumulator::default();
+    let mut metrics = output::MetricsAccumulator::for_scenario(scenario);
     let mut frame_error: Option<String> = None;
     if let Some(log) = options.log.as_mut() {
         writeln!(log, "{}", output::csv_header())

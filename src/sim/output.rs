@@ -2,6 +2,7 @@
 //! keys and metrics of SPEC §10. Files are written to a temporary name and renamed, so an
 //! interrupted run never leaves a half-written result.
 
+use std::collections::VecDeque;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -9,31 +10,46 @@ use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
 use super::run::{Phase, RunOutcome, StepRecord};
-use super::scenario::Scenario;
+use super::scenario::{Scenario, TaskKind};
 use crate::servo::POINTS;
 
-/// SPEC §10's metrics, computed from the step records of the servo phase (the approach is blind
-/// by design: the cube leaves the cameras' view as the gripper closes in).
+/// The metrics of a run's servo phase (the visual servo on the cube: before a grasp's approach,
+/// or the whole of a tracking run), and of the whole run where they say so.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Metrics {
     pub converged: bool,
+    /// The first time after which the feature error stays ≤ 2 px to the end of the servo phase.
     pub convergence_time_s: Option<f64>,
+    /// The largest and the RMS feature error over the tracking window (the last `task.track_s`
+    /// of the servo phase); for every run whose servo phase lasts that long.
     pub max_tracking_error_px: Option<f64>,
+    pub rms_tracking_error_px: Option<f64>,
+    /// The largest increase of the rig's distance to the cube over its start value, m.
+    pub max_retreat_m: Option<f64>,
+    /// Over the whole run.
     pub max_joint_velocity_deg_s: Option<f64>,
     pub final_feature_error_px: Option<f64>,
+    /// Over the whole run: measured features against the exact projections.
     pub vision_rms_error_px: Option<f64>,
 }
 
-/// Feature error threshold of the convergence time (SPEC §10).
+/// Feature error threshold of the convergence time.
 pub const CONVERGED_PX: f64 = 2.0;
 
-/// SPEC §10's metrics over the steps of a run, fed one step at a time (so a long run need not
-/// keep its steps in memory).
-#[derive(Debug, Clone, Default)]
+/// The metrics over the steps of a run, fed one step at a time (so a long run need not keep its
+/// steps in memory; the tracking window is the one bounded buffer).
+#[derive(Debug, Clone)]
 pub struct MetricsAccumulator {
-    /// Start of the current stretch of servo steps at or below 2 px, and the largest error in it.
+    /// Steps in the tracking window.
+    window: usize,
+    /// The feature errors of the last `window` servo steps.
+    recent: VecDeque<f64>,
+    servo_steps: usize,
+    /// Start of the current stretch of servo steps at or below 2 px.
     since: Option<f64>,
-    max_since: f64,
+    /// The rig's distance to the cube at the first servo step, and the largest increase on it.
+    start_distance: Option<f64>,
+    retreat: f64,
     final_err: Option<f64>,
     max_dq: Option<f64>,
     sq: f64,
@@ -42,21 +58,45 @@ pub struct MetricsAccumulator {
 }
 
 impl MetricsAccumulator {
+    /// For a run whose tracking window is `track_s` of control periods `dt`.
+    pub fn new(track_s: f64, dt: f64) -> Self {
+        MetricsAccumulator {
+            window: ((track_s / dt).round() as usize).max(1),
+            recent: VecDeque::new(),
+            servo_steps: 0,
+            since: None,
+            start_distance: None,
+            retreat: 0.0,
+            final_err: None,
+            max_dq: None,
+            sq: 0.0,
+            n: 0,
+            steps: 0,
+        }
+    }
+
+    /// For a scenario's run.
+    pub fn for_scenario(sc: &Scenario) -> Self {
+        Self::new(sc.task.track_s, sc.dt)
+    }
+
     pub fn push(&mut self, r: &StepRecord) {
         self.steps += 1;
         if r.phase == Phase::Servo {
+            self.servo_steps += 1;
             self.final_err = Some(r.err_px);
             if r.err_px.is_finite() && r.err_px <= CONVERGED_PX {
-                match self.since {
-                    Some(_) => self.max_since = self.max_since.max(r.err_px),
-                    None => {
-                        self.since = Some(r.t);
-                        self.max_since = r.err_px;
-                    }
-                }
+                self.since.get_or_insert(r.t);
             } else {
                 self.since = None;
             }
+            self.recent.push_back(r.err_px);
+            if self.recent.len() > self.window {
+                self.recent.pop_front();
+            }
+            let d = (r.world_from_rig.translation.vector - r.world_from_cube.translation.vector).norm();
+            let d0 = *self.start_distance.get_or_insert(d);
+            self.retreat = self.retreat.max(d - d0);
         }
         for v in r.dq.iter().filter(|v| v.is_finite()) {
             let d = v.abs().to_degrees();
@@ -80,10 +120,18 @@ impl MetricsAccumulator {
     }
 
     pub fn metrics(&self) -> Metrics {
+        // The tracking window: the last `window` servo steps, when the servo phase lasted that
+        // long; frames with a feature missing have no error and are left out.
+        let tracked: Vec<f64> = self.recent.iter().copied().filter(|e| e.is_finite()).collect();
+        let full = self.servo_steps >= self.window && !tracked.is_empty();
+        let max = tracked.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let rms = (tracked.iter().map(|e| e * e).sum::<f64>() / tracked.len() as f64).sqrt();
         Metrics {
             converged: self.since.is_some(),
             convergence_time_s: self.since,
-            max_tracking_error_px: self.since.map(|_| self.max_since),
+            max_tracking_error_px: full.then_some(max),
+            rms_tracking_error_px: full.then_some(rms),
+            max_retreat_m: self.start_distance.map(|_| self.retreat),
             max_joint_velocity_deg_s: self.max_dq,
             final_feature_error_px: self.final_err.filter(|e| e.is_finite()),
             vision_rms_error_px: (self.n > 0).then(|| (self.sq / self.n as f64).sqrt()),
@@ -91,11 +139,54 @@ impl MetricsAccumulator {
     }
 }
 
-/// The metrics of a whole run (convergence is judged over the servo phase).
-pub fn metrics(records: &[StepRecord]) -> Metrics {
-    let mut m = MetricsAccumulator::default();
+/// The metrics of a whole run of `sc` (convergence is judged over the servo phase).
+pub fn metrics(sc: &Scenario, records: &[StepRecord]) -> Metrics {
+    let mut m = MetricsAccumulator::for_scenario(sc);
     records.iter().for_each(|r| m.push(r));
     m.metrics()
+}
+
+/// How a run ended, in a few words: "grasped", "placed", "tracking", "missed: 6.1 mm > 5 mm",
+/// "not converged", "lost at 3.2 s" (sweeps add "invalid: why" for a run that cannot start).
+pub fn outcome_text(sc: &Scenario, o: &RunOutcome, m: &Metrics) -> String {
+    let task = &sc.task;
+    let missed = |mm: f64, deg: f64, tol_mm: f64, tol_deg: f64, what: &str| {
+        if mm > tol_mm {
+            format!("{what}: {mm:.1} mm > {tol_mm} mm")
+        } else {
+            format!("{what}: {deg:.1}° > {tol_deg}°")
+        }
+    };
+    if let (Some(f), Some(_)) = (&sc.fixture, o.place_time_s) {
+        return if o.placed {
+            "placed".into()
+        } else {
+            let (mm, deg) = (
+                o.placement_position_error_mm.unwrap_or(f64::NAN),
+                o.placement_orientation_error_deg.unwrap_or(f64::NAN),
+            );
+            missed(mm, deg, f.tolerance_mm, f.tolerance_deg, "missed the seat")
+        };
+    }
+    if o.grasp_time_s.is_some() {
+        return match (o.grasped, task.kind) {
+            (true, TaskKind::Assemble) => "grasped, not placed".into(),
+            (true, _) => "grasped".into(),
+            (false, _) => {
+                let (mm, deg) =
+                    (o.grasp_position_error_mm.unwrap_or(f64::NAN), o.grasp_orientation_error_deg.unwrap_or(f64::NAN));
+                missed(mm, deg, task.grasp_tolerance_mm, task.grasp_tolerance_deg, "missed")
+            }
+        };
+    }
+    if let Some(t) = o.target_lost_s {
+        return format!("lost at {t:.1} s");
+    }
+    match (m.converged, task.kind) {
+        (true, TaskKind::Track) => "tracking".into(),
+        (true, _) => "converged, no grasp in time".into(),
+        (false, _) => "not converged".into(),
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -110,9 +201,13 @@ pub struct Summary {
     pub scenario: String,
     pub controller: String,
     pub predictor: String,
+    /// How the run ended ([`outcome_text`]).
+    pub outcome: String,
     pub converged: bool,
     pub convergence_time_s: Option<f64>,
     pub max_tracking_error_px: Option<f64>,
+    pub rms_tracking_error_px: Option<f64>,
+    pub max_retreat_m: Option<f64>,
     pub max_joint_velocity_deg_s: Option<f64>,
     pub final_feature_error_px: Option<f64>,
     pub vision_rms_error_px: Option<f64>,
@@ -153,9 +248,12 @@ impl Summary {
             scenario: scenario.name.clone(),
             controller: scenario.controller.kind.as_str().to_string(),
             predictor: scenario.controller.predictor.as_str().to_string(),
+            outcome: outcome_text(scenario, outcome, m),
             converged: m.converged,
             convergence_time_s: m.convergence_time_s,
             max_tracking_error_px: m.max_tracking_error_px,
+            rms_tracking_error_px: m.rms_tracking_error_px,
+            max_retreat_m: m.max_retreat_m,
             max_joint_velocity_deg_s: m.max_joint_velocity_deg_s,
             final_feature_error_px: m.final_feature_error_px,
             vision_rms_error_px: m.vision_rms_error_px,
@@ -215,9 +313,12 @@ const fn assembly(m: Metric) -> Metric {
 
 /// Every metric of a run, in the order of the CSV columns.
 pub const METRICS: &[Metric] = &[
+    metric("outcome", "outcome", "", 0),
     metric("converged", "converged", "", 0),
     metric("convergence_time_s", "convergence time", "s", 2),
     metric("max_tracking_error_px", "max tracking error", "px", 2),
+    metric("rms_tracking_error_px", "RMS tracking error", "px", 2),
+    metric("max_retreat_m", "max retreat", "m", 3),
     metric("max_joint_velocity_deg_s", "max joint velocity", "deg/s", 1),
     metric("final_feature_error_px", "", "px", 2),
     metric("vision_rms_error_px", "vision RMS", "px", 3),

@@ -176,8 +176,10 @@ impl<'r> Simulator<'r> {
         let cx = Context {
             sc,
             plan,
+            step: self.step,
             t,
             world_from_rig,
+            rig_at_effect: self.body.rig_at_effect(),
             executed: self.body.executed(),
             depth_true: exact.depth,
             err_px,

@@ -288,11 +288,16 @@ pub struct TaskSection {
     pub kind: TaskKind,
     /// Distance of the tool centre point above the cube's centre at the pre-grasp pose, m.
     pub standoff_m: f64,
-    /// The servo phase ends when the feature error stays ≤ this for `settle_s`.
+    /// The servo has settled when the feature error has stayed ≤ `converged_px` for `settle_s`;
+    /// a grasp's approach starts after it has then tracked the target for `track_s` (the
+    /// tracking window of the metrics).
     pub converged_px: f64,
     pub settle_s: f64,
+    pub track_s: f64,
     /// Speed of the final approach along the tool axis, m/s.
     pub approach_speed: f64,
+    /// Acceleration and braking of the closing motions (the approach, the insertion), m/s².
+    pub closing_accel: f64,
     /// The grasp succeeds when the tool centre point is within these of the grasp pose.
     pub grasp_tolerance_mm: f64,
     pub grasp_tolerance_deg: f64,
@@ -319,7 +324,9 @@ impl Default for TaskSection {
             standoff_m: 0.28,
             converged_px: 1.0,
             settle_s: 0.3,
+            track_s: 2.0,
             approach_speed: 0.25,
+            closing_accel: 1.0,
             grasp_tolerance_mm: 5.0,
             grasp_tolerance_deg: 3.0,
             start_offset: [0.06, 0.05, -0.14],
@@ -467,6 +474,8 @@ pub struct Scenario {
     pub robot: RobotSection,
     pub vision: VisionSection,
     pub controller: ControllerConfig,
+    /// The world track of the target and its motion model.
+    pub tracker: crate::sim::track::TrackerConfig,
     pub faults: FaultsSection,
     /// The fixture of an assembly task (none by default).
     pub fixture: Option<FixtureSection>,
@@ -529,6 +538,7 @@ impl Default for Scenario {
             robot: RobotSection::default(),
             vision: VisionSection::default(),
             controller: ControllerConfig::default(),
+            tracker: Default::default(),
             faults: FaultsSection::default(),
             fixture: None,
         }
@@ -725,11 +735,13 @@ impl Scenario {
         positive("task.approach_speed", self.task.approach_speed)?;
         positive("task.converged_px", self.task.converged_px)?;
         positive("task.cartesian_gain", self.task.cartesian_gain)?;
+        positive("task.closing_accel", self.task.closing_accel)?;
         positive("task.arrival_tolerance_mm", self.task.arrival_tolerance_mm)?;
         positive("task.arrival_tolerance_deg", self.task.arrival_tolerance_deg)?;
         positive("task.lift_m", self.task.lift_m)?;
         for (key, v) in [
             ("task.settle_s", self.task.settle_s),
+            ("task.track_s", self.task.track_s),
             ("task.closing_timeout_s", self.task.closing_timeout_s),
             ("task.lift_hold_s", self.task.lift_hold_s),
         ] {
@@ -790,6 +802,7 @@ impl Scenario {
             }
         }
         self.controller.validate().map_err(|m| bad("controller", "…".into(), &m))?;
+        self.tracker.validate().map_err(|m| bad("tracker", "…".into(), &m))?;
         Ok(())
     }
 

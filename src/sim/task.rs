@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 use super::plan::{cube_from_tcp, CornerPixels, Plan, ServoTarget};
 use super::run::SimError;
 use super::scenario::{Scenario, SourceKind, TaskKind};
-use super::track::CubeTrack;
+use super::track::{CubeTrack, MotionModel};
 use crate::servo::{Controller, Ibvs, Observation, PredictorKind, Stage, POINTS};
 use crate::vision::{FeatureSource, IdealSource, PixelPipeline, StereoMeasurement};
 
@@ -86,28 +86,95 @@ pub struct RunOutcome {
 }
 
 /// A closing motion along the tool axis (the grasp's approach, the insertion), from the pose
-/// where the servo converged.
+/// where the servo converged: the tool centre point comes down `profile` from its standoff.
 #[derive(Debug, Clone, Copy)]
 pub struct Closing {
-    pub t0: f64,
+    /// The step it started at.
+    pub k0: usize,
     pub world_from_rig_at_convergence: Isometry3<f64>,
+    pub profile: Profile,
 }
 
-/// A straight rise from where the gripper closed or opened.
+/// A straight rise from where the gripper closed or opened, from step `k0`.
 #[derive(Debug, Clone, Copy)]
 pub struct Rise {
-    pub t0: f64,
+    pub k0: usize,
     pub start: Isometry3<f64>,
+}
+
+/// A rest-to-rest motion over `distance` (m) with a trapezoidal speed profile (at most `speed`,
+/// accelerating and braking at `accel`), slowed just enough to end exactly on a frame: it is
+/// over after `steps` control periods, a count, never a float compared for equality.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Profile {
+    pub distance: f64,
+    pub speed: f64,
+    pub accel: f64,
+    pub dt: f64,
+    /// Frames until the motion is over.
+    pub steps: usize,
+    /// Time scale ≤ 1 that stretches the nominal profile onto `steps` frames.
+    scale: f64,
+}
+
+impl Profile {
+    pub fn new(distance: f64, speed: f64, accel: f64, dt: f64) -> Profile {
+        let nominal = if distance * accel <= speed * speed {
+            2.0 * (distance / accel).sqrt()
+        } else {
+            distance / speed + speed / accel
+        };
+        let steps = (nominal / dt).ceil().max(1.0) as usize;
+        Profile { distance, speed, accel, dt, steps, scale: nominal / (steps as f64 * dt) }
+    }
+
+    /// How far the motion has gone after `n` frames (the whole distance from `steps` on).
+    pub fn travelled(&self, n: usize) -> f64 {
+        if n >= self.steps {
+            return self.distance;
+        }
+        let tau = n as f64 * self.dt * self.scale;
+        let (v, a) = (self.speed.min((self.distance * self.accel).sqrt()), self.accel);
+        let t_ramp = v / a;
+        let t_end = self.steps as f64 * self.dt * self.scale;
+        let d = if tau < t_ramp {
+            0.5 * a * tau * tau
+        } else if tau <= t_end - t_ramp {
+            0.5 * a * t_ramp * t_ramp + v * (tau - t_ramp)
+        } else {
+            let left = t_end - tau;
+            self.distance - 0.5 * a * left * left
+        };
+        d.clamp(0.0, self.distance)
+    }
+
+    /// What is left of the distance after `n` frames: exactly zero from `steps` on.
+    pub fn remaining(&self, n: usize) -> f64 {
+        if n >= self.steps {
+            0.0
+        } else {
+            (self.distance - self.travelled(n)).max(0.0)
+        }
+    }
 }
 
 /// The phases with their data.
 #[derive(Debug, Clone, Copy)]
 enum State {
-    Servo { settled_since: Option<f64> },
+    /// `calm`: consecutive frames at or below `task.converged_px`; `tracked`: frames since the
+    /// error first stayed there for `task.settle_s` (the tracking hold).
+    Servo {
+        calm: usize,
+        tracked: Option<usize>,
+    },
     Approach(Closing),
     Lift(Rise),
-    Transfer { since: Option<f64> },
-    Place { settled_since: Option<f64> },
+    Transfer {
+        k0: usize,
+    },
+    Place {
+        calm: usize,
+    },
     Insert(Closing),
     Retreat(Rise),
     Done,
@@ -151,13 +218,13 @@ impl VisualServo {
             }
             SourceKind::Ideal => Box::new(IdealSource::new(sc.vision.ideal_noise_px, seed).map_err(SimError::Invalid)?),
         };
-        Ok(VisualServo { what, target, controller, source, track: CubeTrack::default(), lost: false })
+        Ok(VisualServo { what, target, controller, source, track: CubeTrack::new(sc.tracker), lost: false })
     }
 
     /// One step of the servo on `m`; records a change between tracking and lost as an event and
     /// says whether the face was lost at this step.
     fn servo(&mut self, cx: &Context, m: &StereoMeasurement, events: &mut Vec<(f64, String)>) -> (Command, bool) {
-        let obs = observation(cx, m);
+        let obs = observation(cx, m, &self.track);
         let out = self.controller.step(&obs, cx.sc.dt);
         let now_lost = out.stage == Stage::Lost;
         let was_lost = std::mem::replace(&mut self.lost, now_lost);
@@ -206,9 +273,14 @@ impl Command {
 pub struct Context<'a> {
     pub sc: &'a Scenario,
     pub plan: &'a Plan,
+    /// The step and its time (`step · dt`).
+    pub step: usize,
     pub t: f64,
     /// The rig where the controller believes it is (the robot description's `rig` frame).
     pub world_from_rig: Isometry3<f64>,
+    /// Where the rig will be when this step's command starts to act, after the latency: the
+    /// commands already on their way applied to `world_from_rig`.
+    pub rig_at_effect: Isometry3<f64>,
     /// The rig's twist over the last period, and the true depths (for the oracle depth policy).
     pub executed: Vector6<f64>,
     pub depth_true: [f64; POINTS],
@@ -219,13 +291,29 @@ pub struct Context<'a> {
 }
 
 /// Measured pixels to the controller's normalized coordinates (through its camera model).
-fn observation(cx: &Context, m: &StereoMeasurement) -> Observation {
-    let mut obs = Observation { true_depth: Some(cx.depth_true), rig_twist: Some(cx.executed), ..Default::default() };
+fn observation(cx: &Context, m: &StereoMeasurement, track: &CubeTrack) -> Observation {
+    let mut obs = Observation {
+        true_depth: Some(cx.depth_true),
+        rig_twist: Some(cx.executed),
+        target_velocity: target_velocity(cx, track),
+        ..Default::default()
+    };
     for i in 0..POINTS {
         obs.left[i] = m.left[i].and_then(|p| cx.plan.model_rig.left.normalized_from_pixel(p));
         obs.right[i] = m.right[i].and_then(|p| cx.plan.model_rig.right.normalized_from_pixel(p));
     }
     obs
+}
+
+/// The target's velocity in the rig frame over the period this step's command acts (its middle),
+/// from the world track's model; none before the model has enough history.
+fn target_velocity(cx: &Context, track: &CubeTrack) -> Option<Vector3<f64>> {
+    let fit = track.fit()?;
+    if fit.model == MotionModel::Constant && track.samples() < 3 {
+        return None;
+    }
+    let at = cx.t + (cx.sc.latency_frames as f64 + 0.5) * cx.sc.dt;
+    Some(cx.rig_at_effect.rotation.inverse() * fit.velocity(at))
 }
 
 fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (Vector3<f64>, Vector3<f64>) {
@@ -260,7 +348,7 @@ impl Task {
             ..Default::default()
         };
         Ok(Task {
-            state: State::Servo { settled_since: None },
+            state: State::Servo { calm: 0, tracked: None },
             cube,
             seat,
             tcp_from_cube: None,
@@ -313,91 +401,115 @@ impl Task {
 
     /// One step of the task on the measurement `m`: the command, and the phase changed when the
     /// phase's step says it ends. Also says whether the twist is to be held within the Cartesian
-    /// limits.
+    /// limits (the visual servo's and the transfer's; the closing motions and the lift follow
+    /// their own profiles).
     pub fn control(&mut self, cx: &Context, m: &StereoMeasurement) -> (Command, bool) {
+        let (sc, dt) = (cx.sc, cx.sc.dt);
+        let frames = |s: f64| (s / dt).round() as usize;
         let (command, next) = match self.state {
-            State::Servo { mut settled_since } => {
+            State::Servo { calm, tracked } => {
                 let (command, newly_lost) = self.cube.servo(cx, m, &mut self.outcome.events);
                 if newly_lost {
                     self.outcome.target_lost_s.get_or_insert(cx.t);
                 }
-                let settles = matches!(cx.sc.task.kind, TaskKind::Grasp | TaskKind::Assemble) && cx.can_grasp;
-                let next = if settles {
-                    settle(cx, &mut settled_since).map(State::Approach).or(Some(State::Servo { settled_since }))
-                } else {
-                    None
+                let calm = if cx.err_px <= sc.task.converged_px { calm + 1 } else { 0 };
+                let settled = calm >= frames(sc.task.settle_s).max(1);
+                // The tracking hold: counted from the first time the error settled; a lost
+                // target starts it over.
+                let tracked = match tracked {
+                    _ if cx.err_px.is_nan() => None,
+                    Some(n) => Some(n + 1),
+                    None if settled => Some(0),
+                    None => None,
                 };
-                (command, next)
+                let grasps = matches!(sc.task.kind, TaskKind::Grasp | TaskKind::Assemble) && cx.can_grasp;
+                let next = match tracked {
+                    Some(n) if grasps && settled && n >= frames(sc.task.track_s) => {
+                        State::Approach(self.closing(cx, sc.task.standoff_m, sc.task.approach_speed))
+                    }
+                    _ => State::Servo { calm, tracked },
+                };
+                (command, Some(next))
             }
             State::Approach(closing) => {
                 // While the cube is still in view of both cameras, keep refining its track.
                 self.cube.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig);
-                let task = &cx.sc.task;
-                let (twist, done) = closing_twist(
-                    cx,
-                    &self.cube,
-                    &closing,
-                    cx.sc.cube.size_m / 2.0,
-                    task.standoff_m,
-                    task.approach_speed,
-                );
-                let next = done.then_some(State::Lift(Rise { t0: cx.t, start: cx.world_from_rig }));
+                let (twist, done) = closing_twist(cx, &self.cube, &closing, sc.cube.size_m / 2.0);
+                let next = done.then_some(State::Lift(Rise { k0: cx.step, start: cx.world_from_rig }));
                 (Command::motion(twist, Phase::Approach), next)
             }
             State::Lift(rise) | State::Retreat(rise) => {
-                let task = &cx.sc.task;
-                let risen = cx.t - rise.t0 > task.lift_m / task.approach_speed + task.lift_hold_s;
+                let task = &sc.task;
+                let n = cx.step - rise.k0;
+                let risen = n >= frames(task.lift_m / task.approach_speed + task.lift_hold_s);
                 let next = risen.then(|| match self.state {
-                    State::Lift(_) if self.seat.is_some() && self.outcome.grasped => State::Transfer { since: None },
+                    State::Lift(_) if self.seat.is_some() && self.outcome.grasped => {
+                        State::Transfer { k0: cx.step + 1 }
+                    }
                     _ => State::Done,
                 });
-                let mut target = rise.start;
-                target.translation.vector.z += (task.approach_speed * (cx.t - rise.t0)).min(task.lift_m);
-                (Command::motion(cartesian_twist(cx, &target, Vector3::zeros()), self.phase()), next)
+                // The rise where this command acts (after the latency), and one frame on.
+                let at = |n: usize| {
+                    let mut target = rise.start;
+                    target.translation.vector.z += (task.approach_speed * n as f64 * dt).min(task.lift_m);
+                    target
+                };
+                let l = sc.latency_frames;
+                let (target, ahead) = (at(n + l), at(n + l + 1));
+                let ff = (ahead.translation.vector - target.translation.vector) / dt;
+                (Command::motion(cartesian_twist(cx, &target, ff), self.phase()), next)
             }
-            State::Transfer { since } => {
-                let t0 = since.unwrap_or(cx.t);
-                let f = cx.sc.fixture.as_ref().expect("an assembly has a fixture");
+            State::Transfer { k0 } => {
+                let f = sc.fixture.as_ref().expect("an assembly has a fixture");
                 let target = cx.plan.seat.as_ref().expect("an assembly has a seat").world_from_rig_preplace;
                 let (ep, er) = pose_error(&cx.world_from_rig, &target);
                 let next = if ep.norm() < f.transfer_tolerance_mm / 1000.0
                     && er.norm() < f.transfer_tolerance_deg.to_radians()
                 {
-                    State::Place { settled_since: None }
-                } else if cx.t - t0 > f.transfer_timeout_s {
-                    State::Done
+                    Some(State::Place { calm: 0 })
+                } else if cx.step.saturating_sub(k0) >= frames(f.transfer_timeout_s) {
+                    Some(State::Done)
                 } else {
-                    State::Transfer { since: Some(t0) }
+                    None
                 };
                 let twist = match next {
-                    State::Done => Vector6::zeros(),
+                    Some(State::Done) => Vector6::zeros(),
                     _ => cartesian_twist(cx, &target, Vector3::zeros()),
                 };
-                (Command::motion(twist, Phase::Transfer), Some(next))
+                (Command::motion(twist, Phase::Transfer), next)
             }
-            State::Place { mut settled_since } => {
+            State::Place { calm } => {
                 let seat = self.seat.as_mut().expect("placing");
                 let (command, _) = seat.servo(cx, m, &mut self.outcome.events);
-                let next = settle(cx, &mut settled_since).map(State::Insert).or(Some(State::Place { settled_since }));
-                (command, next)
+                let calm = if cx.err_px <= sc.task.converged_px { calm + 1 } else { 0 };
+                let next = if calm >= frames(sc.task.settle_s).max(1) {
+                    let f = sc.fixture.as_ref().expect("an assembly has a fixture");
+                    State::Insert(self.closing(cx, f.standoff_m, f.insert_speed))
+                } else {
+                    State::Place { calm }
+                };
+                (command, Some(next))
             }
             State::Insert(closing) => {
                 let seat = self.seat.as_mut().expect("inserting");
                 seat.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig);
-                let f = cx.sc.fixture.as_ref().expect("an assembly has a fixture");
-                let (twist, done) =
-                    closing_twist(cx, seat, &closing, -cx.sc.cube.size_m / 2.0, f.standoff_m, f.insert_speed);
-                let next = done.then_some(State::Retreat(Rise { t0: cx.t, start: cx.world_from_rig }));
+                let (twist, done) = closing_twist(cx, seat, &closing, -sc.cube.size_m / 2.0);
+                let next = done.then_some(State::Retreat(Rise { k0: cx.step, start: cx.world_from_rig }));
                 (Command::motion(twist, Phase::Insert), next)
             }
             State::Done => (Command::motion(Vector6::zeros(), Phase::Done), None),
         };
+        let servoing = matches!(self.state, State::Servo { .. } | State::Place { .. } | State::Transfer { .. });
         if let Some(next) = next {
             self.enter(cx, next);
         }
-        // The visual servo's twist is held within the Cartesian limits (the closing motions and
-        // the lift follow their own speed). Decided on the phase the step ends in.
-        (command, matches!(self.phase(), Phase::Servo | Phase::Place | Phase::Transfer))
+        (command, servoing)
+    }
+
+    /// A closing motion that starts now, from where the vision says the face is.
+    fn closing(&self, cx: &Context, standoff_m: f64, speed: f64) -> Closing {
+        let profile = Profile::new(standoff_m, speed, cx.sc.task.closing_accel, cx.sc.dt);
+        Closing { k0: cx.step, world_from_rig_at_convergence: cx.world_from_rig, profile }
     }
 
     /// Enters `next`: what a phase change records and judges (the grasp, the placement).
@@ -525,60 +637,39 @@ impl Task {
     }
 }
 
-/// The settle check of a visual servo: the error has stayed at or below `task.converged_px`
-/// for `task.settle_s`. Returns the closing motion to start from here when it has.
-fn settle(cx: &Context, settled_since: &mut Option<f64>) -> Option<Closing> {
-    let task = &cx.sc.task;
-    if cx.err_px <= task.converged_px {
-        let since = *settled_since.get_or_insert(cx.t);
-        if cx.t - since >= task.settle_s {
-            // Start the closing motion from where the vision says the face is.
-            return Some(Closing { t0: cx.t, world_from_rig_at_convergence: cx.world_from_rig });
-        }
-    } else {
-        *settled_since = None;
-    }
-    None
-}
-
-/// A Cartesian servo of the rig onto a reference pose moving at `ff_world` (m/s, world frame).
+/// A Cartesian servo of the rig onto a reference pose moving at `ff_world` (m/s, world frame):
+/// both taken where the command acts, against the rig predicted for then (like with like).
 fn cartesian_twist(cx: &Context, world_from_rig_ref: &Isometry3<f64>, ff_world: Vector3<f64>) -> Vector6<f64> {
     let gain = cx.sc.task.cartesian_gain;
-    let (ep, er) = pose_error(&cx.world_from_rig, world_from_rig_ref);
+    let (ep, er) = pose_error(&cx.rig_at_effect, world_from_rig_ref);
     let v_world = ep * gain + ff_world;
     let w_world = er * gain;
-    let r = cx.world_from_rig.rotation.inverse();
+    let r = cx.rig_at_effect.rotation.inverse();
     let (v, w) = (r * v_world, r * w_world);
     Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z)
 }
 
 /// The closing motion on `servo`'s face (the cube, or the seat): the tool centre point comes
-/// down along the tool axis at `speed` from `standoff_m` above the object, which is where its
-/// predicted motion puts it when the command acts. Also says whether the motion is over.
-fn closing_twist(
-    cx: &Context,
-    servo: &VisualServo,
-    closing: &Closing,
-    top_above_origin: f64,
-    standoff_m: f64,
-    speed: f64,
-) -> (Vector6<f64>, bool) {
-    let (sc, t) = (cx.sc, cx.t);
-    let dt = sc.dt;
-    // Aim where the object will be when this command acts (after the latency).
-    let lead = (sc.latency_frames as f64 + 1.0) * dt;
-    let pred = servo.predicted(cx, closing, top_above_origin, t + lead);
-    let next = servo.predicted(cx, closing, top_above_origin, t + lead + dt);
-    let standoff = (standoff_m - speed * (t - closing.t0)).max(0.0);
-    let v = (next.translation.vector - pred.translation.vector) / dt;
+/// down the tool axis along `closing.profile`, over the object where its predicted motion puts
+/// it. The reference is taken at the time the command acts and compared with the rig predicted
+/// for then. The motion is over when the profile has run out (a count of frames) and the rig is
+/// on its reference, or `task.closing_timeout_s` later.
+fn closing_twist(cx: &Context, servo: &VisualServo, closing: &Closing, top_above_origin: f64) -> (Vector6<f64>, bool) {
+    let (sc, dt) = (cx.sc, cx.sc.dt);
+    let n = cx.step - closing.k0;
     let rig_from_tcp = cx.plan.rig_from_tcp;
-    let world_from_rig_ref = pred * cube_from_tcp(standoff, servo.target.turn) * rig_from_tcp.inverse();
-    let axis = world_from_rig_ref.rotation * (rig_from_tcp.rotation * Vector3::z());
-    let closing_speed = if standoff > 0.0 { speed } else { 0.0 };
-    let twist = cartesian_twist(cx, &world_from_rig_ref, v + axis * closing_speed);
-    let (ep, er) = pose_error(&cx.world_from_rig, &world_from_rig_ref);
+    let reference = |m: usize| {
+        let at = (closing.k0 + m) as f64 * dt;
+        let object = servo.predicted(cx, closing, top_above_origin, at);
+        object * cube_from_tcp(closing.profile.remaining(m), servo.target.turn) * rig_from_tcp.inverse()
+    };
+    let l = sc.latency_frames;
+    let (acting, ahead) = (reference(n + l), reference(n + l + 1));
+    let twist = cartesian_twist(cx, &acting, (ahead.translation.vector - acting.translation.vector) / dt);
+    let (ep, er) = pose_error(&cx.world_from_rig, &reference(n));
     let arrived =
         ep.norm() < sc.task.arrival_tolerance_mm / 1000.0 && er.norm() < sc.task.arrival_tolerance_deg.to_radians();
-    let timeout = t - closing.t0 > standoff_m / speed + sc.task.closing_timeout_s;
-    (twist, standoff == 0.0 && (arrived || timeout))
+    let over = closing.profile.steps;
+    let timeout = over + (sc.task.closing_timeout_s / dt).round() as usize;
+    (twist, n >= timeout || (n >= over && arrived))
 }

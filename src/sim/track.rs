@@ -1,30 +1,225 @@
 //! The world track of a servo's target: the centre of its top face, triangulated from each
-//! stereo measurement, and the prediction of where it will be.
+//! stereo measurement over the last seconds, and a motion model fitted to it that predicts
+//! where the target will be and how fast it moves.
+//!
+//! The models: constant (a target at rest), constant velocity, constant acceleration, and a
+//! sinusoid of estimated frequency (an oscillating or circling target; each axis its own
+//! amplitude and phase, one frequency). With `model = "auto"` each candidate (a model fitted
+//! over the whole window or only its recent part) is scored by how well it predicted the last
+//! `validation_s` from the samples before them, and the best one is refitted on everything up
+//! to now. The fit is made once per new sample; predictions only evaluate it.
 
 use std::collections::VecDeque;
 
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::camera::StereoRig;
 use crate::servo::POINTS;
 use crate::vision::StereoMeasurement;
 
-/// World-frame position of a face's centre, with a least-squares polynomial over a sliding window
-/// of the last samples, to predict where it will be.
-#[derive(Debug, Clone, Default)]
+/// A motion model of the tracked target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionModel {
+    /// Chosen per step by how well each model predicted the recent past.
+    Auto,
+    Constant,
+    Velocity,
+    Acceleration,
+    Sinusoid,
+}
+
+impl MotionModel {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            MotionModel::Auto => "auto",
+            MotionModel::Constant => "constant",
+            MotionModel::Velocity => "velocity",
+            MotionModel::Acceleration => "acceleration",
+            MotionModel::Sinusoid => "sinusoid",
+        }
+    }
+}
+
+/// How the world track is kept and modelled (`[tracker]` in a scenario).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackerConfig {
+    /// Seconds of history the models are fitted to.
+    pub window_s: f64,
+    /// The recent past, in seconds, that each candidate model must predict to be chosen.
+    pub validation_s: f64,
+    pub model: MotionModel,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig { window_s: 6.0, validation_s: 0.4, model: MotionModel::Auto }
+    }
+}
+
+impl TrackerConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.window_s.is_finite() && self.window_s > 0.0 && self.window_s <= 600.0) {
+            return Err(format!("tracker.window_s = {} must lie in (0, 600] s", self.window_s));
+        }
+        if !(self.validation_s.is_finite() && self.validation_s > 0.0 && self.validation_s < self.window_s) {
+            return Err(format!(
+                "tracker.validation_s = {} must be positive and shorter than tracker.window_s = {}",
+                self.validation_s, self.window_s
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A fitted model: p(τ) = Σ coef_k · basis_k(τ), τ = time − `t_ref`, per axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fit {
+    pub model: MotionModel,
+    /// Angular frequency of the sinusoid, rad/s (0 for the polynomials).
+    pub omega: f64,
+    t_ref: f64,
+    coef: [Vector3<f64>; 3],
+    terms: usize,
+}
+
+impl Fit {
+    fn basis(model: MotionModel, omega: f64, tau: f64) -> [f64; 3] {
+        match model {
+            MotionModel::Sinusoid => [1.0, (omega * tau).sin(), (omega * tau).cos()],
+            _ => [1.0, tau, tau * tau],
+        }
+    }
+
+    fn basis_rate(model: MotionModel, omega: f64, tau: f64) -> [f64; 3] {
+        match model {
+            MotionModel::Sinusoid => [0.0, omega * (omega * tau).cos(), -omega * (omega * tau).sin()],
+            _ => [0.0, 1.0, 2.0 * tau],
+        }
+    }
+
+    /// The position at time `t`.
+    pub fn position(&self, t: f64) -> Vector3<f64> {
+        let b = Self::basis(self.model, self.omega, t - self.t_ref);
+        (0..self.terms).map(|k| self.coef[k] * b[k]).sum()
+    }
+
+    /// The velocity at time `t`, m/s.
+    pub fn velocity(&self, t: f64) -> Vector3<f64> {
+        let b = Self::basis_rate(self.model, self.omega, t - self.t_ref);
+        (0..self.terms).map(|k| self.coef[k] * b[k]).sum()
+    }
+}
+
+fn terms(model: MotionModel) -> usize {
+    match model {
+        MotionModel::Constant => 1,
+        MotionModel::Velocity => 2,
+        _ => 3,
+    }
+}
+
+/// Least squares of `samples` on the model's basis (τ = t − t_ref); the residual sum of squares.
+fn fit_with(samples: &[(f64, Vector3<f64>)], model: MotionModel, omega: f64, t_ref: f64) -> Option<(Fit, f64)> {
+    let n = terms(model);
+    if samples.len() < n + 1 {
+        return None;
+    }
+    let mut ata = Matrix3::<f64>::zeros();
+    let mut atb = [Vector3::<f64>::zeros(); 3];
+    let mut ptp = 0.0;
+    for (t, p) in samples {
+        ptp += p.norm_squared();
+        let b = Fit::basis(model, omega, t - t_ref);
+        for i in 0..n {
+            for j in 0..n {
+                ata[(i, j)] += b[i] * b[j];
+            }
+            atb[i] += p * b[i];
+        }
+    }
+    for i in n..3 {
+        ata[(i, i)] = 1.0;
+    }
+    let inv = ata.try_inverse()?;
+    let mut coef = [Vector3::zeros(); 3];
+    for (i, c) in coef.iter_mut().enumerate().take(n) {
+        *c = (0..n).map(|j| atb[j] * inv[(i, j)]).sum();
+    }
+    let fit = Fit { model, omega, t_ref, coef, terms: n };
+    // The residual from the normal equations: |p|² − coefᵀ·Aᵀp, summed over the axes.
+    let rss = ptp - (0..n).map(|i| coef[i].dot(&atb[i])).sum::<f64>();
+    rss.is_finite().then_some((fit, rss.max(0.0)))
+}
+
+/// The best fit of `model` to `samples` (for the sinusoid, over its frequency).
+fn fit(samples: &[(f64, Vector3<f64>)], model: MotionModel) -> Option<Fit> {
+    let t_ref = samples.last()?.0;
+    if model != MotionModel::Sinusoid {
+        return fit_with(samples, model, 0.0, t_ref).map(|f| f.0);
+    }
+    // The frequency: a coarse log-spaced search from a quarter period per window up to 3 Hz,
+    // then golden-section refinement around the best.
+    let span = t_ref - samples.first()?.0;
+    if span <= 0.0 {
+        return None;
+    }
+    let (lo, hi) = ((std::f64::consts::FRAC_PI_2 / span).min(6.0), 2.0 * std::f64::consts::PI * 3.0);
+    let rss = |w: f64| fit_with(samples, model, w, t_ref).map_or(f64::INFINITY, |f| f.1);
+    let grid: Vec<f64> = (0..28).map(|k| lo * (hi / lo).powf(k as f64 / 27.0)).collect();
+    let scores: Vec<f64> = grid.iter().map(|&w| rss(w)).collect();
+    let best = (0..grid.len()).min_by(|&a, &b| scores[a].total_cmp(&scores[b]))?;
+    let (mut a, mut b) = (grid[best.saturating_sub(1)], grid[(best + 1).min(grid.len() - 1)]);
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (rss(c), rss(d));
+    for _ in 0..18 {
+        if fc < fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - g * (b - a);
+            fc = rss(c);
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + g * (b - a);
+            fd = rss(d);
+        }
+    }
+    fit_with(samples, model, 0.5 * (a + b), t_ref).map(|f| f.0)
+}
+
+/// World-frame position of a face's centre over the last `window_s`, and its fitted model.
+#[derive(Debug, Clone)]
 pub struct CubeTrack {
+    config: TrackerConfig,
     samples: VecDeque<(f64, Vector3<f64>)>,
+    fit: Option<Fit>,
+}
+
+impl Default for CubeTrack {
+    fn default() -> Self {
+        CubeTrack::new(TrackerConfig::default())
+    }
 }
 
 impl CubeTrack {
-    /// Samples the fit uses (0.28 s at 50 Hz).
-    const WINDOW: usize = 15;
+    pub fn new(config: TrackerConfig) -> CubeTrack {
+        CubeTrack { config, samples: VecDeque::new(), fit: None }
+    }
 
+    /// Adds a sample and refits the model.
     pub fn push(&mut self, t: f64, p: Vector3<f64>) {
         self.samples.push_back((t, p));
-        while self.samples.len() > Self::WINDOW {
+        while self.samples.front().is_some_and(|(t0, _)| t - t0 > self.config.window_s) {
             self.samples.pop_front();
         }
+        self.fit = self.refit();
+    }
+
+    /// Samples in the window.
+    pub fn samples(&self) -> usize {
+        self.samples.len()
     }
 
     /// When the face was last seen whole.
@@ -32,34 +227,63 @@ impl CubeTrack {
         self.samples.back().map(|s| s.0)
     }
 
-    /// The predicted position at time `t` (a quadratic fit from ten samples on, a line from
-    /// three, the last sample before that).
+    /// The model in use (None before the first sample).
+    pub fn fit(&self) -> Option<&Fit> {
+        self.fit.as_ref()
+    }
+
+    fn refit(&self) -> Option<Fit> {
+        let samples: Vec<(f64, Vector3<f64>)> = self.samples.iter().copied().collect();
+        let t_last = samples.last()?.0;
+        let constant = || fit(&samples, MotionModel::Constant);
+        if samples.len() < 3 {
+            return constant();
+        }
+        let fixed = match self.config.model {
+            MotionModel::Auto => None,
+            m => Some(m),
+        };
+        if let Some(m) = fixed {
+            return fit(&samples, m).or_else(constant);
+        }
+        // Candidates: each model over the whole window and over its recent part, scored by
+        // their forecast of the last validation_s from what came before.
+        let h = self.config.validation_s;
+        let split = samples.partition_point(|(t, _)| *t <= t_last - h);
+        let (past, recent) = samples.split_at(split);
+        if recent.len() < 3 || past.len() < 4 {
+            return fit(&samples, MotionModel::Velocity).or_else(constant);
+        }
+        let past_end = past.last().expect("not empty").0;
+        let models = [MotionModel::Constant, MotionModel::Velocity, MotionModel::Acceleration, MotionModel::Sinusoid];
+        let windows = [self.config.window_s, 1.0_f64.min(self.config.window_s), 0.3_f64.min(self.config.window_s)];
+        let mut best: Option<(f64, MotionModel, f64)> = None;
+        for model in models {
+            for &w in &windows {
+                if model == MotionModel::Sinusoid && w < self.config.window_s {
+                    continue;
+                }
+                let start = past.partition_point(|(t, _)| *t < past_end - w);
+                let Some(f) = fit(&past[start..], model) else { continue };
+                let score: f64 = recent.iter().map(|(t, p)| (f.position(*t) - p).norm_squared()).sum();
+                if best.as_ref().is_none_or(|b| score < b.0) {
+                    best = Some((score, model, w));
+                }
+            }
+        }
+        let (_, model, w) = best?;
+        let start = samples.partition_point(|(t, _)| *t < t_last - w);
+        fit(&samples[start..], model).or_else(constant)
+    }
+
+    /// The predicted position at time `t`.
     pub fn predict(&self, t: f64) -> Option<Vector3<f64>> {
-        let n = self.samples.len();
-        let (t_last, p_last) = *self.samples.back()?;
-        if n < 3 {
-            return Some(p_last);
-        }
-        // Fit p(τ) = a + b·τ + c·τ² with τ = time − t_last, per axis.
-        let degree = if n >= 10 { 3 } else { 2 };
-        let mut m = nalgebra::DMatrix::<f64>::zeros(n, degree);
-        let mut y = nalgebra::DMatrix::<f64>::zeros(n, 3);
-        for (k, (ts, p)) in self.samples.iter().enumerate() {
-            let tau = ts - t_last;
-            for d in 0..degree {
-                m[(k, d)] = tau.powi(d as i32);
-            }
-            for a in 0..3 {
-                y[(k, a)] = p[a];
-            }
-        }
-        let coef = m.clone().svd(true, true).solve(&y, 1e-12).ok()?;
-        let tau = t - t_last;
-        let mut out = Vector3::zeros();
-        for a in 0..3 {
-            out[a] = (0..degree).map(|d| coef[(d, a)] * tau.powi(d as i32)).sum();
-        }
-        Some(out)
+        self.fit.map(|f| f.position(t))
+    }
+
+    /// The predicted velocity at time `t` (world frame, m/s).
+    pub fn velocity(&self, t: f64) -> Option<Vector3<f64>> {
+        self.fit.map(|f| f.velocity(t))
     }
 
     /// Triangulates a top face's corners (through the camera model `rig`) and, when all four
