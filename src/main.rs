@@ -256,13 +256,16 @@ fn run(common: &Common, frames: bool) -> Result<()> {
     Ok(())
 }
 
-/// The five configurations of the comparison (SPEC §8 and the switched controller).
-pub const CONFIGURATIONS: [(ControllerKind, PredictorKind); 5] = [
+/// The configurations of the comparison: the paper's four (Table 1), the switched law with the
+/// paper's predictor, and the stereo and switched laws with the world-track predictor.
+pub const CONFIGURATIONS: [(ControllerKind, PredictorKind); 7] = [
     (ControllerKind::Mono, PredictorKind::None),
     (ControllerKind::Stereo, PredictorKind::None),
     (ControllerKind::Mono, PredictorKind::Rls),
     (ControllerKind::Stereo, PredictorKind::Rls),
     (ControllerKind::Switched, PredictorKind::Rls),
+    (ControllerKind::Stereo, PredictorKind::World),
+    (ControllerKind::Switched, PredictorKind::World),
 ];
 
 fn compare(common: &Common) -> Result<()> {
@@ -289,8 +292,8 @@ fn compare(common: &Common) -> Result<()> {
         driver::write_plots(&sub, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
         rows.push(finished.summary);
     }
-    let table = stereo_servo::sim::compare::markdown(&rows);
-    println!("{table}");
+    println!("{}", stereo_servo::sim::compare::table1(&rows));
+    println!("{}", stereo_servo::sim::compare::markdown(&rows));
     stereo_servo::sim::compare::write(&dir, &rows)?;
     println!("wrote {}", dir.display());
     Ok(())

@@ -46,7 +46,7 @@ fn the_assemble_scenario_puts_the_moving_cube_on_the_seat() {
     let Some(mut r) = common::gpu::renderer() else { return };
     let (s, f) = run(&[], Some(&mut r));
     let m = &f.summary;
-    assert_eq!((m.controller.as_str(), m.predictor.as_str()), ("switched", "rls"));
+    assert_eq!((m.controller.as_str(), m.predictor.as_str()), ("switched", "world"));
     assert!(m.grasped, "{:?}", m.events);
     assert!(m.placed, "{:?}", m.events);
     let (mm, deg) = (m.placement_position_error_mm.unwrap(), m.placement_orientation_error_deg.unwrap());

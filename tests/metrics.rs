@@ -67,7 +67,9 @@ fn the_outcome_names_how_a_run_ended() {
     let m = metrics(&sc, &[record(0.0, Phase::Servo, 0.5, 0.3)]);
     let mut o = RunOutcome::default();
     assert_eq!(outcome_text(&sc, &o, &m), "converged, no grasp in time");
-    o.target_lost_s = Some(3.21);
+    o.target_lost_s = Some(1.0);
+    assert_eq!(outcome_text(&sc, &o, &m), "converged, no grasp in time", "lost once and found again");
+    o.lost_since = Some(3.21);
     assert_eq!(outcome_text(&sc, &o, &m), "lost at 3.2 s");
     o.grasp_time_s = Some(5.0);
     o.grasp_position_error_mm = Some(6.13);
@@ -83,6 +85,9 @@ fn the_outcome_names_how_a_run_ended() {
     let track = Scenario::load("track-circle", &[]).unwrap();
     assert_eq!(outcome_text(&track, &RunOutcome::default(), &m), "tracking");
 }
+
+/// A target's position over time.
+type Path = Box<dyn Fn(f64) -> Vector3<f64>>;
 
 /// Positions of a target on a path, sampled at 50 Hz for `seconds`, with `noise` m of
 /// deterministic jitter.
@@ -101,7 +106,7 @@ fn samples(path: &dyn Fn(f64) -> Vector3<f64>, seconds: f64, noise: f64) -> Vec<
 #[test]
 fn each_motion_model_predicts_its_own_kind_of_motion_and_auto_finds_it() {
     let w = 2.0 * std::f64::consts::PI * 0.1273;
-    let paths: [(&str, Box<dyn Fn(f64) -> Vector3<f64>>, MotionModel); 5] = [
+    let paths: [(&str, Path, MotionModel); 5] = [
         ("static", Box::new(|_| Vector3::new(0.5, 0.0, 0.025)), MotionModel::Constant),
         ("linear", Box::new(|t| Vector3::new(0.5 + 0.03 * t, -0.02 * t, 0.025)), MotionModel::Velocity),
         ("accelerating", Box::new(|t| Vector3::new(0.5 + 0.01 * t * t, 0.0, 0.025)), MotionModel::Acceleration),

@@ -383,3 +383,44 @@ fn a_feature_source_of_ones_own_closes_the_loop() {
     let own = PixelPipeline::new(model, scenario.vision.detector, scenario.vision.row_tolerance_px);
     assert!(sim.set_feature_source(Box::new(own)).is_err());
 }
+
+/// The approach brakes onto the grasp pose: the tool centre point never goes below it, and the
+/// gripper closes as the profile ends, whatever frame the approach started on.
+#[test]
+fn the_approach_lands_on_the_grasp_pose_from_any_start_frame() {
+    use stereo_servo::sim::run::Phase;
+    for settle in [1.0, 1.02, 1.04, 1.06, 1.08, 1.10] {
+        for name in ["grasp-static", "grasp-moving"] {
+            let set = [format!("task.settle_s={settle}"), "vision.source=\"ideal\"".to_string()];
+            let sc = Scenario::load(name, &set).unwrap();
+            let plan = stereo_servo::sim::plan::Plan::new(&sc).unwrap();
+            let f = driver::run(&sc, None, RunOptions::default()).unwrap();
+            let s = &f.summary;
+            assert!(s.grasped, "{name}, settle {settle}: {:?}", s.events);
+            assert!(s.grasp_position_error_mm.unwrap() < 1.0, "{name}: {:?}", s.grasp_position_error_mm);
+            let profile = stereo_servo::sim::task::Profile::new(
+                sc.task.standoff_m,
+                sc.task.approach_speed,
+                sc.task.closing_accel,
+                sc.dt,
+            );
+            let frames = ((s.grasp_time_s.unwrap() - s.approach_started_s.unwrap()) / sc.dt).round() as usize;
+            assert_eq!(frames, profile.steps, "{name}, settle {settle}");
+            // The tool centre point's height above the cube's centre, over the approach.
+            let lowest = f
+                .records
+                .iter()
+                .filter(|r| r.phase == Phase::Approach)
+                .map(|r| {
+                    let tcp = r.world_from_rig * plan.rig_from_tcp;
+                    (tcp.translation.vector - r.world_from_cube.translation.vector).z
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                lowest > -0.5e-3,
+                "{name}, settle {settle}: the tool went {:.2} mm below the grasp pose",
+                -lowest * 1e3
+            );
+        }
+    }
+}

@@ -33,9 +33,9 @@ fn measure(
 
 fn row(m: &StereoMeasurement) -> [[f64; 4]; 4] {
     let mut r = [[f64::NAN; 4]; 4];
-    for i in 0..4 {
-        if let (Some(l), Some(rr)) = (m.left[i], m.right[i]) {
-            r[i] = [l.x, l.y, rr.x, rr.y];
+    for (row, (l, rr)) in r.iter_mut().zip(m.left.iter().zip(&m.right)) {
+        if let (Some(l), Some(rr)) = (l, rr) {
+            *row = [l.x, l.y, rr.x, rr.y];
         }
     }
     r
@@ -204,7 +204,7 @@ fn an_error_above_the_threshold_restarts_the_settle_time() {
     let pre = cube * plan.cube.object_from_rig_goal;
     let exact = measure(&plan, &pre, &cube, sc.cube.size_m);
     let mut off = exact.clone();
-    off.left[0] = off.left[0].map(|p| p + Vector3::new(1.5, 0.0, 0.0).xy());
+    off.left[0] = off.left[0].map(|p| p + Vector3::new(2.5, 0.0, 0.0).xy());
     let mut k = 0;
     while task.phase() == Phase::Servo && k < 100 {
         let m = if k == 10 { &off } else { &exact };
@@ -316,4 +316,58 @@ fn the_controller_latency_is_set_in_one_place() {
     assert!(e.contains("controller.latency_frames") && e.contains("top-level `latency_frames`"), "{e}");
     let text = "name = \"x\"\n[controller]\nlatency_frames = 3\n";
     assert!(Scenario::parse(text, "x.toml", &[]).is_err());
+}
+
+#[test]
+fn the_closing_profile_ends_on_a_frame_within_its_speed_and_acceleration() {
+    for (distance, speed, accel, dt) in
+        [(0.28, 0.25, 1.0, 0.02), (0.25, 0.1, 1.0, 0.02), (0.01, 0.25, 1.0, 0.02), (0.3, 0.2, 0.5, 1.0 / 30.0)]
+    {
+        let p = Profile::new(distance, speed, accel, dt);
+        assert_eq!(p.remaining(0), distance);
+        assert_eq!(p.remaining(p.steps), 0.0, "exactly zero on its last frame");
+        assert!(p.remaining(p.steps - 1) > 0.0, "not over a frame early");
+        let travelled: Vec<f64> = (0..=p.steps + 2).map(|n| p.travelled(n)).collect();
+        for w in travelled.windows(3) {
+            let (v0, v1) = ((w[1] - w[0]) / dt, (w[2] - w[1]) / dt);
+            assert!(v0 >= -1e-12 && v0 <= speed + 1e-9, "speed {v0}");
+            assert!((v1 - v0).abs() / dt <= accel * 1.0001 + 1e-9, "acceleration {}", (v1 - v0) / dt);
+        }
+        // At rest at both ends: the first and the last frame move at most a·dt²/2.
+        assert!(travelled[1] <= 0.5 * accel * dt * dt * 1.0001);
+        assert!(distance - travelled[p.steps - 1] <= 0.5 * accel * dt * dt * 1.0001);
+    }
+}
+
+#[test]
+fn the_grasp_fires_on_every_start_step() {
+    // The servo settles at a different frame in each run (a large error for `late` frames
+    // first): the gripper must close on the frame the closing profile ends, whatever the start.
+    let sc = scenario("grasp-static", &["task.track_s=0.1"]);
+    let plan = Plan::new(&sc).unwrap();
+    let cube = sc.world_from_cube(0.0);
+    let pre = cube * plan.cube.object_from_rig_goal;
+    let exact = measure(&plan, &pre, &cube, sc.cube.size_m);
+    let mut far = exact.clone();
+    far.left[1] = far.left[1].map(|p| p + Vector3::new(0.0, 9.0, 0.0).xy());
+    let profile = Profile::new(sc.task.standoff_m, sc.task.approach_speed, sc.task.closing_accel, sc.dt);
+    let settle = (sc.task.settle_s / sc.dt).round() as usize;
+    let track = (sc.task.track_s / sc.dt).round() as usize;
+    for late in 0..60 {
+        let mut task = Task::new(&sc, &plan).unwrap();
+        let mut k = 0;
+        while task.phase() == Phase::Servo && k < 500 {
+            step(&mut task, &sc, &plan, k, pre, if k < late { &far } else { &exact });
+            k += 1;
+        }
+        let k0 = k - 1;
+        assert_eq!(k0, late + settle - 1 + track, "start {late}: the approach starts on its frame");
+        while task.phase() == Phase::Approach && k < 1000 {
+            let rig = on_reference(&plan, &cube, profile.remaining(k - k0), plan.cube.turn);
+            step(&mut task, &sc, &plan, k, rig, &measure(&plan, &rig, &cube, sc.cube.size_m));
+            k += 1;
+        }
+        assert_eq!(k - 1, k0 + profile.steps, "start {late}: the gripper closes as the profile ends");
+        assert!(task.outcome.grasped, "start {late}: {:?}", task.outcome.events);
+    }
 }

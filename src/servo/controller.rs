@@ -289,7 +289,7 @@ impl Default for ControllerConfig {
             interaction: InteractionChoice::Current,
             gain: Gain::Adaptive { at_zero: 3.0, at_infinity: 2.0, slope_at_zero: 0.3 },
             switching: SwitchConfig::default(),
-            predictor: PredictorKind::Rls,
+            predictor: PredictorKind::World,
             rls: PredictorConfig::default(),
             latency_frames: 1,
             depth_forgetting: 0.9,

@@ -28,6 +28,43 @@ pub fn markdown(rows: &[Summary]) -> String {
     s
 }
 
+/// The name of a configuration as the paper's Table 1 writes it ("Stereo-IBVS + RLS").
+pub fn system_name(controller: &str, predictor: &str) -> String {
+    let law = match controller {
+        "mono" => "Mono-IBVS",
+        "stereo" => "Stereo-IBVS",
+        "switched" => "Switched stereo",
+        other => other,
+    };
+    match predictor {
+        "none" => law.to_string(),
+        "rls" => format!("{law} + RLS"),
+        p => format!("{law} + {p}"),
+    }
+}
+
+/// The paper's Table 1 layout (tracking and grasping a moving cube): per vision system the
+/// tracking error over the tracking window, the joint velocity and the convergence time, with
+/// how the run ended beside them.
+pub fn table1(rows: &[Summary]) -> String {
+    let cell = |v: Option<f64>, d: usize| v.map_or("—".to_string(), |x| format!("{x:.d$}"));
+    let mut s = String::from(
+        "| vision system | max tracking error (px) | RMS tracking error (px) | max joint velocity (deg/s) | convergence time (s) | outcome |\n|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            system_name(&r.controller, &r.predictor),
+            cell(r.max_tracking_error_px, 2),
+            cell(r.rms_tracking_error_px, 2),
+            cell(r.max_joint_velocity_deg_s, 1),
+            cell(r.convergence_time_s, 2),
+            r.outcome
+        ));
+    }
+    s
+}
+
 pub fn csv(rows: &[Summary]) -> String {
     let mut s = columns().join(",");
     s.push('\n');

@@ -179,7 +179,7 @@ pub fn outcome_text(sc: &Scenario, o: &RunOutcome, m: &Metrics) -> String {
             }
         };
     }
-    if let Some(t) = o.target_lost_s {
+    if let Some(t) = o.lost_since {
         return format!("lost at {t:.1} s");
     }
     match (m.converged, task.kind) {

@@ -120,14 +120,30 @@ fn time_plot(
     save(path, SIZE, buffer)
 }
 
-/// Lines through points (x, y), with a marker at each point, one line per series (a sweep's
-/// metrics against a parameter); `y_range` fixes the y axis (a rate in [0, 1]).
+/// A point of an xy plot, with an interval around y (NaN bounds: none drawn).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct XyPoint {
+    pub x: f64,
+    pub y: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl XyPoint {
+    pub fn new(x: f64, y: f64) -> Self {
+        XyPoint { x, y, lo: f64::NAN, hi: f64::NAN }
+    }
+}
+
+/// Lines through points (x, y), with a marker at each point and a bar over its interval, one
+/// line per series (a sweep's metrics against a parameter); `y_range` fixes the y axis (a rate
+/// in [0, 1]).
 pub fn xy_plot(
     path: &Path,
     title: &str,
     x_label: &str,
     y_label: &str,
-    series: &[(String, Vec<(f64, f64)>)],
+    series: &[(String, Vec<XyPoint>)],
     y_range: Option<(f64, f64)>,
 ) -> PlotResult {
     register_font();
@@ -135,8 +151,9 @@ pub fn xy_plot(
     let root = BitMapBackend::with_buffer(&mut buffer, SIZE).into_drawing_area();
     root.fill(&WHITE)?;
     let points = || series.iter().flat_map(|(_, p)| p.iter());
-    let (x_lo, x_hi) = range(points().map(|p| p.0));
-    let (y_lo, y_hi) = y_range.unwrap_or_else(|| range(points().map(|p| p.1).chain([0.0])));
+    let (x_lo, x_hi) = range(points().map(|p| p.x));
+    let (y_lo, y_hi) = y_range
+        .unwrap_or_else(|| range(points().flat_map(|p| [p.y, p.lo, p.hi]).filter(|v| v.is_finite()).chain([0.0])));
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 24))
         .margin(12)
@@ -144,14 +161,23 @@ pub fn xy_plot(
         .y_label_area_size(70)
         .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)?;
     chart.configure_mesh().x_desc(x_label).y_desc(y_label).label_style(("sans-serif", 15)).draw()?;
+    // Series at the same x are nudged apart so that their bars do not hide each other.
+    let nudge = (x_hi - x_lo) * 0.006;
+    let middle = (series.len() as f64 - 1.0) / 2.0;
     for (k, (name, pts)) in series.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
-        let pts: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+        let dx = (k as f64 - middle) * nudge;
+        let pts: Vec<XyPoint> = pts.iter().copied().filter(|p| p.x.is_finite() && p.y.is_finite()).collect();
+        let line: Vec<(f64, f64)> = pts.iter().map(|p| (p.x + dx, p.y)).collect();
         chart
-            .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+            .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))?
             .label(name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
-        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+        chart.draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+        let bars = pts.iter().filter(|p| p.lo.is_finite() && p.hi.is_finite());
+        chart.draw_series(
+            bars.map(|p| PathElement::new(vec![(p.x + dx, p.lo), (p.x + dx, p.hi)], color.stroke_width(1))),
+        )?;
     }
     legend(&mut chart)?;
     root.present()?;

@@ -322,8 +322,8 @@ impl Default for TaskSection {
         TaskSection {
             kind: TaskKind::Grasp,
             standoff_m: 0.28,
-            converged_px: 1.0,
-            settle_s: 0.3,
+            converged_px: 2.0,
+            settle_s: 1.0,
             track_s: 2.0,
             approach_speed: 0.25,
             closing_accel: 1.0,

@@ -66,7 +66,9 @@ pub struct RunOutcome {
     pub grasp_orientation_error_deg: Option<f64>,
     pub approach_started_s: Option<f64>,
     pub grasp_time_s: Option<f64>,
+    /// When the target was first lost, and since when it is lost now (None while tracked).
     pub target_lost_s: Option<f64>,
+    pub lost_since: Option<f64>,
     pub events: Vec<(f64, String)>,
     /// The desired features in pixels (ul, vl, ur, vr) per corner.
     pub goal_px: CornerPixels,
@@ -234,9 +236,15 @@ impl VisualServo {
         } else if was_lost && !now_lost {
             events.push((cx.t, format!("{what} found again: servoing resumes")));
         }
-        self.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig);
+        self.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig, None);
         let command = Command { twist: out.twist, stage: out.stage.as_str(), cond: out.cond, depth: out.depth };
         (command, now_lost && !was_lost)
+    }
+
+    /// The face's world orientation as the converged servo implies it, and half its edge.
+    fn face(&self, closing: &Closing, size: f64) -> (UnitQuaternion<f64>, f64) {
+        let world_from_object = closing.world_from_rig_at_convergence * self.target.object_from_rig_goal.inverse();
+        (world_from_object.rotation, size / 2.0)
     }
 
     /// The face's pose at time `at` as the vision predicts it (without a predictor: where it
@@ -412,6 +420,11 @@ impl Task {
                 if newly_lost {
                     self.outcome.target_lost_s.get_or_insert(cx.t);
                 }
+                self.outcome.lost_since = match (self.cube.lost, self.outcome.lost_since) {
+                    (true, None) => Some(cx.t),
+                    (true, since) => since,
+                    (false, _) => None,
+                };
                 let calm = if cx.err_px <= sc.task.converged_px { calm + 1 } else { 0 };
                 let settled = calm >= frames(sc.task.settle_s).max(1);
                 // The tracking hold: counted from the first time the error settled; a lost
@@ -432,8 +445,10 @@ impl Task {
                 (command, Some(next))
             }
             State::Approach(closing) => {
-                // While the cube is still in view of both cameras, keep refining its track.
-                self.cube.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig);
+                // While the cube's face is in view, keep refining its track (on part of the
+                // face too: its orientation is known from the converged servo).
+                let face = self.cube.face(&closing, sc.cube.size_m);
+                self.cube.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig, Some(face));
                 let (twist, done) = closing_twist(cx, &self.cube, &closing, sc.cube.size_m / 2.0);
                 let next = done.then_some(State::Lift(Rise { k0: cx.step, start: cx.world_from_rig }));
                 (Command::motion(twist, Phase::Approach), next)
@@ -492,7 +507,8 @@ impl Task {
             }
             State::Insert(closing) => {
                 let seat = self.seat.as_mut().expect("inserting");
-                seat.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig);
+                let face = seat.face(&closing, sc.fixture.as_ref().map_or(sc.cube.size_m, |f| f.size_m));
+                seat.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig, Some(face));
                 let (twist, done) = closing_twist(cx, seat, &closing, -sc.cube.size_m / 2.0);
                 let next = done.then_some(State::Retreat(Rise { k0: cx.step, start: cx.world_from_rig }));
                 (Command::motion(twist, Phase::Insert), next)
@@ -521,7 +537,13 @@ impl Task {
                 self.outcome.approach_started_s = Some(t);
                 events.push((t, "converged: final approach along the tool axis".into()));
             }
-            (State::Approach(_), State::Lift(_)) => self.close_gripper(cx),
+            (State::Approach(_), State::Lift(_)) => {
+                if let Some(f) = self.cube.track.fit() {
+                    let seen = self.cube.track.last_seen().unwrap_or(f64::NAN);
+                    events.push((t, format!("cube track: {}, last seen at {seen:.2} s", f.describe())));
+                }
+                self.close_gripper(cx)
+            }
             (State::Lift(_), State::Transfer { .. }) => {
                 events.push((t, "lifted: carrying the cube to the fixture".into()));
             }

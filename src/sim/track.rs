@@ -11,7 +11,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Isometry3, Matrix3, Vector3};
+use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::StereoRig;
@@ -55,7 +55,7 @@ pub struct TrackerConfig {
 
 impl Default for TrackerConfig {
     fn default() -> Self {
-        TrackerConfig { window_s: 6.0, validation_s: 0.4, model: MotionModel::Auto }
+        TrackerConfig { window_s: 6.0, validation_s: 0.8, model: MotionModel::Auto }
     }
 }
 
@@ -97,6 +97,14 @@ impl Fit {
         match model {
             MotionModel::Sinusoid => [0.0, omega * (omega * tau).cos(), -omega * (omega * tau).sin()],
             _ => [0.0, 1.0, 2.0 * tau],
+        }
+    }
+
+    /// The model in words ("sinusoid at 0.127 Hz").
+    pub fn describe(&self) -> String {
+        match self.model {
+            MotionModel::Sinusoid => format!("sinusoid at {:.3} Hz", self.omega / (2.0 * std::f64::consts::PI)),
+            m => m.as_str().to_string(),
         }
     }
 
@@ -247,14 +255,9 @@ impl CubeTrack {
             return fit(&samples, m).or_else(constant);
         }
         // Candidates: each model over the whole window and over its recent part, scored by
-        // their forecast of the last validation_s from what came before.
+        // their forecasts of validation_s from three origins in the recent past (now less the
+        // horizon, and half a horizon and a horizon before that).
         let h = self.config.validation_s;
-        let split = samples.partition_point(|(t, _)| *t <= t_last - h);
-        let (past, recent) = samples.split_at(split);
-        if recent.len() < 3 || past.len() < 4 {
-            return fit(&samples, MotionModel::Velocity).or_else(constant);
-        }
-        let past_end = past.last().expect("not empty").0;
         let models = [MotionModel::Constant, MotionModel::Velocity, MotionModel::Acceleration, MotionModel::Sinusoid];
         let windows = [self.config.window_s, 1.0_f64.min(self.config.window_s), 0.3_f64.min(self.config.window_s)];
         let mut best: Option<(f64, MotionModel, f64)> = None;
@@ -263,15 +266,32 @@ impl CubeTrack {
                 if model == MotionModel::Sinusoid && w < self.config.window_s {
                     continue;
                 }
-                let start = past.partition_point(|(t, _)| *t < past_end - w);
-                let Some(f) = fit(&past[start..], model) else { continue };
-                let score: f64 = recent.iter().map(|(t, p)| (f.position(*t) - p).norm_squared()).sum();
+                let mut score = 0.0;
+                let mut scored = 0;
+                for origin in [t_last - h, t_last - 1.5 * h, t_last - 2.0 * h] {
+                    let end = samples.partition_point(|(t, _)| *t <= origin);
+                    let start = samples.partition_point(|(t, _)| *t < origin - w);
+                    let ahead = &samples[end..samples.partition_point(|(t, _)| *t <= origin + h)];
+                    if end < start + 4 || ahead.len() < 3 {
+                        continue;
+                    }
+                    let Some(f) = fit(&samples[start..end], model) else { continue };
+                    score += ahead.iter().map(|(t, p)| (f.position(*t) - p).norm_squared()).sum::<f64>()
+                        / ahead.len() as f64;
+                    scored += 1;
+                }
+                if scored == 0 {
+                    continue;
+                }
+                let score = score / scored as f64;
                 if best.as_ref().is_none_or(|b| score < b.0) {
                     best = Some((score, model, w));
                 }
             }
         }
-        let (_, model, w) = best?;
+        let Some((_, model, w)) = best else {
+            return fit(&samples, MotionModel::Velocity).or_else(constant);
+        };
         let start = samples.partition_point(|(t, _)| *t < t_last - w);
         fit(&samples[start..], model).or_else(constant)
     }
@@ -286,19 +306,38 @@ impl CubeTrack {
         self.fit.map(|f| f.velocity(t))
     }
 
-    /// Triangulates a top face's corners (through the camera model `rig`) and, when all four
-    /// were measured in both images, adds the face's centre (world frame) at time `t`.
-    pub fn observe(&mut self, rig: &StereoRig, t: f64, m: &StereoMeasurement, world_from_rig: &Isometry3<f64>) {
+    /// Triangulates a top face's corners (through the camera model `rig`) and adds the face's
+    /// centre (world frame) at time `t`: the mean of the four corners when all were measured in
+    /// both images; with fewer, when the face's world orientation is known (`face`: its rotation
+    /// and half its edge), each measured corner less its known offset from the centre.
+    pub fn observe(
+        &mut self,
+        rig: &StereoRig,
+        t: f64,
+        m: &StereoMeasurement,
+        world_from_rig: &Isometry3<f64>,
+        face: Option<(UnitQuaternion<f64>, f64)>,
+    ) {
         let mut pts = Vec::with_capacity(POINTS);
         for i in 0..POINTS {
             if let (Some(l), Some(r)) = (m.left[i], m.right[i]) {
                 if let Ok(tri) = rig.triangulate(l, r) {
-                    pts.push(world_from_rig * tri.point_in_rig);
+                    pts.push((i, world_from_rig * tri.point_in_rig));
                 }
             }
         }
         if pts.len() == POINTS {
-            let centre = pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / POINTS as f64;
+            let centre = pts.iter().map(|(_, p)| p.coords).sum::<Vector3<f64>>() / POINTS as f64;
+            self.push(t, centre);
+        } else if let (Some((rotation, h)), false) = (face, pts.is_empty()) {
+            // Corner i of the face lies at (±h, ±h) from its centre, in the numbering of the
+            // features (0 = (−h, −h), 1 = (+h, −h), 2 = (+h, +h), 3 = (−h, +h)).
+            let offsets = [(-h, -h), (h, -h), (h, h), (-h, h)];
+            let centre = pts
+                .iter()
+                .map(|(i, p)| p.coords - rotation * Vector3::new(offsets[*i].0, offsets[*i].1, 0.0))
+                .sum::<Vector3<f64>>()
+                / pts.len() as f64;
             self.push(t, centre);
         }
     }

@@ -10,7 +10,7 @@ use super::exec::TrialRecord;
 use super::spec::{Shape, Source, Sweep, SweepError, Value, CONTROLLER};
 use crate::sim::output::write_atomic;
 use crate::sim::output::{csv_field, metric_fields, Metric, Summary, METRICS};
-use crate::sim::plots;
+use crate::sim::plots::{self, XyPoint};
 
 /// The metric columns of trials.csv, after the parameters: summary.json's keys, less the
 /// wall-clock ones, which differ from run to run.
@@ -19,14 +19,18 @@ pub fn metric_columns() -> impl Iterator<Item = &'static Metric> {
 }
 
 /// The columns of cells.csv, after the cell's grid parameters.
-pub const CELL_COLUMNS: [&str; 15] = [
+pub const CELL_COLUMNS: [&str; 27] = [
     "controller",
     "predictor",
     "trials",
     "invalid",
     "successes",
     "success_rate",
+    "success_rate_lo",
+    "success_rate_hi",
     "converged_rate",
+    "converged_rate_lo",
+    "converged_rate_hi",
     "convergence_time_median_s",
     "convergence_time_p90_s",
     "tracking_error_median_px",
@@ -35,7 +39,46 @@ pub const CELL_COLUMNS: [&str; 15] = [
     "grasp_orientation_error_median_deg",
     "vision_rms_median_px",
     "max_joint_velocity_deg_s",
+    "outcome_grasped",
+    "outcome_placed",
+    "outcome_tracking",
+    "outcome_missed",
+    "outcome_not_converged",
+    "outcome_lost",
+    "outcome_invalid",
+    "outcome_other",
 ];
+
+/// The kinds of outcome that cells.csv counts (the `outcome_<kind>` columns).
+pub const OUTCOME_KINDS: [&str; 8] =
+    ["grasped", "placed", "tracking", "missed", "not_converged", "lost", "invalid", "other"];
+
+/// The kind of an outcome text ("missed: 6.1 mm > 5 mm" → "missed").
+pub fn outcome_kind(outcome: &str) -> &'static str {
+    let head = outcome.split([':', ',']).next().unwrap_or("").trim();
+    match head {
+        "grasped" => "grasped",
+        "placed" => "placed",
+        "tracking" => "tracking",
+        "missed" | "missed the seat" => "missed",
+        "not converged" => "not_converged",
+        "invalid" => "invalid",
+        h if h.starts_with("lost at") => "lost",
+        _ => "other",
+    }
+}
+
+/// The 95 % Wilson score interval of `k` successes in `n` trials (None for no trials).
+pub fn wilson(k: usize, n: usize) -> Option<(f64, f64)> {
+    if n == 0 {
+        return None;
+    }
+    let (z, n, p) = (1.959963984540054, n as f64, k as f64 / n as f64);
+    let z2 = z * z;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
+    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
+}
 
 fn opt(v: Option<f64>) -> String {
     match v {
@@ -74,7 +117,14 @@ pub fn trials_row(sweep: &Sweep, r: &TrialRecord) -> String {
         }
     }
     f.extend([r.status.clone(), r.success.to_string(), r.controller.clone(), r.predictor.clone()]);
-    f.extend(metric_fields(r.summary.as_ref(), metric_columns(), "nan"));
+    let mut metrics = metric_fields(r.summary.as_ref(), metric_columns(), "nan");
+    // A trial that could not run ended as its status says ("invalid: why").
+    if r.summary.is_none() {
+        if let Some(k) = metric_columns().position(|m| m.key == "outcome") {
+            metrics[k] = r.status.clone();
+        }
+    }
+    f.extend(metrics);
     f.iter().map(|s| csv_field(s)).collect::<Vec<_>>().join(",")
 }
 
@@ -107,11 +157,16 @@ pub struct Stats {
     pub trials: usize,
     pub invalid: usize,
     pub successes: usize,
-    /// Successes over valid trials.
+    /// Successes over valid trials, with its 95 % Wilson interval.
     pub success_rate: Option<f64>,
+    pub success_interval: Option<(f64, f64)>,
     pub converged_rate: Option<f64>,
+    pub converged_interval: Option<(f64, f64)>,
+    /// Trials per outcome kind, in the order of [`OUTCOME_KINDS`].
+    pub outcomes: [usize; 8],
     pub convergence_time_median_s: Option<f64>,
     pub convergence_time_p90_s: Option<f64>,
+    pub convergence_time_p10_s: Option<f64>,
     pub tracking_error_median_px: Option<f64>,
     pub tracking_error_p90_px: Option<f64>,
     pub grasp_position_error_median_mm: Option<f64>,
@@ -128,15 +183,28 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
     let rate = |k: usize| (n > 0).then(|| k as f64 / n as f64);
     let successes = records.iter().filter(|r| r.success).count();
     let conv = of(&|m| m.convergence_time_s);
+    let converged = valid.iter().filter(|m| m.converged).count();
+    let mut outcomes = [0; 8];
+    for r in &records {
+        let kind = match &r.summary {
+            Some(s) => outcome_kind(&s.outcome),
+            None => "invalid",
+        };
+        outcomes[OUTCOME_KINDS.iter().position(|k| *k == kind).expect("a known kind")] += 1;
+    }
     let track = of(&|m| m.max_tracking_error_px);
     Stats {
         trials: records.len(),
         invalid: records.len() - n,
         successes,
         success_rate: rate(successes),
-        converged_rate: rate(valid.iter().filter(|m| m.converged).count()),
+        success_interval: wilson(successes, n),
+        converged_rate: rate(converged),
+        converged_interval: wilson(converged, n),
+        outcomes,
         convergence_time_median_s: quantile(&conv, 0.5),
         convergence_time_p90_s: quantile(&conv, 0.9),
+        convergence_time_p10_s: quantile(&conv, 0.1),
         tracking_error_median_px: quantile(&track, 0.5),
         tracking_error_p90_px: quantile(&track, 0.9),
         grasp_position_error_median_mm: quantile(&of(&|m| m.grasp_position_error_mm), 0.5),
@@ -177,7 +245,11 @@ pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Strin
         f.extend([st.trials.to_string(), st.invalid.to_string(), st.successes.to_string()]);
         for v in [
             st.success_rate,
+            st.success_interval.map(|i| i.0),
+            st.success_interval.map(|i| i.1),
             st.converged_rate,
+            st.converged_interval.map(|i| i.0),
+            st.converged_interval.map(|i| i.1),
             st.convergence_time_median_s,
             st.convergence_time_p90_s,
             st.tracking_error_median_px,
@@ -189,6 +261,7 @@ pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Strin
         ] {
             f.push(opt(v));
         }
+        f.extend(st.outcomes.iter().map(|k| k.to_string()));
         s.push_str(&f.iter().map(|x| csv_field(x)).collect::<Vec<_>>().join(","));
         s.push('\n');
     }
@@ -201,7 +274,8 @@ pub fn cells_table(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Str
     let show = |v: Option<f64>| v.map_or("—".to_string(), |x| format!("{x:.2}"));
     let mut by_cell: BTreeMap<usize, Vec<&TrialRecord>> = BTreeMap::new();
     records.values().for_each(|r| by_cell.entry(r.cell).or_default().push(r));
-    let mut s = format!("{:<56} {:>8} {:>14} {:>10}\n", "cell", "success", "t conv 50 %", "90 % (s)");
+    let mut s =
+        format!("{:<56} {:>8} {:>13} {:>14} {:>10}\n", "cell", "success", "(95 % CI)", "t conv 50 %", "90 % (s)");
     for (cell, rs) in by_cell {
         let st = stats(rs.iter().copied());
         let grid: Vec<String> = sweep
@@ -215,10 +289,12 @@ pub fn cells_table(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Str
             one_or_mixed(rs.iter().map(|r| r.controller.as_str())),
             one_or_mixed(rs.iter().map(|r| r.predictor.as_str()))
         );
+        let ci = st.success_interval.map_or("".to_string(), |(lo, hi)| format!("{lo:.2}–{hi:.2}"));
         s.push_str(&format!(
-            "{:<56} {:>8} {:>14} {:>10}\n",
+            "{:<56} {:>8} {:>13} {:>14} {:>10}\n",
             format!("{} {who}", grid.join(" ")).trim(),
             show(st.success_rate),
+            ci,
             show(st.convergence_time_median_s),
             show(st.convergence_time_p90_s)
         ));
@@ -247,14 +323,15 @@ fn x_of(sweep: &Sweep, p_index: usize, r: &TrialRecord) -> Option<f64> {
     }
 }
 
-/// Points (x, success rate) and (x, median convergence time) per controller for one parameter:
+/// Points (x, success rate with its Wilson interval) and (x, median convergence time with its
+/// 10th–90th percentiles) per controller for one parameter:
 /// grid parameters at their values, random ones in up to eight bins of equal count.
 #[allow(clippy::type_complexity)]
 pub fn curves(
     sweep: &Sweep,
     p_index: usize,
     records: &BTreeMap<usize, TrialRecord>,
-) -> (Vec<(String, Vec<(f64, f64)>)>, Vec<(String, Vec<(f64, f64)>)>) {
+) -> (Vec<(String, Vec<XyPoint>)>, Vec<(String, Vec<XyPoint>)>) {
     let xs: Vec<(f64, &TrialRecord)> =
         records.values().filter_map(|r| x_of(sweep, p_index, r).map(|x| (x, r))).collect();
     // The bin (by its representative x) of each trial.
@@ -285,8 +362,30 @@ pub fn curves(
     for (label, bins) in groups {
         let mut pts: Vec<(f64, Stats)> = bins.into_values().map(|(x, rs)| (x, stats(rs))).collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        success.push((label.clone(), pts.iter().filter_map(|(x, s)| s.success_rate.map(|v| (*x, v))).collect()));
-        time.push((label, pts.iter().filter_map(|(x, s)| s.convergence_time_median_s.map(|v| (*x, v))).collect()));
+        success.push((
+            label.clone(),
+            pts.iter()
+                .filter_map(|(x, s)| {
+                    let (lo, hi) = s.success_interval?;
+                    Some(XyPoint { x: *x, y: s.success_rate?, lo, hi })
+                })
+                .collect(),
+        ));
+        time.push((
+            label,
+            pts.iter()
+                .filter_map(|(x, s)| {
+                    let y = s.convergence_time_median_s?;
+                    // The 10th to the 90th percentile of the convergence time.
+                    Some(XyPoint {
+                        x: *x,
+                        y,
+                        lo: s.convergence_time_p10_s.unwrap_or(y),
+                        hi: s.convergence_time_p90_s.unwrap_or(y),
+                    })
+                })
+                .collect(),
+        ));
     }
     (success, time)
 }
@@ -331,7 +430,7 @@ pub fn write(
         let name = file_safe(&p.key);
         plots::xy_plot(
             &plot_dir.join(format!("success_vs_{name}.png")),
-            &format!("Success rate against {}", p.key),
+            &format!("Success rate (95 % Wilson interval) against {}", p.key),
             &label,
             "success rate",
             &success,
@@ -340,7 +439,7 @@ pub fn write(
         .map_err(plot_err)?;
         plots::xy_plot(
             &plot_dir.join(format!("convergence_vs_{name}.png")),
-            &format!("Median convergence time against {}", p.key),
+            &format!("Convergence time (median, 10–90 %) against {}", p.key),
             &label,
             "convergence time (s)",
             &time,

@@ -20,6 +20,7 @@ use crate::sim::scenario::{self, Scenario, ScenarioError};
 pub const BUILT_IN: &[(&str, &str)] = &[
     ("noise", include_str!("../../../assets/sweeps/noise.toml")),
     ("calibration", include_str!("../../../assets/sweeps/calibration.toml")),
+    ("phase", include_str!("../../../assets/sweeps/phase.toml")),
 ];
 
 /// The most trials one sweep may plan.
