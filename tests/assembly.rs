@@ -47,9 +47,9 @@ fn the_assemble_scenario_puts_the_moving_cube_on_the_seat() {
     let (s, f) = run(&[], Some(&mut r));
     let m = &f.summary;
     assert_eq!((m.controller.as_str(), m.predictor.as_str()), ("switched", "world"));
-    assert!(m.grasped, "{:?}", m.events);
-    assert!(m.placed, "{:?}", m.events);
-    let (mm, deg) = (m.placement_position_error_mm.unwrap(), m.placement_orientation_error_deg.unwrap());
+    assert!(m.result.grasped, "{:?}", m.events);
+    assert!(m.result.placed, "{:?}", m.events);
+    let (mm, deg) = (m.result.placement_position_error_mm.unwrap(), m.result.placement_orientation_error_deg.unwrap());
     assert!(mm <= 2.0 && deg <= 2.0, "placement {mm} mm, {deg}°");
     // The summary's placement is where the log says the cube lies on the seat.
     let (log_mm, height, log_deg) = placement_from_log(&s, &f);
@@ -88,17 +88,18 @@ fn the_assemble_scenario_puts_the_moving_cube_on_the_seat() {
     for k in ["placed", "placement_position_error_mm", "placement_orientation_error_deg", "cycle_time_s", "grasped"] {
         assert!(json.get(k).is_some(), "{k}");
     }
-    let cycle = m.cycle_time_s.unwrap();
-    assert!(cycle > m.place_time_s.unwrap() && cycle < s.duration_s);
+    let cycle = m.result.cycle_time_s.unwrap();
+    assert!(cycle > m.result.place_time_s.unwrap() && cycle < s.duration_s);
     eprintln!("placed {mm:.2} mm / {deg:.2}°, cycle {cycle:.2} s");
 }
 
 #[test]
 fn a_fixture_on_a_conveyor_is_followed_to_the_seat() {
-    // Ideal features (no renderer): the fixture moves 1 cm/s along the table.
-    let (s, f) = run(&["vision.source=\"ideal\"", "fixture.motion={kind=\"linear\",velocity=[0.0,-0.01,0.0]}"], None);
+    // Ideal features (no renderer): the fixture moves 0.8 cm/s along the table (it must still be in
+    // view when the arm arrives over where it started, about 11 s later).
+    let (s, f) = run(&["vision.source=\"ideal\"", "fixture.motion={kind=\"linear\",velocity=[0.0,-0.008,0.0]}"], None);
     let m = &f.summary;
-    assert!(m.placed, "{:?}", m.events);
+    assert!(m.result.placed, "{:?}", m.events);
     let (mm, height, deg) = placement_from_log(&s, &f);
     assert!(mm <= 2.0 && deg <= 2.0 && height.abs() < 1e-12, "{mm} mm, {deg}°");
     // The seat moved by then: the arm followed it, not its start.
@@ -129,7 +130,7 @@ fn bad_assemblies_are_clear_errors() {
     // A turn of the seat is taken up by the place servo.
     let s = Scenario::load("assemble", &["vision.source=\"ideal\"".into(), "fixture.yaw_deg=25".into()]).unwrap();
     let f = driver::run(&s, None, RunOptions::default()).unwrap();
-    assert!(f.summary.placed, "{:?}", f.summary.events);
+    assert!(f.summary.result.placed, "{:?}", f.summary.events);
     let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 25f64.to_radians());
     assert!(f.records.last().unwrap().world_from_fixture.unwrap().rotation.angle_to(&q) < 1e-12);
 }

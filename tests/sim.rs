@@ -158,8 +158,8 @@ fn switched_stereo_with_prediction_tracks_and_grasps_the_moving_cube_on_rendered
     let f = run("grasp-moving", &[], Some(&mut r));
     let s = &f.summary;
     assert!(s.convergence_time_s.unwrap() <= 3.0, "converged at {:?}", s.convergence_time_s);
-    assert!(s.grasped, "{:?}", s.events.iter().map(|e| &e.what).collect::<Vec<_>>());
-    assert!(s.grasp_position_error_mm.unwrap() <= 5.0 && s.grasp_orientation_error_deg.unwrap() <= 3.0);
+    assert!(s.result.grasped, "{:?}", s.events.iter().map(|e| &e.what).collect::<Vec<_>>());
+    assert!(s.result.grasp_position_error_mm.unwrap() <= 5.0 && s.result.grasp_orientation_error_deg.unwrap() <= 3.0);
     assert!(s.max_joint_velocity_deg_s.unwrap() <= 90.0);
     // The start is no small correction: at least 15 cm and 30° from the pre-grasp pose.
     let first = &f.records[0];
@@ -268,10 +268,10 @@ fn a_truly_distorted_lens_is_harmless_only_when_the_model_knows_it() {
     let unknown = run("grasp-static", &[lens, "calibration.distortion_modelled=false"], Some(&mut r)).summary;
     // Two bilinear resamplings (the lens remap, then rectification) cost some precision.
     assert!(known.vision_rms_error_px.unwrap() < 0.15, "{:?}", known.vision_rms_error_px);
-    assert!(known.grasped, "{:?}", known.events);
+    assert!(known.result.grasped, "{:?}", known.events);
     // A pinhole model of a distorted lens reads the features as the wrong rays: the arm ends
     // elsewhere, though the pixels match the goal.
-    let (k, u) = (known.grasp_position_error_mm.unwrap(), unknown.grasp_position_error_mm.unwrap());
+    let (k, u) = (known.result.grasp_position_error_mm.unwrap(), unknown.result.grasp_position_error_mm.unwrap());
     assert!(u > k + 2.0, "grasp error {u:.2} mm without the lens model, {k:.2} mm with it");
 }
 
@@ -283,14 +283,14 @@ fn a_short_occlusion_is_bridged_by_the_predictor() {
     assert_eq!(hidden.len(), 6);
     assert!(hidden.iter().all(|r| r.measured[2][0].is_nan()), "the plate hides the face from the detector");
     assert!(hidden.iter().all(|r| r.stage != "lost"), "six frames are bridged");
-    assert!(f.summary.target_lost_s.is_none());
+    assert!(f.summary.result.target_lost_s.is_none());
     assert!(f.summary.converged);
 }
 
 #[test]
 fn a_long_dropout_stops_the_arm_within_its_limits_and_servoing_resumes() {
     let f = run("fault-dropout", &["vision.source=\"ideal\""], None);
-    let lost_at = f.summary.target_lost_s.expect("lost");
+    let lost_at = f.summary.result.target_lost_s.expect("lost");
     // 1.2 s plus the predictor's 10 bridged frames.
     assert!((lost_at - (1.2 + 10.0 * 0.02)).abs() < 0.021, "lost at {lost_at}");
     let lost: Vec<_> = f.records.iter().filter(|r| r.stage == "lost").collect();
@@ -314,7 +314,7 @@ fn a_sudden_jump_is_recovered() {
 #[test]
 fn a_target_leaving_the_view_is_reported_and_the_arm_stops() {
     let f = run("fault-leave-view", &["vision.source=\"ideal\""], None);
-    let lost_at = f.summary.target_lost_s.expect("lost");
+    let lost_at = f.summary.result.target_lost_s.expect("lost");
     assert!(lost_at > 2.0 && lost_at < 2.6, "lost at {lost_at}");
     let last = f.records.last().unwrap();
     assert!(last.dq.iter().all(|v| v.abs() < 1e-9), "at rest at the end: {:?}", last.dq);
@@ -376,7 +376,7 @@ fn a_feature_source_of_ones_own_closes_the_loop() {
         ));
     }
     assert_eq!(calls.get(), looking, "called once per step that looks");
-    assert!(sim.outcome().grasped, "{:?}", sim.outcome().events);
+    assert!(sim.outcome().result.grasped, "{:?}", sim.outcome().events);
     // Without a renderer, a source that reads pixels is refused.
     let ideal = Scenario::load("grasp-static", &["vision.source=\"ideal\"".into()]).unwrap();
     let mut sim = stereo_servo::sim::run::Simulator::new(ideal, None, false).unwrap();
@@ -396,15 +396,16 @@ fn the_approach_lands_on_the_grasp_pose_from_any_start_frame() {
             let plan = stereo_servo::sim::plan::Plan::new(&sc).unwrap();
             let f = driver::run(&sc, None, RunOptions::default()).unwrap();
             let s = &f.summary;
-            assert!(s.grasped, "{name}, settle {settle}: {:?}", s.events);
-            assert!(s.grasp_position_error_mm.unwrap() < 1.0, "{name}: {:?}", s.grasp_position_error_mm);
+            assert!(s.result.grasped, "{name}, settle {settle}: {:?}", s.events);
+            assert!(s.result.grasp_position_error_mm.unwrap() < 1.0, "{name}: {:?}", s.result.grasp_position_error_mm);
             let profile = stereo_servo::sim::task::Profile::new(
                 sc.task.standoff_m,
                 sc.task.approach_speed,
                 sc.task.closing_accel,
                 sc.dt,
             );
-            let frames = ((s.grasp_time_s.unwrap() - s.approach_started_s.unwrap()) / sc.dt).round() as usize;
+            let frames =
+                ((s.result.grasp_time_s.unwrap() - s.result.approach_started_s.unwrap()) / sc.dt).round() as usize;
             assert_eq!(frames, profile.steps, "{name}, settle {settle}");
             // The tool centre point's height above the cube's centre, over the approach.
             let lowest = f

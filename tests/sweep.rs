@@ -252,7 +252,7 @@ fn shards_merge_into_the_same_result_as_one_run() {
             let m = r.summary.as_ref().unwrap();
             assert_eq!(m.convergence_time_s, f.summary.convergence_time_s);
             assert_eq!(m.vision_rms_error_px, f.summary.vision_rms_error_px);
-            assert_eq!(m.grasped, f.summary.grasped);
+            assert_eq!(m.result.grasped, f.summary.result.grasped);
         }
     }
     // cells.csv: per cell, the success rate and percentiles, recomputed here from trials.csv.

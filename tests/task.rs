@@ -167,7 +167,7 @@ fn servo_settles_then_approaches_grasps_and_lifts() {
     let track_steps = (sc.task.track_s / sc.dt).round() as usize;
     let servo_steps = settle_steps + track_steps - 1;
     assert_eq!(phases.iter().filter(|p| **p == Phase::Servo).count(), servo_steps);
-    assert_eq!(task.outcome.approach_started_s, Some(servo_steps as f64 * sc.dt));
+    assert_eq!(task.outcome.result.approach_started_s, Some(servo_steps as f64 * sc.dt));
     // The closing motion takes its profile's frames (accelerating, at speed, braking), and the
     // gripper closes on the frame it ends.
     let approach = phases.iter().filter(|p| **p == Phase::Approach).count();
@@ -175,10 +175,10 @@ fn servo_settles_then_approaches_grasps_and_lifts() {
     let nominal = sc.task.standoff_m / sc.task.approach_speed + sc.task.approach_speed / sc.task.closing_accel;
     assert_eq!(profile.steps, (nominal / sc.dt).ceil() as usize);
     assert_eq!(approach, profile.steps, "approach {approach} frames, profile {}", profile.steps);
-    assert!(task.outcome.grasped, "{:?}", task.outcome.events);
-    assert!(task.outcome.grasp_position_error_mm.unwrap() < 1e-3);
+    assert!(task.outcome.result.grasped, "{:?}", task.outcome.events);
+    assert!(task.outcome.result.grasp_position_error_mm.unwrap() < 1e-3);
     // The lift rises lift_m and holds, then the run is done.
-    let lift_start = task.outcome.grasp_time_s.unwrap();
+    let lift_start = task.outcome.result.grasp_time_s.unwrap();
     let grasp_pose = on_reference(&plan, &sc.world_from_cube(0.0), 0.0, plan.cube.turn);
     let mut lift_steps = 0;
     while task.phase() == Phase::Lift {
@@ -232,7 +232,7 @@ fn a_lost_target_is_an_event_and_the_arm_stops() {
         step(&mut task, &sc, &plan, k, start, &StereoMeasurement::default());
     }
     assert_eq!(task.phase(), Phase::Servo);
-    let lost = task.outcome.target_lost_s.expect("the target was lost");
+    let lost = task.outcome.result.target_lost_s.expect("the target was lost");
     assert!(lost > 5.0 * sc.dt, "lost at {lost} s: the predictor bridges the first frames");
     step(&mut task, &sc, &plan, 40, start, &seen);
     let events: Vec<&str> = task.outcome.events.iter().map(|(_, e)| e.as_str()).collect();
@@ -245,7 +245,7 @@ fn an_assembly_runs_through_every_phase_to_the_seat() {
     let plan = Plan::new(&sc).unwrap();
     let seat_plan = plan.seat.clone().expect("an assembly plans a seat");
     let (mut task, _, mut k) = grasp(&sc, &plan);
-    assert!(task.outcome.grasped);
+    assert!(task.outcome.result.grasped);
     let grasp_pose = on_reference(&plan, &sc.world_from_cube(0.0), 0.0, plan.cube.turn);
     while task.phase() == Phase::Lift {
         step(&mut task, &sc, &plan, k, grasp_pose, &StereoMeasurement::default());
@@ -274,14 +274,14 @@ fn an_assembly_runs_through_every_phase_to_the_seat() {
         k += 1;
     }
     assert_eq!(task.phase(), Phase::Retreat);
-    assert!(task.outcome.placed, "{:?}", task.outcome.events);
-    assert!(task.outcome.placement_position_error_mm.unwrap() < 0.01);
+    assert!(task.outcome.result.placed, "{:?}", task.outcome.events);
+    assert!(task.outcome.result.placement_position_error_mm.unwrap() < 0.01);
     while task.phase() == Phase::Retreat && k < 3000 {
         step(&mut task, &sc, &plan, k, preplace, &StereoMeasurement::default());
         k += 1;
     }
     assert_eq!(task.phase(), Phase::Done);
-    assert!(task.outcome.cycle_time_s.is_some());
+    assert!(task.outcome.result.cycle_time_s.is_some());
     // The cube stays on the seat after the release.
     let on_seat = task.world_from_cube(&sc, &plan, k as f64 * sc.dt, &preplace);
     assert!((on_seat.translation.vector - seat.translation.vector).norm() < 1e-5);
@@ -368,6 +368,6 @@ fn the_grasp_fires_on_every_start_step() {
             k += 1;
         }
         assert_eq!(k - 1, k0 + profile.steps, "start {late}: the gripper closes as the profile ends");
-        assert!(task.outcome.grasped, "start {late}: {:?}", task.outcome.events);
+        assert!(task.outcome.result.grasped, "start {late}: {:?}", task.outcome.events);
     }
 }

@@ -12,7 +12,7 @@ pub fn columns() -> Vec<&'static str> {
 /// The table for a terminal: the metrics with a label; an assembly's (any row that got to the
 /// seat) added for assemblies.
 pub fn markdown(rows: &[Summary]) -> String {
-    let assembly = rows.iter().any(|r| r.place_servo_started_s.is_some());
+    let assembly = rows.iter().any(|r| r.result.place_servo_started_s.is_some());
     let shown: Vec<&Metric> = METRICS.iter().filter(|m| !m.label.is_empty() && (assembly || !m.assembly)).collect();
     let head = |m: &&Metric| if m.unit.is_empty() { m.label.to_string() } else { format!("{} ({})", m.label, m.unit) };
     let mut s = String::from("| controller | predictor |");

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::run::{Phase, RunOutcome, StepRecord};
 use super::scenario::{Scenario, TaskKind};
+use super::task::TaskResult;
 use crate::servo::POINTS;
 
 /// The metrics of a run's servo phase (the visual servo on the cube: before a grasp's approach,
@@ -157,24 +158,26 @@ pub fn outcome_text(sc: &Scenario, o: &RunOutcome, m: &Metrics) -> String {
             format!("{what}: {deg:.1}° > {tol_deg}°")
         }
     };
-    if let (Some(f), Some(_)) = (&sc.fixture, o.place_time_s) {
-        return if o.placed {
+    if let (Some(f), Some(_)) = (&sc.fixture, o.result.place_time_s) {
+        return if o.result.placed {
             "placed".into()
         } else {
             let (mm, deg) = (
-                o.placement_position_error_mm.unwrap_or(f64::NAN),
-                o.placement_orientation_error_deg.unwrap_or(f64::NAN),
+                o.result.placement_position_error_mm.unwrap_or(f64::NAN),
+                o.result.placement_orientation_error_deg.unwrap_or(f64::NAN),
             );
             missed(mm, deg, f.tolerance_mm, f.tolerance_deg, "missed the seat")
         };
     }
-    if o.grasp_time_s.is_some() {
-        return match (o.grasped, task.kind) {
+    if o.result.grasp_time_s.is_some() {
+        return match (o.result.grasped, task.kind) {
             (true, TaskKind::Assemble) => "grasped, not placed".into(),
             (true, _) => "grasped".into(),
             (false, _) => {
-                let (mm, deg) =
-                    (o.grasp_position_error_mm.unwrap_or(f64::NAN), o.grasp_orientation_error_deg.unwrap_or(f64::NAN));
+                let (mm, deg) = (
+                    o.result.grasp_position_error_mm.unwrap_or(f64::NAN),
+                    o.result.grasp_orientation_error_deg.unwrap_or(f64::NAN),
+                );
                 missed(mm, deg, task.grasp_tolerance_mm, task.grasp_tolerance_deg, "missed")
             }
         };
@@ -211,21 +214,9 @@ pub struct Summary {
     pub max_joint_velocity_deg_s: Option<f64>,
     pub final_feature_error_px: Option<f64>,
     pub vision_rms_error_px: Option<f64>,
-    pub grasped: bool,
-    pub grasp_position_error_mm: Option<f64>,
-    pub grasp_orientation_error_deg: Option<f64>,
-    pub grasp_time_s: Option<f64>,
-    pub approach_started_s: Option<f64>,
-    pub target_lost_s: Option<f64>,
-    /// Assembly: the cube put on the fixture's seat within its tolerances (false otherwise).
-    pub placed: bool,
-    pub placement_position_error_mm: Option<f64>,
-    pub placement_orientation_error_deg: Option<f64>,
-    pub place_servo_started_s: Option<f64>,
-    pub insert_started_s: Option<f64>,
-    pub place_time_s: Option<f64>,
-    /// Assembly: from the start until the arm is clear of the placed cube.
-    pub cycle_time_s: Option<f64>,
+    /// The grasp and the placement.
+    #[serde(flatten)]
+    pub result: TaskResult,
     pub steps: usize,
     pub sim_time_s: f64,
     pub wall_time_s: f64,
@@ -257,19 +248,7 @@ impl Summary {
             max_joint_velocity_deg_s: m.max_joint_velocity_deg_s,
             final_feature_error_px: m.final_feature_error_px,
             vision_rms_error_px: m.vision_rms_error_px,
-            grasped: outcome.grasped,
-            grasp_position_error_mm: outcome.grasp_position_error_mm,
-            grasp_orientation_error_deg: outcome.grasp_orientation_error_deg,
-            grasp_time_s: outcome.grasp_time_s,
-            approach_started_s: outcome.approach_started_s,
-            target_lost_s: outcome.target_lost_s,
-            placed: outcome.placed,
-            placement_position_error_mm: outcome.placement_position_error_mm,
-            placement_orientation_error_deg: outcome.placement_orientation_error_deg,
-            place_servo_started_s: outcome.place_servo_started_s,
-            insert_started_s: outcome.insert_started_s,
-            place_time_s: outcome.place_time_s,
-            cycle_time_s: outcome.cycle_time_s,
+            result: outcome.result.clone(),
             steps,
             sim_time_s: steps as f64 * scenario.dt,
             wall_time_s,

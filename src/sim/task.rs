@@ -5,6 +5,7 @@
 //! grasp and the insertion are one [`Closing`] motion.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
 
 use super::plan::{cube_from_tcp, CornerPixels, Plan, ServoTarget};
 use super::run::SimError;
@@ -57,22 +58,18 @@ impl Phase {
     }
 }
 
-/// Events and results of a run.
-#[derive(Debug, Clone, Default)]
-pub struct RunOutcome {
-    pub renderer: String,
+/// What a task achieved: the grasp and, for an assembly, the placement, with their times.
+/// summary.json holds these keys as they are.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TaskResult {
     pub grasped: bool,
     pub grasp_position_error_mm: Option<f64>,
     pub grasp_orientation_error_deg: Option<f64>,
-    pub approach_started_s: Option<f64>,
     pub grasp_time_s: Option<f64>,
-    /// When the target was first lost, and since when it is lost now (None while tracked).
+    pub approach_started_s: Option<f64>,
+    /// When the target was first lost.
     pub target_lost_s: Option<f64>,
-    pub lost_since: Option<f64>,
-    pub events: Vec<(f64, String)>,
-    /// The desired features in pixels (ul, vl, ur, vr) per corner.
-    pub goal_px: CornerPixels,
-    /// Assembly: the cube sits on the seat within the fixture's tolerances.
+    /// Assembly: the cube sits on the seat within the fixture's tolerances (false otherwise).
     pub placed: bool,
     /// Assembly: where the cube came to rest on the seat (horizontal distance of its centre from
     /// the seat's centre, and its turn about the vertical modulo a quarter turn).
@@ -80,9 +77,22 @@ pub struct RunOutcome {
     pub placement_orientation_error_deg: Option<f64>,
     pub place_servo_started_s: Option<f64>,
     pub insert_started_s: Option<f64>,
-    /// When the gripper opened on the seat, and when the arm was clear of it (the cycle time).
+    /// Assembly: when the gripper opened on the seat, and when the arm was clear of it (the
+    /// cycle time, from the start).
     pub place_time_s: Option<f64>,
     pub cycle_time_s: Option<f64>,
+}
+
+/// Events and results of a run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOutcome {
+    pub renderer: String,
+    pub result: TaskResult,
+    /// Since when the target is lost (None while it is tracked).
+    pub lost_since: Option<f64>,
+    pub events: Vec<(f64, String)>,
+    /// The desired features in pixels (ul, vl, ur, vr) per corner.
+    pub goal_px: CornerPixels,
     /// The place servo's desired features (the fixture's seat) in pixels.
     pub place_goal_px: Option<CornerPixels>,
 }
@@ -418,7 +428,7 @@ impl Task {
             State::Servo { calm, tracked } => {
                 let (command, newly_lost) = self.cube.servo(cx, m, &mut self.outcome.events);
                 if newly_lost {
-                    self.outcome.target_lost_s.get_or_insert(cx.t);
+                    self.outcome.result.target_lost_s.get_or_insert(cx.t);
                 }
                 self.outcome.lost_since = match (self.cube.lost, self.outcome.lost_since) {
                     (true, None) => Some(cx.t),
@@ -458,7 +468,7 @@ impl Task {
                 let n = cx.step - rise.k0;
                 let risen = n >= frames(task.lift_m / task.approach_speed + task.lift_hold_s);
                 let next = risen.then(|| match self.state {
-                    State::Lift(_) if self.seat.is_some() && self.outcome.grasped => {
+                    State::Lift(_) if self.seat.is_some() && self.outcome.result.grasped => {
                         State::Transfer { k0: cx.step + 1 }
                     }
                     _ => State::Done,
@@ -534,7 +544,7 @@ impl Task {
         let events = &mut self.outcome.events;
         match (self.state, next) {
             (State::Servo { .. }, State::Approach(_)) => {
-                self.outcome.approach_started_s = Some(t);
+                self.outcome.result.approach_started_s = Some(t);
                 events.push((t, "converged: final approach along the tool axis".into()));
             }
             (State::Approach(_), State::Lift(_)) => {
@@ -549,7 +559,7 @@ impl Task {
             }
             (State::Lift(_), State::Done) => events.push((t, "lifted: done".into())),
             (State::Transfer { .. }, State::Place { .. }) => {
-                self.outcome.place_servo_started_s = Some(t);
+                self.outcome.result.place_servo_started_s = Some(t);
                 events.push((t, "over the fixture: servoing on its seat".into()));
             }
             (State::Transfer { .. }, State::Done) => {
@@ -557,12 +567,12 @@ impl Task {
                 events.push((t, format!("the arm did not reach the place location in {s} s: stopped")));
             }
             (State::Place { .. }, State::Insert(_)) => {
-                self.outcome.insert_started_s = Some(t);
+                self.outcome.result.insert_started_s = Some(t);
                 events.push((t, "on the seat's features: putting the cube down along the tool axis".into()));
             }
             (State::Insert(_), State::Retreat(_)) => self.release(cx),
             (State::Retreat(_), State::Done) => {
-                self.outcome.cycle_time_s = Some(t);
+                self.outcome.result.cycle_time_s = Some(t);
                 events.push((t, "clear of the fixture: done".into()));
             }
             _ => {}
@@ -591,11 +601,11 @@ impl Task {
             .fold(f64::INFINITY, f64::min);
         let (mm, deg) = (ep.norm() * 1000.0, angle.to_degrees());
         let o = &mut self.outcome;
-        o.grasp_position_error_mm = Some(mm);
-        o.grasp_orientation_error_deg = Some(deg);
-        o.grasp_time_s = Some(t);
+        o.result.grasp_position_error_mm = Some(mm);
+        o.result.grasp_orientation_error_deg = Some(deg);
+        o.result.grasp_time_s = Some(t);
         if mm <= sc.task.grasp_tolerance_mm && deg <= sc.task.grasp_tolerance_deg {
-            o.grasped = true;
+            o.result.grasped = true;
             // A parallel gripper centres the cube between its jaws (along the tool's x axis, the
             // closing direction) and squares it to them; the offset along the jaws and in height
             // stays as the grasp left it.
@@ -641,11 +651,11 @@ impl Task {
         self.fixture_from_cube = Some(seat_plan.fixture_from_seat * rest);
         self.tcp_from_cube = None;
         let o = &mut self.outcome;
-        o.placement_position_error_mm = Some(mm);
-        o.placement_orientation_error_deg = Some(yaw_error);
-        o.place_time_s = Some(t);
+        o.result.placement_position_error_mm = Some(mm);
+        o.result.placement_orientation_error_deg = Some(yaw_error);
+        o.result.place_time_s = Some(t);
         if mm <= f.tolerance_mm && yaw_error <= f.tolerance_deg {
-            o.placed = true;
+            o.result.placed = true;
             o.events.push((t, format!("placed: {mm:.2} mm, {yaw_error:.2}° from the seat")));
         } else {
             o.events.push((

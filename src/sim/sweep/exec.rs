@@ -197,9 +197,9 @@ fn run_trial(
                 Ok(finished) => {
                     let m = finished.summary;
                     record.success = match sc.task.kind {
-                        TaskKind::Grasp => m.grasped,
+                        TaskKind::Grasp => m.result.grasped,
                         TaskKind::Track => m.converged,
-                        TaskKind::Assemble => m.placed,
+                        TaskKind::Assemble => m.result.placed,
                     };
                     record.summary = Some(m);
                 }

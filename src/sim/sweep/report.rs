@@ -207,8 +207,8 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
         convergence_time_p10_s: quantile(&conv, 0.1),
         tracking_error_median_px: quantile(&track, 0.5),
         tracking_error_p90_px: quantile(&track, 0.9),
-        grasp_position_error_median_mm: quantile(&of(&|m| m.grasp_position_error_mm), 0.5),
-        grasp_orientation_error_median_deg: quantile(&of(&|m| m.grasp_orientation_error_deg), 0.5),
+        grasp_position_error_median_mm: quantile(&of(&|m| m.result.grasp_position_error_mm), 0.5),
+        grasp_orientation_error_median_deg: quantile(&of(&|m| m.result.grasp_orientation_error_deg), 0.5),
         vision_rms_median_px: quantile(&of(&|m| m.vision_rms_error_px), 0.5),
         max_joint_velocity_deg_s: of(&|m| m.max_joint_velocity_deg_s).into_iter().reduce(f64::max),
     }
