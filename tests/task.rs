@@ -191,8 +191,10 @@ fn servo_settles_then_approaches_grasps_and_lifts() {
     let nominal = sc.task.lift_m / sc.task.approach_speed + sc.task.lift_hold_s;
     assert!((lift_time - nominal).abs() < 0.5 * sc.dt, "lift {lift_time} s after {lift_start} s");
     let events: Vec<&str> = task.outcome.events.iter().map(|(_, e)| e.as_str()).collect();
-    assert_eq!(events.len(), 3, "{events:?}");
-    assert!(events[0].starts_with("converged") && events[1].starts_with("grasped") && events[2] == "lifted: done");
+    assert_eq!(events.len(), 4, "{events:?}");
+    assert!(events[0].starts_with("converged") && events[2].starts_with("grasped") && events[3] == "lifted: done");
+    // The motion model the blind part of the approach used: the cube stood still.
+    assert!(events[1].starts_with("cube track: constant"), "{}", events[1]);
 }
 
 #[test]

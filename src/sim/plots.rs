@@ -176,7 +176,7 @@ pub fn xy_plot(
         chart.draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
         let bars = pts.iter().filter(|p| p.lo.is_finite() && p.hi.is_finite());
         chart.draw_series(
-            bars.map(|p| PathElement::new(vec![(p.x + dx, p.lo), (p.x + dx, p.hi)], color.stroke_width(1))),
+            bars.map(|p| PathElement::new(vec![(p.x + dx, p.lo), (p.x + dx, p.hi)], color.stroke_width(2))),
         )?;
     }
     legend(&mut chart)?;

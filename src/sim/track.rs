@@ -203,7 +203,14 @@ pub struct CubeTrack {
     config: TrackerConfig,
     samples: VecDeque<(f64, Vector3<f64>)>,
     fit: Option<Fit>,
+    /// The history the model in use is fitted over, s, and samples since it was chosen.
+    fit_window: f64,
+    since_choice: usize,
 }
+
+/// Samples between two choices of the model (and searches of the sinusoid's frequency); in
+/// between, the chosen model is refitted on each new sample with its frequency kept.
+const CHOOSE_EVERY: usize = 10;
 
 impl Default for CubeTrack {
     fn default() -> Self {
@@ -213,16 +220,37 @@ impl Default for CubeTrack {
 
 impl CubeTrack {
     pub fn new(config: TrackerConfig) -> CubeTrack {
-        CubeTrack { config, samples: VecDeque::new(), fit: None }
+        CubeTrack { config, samples: VecDeque::new(), fit: None, fit_window: 0.0, since_choice: 0 }
     }
 
-    /// Adds a sample and refits the model.
+    /// Adds a sample and refits the model: every few samples the model is chosen anew, in
+    /// between the one in use is refitted.
     pub fn push(&mut self, t: f64, p: Vector3<f64>) {
         self.samples.push_back((t, p));
         while self.samples.front().is_some_and(|(t0, _)| t - t0 > self.config.window_s) {
             self.samples.pop_front();
         }
-        self.fit = self.refit();
+        let samples = self.samples.make_contiguous();
+        let refit = match self.fit {
+            Some(f) if self.since_choice < CHOOSE_EVERY && samples.len() >= 3 => {
+                let start = samples.partition_point(|(ts, _)| *ts < t - self.fit_window);
+                fit_with(&samples[start..], f.model, f.omega, t).map(|x| x.0)
+            }
+            _ => None,
+        };
+        match refit {
+            Some(f) => {
+                self.fit = Some(f);
+                self.since_choice += 1;
+            }
+            None => {
+                let (fit, window, chosen) = choose(samples, &self.config);
+                self.fit = fit;
+                self.fit_window = window;
+                // A model chosen without enough history to judge it is chosen again next time.
+                self.since_choice = if chosen { 1 } else { CHOOSE_EVERY };
+            }
+        }
     }
 
     /// Samples in the window.
@@ -238,62 +266,6 @@ impl CubeTrack {
     /// The model in use (None before the first sample).
     pub fn fit(&self) -> Option<&Fit> {
         self.fit.as_ref()
-    }
-
-    fn refit(&self) -> Option<Fit> {
-        let samples: Vec<(f64, Vector3<f64>)> = self.samples.iter().copied().collect();
-        let t_last = samples.last()?.0;
-        let constant = || fit(&samples, MotionModel::Constant);
-        if samples.len() < 3 {
-            return constant();
-        }
-        let fixed = match self.config.model {
-            MotionModel::Auto => None,
-            m => Some(m),
-        };
-        if let Some(m) = fixed {
-            return fit(&samples, m).or_else(constant);
-        }
-        // Candidates: each model over the whole window and over its recent part, scored by
-        // their forecasts of validation_s from three origins in the recent past (now less the
-        // horizon, and half a horizon and a horizon before that).
-        let h = self.config.validation_s;
-        let models = [MotionModel::Constant, MotionModel::Velocity, MotionModel::Acceleration, MotionModel::Sinusoid];
-        let windows = [self.config.window_s, 1.0_f64.min(self.config.window_s), 0.3_f64.min(self.config.window_s)];
-        let mut best: Option<(f64, MotionModel, f64)> = None;
-        for model in models {
-            for &w in &windows {
-                if model == MotionModel::Sinusoid && w < self.config.window_s {
-                    continue;
-                }
-                let mut score = 0.0;
-                let mut scored = 0;
-                for origin in [t_last - h, t_last - 1.5 * h, t_last - 2.0 * h] {
-                    let end = samples.partition_point(|(t, _)| *t <= origin);
-                    let start = samples.partition_point(|(t, _)| *t < origin - w);
-                    let ahead = &samples[end..samples.partition_point(|(t, _)| *t <= origin + h)];
-                    if end < start + 4 || ahead.len() < 3 {
-                        continue;
-                    }
-                    let Some(f) = fit(&samples[start..end], model) else { continue };
-                    score += ahead.iter().map(|(t, p)| (f.position(*t) - p).norm_squared()).sum::<f64>()
-                        / ahead.len() as f64;
-                    scored += 1;
-                }
-                if scored == 0 {
-                    continue;
-                }
-                let score = score / scored as f64;
-                if best.as_ref().is_none_or(|b| score < b.0) {
-                    best = Some((score, model, w));
-                }
-            }
-        }
-        let Some((_, model, w)) = best else {
-            return fit(&samples, MotionModel::Velocity).or_else(constant);
-        };
-        let start = samples.partition_point(|(t, _)| *t < t_last - w);
-        fit(&samples[start..], model).or_else(constant)
     }
 
     /// The predicted position at time `t`.
@@ -359,4 +331,62 @@ impl CubeTrack {
         }
         est
     }
+}
+
+/// Chooses the model (see the module's documentation) and fits it: the fit, the history it is
+/// fitted over (s), and whether the choice was made on enough history.
+fn choose(samples: &[(f64, Vector3<f64>)], config: &TrackerConfig) -> (Option<Fit>, f64, bool) {
+    let all = config.window_s;
+    let Some(t_last) = samples.last().map(|s| s.0) else { return (None, all, false) };
+    let constant = || fit(samples, MotionModel::Constant);
+    if samples.len() < 3 {
+        return (constant(), all, false);
+    }
+    let fixed = match config.model {
+        MotionModel::Auto => None,
+        m => Some(m),
+    };
+    if let Some(m) = fixed {
+        return (fit(samples, m).or_else(constant), all, true);
+    }
+    // Candidates: each model over the whole window and over its recent part, scored by
+    // their forecasts of validation_s from three origins in the recent past (now less the
+    // horizon, and half a horizon and a horizon before that).
+    let h = config.validation_s;
+    let models = [MotionModel::Constant, MotionModel::Velocity, MotionModel::Acceleration, MotionModel::Sinusoid];
+    let windows = [config.window_s, 1.0_f64.min(config.window_s), 0.3_f64.min(config.window_s)];
+    let mut best: Option<(f64, MotionModel, f64)> = None;
+    for model in models {
+        for &w in &windows {
+            if model == MotionModel::Sinusoid && w < config.window_s {
+                continue;
+            }
+            let mut score = 0.0;
+            let mut scored = 0;
+            for origin in [t_last - h, t_last - 1.5 * h, t_last - 2.0 * h] {
+                let end = samples.partition_point(|(t, _)| *t <= origin);
+                let start = samples.partition_point(|(t, _)| *t < origin - w);
+                let ahead = &samples[end..samples.partition_point(|(t, _)| *t <= origin + h)];
+                if end < start + 4 || ahead.len() < 3 {
+                    continue;
+                }
+                let Some(f) = fit(&samples[start..end], model) else { continue };
+                score +=
+                    ahead.iter().map(|(t, p)| (f.position(*t) - p).norm_squared()).sum::<f64>() / ahead.len() as f64;
+                scored += 1;
+            }
+            if scored == 0 {
+                continue;
+            }
+            let score = score / scored as f64;
+            if best.as_ref().is_none_or(|b| score < b.0) {
+                best = Some((score, model, w));
+            }
+        }
+    }
+    let Some((_, model, w)) = best else {
+        return (fit(samples, MotionModel::Velocity).or_else(constant), all, false);
+    };
+    let start = samples.partition_point(|(t, _)| *t < t_last - w);
+    (fit(&samples[start..], model).or_else(constant), w, true)
 }
