@@ -425,3 +425,29 @@ fn the_approach_lands_on_the_grasp_pose_from_any_start_frame() {
         }
     }
 }
+
+/// Cameras tilted toward the tool keep the cube's face in view closer to the grasp: the blind
+/// part of the approach shortens, and the grasp is as good.
+#[test]
+fn a_camera_tilt_shortens_the_blind_part_of_the_approach() {
+    use stereo_servo::sim::run::Phase;
+    let last_full_face = |tilt: f64| {
+        let set = [format!("robot.camera_tilt_deg={tilt}"), "vision.source=\"ideal\"".to_string()];
+        let sc = Scenario::load("grasp-moving", &set).unwrap();
+        let plan = stereo_servo::sim::plan::Plan::new(&sc).unwrap();
+        let f = driver::run(&sc, None, RunOptions::default()).unwrap();
+        assert!(f.summary.result.grasped, "tilt {tilt}: {:?}", f.summary.events);
+        assert!(f.summary.result.grasp_position_error_mm.unwrap() < 1.0);
+        f.records
+            .iter()
+            .filter(|r| r.phase == Phase::Approach && r.truth.iter().flatten().all(|v| v.is_finite()))
+            .map(|r| {
+                ((r.world_from_rig * plan.rig_from_tcp).translation.vector - r.world_from_cube.translation.vector).z
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let (straight, tilted) = (last_full_face(0.0), last_full_face(10.0));
+    assert!(straight > 0.15 && tilted < straight - 0.05, "face in view down to {straight:.3} m, tilted {tilted:.3} m");
+    let e = Scenario::load("grasp-moving", &["robot.camera_tilt_deg=45".into()]).unwrap_err().to_string();
+    assert!(e.contains("robot.camera_tilt_deg"), "{e}");
+}

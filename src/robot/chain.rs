@@ -186,6 +186,22 @@ impl Chain {
     }
 
     /// Sets the acceleration limit of every movable joint (URDF cannot express one).
+    /// Turns `link` (the child of a fixed joint: a camera mount, a tool) about its own origin by
+    /// `rotation`, in its own frame; everything fixed to it turns with it.
+    pub fn rotate_fixed_link(
+        &mut self,
+        link: &str,
+        rotation: &nalgebra::UnitQuaternion<f64>,
+    ) -> Result<(), RobotError> {
+        let joint = self
+            .joints
+            .iter_mut()
+            .find(|j| j.child == link && j.kind == JointKind::Fixed)
+            .ok_or_else(|| RobotError::UnknownLink(link.to_string()))?;
+        joint.parent_from_joint.rotation *= rotation;
+        Ok(())
+    }
+
     pub fn set_acceleration_limit(&mut self, limit: f64) {
         for &j in &self.movable {
             self.joints[j].limits.acceleration = limit;

@@ -122,15 +122,26 @@ impl Plan {
             .map_err(|e| SimError::Invalid(e.to_string()))?;
         let model_rig = StereoRig::new(sc.controller_camera(), sc.controller_baseline())
             .map_err(|e| SimError::Invalid(e.to_string()))?;
+        // A camera tilt turns the rig toward the tool about its x axis (the optical axis leans
+        // toward +y, where the tool centre point sits).
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -sc.robot.camera_tilt_deg.to_radians());
         let chain = match sc.robot.platform {
             Platform::Free => None,
-            Platform::Arm => Some(if sc.robot.urdf == "builtin" {
-                let mut c = urdf::prbt();
-                c.set_acceleration_limit(sc.robot.acceleration_limit);
-                c
-            } else {
-                urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit)?
-            }),
+            Platform::Arm => {
+                let mut c = if sc.robot.urdf == "builtin" {
+                    let mut c = urdf::prbt();
+                    c.set_acceleration_limit(sc.robot.acceleration_limit);
+                    c
+                } else {
+                    urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit)?
+                };
+                if sc.robot.camera_tilt_deg != 0.0 {
+                    c.rotate_fixed_link("rig", &tilt).map_err(|_| {
+                        SimError::Invalid("robot.camera_tilt_deg needs a `rig` link on a fixed joint".into())
+                    })?;
+                }
+                Some(c)
+            }
         };
         let link = |c: &Chain, n: &str| c.link_index(n).map_err(|_| SimError::MissingLink(n.to_string()));
         let (rig_link, flange_link, rig_from_tcp) = match &chain {
@@ -144,7 +155,11 @@ impl Plan {
                 (r, c.link_index("prbt_flange").ok(), rig_from_tcp)
             }
             // A free rig carries the same mount: tcp 0.055 m along +y and 0.06 m along +z.
-            None => (0, None, Isometry3::translation(0.0, 0.055, 0.06)),
+            None => (
+                0,
+                None,
+                Isometry3::from_parts(Default::default(), tilt.inverse()) * Isometry3::translation(0.0, 0.055, 0.06),
+            ),
         };
         // Pre-grasp: the tool centre point `standoff` above the cube's centre, tool z down, the
         // fingers across the side that leaves the joints furthest from their limits.

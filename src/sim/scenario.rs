@@ -405,6 +405,9 @@ pub struct RobotSection {
     pub acceleration_limit: f64,
     /// Seed configuration for the inverse kinematics of the start pose.
     pub seed: [f64; 6],
+    /// The cameras turned toward the tool about the rig's x axis (the baseline), degrees: the
+    /// cube's face then stays in view closer to the grasp. 0 keeps the robot description's rig.
+    pub camera_tilt_deg: f64,
     /// An explicit start configuration (rad); when given, it replaces `task.start_offset` and
     /// `task.start_rotation_deg`, and must lie within the joint limits.
     pub start_q: Option<[f64; 6]>,
@@ -418,6 +421,7 @@ impl Default for RobotSection {
             urdf: "builtin".into(),
             acceleration_limit: crate::robot::PRBT_ACCELERATION_LIMIT,
             seed: [0.0, 0.3, -1.6, 0.0, -1.24, 0.0],
+            camera_tilt_deg: 0.0,
             start_q: None,
             joints: JointConfig::default(),
         }
@@ -753,6 +757,9 @@ impl Scenario {
             return Err(bad("vision.ideal_noise_px", self.vision.ideal_noise_px.to_string(), "must be ≥ 0"));
         }
         positive("robot.acceleration_limit", self.robot.acceleration_limit)?;
+        if !(self.robot.camera_tilt_deg.abs() <= 30.0) {
+            return Err(bad("robot.camera_tilt_deg", self.robot.camera_tilt_deg.to_string(), "must lie within ±30°"));
+        }
         match (&self.fixture, self.task.kind) {
             (None, TaskKind::Assemble) => {
                 return Err(bad("task.kind", "\"assemble\"".into(), "an assembly needs a [fixture] section"))
