@@ -73,9 +73,12 @@ fn log_csv_and_summary_json_follow_the_output_contract() {
         "scenario",
         "controller",
         "predictor",
+        "outcome",
         "converged",
         "convergence_time_s",
         "max_tracking_error_px",
+        "rms_tracking_error_px",
+        "max_retreat_m",
         "max_joint_velocity_deg_s",
         "final_feature_error_px",
         "vision_rms_error_px",
@@ -98,6 +101,7 @@ fn log_csv_and_summary_json_follow_the_output_contract() {
         assert!(json["camera"].get(key).is_some(), "summary.json camera lacks {key}");
     }
     assert_eq!(json["steps"], 25);
+    assert!(json["outcome"].is_string(), "{}", json["outcome"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -450,4 +454,47 @@ fn a_camera_tilt_shortens_the_blind_part_of_the_approach() {
     assert!(straight > 0.15 && tilted < straight - 0.05, "face in view down to {straight:.3} m, tilted {tilted:.3} m");
     let e = Scenario::load("grasp-moving", &["robot.camera_tilt_deg=45".into()]).unwrap_err().to_string();
     assert!(e.contains("robot.camera_tilt_deg"), "{e}");
+}
+
+/// compare.csv's columns and trials.csv's metric columns, as the README lists them, and every
+/// one a key of summary.json.
+#[test]
+fn the_comparison_and_sweep_columns_are_the_summary_metrics() {
+    let metrics = [
+        "outcome",
+        "converged",
+        "convergence_time_s",
+        "max_tracking_error_px",
+        "rms_tracking_error_px",
+        "max_retreat_m",
+        "max_joint_velocity_deg_s",
+        "final_feature_error_px",
+        "vision_rms_error_px",
+        "grasped",
+        "grasp_position_error_mm",
+        "grasp_orientation_error_deg",
+        "grasp_time_s",
+        "target_lost_s",
+        "placed",
+        "placement_position_error_mm",
+        "placement_orientation_error_deg",
+        "cycle_time_s",
+        "steps",
+        "sim_time_s",
+        "loop_rate_hz",
+        "renderer",
+    ];
+    let mut expected = vec!["controller", "predictor"];
+    expected.extend(metrics);
+    assert_eq!(stereo_servo::sim::compare::columns(), expected);
+    let sweep: Vec<&str> = stereo_servo::sim::sweep::report::metric_columns().map(|m| m.key).collect();
+    assert_eq!(sweep, metrics.iter().copied().filter(|k| *k != "loop_rate_hz").collect::<Vec<_>>());
+    let f = run("grasp-static", &["vision.source=\"ideal\"", "duration_s=0.5"], None);
+    let json = serde_json::to_value(&f.summary).unwrap();
+    for k in metrics {
+        assert!(json.get(k).is_some(), "summary.json lacks {k}");
+    }
+    let csv = stereo_servo::sim::compare::csv(&[f.summary.clone()]);
+    assert_eq!(csv.lines().next().unwrap(), expected.join(","));
+    assert_eq!(csv.lines().nth(1).unwrap().split(',').count(), expected.len(), "{csv}");
 }
