@@ -422,38 +422,9 @@ impl Task {
     /// limits (the visual servo's and the transfer's; the closing motions and the lift follow
     /// their own profiles).
     pub fn control(&mut self, cx: &Context, m: &StereoMeasurement) -> (Command, bool) {
-        let (sc, dt) = (cx.sc, cx.sc.dt);
-        let frames = |s: f64| (s / dt).round() as usize;
+        let sc = cx.sc;
         let (command, next) = match self.state {
-            State::Servo { calm, tracked } => {
-                let (command, newly_lost) = self.cube.servo(cx, m, &mut self.outcome.events);
-                if newly_lost {
-                    self.outcome.result.target_lost_s.get_or_insert(cx.t);
-                }
-                self.outcome.lost_since = match (self.cube.lost, self.outcome.lost_since) {
-                    (true, None) => Some(cx.t),
-                    (true, since) => since,
-                    (false, _) => None,
-                };
-                let calm = if cx.err_px <= sc.task.converged_px { calm + 1 } else { 0 };
-                let settled = calm >= frames(sc.task.settle_s).max(1);
-                // The tracking hold: counted from the first time the error settled; a lost
-                // target starts it over.
-                let tracked = match tracked {
-                    _ if cx.err_px.is_nan() => None,
-                    Some(n) => Some(n + 1),
-                    None if settled => Some(0),
-                    None => None,
-                };
-                let grasps = matches!(sc.task.kind, TaskKind::Grasp | TaskKind::Assemble) && cx.can_grasp;
-                let next = match tracked {
-                    Some(n) if grasps && settled && n >= frames(sc.task.track_s) => {
-                        State::Approach(self.closing(cx, sc.task.standoff_m, sc.task.approach_speed))
-                    }
-                    _ => State::Servo { calm, tracked },
-                };
-                (command, Some(next))
-            }
+            State::Servo { calm, tracked } => self.servo_on_cube(cx, m, calm, tracked),
             State::Approach(closing) => {
                 // While the cube's face is in view, keep refining its track (on part of the
                 // face too: its orientation is known from the converged servo).
@@ -463,51 +434,13 @@ impl Task {
                 let next = done.then_some(State::Lift(Rise { k0: cx.step, start: cx.world_from_rig }));
                 (Command::motion(twist, Phase::Approach), next)
             }
-            State::Lift(rise) | State::Retreat(rise) => {
-                let task = &sc.task;
-                let n = cx.step - rise.k0;
-                let risen = n >= frames(task.lift_m / task.approach_speed + task.lift_hold_s);
-                let next = risen.then(|| match self.state {
-                    State::Lift(_) if self.seat.is_some() && self.outcome.result.grasped => {
-                        State::Transfer { k0: cx.step + 1 }
-                    }
-                    _ => State::Done,
-                });
-                // The rise where this command acts (after the latency), and one frame on.
-                let at = |n: usize| {
-                    let mut target = rise.start;
-                    target.translation.vector.z += (task.approach_speed * n as f64 * dt).min(task.lift_m);
-                    target
-                };
-                let l = sc.latency_frames;
-                let (target, ahead) = (at(n + l), at(n + l + 1));
-                let ff = (ahead.translation.vector - target.translation.vector) / dt;
-                (Command::motion(cartesian_twist(cx, &target, ff), self.phase()), next)
-            }
-            State::Transfer { k0 } => {
-                let f = sc.fixture.as_ref().expect("an assembly has a fixture");
-                let target = cx.plan.seat.as_ref().expect("an assembly has a seat").world_from_rig_preplace;
-                let (ep, er) = pose_error(&cx.world_from_rig, &target);
-                let next = if ep.norm() < f.transfer_tolerance_mm / 1000.0
-                    && er.norm() < f.transfer_tolerance_deg.to_radians()
-                {
-                    Some(State::Place { calm: 0 })
-                } else if cx.step.saturating_sub(k0) >= frames(f.transfer_timeout_s) {
-                    Some(State::Done)
-                } else {
-                    None
-                };
-                let twist = match next {
-                    Some(State::Done) => Vector6::zeros(),
-                    _ => cartesian_twist(cx, &target, Vector3::zeros()),
-                };
-                (Command::motion(twist, Phase::Transfer), next)
-            }
+            State::Lift(rise) | State::Retreat(rise) => self.rise(cx, &rise),
+            State::Transfer { k0 } => transfer(cx, k0),
             State::Place { calm } => {
                 let seat = self.seat.as_mut().expect("placing");
                 let (command, _) = seat.servo(cx, m, &mut self.outcome.events);
                 let calm = if cx.err_px <= sc.task.converged_px { calm + 1 } else { 0 };
-                let next = if calm >= frames(sc.task.settle_s).max(1) {
+                let next = if calm >= frames(cx, sc.task.settle_s).max(1) {
                     let f = sc.fixture.as_ref().expect("an assembly has a fixture");
                     State::Insert(self.closing(cx, f.standoff_m, f.insert_speed))
                 } else {
@@ -530,6 +463,65 @@ impl Task {
             self.enter(cx, next);
         }
         (command, servoing)
+    }
+
+    /// The servo phase: the visual servo on the cube, the settle and the tracking hold.
+    fn servo_on_cube(
+        &mut self,
+        cx: &Context,
+        m: &StereoMeasurement,
+        calm: usize,
+        tracked: Option<usize>,
+    ) -> (Command, Option<State>) {
+        let sc = cx.sc;
+        let (command, newly_lost) = self.cube.servo(cx, m, &mut self.outcome.events);
+        if newly_lost {
+            self.outcome.result.target_lost_s.get_or_insert(cx.t);
+        }
+        self.outcome.lost_since = match (self.cube.lost, self.outcome.lost_since) {
+            (true, None) => Some(cx.t),
+            (true, since) => since,
+            (false, _) => None,
+        };
+        let calm = if cx.err_px <= sc.task.converged_px { calm + 1 } else { 0 };
+        let settled = calm >= frames(cx, sc.task.settle_s).max(1);
+        // The tracking hold: counted from the first time the error settled; a lost target
+        // starts it over.
+        let tracked = match tracked {
+            _ if cx.err_px.is_nan() => None,
+            Some(n) => Some(n + 1),
+            None if settled => Some(0),
+            None => None,
+        };
+        let grasps = matches!(sc.task.kind, TaskKind::Grasp | TaskKind::Assemble) && cx.can_grasp;
+        let next = match tracked {
+            Some(n) if grasps && settled && n >= frames(cx, sc.task.track_s) => {
+                State::Approach(self.closing(cx, sc.task.standoff_m, sc.task.approach_speed))
+            }
+            _ => State::Servo { calm, tracked },
+        };
+        (command, Some(next))
+    }
+
+    /// The rise after the grasp (then on to the fixture, or done) or after the release (done).
+    fn rise(&self, cx: &Context, rise: &Rise) -> (Command, Option<State>) {
+        let (task, dt) = (&cx.sc.task, cx.sc.dt);
+        let n = cx.step - rise.k0;
+        let risen = n >= frames(cx, task.lift_m / task.approach_speed + task.lift_hold_s);
+        let next = risen.then(|| match self.state {
+            State::Lift(_) if self.seat.is_some() && self.outcome.result.grasped => State::Transfer { k0: cx.step + 1 },
+            _ => State::Done,
+        });
+        // The rise where this command acts (after the latency), and one frame on.
+        let at = |n: usize| {
+            let mut target = rise.start;
+            target.translation.vector.z += (task.approach_speed * n as f64 * dt).min(task.lift_m);
+            target
+        };
+        let l = cx.sc.latency_frames;
+        let (target, ahead) = (at(n + l), at(n + l + 1));
+        let ff = (ahead.translation.vector - target.translation.vector) / dt;
+        (Command::motion(cartesian_twist(cx, &target, ff), self.phase()), next)
     }
 
     /// A closing motion that starts now, from where the vision says the face is.
@@ -667,6 +659,31 @@ impl Task {
             ));
         }
     }
+}
+
+/// A duration as a count of control periods.
+fn frames(cx: &Context, seconds: f64) -> usize {
+    (seconds / cx.sc.dt).round() as usize
+}
+
+/// The transfer (assembly): to the taught place location over the fixture, until the rig is
+/// there (on to the place servo) or `fixture.transfer_timeout_s` has passed (the run stops).
+fn transfer(cx: &Context, k0: usize) -> (Command, Option<State>) {
+    let f = cx.sc.fixture.as_ref().expect("an assembly has a fixture");
+    let target = cx.plan.seat.as_ref().expect("an assembly has a seat").world_from_rig_preplace;
+    let (ep, er) = pose_error(&cx.world_from_rig, &target);
+    let next = if ep.norm() < f.transfer_tolerance_mm / 1000.0 && er.norm() < f.transfer_tolerance_deg.to_radians() {
+        Some(State::Place { calm: 0 })
+    } else if cx.step.saturating_sub(k0) >= frames(cx, f.transfer_timeout_s) {
+        Some(State::Done)
+    } else {
+        None
+    };
+    let twist = match next {
+        Some(State::Done) => Vector6::zeros(),
+        _ => cartesian_twist(cx, &target, Vector3::zeros()),
+    };
+    (Command::motion(twist, Phase::Transfer), next)
 }
 
 /// A Cartesian servo of the rig onto a reference pose moving at `ff_world` (m/s, world frame):
