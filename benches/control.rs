@@ -30,7 +30,9 @@ fn bench(c: &mut Criterion) {
         }
     }
     let mut ctl = Ibvs::new(ControllerConfig::default(), rig, goal).unwrap();
-    c.bench_function("control step (stereo, switched, rls)", |b| b.iter(|| ctl.step(black_box(&obs), 0.02)));
+    c.bench_function("control step (stereo, switched, world predictor)", |b| {
+        b.iter(|| ctl.step(black_box(&obs), 0.02))
+    });
 
     let prbt = urdf::prbt();
     let limits = prbt.limits();
@@ -47,5 +49,33 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+/// The world track: one new sample of a moving cube (50 Hz) and the refit of its motion model,
+/// averaged over the samples (with `auto` a tenth of them choose the model anew), against a
+/// fixed constant-velocity model as the baseline.
+fn track(c: &mut Criterion) {
+    use stereo_servo::sim::track::{CubeTrack, MotionModel, TrackerConfig};
+    let w = 2.0 * std::f64::consts::PI * 0.1273;
+    let at = |k: usize| {
+        let t = k as f64 * 0.02;
+        (t, Vector3::new(0.5, 0.05 * (w * t).sin(), 0.025))
+    };
+    for model in [MotionModel::Auto, MotionModel::Sinusoid, MotionModel::Velocity] {
+        let mut track = CubeTrack::new(TrackerConfig { model, ..Default::default() });
+        let mut k = 0;
+        while k < 300 {
+            let (t, p) = at(k);
+            track.push(t, p);
+            k += 1;
+        }
+        c.bench_function(&format!("world track: push and refit, 6 s window, model {}", model.as_str()), |b| {
+            b.iter(|| {
+                let (t, p) = at(k);
+                track.push(black_box(t), black_box(p));
+                k += 1;
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench, track);
 criterion_main!(benches);
