@@ -7,6 +7,32 @@ use stereo_servo::sim::driver::{self, RunOptions};
 use stereo_servo::sim::output;
 use stereo_servo::sim::scenario::{Scenario, BUILT_IN};
 
+/// The metrics of summary.json, in the order of compare.csv's columns.
+const METRIC_KEYS: [&str; 22] = [
+    "outcome",
+    "converged",
+    "convergence_time_s",
+    "max_tracking_error_px",
+    "rms_tracking_error_px",
+    "max_retreat_m",
+    "max_joint_velocity_deg_s",
+    "final_feature_error_px",
+    "vision_rms_error_px",
+    "grasped",
+    "grasp_position_error_mm",
+    "grasp_orientation_error_deg",
+    "grasp_time_s",
+    "target_lost_s",
+    "placed",
+    "placement_position_error_mm",
+    "placement_orientation_error_deg",
+    "cycle_time_s",
+    "steps",
+    "sim_time_s",
+    "loop_rate_hz",
+    "renderer",
+];
+
 fn run(name: &str, overrides: &[&str], renderer: Option<&mut Renderer>) -> driver::Finished {
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let scenario = Scenario::load(name, &overrides).unwrap();
@@ -69,32 +95,8 @@ fn log_csv_and_summary_json_follow_the_output_contract() {
     }
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    for key in [
-        "scenario",
-        "controller",
-        "predictor",
-        "outcome",
-        "converged",
-        "convergence_time_s",
-        "max_tracking_error_px",
-        "rms_tracking_error_px",
-        "max_retreat_m",
-        "max_joint_velocity_deg_s",
-        "final_feature_error_px",
-        "vision_rms_error_px",
-        "grasped",
-        "grasp_position_error_mm",
-        "grasp_orientation_error_deg",
-        "steps",
-        "sim_time_s",
-        "wall_time_s",
-        "loop_rate_hz",
-        "renderer",
-        "camera",
-        "baseline_m",
-        "cube_size_m",
-        "seed",
-    ] {
+    let keys = ["scenario", "controller", "predictor", "wall_time_s", "camera", "baseline_m", "cube_size_m", "seed"];
+    for key in keys.into_iter().chain(METRIC_KEYS) {
         assert!(json.get(key).is_some(), "summary.json lacks {key}");
     }
     for key in ["width", "height", "fx", "fy", "cx", "cy"] {
@@ -460,30 +462,7 @@ fn a_camera_tilt_shortens_the_blind_part_of_the_approach() {
 /// one a key of summary.json.
 #[test]
 fn the_comparison_and_sweep_columns_are_the_summary_metrics() {
-    let metrics = [
-        "outcome",
-        "converged",
-        "convergence_time_s",
-        "max_tracking_error_px",
-        "rms_tracking_error_px",
-        "max_retreat_m",
-        "max_joint_velocity_deg_s",
-        "final_feature_error_px",
-        "vision_rms_error_px",
-        "grasped",
-        "grasp_position_error_mm",
-        "grasp_orientation_error_deg",
-        "grasp_time_s",
-        "target_lost_s",
-        "placed",
-        "placement_position_error_mm",
-        "placement_orientation_error_deg",
-        "cycle_time_s",
-        "steps",
-        "sim_time_s",
-        "loop_rate_hz",
-        "renderer",
-    ];
+    let metrics = METRIC_KEYS;
     let mut expected = vec!["controller", "predictor"];
     expected.extend(metrics);
     assert_eq!(stereo_servo::sim::compare::columns(), expected);
