@@ -23,5 +23,26 @@ fn bench(c: &mut Criterion) {
     c.bench_function("corners: tracking 640x480", |b| b.iter(|| det.track(black_box(&img), &found.corners).unwrap()));
 }
 
-criterion_group!(benches, bench);
+/// Sensor noise (σ = 10) on a whole 640 × 480 image and on a 125 × 125 window of it (what a
+/// tracking detector reads): the noise is a function of the pixel, so a window costs its share.
+fn noise(c: &mut Criterion) {
+    let noise = stereo_servo::render::sensor::PixelNoise::new(10.0, 1).unwrap();
+    let mut full = vec![128u8; 640 * 480];
+    let mut frame = 0;
+    c.bench_function("pixel noise, 640 × 480", |b| {
+        b.iter(|| {
+            frame += 1;
+            noise.apply(black_box(&mut full), 640, frame, 0)
+        })
+    });
+    let mut window = vec![128u8; 125 * 125];
+    c.bench_function("pixel noise, a 125 × 125 window of 640 × 480", |b| {
+        b.iter(|| {
+            frame += 1;
+            noise.apply_window(black_box(&mut window), 125, (300, 200), 640, frame, 0)
+        })
+    });
+}
+
+criterion_group!(benches, bench, noise);
 criterion_main!(benches);

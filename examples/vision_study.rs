@@ -16,7 +16,7 @@ fn main() -> anyhow::Result<()> {
     let v = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1))?;
     for sigma in [0.0, 5.0, 10.0, 20.0] {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let mut noise = PixelNoise::new(sigma, 99).map_err(anyhow::Error::msg)?;
+        let noise = PixelNoise::new(sigma, 99).map_err(anyhow::Error::msg)?;
         let mut det = CornerDetector::default();
         let (mut sq, mut count, mut found, mut worst) = (0.0, 0usize, 0usize, 0.0f64);
         let mut done = 0;
@@ -45,7 +45,7 @@ fn main() -> anyhow::Result<()> {
             scene.objects.push(cube_object(cube, 0.05));
             r.render(&scene, &[(v, pose)])?;
             let mut img = r.gray_image(v);
-            noise.apply(&mut img);
+            noise.apply(&mut img, cam.width as usize, done as u64, 0);
             if let Ok(q) = det.detect(&img) {
                 found += 1;
                 for (a, b) in q.corners.iter().zip(&truth) {

@@ -12,14 +12,14 @@ fn accuracy(n: usize, sigma: f64, seed: u64) -> Option<(f64, usize, usize)> {
     let cam = Intrinsics::default();
     let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 4)).unwrap();
     let mut rng = common::rng(seed);
-    let mut noise = PixelNoise::new(sigma, seed).unwrap();
+    let noise = PixelNoise::new(sigma, seed).unwrap();
     let mut det = CornerDetector::default();
     let (mut sq, mut count, mut found) = (0.0, 0, 0);
     for k in 0..n {
         let (cube, pose) = views::random_view(&mut rng, &cam, 0.2, 0.8);
         r.render(&views::scene(&cube), &[(view, pose)]).unwrap();
         let mut img = r.gray_image(view);
-        noise.apply(&mut img);
+        noise.apply(&mut img, cam.width as usize, k as u64, 0);
         let truth = views::truth(&cam, &pose, &cube);
         match det.detect(&img) {
             Ok(q) => {

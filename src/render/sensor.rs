@@ -1,16 +1,16 @@
 //! The sensor model applied to rendered gray images before vision: seeded Gaussian pixel noise.
 
-use rand::{RngCore, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
 /// Seeded additive Gaussian noise of σ gray levels, rounded and clamped to 0..255.
 ///
-/// Each sample is the normal quantile at a 16-bit uniform level, read from a table (one random
-/// 64-bit word gives four samples): a quarter-million pixels per image make a per-sample
-/// Gaussian draw the costliest step of a noisy closed loop. The distribution is the normal one
-/// quantized to 65 536 equally likely values, tails cut at ±4.3 σ.
+/// The noise is a function of the pixel: counter-based, keyed by (seed, frame, camera, pixel),
+/// so that any window of an image (an area of interest) gets exactly the noise the full image
+/// would have there, and the noise of one frame does not depend on what was drawn before it.
+/// The key (seed, frame, camera) picks a SplitMix64 stream; pixel i of the full image (row-major)
+/// reads 16 bits of its word i/4. Each sample is the normal quantile at that 16-bit uniform level,
+/// read from a table: the distribution is the normal one quantized to 65 536 equally likely
+/// values, tails cut at ±4.3 σ.
 pub struct PixelNoise {
-    rng: ChaCha8Rng,
+    seed: u64,
     /// σ·Φ⁻¹((k + ½) / 65 536) + ½ (the ½ rounds by truncation), or None without noise.
     table: Option<Box<[f32; 65_536]>>,
 }
@@ -97,30 +97,59 @@ impl PixelNoise {
             }
             t
         });
-        Ok(PixelNoise { rng: ChaCha8Rng::seed_from_u64(seed), table })
+        Ok(PixelNoise { seed, table })
     }
 
-    pub fn apply(&mut self, pixels: &mut [u8]) {
+    /// Adds the noise of `frame` and `camera` to a whole image `width` pixels wide.
+    pub fn apply(&self, pixels: &mut [u8], width: usize, frame: u64, camera: u32) {
+        self.apply_window(pixels, width, (0, 0), width, frame, camera);
+    }
+
+    /// Adds the noise to a window `window_width` pixels wide whose top-left pixel is `origin`
+    /// (column, row) of an image `full_width` pixels wide: the same values the full image gets
+    /// at those pixels.
+    pub fn apply_window(
+        &self,
+        pixels: &mut [u8],
+        window_width: usize,
+        origin: (usize, usize),
+        full_width: usize,
+        frame: u64,
+        camera: u32,
+    ) {
         let Some(table) = &self.table else { return };
-        let add = |p: &mut u8, bits: u64| {
-            // Round half up by truncation after the clamp (the table holds the ½).
-            *p = (*p as f32 + table[(bits & 0xffff) as usize]).clamp(0.0, 255.0) as u8;
-        };
-        let mut chunks = pixels.chunks_exact_mut(4);
-        for c in &mut chunks {
-            let w = self.rng.next_u64();
-            for (i, p) in c.iter_mut().enumerate() {
-                add(p, w >> (16 * i));
-            }
+        if window_width == 0 {
+            return;
         }
-        let rest = chunks.into_remainder();
-        if !rest.is_empty() {
-            let w = self.rng.next_u64();
-            for (i, p) in rest.iter_mut().enumerate() {
-                add(p, w >> (16 * i));
+        let stream =
+            mix64(self.seed ^ mix64(frame.wrapping_mul(2).wrapping_add(camera as u64) ^ 0x6a09_e667_f3bc_c909));
+        for (row, line) in pixels.chunks_mut(window_width).enumerate() {
+            let start = (origin.1 + row) * full_width + origin.0;
+            let mut block = u64::MAX;
+            let mut word = 0;
+            for (k, p) in line.iter_mut().enumerate() {
+                let i = (start + k) as u64;
+                if i >> 2 != block {
+                    block = i >> 2;
+                    word = mix64(stream.wrapping_add(block.wrapping_mul(GOLDEN)));
+                }
+                let bits = (word >> (16 * (i & 3))) & 0xffff;
+                // Round half up by truncation after the clamp (the table holds the ½).
+                *p = (*p as f32 + table[bits as usize]).clamp(0.0, 255.0) as u8;
             }
         }
     }
+}
+
+/// SplitMix64's increment (2⁶⁴ / φ).
+const GOLDEN: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// SplitMix64's output function (Stafford's mix 13): a bijection of 64-bit words whose outputs
+/// at consecutive counters pass BigCrush.
+fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
 }
 
 #[cfg(test)]
@@ -145,7 +174,7 @@ mod tests {
     fn noise_has_the_asked_sigma_and_normal_tails_and_repeats_with_its_seed() {
         let sigma = 7.0;
         let mut img = vec![128u8; 1 << 20];
-        PixelNoise::new(sigma, 5).unwrap().apply(&mut img);
+        PixelNoise::new(sigma, 5).unwrap().apply(&mut img, 1024, 0, 0);
         let n = img.len() as f64;
         let d: Vec<f64> = img.iter().map(|&p| p as f64 - 128.0).collect();
         let mean = d.iter().sum::<f64>() / n;
@@ -157,11 +186,68 @@ mod tests {
         let beyond = d.iter().filter(|x| x.abs() >= 15.0).count() as f64 / n;
         assert!((beyond - 0.0384).abs() < 0.002, "tail {beyond}");
         let mut again = vec![128u8; 1 << 20];
-        PixelNoise::new(sigma, 5).unwrap().apply(&mut again);
+        PixelNoise::new(sigma, 5).unwrap().apply(&mut again, 1024, 0, 0);
         assert_eq!(img, again);
         let mut other = vec![128u8; 1 << 20];
-        PixelNoise::new(sigma, 6).unwrap().apply(&mut other);
+        PixelNoise::new(sigma, 6).unwrap().apply(&mut other, 1024, 0, 0);
         assert_ne!(img, other);
         assert!(PixelNoise::new(-1.0, 0).is_err() && PixelNoise::new(f64::NAN, 0).is_err());
+    }
+
+    /// The correlation of two equally long samples.
+    fn correlation(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len() as f64;
+        let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+        let cov = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum::<f64>();
+        let va = a.iter().map(|x| (x - ma).powi(2)).sum::<f64>();
+        let vb = b.iter().map(|y| (y - mb).powi(2)).sum::<f64>();
+        cov / (va * vb).sqrt()
+    }
+
+    #[test]
+    fn neighbouring_pixels_frames_and_cameras_get_independent_noise() {
+        let (w, h) = (640, 480);
+        let noise = PixelNoise::new(10.0, 3).unwrap();
+        let image = |frame: u64, camera: u32| {
+            let mut img = vec![128u8; w * h];
+            noise.apply(&mut img, w, frame, camera);
+            img.iter().map(|&p| p as f64 - 128.0).collect::<Vec<f64>>()
+        };
+        let a = image(7, 0);
+        // Right and lower neighbours, and the pixel four to the right (the next word's lane).
+        for (name, shift) in [("right", 1), ("below", w), ("four right", 4)] {
+            let r = correlation(&a[..a.len() - shift], &a[shift..]);
+            // 300 000 pairs: the standard error of r is 0.0018.
+            assert!(r.abs() < 0.008, "{name}: r = {r}");
+        }
+        for (name, b) in
+            [("next frame", image(8, 0)), ("other camera", image(7, 1)), ("frame 1000 later", image(1007, 0))]
+        {
+            let r = correlation(&a, &b);
+            assert!(r.abs() < 0.008, "{name}: r = {r}");
+            assert_ne!(a, b, "{name}");
+        }
+        assert_eq!(a, image(7, 0), "a frame's noise repeats");
+    }
+
+    #[test]
+    fn a_window_gets_the_noise_of_the_full_image_there() {
+        let (w, h) = (640, 480);
+        let noise = PixelNoise::new(12.0, 11).unwrap();
+        let mut full = vec![100u8; w * h];
+        noise.apply(&mut full, w, 42, 1);
+        for (x0, y0, ww, wh) in [(0, 0, 640, 480), (3, 5, 125, 125), (517, 401, 123, 79), (1, 0, 1, 1)] {
+            let mut window = vec![100u8; ww * wh];
+            noise.apply_window(&mut window, ww, (x0, y0), w, 42, 1);
+            for row in 0..wh {
+                for col in 0..ww {
+                    assert_eq!(window[row * ww + col], full[(y0 + row) * w + x0 + col], "window at ({x0}, {y0})");
+                }
+            }
+        }
+        // No noise: the image is left as it is.
+        let mut clean = vec![100u8; 64];
+        PixelNoise::new(0.0, 1).unwrap().apply(&mut clean, 8, 0, 0);
+        assert!(clean.iter().all(|&p| p == 100));
     }
 }

@@ -136,11 +136,13 @@ impl<'r> Capture<'r> {
         out
     }
 
-    /// Renders `scene` with the rig at `world_from_rig` (the frame submitted ahead, when it was
+    /// Renders frame `frame_index` (the control step: it keys the sensor noise) of `scene` with
+    /// the rig at `world_from_rig` (the frame submitted ahead, when it was
     /// foreseen right) and submits `next`, the next frame's scene and rig, to render while this
     /// one is searched. None when there is nothing to render with (the ideal feature source).
     pub fn frame(
         &mut self,
+        frame_index: u64,
         scene: Scene,
         world_from_rig: &Isometry3<f64>,
         next: Option<(Scene, Isometry3<f64>)>,
@@ -181,8 +183,9 @@ impl<'r> Capture<'r> {
             }
             None => (r.gray_image(v.left), r.gray_image(v.right)),
         };
-        self.noise.apply(&mut left);
-        self.noise.apply(&mut right);
+        let width = left.width() as usize;
+        self.noise.apply(&mut left, width, frame_index, 0);
+        self.noise.apply(&mut right, width, frame_index, 1);
         let external = v.external.filter(|_| with_external).map(|e| r.rgba_image(e));
         Ok(Some(Frame { left, right, external }))
     }

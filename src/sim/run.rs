@@ -158,7 +158,7 @@ impl<'r> Simulator<'r> {
         if phase.looking() || frames.is_some() {
             let scene = scene(sc, &self.table, t, &world_from_cube, &self.body, None);
             let next = if self.capture.renders_ahead() { self.next_frame() } else { None };
-            let frame = self.capture.frame(scene, &world_from_rig, next, frames.is_some())?;
+            let frame = self.capture.frame(self.step as u64, scene, &world_from_rig, next, frames.is_some())?;
             let measures = phase.looking() && !sc.faults.frame_dropped(t, sc.dt);
             let source = &mut self.task.servo_mut().source;
             match &frame {
