@@ -8,11 +8,16 @@ use stereo_servo::sim::scenario::Scenario;
 fn bench(c: &mut Criterion) {
     let mut renderer = Renderer::new(render::open(&render::AdapterChoice::from_env()).expect("an adapter"));
     eprintln!("renderer: {}", renderer.adapter());
-    let scenario = Scenario::load("track-circle", &["duration_s=30000.0".into()]).unwrap();
-    let mut sim = Simulator::new(scenario.clone(), Some(&mut renderer), false).unwrap();
-    c.bench_function("closed-loop step (rendered stereo, vision, switched + rls)", |b| {
-        b.iter(|| sim.step(None).unwrap().expect("running"))
-    });
+    // The default predictor (world: the track's motion model refitted every frame) against the
+    // paper's (rls), in the same run.
+    for predictor in ["world", "rls"] {
+        let set = ["duration_s=30000.0".to_string(), format!("controller.predictor=\"{predictor}\"")];
+        let scenario = Scenario::load("track-circle", &set).unwrap();
+        let mut sim = Simulator::new(scenario, Some(&mut renderer), false).unwrap();
+        c.bench_function(&format!("closed-loop step (rendered stereo, vision, switched + {predictor})"), |b| {
+            b.iter(|| sim.step(None).unwrap().expect("running"))
+        });
+    }
     let ideal =
         Scenario::load("track-circle", &["duration_s=30000.0".into(), "vision.source=\"ideal\"".into()]).unwrap();
     let mut sim = Simulator::new(ideal, None, false).unwrap();
