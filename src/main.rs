@@ -8,7 +8,7 @@ use clap::{Parser, Subcommand};
 use stereo_servo::render::{self, Renderer};
 use stereo_servo::servo::{ControllerKind, PredictorKind};
 use stereo_servo::sim::driver::{self, RunOptions};
-use stereo_servo::sim::output::{metric_text, METRICS};
+use stereo_servo::sim::output::{metric_texts, METRICS};
 use stereo_servo::sim::scenario::{Scenario, SourceKind, DEFAULT};
 use stereo_servo::sim::sweep;
 
@@ -237,14 +237,14 @@ fn run(common: &Common, frames: bool) -> Result<()> {
     driver::write_plots(&dir, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
     let s = &finished.summary;
     println!("scenario {} ({} / {}), renderer {}", s.scenario, s.controller, s.predictor, s.renderer);
-    let shown = METRICS.iter().filter(|m| !m.label.is_empty() && (scenario.fixture.is_some() || !m.assembly));
+    let shown: Vec<_> =
+        METRICS.iter().filter(|m| !m.label.is_empty() && (scenario.fixture.is_some() || !m.assembly)).collect();
     let parts: Vec<String> = shown
-        .map(|m| {
-            let v = metric_text(s, m);
-            match (v.as_str(), m.unit) {
-                ("—", _) | (_, "") => format!("{} {v}", m.label),
-                (_, unit) => format!("{} {v} {unit}", m.label),
-            }
+        .iter()
+        .zip(metric_texts(s, shown.iter().copied()))
+        .map(|(m, v)| match (v.as_str(), m.unit) {
+            ("—", _) | (_, "") => format!("{} {v}", m.label),
+            (_, unit) => format!("{} {v} {unit}", m.label),
         })
         .collect();
     println!("  {}", parts.join(", "));

@@ -245,7 +245,7 @@ pub struct ControllerConfig {
     /// λ of the single-stage laws and of the switched controller's hybrid stage.
     pub gain: Gain,
     pub switching: SwitchConfig,
-    /// Whether the predictor runs ("rls") or not ("none").
+    /// The target-motion predictor: "world" (the default), "rls" (the paper's) or "none".
     pub predictor: PredictorKind,
     pub rls: PredictorConfig,
     /// Frames of latency between capture and command that the predictor covers. Not a key of

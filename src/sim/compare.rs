@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use super::output::{csv_field, metric_fields, metric_text, write_atomic, Metric, Summary, METRICS};
+use super::output::{csv_field, metric_fields, metric_texts, write_atomic, Metric, Summary, METRICS};
 
 /// The columns of compare.csv, in order: the configuration, then every metric of a run.
 pub fn columns() -> Vec<&'static str> {
@@ -22,7 +22,7 @@ pub fn markdown(rows: &[Summary]) -> String {
     s.push('\n');
     for r in rows {
         s.push_str(&format!("| {} | {} |", r.controller, r.predictor));
-        shown.iter().for_each(|m| s.push_str(&format!(" {} |", metric_text(r, m))));
+        metric_texts(r, shown.iter().copied()).iter().for_each(|v| s.push_str(&format!(" {v} |")));
         s.push('\n');
     }
     s

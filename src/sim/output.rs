@@ -324,17 +324,23 @@ pub fn metric_fields<'a>(
     missing: &str,
 ) -> Vec<String> {
     let json = summary.map(|s| serde_json::to_value(s).expect("summaries serialize"));
-    keys.map(|m| match json.as_ref().and_then(|j| j.get(m.key)) {
-        Some(serde_json::Value::Bool(b)) => b.to_string(),
-        Some(serde_json::Value::String(s)) => s.clone(),
-        Some(serde_json::Value::Number(n)) => match (n.as_u64(), n.as_f64()) {
-            (Some(u), _) => u.to_string(),
-            (None, Some(x)) if x.is_finite() => format!("{x}"),
-            _ => missing.to_string(),
+    keys.map(|m| metric_value(json.as_ref(), m, None).unwrap_or_else(|| missing.to_string())).collect()
+}
+
+/// One metric of a summary (as JSON) as text: numbers in their shortest exact form, or rounded
+/// to `digits`; None for a null or a missing key.
+fn metric_value(json: Option<&serde_json::Value>, m: &Metric, digits: Option<usize>) -> Option<String> {
+    match json?.get(m.key)? {
+        serde_json::Value::Bool(b) => Some(b.to_string()),
+        serde_json::Value::String(s) => Some(s.clone()),
+        serde_json::Value::Number(n) => match (n.as_u64(), n.as_f64(), digits) {
+            (Some(u), _, _) => Some(u.to_string()),
+            (None, Some(x), Some(d)) if x.is_finite() => Some(format!("{x:.d$}")),
+            (None, Some(x), None) if x.is_finite() => Some(format!("{x}")),
+            _ => None,
         },
-        _ => missing.to_string(),
-    })
-    .collect()
+        _ => None,
+    }
 }
 
 /// A CSV field: quoted when it holds a comma, a quote or a line break.
@@ -346,18 +352,10 @@ pub fn csv_field(s: &str) -> String {
     }
 }
 
-/// A metric for a terminal: rounded to its digits, with its unit; "—" for a null.
-pub fn metric_text(summary: &Summary, m: &Metric) -> String {
+/// Metrics of a summary for a terminal: rounded to their digits; "—" for a null.
+pub fn metric_texts<'a>(summary: &Summary, metrics: impl IntoIterator<Item = &'a Metric>) -> Vec<String> {
     let json = serde_json::to_value(summary).expect("summaries serialize");
-    match json.get(m.key) {
-        Some(serde_json::Value::Number(n)) => match n.as_u64() {
-            Some(u) => u.to_string(),
-            None => format!("{:.*}", m.digits, n.as_f64().unwrap_or(f64::NAN)),
-        },
-        Some(serde_json::Value::Bool(b)) => b.to_string(),
-        Some(serde_json::Value::String(s)) => s.clone(),
-        _ => "—".to_string(),
-    }
+    metrics.into_iter().map(|m| metric_value(Some(&json), m, Some(m.digits)).unwrap_or_else(|| "—".into())).collect()
 }
 
 /// The header of log.csv.
