@@ -140,7 +140,20 @@ fn every_failure_outcome_is_produced_by_a_test_image() {
     let img = r.gray_image(view);
     assert_eq!(det.detect(&img).unwrap_err(), DetectionFailure::MarkNotFound);
 
-    // Too noisy to trust: contrast below the detector's floor.
+    // Too noisy to trust: a bright marked square whose right side is ragged (±3 px from row
+    // to row), so that no straight edge fits it.
+    let mut ragged = image::GrayImage::from_pixel(640, 480, image::Luma([110]));
+    for y in 200..260u32 {
+        let end = if (y / 2) % 2 == 0 { 363 } else { 357 };
+        for x in 300..end {
+            let mark = (308..318).contains(&x) && (242..252).contains(&y);
+            ragged.put_pixel(x, y, image::Luma([if mark { 30 } else { 220 }]));
+        }
+    }
+    assert!(matches!(det.detect(&ragged), Err(DetectionFailure::TooNoisy { .. })), "{:?}", det.detect(&ragged));
+
+    // Too faint: a face that stands out from its surroundings by less than the contrast floor
+    // is no face (the automatic threshold finds no bright region).
     let mut low = image::GrayImage::from_pixel(640, 480, image::Luma([110]));
     for y in 200..260 {
         for x in 300..360 {
@@ -151,7 +164,7 @@ fn every_failure_outcome_is_produced_by_a_test_image() {
             );
         }
     }
-    assert!(matches!(det.detect(&low), Err(DetectionFailure::TooNoisy { .. })), "{:?}", det.detect(&low));
+    assert!(matches!(det.detect(&low), Err(DetectionFailure::NotFound { .. })), "{:?}", det.detect(&low));
 }
 
 #[test]
@@ -167,13 +180,15 @@ fn tracking_finds_the_same_corners_and_falls_back_when_the_prediction_is_wrong()
         let full = det.detect(&img).unwrap();
         let predicted = full.corners.map(|p| p + nalgebra::Vector2::new(3.0, -2.0));
         let tracked = det.track(&img, &predicted).unwrap();
+        // The window's threshold is carried from the last face, not the image's own: the coarse
+        // outline differs by a pixel here and there, the refined corners by rounding.
         for (a, b) in full.corners.iter().zip(&tracked.corners) {
-            assert!((a - b).norm() < 1e-9);
+            assert!((a - b).norm() < 0.005, "{a} {b}");
         }
         let wrong =
             [Point2::new(20.0, 20.0), Point2::new(60.0, 20.0), Point2::new(60.0, 60.0), Point2::new(20.0, 60.0)];
         let fallback = det.track(&img, &wrong).unwrap();
-        assert!((fallback.corners[0] - full.corners[0]).norm() < 1e-9);
+        assert!((fallback.corners[0] - full.corners[0]).norm() < 0.005);
     }
 }
 

@@ -64,7 +64,8 @@ pub const TARGET_ALBEDO: [[f64; 3]; 6] = [
 ];
 
 /// The mark on the top face, in unit-cube coordinates: a square of half-size `TARGET_MARK_HALF`
-/// centred at (`TARGET_MARK_CENTRE`, `TARGET_MARK_CENTRE`), a quarter of the diagonal from corner 0.
-pub const TARGET_MARK_CENTRE: f64 = -0.25;
-pub const TARGET_MARK_HALF: f64 = 0.08;
+/// centred at (`TARGET_MARK_CENTRE`, `TARGET_MARK_CENTRE`), a quarter of the diagonal from corner 0:
+/// the mark the detector looks for (`vision::corners::MARK_CENTRE`, `MARK_HALF`).
+pub const TARGET_MARK_CENTRE: f64 = crate::vision::corners::MARK_CENTRE;
+pub const TARGET_MARK_HALF: f64 = crate::vision::corners::MARK_HALF;
 pub const TARGET_MARK_ALBEDO: [f64; 3] = [0.08, 0.08, 0.08];

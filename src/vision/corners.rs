@@ -13,11 +13,18 @@ use imageproc::geometry::approximate_polygon_dp;
 use imageproc::point::Point;
 use nalgebra::{Point2, Vector2};
 
+/// The target's mark, which tells corner 0 apart: a dark square on the top face, centred at
+/// (`MARK_CENTRE`, `MARK_CENTRE`) of the face in unit-cube coordinates (corner 0 at (−½, −½), so a
+/// quarter of the diagonal in from corner 0), `2 · MARK_HALF` of the side wide.
+pub const MARK_CENTRE: f64 = -0.25;
+pub const MARK_HALF: f64 = 0.08;
+
 /// The four corners of the top face, in pixels (OpenCV convention), numbered as SPEC §3b.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quad {
     pub corners: [Point2<f64>; 4],
-    /// RMS distance of the edge points from their fitted lines, pixels.
+    /// RMS distance of the edge points from their fitted line, pixels: the largest over the four
+    /// sides.
     pub edge_rms: f64,
     /// Brightness of the face and contrast to its surroundings, gray levels.
     pub face_level: f64,
@@ -78,11 +85,41 @@ impl Default for DetectorConfig {
     }
 }
 
-/// The corner detector; keeps its scratch buffers between frames.
+/// The corner detector; keeps its scratch buffers, and the levels of the last face it found,
+/// between frames.
 #[derive(Debug, Clone, Default)]
 pub struct CornerDetector {
     pub config: DetectorConfig,
-    edge_points: Vec<Vector2<f64>>,
+    edge_points: Vec<(Vector2<f64>, f64)>,
+    /// The threshold halfway between the last face found and its surroundings: tracking mode's
+    /// threshold (a window's own histogram depends on how much of it the face fills).
+    tracked_threshold: Option<u8>,
+}
+
+/// A 3 × 3 box filter (edges clamped), rounded to the nearest level: the coarse stage's image.
+/// It divides pixel noise by 3, so that heavy noise neither breaks the thresholded outline into
+/// speckle nor moves its corners; the sub-pixel stage reads the unfiltered pixels.
+pub fn box3(img: &GrayImage) -> GrayImage {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let src = img.as_raw();
+    let mut rows = vec![0u16; w * h];
+    for y in 0..h {
+        let r = &src[y * w..(y + 1) * w];
+        let out = &mut rows[y * w..(y + 1) * w];
+        for x in 0..w {
+            let (a, c) = (r[x.saturating_sub(1)], r[(x + 1).min(w - 1)]);
+            out[x] = a as u16 + r[x] as u16 + c as u16;
+        }
+    }
+    let mut data = vec![0u8; w * h];
+    for y in 0..h {
+        let (up, down) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        for x in 0..w {
+            let sum = rows[up * w + x] + rows[y * w + x] + rows[down * w + x];
+            data[y * w + x] = ((sum + 4) / 9) as u8;
+        }
+    }
+    GrayImage::from_raw(w as u32, h as u32, data).expect("sized")
 }
 
 fn shoelace(p: &[Vector2<f64>]) -> f64 {
@@ -92,8 +129,8 @@ fn shoelace(p: &[Vector2<f64>]) -> f64 {
 
 /// The automatic coarse threshold: halfway between the median (the surroundings) and the level
 /// that the brightest `area / 2` pixels exceed (inside the face, which is the brightest surface
-/// of the scene by design).
-fn auto_threshold(pixels: &[u8], area: f64) -> u8 {
+/// of the scene by design). Err(median) when nothing stands out from the median by `contrast`.
+fn auto_threshold(pixels: &[u8], area: f64, contrast: f64) -> Result<u8, u8> {
     let mut hist = [0u32; 256];
     for &p in pixels {
         hist[p as usize] += 1;
@@ -116,7 +153,10 @@ fn auto_threshold(pixels: &[u8], area: f64) -> u8 {
             break;
         }
     }
-    ((median + bright) / 2) as u8
+    if ((bright as f64) - (median as f64)) < contrast {
+        return Err(median as u8);
+    }
+    Ok(((median + bright) / 2) as u8)
 }
 
 /// Bilinear-free pixel access with clamping at the border.
@@ -141,29 +181,36 @@ fn intersect(a: (Vector2<f64>, Vector2<f64>), b: (Vector2<f64>, Vector2<f64>)) -
 
 /// Total-least-squares line through points: (centroid, unit direction, RMS residual).
 fn fit_line(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, Vector2<f64>, f64)> {
-    if points.len() < 3 {
+    let weighted: Vec<(Vector2<f64>, f64)> = points.iter().map(|p| (*p, 1.0)).collect();
+    fit_weighted_line(&weighted)
+}
+
+/// Weighted total-least-squares line through (point, weight) pairs: (weighted centroid, unit
+/// direction, weighted RMS residual). None for fewer than three points or no weight.
+fn fit_weighted_line(points: &[(Vector2<f64>, f64)]) -> Option<(Vector2<f64>, Vector2<f64>, f64)> {
+    let total: f64 = points.iter().map(|(_, w)| w).sum();
+    if points.len() < 3 || !(total > 0.0) {
         return None;
     }
-    let n = points.len() as f64;
-    let c = points.iter().sum::<Vector2<f64>>() / n;
+    let c = points.iter().map(|(p, w)| p * *w).sum::<Vector2<f64>>() / total;
     let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for p in points {
+    for (p, w) in points {
         let d = p - c;
-        sxx += d.x * d.x;
-        sxy += d.x * d.y;
-        syy += d.y * d.y;
+        sxx += w * d.x * d.x;
+        sxy += w * d.x * d.y;
+        syy += w * d.y * d.y;
     }
     // Direction of the largest eigenvalue of the scatter matrix.
     let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
     let dir = Vector2::new(theta.cos(), theta.sin());
     let normal = Vector2::new(-dir.y, dir.x);
-    let rms = (points.iter().map(|p| (p - c).dot(&normal).powi(2)).sum::<f64>() / n).sqrt();
+    let rms = (points.iter().map(|(p, w)| w * (p - c).dot(&normal).powi(2)).sum::<f64>() / total).sqrt();
     Some((c, dir, rms))
 }
 
 impl CornerDetector {
     pub fn new(config: DetectorConfig) -> Self {
-        CornerDetector { config, edge_points: Vec::new() }
+        CornerDetector { config, edge_points: Vec::new(), tracked_threshold: None }
     }
 
     /// Detects the face in the whole image.
@@ -189,11 +236,24 @@ impl CornerDetector {
         let rx1 = (x1 + m).ceil().clamp(0.0, w) as u32;
         let ry1 = (y1 + m).ceil().clamp(0.0, h) as u32;
         if rx1 > rx0 + 8 && ry1 > ry0 + 8 && (x1 - x0) < w && (y1 - y0) < h {
-            if let Ok(q) = self.detect_in(img, rx0, ry0, rx1 - rx0, ry1 - ry0, false) {
+            if let Ok(q) = self.detect_window(img, (rx0, ry0, rx1 - rx0, ry1 - ry0)) {
                 return Ok(q);
             }
         }
         self.detect(img)
+    }
+
+    /// Detects the face inside one window of the image, `(x0, y0, width, height)` in pixels,
+    /// reading no pixel outside it: the tracking mode's search. Its threshold is the one halfway
+    /// between the last face found and its surroundings (the automatic one before any face was
+    /// found), so it does not depend on how much of the window the face fills.
+    pub fn detect_window(&mut self, img: &GrayImage, window: (u32, u32, u32, u32)) -> Result<Quad, DetectionFailure> {
+        let (x0, y0, w, h) = window;
+        let x0 = x0.min(img.width().saturating_sub(1));
+        let y0 = y0.min(img.height().saturating_sub(1));
+        let w = w.min(img.width() - x0);
+        let h = h.min(img.height() - y0);
+        self.detect_in(img, x0, y0, w, h, false)
     }
 
     fn detect_in(
@@ -206,8 +266,9 @@ impl CornerDetector {
         full: bool,
     ) -> Result<Quad, DetectionFailure> {
         let cfg = self.config;
-        let roi: GrayImage = if full {
-            img.clone()
+        // The window's own pixels: everything below reads only these.
+        let roi: std::borrow::Cow<GrayImage> = if full {
+            std::borrow::Cow::Borrowed(img)
         } else {
             // Row slices: much faster than a generic pixel-by-pixel crop.
             let stride = img.width() as usize;
@@ -216,10 +277,16 @@ impl CornerDetector {
                 let start = row as usize * stride + x0 as usize;
                 data.extend_from_slice(&img.as_raw()[start..start + w as usize]);
             }
-            GrayImage::from_raw(w, h, data).expect("sized")
+            std::borrow::Cow::Owned(GrayImage::from_raw(w, h, data).expect("sized"))
         };
-        let threshold = cfg.threshold.unwrap_or_else(|| auto_threshold(roi.as_raw(), cfg.min_area_px));
-        let contours = find_contours_with_threshold::<i32>(&roi, threshold);
+        let smooth = box3(&roi);
+        let threshold = match (cfg.threshold, full, self.tracked_threshold) {
+            (Some(t), _, _) => t,
+            (None, false, Some(t)) => t,
+            (None, _, _) => auto_threshold(smooth.as_raw(), cfg.min_area_px, cfg.min_contrast)
+                .map_err(|threshold| DetectionFailure::NotFound { threshold })?,
+        };
+        let contours = find_contours_with_threshold::<i32>(&smooth, threshold);
         // Candidates: the largest outer borders; the face is the first that passes every check
         // (a bright table square or a lit arm link may be larger, but has no mark or 4 corners).
         let mut candidates: Vec<(f64, usize)> = contours
@@ -243,8 +310,13 @@ impl CornerDetector {
             if area < cfg.min_area_px {
                 break;
             }
-            match self.candidate(img, &contours[i].points, x0, y0) {
-                Ok(q) => return Ok(q),
+            match self.candidate(&roi, &contours[i].points) {
+                Ok(mut q) => {
+                    let offset = nalgebra::Vector2::new(x0 as f64, y0 as f64);
+                    q.corners = q.corners.map(|c| c + offset);
+                    self.tracked_threshold = Some((q.face_level - 0.5 * q.contrast).round().clamp(1.0, 254.0) as u8);
+                    return Ok(q);
+                }
                 Err(e) => {
                     first_failure.get_or_insert(e);
                 }
@@ -254,20 +326,13 @@ impl CornerDetector {
     }
 
     /// Checks one outline and refines it into the face's corners.
-    fn candidate(
-        &mut self,
-        img: &GrayImage,
-        points: &[Point<i32>],
-        x0: u32,
-        y0: u32,
-    ) -> Result<Quad, DetectionFailure> {
+    /// Checks one outline and refines it into the face's corners, in the coordinates of `img`
+    /// (the window searched).
+    fn candidate(&mut self, img: &GrayImage, points: &[Point<i32>]) -> Result<Quad, DetectionFailure> {
         let cfg = self.config;
-        let offset = Vector2::new(x0 as f64, y0 as f64);
+        let offset = Vector2::zeros();
         let (iw, ih) = (img.width() as i32, img.height() as i32);
-        if points.iter().any(|p| {
-            let (x, y) = (p.x + x0 as i32, p.y + y0 as i32);
-            x <= 0 || y <= 0 || x >= iw - 1 || y >= ih - 1
-        }) {
+        if points.iter().any(|p| p.x <= 0 || p.y <= 0 || p.x >= iw - 1 || p.y >= ih - 1) {
             return Err(DetectionFailure::PartlyOutOfView);
         }
         let perimeter: f64 =
@@ -320,8 +385,8 @@ impl CornerDetector {
         let mut result = None;
         // A wide window first (the coarse outline may be a pixel or two off), then a narrow one:
         // the fewer outside pixels a window holds, the less texture beside the face biases it.
-        for win in [self.config.edge_window.max(2), 1] {
-            let refined = self.refine(img, &corners, win)?;
+        for (win, reach) in [(self.config.edge_window.clamp(2, 7), None), (1, None)] {
+            let refined = self.refine(img, &corners, win, reach)?;
             corners = [refined.0[0], refined.0[1], refined.0[2], refined.0[3]];
             result = Some(refined);
         }
@@ -340,7 +405,8 @@ impl CornerDetector {
         if !inside || moved > (0.25 * side).max(3.0) {
             return Err(DetectionFailure::BadFit { moved_px: moved });
         }
-        let zero = self.mark_corner(img, &corners, face_level, face_level - contrast)?;
+        let noise = Self::face_level(img, &corners).1;
+        let zero = self.mark_corner(img, &corners, face_level, noise)?;
         let c = |k: usize| {
             let p = corners[(zero + k) % 4];
             Point2::new(p.x, p.y)
@@ -404,10 +470,13 @@ impl CornerDetector {
         img: &GrayImage,
         corners: &[Vector2<f64>; 4],
         win: i32,
+        reach: Option<i32>,
     ) -> Result<([Vector2<f64>; 4], f64, f64, f64), DetectionFailure> {
+        // The window runs from `win` pixels inside the line to `reach` pixels outside it.
+        let reach = reach.unwrap_or(win);
         let (inside, noise) = Self::face_level(img, corners);
         let mut lines = Vec::with_capacity(4);
-        let (mut rms_sum, mut contrast_sum) = (0.0, 0.0);
+        let (mut rms_max, mut contrast_sum) = (0.0f64, 0.0);
         for k in 0..4 {
             let (a, b) = (corners[k], corners[(k + 1) % 4]);
             let d = b - a;
@@ -419,7 +488,7 @@ impl CornerDetector {
             if (centroid - a).dot(&n) > 0.0 {
                 n = -n;
             }
-            let margin = (win as f64 + 2.0).max(0.12 * len);
+            let margin = (win as f64 + 2.0).max(0.03 * len);
             self.edge_points.clear();
             let mut outside_sum = 0.0;
             let along_rows = n.x.abs() >= n.y.abs();
@@ -429,12 +498,28 @@ impl CornerDetector {
             let m = margin * span / len;
             let first = (s0 + m).ceil() as i32;
             let last = (s1 - m).floor() as i32;
-            for s in first..=last {
+            // +1 when the outside lies toward increasing coordinate.
+            let out_dir = if along_rows { n.x.signum() as i32 } else { n.y.signum() as i32 };
+            // The scan line's pixel on the line a→b, and the one just beyond the window outside.
+            let centre_of = |s: i32| {
                 let t = if along_rows { (s as f64 - a.y) / d.y } else { (s as f64 - a.x) / d.x };
                 let c = a + d * t;
-                let centre = if along_rows { c.x.round() as i32 } else { c.y.round() as i32 };
-                // +1 when the outside lies toward increasing coordinate.
-                let out_dir = if along_rows { n.x.signum() as i32 } else { n.y.signum() as i32 };
+                if along_rows {
+                    c.x.round() as i32
+                } else {
+                    c.y.round() as i32
+                }
+            };
+            let beyond = |s: i32| {
+                let o = centre_of(s) + out_dir * (reach + 1);
+                if along_rows {
+                    px(img, o, s)
+                } else {
+                    px(img, s, o)
+                }
+            };
+            for s in first..=last {
+                let centre = centre_of(s);
                 let sample = |o: i32| {
                     if along_rows {
                         px(img, centre + o, s)
@@ -442,64 +527,103 @@ impl CornerDetector {
                         px(img, s, centre + o)
                     }
                 };
-                // The outside level from the pixel just beyond the window, on this row: the
-                // surroundings may be textured, and a level from further away (or averaged over
-                // more pixels) biases the edge more than the extra noise costs.
-                let outside = sample(out_dir * (win + 1));
+                // The outside level from the pixels just beyond the window, on this scan line
+                // and its two neighbours: the surroundings may be textured, and a level from
+                // further away biases the edge more than the extra noise costs; along the edge,
+                // three lines divide the level's noise by √3.
+                let outside = (beyond(s - 1) + beyond(s) + beyond(s + 1)) / 3.0;
                 let range = inside - outside;
                 if range.abs() < 1.0 {
                     continue;
                 }
                 // A pixel clearly darker than the outside level holds a third, darker surface (a
-                // side face seen edge-on, a sliver under a pixel wide): it is outside the face,
-                // so it counts as zero coverage rather than as negative coverage.
-                let dip = -(3.0 * noise + 2.0) / range.abs();
-                let coverage: f64 = (-win..=win)
-                    .map(|o| {
-                        let c = (sample(o) - outside) / range;
-                        if c < dip {
-                            0.0
-                        } else {
-                            c
-                        }
-                    })
-                    .sum();
+                // side face seen nearly edge-on, narrower than the window): the face's edge then
+                // borders that surface, not the surroundings. Its darkest pixel is the level of
+                // the surface beside the edge; the pixels from the inside up to it hold face and
+                // that surface, those beyond it none of the face.
+                let dip = outside - (3.0 * noise + 2.0) * range.signum();
+                let levels: [f64; 16] = std::array::from_fn(|k| {
+                    let k = k as i32 - win;
+                    if k <= reach {
+                        sample(k * out_dir)
+                    } else {
+                        0.0
+                    }
+                });
+                let levels = &levels[..(win + reach + 1) as usize];
+                let darkest = (0..levels.len()).min_by(|&a, &b| levels[a].total_cmp(&levels[b])).expect("a window");
+                let (coverage, beside): (f64, f64) = if range > 0.0 && levels[darkest] < dip {
+                    let beside = levels[darkest];
+                    (levels[..darkest].iter().map(|l| (l - beside) / (inside - beside)).sum(), beside)
+                } else {
+                    (levels.iter().map(|l| (l - outside) / range).sum(), outside)
+                };
                 // Inside toward −out_dir: the edge lies `coverage` pixels from the window's inner end.
                 let edge = if out_dir > 0 {
                     (centre - win) as f64 - 0.5 + coverage
                 } else {
                     (centre + win) as f64 + 0.5 - coverage
                 };
-                outside_sum += outside;
-                self.edge_points.push(if along_rows {
-                    Vector2::new(edge, s as f64)
+                // In the narrow pass the edge lies in the line's pixel, so the pixel beyond it
+                // must be at the level beside the face: where it is not, a third surface (a side
+                // face seen nearly edge-on, or a step of the table's texture) borders the face on
+                // this line, and the two-level model the coverage assumes does not hold. Such lines
+                // weigh little in the fit, by how far that pixel is off against the noise.
+                let weight = if reach == win && win == 1 {
+                    let off = (levels[2] - beside) / (3.0 * noise + 2.0);
+                    1.0 / (1.0 + off * off)
                 } else {
-                    Vector2::new(s as f64, edge)
-                });
+                    1.0
+                };
+                outside_sum += outside;
+                self.edge_points.push((
+                    if along_rows {
+                        Vector2::new(edge, s as f64)
+                    } else {
+                        Vector2::new(s as f64, edge)
+                    },
+                    weight,
+                ));
             }
             let count = self.edge_points.len();
-            let Some((mut c, mut dir, mut rms)) = fit_line(&self.edge_points) else {
+            let Some((mut c, mut dir, mut rms)) = fit_weighted_line(&self.edge_points) else {
                 return Err(DetectionFailure::TooSmall {
                     area_px: shoelace(corners).abs(),
                     min_px: self.config.min_area_px,
                 });
             };
             // Robust refits: drop points beyond 3.5 robust standard deviations (MAD), twice
-            // (noise spikes, the mark or a stray occluder inside the window).
+            // (noise spikes, the mark or a stray occluder inside the window). A side that keeps
+            // points on fewer than half its scan lines is no straight edge (a ragged or broken outline), whatever
+            // line the rest fits.
+            // (The scan lines count, not the points: a line whose window held no edge gave none.)
+            let (all_points, all_rms) = ((last - first + 1).max(0) as usize, rms);
             for _ in 0..2 {
                 let normal = Vector2::new(-dir.y, dir.x);
-                let mut residuals: Vec<f64> = self.edge_points.iter().map(|p| (p - c).dot(&normal).abs()).collect();
+                let mut residuals: Vec<f64> = self.edge_points.iter().map(|(p, _)| (p - c).dot(&normal).abs()).collect();
                 residuals.sort_by(f64::total_cmp);
                 let mad = residuals[residuals.len() / 2] * 1.4826;
                 let limit = (3.5 * mad).max(0.05);
                 let before = self.edge_points.len();
-                self.edge_points.retain(|p| (p - c).dot(&normal).abs() <= limit);
+                self.edge_points.retain(|(p, _)| (p - c).dot(&normal).abs() <= limit);
                 if self.edge_points.len() == before || self.edge_points.len() < 3 {
                     break;
                 }
-                (c, dir, rms) = fit_line(&self.edge_points).expect("three points");
+                match fit_weighted_line(&self.edge_points) {
+                    Some(fit) => (c, dir, rms) = fit,
+                    None => break,
+                }
             }
-            rms_sum += rms;
+            // The residual checked is every kept point's, whatever its weight: a weight lets a
+            // line with a third surface in its window pull less, never hide a ragged edge.
+            let normal = Vector2::new(-dir.y, dir.x);
+            rms = (self.edge_points.iter().map(|(p, _)| (p - c).dot(&normal).powi(2)).sum::<f64>()
+                / self.edge_points.len() as f64)
+                .sqrt();
+            if 2 * self.edge_points.len() < all_points {
+                return Err(DetectionFailure::TooNoisy { contrast: inside - outside_sum / count as f64, edge_rms: all_rms });
+            }
+            rms_max = rms_max.max(rms);
             contrast_sum += inside - outside_sum / count as f64;
             lines.push((c, dir));
         }
@@ -508,50 +632,57 @@ impl CornerDetector {
             // Corner k joins side k−1 (from corner k−1 to k) and side k.
             out[k] = intersect(lines[(k + 3) % 4], lines[k]).ok_or(DetectionFailure::Occluded { vertices: 4 })?;
         }
-        Ok((out, rms_sum / 4.0, inside, contrast_sum / 4.0))
+        Ok((out, rms_max, inside, contrast_sum / 4.0))
     }
 
-    /// The index of the corner nearest the centroid of the dark mark inside the face.
+    /// The corner whose mark is there: the mean level of the inner part of each corner's mark
+    /// square (a quarter of the diagonal in from the corner, 16 % of the side wide), compared
+    /// over the four corners. Averaging over the mark's area, rather than thresholding single
+    /// pixels, keeps the test at heavy noise: one corner's square must be darker than the other
+    /// three by a clear margin, both against the face's contrast and against the noise of the
+    /// means; two dark squares (an occluder over the face) or none (the mark hidden) fail.
     fn mark_corner(
         &self,
         img: &GrayImage,
         corners: &[Vector2<f64>; 4],
         face: f64,
-        outside: f64,
+        noise: f64,
     ) -> Result<usize, DetectionFailure> {
-        let level = 0.5 * (face + outside.min(face - 40.0));
-        let centroid = corners.iter().sum::<Vector2<f64>>() / 4.0;
-        // Scan the inner 85 % of the face (away from its blurred edges), in face coordinates.
-        let (mut sum, mut n) = (Vector2::zeros(), 0.0);
-        let steps = 40;
-        for i in 0..steps {
-            for j in 0..steps {
-                let (u, v) = ((i as f64 + 0.5) / steps as f64, (j as f64 + 0.5) / steps as f64);
-                // Bilinear map of the unit square onto the quadrilateral.
-                let p = corners[0] * ((1.0 - u) * (1.0 - v))
-                    + corners[1] * (u * (1.0 - v))
-                    + corners[2] * (u * v)
-                    + corners[3] * ((1.0 - u) * v);
-                let p = centroid + (p - centroid) * 0.85;
-                if px(img, p.x.round() as i32, p.y.round() as i32) < level {
-                    sum += p;
-                    n += 1.0;
+        let side = (0..4).map(|k| (corners[k] - corners[(k + 1) % 4]).norm()).sum::<f64>() / 4.0;
+        // Samples per axis over the inner 75 % of the mark, about one per pixel.
+        let k = ((0.12 * side).ceil() as usize).clamp(2, 12);
+        let at = |u: f64, v: f64| {
+            // Bilinear map of the unit square onto the quadrilateral.
+            let p = corners[0] * ((1.0 - u) * (1.0 - v))
+                + corners[1] * (u * (1.0 - v))
+                + corners[2] * (u * v)
+                + corners[3] * ((1.0 - u) * v);
+            px(img, p.x.round() as i32, p.y.round() as i32)
+        };
+        let half = 0.75 * MARK_HALF;
+        let centre = 0.5 + MARK_CENTRE;
+        let means: [f64; 4] = std::array::from_fn(|m| {
+            let (cu, cv) = [(centre, centre), (1.0 - centre, centre), (1.0 - centre, 1.0 - centre), (centre, 1.0 - centre)][m];
+            let mut sum = 0.0;
+            for i in 0..k {
+                for j in 0..k {
+                    let (a, b) = ((i as f64 + 0.5) / k as f64, (j as f64 + 0.5) / k as f64);
+                    sum += at(cu + half * (2.0 * a - 1.0), cv + half * (2.0 * b - 1.0));
                 }
             }
-        }
-        // The mark covers 2.6 % of the face; demand at least a third of that.
-        if n < 0.008 * (steps * steps) as f64 {
+            sum / (k * k) as f64
+        });
+        let mut order = [0, 1, 2, 3];
+        order.sort_by(|&a, &b| means[a].total_cmp(&means[b]));
+        let (dark, second) = (means[order[0]], means[order[1]]);
+        // The mark reflects a tenth of what the face does: it must stand 30 % of the face's
+        // level below the next darkest square and below the face, and the gap must be many
+        // times the noise of a mean over k² pixels.
+        let noise_of_mean = noise.max(1.0) / k as f64;
+        let gap = second - dark;
+        if gap < (0.3 * face).max(8.0 * noise_of_mean) || face - dark < 0.3 * face || face - second > 0.3 * face {
             return Err(DetectionFailure::MarkNotFound);
         }
-        let mark = sum / n;
-        let best =
-            (0..4).min_by(|&a, &b| (corners[a] - mark).norm().total_cmp(&(corners[b] - mark).norm())).expect("4");
-        // The mark sits a quarter of the way along the diagonal from its corner; anything far
-        // from that is not the mark (a hole from an occluder, say).
-        let expected = corners[best] + (centroid - corners[best]) * 0.5;
-        if (mark - expected).norm() > 0.3 * (corners[best] - centroid).norm() {
-            return Err(DetectionFailure::MarkNotFound);
-        }
-        Ok(best)
+        Ok(order[0])
     }
 }
