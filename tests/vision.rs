@@ -6,15 +6,16 @@ use stereo_servo::camera::{Intrinsics, StereoRig};
 use stereo_servo::render::{sensor::PixelNoise, PixelFormat, RenderConfig};
 use stereo_servo::vision::{stereo, CornerDetector, DetectionFailure, MatchFailure};
 
-/// RMS corner error and detection count over `n` random views at noise σ.
-fn accuracy(n: usize, sigma: f64, seed: u64) -> Option<(f64, usize, usize)> {
+/// RMS corner error, detection count and views, and the largest corner error, over `n` random
+/// views at noise σ.
+fn accuracy(n: usize, sigma: f64, seed: u64) -> Option<(f64, usize, usize, f64)> {
     let mut r = common::gpu::renderer()?;
     let cam = Intrinsics::default();
     let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 4)).unwrap();
     let mut rng = common::rng(seed);
     let noise = PixelNoise::new(sigma, seed).unwrap();
     let mut det = CornerDetector::default();
-    let (mut sq, mut count, mut found) = (0.0, 0, 0);
+    let (mut sq, mut count, mut found, mut largest) = (0.0, 0, 0, 0.0f64);
     for k in 0..n {
         let (cube, pose) = views::random_view(&mut rng, &cam, 0.2, 0.8);
         r.render(&views::scene(&cube), &[(view, pose)]).unwrap();
@@ -25,37 +26,31 @@ fn accuracy(n: usize, sigma: f64, seed: u64) -> Option<(f64, usize, usize)> {
             Ok(q) => {
                 found += 1;
                 let worst = q.corners.iter().zip(&truth).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
-                if worst > 0.3 {
-                    eprintln!("view {k}: worst {worst:.3} px {:?} vs {:?}", q.corners, truth);
-                    let _ = img.save(format!("out/bad_{seed}_{k}.png"));
-                }
+                largest = largest.max(worst);
                 for (a, b) in q.corners.iter().zip(&truth) {
                     sq += (a - b).norm_squared();
                     count += 1;
                 }
             }
-            Err(e) => {
-                eprintln!("view {k}: {e}");
-                let _ = img.save(format!("out/fail_{seed}_{k}.png"));
-            }
+            Err(e) => eprintln!("view {k}: {e}"),
         }
     }
-    Some(((sq / count.max(1) as f64).sqrt(), found, n))
+    Some(((sq / count.max(1) as f64).sqrt(), found, n, largest))
 }
 
 #[test]
 fn corners_are_accurate_on_clean_rendered_images() {
-    let Some((rms, found, n)) = accuracy(80, 0.0, 30) else {
+    let Some((rms, found, n, _)) = accuracy(80, 0.0, 30) else {
         return;
     };
     eprintln!("clean: RMS {rms:.4} px, {found}/{n} detected");
     assert_eq!(found, n);
-    assert!(rms <= 0.05, "RMS {rms:.4} px");
+    assert!(rms <= 0.03, "RMS {rms:.4} px");
 }
 
 #[test]
 fn corners_are_accurate_under_noise() {
-    let Some((rms, found, n)) = accuracy(60, 10.0, 31) else {
+    let Some((rms, found, n, _)) = accuracy(60, 10.0, 31) else {
         return;
     };
     eprintln!("σ = 10: RMS {rms:.4} px, {found}/{n} detected");
@@ -65,11 +60,16 @@ fn corners_are_accurate_under_noise() {
 
 #[test]
 fn detection_survives_heavy_noise() {
-    let Some((rms, found, n)) = accuracy(60, 20.0, 32) else {
-        return;
-    };
-    eprintln!("σ = 20: RMS {rms:.4} px, {found}/{n} detected");
-    assert!(found as f64 >= 0.99 * n as f64, "{found}/{n}");
+    // The coarse outline on a box-filtered image, the mark from its square's mean level and the
+    // edges' outside level over three scan lines: detection holds far into the noise.
+    for (sigma, seed, rate, rms_max) in [(20.0, 32, 1.0, 0.2), (40.0, 34, 0.99, 0.35), (60.0, 35, 0.95, 0.5)] {
+        let Some((rms, found, n, largest)) = accuracy(60, sigma, seed) else {
+            return;
+        };
+        eprintln!("σ = {sigma}: RMS {rms:.4} px, largest {largest:.3} px, {found}/{n} detected");
+        assert!(found as f64 >= rate * n as f64, "σ = {sigma}: {found}/{n}");
+        assert!(rms <= rms_max, "σ = {sigma}: RMS {rms:.4} px");
+    }
 }
 
 fn render_one(
@@ -137,7 +137,10 @@ fn every_failure_outcome_is_produced_by_a_test_image() {
         material: stereo_servo::render::Material::Plain,
     });
     r.render(&stereo_servo::render::Scene { ambient: 1.0, ..scene }, &[(view, pose)]).unwrap();
-    let img = r.gray_image(view);
+    let mut img = r.gray_image(view);
+    assert_eq!(det.detect(&img).unwrap_err(), DetectionFailure::MarkNotFound);
+    // Heavy noise does not conjure a mark where there is none.
+    PixelNoise::new(60.0, 5).unwrap().apply(&mut img, cam.width as usize, 0, 0);
     assert_eq!(det.detect(&img).unwrap_err(), DetectionFailure::MarkNotFound);
 
     // Too noisy to trust: a bright marked square whose right side is ragged (±3 px from row
@@ -266,4 +269,67 @@ fn fuzzer_findings_give_corners_inside_the_image_or_a_failure() {
         n += 1;
     }
     assert!(n >= 1);
+}
+
+/// The window's threshold does not depend on how much of the window the face fills: faces
+/// filling 20 to 95 % of the window, and windows cut by the image's edge, give the full image's
+/// corners, and a detector that has not seen the face yet either finds the same or fails; it never
+/// accepts a corner more than 1 px from the truth.
+#[test]
+fn windows_filled_by_the_face_give_the_full_images_corners() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let (mut checked, mut fullest) = (0, 0.0f64);
+    for (k, (yaw, distance, aim_x, aim_y)) in
+        [(0.0, 0.14, 0.0, 0.0), (0.05, 0.22, 0.0, 0.0), (-0.03, 0.18, 0.0, 0.0), (0.04, 0.25, 0.07, 0.0), (0.0, 0.25, -0.07, 0.05)]
+            .into_iter()
+            .enumerate()
+    {
+        // Head-on (the face a near-square) and, for the last two, near the image's edge (their
+        // wider windows cut by it).
+        let cube = views::world_from_cube(yaw);
+        let pose = views::camera_pose(&cube, distance, 0.0, 0.0, 0.0, nalgebra::Vector3::new(aim_x, aim_y, 0.0));
+        let img = render_one(&mut r, view, &views::scene(&cube), pose);
+        let truth = views::truth(&cam, &pose, &cube);
+        let mut det = CornerDetector::default();
+        let full = det.detect(&img).unwrap_or_else(|e| panic!("pose {k}: {e}"));
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for p in &truth {
+            (x0, y0, x1, y1) = (x0.min(p.x), y0.min(p.y), x1.max(p.x), y1.max(p.y));
+        }
+        let area = (0..4).map(|i| truth[i].x * truth[(i + 1) % 4].y - truth[(i + 1) % 4].x * truth[i].y).sum::<f64>().abs() / 2.0;
+        for fill in [0.2, 0.4, 0.6, 0.8, 0.9, 0.95] {
+            // A window around the face's bounding box, widened evenly until the face fills `fill`
+            // of it (or the image's edge cuts it).
+            let (bw, bh) = (x1 - x0, y1 - y0);
+            let grow = {
+                // (bw + 2g)(bh + 2g) = area / fill
+                let (a, b, c) = (4.0, 2.0 * (bw + bh), bw * bh - area / fill);
+                ((-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a)).max(2.0)
+            };
+            let wx0 = (x0 - grow).floor().max(0.0) as u32;
+            let wy0 = (y0 - grow).floor().max(0.0) as u32;
+            let wx1 = ((x1 + grow).ceil() as u32).min(cam.width);
+            let wy1 = ((y1 + grow).ceil() as u32).min(cam.height);
+            let window = (wx0, wy0, wx1 - wx0, wy1 - wy0);
+            let filled = area / ((wx1 - wx0) as f64 * (wy1 - wy0) as f64);
+            fullest = fullest.max(filled);
+            let tracked = det.detect_window(&img, window).unwrap_or_else(|e| {
+                panic!("pose {k}, face filling {:.0} % of {window:?}: {e}", 100.0 * filled)
+            });
+            for (a, b) in full.corners.iter().zip(&tracked.corners) {
+                assert!((a - b).norm() < 0.005, "pose {k}, fill {filled:.2}: {a} against {b}");
+            }
+            // A fresh detector: the window's own histogram. Right corners or a failure.
+            if let Ok(q) = CornerDetector::default().detect_window(&img, window) {
+                for (a, t) in q.corners.iter().zip(&truth) {
+                    assert!((a - t).norm() < 1.0, "pose {k}, fill {filled:.2}, fresh: {a} against the truth {t}");
+                }
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 30);
+    assert!(fullest > 0.93, "the fullest window held {fullest:.2} face");
 }
