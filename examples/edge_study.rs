@@ -73,14 +73,22 @@ fn main() -> anyhow::Result<()> {
                 }
                 _ => 0.0,
             };
-            let class = if !visible { 0 } else if width >= SLIVER_PX { 1 } else { 2 };
+            let class = if !visible {
+                0
+            } else if width >= SLIVER_PX {
+                1
+            } else {
+                2
+            };
             let (da, db) = (q.corners[k], q.corners[(k + 1) % 4]);
             let dir = (db - da).normalize();
             for t in [truth[k].unwrap(), truth[(k + 1) % 4].unwrap()] {
                 let rel = t - da;
                 let dist = rel.x * dir.y - rel.y * dir.x;
                 if std::env::var("EDGE_STUDY_SHOW").is_ok_and(|c| c == class.to_string()) && dist.abs() > 0.05 {
-                    println!("view {done} side {k}: {dist:+.3} px from the detected side, width {width:.1} px, truth {t:?}");
+                    println!(
+                        "view {done} side {k}: {dist:+.3} px from the detected side, width {width:.1} px, truth {t:?}"
+                    );
                     let _ = img.save(format!("/tmp/edge_{done}.png"));
                 }
                 sums[class].0 += dist * dist;

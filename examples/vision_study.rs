@@ -64,9 +64,18 @@ fn main() -> anyhow::Result<()> {
                 let view_worst = q.corners.iter().zip(&truth).map(|(a, b)| (a - b.unwrap()).norm()).fold(0.0, f64::max);
                 if verbose.is_some_and(|v| view_worst > v) {
                     let side = (truth[0].unwrap() - truth[1].unwrap()).norm();
-                    println!("  view {done}: worst {view_worst:.3} px, d {d:.2} m, tilt {:.0}°, side {side:.0} px", tilt.to_degrees());
+                    println!(
+                        "  view {done}: worst {view_worst:.3} px, d {d:.2} m, tilt {:.0}°, side {side:.0} px",
+                        tilt.to_degrees()
+                    );
                     for (a, b) in q.corners.iter().zip(&truth) {
-                        println!("    {:.3} {:.3}  err {:+.3} {:+.3}", b.unwrap().x, b.unwrap().y, a.x - b.unwrap().x, a.y - b.unwrap().y);
+                        println!(
+                            "    {:.3} {:.3}  err {:+.3} {:+.3}",
+                            b.unwrap().x,
+                            b.unwrap().y,
+                            a.x - b.unwrap().x,
+                            a.y - b.unwrap().y
+                        );
                     }
                     let _ = img.save(format!("/tmp/view_{sigma}_{done}.png"));
                 }

@@ -157,3 +157,45 @@ fn distorting_then_rectifying_an_image_gives_it_back() {
         assert!((got as i32 - expected as i32).abs() <= 6, "({i}, {j}): {got} vs {expected}");
     }
 }
+
+/// The epipolar error of a believed model: none for errors common to both cameras (focal
+/// length, principal point, baseline), and, for a lens the model ignores, a field that bounds
+/// the row gap of every true pair, small near the image's centre at working distance and large
+/// toward its corners and close up.
+#[test]
+fn the_epipolar_bound_covers_every_true_pair() {
+    use stereo_servo::camera::EpipolarBound;
+    let lens = Intrinsics { distortion: Distortion { k1: -0.3, k2: 0.1, ..Default::default() }, ..Default::default() };
+    let truth = StereoRig::new(lens, 0.1).unwrap();
+    let mut common_errors = Intrinsics { fx: lens.fx * 1.03, fy: lens.fy * 1.03, cx: lens.cx + 2.0, ..lens };
+    let model = StereoRig::new(common_errors, 0.098).unwrap();
+    assert_eq!(EpipolarBound::between(&truth, &model), EpipolarBound::constant(0.0));
+    common_errors.distortion = Distortion::default();
+    let pinhole = StereoRig::new(common_errors, 0.098).unwrap();
+    let bound = EpipolarBound::between(&truth, &pinhole);
+    let mut rng = common::rng(41);
+    let (mut checked, mut centre_worst) = (0, 0.0f64);
+    while checked < 2000 {
+        let z = common::uniform(&mut rng, 0.12, 1.8);
+        let px = Point2::new(common::uniform(&mut rng, 0.0, 639.0), common::uniform(&mut rng, 0.0, 479.0));
+        let Some(ray) = truth.left.normalized_from_pixel(px) else { continue };
+        let point = Point3::new(ray.x * z, ray.y * z, z) + truth.camera_offset(0);
+        let Some((l, r)) = truth.project(&point) else { continue };
+        if !truth.right.contains(&r, 0.0) {
+            continue;
+        }
+        let (nl, nr) =
+            (pinhole.left.normalized_from_pixel(l).unwrap(), pinhole.right.normalized_from_pixel(r).unwrap());
+        let gap = (nl.y - nr.y).abs() * pinhole.left.fy;
+        let disparity = (nl.x - nr.x) * pinhole.left.fx;
+        let allowed = bound.at(l, disparity);
+        assert!(gap <= allowed + 1e-6, "{l} at {z:.2} m: gap {gap:.3} px, bound {allowed:.3} px");
+        // Where the servo works: near the centre, 0.25 to 0.5 m away.
+        if (l - Point2::new(320.0, 240.0)).norm() < 60.0 && (0.25..0.5).contains(&z) {
+            centre_worst = centre_worst.max(allowed);
+        }
+        checked += 1;
+    }
+    assert!(centre_worst < 4.0, "near the centre the bound is {centre_worst:.2} px");
+    assert!(bound.max() > 10.0, "toward the corners it is {:.1} px", bound.max());
+}

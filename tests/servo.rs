@@ -199,7 +199,7 @@ fn feed_forward_cuts_the_tracking_error_of_a_moving_target_tenfold() {
 }
 
 #[test]
-fn predictor_bridges_short_gaps_and_reports_the_target_lost_after_its_limit() {
+fn predictor_bridges_short_gaps_then_servos_on_the_corners_it_has() {
     let rig = rig();
     let goal = servo_sim::goal();
     let cfg = ControllerConfig::default();
@@ -215,17 +215,61 @@ fn predictor_bridges_short_gaps_and_reports_the_target_lost_after_its_limit() {
     for k in 0..cfg.rls.max_lost_frames {
         let out = ctl.step(&blind, 0.02);
         assert_ne!(out.stage, Stage::Lost, "frame {k} of the gap is bridged");
-        assert!(out.depth[1].is_finite());
+        assert!(out.depth[1].is_finite(), "the bridged corner is still in use");
     }
+    // Past the bridge the corner drops out and the law goes on with the other three.
     let out = ctl.step(&blind, 0.02);
-    assert_eq!(out.stage, Stage::Lost);
-    assert_eq!(out.twist, Vector6::zeros());
-    // Without a predictor a single missing corner per image is tolerated (three remain) ...
+    assert_ne!(out.stage, Stage::Lost);
+    assert!(out.depth[1].is_nan() && out.depth[0].is_finite(), "{:?}", out.depth);
+    assert!(out.twist.iter().all(|v| v.is_finite()) && out.twist.norm() > 0.0);
+    // Without a predictor: three corners in one image are enough ...
     let mut plain = Ibvs::new(ControllerConfig { predictor: PredictorKind::None, ..cfg }, rig, goal).unwrap();
     assert_ne!(plain.step(&blind, 0.02).stage, Stage::Lost);
-    // ... two are not.
     blind.left[2] = None;
-    assert_eq!(plain.step(&blind, 0.02).stage, Stage::Lost);
+    assert_ne!(plain.step(&blind, 0.02).stage, Stage::Lost, "the right image still holds three");
+    // ... two in each are not: the arm stops.
+    blind.right[2] = None;
+    let out = plain.step(&blind, 0.02);
+    assert_eq!(out.stage, Stage::Lost);
+    assert_eq!(out.twist, Vector6::zeros());
+}
+
+/// With one corner gone for good (rejected by matching, hidden) every controller converges on
+/// the other three, from starts around the goal.
+#[test]
+fn every_controller_converges_on_three_corners() {
+    let starts = servo_sim::random_starts(6, 23);
+    // Mono with a predictor and the desired depths is the exception: six rows for six unknowns
+    // leave no redundancy, and the image-only predictor takes the desired depths' error for
+    // target motion and feeds it forward; from two of these six starts the face leaves the view.
+    // With the true depths it converges.
+    let mono_rls = ControllerConfig { kind: ControllerKind::Mono, ..ControllerConfig::default() };
+    let cases = configs()
+        .into_iter()
+        .filter(|(name, _)| *name != "mono + rls")
+        .chain([("mono + rls, true depths", ControllerConfig { depth: DepthPolicy::Oracle, ..mono_rls })]);
+    for (name, cfg) in cases {
+        for (k, start) in starts.iter().enumerate() {
+            let rig = rig();
+            let goal = servo_sim::goal();
+            let mut ctl = Ibvs::new(cfg, rig, goal).unwrap();
+            let mut pose = *start;
+            let mut err: f64 = f64::NAN;
+            for step in 0..900 {
+                let mut obs = servo_sim::observe(&rig, &pose.inverse());
+                obs.left[2] = None;
+                obs.right[2] = None;
+                let out = ctl.step(&obs, 0.02);
+                assert_ne!(out.stage, Stage::Lost, "{name}, start {k}, step {step}");
+                pose *= stereo_servo::servo::exp_twist(&out.twist, 0.02);
+                err = out.error_px;
+            }
+            assert!(err < 0.05, "{name}, start {k}: error {err:.4} px on three corners");
+            // Three points fix the pose: the rig is at the goal.
+            let off = (pose.translation.vector - world_from_rig_goal().translation.vector).norm();
+            assert!(off < 1e-3, "{name}, start {k}: {off:.5} m from the goal");
+        }
+    }
 }
 
 #[test]

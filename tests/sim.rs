@@ -8,7 +8,7 @@ use stereo_servo::sim::output;
 use stereo_servo::sim::scenario::{Scenario, BUILT_IN};
 
 /// The metrics of summary.json, in the order of compare.csv's columns.
-const METRIC_KEYS: [&str; 22] = [
+const METRIC_KEYS: [&str; 26] = [
     "outcome",
     "converged",
     "convergence_time_s",
@@ -18,6 +18,10 @@ const METRIC_KEYS: [&str; 22] = [
     "max_joint_velocity_deg_s",
     "final_feature_error_px",
     "vision_rms_error_px",
+    "vision_rms_error_servo_px",
+    "vision_rms_error_approach_px",
+    "vision_rms_error_place_px",
+    "detection_rate",
     "grasped",
     "grasp_position_error_mm",
     "grasp_orientation_error_deg",
@@ -275,10 +279,12 @@ fn a_truly_distorted_lens_is_harmless_only_when_the_model_knows_it() {
     // Two bilinear resamplings (the lens remap, then rectification) cost some precision.
     assert!(known.vision_rms_error_px.unwrap() < 0.15, "{:?}", known.vision_rms_error_px);
     assert!(known.result.grasped, "{:?}", known.events);
-    // A pinhole model of a distorted lens reads the features as the wrong rays: the arm ends
-    // elsewhere, though the pixels match the goal.
+    // A pinhole model of a distorted lens reads the features as the wrong rays: the servo ends
+    // where the pixels match the goal, but the approach's track of the cube, fed by corners
+    // that move out toward the image's edge (where the lens bends them most), leads the
+    // gripper astray.
     let (k, u) = (known.result.grasp_position_error_mm.unwrap(), unknown.result.grasp_position_error_mm.unwrap());
-    assert!(u > k + 2.0, "grasp error {u:.2} mm without the lens model, {k:.2} mm with it");
+    assert!(u > 1.5 * k, "grasp error {u:.2} mm without the lens model, {k:.2} mm with it");
 }
 
 #[test]
@@ -349,7 +355,7 @@ fn an_explicit_start_configuration_is_used_and_checked_against_the_limits() {
 /// that counts its calls and checks that it is handed both images.
 #[test]
 fn a_feature_source_of_ones_own_closes_the_loop() {
-    use stereo_servo::vision::{FeatureSource, PixelPipeline, StereoMeasurement, Truth};
+    use stereo_servo::vision::{FeatureSource, PixelPipeline, RowTolerance, StereoMeasurement, Truth};
     struct Counted(PixelPipeline, std::rc::Rc<std::cell::Cell<usize>>);
     impl FeatureSource for Counted {
         fn name(&self) -> &str {
@@ -371,7 +377,8 @@ fn a_feature_source_of_ones_own_closes_the_loop() {
     let model =
         stereo_servo::camera::StereoRig::new(scenario.controller_camera(), scenario.controller_baseline()).unwrap();
     let calls = std::rc::Rc::new(std::cell::Cell::new(0));
-    let own = PixelPipeline::new(model, scenario.vision.detector, scenario.vision.row_tolerance_px);
+    let own =
+        PixelPipeline::new(model, scenario.vision.detector, RowTolerance::constant(scenario.vision.row_tolerance_px));
     let mut sim = stereo_servo::sim::run::Simulator::new(scenario.clone(), Some(&mut r), false).unwrap();
     sim.set_feature_source(Box::new(Counted(own, calls.clone()))).unwrap();
     let mut looking = 0;
@@ -386,7 +393,8 @@ fn a_feature_source_of_ones_own_closes_the_loop() {
     // Without a renderer, a source that reads pixels is refused.
     let ideal = Scenario::load("grasp-static", &["vision.source=\"ideal\"".into()]).unwrap();
     let mut sim = stereo_servo::sim::run::Simulator::new(ideal, None, false).unwrap();
-    let own = PixelPipeline::new(model, scenario.vision.detector, scenario.vision.row_tolerance_px);
+    let own =
+        PixelPipeline::new(model, scenario.vision.detector, RowTolerance::constant(scenario.vision.row_tolerance_px));
     assert!(sim.set_feature_source(Box::new(own)).is_err());
 }
 
@@ -476,4 +484,29 @@ fn the_comparison_and_sweep_columns_are_the_summary_metrics() {
     let csv = stereo_servo::sim::compare::csv(&[f.summary.clone()]);
     assert_eq!(csv.lines().next().unwrap(), expected.join(","));
     assert_eq!(csv.lines().nth(1).unwrap().split(',').count(), expected.len(), "{csv}");
+}
+
+/// An unmodelled lens (k1 = −0.3, k2 = 0.1, the model a pinhole) moves the two images of a corner
+/// 1.5 px apart in rows: the calibration's epipolar error, allowed on top of the detector's
+/// share, keeps every pair and the servo converges. With no allowance the pairs the lens moves
+/// furthest are dropped, each with an event that says why, and the servo goes on with the
+/// corners it has until fewer than three remain in both images.
+#[test]
+fn an_unmodelled_lens_widens_the_row_tolerance_and_the_servo_converges() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let lens = ["camera.distortion={k1=-0.3,k2=0.1}", "calibration.distortion_modelled=false"];
+    let f = run("grasp-static", &lens, Some(&mut r));
+    assert!(f.summary.converged, "{:?}", f.summary.events);
+    assert!(f.summary.row_tolerance_px > 1.5, "{}", f.summary.row_tolerance_px);
+    assert_eq!(f.summary.detection_rate, Some(1.0), "no pair is dropped");
+    let strict = [lens[0], lens[1], "calibration.epipolar_error_px=0"];
+    let f = run("grasp-static", &strict, Some(&mut r));
+    let dropped =
+        f.summary.events.iter().find(|e| e.what.contains("dropped by stereo matching")).expect("a pair dropped");
+    assert!(dropped.what.contains("rows") && dropped.what.contains("tolerance 1.50 px"), "{}", dropped.what);
+    let servoing =
+        f.records.iter().filter(|r| r.phase == stereo_servo::sim::run::Phase::Servo && r.stage != "lost").count();
+    let measured_three = f.records.iter().filter(|r| (0..4).filter(|&i| r.measured[i][0].is_finite()).count() == 3);
+    assert!(measured_three.count() > 10, "steps servoed on three corners");
+    assert!(servoing > 20, "the servo went on after the first pair was dropped ({servoing} steps)");
 }

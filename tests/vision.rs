@@ -223,20 +223,25 @@ fn matching_rejects_wrong_pairs_and_depth_is_accurate_at_half_a_metre() {
         r.render(&views::scene(&cube), &[(l, left_pose), (rv, right_pose)]).unwrap();
         let ql = CornerDetector::default().detect(&r.gray_image(l)).unwrap();
         let qr = CornerDetector::default().detect(&r.gray_image(rv)).unwrap();
-        let matches = stereo::match_stereo(&rig, &ql.corners.map(Some), &qr.corners.map(Some), 1.0);
+        let matches = stereo::match_stereo(
+            &rig,
+            &ql.corners.map(Some),
+            &qr.corners.map(Some),
+            &stereo::RowTolerance::constant(1.0),
+        );
         for (i, m) in matches.iter().enumerate() {
             let m = m.unwrap().unwrap();
             let truth = world_from_rig.inverse() * cube * stereo_servo::sim::world::face_corners(views::SIZE)[i];
             worst = worst.max((m.depth - truth.z).abs() / truth.z);
         }
         // A deliberately wrong pair: corner 0 on the left with corner 2 on the right.
-        let wrong = stereo::match_pair(&rig, ql.corners[0], qr.corners[2], 1.0);
+        let wrong = stereo::match_pair(&rig, ql.corners[0], qr.corners[2], &stereo::RowTolerance::constant(1.0));
         assert!(
             matches!(wrong, Err(MatchFailure::RowMismatch { .. }) | Err(MatchFailure::NonPositiveDisparity { .. })),
             "{wrong:?}"
         );
         // Left and right swapped: negative disparity.
-        let swapped = stereo::match_pair(&rig, qr.corners[1], ql.corners[1], 1.0);
+        let swapped = stereo::match_pair(&rig, qr.corners[1], ql.corners[1], &stereo::RowTolerance::constant(1.0));
         assert!(matches!(swapped, Err(MatchFailure::NonPositiveDisparity { .. })), "{swapped:?}");
     }
     eprintln!("worst relative depth error at 0.5 m: {:.4} %", worst * 100.0);
@@ -281,10 +286,15 @@ fn windows_filled_by_the_face_give_the_full_images_corners() {
     let cam = Intrinsics::default();
     let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
     let (mut checked, mut fullest) = (0, 0.0f64);
-    for (k, (yaw, distance, aim_x, aim_y)) in
-        [(0.0, 0.14, 0.0, 0.0), (0.05, 0.22, 0.0, 0.0), (-0.03, 0.18, 0.0, 0.0), (0.04, 0.25, 0.07, 0.0), (0.0, 0.25, -0.07, 0.05)]
-            .into_iter()
-            .enumerate()
+    for (k, (yaw, distance, aim_x, aim_y)) in [
+        (0.0, 0.14, 0.0, 0.0),
+        (0.05, 0.22, 0.0, 0.0),
+        (-0.03, 0.18, 0.0, 0.0),
+        (0.04, 0.25, 0.07, 0.0),
+        (0.0, 0.25, -0.07, 0.05),
+    ]
+    .into_iter()
+    .enumerate()
     {
         // Head-on (the face a near-square) and, for the last two, near the image's edge (their
         // wider windows cut by it).
@@ -298,7 +308,9 @@ fn windows_filled_by_the_face_give_the_full_images_corners() {
         for p in &truth {
             (x0, y0, x1, y1) = (x0.min(p.x), y0.min(p.y), x1.max(p.x), y1.max(p.y));
         }
-        let area = (0..4).map(|i| truth[i].x * truth[(i + 1) % 4].y - truth[(i + 1) % 4].x * truth[i].y).sum::<f64>().abs() / 2.0;
+        let area =
+            (0..4).map(|i| truth[i].x * truth[(i + 1) % 4].y - truth[(i + 1) % 4].x * truth[i].y).sum::<f64>().abs()
+                / 2.0;
         for fill in [0.2, 0.4, 0.6, 0.8, 0.9, 0.95] {
             // A window around the face's bounding box, widened evenly until the face fills `fill`
             // of it (or the image's edge cuts it).
@@ -315,9 +327,9 @@ fn windows_filled_by_the_face_give_the_full_images_corners() {
             let window = (wx0, wy0, wx1 - wx0, wy1 - wy0);
             let filled = area / ((wx1 - wx0) as f64 * (wy1 - wy0) as f64);
             fullest = fullest.max(filled);
-            let tracked = det.detect_window(&img, window).unwrap_or_else(|e| {
-                panic!("pose {k}, face filling {:.0} % of {window:?}: {e}", 100.0 * filled)
-            });
+            let tracked = det
+                .detect_window(&img, window)
+                .unwrap_or_else(|e| panic!("pose {k}, face filling {:.0} % of {window:?}: {e}", 100.0 * filled));
             for (a, b) in full.corners.iter().zip(&tracked.corners) {
                 assert!((a - b).norm() < 0.005, "pose {k}, fill {filled:.2}: {a} against {b}");
             }

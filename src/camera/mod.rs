@@ -10,7 +10,7 @@ pub mod remap;
 mod stereo;
 
 pub use intrinsics::{Distortion, Intrinsics};
-pub use stereo::{StereoRig, Triangulated};
+pub use stereo::{EpipolarBound, StereoRig, Triangulated};
 
 use thiserror::Error;
 

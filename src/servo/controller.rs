@@ -468,8 +468,9 @@ impl Ibvs {
                             Some(z) => f.update(&cfg, z),
                             None => f.miss(),
                         }
+                        // A feature unmeasured for longer than the predictor bridges drops out;
+                        // the law goes on with the others.
                         if !f.is_initialized() || f.lost_frames > cfg.max_lost_frames {
-                            used.lost = true;
                             continue;
                         }
                         // The target's own image motion: the filter's estimate, or the one its
@@ -494,11 +495,11 @@ impl Ibvs {
                     }
                 }
             }
-            let visible = used.s[c].iter().filter(|s| s.is_some()).count();
-            if visible < 3 {
-                used.lost = true;
-            }
         }
+        // Three points in one image fix the six degrees of freedom (the interaction matrix of
+        // three points has rank 6 away from singular configurations): the law runs while some
+        // image it uses holds three, and stops the arm when none does.
+        used.lost = !cams.iter().any(|&c| used.s[c].iter().filter(|s| s.is_some()).count() >= 3);
         used
     }
 
@@ -661,7 +662,7 @@ impl Controller for Ibvs {
         let mut ff = DVector::zeros(rows);
         let mut j = DMatrix::zeros(rows, 6);
         let mut error_px: f64 = 0.0;
-        let mut theta_sum = 0.0;
+        let (mut theta_sum, mut theta_images) = (0.0, 0.0);
         let mut row = 0;
         for &c in cams {
             let w = rig_to_camera(&self.rig.camera_offset(c));
@@ -685,9 +686,13 @@ impl Controller for Ibvs {
                 cur.push(s);
                 row += 2;
             }
-            theta_sum += image_rotation(&des, &cur);
+            // The rotation of an image needs two of its points.
+            if cur.len() >= 2 {
+                theta_sum += image_rotation(&des, &cur);
+                theta_images += 1.0;
+            }
         }
-        let theta = theta_sum / cams.len() as f64;
+        let theta = theta_sum / theta_images;
         let sw = self.config.switching;
         let (twist, cond, stage) = if self.config.kind == ControllerKind::Switched {
             let jv = j.columns(0, 3).into_owned();

@@ -32,6 +32,14 @@ pub struct Metrics {
     pub final_feature_error_px: Option<f64>,
     /// Over the whole run: measured features against the exact projections.
     pub vision_rms_error_px: Option<f64>,
+    /// The same per phase: the servo on the cube, the approach to it, and the placing (the
+    /// servo on the fixture's seat and the insertion), each over its own steps.
+    pub vision_rms_error_servo_px: Option<f64>,
+    pub vision_rms_error_approach_px: Option<f64>,
+    pub vision_rms_error_place_px: Option<f64>,
+    /// Over the servo phase: of the corner images whose exact projection lies in the image, the
+    /// fraction that vision measured (a pair that stereo matching rejects counts as missed).
+    pub detection_rate: Option<f64>,
 }
 
 /// Feature error threshold of the convergence time.
@@ -53,8 +61,13 @@ pub struct MetricsAccumulator {
     retreat: f64,
     final_err: Option<f64>,
     max_dq: Option<f64>,
+    /// Σ squared error and count, over the run and per phase (servo, approach, place).
     sq: f64,
     n: usize,
+    phase_sq: [(f64, usize); 3],
+    /// Servo phase: corner images in view, and of them measured.
+    in_view: usize,
+    detected: usize,
     steps: usize,
 }
 
@@ -72,6 +85,9 @@ impl MetricsAccumulator {
             max_dq: None,
             sq: 0.0,
             n: 0,
+            phase_sq: [(0.0, 0); 3],
+            in_view: 0,
+            detected: 0,
             steps: 0,
         }
     }
@@ -103,13 +119,28 @@ impl MetricsAccumulator {
             let d = v.abs().to_degrees();
             self.max_dq = Some(self.max_dq.map_or(d, |m| m.max(d)));
         }
+        let phase = match r.phase {
+            Phase::Servo => Some(0),
+            Phase::Approach => Some(1),
+            Phase::Place | Phase::Insert => Some(2),
+            _ => None,
+        };
         for i in 0..POINTS {
             for cam in 0..2 {
                 let (mu, mv) = (r.measured[i][2 * cam], r.measured[i][2 * cam + 1]);
                 let (tu, tv) = (r.truth[i][2 * cam], r.truth[i][2 * cam + 1]);
+                if r.phase == Phase::Servo && tu.is_finite() {
+                    self.in_view += 1;
+                    self.detected += mu.is_finite() as usize;
+                }
                 if mu.is_finite() && tu.is_finite() {
-                    self.sq += (mu - tu).powi(2) + (mv - tv).powi(2);
+                    let e2 = (mu - tu).powi(2) + (mv - tv).powi(2);
+                    self.sq += e2;
                     self.n += 1;
+                    if let Some(k) = phase {
+                        self.phase_sq[k].0 += e2;
+                        self.phase_sq[k].1 += 1;
+                    }
                 }
             }
         }
@@ -136,8 +167,16 @@ impl MetricsAccumulator {
             max_joint_velocity_deg_s: self.max_dq,
             final_feature_error_px: self.final_err.filter(|e| e.is_finite()),
             vision_rms_error_px: (self.n > 0).then(|| (self.sq / self.n as f64).sqrt()),
+            vision_rms_error_servo_px: phase_rms(self.phase_sq[0]),
+            vision_rms_error_approach_px: phase_rms(self.phase_sq[1]),
+            vision_rms_error_place_px: phase_rms(self.phase_sq[2]),
+            detection_rate: (self.in_view > 0).then(|| self.detected as f64 / self.in_view as f64),
         }
     }
+}
+
+fn phase_rms((sq, n): (f64, usize)) -> Option<f64> {
+    (n > 0).then(|| (sq / n as f64).sqrt())
 }
 
 /// The metrics of a whole run of `sc` (convergence is judged over the servo phase).
@@ -214,6 +253,10 @@ pub struct Summary {
     pub max_joint_velocity_deg_s: Option<f64>,
     pub final_feature_error_px: Option<f64>,
     pub vision_rms_error_px: Option<f64>,
+    pub vision_rms_error_servo_px: Option<f64>,
+    pub vision_rms_error_approach_px: Option<f64>,
+    pub vision_rms_error_place_px: Option<f64>,
+    pub detection_rate: Option<f64>,
     /// The grasp and the placement.
     #[serde(flatten)]
     pub result: TaskResult,
@@ -229,6 +272,9 @@ pub struct Summary {
     pub seed: u64,
     pub feature_source: String,
     pub noise_sigma: f64,
+    /// The largest row gap stereo matching accepts anywhere in the view: `vision.row_tolerance_px`
+    /// plus the calibration's largest epipolar error (`calibration.epipolar_error_px`), pixels.
+    pub row_tolerance_px: f64,
     pub events: Vec<Event>,
 }
 
@@ -248,6 +294,10 @@ impl Summary {
             max_joint_velocity_deg_s: m.max_joint_velocity_deg_s,
             final_feature_error_px: m.final_feature_error_px,
             vision_rms_error_px: m.vision_rms_error_px,
+            vision_rms_error_servo_px: m.vision_rms_error_servo_px,
+            vision_rms_error_approach_px: m.vision_rms_error_approach_px,
+            vision_rms_error_place_px: m.vision_rms_error_place_px,
+            detection_rate: m.detection_rate,
             result: outcome.result.clone(),
             steps,
             sim_time_s: steps as f64 * scenario.dt,
@@ -260,6 +310,7 @@ impl Summary {
             seed: scenario.seed,
             feature_source: format!("{:?}", scenario.vision.source).to_lowercase(),
             noise_sigma: c.noise_sigma,
+            row_tolerance_px: outcome.row_tolerance_px,
             events: outcome.events.iter().map(|(t, w)| Event { t: *t, what: w.clone() }).collect(),
         }
     }
@@ -301,6 +352,10 @@ pub const METRICS: &[Metric] = &[
     metric("max_joint_velocity_deg_s", "max joint velocity", "deg/s", 1),
     metric("final_feature_error_px", "", "px", 2),
     metric("vision_rms_error_px", "vision RMS", "px", 3),
+    metric("vision_rms_error_servo_px", "", "px", 3),
+    metric("vision_rms_error_approach_px", "", "px", 3),
+    assembly(metric("vision_rms_error_place_px", "", "px", 3)),
+    metric("detection_rate", "detected", "", 4),
     metric("grasped", "grasped", "", 0),
     metric("grasp_position_error_mm", "grasp error", "mm", 2),
     metric("grasp_orientation_error_deg", "grasp error", "deg", 2),

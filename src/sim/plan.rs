@@ -8,9 +8,10 @@ use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2,
 use super::run::SimError;
 use super::scenario::{Platform, Scenario, TaskKind};
 use super::world::face_corners;
-use crate::camera::StereoRig;
+use crate::camera::{EpipolarBound, StereoRig};
 use crate::robot::{urdf, Chain, RobotError};
 use crate::servo::{Goal, POINTS};
+use crate::vision::RowTolerance;
 
 /// Pixels (ul, vl, ur, vr) of each of the four corners.
 pub type CornerPixels = [[f64; 4]; POINTS];
@@ -51,6 +52,9 @@ pub struct Plan {
     /// The true cameras (they render the pixels and give the truth) and the controller's model.
     pub true_rig: StereoRig,
     pub model_rig: StereoRig,
+    /// How far apart in rows stereo matching lets a pair lie: the detector's share
+    /// (`vision.row_tolerance_px`) plus the calibration's epipolar error where the pair lies.
+    pub row_tolerance: RowTolerance,
     /// Where the cameras really sit in the modelled `rig` frame (the hand–eye error).
     pub mount: Isometry3<f64>,
     /// The start: the arm's configuration (six zeros for a free rig) and the rig's pose.
@@ -207,6 +211,13 @@ impl Plan {
             rig_link,
             flange_link,
             rig_from_tcp,
+            row_tolerance: RowTolerance {
+                detection_px: sc.vision.row_tolerance_px,
+                epipolar: match sc.calibration.epipolar_error_px {
+                    Some(px) => EpipolarBound::constant(px),
+                    None => EpipolarBound::between(&true_rig, &model_rig),
+                },
+            },
             true_rig,
             model_rig,
             mount,

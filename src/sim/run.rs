@@ -280,22 +280,18 @@ fn measured_row(m: &StereoMeasurement) -> CornerPixels {
 }
 
 /// The feature error of a frame: the largest distance in pixels between a measured feature
-/// and its goal, over the corners and both images; NaN when a feature is missing.
+/// and its goal, over the corners and both images; NaN when no feature was measured (a corner
+/// missing in one image, or in both, leaves the others to judge).
 pub fn feature_error(measured: &CornerPixels, goal_px: &CornerPixels) -> f64 {
-    let mut err_px: f64 = 0.0;
+    let mut err_px = f64::NAN;
     for i in 0..POINTS {
-        for k in 0..4 {
-            err_px = err_px.max((measured[i][k] - goal_px[i][k]).abs());
-        }
         for cam in 0..2 {
-            let d = ((measured[i][2 * cam] - goal_px[i][2 * cam]).powi(2)
-                + (measured[i][2 * cam + 1] - goal_px[i][2 * cam + 1]).powi(2))
-            .sqrt();
-            err_px = err_px.max(d);
+            let (u, v) = (measured[i][2 * cam], measured[i][2 * cam + 1]);
+            if u.is_finite() && v.is_finite() {
+                let d = (u - goal_px[i][2 * cam]).hypot(v - goal_px[i][2 * cam + 1]);
+                err_px = if err_px.is_nan() { d } else { err_px.max(d) };
+            }
         }
-    }
-    if measured.iter().flatten().any(|v| v.is_nan()) {
-        err_px = f64::NAN;
     }
     err_px
 }

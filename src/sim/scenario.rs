@@ -228,6 +228,12 @@ pub struct CalibrationSection {
     /// pitch, yaw in degrees.
     pub mount_translation_mm: [f64; 3],
     pub mount_rotation_deg: [f64; 3],
+    /// What the calibration says of itself: the largest row gap (px) that the two images of one
+    /// point can show after the controller's undistortion (a stereo calibration's epipolar
+    /// error). Stereo matching allows it on top of `vision.row_tolerance_px`. None (the
+    /// default): the gap these calibration errors give, over the cameras' view from 0.15 to 1 m,
+    /// as a calibration of these cameras would have measured it.
+    pub epipolar_error_px: Option<f64>,
 }
 
 impl CalibrationSection {
@@ -248,6 +254,7 @@ impl Default for CalibrationSection {
             distortion_modelled: true,
             mount_translation_mm: [0.0; 3],
             mount_rotation_deg: [0.0; 3],
+            epipolar_error_px: None,
         }
     }
 }
@@ -443,7 +450,9 @@ pub enum SourceKind {
 pub struct VisionSection {
     pub source: SourceKind,
     pub ideal_noise_px: f64,
-    /// Largest row difference of a left–right pair, pixels.
+    /// Largest row difference of a left–right pair that the detector's own error explains,
+    /// pixels; matching allows the calibration's epipolar error (`calibration.epipolar_error_px`)
+    /// on top.
     pub row_tolerance_px: f64,
     pub detector: DetectorConfig,
 }
@@ -753,9 +762,16 @@ impl Scenario {
                 return Err(bad(key, v.to_string(), "must be a number of seconds ≥ 0"));
             }
         }
-        if !(self.vision.ideal_noise_px >= 0.0) {
+        if !(self.vision.ideal_noise_px >= 0.0 && self.vision.ideal_noise_px.is_finite()) {
             return Err(bad("vision.ideal_noise_px", self.vision.ideal_noise_px.to_string(), "must be ≥ 0"));
         }
+        positive("vision.row_tolerance_px", self.vision.row_tolerance_px)?;
+        if let Some(v) = e.epipolar_error_px {
+            if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
+                return Err(bad("calibration.epipolar_error_px", v.to_string(), "must be a row gap of 0 to 100 px"));
+            }
+        }
+        self.vision.detector.validate().map_err(|(k, v, m)| bad(&format!("vision.detector.{k}"), v, &m))?;
         positive("robot.acceleration_limit", self.robot.acceleration_limit)?;
         if !(self.robot.camera_tilt_deg.abs() <= 30.0) {
             return Err(bad("robot.camera_tilt_deg", self.robot.camera_tilt_deg.to_string(), "must lie within ±30°"));

@@ -95,6 +95,9 @@ pub struct RunOutcome {
     pub goal_px: CornerPixels,
     /// The place servo's desired features (the fixture's seat) in pixels.
     pub place_goal_px: Option<CornerPixels>,
+    /// The largest row gap stereo matching accepts anywhere (the detector's share plus the
+    /// calibration's epipolar error), pixels.
+    pub row_tolerance_px: f64,
 }
 
 /// A closing motion along the tool axis (the grasp's approach, the insertion), from the pose
@@ -217,6 +220,58 @@ pub struct VisualServo {
     pub source: Box<dyn FeatureSource>,
     pub track: CubeTrack,
     lost: bool,
+    vision: VisionLog,
+}
+
+/// Why vision missed what it missed, as events: one when an image's failure or a corner pair's
+/// rejection begins or changes its kind (not one per frame; the event quotes the first frame's
+/// figures), at most `MAX_VISION_EVENTS` a servo.
+#[derive(Default)]
+struct VisionLog {
+    /// The kind of the left and the right image's failure, then of each corner pair's rejection.
+    reasons: [Option<String>; 6],
+    events: usize,
+}
+
+/// A failure's kind: its variant's name (`RowMismatch`), without the figures.
+fn kind(debug: String) -> String {
+    debug.split([' ', '{', '(']).next().unwrap_or_default().to_string()
+}
+
+const MAX_VISION_EVENTS: usize = 20;
+
+impl VisionLog {
+    fn note(&mut self, t: f64, what: &str, m: &StereoMeasurement, events: &mut Vec<(f64, String)>) {
+        let image =
+            |f: &Option<crate::vision::DetectionFailure>| f.as_ref().map(|e| (kind(format!("{e:?}")), e.to_string()));
+        let pair =
+            |r: &Option<crate::vision::MatchFailure>| r.as_ref().map(|e| (kind(format!("{e:?}")), e.to_string()));
+        let now = [
+            image(&m.left_failure),
+            image(&m.right_failure),
+            pair(&m.rejected[0]),
+            pair(&m.rejected[1]),
+            pair(&m.rejected[2]),
+            pair(&m.rejected[3]),
+        ];
+        for (k, (reason, before)) in now.iter().zip(&self.reasons).enumerate() {
+            let Some((_, reason)) = reason.as_ref().filter(|(kind, _)| Some(kind) != before.as_ref()) else { continue };
+            self.events += 1;
+            if self.events > MAX_VISION_EVENTS {
+                break;
+            }
+            let text = match k {
+                0 => format!("{what}: the left image gave no corners: {reason}"),
+                1 => format!("{what}: the right image gave no corners: {reason}"),
+                i => format!("{what}: corner {} dropped by stereo matching: {reason}", i - 2),
+            };
+            events.push((t, text));
+            if self.events == MAX_VISION_EVENTS {
+                events.push((t, format!("{what}: further vision failures are not listed")));
+            }
+        }
+        self.reasons = now.map(|r| r.map(|(kind, _)| kind));
+    }
 }
 
 impl VisualServo {
@@ -226,16 +281,25 @@ impl VisualServo {
         let controller = Ibvs::new(controller_cfg, plan.model_rig, target.goal).map_err(SimError::Invalid)?;
         let source: Box<dyn FeatureSource> = match sc.vision.source {
             SourceKind::Pixels => {
-                Box::new(PixelPipeline::new(plan.model_rig, sc.vision.detector, sc.vision.row_tolerance_px))
+                Box::new(PixelPipeline::new(plan.model_rig, sc.vision.detector, plan.row_tolerance.clone()))
             }
             SourceKind::Ideal => Box::new(IdealSource::new(sc.vision.ideal_noise_px, seed).map_err(SimError::Invalid)?),
         };
-        Ok(VisualServo { what, target, controller, source, track: CubeTrack::new(sc.tracker), lost: false })
+        Ok(VisualServo {
+            what,
+            target,
+            controller,
+            source,
+            track: CubeTrack::new(sc.tracker),
+            lost: false,
+            vision: VisionLog::default(),
+        })
     }
 
     /// One step of the servo on `m`; records a change between tracking and lost as an event and
     /// says whether the face was lost at this step.
     fn servo(&mut self, cx: &Context, m: &StereoMeasurement, events: &mut Vec<(f64, String)>) -> (Command, bool) {
+        self.vision.note(cx.t, self.what, m, events);
         let obs = observation(cx, m, &self.track);
         let out = self.controller.step(&obs, cx.sc.dt);
         let now_lost = out.stage == Stage::Lost;
@@ -363,6 +427,7 @@ impl Task {
         let outcome = RunOutcome {
             goal_px: plan.cube.goal_px,
             place_goal_px: plan.seat.as_ref().map(|s| s.target.goal_px),
+            row_tolerance_px: plan.row_tolerance.max(),
             ..Default::default()
         };
         Ok(Task {
@@ -439,7 +504,7 @@ impl Task {
             State::Place { calm } => {
                 let seat = self.seat.as_mut().expect("placing");
                 let (command, _) = seat.servo(cx, m, &mut self.outcome.events);
-                let calm = if cx.err_px <= sc.task.converged_px { calm + 1 } else { 0 };
+                let calm = calm_frames(calm, cx.err_px, sc.task.converged_px, seat.lost);
                 let next = if calm >= frames(cx, sc.task.settle_s).max(1) {
                     let f = sc.fixture.as_ref().expect("an assembly has a fixture");
                     State::Insert(self.closing(cx, f.standoff_m, f.insert_speed))
@@ -483,12 +548,13 @@ impl Task {
             (true, since) => since,
             (false, _) => None,
         };
-        let calm = if cx.err_px <= sc.task.converged_px { calm + 1 } else { 0 };
+        let calm = calm_frames(calm, cx.err_px, sc.task.converged_px, self.cube.lost);
         let settled = calm >= frames(cx, sc.task.settle_s).max(1);
         // The tracking hold: counted from the first time the error settled; a lost target
-        // starts it over.
+        // starts it over, a frame without features (that the predictor bridges) does not count.
         let tracked = match tracked {
-            _ if cx.err_px.is_nan() => None,
+            _ if self.cube.lost => None,
+            Some(n) if cx.err_px.is_nan() => Some(n),
             Some(n) => Some(n + 1),
             None if settled => Some(0),
             None => None,
@@ -658,6 +724,17 @@ impl Task {
                 ),
             ));
         }
+    }
+}
+
+/// Frames the error has stayed at or below `converged_px`: a frame above it starts the count
+/// over; a frame without features (NaN) neither counts nor starts it over while the servo
+/// bridges it, and starts it over once the target is lost.
+fn calm_frames(calm: usize, err_px: f64, converged_px: f64, lost: bool) -> usize {
+    match err_px {
+        e if e <= converged_px => calm + 1,
+        e if e.is_nan() && !lost => calm,
+        _ => 0,
     }
 }
 

@@ -85,6 +85,36 @@ impl Default for DetectorConfig {
     }
 }
 
+impl DetectorConfig {
+    /// Checks every value: Err((key, value, what is allowed)).
+    pub fn validate(&self) -> Result<(), (String, String, String)> {
+        let bad = |k: &str, v: f64, m: &str| Err((k.to_string(), v.to_string(), m.to_string()));
+        if !(self.min_area_px.is_finite() && self.min_area_px >= 9.0) {
+            return bad("min_area_px", self.min_area_px, "must be a face area of at least 9 px²");
+        }
+        if !(self.polygon_tolerance > 0.0 && self.polygon_tolerance < 0.25) {
+            return bad(
+                "polygon_tolerance",
+                self.polygon_tolerance,
+                "must lie in (0, 0.25) of the outline's perimeter",
+            );
+        }
+        if !(1..=7).contains(&self.edge_window) {
+            return bad("edge_window", self.edge_window as f64, "must be a whole number of pixels from 1 to 7");
+        }
+        if !(self.track_margin_px.is_finite() && (0.0..=200.0).contains(&self.track_margin_px)) {
+            return bad("track_margin_px", self.track_margin_px, "must lie in [0, 200] px");
+        }
+        if !(self.max_edge_rms.is_finite() && self.max_edge_rms > 0.0) {
+            return bad("max_edge_rms", self.max_edge_rms, "must be a positive residual in pixels");
+        }
+        if !(self.min_contrast.is_finite() && (0.0..255.0).contains(&self.min_contrast)) {
+            return bad("min_contrast", self.min_contrast, "must lie in [0, 255) gray levels");
+        }
+        Ok(())
+    }
+}
+
 /// The corner detector; keeps its scratch buffers, and the levels of the last face it found,
 /// between frames.
 #[derive(Debug, Clone, Default)]
@@ -312,7 +342,7 @@ impl CornerDetector {
             }
             match self.candidate(&roi, &contours[i].points) {
                 Ok(mut q) => {
-                    let offset = nalgebra::Vector2::new(x0 as f64, y0 as f64);
+                    let offset = Vector2::new(x0 as f64, y0 as f64);
                     q.corners = q.corners.map(|c| c + offset);
                     self.tracked_threshold = Some((q.face_level - 0.5 * q.contrast).round().clamp(1.0, 254.0) as u8);
                     return Ok(q);
@@ -325,12 +355,10 @@ impl CornerDetector {
         Err(first_failure.expect("one candidate was tried"))
     }
 
-    /// Checks one outline and refines it into the face's corners.
     /// Checks one outline and refines it into the face's corners, in the coordinates of `img`
     /// (the window searched).
     fn candidate(&mut self, img: &GrayImage, points: &[Point<i32>]) -> Result<Quad, DetectionFailure> {
         let cfg = self.config;
-        let offset = Vector2::zeros();
         let (iw, ih) = (img.width() as i32, img.height() as i32);
         if points.iter().any(|p| p.x <= 0 || p.y <= 0 || p.x >= iw - 1 || p.y >= ih - 1) {
             return Err(DetectionFailure::PartlyOutOfView);
@@ -338,8 +366,7 @@ impl CornerDetector {
         let perimeter: f64 =
             points.windows(2).map(|w| (((w[0].x - w[1].x).pow(2) + (w[0].y - w[1].y).pow(2)) as f64).sqrt()).sum();
         let poly: Vec<Point<i32>> = approximate_polygon_dp(points, (cfg.polygon_tolerance * perimeter).max(1.5), true);
-        let mut coarse: Vec<Vector2<f64>> =
-            poly.iter().map(|p| Vector2::new(p.x as f64, p.y as f64) + offset).collect();
+        let mut coarse: Vec<Vector2<f64>> = poly.iter().map(|p| Vector2::new(p.x as f64, p.y as f64)).collect();
         if coarse.len() > 1 && (coarse[0] - coarse[coarse.len() - 1]).norm() < 1e-9 {
             coarse.pop();
         }
@@ -380,12 +407,13 @@ impl CornerDetector {
         if shoelace(&coarse) > 0.0 {
             coarse.reverse();
         }
-        let mut corners =
-            Self::fit_outline(points, offset, &coarse).ok_or(DetectionFailure::Occluded { vertices: 4 })?;
+        let mut corners = Self::fit_outline(points, &coarse).ok_or(DetectionFailure::Occluded { vertices: 4 })?;
         let mut result = None;
-        // A wide window first (the coarse outline may be a pixel or two off), then a narrow one:
-        // the fewer outside pixels a window holds, the less texture beside the face biases it.
-        for (win, reach) in [(self.config.edge_window.clamp(2, 7), None), (1, None)] {
+        // A wide window first (the coarse outline may be a pixel or two off), then a narrow one,
+        // twice (the second from lines already within a fraction of a pixel, so that every
+        // window holds its edge): the fewer outside pixels a window holds, the less texture
+        // beside the face biases it.
+        for (win, reach) in [(self.config.edge_window.clamp(2, 7), None), (1, None), (1, None)] {
             let refined = self.refine(img, &corners, win, reach)?;
             corners = [refined.0[0], refined.0[1], refined.0[2], refined.0[3]];
             result = Some(refined);
@@ -417,7 +445,7 @@ impl CornerDetector {
     /// Better coarse corners: a line through the outline's points along each side (away from the
     /// corners, where Douglas–Peucker may have cut), intersected. Good to about half a pixel, so
     /// that the sub-pixel windows sit on the edges.
-    fn fit_outline(points: &[Point<i32>], offset: Vector2<f64>, coarse: &[Vector2<f64>]) -> Option<[Vector2<f64>; 4]> {
+    fn fit_outline(points: &[Point<i32>], coarse: &[Vector2<f64>]) -> Option<[Vector2<f64>; 4]> {
         let mut lines = Vec::with_capacity(4);
         let mut side = Vec::new();
         for k in 0..4 {
@@ -427,7 +455,7 @@ impl CornerDetector {
             let normal = Vector2::new(-d.y, d.x) / len2.sqrt();
             side.clear();
             for p in points {
-                let p = Vector2::new(p.x as f64, p.y as f64) + offset;
+                let p = Vector2::new(p.x as f64, p.y as f64);
                 let t = (p - a).dot(&d) / len2;
                 if (0.2..=0.8).contains(&t) && (p - a).dot(&normal).abs() < 0.1 * len2.sqrt() + 3.0 {
                     side.push(p);
@@ -443,24 +471,26 @@ impl CornerDetector {
         Some(out)
     }
 
-    /// The face level: median of pixels in the inner half of the quadrilateral.
-    /// (level, noise σ): the median of pixels in the inner half of the quadrilateral and their
-    /// robust spread (1.4826 · median absolute deviation).
+    /// (level, noise σ): the median of 64 pixels on two rings inside the quadrilateral (at 0.3 and
+    /// 0.55 of the way out from its centre), and their robust spread from the deviations below
+    /// the median (1.4826 · their median). Only the lower half: the face is the brightest
+    /// surface, and heavy noise clips its upper half at 255, which would shrink the spread.
     fn face_level(img: &GrayImage, corners: &[Vector2<f64>; 4]) -> (f64, f64) {
         let c = corners.iter().sum::<Vector2<f64>>() / 4.0;
         let mut samples = Vec::with_capacity(64);
-        for k in 0..4 {
-            for t in 0..8 {
-                let (a, b) = (corners[k], corners[(k + 1) % 4]);
-                let p = c + ((a + (b - a) * (t as f64 / 8.0)) - c) * 0.5;
-                samples.push(px(img, p.x.round() as i32, p.y.round() as i32));
+        for scale in [0.3, 0.55] {
+            for k in 0..4 {
+                for t in 0..8 {
+                    let (a, b) = (corners[k], corners[(k + 1) % 4]);
+                    let p = c + ((a + (b - a) * ((t as f64 + 0.5) / 8.0)) - c) * scale;
+                    samples.push(px(img, p.x.round() as i32, p.y.round() as i32));
+                }
             }
         }
         samples.sort_by(f64::total_cmp);
         let median = samples[samples.len() / 2];
-        let mut dev: Vec<f64> = samples.iter().map(|s| (s - median).abs()).collect();
-        dev.sort_by(f64::total_cmp);
-        (median, 1.4826 * dev[dev.len() / 2])
+        let below: Vec<f64> = samples[..samples.len() / 2].iter().rev().map(|s| median - s).collect();
+        (median, 1.4826 * below[below.len() / 2])
     }
 
     /// One refinement pass: sub-pixel edge points on each side, a line fit, the intersections.
@@ -564,43 +594,47 @@ impl CornerDetector {
                 } else {
                     (centre + win) as f64 + 0.5 - coverage
                 };
-                // In the narrow pass the edge lies in the line's pixel, so the pixel beyond it
-                // must be at the level beside the face: where it is not, a third surface (a side
-                // face seen nearly edge-on, or a step of the table's texture) borders the face on
-                // this line, and the two-level model the coverage assumes does not hold. Such lines
-                // weigh little in the fit, by how far that pixel is off against the noise.
+                // In the narrow passes the edge lies in the line's pixel, so the pixel before it
+                // must be at the face's level and the one beyond it at the level beside the face.
+                // Where the one beyond is not, a third surface (a side face seen nearly edge-on,
+                // or a step of the table's texture) borders the face on this line, and the
+                // two-level model the coverage assumes does not hold; where either is far off
+                // under noise, its noise (which carries no position) dominates the line's sum.
+                // Such lines weigh less in the fit, by how far those pixels are off against the
+                // noise.
                 let weight = if reach == win && win == 1 {
-                    let off = (levels[2] - beside) / (3.0 * noise + 2.0);
-                    1.0 / (1.0 + off * off)
+                    let beyond = (levels[2] - beside) / (noise + 2.0);
+                    let before = (levels[0] - inside) / (noise + 2.0);
+                    1.0 / (1.0 + beyond * beyond + before * before)
                 } else {
                     1.0
                 };
                 outside_sum += outside;
                 self.edge_points.push((
-                    if along_rows {
-                        Vector2::new(edge, s as f64)
-                    } else {
-                        Vector2::new(s as f64, edge)
-                    },
+                    if along_rows { Vector2::new(edge, s as f64) } else { Vector2::new(s as f64, edge) },
                     weight,
                 ));
             }
             let count = self.edge_points.len();
-            let Some((mut c, mut dir, mut rms)) = fit_weighted_line(&self.edge_points) else {
+            let Some((mut c, mut dir, _)) = fit_weighted_line(&self.edge_points) else {
                 return Err(DetectionFailure::TooSmall {
                     area_px: shoelace(corners).abs(),
                     min_px: self.config.min_area_px,
                 });
             };
+            // The residual is every point's, whatever its weight: a weight lets a line with a
+            // third surface in its window pull less, never hides a ragged edge.
+            let residual_rms = |points: &[(Vector2<f64>, f64)], c: Vector2<f64>, dir: Vector2<f64>| {
+                let normal = Vector2::new(-dir.y, dir.x);
+                (points.iter().map(|(p, _)| (p - c).dot(&normal).powi(2)).sum::<f64>() / points.len() as f64).sqrt()
+            };
+            let all_rms = residual_rms(&self.edge_points, c, dir);
             // Robust refits: drop points beyond 3.5 robust standard deviations (MAD), twice
-            // (noise spikes, the mark or a stray occluder inside the window). A side that keeps
-            // points on fewer than half its scan lines is no straight edge (a ragged or broken outline), whatever
-            // line the rest fits.
-            // (The scan lines count, not the points: a line whose window held no edge gave none.)
-            let (all_points, all_rms) = ((last - first + 1).max(0) as usize, rms);
+            // (noise spikes, the mark or a stray occluder inside the window).
             for _ in 0..2 {
                 let normal = Vector2::new(-dir.y, dir.x);
-                let mut residuals: Vec<f64> = self.edge_points.iter().map(|(p, _)| (p - c).dot(&normal).abs()).collect();
+                let mut residuals: Vec<f64> =
+                    self.edge_points.iter().map(|(p, _)| (p - c).dot(&normal).abs()).collect();
                 residuals.sort_by(f64::total_cmp);
                 let mad = residuals[residuals.len() / 2] * 1.4826;
                 let limit = (3.5 * mad).max(0.05);
@@ -610,18 +644,19 @@ impl CornerDetector {
                     break;
                 }
                 match fit_weighted_line(&self.edge_points) {
-                    Some(fit) => (c, dir, rms) = fit,
+                    Some(fit) => (c, dir, _) = fit,
                     None => break,
                 }
             }
-            // The residual checked is every kept point's, whatever its weight: a weight lets a
-            // line with a third surface in its window pull less, never hide a ragged edge.
-            let normal = Vector2::new(-dir.y, dir.x);
-            rms = (self.edge_points.iter().map(|(p, _)| (p - c).dot(&normal).powi(2)).sum::<f64>()
-                / self.edge_points.len() as f64)
-                .sqrt();
-            if 2 * self.edge_points.len() < all_points {
-                return Err(DetectionFailure::TooNoisy { contrast: inside - outside_sum / count as f64, edge_rms: all_rms });
+            let rms = residual_rms(&self.edge_points, c, dir);
+            // A side that keeps points on fewer than half its scan lines is no straight edge (a
+            // ragged or broken outline), whatever line the rest fits. (Scan lines count, not
+            // points: a line whose window held no edge gave none.)
+            if 2 * self.edge_points.len() < (last - first + 1).max(0) as usize {
+                return Err(DetectionFailure::TooNoisy {
+                    contrast: inside - outside_sum / count as f64,
+                    edge_rms: all_rms,
+                });
             }
             rms_max = rms_max.max(rms);
             contrast_sum += inside - outside_sum / count as f64;
@@ -662,7 +697,8 @@ impl CornerDetector {
         let half = 0.75 * MARK_HALF;
         let centre = 0.5 + MARK_CENTRE;
         let means: [f64; 4] = std::array::from_fn(|m| {
-            let (cu, cv) = [(centre, centre), (1.0 - centre, centre), (1.0 - centre, 1.0 - centre), (centre, 1.0 - centre)][m];
+            let (cu, cv) =
+                [(centre, centre), (1.0 - centre, centre), (1.0 - centre, 1.0 - centre), (centre, 1.0 - centre)][m];
             let mut sum = 0.0;
             for i in 0..k {
                 for j in 0..k {

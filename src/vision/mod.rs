@@ -10,4 +10,4 @@ pub mod stereo;
 
 pub use corners::{CornerDetector, DetectionFailure, DetectorConfig, Quad};
 pub use source::{FeatureSource, IdealSource, PixelPipeline, StereoMeasurement, Truth};
-pub use stereo::{match_stereo, MatchFailure, StereoMatch};
+pub use stereo::{match_stereo, MatchFailure, RowTolerance, StereoMatch};

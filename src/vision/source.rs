@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use super::corners::{CornerDetector, DetectionFailure, DetectorConfig};
-use super::stereo::{match_stereo, MatchFailure};
+use super::stereo::{match_stereo, MatchFailure, RowTolerance};
 use crate::camera::remap::Remap;
 use crate::camera::{Intrinsics, StereoRig};
 
@@ -72,7 +72,7 @@ pub trait FeatureSource {
 pub struct PixelPipeline {
     rig: StereoRig,
     cameras: [CameraVision; 2],
-    pub row_tolerance_px: f64,
+    pub row_tolerance: RowTolerance,
 }
 
 /// One camera's part of the pipeline: its detector and last corners, and, with a distorted lens
@@ -112,8 +112,9 @@ impl CameraVision {
 }
 
 impl PixelPipeline {
-    /// `rig` is the controller's model of the cameras (used to undistort for matching).
-    pub fn new(rig: StereoRig, config: DetectorConfig, row_tolerance_px: f64) -> Self {
+    /// `rig` is the controller's model of the cameras (used to undistort for matching);
+    /// `row_tolerance` how far apart in rows a pair may lie (see [`RowTolerance`]).
+    pub fn new(rig: StereoRig, config: DetectorConfig, row_tolerance: RowTolerance) -> Self {
         let distorted = !rig.left.distortion.is_zero() || !rig.right.distortion.is_zero();
         let cameras = [0, 1].map(|c| {
             let cam = rig.camera(c);
@@ -124,7 +125,7 @@ impl PixelPipeline {
                 rectify: distorted.then(|| (Remap::rectifying(cam), GrayImage::new(cam.width, cam.height))),
             }
         });
-        PixelPipeline { rig, cameras, row_tolerance_px }
+        PixelPipeline { rig, cameras, row_tolerance }
     }
 }
 
@@ -147,7 +148,7 @@ impl FeatureSource for PixelPipeline {
                 None => {}
             }
         }
-        for (i, r) in match_stereo(&self.rig, &m.left, &m.right, self.row_tolerance_px).into_iter().enumerate() {
+        for (i, r) in match_stereo(&self.rig, &m.left, &m.right, &self.row_tolerance).into_iter().enumerate() {
             if let Some(Err(e)) = r {
                 m.rejected[i] = Some(e);
                 m.left[i] = None;
