@@ -132,21 +132,25 @@ pub struct CornerDetector {
 pub fn box3(img: &GrayImage) -> GrayImage {
     let (w, h) = (img.width() as usize, img.height() as usize);
     let src = img.as_raw();
+    if w < 2 || h < 2 {
+        return img.clone();
+    }
+    // Horizontal sums of three (the edge pixel counted twice), then vertical sums of three rows:
+    // straight slices, so that the compiler vectorizes both passes.
     let mut rows = vec![0u16; w * h];
-    for y in 0..h {
-        let r = &src[y * w..(y + 1) * w];
-        let out = &mut rows[y * w..(y + 1) * w];
-        for x in 0..w {
-            let (a, c) = (r[x.saturating_sub(1)], r[(x + 1).min(w - 1)]);
-            out[x] = a as u16 + r[x] as u16 + c as u16;
+    for (r, out) in src.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        out[0] = 2 * r[0] as u16 + r[1] as u16;
+        out[w - 1] = 2 * r[w - 1] as u16 + r[w - 2] as u16;
+        for (o, ((a, b), c)) in out[1..w - 1].iter_mut().zip(r.iter().zip(&r[1..]).zip(&r[2..])) {
+            *o = *a as u16 + *b as u16 + *c as u16;
         }
     }
     let mut data = vec![0u8; w * h];
     for y in 0..h {
         let (up, down) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        for x in 0..w {
-            let sum = rows[up * w + x] + rows[y * w + x] + rows[down * w + x];
-            data[y * w + x] = ((sum + 4) / 9) as u8;
+        let (a, b, c) = (&rows[up * w..(up + 1) * w], &rows[y * w..(y + 1) * w], &rows[down * w..(down + 1) * w]);
+        for (o, ((a, b), c)) in data[y * w..(y + 1) * w].iter_mut().zip(a.iter().zip(b).zip(c)) {
+            *o = ((a + b + c + 4) / 9) as u8;
         }
     }
     GrayImage::from_raw(w as u32, h as u32, data).expect("sized")
@@ -487,10 +491,13 @@ impl CornerDetector {
                 }
             }
         }
-        samples.sort_by(f64::total_cmp);
-        let median = samples[samples.len() / 2];
-        let below: Vec<f64> = samples[..samples.len() / 2].iter().rev().map(|s| median - s).collect();
-        (median, 1.4826 * below[below.len() / 2])
+        // (Selections, not sorts: the same order statistics for less.)
+        let half = samples.len() / 2;
+        let (below, &mut median, _) = samples.select_nth_unstable_by(half, f64::total_cmp);
+        let mut deviations: Vec<f64> = below.iter().map(|s| median - s).collect();
+        let mid = deviations.len() / 2;
+        let (_, &mut spread, _) = deviations.select_nth_unstable_by(mid, f64::total_cmp);
+        (median, 1.4826 * spread)
     }
 
     /// One refinement pass: sub-pixel edge points on each side, a line fit, the intersections.
@@ -548,7 +555,12 @@ impl CornerDetector {
                     px(img, s, o)
                 }
             };
+            // The level beyond the window on the previous, this and the next scan line, slid along.
+            let (mut before_line, mut this_line) = (beyond(first - 1), beyond(first));
             for s in first..=last {
+                let next_line = beyond(s + 1);
+                let beyond3 = [before_line, this_line, next_line];
+                (before_line, this_line) = (this_line, next_line);
                 let centre = centre_of(s);
                 let sample = |o: i32| {
                     if along_rows {
@@ -561,7 +573,7 @@ impl CornerDetector {
                 // and its two neighbours: the surroundings may be textured, and a level from
                 // further away biases the edge more than the extra noise costs; along the edge,
                 // three lines divide the level's noise by √3.
-                let outside = (beyond(s - 1) + beyond(s) + beyond(s + 1)) / 3.0;
+                let outside = (beyond3[0] + beyond3[1] + beyond3[2]) / 3.0;
                 let range = inside - outside;
                 if range.abs() < 1.0 {
                     continue;
@@ -572,15 +584,12 @@ impl CornerDetector {
                 // the surface beside the edge; the pixels from the inside up to it hold face and
                 // that surface, those beyond it none of the face.
                 let dip = outside - (3.0 * noise + 2.0) * range.signum();
-                let levels: [f64; 16] = std::array::from_fn(|k| {
-                    let k = k as i32 - win;
-                    if k <= reach {
-                        sample(k * out_dir)
-                    } else {
-                        0.0
-                    }
-                });
-                let levels = &levels[..(win + reach + 1) as usize];
+                let mut buffer = [0.0f64; 16];
+                let levels = &mut buffer[..(win + reach + 1) as usize];
+                for (j, l) in levels.iter_mut().enumerate() {
+                    *l = sample((j as i32 - win) * out_dir);
+                }
+                let levels = &*levels;
                 let darkest = (0..levels.len()).min_by(|&a, &b| levels[a].total_cmp(&levels[b])).expect("a window");
                 let (coverage, beside): (f64, f64) = if range > 0.0 && levels[darkest] < dip {
                     let beside = levels[darkest];
@@ -635,8 +644,8 @@ impl CornerDetector {
                 let normal = Vector2::new(-dir.y, dir.x);
                 let mut residuals: Vec<f64> =
                     self.edge_points.iter().map(|(p, _)| (p - c).dot(&normal).abs()).collect();
-                residuals.sort_by(f64::total_cmp);
-                let mad = residuals[residuals.len() / 2] * 1.4826;
+                let mid = residuals.len() / 2;
+                let mad = *residuals.select_nth_unstable_by(mid, f64::total_cmp).1 * 1.4826;
                 let limit = (3.5 * mad).max(0.05);
                 let before = self.edge_points.len();
                 self.edge_points.retain(|(p, _)| (p - c).dot(&normal).abs() <= limit);
