@@ -70,12 +70,7 @@ fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpe
     use urdf_rs::JointType as T;
     let unbounded =
         JointLimits { lower: f64::NEG_INFINITY, upper: f64::INFINITY, velocity: f64::INFINITY, acceleration };
-    let bounded = JointLimits {
-        lower: j.limit.lower,
-        upper: j.limit.upper,
-        velocity: if j.limit.velocity > 0.0 { j.limit.velocity } else { f64::INFINITY },
-        acceleration,
-    };
+    let bounded = JointLimits { lower: j.limit.lower, upper: j.limit.upper, velocity: j.limit.velocity, acceleration };
     let (kind, limits) = match j.joint_type {
         T::Fixed => (JointKind::Fixed, unbounded),
         T::Revolute => (JointKind::Revolute, bounded),
@@ -89,6 +84,29 @@ fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpe
             })
         }
     };
+    // A movable joint's limits bound every command: a velocity limit that is not a positive
+    // number would let it move without bound, so it is refused, never read as "no limit".
+    if kind != JointKind::Fixed && !(j.limit.velocity > 0.0 && j.limit.velocity.is_finite()) {
+        return Err(RobotError::Structure {
+            path: source.to_string(),
+            message: format!(
+                "joint '{}' has velocity limit {}: a movable joint needs a positive <limit velocity=\"…\"> in rad/s (m/s)",
+                j.name, j.limit.velocity
+            ),
+        });
+    }
+    if kind != JointKind::Fixed
+        && kind_has_position_limits(&j.joint_type)
+        && !(j.limit.lower.is_finite() && j.limit.upper.is_finite())
+    {
+        return Err(RobotError::Structure {
+            path: source.to_string(),
+            message: format!(
+                "joint '{}' has position limits {} to {}: both must be finite numbers",
+                j.name, j.limit.lower, j.limit.upper
+            ),
+        });
+    }
     if kind != JointKind::Fixed && limits.lower > limits.upper {
         return Err(RobotError::Structure {
             path: source.to_string(),
@@ -118,4 +136,9 @@ fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpe
 pub fn prbt() -> Chain {
     parse(super::PRBT_URDF, "built-in assets/prbt.urdf", super::PRBT_ACCELERATION_LIMIT)
         .expect("the built-in PRBT URDF is valid (tested)")
+}
+
+/// Whether a joint type's position limits bound it (a continuous joint turns freely).
+fn kind_has_position_limits(t: &urdf_rs::JointType) -> bool {
+    matches!(t, urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic)
 }

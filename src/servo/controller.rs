@@ -140,7 +140,7 @@ pub enum InteractionChoice {
 /// Gain λ: a constant, or ViSP's adaptive gain λ(x) = (λ0 − λ∞)·exp(−λ′0·x/(λ0 − λ∞)) + λ∞ of the
 /// largest feature error x in pixels. With λ∞ > λ0 the gain is large far away and small near
 /// convergence; with λ0 > λ∞ (ViSP's usual setting) it shortens the exponential tail instead.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 #[serde(untagged)]
 pub enum Gain {
     Constant(f64),
@@ -152,6 +152,63 @@ pub enum Gain {
         /// dλ/dx at zero, per pixel of error.
         slope_at_zero: f64,
     },
+}
+
+/// A gain is a number, or a table of all three adaptive parameters; anything else is an error
+/// that says which (rather than serde's "did not match any variant").
+impl<'de> serde::Deserialize<'de> for Gain {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl<'de> serde::de::Visitor<'de> for Visitor {
+            type Value = Gain;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a gain: a number, or { at_zero, at_infinity, slope_at_zero }")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Gain, E> {
+                Ok(Gain::Constant(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Gain, E> {
+                Ok(Gain::Constant(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Gain, E> {
+                Ok(Gain::Constant(v as f64))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Gain, A::Error> {
+                let (mut at_zero, mut at_infinity, mut slope_at_zero) = (None, None, None);
+                while let Some(key) = map.next_key::<String>()? {
+                    let slot = match key.as_str() {
+                        "at_zero" => &mut at_zero,
+                        "at_infinity" => &mut at_infinity,
+                        "slope_at_zero" => &mut slope_at_zero,
+                        other => {
+                            return Err(serde::de::Error::custom(format!(
+                            "unknown gain key `{other}`: an adaptive gain has at_zero, at_infinity and slope_at_zero"
+                        )))
+                        }
+                    };
+                    *slot = Some(map.next_value::<f64>()?);
+                }
+                match (at_zero, at_infinity, slope_at_zero) {
+                    (Some(at_zero), Some(at_infinity), Some(slope_at_zero)) => {
+                        Ok(Gain::Adaptive { at_zero, at_infinity, slope_at_zero })
+                    }
+                    _ => {
+                        let missing: Vec<&str> =
+                            [("at_zero", at_zero), ("at_infinity", at_infinity), ("slope_at_zero", slope_at_zero)]
+                                .iter()
+                                .filter(|(_, v)| v.is_none())
+                                .map(|(k, _)| *k)
+                                .collect();
+                        Err(serde::de::Error::custom(format!(
+                            "an adaptive gain needs all of at_zero, at_infinity and slope_at_zero (missing: {}); or give a number",
+                            missing.join(", ")
+                        )))
+                    }
+                }
+            }
+        }
+        deserializer.deserialize_any(Visitor)
+    }
 }
 
 impl Gain {
@@ -444,7 +501,10 @@ impl Ibvs {
         let mut used = Used { s: [[None; POINTS]; 2], ff: [[Vector2::zeros(); POINTS]; 2], lost: false };
         let cams = self.cameras();
         for &c in cams {
-            let meas = if c == 0 { &obs.left } else { &obs.right };
+            // A measurement that is not a finite point (a detector of one's own may report NaN)
+            // is no measurement.
+            let meas =
+                (if c == 0 { &obs.left } else { &obs.right }).map(|m| m.filter(|p| p.x.is_finite() && p.y.is_finite()));
             let offset = self.rig.camera_offset(c);
             let w = rig_to_camera(&offset);
             for i in 0..POINTS {
@@ -694,9 +754,11 @@ impl Controller for Ibvs {
         }
         let theta = theta_sum / theta_images;
         let sw = self.config.switching;
+        // A law that cannot be computed (a non-finite feature, depth or matrix) stops the arm.
+        let lost = |this: &mut Self| this.lost_output();
         let (twist, cond, stage) = if self.config.kind == ControllerKind::Switched {
             let jv = j.columns(0, 3).into_owned();
-            let (jv_pinv, jv_cond) = pinv_cond(&jv);
+            let Some((jv_pinv, jv_cond)) = pinv_cond(&jv) else { return lost(self) };
             let correctable = &jv * (&jv_pinv * &e);
             let e_t = (0..rows / 2)
                 .map(|k| Vector2::new(correctable[2 * k], correctable[2 * k + 1]).norm() * fx)
@@ -732,14 +794,19 @@ impl Controller for Ibvs {
                 }
                 stage => {
                     self.turn_lock = None;
-                    let (t, cond) = full_law(&j, &e, &ff, self.config.gain.at(error_px));
+                    let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
+                        return lost(self);
+                    };
                     (t, cond, stage)
                 }
             }
         } else {
-            let (t, cond) = full_law(&j, &e, &ff, self.config.gain.at(error_px));
+            let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else { return lost(self) };
             (t, cond, Stage::Hybrid)
         };
+        if !twist.iter().all(|v| v.is_finite()) {
+            return lost(self);
+        }
         self.remember(twist);
         let mut depth = self.depth;
         for (i, d) in depth.iter_mut().enumerate() {
@@ -761,19 +828,20 @@ impl Controller for Ibvs {
     }
 }
 
-/// twist = −L⁺·(λ·e + ∂ê/∂t), and the condition number of L.
-fn full_law(j: &DMatrix<f64>, e: &DVector<f64>, ff: &DVector<f64>, lambda: f64) -> (Vector6<f64>, f64) {
-    let (pinv, cond) = pinv_cond(j);
+/// twist = −L⁺·(λ·e + ∂ê/∂t), and the condition number of L (None: L is not finite).
+fn full_law(j: &DMatrix<f64>, e: &DVector<f64>, ff: &DVector<f64>, lambda: f64) -> Option<(Vector6<f64>, f64)> {
+    let (pinv, cond) = pinv_cond(j)?;
     let t = -pinv * (e.scale(lambda) + ff);
-    (Vector6::from_iterator(t.iter().copied()), cond)
+    Some((Vector6::from_iterator(t.iter().copied()), cond))
 }
 
-/// Pseudo-inverse and condition number (σ_max/σ_min) of a matrix.
-fn pinv_cond(m: &DMatrix<f64>) -> (DMatrix<f64>, f64) {
-    let svd = m.clone().svd(true, true);
+/// Pseudo-inverse and condition number (σ_max/σ_min) of a matrix; None for a matrix that is not
+/// finite or whose SVD does not converge.
+fn pinv_cond(m: &DMatrix<f64>) -> Option<(DMatrix<f64>, f64)> {
+    let svd = super::joints::bounded_svd(m.clone())?;
     let s = &svd.singular_values;
     let (max, min) = (s.max(), s.min());
     let tol = max * 1e-10;
     let pinv = svd.pseudo_inverse(tol).unwrap_or_else(|_| DMatrix::zeros(m.ncols(), m.nrows()));
-    (pinv, if min > 0.0 { max / min } else { f64::INFINITY })
+    Some((pinv, if min > 0.0 { max / min } else { f64::INFINITY }))
 }

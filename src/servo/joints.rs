@@ -37,6 +37,53 @@ impl Default for JointConfig {
     }
 }
 
+impl JointConfig {
+    /// Checks every value: Err((key under `robot.joints`, value, what is allowed)). A speed limit
+    /// must be positive (a negative one would turn the twist around), and the velocity scale at
+    /// most 1 (no setting lets a joint exceed its description's limit).
+    pub fn validate(&self) -> Result<(), (String, String, String)> {
+        let checks: [(&str, f64, bool, &str); 6] = [
+            (
+                "singular_threshold",
+                self.singular_threshold,
+                self.singular_threshold > 0.0 && self.singular_threshold <= 1.0,
+                "must lie in (0, 1]",
+            ),
+            ("max_damping", self.max_damping, (0.0..=1.0).contains(&self.max_damping), "must lie in [0, 1]"),
+            (
+                "position_margin",
+                self.position_margin,
+                (0.0..0.5).contains(&self.position_margin),
+                "must lie in [0, 0.5) rad",
+            ),
+            (
+                "velocity_scale",
+                self.velocity_scale,
+                self.velocity_scale > 0.0 && self.velocity_scale <= 1.0,
+                "must lie in (0, 1]: a fraction of the description's velocity limit, never more",
+            ),
+            (
+                "max_linear_speed",
+                self.max_linear_speed,
+                self.max_linear_speed > 0.0 && self.max_linear_speed.is_finite(),
+                "must be a positive speed in m/s",
+            ),
+            (
+                "max_angular_speed",
+                self.max_angular_speed,
+                self.max_angular_speed > 0.0 && self.max_angular_speed.is_finite(),
+                "must be a positive speed in rad/s",
+            ),
+        ];
+        for (key, value, ok, message) in checks {
+            if !ok {
+                return Err((key.to_string(), value.to_string(), message.to_string()));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Scales a twist (v, ω) down, whole, so that |v| ≤ `max_linear` and |ω| ≤ `max_angular`.
 pub fn saturate_twist(twist: &Vector6<f64>, max_linear: f64, max_angular: f64) -> Vector6<f64> {
     let v = twist.fixed_rows::<3>(0).norm();
@@ -51,11 +98,27 @@ pub fn saturate_twist(twist: &Vector6<f64>, max_linear: f64, max_angular: f64) -
     twist * scale
 }
 
+/// The SVD with nalgebra's own tolerance (5 ε, as `svd()` uses) and an iteration bound (its default has none, and spins
+/// forever on some inputs): None when it does not converge.
+pub fn bounded_svd(m: DMatrix<f64>) -> Option<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
+    if !m.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    nalgebra::SVD::try_new(m, true, true, 5.0 * f64::EPSILON, 10_000)
+}
+
 /// Damped least-squares inverse: q̇ = Jᵀ(JJᵀ + μ²I)⁻¹·twist, μ growing smoothly as the smallest
 /// singular value falls below the threshold.
 pub fn damped_inverse(jac: &Matrix6xX<f64>, twist: &Vector6<f64>, cfg: &JointConfig) -> (DVector<f64>, f64) {
     let j = DMatrix::from_iterator(6, jac.ncols(), jac.iter().copied());
-    let svd = j.clone().svd(true, true);
+    // A non-finite Jacobian or twist (or an SVD that does not converge) commands no motion: the
+    // arm stops rather than the solver spinning on NaN.
+    if !(j.iter().all(|v| v.is_finite()) && twist.iter().all(|v| v.is_finite())) {
+        return (DVector::zeros(jac.ncols()), f64::NAN);
+    }
+    let Some(svd) = bounded_svd(j) else {
+        return (DVector::zeros(jac.ncols()), f64::NAN);
+    };
     let sigma_min = svd.singular_values.min();
     let eps = cfg.singular_threshold;
     let mu2 = if sigma_min >= eps { 0.0 } else { (1.0 - (sigma_min / eps).powi(2)) * cfg.max_damping.powi(2) };

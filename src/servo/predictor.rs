@@ -34,13 +34,13 @@ impl Default for PredictorConfig {
 impl PredictorConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(self.process_noise > 0.0 && self.process_noise.is_finite()) {
-            return Err(format!("predictor.process_noise = {} must be positive", self.process_noise));
+            return Err(format!("controller.rls.process_noise = {} must be positive", self.process_noise));
         }
         if !(self.measurement_noise > 0.0 && self.measurement_noise.is_finite()) {
-            return Err(format!("predictor.measurement_noise = {} must be positive", self.measurement_noise));
+            return Err(format!("controller.rls.measurement_noise = {} must be positive", self.measurement_noise));
         }
         if !(self.forgetting > 0.0 && self.forgetting <= 1.0) {
-            return Err(format!("predictor.forgetting = {} must lie in (0, 1]", self.forgetting));
+            return Err(format!("controller.rls.forgetting = {} must lie in (0, 1]", self.forgetting));
         }
         Ok(())
     }

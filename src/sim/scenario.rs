@@ -630,8 +630,20 @@ impl Scenario {
         refuse_moved_keys(table, source_name)?;
         let merged = toml::to_string(table).map_err(|e| parse_err(e.to_string()))?;
         let scenario: Scenario = toml::from_str(&merged).map_err(|e| parse_err(e.to_string()))?;
+        scenario.check_as_written(table, source_name)?;
         scenario.validate(source_name)?;
         Ok(scenario)
+    }
+
+    /// What serde lets through: every number as written must be finite, and a list of numbers
+    /// must have as many as the key takes (serde reads the first N of a longer list and drops the
+    /// rest). Compared against the scenario as read back.
+    fn check_as_written(&self, table: &toml::Table, source_name: &str) -> Result<(), ScenarioError> {
+        let read = toml::Value::try_from(self)
+            .map_err(|e| ScenarioError::Parse { source_name: source_name.to_string(), message: e.to_string() })?;
+        check_value(&toml::Value::Table(table.clone()), Some(&read), "").map_err(|(key, value, message)| {
+            ScenarioError::Invalid { source_name: source_name.to_string(), key, value, message }
+        })
     }
 
     /// Parses scenario text; `source_name` names it in errors.
@@ -650,6 +662,7 @@ impl Scenario {
         } else {
             toml::from_str(&merged).map_err(|e| parse_err(format!("after --set: {e}")))?
         };
+        scenario.check_as_written(&table, source_name)?;
         scenario.validate(source_name)?;
         Ok(scenario)
     }
@@ -773,6 +786,19 @@ impl Scenario {
         }
         self.vision.detector.validate().map_err(|(k, v, m)| bad(&format!("vision.detector.{k}"), v, &m))?;
         positive("robot.acceleration_limit", self.robot.acceleration_limit)?;
+        if self.robot.urdf == "builtin"
+            && self.robot.acceleration_limit > crate::robot::PRBT_ACCELERATION_LIMIT * (1.0 + 1e-9)
+        {
+            return Err(bad(
+                "robot.acceleration_limit",
+                self.robot.acceleration_limit.to_string(),
+                &format!(
+                    "the PRBT's joints accelerate at most {} rad/s²: a lower limit is allowed, a higher one is not",
+                    crate::robot::PRBT_ACCELERATION_LIMIT
+                ),
+            ));
+        }
+        self.robot.joints.validate().map_err(|(k, v, m)| bad(&format!("robot.joints.{k}"), v, &m))?;
         if !(self.robot.camera_tilt_deg.abs() <= 30.0) {
             return Err(bad("robot.camera_tilt_deg", self.robot.camera_tilt_deg.to_string(), "must lie within ±30°"));
         }
@@ -877,5 +903,44 @@ impl Scenario {
                 (n.to_string(), d)
             })
             .collect()
+    }
+}
+
+/// Walks a scenario document as written beside the scenario as read (`read`, None where the
+/// reading has no counterpart): Err((key, value, why)) for a number that is not finite or a list
+/// of a length the key does not take.
+fn check_value(written: &toml::Value, read: Option<&toml::Value>, path: &str) -> Result<(), (String, String, String)> {
+    let key = |k: &str| if path.is_empty() { k.to_string() } else { format!("{path}.{k}") };
+    match written {
+        toml::Value::Float(x) if !x.is_finite() => {
+            Err((path.to_string(), x.to_string(), "must be a finite number".to_string()))
+        }
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let r = read.and_then(|r| r.as_table()).and_then(|r| r.get(k));
+                check_value(v, r, &key(k))?;
+            }
+            Ok(())
+        }
+        toml::Value::Array(a) => {
+            if let Some(toml::Value::Array(r)) = read {
+                if r.len() != a.len() {
+                    return Err((
+                        path.to_string(),
+                        written.to_string(),
+                        format!("takes {} values, not {}", r.len(), a.len()),
+                    ));
+                }
+            }
+            for (i, v) in a.iter().enumerate() {
+                let r = match read {
+                    Some(toml::Value::Array(r)) => r.get(i),
+                    _ => None,
+                };
+                check_value(v, r, &format!("{path}[{i}]"))?;
+            }
+            Ok(())
+        }
+        _ => Ok(()),
     }
 }

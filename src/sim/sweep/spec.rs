@@ -332,6 +332,9 @@ fn to_toml(value: &Value, shape: Shape) -> toml::Value {
 
 /// A direction drawn uniformly on the unit sphere of dimension n.
 fn direction(rng: &mut ChaCha8Rng, n: usize) -> Vec<f64> {
+    if n == 0 {
+        return Vec::new();
+    }
     loop {
         let v: Vec<f64> = (0..n).map(|_| rng.sample::<f64, _>(rand_distr::StandardNormal)).collect();
         let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();

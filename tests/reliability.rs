@@ -1,0 +1,222 @@
+//! Hostile input: every value is checked where it is read (non-finite numbers, lists of the wrong
+//! length, limits of the wrong sign or beyond the robot's), solvers never spin on NaN, and a
+//! property test that draws random overrides, non-finite and out of range included, and asserts
+//! that every run ends in a clear error or stays within the robot's limits.
+use nalgebra::{DMatrix, Matrix6xX, Vector2, Vector6};
+use stereo_servo::servo::joints::{bounded_svd, damped_inverse, JointConfig};
+use stereo_servo::servo::{Controller, ControllerConfig, Ibvs, Observation, Stage};
+use stereo_servo::sim::driver::{self, RunOptions};
+use stereo_servo::sim::plan::Plan;
+use stereo_servo::sim::scenario::Scenario;
+
+mod common;
+use common::servo_sim;
+
+fn refused(overrides: &[&str]) -> String {
+    let set: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    match Scenario::load("grasp-static", &set) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("{overrides:?} was accepted"),
+    }
+}
+
+#[test]
+fn non_finite_numbers_are_refused_by_key() {
+    for (set, key) in [
+        ("cube.yaw_deg=nan", "cube.yaw_deg"),
+        ("task.start_offset=[0.06, inf, -0.14]", "task.start_offset[1]"),
+        ("controller.rls.measurement_noise=inf", "measurement_noise"),
+        ("cube.motion={kind=\"sinusoidal\", amplitude=[0, 0.05, 0], frequency_hz=nan}", "cube.motion.frequency_hz"),
+        ("robot.seed=[0, 0, -inf, 0, 0, 0]", "robot.seed[2]"),
+    ] {
+        let e = refused(&[set]);
+        assert!(e.contains(key), "{set}: {e}");
+    }
+}
+
+#[test]
+fn lists_of_the_wrong_length_are_refused_never_truncated() {
+    for (set, key, takes) in [
+        ("task.start_offset=[0.1, 0.1, 0.1, 0.1]", "task.start_offset", "takes 3 values, not 4"),
+        ("robot.seed=[0, 0, 0, 0, 0, 0, 0]", "robot.seed", "takes 6 values, not 7"),
+        ("faults.dropped_frames=[[1.0, 2.0, 3.0]]", "faults.dropped_frames[0]", "takes 2 values, not 3"),
+        ("calibration.mount_rotation_deg=[1, 2]", "mount_rotation_deg", "length 2"),
+    ] {
+        let e = refused(&[set]);
+        assert!(e.contains(key) && e.contains(takes), "{set}: {e}");
+    }
+}
+
+#[test]
+fn limits_of_the_wrong_sign_or_beyond_the_robot_are_refused() {
+    for (set, key) in [
+        ("robot.joints.max_linear_speed=-0.25", "robot.joints.max_linear_speed"),
+        ("robot.joints.max_angular_speed=0", "robot.joints.max_angular_speed"),
+        ("robot.joints.velocity_scale=1.5", "robot.joints.velocity_scale"),
+        ("robot.joints.velocity_scale=-1", "robot.joints.velocity_scale"),
+        ("robot.acceleration_limit=20", "robot.acceleration_limit"),
+        ("vision.row_tolerance_px=-1", "vision.row_tolerance_px"),
+        ("vision.detector.edge_window=0", "vision.detector.edge_window"),
+    ] {
+        let e = refused(&[set]);
+        assert!(e.contains(key), "{set}: {e}");
+    }
+    // An adaptive gain given in part says what is missing.
+    let e = refused(&["controller.gain.at_zero=2"]);
+    assert!(e.contains("at_infinity") && e.contains("slope_at_zero"), "{e}");
+}
+
+#[test]
+fn a_urdf_without_a_velocity_limit_is_refused() {
+    let urdf = |limit: &str| {
+        format!(
+            r#"<robot name="r"><link name="a"/><link name="b"/>
+            <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>{limit}</joint></robot>"#
+        )
+    };
+    for (limit, why) in [
+        (r#"<limit lower="-1" upper="1" velocity="0" effort="1"/>"#, "velocity limit 0"),
+        (r#"<limit lower="-1" upper="1" velocity="-2" effort="1"/>"#, "velocity limit -2"),
+        (r#"<limit lower="-1" upper="1" velocity="NaN" effort="1"/>"#, "velocity limit NaN"),
+        (r#"<limit lower="-inf" upper="1" velocity="1" effort="1"/>"#, "position limits"),
+    ] {
+        let e = stereo_servo::robot::urdf::parse(&urdf(limit), "test.urdf", 1.0).err().map(|e| e.to_string());
+        let e = e.unwrap_or_else(|| panic!("{limit} was accepted"));
+        assert!(e.contains(why) && e.contains("'j'"), "{limit}: {e}");
+    }
+}
+
+/// Solvers turn a non-finite input into a stop, at once: nalgebra's SVD without a bound spins
+/// forever on NaN (found by the override probe: a measurement noise of 1e12 made the features
+/// NaN and the run hang).
+#[test]
+fn non_finite_inputs_stop_the_solvers_instead_of_spinning() {
+    let mut m = DMatrix::<f64>::identity(6, 6);
+    m[(2, 3)] = f64::NAN;
+    assert!(bounded_svd(m).is_none());
+    let mut j = Matrix6xX::<f64>::from_element(6, 0.1);
+    j[(0, 0)] = f64::INFINITY;
+    let (dq, _) = damped_inverse(&j, &Vector6::repeat(0.1), &JointConfig::default());
+    assert!(dq.iter().all(|v| *v == 0.0));
+    let (dq, _) = damped_inverse(&Matrix6xX::from_element(6, 0.1), &Vector6::repeat(f64::NAN), &JointConfig::default());
+    assert!(dq.iter().all(|v| *v == 0.0));
+    // The controller: NaN features are no features; a NaN depth makes no law and stops the arm.
+    let rig = servo_sim::rig();
+    let mut ctl = Ibvs::new(ControllerConfig::default(), rig, servo_sim::goal()).unwrap();
+    let start = servo_sim::world_from_rig_goal() * nalgebra::Isometry3::translation(0.02, 0.0, 0.0);
+    let mut obs: Observation = servo_sim::observe(&rig, &start.inverse());
+    obs.left[0] = Some(Vector2::new(f64::NAN, 0.1));
+    let out = ctl.step(&obs, 0.02);
+    assert_ne!(out.stage, Stage::Lost, "three corners remain in the left image, four in the right");
+    assert!(out.twist.iter().all(|v| v.is_finite()));
+    // All of them NaN: the predictor bridges its frames, then the arm stops.
+    obs.left = [Some(Vector2::new(f64::NAN, f64::NAN)); 4];
+    obs.right = [Some(Vector2::new(f64::INFINITY, 0.0)); 4];
+    let frames = ControllerConfig::default().rls.max_lost_frames;
+    let out = (0..=frames).map(|_| ctl.step(&obs, 0.02)).last().unwrap();
+    assert_eq!(out.stage, Stage::Lost);
+    assert_eq!(out.twist, Vector6::zeros());
+}
+
+/// Keys the property test draws, with a plausible range for each.
+const KEYS: &[(&str, f64, f64)] = &[
+    ("camera.fx", 100.0, 2000.0),
+    ("camera.baseline_m", 0.01, 0.5),
+    ("camera.noise_sigma", 0.0, 30.0),
+    ("calibration.focal_error", -0.1, 0.1),
+    ("calibration.baseline_error", -0.1, 0.1),
+    ("cube.size_m", 0.02, 0.1),
+    ("cube.yaw_deg", -180.0, 180.0),
+    ("task.standoff_m", 0.15, 0.4),
+    ("task.converged_px", 0.5, 5.0),
+    ("task.approach_speed", 0.05, 0.5),
+    ("task.closing_accel", 0.2, 3.0),
+    ("controller.switching.rotation_gain", 0.5, 6.0),
+    ("controller.switching.translation_gain", 0.5, 6.0),
+    ("controller.rls.process_noise", 1e-6, 1.0),
+    ("controller.rls.measurement_noise", 1e-6, 1.0),
+    ("controller.rls.forgetting", 0.5, 1.0),
+    ("robot.acceleration_limit", 0.5, 3.49),
+    ("robot.joints.velocity_scale", 0.1, 1.0),
+    ("robot.joints.max_linear_speed", 0.05, 1.0),
+    ("robot.joints.max_angular_speed", 0.1, 1.5),
+    ("robot.joints.singular_threshold", 0.001, 0.2),
+    ("robot.joints.position_margin", 0.0, 0.3),
+    ("tracker.window_s", 0.5, 10.0),
+    ("latency_frames", 0.0, 4.0),
+];
+
+/// Random overrides of three keys per case, a quarter of the values hostile (non-finite, negative,
+/// zero, huge): each scenario is refused with an error that names one of its keys, or fails to
+/// plan with a clear error, or runs (a second, exact projections) with every joint within its
+/// velocity and acceleration limits. Seeded: the same 150 cases every time.
+#[test]
+fn random_overrides_end_in_a_clear_error_or_stay_within_the_limits() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(16);
+    let hostile = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0, 0.0, 1e12, -1e-9];
+    let (mut refused, mut unplanned, mut ran) = (0, 0, 0);
+    for _ in 0..150 {
+        let mut set = vec!["vision.source=\"ideal\"".to_string(), "duration_s=1.0".to_string()];
+        let mut named = Vec::new();
+        for _ in 0..3 {
+            let (key, lo, hi) = KEYS[rng.gen_range(0..KEYS.len())];
+            let v = if rng.gen_bool(0.25) { hostile[rng.gen_range(0..hostile.len())] } else { rng.gen_range(lo..=hi) };
+            let text = if key == "latency_frames" && v.is_finite() && (0.0..1e6).contains(&v) {
+                format!("{}", v.round() as i64)
+            } else if v.is_nan() {
+                "nan".to_string()
+            } else if v.is_infinite() {
+                if v > 0.0 {
+                    "inf".into()
+                } else {
+                    "-inf".into()
+                }
+            } else {
+                format!("{v:?}")
+            };
+            set.push(format!("{key}={text}"));
+            named.push(key.rsplit('.').next().unwrap().to_string());
+        }
+        let sc = match Scenario::load("grasp-static", &set) {
+            Err(e) => {
+                let e = e.to_string();
+                assert!(named.iter().any(|k| e.contains(k.as_str())), "{set:?}: the error names no key: {e}");
+                refused += 1;
+                continue;
+            }
+            Ok(sc) => sc,
+        };
+        let plan = match Plan::new(&sc) {
+            Ok(p) => p,
+            Err(e) => {
+                // A valid but impossible setting (the cube out of view at the start, say).
+                assert!(!e.to_string().is_empty());
+                unplanned += 1;
+                continue;
+            }
+        };
+        let f = driver::run(&sc, None, RunOptions::default()).unwrap_or_else(|e| panic!("{set:?}: {e}"));
+        let limits = plan.chain.as_ref().expect("the arm").limits();
+        let mut previous = [0.0; 6];
+        for r in &f.records {
+            for i in 0..6 {
+                let (v, a) = (r.dq[i], (r.dq[i] - previous[i]) / sc.dt);
+                assert!(v.is_finite(), "{set:?}: q̇{} = {v} at t = {}", i + 1, r.t);
+                let vmax = limits[i].velocity * sc.robot.joints.velocity_scale;
+                assert!(v.abs() <= vmax + 1e-9, "{set:?}: |q̇{}| = {v} over {vmax} at t = {}", i + 1, r.t);
+                let amax = sc.robot.acceleration_limit;
+                assert!(
+                    a.abs() <= amax * (1.0 + 1e-6) + 1e-9,
+                    "{set:?}: |q̈{}| = {a} over {amax} at t = {}",
+                    i + 1,
+                    r.t
+                );
+                previous[i] = r.dq[i];
+            }
+        }
+        ran += 1;
+    }
+    eprintln!("{refused} refused, {unplanned} refused at planning, {ran} ran within the limits");
+    assert!(refused >= 20 && ran >= 20, "both ends are exercised: {refused} refused, {ran} ran");
+}
