@@ -10,6 +10,7 @@ use stereo_servo::servo::{ControllerKind, PredictorKind};
 use stereo_servo::sim::driver::{self, RunOptions};
 use stereo_servo::sim::output::{metric_texts, METRICS};
 use stereo_servo::sim::scenario::{Scenario, SourceKind, DEFAULT};
+use stereo_servo::sim::staging::StagedDir;
 use stereo_servo::sim::sweep;
 
 #[derive(Parser)]
@@ -139,8 +140,9 @@ fn load(common: &Common) -> Result<Scenario> {
     Ok(scenario)
 }
 
-/// The output folder: never overwrites what a user has unless --force.
-fn output_dir(common: &Common, scenario: &Scenario) -> Result<PathBuf> {
+/// The output folder, staged: written beside its target and put in place whole when complete;
+/// never overwrites what a user has unless --force; refused while another run writes it.
+fn output_dir(common: &Common, scenario: &Scenario) -> Result<StagedDir> {
     let dir = match &common.out {
         Some(d) => d.clone(),
         None => (1..10_000)
@@ -148,19 +150,7 @@ fn output_dir(common: &Common, scenario: &Scenario) -> Result<PathBuf> {
             .find(|p| !p.exists())
             .context("no free output folder name under out/")?,
     };
-    if dir.exists() {
-        let non_empty =
-            std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))?.next().is_some();
-        if non_empty && !common.force {
-            bail!("output folder {} exists and is not empty: choose another --out, or pass --force to replace its contents", dir.display());
-        }
-    }
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create output folder {}", dir.display()))?;
-    // Probe that the folder is writable before spending time on a run.
-    let probe = dir.join(".write-test");
-    std::fs::write(&probe, b"").with_context(|| format!("output folder {} is not writable", dir.display()))?;
-    let _ = std::fs::remove_file(probe);
-    Ok(dir)
+    Ok(StagedDir::begin(&dir, common.force)?)
 }
 
 fn open_renderer(scenario: &Scenario, frames: bool) -> Result<Option<Renderer>> {
@@ -206,7 +196,8 @@ impl Progress {
 
 fn run(common: &Common, frames: bool) -> Result<()> {
     let scenario = load(common)?;
-    let dir = output_dir(common, &scenario)?;
+    let staged = output_dir(common, &scenario)?;
+    let dir = staged.path().to_path_buf();
     let mut renderer = open_renderer(&scenario, frames)?;
     let frames_dir = if frames {
         let d = dir.join("frames");
@@ -252,7 +243,7 @@ fn run(common: &Common, frames: bool) -> Result<()> {
     for e in &s.events {
         println!("  t = {:6.2} s: {}", e.t, e.what);
     }
-    println!("wrote {}", dir.display());
+    println!("wrote {}", staged.commit()?.display());
     Ok(())
 }
 
@@ -270,7 +261,8 @@ pub const CONFIGURATIONS: [(ControllerKind, PredictorKind); 7] = [
 
 fn compare(common: &Common) -> Result<()> {
     let base = load(common)?;
-    let dir = output_dir(common, &base)?;
+    let staged = output_dir(common, &base)?;
+    let dir = staged.path().to_path_buf();
     let mut renderer = open_renderer(&base, false)?;
     let mut rows = Vec::new();
     for (kind, predictor) in CONFIGURATIONS {
@@ -295,7 +287,7 @@ fn compare(common: &Common) -> Result<()> {
     println!("{}", stereo_servo::sim::compare::table1(&rows));
     println!("{}", stereo_servo::sim::compare::markdown(&rows));
     stereo_servo::sim::compare::write(&dir, &rows)?;
-    println!("wrote {}", dir.display());
+    println!("wrote {}", staged.commit()?.display());
     Ok(())
 }
 

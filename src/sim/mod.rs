@@ -10,6 +10,7 @@ pub mod plan;
 pub mod plots;
 pub mod run;
 pub mod scenario;
+pub mod staging;
 pub mod sweep;
 pub mod task;
 pub mod track;

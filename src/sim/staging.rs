@@ -1,0 +1,149 @@
+//! Output folders written as a whole: a run writes into a hidden folder beside its target and,
+//! once complete, takes the target's place in one rename. `--force` therefore replaces a folder's
+//! results as a whole (nothing of an earlier run survives beside the new one), and a run that is
+//! killed leaves the old results, never a mix that looks complete. A lock beside the target
+//! refuses a second run writing the same folder at once.
+
+use std::path::{Path, PathBuf};
+
+/// Why an output folder cannot be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StagingError {
+    #[error(
+        "output folder {0} exists and is not empty: choose another --out, or pass --force to replace its contents"
+    )]
+    NotEmpty(PathBuf),
+    #[error("output folder {dir} is being written by another run (process {pid}, lock {lock}): wait for it to finish, or choose another --out")]
+    Locked { dir: PathBuf, pid: u32, lock: PathBuf },
+    #[error("{what} {path}: {error}")]
+    Io { what: &'static str, path: PathBuf, error: std::io::Error },
+}
+
+fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> StagingError {
+    let path = path.to_path_buf();
+    move |error| StagingError::Io { what, path, error }
+}
+
+/// An output folder being written: [`StagedDir::path`] is where to write, [`StagedDir::commit`]
+/// puts it in place. Dropped without a commit, it removes what it wrote and leaves the target
+/// as it was.
+#[derive(Debug)]
+pub struct StagedDir {
+    target: PathBuf,
+    partial: PathBuf,
+    lock: PathBuf,
+    committed: bool,
+}
+
+/// `<parent>/.<name>.<what>`: hidden siblings of the target, on its file system.
+fn sibling(target: &Path, what: &str) -> PathBuf {
+    let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    target.with_file_name(format!(".{name}.{what}"))
+}
+
+/// Whether a process is alive (Linux and other systems with /proc; elsewhere assumed alive).
+fn alive(pid: u32) -> bool {
+    if !Path::new("/proc/self").exists() {
+        return true;
+    }
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+impl StagedDir {
+    /// Takes the lock of `target` and prepares an empty folder to write into. Refused when the
+    /// target holds something and `force` is off, or when a live process holds its lock (a lock
+    /// left by a process that is gone is taken over, and its partial folder removed).
+    pub fn begin(target: &Path, force: bool) -> Result<StagedDir, StagingError> {
+        // The target's real place: `./out/../out/run` and a link to it lock the same file.
+        let parent = match target.parent().filter(|p| !p.as_os_str().is_empty()) {
+            Some(p) => p.to_path_buf(),
+            None => PathBuf::from("."),
+        };
+        std::fs::create_dir_all(&parent).map_err(io("cannot create output folder", &parent))?;
+        let parent = parent.canonicalize().map_err(io("cannot resolve folder", &parent))?;
+        let name = target.file_name().ok_or_else(|| StagingError::Io {
+            what: "not a folder name",
+            path: target.to_path_buf(),
+            error: std::io::Error::from(std::io::ErrorKind::InvalidInput),
+        })?;
+        let mut target = parent.join(name);
+        if let Ok(real) = target.canonicalize() {
+            target = real;
+        }
+        let lock = sibling(&target, "lock");
+        let pid = std::process::id();
+        loop {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&lock) {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    f.write_all(pid.to_string().as_bytes()).map_err(io("cannot write lock", &lock))?;
+                    break;
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let holder = std::fs::read_to_string(&lock).ok().and_then(|s| s.trim().parse::<u32>().ok());
+                    match holder {
+                        Some(other) if other != pid && alive(other) => {
+                            return Err(StagingError::Locked { dir: target, pid: other, lock })
+                        }
+                        // A stale lock (its process is gone) or an unreadable one: taken over.
+                        _ => {
+                            if let Some(other) = holder {
+                                let _ = std::fs::remove_dir_all(sibling(&target, &format!("partial-{other}")));
+                            }
+                            std::fs::remove_file(&lock).map_err(io("cannot remove the stale lock", &lock))?;
+                        }
+                    }
+                }
+                Err(e) => return Err(io("cannot create lock", &lock)(e)),
+            }
+        }
+        let staged = StagedDir { partial: sibling(&target, &format!("partial-{pid}")), target, lock, committed: false };
+        if staged.target.exists() {
+            let non_empty =
+                std::fs::read_dir(&staged.target).map_err(io("cannot read", &staged.target))?.next().is_some();
+            if non_empty && !force {
+                return Err(StagingError::NotEmpty(staged.target.clone()));
+            }
+        }
+        if staged.partial.exists() {
+            std::fs::remove_dir_all(&staged.partial).map_err(io("cannot clear", &staged.partial))?;
+        }
+        std::fs::create_dir_all(&staged.partial).map_err(io("cannot create output folder", &staged.partial))?;
+        Ok(staged)
+    }
+
+    /// Where the run writes.
+    pub fn path(&self) -> &Path {
+        &self.partial
+    }
+
+    /// The folder it will become.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Puts the written folder in the target's place: the old contents move aside, the new
+    /// folder is renamed in, the old contents are removed. Returns the target.
+    pub fn commit(mut self) -> Result<PathBuf, StagingError> {
+        let old = sibling(&self.target, &format!("old-{}", std::process::id()));
+        if self.target.exists() {
+            std::fs::rename(&self.target, &old).map_err(io("cannot move the earlier results aside", &self.target))?;
+        }
+        std::fs::rename(&self.partial, &self.target).map_err(io("cannot put the results in place", &self.target))?;
+        self.committed = true;
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(io("cannot remove the earlier results", &old))?;
+        }
+        Ok(self.target.clone())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.partial);
+        }
+        let _ = std::fs::remove_file(&self.lock);
+    }
+}
