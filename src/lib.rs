@@ -8,3 +8,18 @@ pub mod robot;
 pub mod servo;
 pub mod sim;
 pub mod vision;
+
+/// Reads a text file of at most `max_bytes` (a scenario, a sweep, a robot description, a
+/// calibration): a larger one is refused before it is read, with an error that says its size and
+/// the limit, so that no input makes the program read or parse out of proportion to what it
+/// describes.
+pub(crate) fn read_text(path: &std::path::Path, what: &str, max_bytes: u64) -> std::io::Result<String> {
+    let size = std::fs::metadata(path)?.len();
+    if size > max_bytes {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("the file is {size} bytes; {what} is at most {max_bytes} bytes"),
+        ));
+    }
+    std::fs::read_to_string(path)
+}

@@ -97,7 +97,7 @@ fn main() {
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
     if let Err(e) = run_cli() {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", error_text(&e));
         std::process::exit(1);
     }
 }
@@ -449,4 +449,27 @@ fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
     print_cells(&first, &out)?;
     println!("wrote {} (trials.csv, cells.csv, plots/)", out.display());
     Ok(())
+}
+
+/// An error and its causes, each cause added only where the text so far does not already say it
+/// (library errors quote their source in their own message); lines longer than 300 characters
+/// (a parser quoting a huge line of its input) are cut.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text = format!("{text}: {c}");
+        }
+    }
+    text.lines()
+        .map(|l| {
+            if l.chars().count() > 300 {
+                format!("{}…", l.chars().take(300).collect::<String>())
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }

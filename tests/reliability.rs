@@ -260,3 +260,40 @@ fn output_folders_are_replaced_whole_and_locked() {
     assert!(!lock.exists());
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+/// No input makes the program allocate or parse out of proportion to the run it describes.
+#[test]
+fn inputs_out_of_proportion_are_refused() {
+    for (set, key) in [
+        ("latency_frames=1000000000", "latency_frames"),
+        ("latency_frames=51", "latency_frames"),
+        ("duration_s=1e9", "duration_s"),
+    ] {
+        let e = refused(&[set]);
+        assert!(e.contains(key), "{set}: {e}");
+    }
+    let dir = std::env::temp_dir().join(format!("stereo-servo-huge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A scenario file of 2 MB, and one nested 100 000 lists deep (a parser's recursion).
+    let big = dir.join("big.toml");
+    std::fs::write(&big, format!("# {}\n", "x".repeat(2 << 20))).unwrap();
+    let e = Scenario::load(big.to_str().unwrap(), &[]).unwrap_err().to_string();
+    assert!(e.contains("at most 1048576 bytes"), "{e}");
+    let deep = dir.join("deep.toml");
+    std::fs::write(&deep, format!("seed = {}{}\n", "[".repeat(100_000), "]".repeat(100_000))).unwrap();
+    let e = Scenario::load(deep.to_str().unwrap(), &[]).unwrap_err().to_string();
+    assert!(e.contains("recursion limit"), "{}", &e[..e.len().min(300)]);
+    // A robot description of 300 links in a chain (its paths from the root cost links × depth).
+    let mut urdf = String::from("<robot name=\"long\"><link name=\"l0\"/>");
+    for k in 1..300 {
+        urdf += &format!(
+            "<link name=\"l{k}\"/><joint name=\"j{k}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{k}\"/>\
+             <axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" velocity=\"1\" effort=\"1\"/></joint>",
+            k - 1
+        );
+    }
+    urdf += "</robot>";
+    let e = stereo_servo::robot::urdf::parse(&urdf, "long.urdf", 1.0).unwrap_err().to_string();
+    assert!(e.contains("300 links") && e.contains("at most 256"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -12,7 +12,8 @@ use super::{CameraError, Distortion, Intrinsics};
 /// Reads a calibration file.
 pub fn load(path: &Path) -> Result<Intrinsics, CameraError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| CameraError::Io { path: name.clone(), source })?;
+    let text = crate::read_text(path, "a calibration file", 1 << 20)
+        .map_err(|source| CameraError::Io { path: name.clone(), source })?;
     parse(&text, &name)
 }
 

@@ -10,10 +10,14 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use super::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, RobotError, Visual};
 
+/// The most links (and joints) a robot description may have.
+pub const MAX_LINKS: usize = 256;
+
 /// Reads a URDF file into a chain. `acceleration_limit` applies to every movable joint.
 pub fn load(path: &Path, acceleration_limit: f64) -> Result<Chain, RobotError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| RobotError::Io { path: name.clone(), source })?;
+    let text = crate::read_text(path, "a robot description", 16 << 20)
+        .map_err(|source| RobotError::Io { path: name.clone(), source })?;
     parse(&text, &name, acceleration_limit)
 }
 
@@ -21,6 +25,18 @@ pub fn load(path: &Path, acceleration_limit: f64) -> Result<Chain, RobotError> {
 pub fn parse(text: &str, source: &str, acceleration_limit: f64) -> Result<Chain, RobotError> {
     let robot = urdf_rs::read_from_string(text)
         .map_err(|e| RobotError::Parse { path: source.to_string(), message: e.to_string() })?;
+    // The chain's paths from the root cost links × depth: a description of a serial arm has tens
+    // of links, not thousands.
+    if robot.links.len() > MAX_LINKS || robot.joints.len() > MAX_LINKS {
+        return Err(RobotError::Structure {
+            path: source.to_string(),
+            message: format!(
+                "{} links and {} joints: a description of at most {MAX_LINKS} of each is read",
+                robot.links.len(),
+                robot.joints.len()
+            ),
+        });
+    }
     let colors: HashMap<String, [f32; 4]> =
         robot.materials.iter().filter_map(|m| m.color.as_ref().map(|c| (m.name.clone(), rgba(&c.rgba.0)))).collect();
     let links = robot

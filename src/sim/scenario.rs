@@ -616,7 +616,7 @@ impl Scenario {
                         available: BUILT_IN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
                     });
                 }
-                let text = std::fs::read_to_string(path)
+                let text = crate::read_text(path, "a scenario file", 1 << 20)
                     .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
                 (text, path.display().to_string())
             }
@@ -684,6 +684,13 @@ impl Scenario {
         };
         positive("dt", self.dt)?;
         positive("duration_s", self.duration_s)?;
+        if self.latency_frames > 50 {
+            return Err(bad(
+                "latency_frames",
+                self.latency_frames.to_string(),
+                "must be at most 50 frames (a second at 50 Hz): the latency queue holds that many commands",
+            ));
+        }
         if self.duration_s / self.dt > 2.0e6 {
             return Err(bad("duration_s", self.duration_s.to_string(), "more than 2 000 000 control steps"));
         }

@@ -366,7 +366,7 @@ impl Sweep {
                 available: BUILT_IN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
             });
         }
-        let text = std::fs::read_to_string(path)
+        let text = crate::read_text(path, "a sweep file", 1 << 20)
             .map_err(|e| SweepError::Io { path: path.to_path_buf(), message: format!("cannot read: {e}") })?;
         Sweep::parse(&text, &path.display().to_string(), path.parent())
     }
