@@ -3,11 +3,14 @@
 //! detected side (the line through the two detected corners), and classed by what borders it
 //! outside: the table (the side face below it turned away), a side face seen over several pixels,
 //! or a side face seen nearly edge-on (under `SLIVER_PX` wide). `edge_study [N]` (default 500).
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
+use nalgebra::{Point3, Vector3};
+use rand::SeedableRng;
+#[path = "common/views.rs"]
+mod views;
+
 use stereo_servo::camera::Intrinsics;
 use stereo_servo::render::{self, PixelFormat, RenderConfig, Renderer, Scene};
-use stereo_servo::sim::world::{cube_object, face_corners, look_at, table_object, Table};
+use stereo_servo::sim::world::{cube_object, face_corners, table_object, Table};
 use stereo_servo::vision::CornerDetector;
 
 const SLIVER_PX: f64 = 3.0;
@@ -26,20 +29,7 @@ fn main() -> anyhow::Result<()> {
     let (mut corner_sq, mut corners) = (0.0, 0usize);
     let mut done = 0;
     while done < n {
-        let cube = Isometry3::from_parts(
-            Translation3::new(0.45, 0.0, 0.025),
-            UnitQuaternion::from_euler_angles(0.0, 0.0, rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI)),
-        );
-        let top = cube * Point3::new(0.0, 0.0, 0.025);
-        let (d, tilt, az): (f64, f64, f64) = (
-            rng.gen_range(0.2..0.8),
-            rng.gen_range(0.17..0.87),
-            rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
-        );
-        let eye = top + Vector3::new(tilt.sin() * az.cos(), tilt.sin() * az.sin(), tilt.cos()) * d;
-        let aim = top + Vector3::new(rng.gen_range(-0.3..0.3) * d, rng.gen_range(-0.2..0.2) * d, 0.0);
-        let up = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), 0.0);
-        let pose = look_at(&eye, &aim, &up);
+        let (cube, eye, pose) = views::oblique_view(&mut rng);
         let project = |p: Point3<f64>| cam.project(&(pose.inverse() * p));
         let top_corners = face_corners(0.05).map(|c| cube * c);
         let truth: Vec<_> = top_corners.iter().map(|c| project(*c)).collect();

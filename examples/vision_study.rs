@@ -2,11 +2,13 @@
 //! against exact projections at several noise levels, detection rate, and depth error at 0.5 m.
 //! `vision_study [N] [σ,σ,…]` (default 500 views at σ = 0, 5, 10, 20, 40, 60); the failures are
 //! tallied by their reason.
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
+#[path = "common/views.rs"]
+mod views;
+
 use stereo_servo::camera::Intrinsics;
 use stereo_servo::render::{self, sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene};
-use stereo_servo::sim::world::{cube_object, face_corners, look_at, table_object, Table};
+use stereo_servo::sim::world::{cube_object, face_corners, table_object, Table};
 use stereo_servo::vision::CornerDetector;
 
 fn main() -> anyhow::Result<()> {
@@ -29,20 +31,7 @@ fn main() -> anyhow::Result<()> {
         let (mut sq, mut count, mut found, mut worst) = (0.0, 0usize, 0usize, 0.0f64);
         let mut done = 0;
         while done < n {
-            let cube = Isometry3::from_parts(
-                Translation3::new(0.45, 0.0, 0.025),
-                UnitQuaternion::from_euler_angles(0.0, 0.0, rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI)),
-            );
-            let top = cube * Point3::new(0.0, 0.0, 0.025);
-            let (d, tilt, az): (f64, f64, f64) = (
-                rng.gen_range(0.2..0.8),
-                rng.gen_range(0.17..0.87),
-                rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
-            );
-            let eye = top + Vector3::new(tilt.sin() * az.cos(), tilt.sin() * az.sin(), tilt.cos()) * d;
-            let aim = top + Vector3::new(rng.gen_range(-0.3..0.3) * d, rng.gen_range(-0.2..0.2) * d, 0.0);
-            let up = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), 0.0);
-            let pose = look_at(&eye, &aim, &up);
+            let (cube, eye, pose) = views::oblique_view(&mut rng);
             let truth: Vec<_> = face_corners(0.05).iter().map(|c| cam.project(&(pose.inverse() * cube * c))).collect();
             if !truth.iter().all(|p| p.is_some_and(|p| cam.contains(&p, 15.0))) {
                 continue;
@@ -64,6 +53,8 @@ fn main() -> anyhow::Result<()> {
                 let view_worst = q.corners.iter().zip(&truth).map(|(a, b)| (a - b.unwrap()).norm()).fold(0.0, f64::max);
                 if verbose.is_some_and(|v| view_worst > v) {
                     let side = (truth[0].unwrap() - truth[1].unwrap()).norm();
+                    let rel = eye - cube * nalgebra::Point3::new(0.0, 0.0, 0.025);
+                    let (d, tilt) = (rel.norm(), (rel.z / rel.norm()).acos());
                     println!(
                         "  view {done}: worst {view_worst:.3} px, d {d:.2} m, tilt {:.0}°, side {side:.0} px",
                         tilt.to_degrees()

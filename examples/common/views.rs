@@ -1,0 +1,25 @@
+//! The random oblique views of the vision studies (`vision_study`, `edge_study`): the same
+//! draws in the same order, so that both study the same views.
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::Rng;
+use stereo_servo::sim::world::look_at;
+
+/// One view: the cube (5 cm, on the table at x = 0.45 m, a random yaw), and a camera 0.2–0.8 m
+/// from its top face, 10–50° off its normal, aimed near it and rolled at random:
+/// (world_from_cube, the eye, world_from_camera). The caller checks that the face is in view.
+pub fn oblique_view(rng: &mut rand_chacha::ChaCha8Rng) -> (Isometry3<f64>, Point3<f64>, Isometry3<f64>) {
+    let cube = Isometry3::from_parts(
+        Translation3::new(0.45, 0.0, 0.025),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI)),
+    );
+    let top = cube * Point3::new(0.0, 0.0, 0.025);
+    let (d, tilt, az): (f64, f64, f64) = (
+        rng.gen_range(0.2..0.8),
+        rng.gen_range(0.17..0.87),
+        rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
+    );
+    let eye = top + Vector3::new(tilt.sin() * az.cos(), tilt.sin() * az.sin(), tilt.cos()) * d;
+    let aim = top + Vector3::new(rng.gen_range(-0.3..0.3) * d, rng.gen_range(-0.2..0.2) * d, 0.0);
+    let up = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), 0.0);
+    (cube, eye, look_at(&eye, &aim, &up))
+}
