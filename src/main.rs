@@ -194,12 +194,29 @@ impl Progress {
     }
 }
 
+/// A frames run that would write more than this (before compression) says so before it starts.
+const FRAMES_WARNING_BYTES: f64 = 4e9;
+
 fn run(common: &Common, frames: bool) -> Result<()> {
     let scenario = load(common)?;
     let staged = output_dir(common, &scenario)?;
     let dir = staged.path().to_path_buf();
     let mut renderer = open_renderer(&scenario, frames)?;
     let frames_dir = if frames {
+        // Before the run: what --frames will write, at most (the PNGs compress, typically 3 to 5
+        // times): two gray eye images and one RGBA overview per step.
+        let steps = (scenario.duration_s / scenario.dt).round();
+        let per_step = 2.0 * (scenario.camera.width as f64 * scenario.camera.height as f64) + 640.0 * 480.0 * 4.0;
+        let bytes = steps * per_step;
+        if bytes > FRAMES_WARNING_BYTES {
+            eprintln!(
+                "warning: --frames will write {:.0} steps of three images, up to {:.1} GB before compression, into {}; \
+                 stop with Ctrl-C if that is not what you want (the earlier results, if any, stay as they are)",
+                steps,
+                bytes / 1e9,
+                staged.target().display()
+            );
+        }
         let d = dir.join("frames");
         std::fs::create_dir_all(&d).with_context(|| format!("cannot create {}", d.display()))?;
         Some(d)

@@ -85,3 +85,45 @@ fn an_unwritable_output_folder_is_reported_before_the_run() {
     assert!(err.contains("cannot create output folder"), "{err}");
     std::fs::remove_file(&file).unwrap();
 }
+
+/// A frames run that would write gigabytes says so before it starts; stopped, it leaves no
+/// results behind (the folder it was writing does not appear).
+#[test]
+fn a_huge_frames_run_says_so_before_it_starts() {
+    use std::io::BufRead;
+    let dir = temp("huge-frames");
+    let mut child = bin()
+        .args(["run", "grasp-static", "--frames", "--set", "camera.width=4096", "--set", "camera.height=4096"])
+        .args([
+            "--set",
+            "camera.cx=2047.5",
+            "--set",
+            "camera.cy=2047.5",
+            "--set",
+            "camera.fx=3800",
+            "--set",
+            "camera.fy=3800",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let warning = stderr.lines().map_while(Result::ok).take(5).find(|l| l.starts_with("warning: --frames"));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let warning = warning.expect("a warning before the run");
+    assert!(warning.contains("GB") && warning.contains("450 steps"), "{warning}");
+    assert!(!dir.exists(), "a stopped run leaves no results folder");
+    // What a killed run leaves: its hidden partial folder and lock, which the next run on that
+    // folder takes over.
+    let name = dir.file_name().unwrap().to_string_lossy().into_owned();
+    for entry in std::fs::read_dir(std::env::temp_dir()).unwrap().map_while(Result::ok) {
+        if entry.file_name().to_string_lossy().starts_with(&format!(".{name}.")) {
+            let p = entry.path();
+            let _ = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+        }
+    }
+}
