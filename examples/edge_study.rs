@@ -9,8 +9,8 @@ use rand::SeedableRng;
 mod views;
 
 use stereo_servo::camera::Intrinsics;
-use stereo_servo::render::{self, PixelFormat, RenderConfig, Renderer, Scene};
-use stereo_servo::sim::world::{cube_object, face_corners, table_object, Table};
+use stereo_servo::render::{self, PixelFormat, RenderConfig, Renderer};
+use stereo_servo::sim::world::face_corners;
 use stereo_servo::vision::CornerDetector;
 
 const SLIVER_PX: f64 = 3.0;
@@ -32,16 +32,10 @@ fn main() -> anyhow::Result<()> {
         let (cube, eye, pose) = views::oblique_view(&mut rng);
         let project = |p: Point3<f64>| cam.project(&(pose.inverse() * p));
         let top_corners = face_corners(0.05).map(|c| cube * c);
-        let truth: Vec<_> = top_corners.iter().map(|c| project(*c)).collect();
-        if !truth.iter().all(|p| p.is_some_and(|p| cam.contains(&p, 15.0))) {
-            continue;
-        }
+        let Some(truth) = views::corners_in_view(&cam, &pose, &cube) else { continue };
+        let truth = truth.map(Some);
         done += 1;
-        let mut scene = Scene::default();
-        scene.objects.push(table_object(&Table::default()));
-        scene.objects.push(cube_object(cube, 0.05));
-        r.render(&scene, &[(v, pose)])?;
-        let img = r.gray_image(v);
+        let img = views::render(&mut r, v, &cube, &pose)?;
         let Ok(q) = det.detect(&img) else { continue };
         for k in 0..4 {
             let e = (q.corners[k] - truth[k].unwrap()).norm();

@@ -7,8 +7,7 @@ use rand::SeedableRng;
 mod views;
 
 use stereo_servo::camera::Intrinsics;
-use stereo_servo::render::{self, sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene};
-use stereo_servo::sim::world::{cube_object, face_corners, table_object, Table};
+use stereo_servo::render::{self, sensor::PixelNoise, PixelFormat, RenderConfig, Renderer};
 use stereo_servo::vision::CornerDetector;
 
 fn main() -> anyhow::Result<()> {
@@ -32,16 +31,10 @@ fn main() -> anyhow::Result<()> {
         let mut done = 0;
         while done < n {
             let (cube, eye, pose) = views::oblique_view(&mut rng);
-            let truth: Vec<_> = face_corners(0.05).iter().map(|c| cam.project(&(pose.inverse() * cube * c))).collect();
-            if !truth.iter().all(|p| p.is_some_and(|p| cam.contains(&p, 15.0))) {
-                continue;
-            }
+            let Some(truth) = views::corners_in_view(&cam, &pose, &cube) else { continue };
+            let truth = truth.map(Some);
             done += 1;
-            let mut scene = Scene::default();
-            scene.objects.push(table_object(&Table::default()));
-            scene.objects.push(cube_object(cube, 0.05));
-            r.render(&scene, &[(v, pose)])?;
-            let mut img = r.gray_image(v);
+            let mut img = views::render(&mut r, v, &cube, &pose)?;
             noise.apply(&mut img, cam.width as usize, done as u64, 0);
             let result = det.detect(&img);
             if let Err(e) = &result {

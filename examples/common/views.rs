@@ -23,3 +23,28 @@ pub fn oblique_view(rng: &mut rand_chacha::ChaCha8Rng) -> (Isometry3<f64>, Point
     let up = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), 0.0);
     (cube, eye, look_at(&eye, &aim, &up))
 }
+
+/// The exact pixels of the top face's corners when all four lie 15 px or more inside the image.
+pub fn corners_in_view(
+    cam: &stereo_servo::camera::Intrinsics,
+    pose: &Isometry3<f64>,
+    cube: &Isometry3<f64>,
+) -> Option<[nalgebra::Point2<f64>; 4]> {
+    let truth = stereo_servo::sim::world::face_corners(0.05).map(|c| cam.project(&(pose.inverse() * cube * c)));
+    truth.iter().all(|p| p.is_some_and(|p| cam.contains(&p, 15.0))).then(|| truth.map(|p| p.expect("in view")))
+}
+
+/// The gray image of the table and the cube from `pose`.
+pub fn render(
+    r: &mut stereo_servo::render::Renderer,
+    view: stereo_servo::render::ViewId,
+    cube: &Isometry3<f64>,
+    pose: &Isometry3<f64>,
+) -> anyhow::Result<image::GrayImage> {
+    use stereo_servo::sim::world::{cube_object, table_object, Table};
+    let mut scene = stereo_servo::render::Scene::default();
+    scene.objects.push(table_object(&Table::default()));
+    scene.objects.push(cube_object(*cube, 0.05));
+    r.render(&scene, &[(view, *pose)])?;
+    Ok(r.gray_image(view))
+}
