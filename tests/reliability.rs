@@ -297,3 +297,39 @@ fn inputs_out_of_proportion_are_refused() {
     assert!(e.contains("300 links") && e.contains("at most 256"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Calibration files in use: the true cameras and the controller's belief from ROS/OpenCV YAML,
+/// relative to the scenario's folder; a broken file is an error that names the key and says
+/// what is wrong.
+#[test]
+fn calibration_files_give_the_cameras_and_the_belief() {
+    let data = common::data("camera_info.yaml");
+    let dir = std::env::temp_dir().join(format!("stereo-servo-calib-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(&data, dir.join("cam.yaml")).unwrap();
+    let file = dir.join("scenario.toml");
+    std::fs::write(&file, "name = \"calibrated\"\n[camera]\ncalibration_file = \"cam.yaml\"\n[calibration]\ncamera_file = \"cam.yaml\"\ndistortion_modelled = false\n").unwrap();
+    let sc = Scenario::load(file.to_str().unwrap(), &[]).unwrap();
+    let truth = stereo_servo::camera::calib::load(&data).unwrap();
+    assert_eq!(sc.camera.intrinsics(), truth, "the true cameras are the file's");
+    let believed = sc.controller_camera();
+    assert_eq!((believed.fx, believed.cy), (truth.fx, truth.cy));
+    assert!(believed.distortion.is_zero(), "distortion_modelled = false drops the file's lens");
+    for (set, why) in [
+        (format!("calibration.camera_file={:?}", common::data("opencv_calib.yml").display().to_string()), "1280×960"),
+        (
+            format!("calibration.camera_file={:?}", common::data("calib_missing.yaml").display().to_string()),
+            "image_height",
+        ),
+        ("camera.calibration_file=\"no-such-file.yaml\"".to_string(), "no-such-file.yaml"),
+        (format!("calibration.camera_file={:?}", data.display().to_string()), "leave calibration.focal_error"),
+    ] {
+        let mut overrides = vec![set.clone()];
+        if why.starts_with("leave") {
+            overrides.push("calibration.focal_error=0.02".into());
+        }
+        let e = Scenario::load("grasp-static", &overrides).unwrap_err().to_string();
+        assert!(e.contains(why) && e.contains("_file"), "{set}: {e}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -176,6 +176,11 @@ pub struct CameraSection {
     pub frame_rate_hz: f64,
     /// The lens's true Brown–Conrady distortion (k1, k2, p1, p2, k3); rendered by a remap pass.
     pub distortion: crate::camera::Distortion,
+    /// The true cameras from a calibration file (ROS `camera_info` or OpenCV YAML), relative to
+    /// the scenario file's folder: its image size, camera matrix and distortion replace `width`,
+    /// `height`, `fx`, `fy`, `cx`, `cy` and `distortion`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration_file: Option<String>,
 }
 
 impl Default for CameraSection {
@@ -193,6 +198,7 @@ impl Default for CameraSection {
             noise_sigma: 0.0,
             frame_rate_hz: 50.0,
             distortion: crate::camera::Distortion::default(),
+            calibration_file: None,
         }
     }
 }
@@ -234,6 +240,15 @@ pub struct CalibrationSection {
     /// default): the gap these calibration errors give, over the cameras' view from 0.15 to 1 m,
     /// as a calibration of these cameras would have measured it.
     pub epipolar_error_px: Option<f64>,
+    /// What the controller believes the cameras are, from a calibration file (ROS `camera_info`
+    /// or OpenCV YAML), relative to the scenario file's folder: replaces the true intrinsics with
+    /// `focal_error` and `principal_point_error_px` (which must then be 0); its image size must
+    /// be the true one. `distortion_modelled = false` still drops its distortion.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera_file: Option<String>,
+    /// The intrinsics read from `camera_file`.
+    #[serde(skip)]
+    pub believed: Option<Intrinsics>,
 }
 
 impl CalibrationSection {
@@ -255,6 +270,8 @@ impl Default for CalibrationSection {
             mount_translation_mm: [0.0; 3],
             mount_rotation_deg: [0.0; 3],
             epipolar_error_px: None,
+            camera_file: None,
+            believed: None,
         }
     }
 }
@@ -601,7 +618,11 @@ impl Scenario {
     /// A built-in scenario by name, or a TOML file by path, with `KEY=VALUE` overrides applied.
     pub fn load(name_or_path: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
         let (text, source_name) = Self::text(name_or_path)?;
-        Self::parse(&text, &source_name, overrides)
+        // Files a scenario names are relative to its own folder.
+        let folder = (!BUILT_IN.iter().any(|(n, _)| *n == name_or_path))
+            .then(|| Path::new(name_or_path).parent().map(Path::to_path_buf))
+            .flatten();
+        Self::parse_in(&text, &source_name, overrides, folder.as_deref())
     }
 
     /// The text of a built-in scenario or a scenario file, and the name errors call it by.
@@ -631,8 +652,59 @@ impl Scenario {
         let merged = toml::to_string(table).map_err(|e| parse_err(e.to_string()))?;
         let scenario: Scenario = toml::from_str(&merged).map_err(|e| parse_err(e.to_string()))?;
         scenario.check_as_written(table, source_name)?;
+        let mut scenario = scenario;
+        scenario.read_calibration_files(None, source_name)?;
         scenario.validate(source_name)?;
         Ok(scenario)
+    }
+
+    /// Reads `camera.calibration_file` and `calibration.camera_file`, relative to `folder` (the
+    /// scenario file's; the working directory for built-ins and overrides).
+    fn read_calibration_files(&mut self, folder: Option<&Path>, source_name: &str) -> Result<(), ScenarioError> {
+        let bad = |key: &str, value: &str, message: String| ScenarioError::Invalid {
+            source_name: source_name.to_string(),
+            key: key.to_string(),
+            value: format!("{value:?}"),
+            message,
+        };
+        let read = |key: &str, file: &str| {
+            let path = match folder {
+                Some(f) if Path::new(file).is_relative() => f.join(file),
+                _ => Path::new(file).to_path_buf(),
+            };
+            crate::camera::calib::load(&path).map_err(|e| bad(key, file, e.to_string()))
+        };
+        if let Some(file) = self.camera.calibration_file.clone() {
+            let c = read("camera.calibration_file", &file)?;
+            let cam = &mut self.camera;
+            (cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, cam.distortion) =
+                (c.width, c.height, c.fx, c.fy, c.cx, c.cy, c.distortion);
+        }
+        if let Some(file) = self.calibration.camera_file.clone() {
+            let c = read("calibration.camera_file", &file)?;
+            let e = &self.calibration;
+            if e.focal_error != 0.0 || e.principal_point_error_px != [0.0, 0.0] {
+                return Err(bad(
+                    "calibration.camera_file",
+                    &file,
+                    "the file states the believed intrinsics: leave calibration.focal_error and \
+                     calibration.principal_point_error_px at 0"
+                        .into(),
+                ));
+            }
+            if (c.width, c.height) != (self.camera.width, self.camera.height) {
+                return Err(bad(
+                    "calibration.camera_file",
+                    &file,
+                    format!(
+                        "its images are {}×{}, the cameras' {}×{}: a calibration of other cameras",
+                        c.width, c.height, self.camera.width, self.camera.height
+                    ),
+                ));
+            }
+            self.calibration.believed = Some(c);
+        }
+        Ok(())
     }
 
     /// What serde lets through: every number as written must be finite, and a list of numbers
@@ -648,6 +720,16 @@ impl Scenario {
 
     /// Parses scenario text; `source_name` names it in errors.
     pub fn parse(text: &str, source_name: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        Self::parse_in(text, source_name, overrides, None)
+    }
+
+    /// [`Scenario::parse`], with the files it names relative to `folder`.
+    pub fn parse_in(
+        text: &str,
+        source_name: &str,
+        overrides: &[String],
+        folder: Option<&Path>,
+    ) -> Result<Scenario, ScenarioError> {
         let parse_err = |message: String| ScenarioError::Parse { source_name: source_name.to_string(), message };
         let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_err(e.to_string()))?;
         for o in overrides {
@@ -663,6 +745,8 @@ impl Scenario {
             toml::from_str(&merged).map_err(|e| parse_err(format!("after --set: {e}")))?
         };
         scenario.check_as_written(&table, source_name)?;
+        let mut scenario = scenario;
+        scenario.read_calibration_files(folder, source_name)?;
         scenario.validate(source_name)?;
         Ok(scenario)
     }
@@ -864,8 +948,14 @@ impl Scenario {
 
     /// The camera model the controller uses (true intrinsics with the calibration errors).
     pub fn controller_camera(&self) -> Intrinsics {
-        let mut c = self.camera.intrinsics();
         let e = &self.calibration;
+        if let Some(mut c) = e.believed {
+            if !e.distortion_modelled {
+                c.distortion = Default::default();
+            }
+            return c;
+        }
+        let mut c = self.camera.intrinsics();
         c.fx *= 1.0 + e.focal_error;
         c.fy *= 1.0 + e.focal_error;
         c.cx += e.principal_point_error_px[0];
