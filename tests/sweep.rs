@@ -469,3 +469,39 @@ fn every_built_in_scenario_survives_the_round_trip_a_sweep_folder_stores() {
         assert_eq!(s, back, "{name}");
     }
 }
+
+/// merge refuses trial records its sweep does not define: an id beyond the plan, a seed or
+/// values other than the plan's (a record edited, or copied from another sweep's folder).
+#[test]
+fn merge_refuses_records_the_sweep_does_not_define() {
+    let s = tiny();
+    let dir = temp("honest");
+    sweep::run(&s, &dir, &sweep::Options { jobs: 2, ..Default::default() }, &no_renderer).unwrap();
+    let trials = dir.join("trials");
+    let record = |id: usize| std::fs::read_to_string(trials.join(format!("{id:08}.json"))).unwrap();
+    let original = record(3);
+    let mut cases: Vec<(String, usize, &str)> = Vec::new();
+    // A record under an id the sweep does not have.
+    let beyond = original.replacen("\"trial\": 3,", "\"trial\": 12,", 1);
+    cases.push((beyond, 12, "beyond the sweep's 12 trials"));
+    // A seed other than the plan's.
+    let v: serde_json::Value = serde_json::from_str(&original).unwrap();
+    let mut reseeded = v.clone();
+    reseeded["seed"] = serde_json::json!(v["seed"].as_u64().unwrap() + 1);
+    cases.push((serde_json::to_string_pretty(&reseeded).unwrap(), 3, "seed"));
+    // Values other than the plan's.
+    let mut revalued = v.clone();
+    revalued["values"][0] = serde_json::json!(0.123);
+    cases.push((serde_json::to_string_pretty(&revalued).unwrap(), 3, "parameter values"));
+    for (text, id, why) in cases {
+        let path = trials.join(format!("{id:08}.json"));
+        std::fs::write(&path, &text).unwrap();
+        let e = sweep::merge(&[dir.clone()], &temp("honest-merged")).unwrap_err().to_string();
+        assert!(e.contains("is not a trial of this sweep") && e.contains(why), "{why}: {e}");
+        std::fs::write(trials.join("00000003.json"), &original).unwrap();
+        if id != 3 {
+            std::fs::remove_file(&path).unwrap();
+        }
+    }
+    sweep::merge(&[dir.clone()], &temp("honest-merged")).expect("the untouched records merge");
+}

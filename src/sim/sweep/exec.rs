@@ -161,6 +161,24 @@ pub fn load_records(dir: &Path) -> Result<BTreeMap<usize, TrialRecord>, SweepErr
     Ok(out)
 }
 
+/// Whether a trial record is the one the sweep plans under its id: Err(what differs).
+fn plan_agrees(sweep: &Sweep, id: usize, record: &TrialRecord) -> Result<(), String> {
+    if id >= sweep.total_trials() {
+        return Err(format!("trial {id} is beyond the sweep's {} trials", sweep.total_trials()));
+    }
+    let plan = sweep.trial(id);
+    if (record.cell, record.repeat, record.seed) != (plan.cell, plan.repeat, plan.seed) {
+        return Err(format!(
+            "cell {}, repeat {}, seed {} where the plan has cell {}, repeat {}, seed {}",
+            record.cell, record.repeat, record.seed, plan.cell, plan.repeat, plan.seed
+        ));
+    }
+    if record.values != plan.values {
+        return Err(format!("its parameter values {:?} are not the plan's {:?}", record.values, plan.values));
+    }
+    Ok(())
+}
+
 /// Runs one trial.
 fn run_trial(
     sweep: &Sweep,
@@ -314,6 +332,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError> {
             ));
         }
         for (id, record) in load_records(dir)? {
+            // A record the sweep does not define (an id out of range, or a cell, repeat, seed or
+            // values other than the plan's) is refused, never merged.
+            if let Err(why) = plan_agrees(&sweep, id, &record) {
+                return Err(io_err(&trial_path(dir, id), "is not a trial of this sweep", why));
+            }
             if let Some((seen, where_)) = all.get(&id) {
                 if !seen.same_result(&record) {
                     return Err(io_err(
