@@ -316,6 +316,31 @@ fn numbered_dir(stem: &str) -> Result<PathBuf> {
         .context("no free output folder name under out/")
 }
 
+/// Whether two paths are the same place or one lies inside the other, once links, `.` and `..`
+/// are resolved (a path that does not exist yet resolves through its nearest existing parent).
+fn overlaps(a: &Path, b: &Path) -> bool {
+    fn real(p: &Path) -> PathBuf {
+        let absolute =
+            if p.is_absolute() { p.to_path_buf() } else { std::env::current_dir().unwrap_or_default().join(p) };
+        let mut rest = Vec::new();
+        let mut cur = absolute.as_path();
+        loop {
+            if let Ok(r) = cur.canonicalize() {
+                return rest.iter().rev().fold(r, |acc: PathBuf, c: &std::ffi::OsString| acc.join(c));
+            }
+            match (cur.parent(), cur.file_name()) {
+                (Some(parent), Some(name)) => {
+                    rest.push(name.to_os_string());
+                    cur = parent;
+                }
+                _ => return absolute,
+            }
+        }
+    }
+    let (a, b) = (real(a), real(b));
+    a.starts_with(&b) || b.starts_with(&a)
+}
+
 /// Empties a folder that --force allows to be replaced.
 fn clear_dir(dir: &Path) -> Result<()> {
     for entry in std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))? {
@@ -385,10 +410,15 @@ fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard,
         None => numbered_dir(&format!("sweep-{}", spec.name))?,
     };
     if !is_empty_dir(&dir)? && !sweep::exec::is_sweep_dir(&dir) {
-        if !force {
-            bail!("output folder {} exists and holds something other than a sweep: choose another --out, or pass --force to replace its contents", dir.display());
-        }
-        clear_dir(&dir)?;
+        // --force replaces a sweep's results, never a folder of something else.
+        bail!(
+            "output folder {} exists and holds something other than a sweep's results: choose another --out \
+             (--force replaces only a sweep folder)",
+            dir.display()
+        );
+    }
+    if force && Path::new(name).is_file() && overlaps(Path::new(name), &dir) {
+        bail!("the sweep file {name} lies inside the output folder {}: choose another --out", dir.display());
     }
     if force && sweep::exec::is_sweep_dir(&dir) {
         // --force on a sweep folder starts that folder over only if it holds another sweep.
@@ -452,12 +482,25 @@ fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
         Some(d) => d,
         None => numbered_dir(&format!("sweep-{}-merged", first.name))?,
     };
-    if dirs.iter().any(|d| d == &out) {
-        bail!("--out {} is one of the folders to merge: choose a new folder", out.display());
+    // However the paths are spelled (./, .., links): the output is none of the inputs, holds none
+    // and lies in none.
+    if let Some(d) = dirs.iter().find(|d| overlaps(d, &out)) {
+        bail!(
+            "--out {} and the folder to merge {} are the same or one holds the other: choose a new folder",
+            out.display(),
+            d.display()
+        );
     }
     if !is_empty_dir(&out)? {
         if !force {
             bail!("output folder {} exists and is not empty: choose another --out, or pass --force to replace its contents", out.display());
+        }
+        if !sweep::exec::is_sweep_dir(&out) {
+            bail!(
+                "output folder {} holds something other than a sweep's results: choose another --out \
+                 (--force replaces only a sweep folder)",
+                out.display()
+            );
         }
         clear_dir(&out)?;
     }

@@ -127,3 +127,49 @@ fn a_huge_frames_run_says_so_before_it_starts() {
         }
     }
 }
+
+/// sweep and merge never delete their own inputs or anything that is not theirs, however the
+/// paths are spelled: --force replaces only a sweep's results, and merge's output is none of its
+/// inputs, holds none and lies in none.
+#[test]
+fn sweep_and_merge_never_delete_what_is_not_theirs() {
+    let root = temp("not-theirs");
+    std::fs::create_dir_all(root.join("papers")).unwrap();
+    std::fs::write(root.join("papers/thesis.tex"), "mine").unwrap();
+    let sweep_file = root.join("tiny.toml");
+    std::fs::write(
+        &sweep_file,
+        "name = \"tiny\"\nscenario = \"grasp-static\"\nset = [\"vision.source=\\\"ideal\\\"\", \"duration_s=0.3\"]\ntrials = 2\n[grid]\n\"calibration.focal_error\" = [0.0, 0.01]\n",
+    )
+    .unwrap();
+    let run = |args: &[&std::ffi::OsStr]| bin().current_dir(&root).args(args).output().unwrap();
+    let os = |s: &str| std::ffi::OsString::from(s);
+    // --force on a folder of something else: refused, its contents kept (also as ".", or "./papers/..").
+    for out in ["papers", ".", "./papers/.."] {
+        let o = run(&[&os("sweep"), &os("tiny.toml"), &os("--out"), &os(out), &os("--force")]);
+        assert!(!o.status.success(), "{out}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("something other than a sweep"), "{out}: {err}");
+        assert_eq!(std::fs::read_to_string(root.join("papers/thesis.tex")).unwrap(), "mine");
+    }
+    assert!(sweep_file.exists());
+    // Two shards, then merges whose output is one of them, spelled otherwise, or holds one.
+    for k in 0..2 {
+        let shard = format!("{}/2", k);
+        let o =
+            run(&[&os("sweep"), &os("tiny.toml"), &os("--shard"), &os(&shard), &os("--out"), &os(&format!("s{k}"))]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    std::fs::create_dir_all(root.join("all")).unwrap();
+    std::fs::rename(root.join("s1"), root.join("all/s1")).unwrap();
+    for out in ["./s0", "s0/../s0", "all"] {
+        let o = run(&[&os("merge"), &os("s0"), &os("all/s1"), &os("--out"), &os(out), &os("--force")]);
+        assert!(!o.status.success(), "{out}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("the same or one holds the other"), "{out}: {err}");
+    }
+    assert!(root.join("s0/trials.csv").exists() && root.join("all/s1/trials.csv").exists(), "the shards are intact");
+    let o = run(&[&os("merge"), &os("s0"), &os("all/s1"), &os("--out"), &os("merged")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_dir_all(&root).unwrap();
+}
