@@ -755,10 +755,9 @@ impl Controller for Ibvs {
         let theta = theta_sum / theta_images;
         let sw = self.config.switching;
         // A law that cannot be computed (a non-finite feature, depth or matrix) stops the arm.
-        let lost = |this: &mut Self| this.lost_output();
         let (twist, cond, stage) = if self.config.kind == ControllerKind::Switched {
             let jv = j.columns(0, 3).into_owned();
-            let Some((jv_pinv, jv_cond)) = pinv_cond(&jv) else { return lost(self) };
+            let Some((jv_pinv, jv_cond)) = pinv_cond(&jv) else { return self.lost_output() };
             let correctable = &jv * (&jv_pinv * &e);
             let e_t = (0..rows / 2)
                 .map(|k| Vector2::new(correctable[2 * k], correctable[2 * k + 1]).norm() * fx)
@@ -795,17 +794,19 @@ impl Controller for Ibvs {
                 stage => {
                     self.turn_lock = None;
                     let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
-                        return lost(self);
+                        return self.lost_output();
                     };
                     (t, cond, stage)
                 }
             }
         } else {
-            let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else { return lost(self) };
+            let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
+                return self.lost_output();
+            };
             (t, cond, Stage::Hybrid)
         };
         if !twist.iter().all(|v| v.is_finite()) {
-            return lost(self);
+            return self.lost_output();
         }
         self.remember(twist);
         let mut depth = self.depth;
