@@ -417,8 +417,8 @@ impl CornerDetector {
         // twice (the second from lines already within a fraction of a pixel, so that every
         // window holds its edge): the fewer outside pixels a window holds, the less texture
         // beside the face biases it.
-        for (win, reach) in [(self.config.edge_window.clamp(2, 7), None), (1, None), (1, None)] {
-            let refined = self.refine(img, &corners, win, reach)?;
+        for win in [self.config.edge_window.clamp(2, 7), 1, 1] {
+            let refined = self.refine(img, &corners, win)?;
             corners = [refined.0[0], refined.0[1], refined.0[2], refined.0[3]];
             result = Some(refined);
         }
@@ -507,10 +507,7 @@ impl CornerDetector {
         img: &GrayImage,
         corners: &[Vector2<f64>; 4],
         win: i32,
-        reach: Option<i32>,
     ) -> Result<([Vector2<f64>; 4], f64, f64, f64), DetectionFailure> {
-        // The window runs from `win` pixels inside the line to `reach` pixels outside it.
-        let reach = reach.unwrap_or(win);
         let (inside, noise) = Self::face_level(img, corners);
         let mut lines = Vec::with_capacity(4);
         let (mut rms_max, mut contrast_sum) = (0.0f64, 0.0);
@@ -548,7 +545,7 @@ impl CornerDetector {
                 }
             };
             let beyond = |s: i32| {
-                let o = centre_of(s) + out_dir * (reach + 1);
+                let o = centre_of(s) + out_dir * (win + 1);
                 if along_rows {
                     px(img, o, s)
                 } else {
@@ -585,7 +582,7 @@ impl CornerDetector {
                 // that surface, those beyond it none of the face.
                 let dip = outside - (3.0 * noise + 2.0) * range.signum();
                 let mut buffer = [0.0f64; 16];
-                let levels = &mut buffer[..(win + reach + 1) as usize];
+                let levels = &mut buffer[..(2 * win + 1) as usize];
                 for (j, l) in levels.iter_mut().enumerate() {
                     *l = sample((j as i32 - win) * out_dir);
                 }
@@ -611,7 +608,7 @@ impl CornerDetector {
                 // under noise, its noise (which carries no position) dominates the line's sum.
                 // Such lines weigh less in the fit, by how far those pixels are off against the
                 // noise.
-                let weight = if reach == win && win == 1 {
+                let weight = if win == 1 {
                     let beyond = (levels[2] - beside) / (noise + 2.0);
                     let before = (levels[0] - inside) / (noise + 2.0);
                     1.0 / (1.0 + beyond * beyond + before * before)
