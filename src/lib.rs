@@ -23,3 +23,16 @@ pub(crate) fn read_text(path: &std::path::Path, what: &str, max_bytes: u64) -> s
     }
     std::fs::read_to_string(path)
 }
+
+/// An I/O error as a user should read it: a full disk (or an exhausted quota, or a file over the
+/// file system's size limit) says so, and how to go on, instead of only the system's words.
+pub fn io_message(e: &std::io::Error) -> String {
+    use std::io::ErrorKind::{FileTooLarge, QuotaExceeded, StorageFull};
+    match e.kind() {
+        StorageFull | QuotaExceeded => {
+            format!("the disk is full ({e}): free some space, or write to another disk with --out, and run again")
+        }
+        FileTooLarge => format!("the file is larger than its file system allows ({e}): write to another disk with --out"),
+        _ => e.to_string(),
+    }
+}

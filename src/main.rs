@@ -342,15 +342,6 @@ fn overlaps(a: &Path, b: &Path) -> bool {
 }
 
 /// Empties a folder that --force allows to be replaced.
-fn clear_dir(dir: &Path) -> Result<()> {
-    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))? {
-        let path = entry?.path();
-        let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
-        removed.with_context(|| format!("cannot remove {}", path.display()))?;
-    }
-    Ok(())
-}
-
 fn is_empty_dir(dir: &Path) -> Result<bool> {
     Ok(!dir.exists()
         || std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?.next().is_none())
@@ -420,15 +411,11 @@ fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard,
     if force && Path::new(name).is_file() && overlaps(Path::new(name), &dir) {
         bail!("the sweep file {name} lies inside the output folder {}: choose another --out", dir.display());
     }
-    if force && sweep::exec::is_sweep_dir(&dir) {
-        // --force on a sweep folder starts that folder over only if it holds another sweep.
-        if sweep::exec::load_dir(&dir)
-            .map(|s| s.text != spec.text || s.base_resolved != spec.base_resolved)
-            .unwrap_or(true)
-        {
-            clear_dir(&dir)?;
-        }
-    }
+    // --force starts a sweep folder over: the new sweep runs in a hidden folder beside it and
+    // replaces the earlier results as a whole once it has finished (a forced run that stops or is
+    // killed leaves them as they were). Without it, a folder of the same sweep resumes.
+    let staged = if force && !is_empty_dir(&dir)? { Some(StagedDir::begin(&dir, true)?) } else { None };
+    let work = staged.as_ref().map_or(dir.clone(), |s| s.path().to_path_buf());
     let trials = spec.shard(shard).count();
     eprintln!(
         "sweep {}: {} cells × {} trials = {} trials{}; output {}",
@@ -446,13 +433,17 @@ fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard,
     let factory = renderer_factory();
     let (bar, tick) = sweep_progress(&spec.name);
     let options = sweep::Options { jobs, shard, progress: Some(&tick) };
-    let outcome = sweep::run(&spec, &dir, &options, &factory);
+    let outcome = sweep::run(&spec, &work, &options, &factory);
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let outcome = outcome.with_context(|| {
-        format!("the sweep stopped; finished trials are kept: rerun with --out {} to resume", dir.display())
+    let outcome = outcome.with_context(|| match &staged {
+        Some(_) => format!("the sweep stopped; the earlier results in {} are kept as they were", dir.display()),
+        None => format!("the sweep stopped; finished trials are kept: rerun with --out {} to resume", dir.display()),
     })?;
+    if let Some(staged) = staged {
+        staged.commit()?;
+    }
     let ran = outcome.ran;
     let rate = if outcome.wall_s > 0.0 { ran as f64 * 60.0 / outcome.wall_s } else { 0.0 };
     println!(
@@ -502,9 +493,12 @@ fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
                 out.display()
             );
         }
-        clear_dir(&out)?;
     }
-    let outcome = sweep::merge(dirs, &out)?;
+    // Written beside the output and put in its place once complete: a merge that fails or is
+    // killed leaves an earlier result as it was.
+    let staged = StagedDir::begin(&out, force)?;
+    let outcome = sweep::merge(dirs, staged.path())?;
+    staged.commit()?;
     println!("merged {} trials from {} folders; {} invalid", outcome.planned, dirs.len(), outcome.invalid);
     print_cells(&first, &out)?;
     println!("wrote {} (trials.csv, cells.csv, plots/)", out.display());
@@ -517,7 +511,10 @@ fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
 fn error_text(e: &anyhow::Error) -> String {
     let mut text = e.to_string();
     for cause in e.chain().skip(1) {
-        let c = cause.to_string();
+        let c = match cause.downcast_ref::<std::io::Error>() {
+            Some(io) => stereo_servo::io_message(io),
+            None => cause.to_string(),
+        };
         if !text.contains(&c) {
             text = format!("{text}: {c}");
         }

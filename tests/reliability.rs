@@ -258,7 +258,60 @@ fn output_folders_are_replaced_whole_and_locked() {
     let taken = StagedDir::begin(&target, true).expect("a stale lock is taken over");
     drop(taken);
     assert!(!lock.exists());
+    // A sweep folder and a merge's output take the same lock: a second sweep or merge writing
+    // there while the first is alive is refused, and writes nothing.
+    use stereo_servo::sim::sweep::{self, Sweep};
+    let spec = Sweep::parse(
+        "name = \"locked\"\nscenario = \"grasp-static\"\nset = [\"vision.source=\\\"ideal\\\"\", \"duration_s=0.5\"]\ntrials = 1\n",
+        "locked.toml",
+        None,
+    )
+    .unwrap();
+    let no_renderer = || -> Result<stereo_servo::render::Renderer, String> { Err("ideal features".into()) };
+    let sweep_dir = root.join("sweep");
+    let sweep_lock = root.join(".sweep.lock");
+    std::fs::write(&sweep_lock, std::os::unix::process::parent_id().to_string()).unwrap();
+    for dir in [sweep_dir.clone(), root.join(".").join("sweep"), root.join("..").join(root.file_name().unwrap()).join("sweep")] {
+        let e = sweep::run(&spec, &dir, &sweep::Options::default(), &no_renderer).unwrap_err();
+        assert!(e.to_string().contains("being written by another run"), "{}: {e}", dir.display());
+        assert!(!sweep_dir.exists(), "a refused sweep writes nothing");
+    }
+    std::fs::remove_file(&sweep_lock).unwrap();
+    sweep::run(&spec, &sweep_dir, &sweep::Options::default(), &no_renderer).unwrap();
+    assert!(!sweep_lock.exists(), "the lock goes with the sweep");
+    std::fs::write(root.join(".merged.lock"), std::os::unix::process::parent_id().to_string()).unwrap();
+    let e = sweep::merge(&[sweep_dir.clone()], &root.join("merged")).unwrap_err();
+    assert!(e.to_string().contains("being written by another run"), "{e}");
+    assert!(!root.join("merged").exists());
     std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// A full disk is reported as such, with what to do, wherever the program writes.
+#[test]
+fn a_full_disk_is_reported_as_such() {
+    // /dev/full answers every write with ENOSPC, as a full disk does.
+    let Ok(mut full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {
+        eprintln!("no /dev/full on this system: skipped");
+        return;
+    };
+    use std::io::Write;
+    let enospc = full.write_all(&[0u8; 4096]).and_then(|_| full.flush()).unwrap_err();
+    let said = stereo_servo::io_message(&enospc);
+    assert!(said.contains("the disk is full") && said.contains("--out"), "{said}");
+    for kind in [std::io::ErrorKind::StorageFull, std::io::ErrorKind::QuotaExceeded] {
+        assert!(stereo_servo::io_message(&std::io::Error::from(kind)).contains("the disk is full"));
+    }
+    assert!(stereo_servo::io_message(&std::io::Error::from(std::io::ErrorKind::FileTooLarge)).contains("larger"));
+    // Other errors keep the system's words.
+    let other = std::io::Error::from(std::io::ErrorKind::PermissionDenied);
+    assert_eq!(stereo_servo::io_message(&other), other.to_string());
+    // The run's log goes through the same words: a run whose log lands on a full disk says so.
+    let scenario = stereo_servo::sim::scenario::Scenario::load("grasp-static", &["vision.source=\"ideal\"".into(), "duration_s=0.2".into()]).unwrap();
+    let mut log = std::io::BufWriter::with_capacity(16, std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap());
+    let options = stereo_servo::sim::driver::RunOptions { log: Some(&mut log), ..Default::default() };
+    let Err(e) = stereo_servo::sim::driver::run(&scenario, None, options) else { panic!("a log on a full disk") };
+    let e = e.to_string();
+    assert!(e.contains("cannot write log.csv") && e.contains("the disk is full"), "{e}");
 }
 
 /// No input makes the program allocate or parse out of proportion to the run it describes.

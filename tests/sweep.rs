@@ -421,6 +421,56 @@ trials = 6
         .status
         .success());
     assert_eq!(text, std::fs::read_to_string(fresh.join("trials.csv")).unwrap());
+
+    // --force starts the folder over. A stale record (here: one whose success was flipped, as a
+    // record written by an older build might differ) is what a plain rerun keeps...
+    let record0 = trials.join("00000000.json");
+    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&record0).unwrap()).unwrap();
+    let success = json["success"].as_bool().unwrap();
+    json["success"] = serde_json::Value::Bool(!success);
+    let stale = serde_json::to_vec_pretty(&json).unwrap();
+    std::fs::write(&record0, &stale).unwrap();
+    let kept = sweep_cmd().output().unwrap();
+    assert!(kept.status.success());
+    assert_ne!(std::fs::read_to_string(out.join("trials.csv")).unwrap(), text, "a plain rerun resumes");
+    let stale_csv = std::fs::read_to_string(out.join("trials.csv")).unwrap();
+    // ...a forced one that is killed midway leaves the earlier results exactly as they were...
+    let hidden = || -> Vec<PathBuf> {
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(".out."))
+            .collect()
+    };
+    let mut forced = sweep_cmd()
+        .arg("--force")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let partial = dir.join(format!(".out.partial-{}", forced.id()));
+    let in_partial = || {
+        std::fs::read_dir(partial.join("trials"))
+            .map(|d| d.filter_map(Result::ok).filter(|e| e.path().extension().is_some_and(|x| x == "json")).count())
+            .unwrap_or(0)
+    };
+    let started = std::time::Instant::now();
+    while in_partial() < 3 && started.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(in_partial() < 12, "the forced run finished before the kill: make the trials longer");
+    forced.kill().unwrap();
+    forced.wait().unwrap();
+    assert_eq!(std::fs::read_to_string(out.join("trials.csv")).unwrap(), stale_csv);
+    assert_eq!(std::fs::read(&record0).unwrap(), stale);
+    assert!(!hidden().is_empty(), "the killed run leaves its lock and partial folder, hidden");
+    // ...and one run to the end replaces them as a whole: the stale record is gone, the killed
+    // run's lock and partial folder are taken over and removed.
+    let replaced = sweep_cmd().arg("--force").output().unwrap();
+    assert!(replaced.status.success(), "{}", String::from_utf8_lossy(&replaced.stderr));
+    assert_eq!(std::fs::read_to_string(out.join("trials.csv")).unwrap(), text);
+    assert_eq!(hidden(), Vec::<PathBuf>::new());
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_file(&spec);
 }

@@ -48,7 +48,7 @@ pub fn run(
     let mut frame_error: Option<String> = None;
     if let Some(log) = options.log.as_mut() {
         writeln!(log, "{}", output::csv_header())
-            .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {e}")))?;
+            .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {}", crate::io_message(&e))))?;
     }
     loop {
         let record = match &options.frames {
@@ -64,7 +64,11 @@ pub fn run(
                         Ok(())
                     };
                     if let Err(err) = save() {
-                        frame_error.get_or_insert(err.to_string());
+                        let text = match &err {
+                            image::ImageError::IoError(e) => crate::io_message(e),
+                            other => other.to_string(),
+                        };
+                        frame_error.get_or_insert(text);
                     }
                 };
                 sim.step(Some(&mut sink))?
@@ -76,7 +80,7 @@ pub fn run(
         let k = metrics.steps();
         if let Some(log) = options.log.as_mut() {
             writeln!(log, "{}", output::csv_row(&record))
-                .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {e}")))?;
+                .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {}", crate::io_message(&e))))?;
         }
         if options.keep_every > 0 && (k - 1) % options.keep_every == 0 {
             records.push(record);

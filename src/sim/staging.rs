@@ -16,24 +16,13 @@ pub enum StagingError {
     NotEmpty(PathBuf),
     #[error("output folder {dir} is being written by another run (process {pid}, lock {lock}): wait for it to finish, or choose another --out")]
     Locked { dir: PathBuf, pid: u32, lock: PathBuf },
-    #[error("{what} {path}: {error}")]
+    #[error("{what} {path}: {}", crate::io_message(error))]
     Io { what: &'static str, path: PathBuf, error: std::io::Error },
 }
 
 fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> StagingError {
     let path = path.to_path_buf();
     move |error| StagingError::Io { what, path, error }
-}
-
-/// An output folder being written: [`StagedDir::path`] is where to write, [`StagedDir::commit`]
-/// puts it in place. Dropped without a commit, it removes what it wrote and leaves the target
-/// as it was.
-#[derive(Debug)]
-pub struct StagedDir {
-    target: PathBuf,
-    partial: PathBuf,
-    lock: PathBuf,
-    committed: bool,
 }
 
 /// `<parent>/.<name>.<what>`: hidden siblings of the target, on its file system.
@@ -50,19 +39,28 @@ fn alive(pid: u32) -> bool {
     Path::new(&format!("/proc/{pid}")).exists()
 }
 
-impl StagedDir {
-    /// Takes the lock of `target` and prepares an empty folder to write into. Refused when the
-    /// target holds something and `force` is off, or when a live process holds its lock (a lock
-    /// left by a process that is gone is taken over, and its partial folder removed).
-    pub fn begin(target: &Path, force: bool) -> Result<StagedDir, StagingError> {
-        // The target's real place: `./out/../out/run` and a link to it lock the same file.
+/// A folder claimed for writing: a lock file beside it (`.<name>.lock`, holding the process id)
+/// that a second writer is refused by. A lock whose process is gone is taken over. Released on
+/// drop.
+#[derive(Debug)]
+pub struct FolderLock {
+    target: PathBuf,
+    lock: PathBuf,
+    /// The process id of a lock taken over from a process that is gone.
+    stale: Option<u32>,
+}
+
+impl FolderLock {
+    /// Claims `target` (which need not exist yet; its parent is created). However the path is
+    /// spelled (`./out/../out/run`, a link to it), the same folder takes the same lock.
+    pub fn take(target: &Path) -> Result<FolderLock, StagingError> {
         let parent = match target.parent().filter(|p| !p.as_os_str().is_empty()) {
             Some(p) => p.to_path_buf(),
             None => PathBuf::from("."),
         };
         std::fs::create_dir_all(&parent).map_err(io("cannot create output folder", &parent))?;
         let parent = parent.canonicalize().map_err(io("cannot resolve folder", &parent))?;
-        let name = target.file_name().ok_or_else(|| StagingError::Io {
+        let name = target.file_name().filter(|n| *n != "." && *n != "..").ok_or_else(|| StagingError::Io {
             what: "not a folder name",
             path: target.to_path_buf(),
             error: std::io::Error::from(std::io::ErrorKind::InvalidInput),
@@ -73,6 +71,7 @@ impl StagedDir {
         }
         let lock = sibling(&target, "lock");
         let pid = std::process::id();
+        let mut stale = None;
         loop {
             match std::fs::OpenOptions::new().write(true).create_new(true).open(&lock) {
                 Ok(mut f) => {
@@ -88,9 +87,7 @@ impl StagedDir {
                         }
                         // A stale lock (its process is gone) or an unreadable one: taken over.
                         _ => {
-                            if let Some(other) = holder {
-                                let _ = std::fs::remove_dir_all(sibling(&target, &format!("partial-{other}")));
-                            }
+                            stale = holder;
                             std::fs::remove_file(&lock).map_err(io("cannot remove the stale lock", &lock))?;
                         }
                     }
@@ -98,7 +95,45 @@ impl StagedDir {
                 Err(e) => return Err(io("cannot create lock", &lock)(e)),
             }
         }
-        let staged = StagedDir { partial: sibling(&target, &format!("partial-{pid}")), target, lock, committed: false };
+        Ok(FolderLock { target, lock, stale })
+    }
+
+    /// The folder claimed, its path resolved.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+}
+
+impl Drop for FolderLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.lock);
+    }
+}
+
+/// An output folder being written: [`StagedDir::path`] is where to write, [`StagedDir::commit`]
+/// puts it in place. Dropped without a commit, it removes what it wrote and leaves the target
+/// as it was.
+#[derive(Debug)]
+pub struct StagedDir {
+    target: PathBuf,
+    partial: PathBuf,
+    committed: bool,
+    // Dropped after the fields above are used in `drop`: the lock is held until the end.
+    _lock: FolderLock,
+}
+
+impl StagedDir {
+    /// Takes the lock of `target` and prepares an empty folder to write into. Refused when the
+    /// target holds something and `force` is off, or when a live process holds its lock (a lock
+    /// left by a process that is gone is taken over, and its partial folder removed).
+    pub fn begin(target: &Path, force: bool) -> Result<StagedDir, StagingError> {
+        let lock = FolderLock::take(target)?;
+        let target = lock.target.clone();
+        if let Some(other) = lock.stale {
+            let _ = std::fs::remove_dir_all(sibling(&target, &format!("partial-{other}")));
+        }
+        let pid = std::process::id();
+        let staged = StagedDir { partial: sibling(&target, &format!("partial-{pid}")), target, committed: false, _lock: lock };
         if staged.target.exists() {
             let non_empty =
                 std::fs::read_dir(&staged.target).map_err(io("cannot read", &staged.target))?.next().is_some();
@@ -144,6 +179,5 @@ impl Drop for StagedDir {
         if !self.committed {
             let _ = std::fs::remove_dir_all(&self.partial);
         }
-        let _ = std::fs::remove_file(&self.lock);
     }
 }

@@ -117,7 +117,7 @@ pub fn is_sweep_dir(dir: &Path) -> bool {
 
 /// Makes `dir` a folder of this sweep, or checks that it already is one.
 fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
-    std::fs::create_dir_all(dir.join(TRIALS_DIR)).map_err(|e| io_err(dir, "cannot create the sweep folder", e))?;
+    std::fs::create_dir_all(dir.join(TRIALS_DIR)).map_err(|e| io_err(dir, "cannot create the sweep folder", crate::io_message(&e)))?;
     let (spec, base) = (dir.join(SWEEP_FILE), dir.join(BASE_FILE));
     if spec.exists() {
         let same = |p: &Path, text: &str| std::fs::read_to_string(p).map(|t| t == text).unwrap_or(false);
@@ -131,8 +131,8 @@ fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
         }
         return Ok(());
     }
-    write_atomic(&spec, sweep.text.as_bytes()).map_err(|e| io_err(&spec, "cannot write", e))?;
-    write_atomic(&base, sweep.base_resolved.as_bytes()).map_err(|e| io_err(&base, "cannot write", e))?;
+    write_atomic(&spec, sweep.text.as_bytes()).map_err(|e| io_err(&spec, "cannot write", crate::io_message(&e)))?;
+    write_atomic(&base, sweep.base_resolved.as_bytes()).map_err(|e| io_err(&base, "cannot write", crate::io_message(&e)))?;
     Ok(())
 }
 
@@ -234,6 +234,8 @@ fn run_trial(
 /// Runs the trials of `options.shard` that `dir` does not hold yet, then writes the results.
 pub fn run(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFactory) -> Result<Outcome, SweepError> {
     let started = Instant::now();
+    // One writer at a time: a second sweep into the same folder is refused while this one runs.
+    let _lock = crate::sim::staging::FolderLock::take(dir)?;
     prepare(sweep, dir)?;
     let done = load_records(dir)?;
     let planned: Vec<usize> = sweep.shard(options.shard).collect();
@@ -261,7 +263,7 @@ pub fn run(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFactor
                         }
                         let path = trial_path(dir, id);
                         let json = serde_json::to_string_pretty(&record).expect("records serialize");
-                        write_atomic(&path, json.as_bytes()).map_err(|e| io_err(&path, "cannot write", e))
+                        write_atomic(&path, json.as_bytes()).map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))
                     });
                     match result {
                         Ok(()) => {
@@ -320,6 +322,7 @@ pub fn load_dir(dir: &Path) -> Result<Sweep, SweepError> {
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError> {
     let started = Instant::now();
     let first = dirs.first().ok_or_else(|| io_err(out, "nothing to merge", "name the shards' folders"))?;
+    let _lock = crate::sim::staging::FolderLock::take(out)?;
     let sweep = load_dir(first)?;
     let mut all: BTreeMap<usize, (TrialRecord, &Path)> = BTreeMap::new();
     for dir in dirs {
@@ -374,7 +377,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError> {
     for (id, record) in &records {
         let path = trial_path(out, *id);
         let json = serde_json::to_string_pretty(record).expect("records serialize");
-        write_atomic(&path, json.as_bytes()).map_err(|e| io_err(&path, "cannot write", e))?;
+        write_atomic(&path, json.as_bytes()).map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))?;
     }
     report::write(&sweep, out, &records, true)?;
     let invalid = records.values().filter(|r| r.status != "ok").count();

@@ -40,6 +40,9 @@ pub enum SweepError {
     Io { path: PathBuf, message: String },
     #[error("the renderer: {0}")]
     Render(String),
+    /// The output folder is locked by another run, or cannot be claimed.
+    #[error(transparent)]
+    Folder(#[from] crate::sim::staging::StagingError),
 }
 
 /// The file, as written.
