@@ -32,7 +32,9 @@ pub fn io_message(e: &std::io::Error) -> String {
         StorageFull | QuotaExceeded => {
             format!("the disk is full ({e}): free some space, or write to another disk with --out, and run again")
         }
-        FileTooLarge => format!("the file is larger than its file system allows ({e}): write to another disk with --out"),
+        FileTooLarge => {
+            format!("the file is larger than its file system allows ({e}): write to another disk with --out")
+        }
         _ => e.to_string(),
     }
 }

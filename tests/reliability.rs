@@ -34,6 +34,40 @@ fn non_finite_numbers_are_refused_by_key() {
     }
 }
 
+/// A value's error names the line of the file that sets it, or the `--set` that does.
+#[test]
+fn errors_name_the_line_that_sets_the_value() {
+    use stereo_servo::sim::scenario::Scenario;
+    let scenario = "name = \"lines\"\n\n[camera]\nnoise_sigma = 2.0\nfx = -5.0\n\n[cube.motion]\nkind = \"linear\"\nvelocity = [0.1, 0.0, nan]\n";
+    let e = Scenario::parse(scenario, "lines.toml", &[]).unwrap_err().to_string();
+    assert!(e.contains("lines.toml, line 9") && e.contains("cube.motion.velocity[2]"), "{e}");
+    let fixed = scenario.replace("nan", "0.0");
+    let e = Scenario::parse(&fixed, "lines.toml", &[]).unwrap_err().to_string();
+    assert!(e.contains("lines.toml, line 5") && e.contains("camera.fx"), "{e}");
+    let e = Scenario::parse(&fixed, "lines.toml", &["camera.fx=-2".into()]).unwrap_err().to_string();
+    assert!(e.contains("(--set)") && !e.contains("line 5"), "{e}");
+    let e = Scenario::parse(
+        "name = \"t\"\n[[faults.occluders]]\nstart_s = 1.0\nduration_s = inf\ncorner = 1\n",
+        "o.toml",
+        &[],
+    );
+    let e = e.unwrap_err().to_string();
+    assert!(e.contains("o.toml, line 4") && e.contains("faults.occluders[0].duration_s"), "{e}");
+    use stereo_servo::sim::sweep::Sweep;
+    for (body, line) in [
+        ("trials = 0\n", 3),
+        ("trials = 2\n[grid]\n\"camera.noise_sigma\" = [1.0, nan]\n", 5),
+        ("trials = 2\n\n[random]\n\"camera.noise_sigma\" = { uniform = [3.0, 1.0] }\n", 6),
+    ] {
+        let text = format!("name = \"s\"\nscenario = \"grasp-static\"\n{body}");
+        let e = Sweep::parse(&text, "s.toml", None).unwrap_err().to_string();
+        assert!(e.contains(&format!("s.toml, line {line}")), "{body}: {e}");
+    }
+    let urdf = "<robot name=\"r\">\n<link name=\"a\"/>\n<link name=\"b\"/>\n<joint name=\"j\" type=\"revolute\">\n<parent link=\"a\"/><child link=\"b\"/>\n<limit lower=\"-1\" upper=\"1\" velocity=\"-2\" effort=\"1\"/>\n</joint>\n</robot>";
+    let e = stereo_servo::robot::urdf::parse(urdf, "r.urdf", 1.0).err().unwrap().to_string();
+    assert!(e.contains("r.urdf, line 4") && e.contains("velocity limit -2"), "{e}");
+}
+
 #[test]
 fn lists_of_the_wrong_length_are_refused_never_truncated() {
     for (set, key, takes) in [
@@ -271,7 +305,9 @@ fn output_folders_are_replaced_whole_and_locked() {
     let sweep_dir = root.join("sweep");
     let sweep_lock = root.join(".sweep.lock");
     std::fs::write(&sweep_lock, std::os::unix::process::parent_id().to_string()).unwrap();
-    for dir in [sweep_dir.clone(), root.join(".").join("sweep"), root.join("..").join(root.file_name().unwrap()).join("sweep")] {
+    for dir in
+        [sweep_dir.clone(), root.join(".").join("sweep"), root.join("..").join(root.file_name().unwrap()).join("sweep")]
+    {
         let e = sweep::run(&spec, &dir, &sweep::Options::default(), &no_renderer).unwrap_err();
         assert!(e.to_string().contains("being written by another run"), "{}: {e}", dir.display());
         assert!(!sweep_dir.exists(), "a refused sweep writes nothing");
@@ -306,8 +342,13 @@ fn a_full_disk_is_reported_as_such() {
     let other = std::io::Error::from(std::io::ErrorKind::PermissionDenied);
     assert_eq!(stereo_servo::io_message(&other), other.to_string());
     // The run's log goes through the same words: a run whose log lands on a full disk says so.
-    let scenario = stereo_servo::sim::scenario::Scenario::load("grasp-static", &["vision.source=\"ideal\"".into(), "duration_s=0.2".into()]).unwrap();
-    let mut log = std::io::BufWriter::with_capacity(16, std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap());
+    let scenario = stereo_servo::sim::scenario::Scenario::load(
+        "grasp-static",
+        &["vision.source=\"ideal\"".into(), "duration_s=0.2".into()],
+    )
+    .unwrap();
+    let mut log =
+        std::io::BufWriter::with_capacity(16, std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap());
     let options = stereo_servo::sim::driver::RunOptions { log: Some(&mut log), ..Default::default() };
     let Err(e) = stereo_servo::sim::driver::run(&scenario, None, options) else { panic!("a log on a full disk") };
     let e = e.to_string();

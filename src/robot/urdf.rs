@@ -49,9 +49,29 @@ pub fn parse(text: &str, source: &str, acceleration_limit: f64) -> Result<Chain,
         .collect();
     let mut joints = Vec::with_capacity(robot.joints.len());
     for j in &robot.joints {
-        joints.push(joint(j, source, acceleration_limit)?);
+        // An error in a joint's values names the line of its <joint> element.
+        let located = match joint_line(text, &j.name) {
+            Some(line) => format!("{source}, line {line}"),
+            None => source.to_string(),
+        };
+        joints.push(joint(j, &located, acceleration_limit)?);
     }
     Chain::new(&robot.name, links, joints, source)
+}
+
+/// The line (from 1) of the `<joint name="NAME" …>` element in URDF text.
+fn joint_line(text: &str, name: &str) -> Option<usize> {
+    let mut from = 0;
+    while let Some(i) = text[from..].find("<joint") {
+        let start = from + i;
+        let tag_end = text[start..].find('>').map_or(text.len(), |e| start + e);
+        let tag = &text[start..tag_end];
+        if tag.contains(&format!("name=\"{name}\"")) || tag.contains(&format!("name='{name}'")) {
+            return Some(text[..start].matches('\n').count() + 1);
+        }
+        from = start + "<joint".len();
+    }
+    None
 }
 
 fn rgba(c: &[f64; 4]) -> [f32; 4] {

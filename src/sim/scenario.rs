@@ -723,8 +723,35 @@ impl Scenario {
         Self::parse_in(text, source_name, overrides, None)
     }
 
-    /// [`Scenario::parse`], with the files it names relative to `folder`.
+    /// [`Scenario::parse`], with the files it names relative to `folder`. An error in a value
+    /// names the line of `text` that sets it (or the `--set` that does).
     pub fn parse_in(
+        text: &str,
+        source_name: &str,
+        overrides: &[String],
+        folder: Option<&Path>,
+    ) -> Result<Scenario, ScenarioError> {
+        Self::parse_unlocated(text, source_name, overrides, folder).map_err(|e| match e {
+            ScenarioError::Invalid { source_name, key, value, message } => {
+                let by_override = overrides.iter().filter_map(|o| o.split_once('=')).any(|(k, _)| {
+                    let k = k.trim();
+                    key == k || key.starts_with(&format!("{k}.")) || key.starts_with(&format!("{k}["))
+                });
+                let source_name = if by_override {
+                    format!("{source_name} (--set)")
+                } else {
+                    match key_line(text, &key) {
+                        Some(line) => format!("{source_name}, line {line}"),
+                        None => source_name,
+                    }
+                };
+                ScenarioError::Invalid { source_name, key, value, message }
+            }
+            other => other,
+        })
+    }
+
+    fn parse_unlocated(
         text: &str,
         source_name: &str,
         overrides: &[String],
@@ -1006,6 +1033,29 @@ impl Scenario {
 /// Walks a scenario document as written beside the scenario as read (`read`, None where the
 /// reading has no counterpart): Err((key, value, why)) for a number that is not finite or a list
 /// of a length the key does not take.
+/// The line (from 1) of `text` that sets `key` (`a.b`, `a.b[2]`, `a[1].c`), when it is there.
+pub(crate) fn key_line(text: &str, key: &str) -> Option<usize> {
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let mut item = doc.as_item();
+    for part in key.split('.') {
+        let (name, indices) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        item = item.get(name)?;
+        for index in indices.split(['[', ']']).filter(|s| !s.is_empty()) {
+            item = item.get(index.parse::<usize>().ok()?)?;
+        }
+    }
+    let start = match item {
+        toml_edit::Item::Table(t) => t.span(),
+        toml_edit::Item::ArrayOfTables(a) => a.span(),
+        other => other.span(),
+    }?
+    .start;
+    Some(text.get(..start)?.matches('\n').count() + 1)
+}
+
 fn check_value(written: &toml::Value, read: Option<&toml::Value>, path: &str) -> Result<(), (String, String, String)> {
     let key = |k: &str| if path.is_empty() { k.to_string() } else { format!("{path}.{k}") };
     match written {

@@ -133,7 +133,8 @@ impl StagedDir {
             let _ = std::fs::remove_dir_all(sibling(&target, &format!("partial-{other}")));
         }
         let pid = std::process::id();
-        let staged = StagedDir { partial: sibling(&target, &format!("partial-{pid}")), target, committed: false, _lock: lock };
+        let staged =
+            StagedDir { partial: sibling(&target, &format!("partial-{pid}")), target, committed: false, _lock: lock };
         if staged.target.exists() {
             let non_empty =
                 std::fs::read_dir(&staged.target).map_err(io("cannot read", &staged.target))?.next().is_some();

@@ -117,7 +117,8 @@ pub fn is_sweep_dir(dir: &Path) -> bool {
 
 /// Makes `dir` a folder of this sweep, or checks that it already is one.
 fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
-    std::fs::create_dir_all(dir.join(TRIALS_DIR)).map_err(|e| io_err(dir, "cannot create the sweep folder", crate::io_message(&e)))?;
+    std::fs::create_dir_all(dir.join(TRIALS_DIR))
+        .map_err(|e| io_err(dir, "cannot create the sweep folder", crate::io_message(&e)))?;
     let (spec, base) = (dir.join(SWEEP_FILE), dir.join(BASE_FILE));
     if spec.exists() {
         let same = |p: &Path, text: &str| std::fs::read_to_string(p).map(|t| t == text).unwrap_or(false);
@@ -132,7 +133,8 @@ fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
         return Ok(());
     }
     write_atomic(&spec, sweep.text.as_bytes()).map_err(|e| io_err(&spec, "cannot write", crate::io_message(&e)))?;
-    write_atomic(&base, sweep.base_resolved.as_bytes()).map_err(|e| io_err(&base, "cannot write", crate::io_message(&e)))?;
+    write_atomic(&base, sweep.base_resolved.as_bytes())
+        .map_err(|e| io_err(&base, "cannot write", crate::io_message(&e)))?;
     Ok(())
 }
 
@@ -263,7 +265,8 @@ pub fn run(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFactor
                         }
                         let path = trial_path(dir, id);
                         let json = serde_json::to_string_pretty(&record).expect("records serialize");
-                        write_atomic(&path, json.as_bytes()).map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))
+                        write_atomic(&path, json.as_bytes())
+                            .map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))
                     });
                     match result {
                         Ok(()) => {

@@ -356,6 +356,24 @@ fn sample(rng: &mut ChaCha8Rng, draw: &Draw) -> f64 {
     }
 }
 
+/// The line of a sweep file that sets the key an error message begins with (`trials = 0: …`,
+/// `camera.noise_sigma: …`): a top-level key, or a parameter under `[grid]` or `[random]`.
+fn sweep_key_line(text: &str, message: &str) -> Option<usize> {
+    let end = message.find([':', '=']).unwrap_or(message.len());
+    let key = message[..end].trim();
+    if key.is_empty() {
+        return None;
+    }
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let root = doc.as_item();
+    let item = [root.get(key), root.get("grid").and_then(|g| g.get(key)), root.get("random").and_then(|r| r.get(key))]
+        .into_iter()
+        .flatten()
+        .next()?;
+    let start = item.span()?.start;
+    Some(text.get(..start)?.matches('\n').count() + 1)
+}
+
 impl Sweep {
     /// A built-in sweep by name, or a sweep file by path.
     pub fn load(name_or_path: &str) -> Result<Sweep, SweepError> {
@@ -384,7 +402,23 @@ impl Sweep {
         Sweep::parse_inner(text, source_name, None, Some(base_text))
     }
 
+    /// [`Sweep::parse_unlocated`], its errors naming the line that sets the key they are about.
     fn parse_inner(
+        text: &str,
+        source_name: &str,
+        folder: Option<&Path>,
+        base_text: Option<&str>,
+    ) -> Result<Sweep, SweepError> {
+        Sweep::parse_unlocated(text, source_name, folder, base_text).map_err(|e| match e {
+            SweepError::Invalid { source_name, message } => match sweep_key_line(text, &message) {
+                Some(line) => SweepError::Invalid { source_name: format!("{source_name}, line {line}"), message },
+                None => SweepError::Invalid { source_name, message },
+            },
+            other => other,
+        })
+    }
+
+    fn parse_unlocated(
         text: &str,
         source_name: &str,
         folder: Option<&Path>,
