@@ -3,14 +3,12 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand};
 use stereo_servo::render::{self, Renderer};
-use stereo_servo::servo::{ControllerKind, PredictorKind};
-use stereo_servo::sim::driver::{self, RunOptions};
+use stereo_servo::sim::jobs;
 use stereo_servo::sim::output::{metric_texts, METRICS};
 use stereo_servo::sim::scenario::{Scenario, SourceKind, DEFAULT};
-use stereo_servo::sim::staging::StagedDir;
 use stereo_servo::sim::sweep;
 
 #[derive(Parser)]
@@ -140,19 +138,6 @@ fn load(common: &Common) -> Result<Scenario> {
     Ok(scenario)
 }
 
-/// The output folder, staged: written beside its target and put in place whole when complete;
-/// never overwrites what a user has unless --force; refused while another run writes it.
-fn output_dir(common: &Common, scenario: &Scenario) -> Result<StagedDir> {
-    let dir = match &common.out {
-        Some(d) => d.clone(),
-        None => (1..10_000)
-            .map(|k| Path::new("out").join(format!("{}-{k:03}", scenario.name)))
-            .find(|p| !p.exists())
-            .context("no free output folder name under out/")?,
-    };
-    Ok(StagedDir::begin(&dir, common.force)?)
-}
-
 fn open_renderer(scenario: &Scenario, frames: bool) -> Result<Option<Renderer>> {
     if scenario.vision.source == SourceKind::Ideal && !frames {
         return Ok(None);
@@ -194,62 +179,22 @@ impl Progress {
     }
 }
 
-/// A frames run that would write more than this (before compression) says so before it starts.
-const FRAMES_WARNING_BYTES: f64 = 4e9;
-
 fn run(common: &Common, frames: bool) -> Result<()> {
     let scenario = load(common)?;
-    let staged = output_dir(common, &scenario)?;
-    let dir = staged.path().to_path_buf();
     let mut renderer = open_renderer(&scenario, frames)?;
-    let frames_dir = if frames {
-        // Before the run: what --frames will write, at most (the PNGs compress, typically 3 to 5
-        // times): two gray eye images and one RGBA overview per step.
-        let steps = (scenario.duration_s / scenario.dt).round();
-        let per_step = 2.0 * (scenario.camera.width as f64 * scenario.camera.height as f64) + 640.0 * 480.0 * 4.0;
-        let bytes = steps * per_step;
-        if bytes > FRAMES_WARNING_BYTES {
-            eprintln!(
-                "warning: --frames will write {:.0} steps of three images, up to {:.1} GB before compression, into {}; \
-                 stop with Ctrl-C if that is not what you want (the earlier results, if any, stay as they are)",
-                steps,
-                bytes / 1e9,
-                staged.target().display()
-            );
-        }
-        let d = dir.join("frames");
-        std::fs::create_dir_all(&d).with_context(|| format!("cannot create {}", d.display()))?;
-        Some(d)
-    } else {
-        None
-    };
-    let total = (scenario.duration_s / scenario.dt).round() as u64;
-    let progress = Progress::new(total, &scenario.name);
-    let mut tick = |k: usize, _n: usize| progress.tick(k);
-    // log.csv streams to a temporary file, renamed when the run is complete: an interrupted run
-    // leaves no half-written log, and a long run does not hold its log in memory.
-    let log_tmp = dir.join("log.csv.tmp");
-    let file = std::fs::File::create(&log_tmp).with_context(|| format!("cannot create {}", log_tmp.display()))?;
-    let mut log = std::io::BufWriter::new(file);
-    // Plots need no more than ~20 000 points.
-    let keep_every = (total as usize / 20_000).max(1);
-    let options = RunOptions { frames: frames_dir, progress: Some(&mut tick), log: Some(&mut log), keep_every };
-    let finished = driver::run(&scenario, renderer.as_mut(), options)?;
+    let progress = Progress::new((scenario.duration_s / scenario.dt).round() as u64, &scenario.name);
+    let mut tick = |_: &str, k: usize, _n: usize| progress.tick(k);
+    let mut warn = |w: &str| eprintln!("warning: {w}");
+    let hooks = jobs::Hooks { progress: Some(&mut tick), warn: Some(&mut warn) };
+    let result = jobs::run_into(&scenario, renderer.as_mut(), common.out.as_deref(), common.force, frames, hooks);
     progress.finish();
-    let file = log.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all().map(|_| f));
-    file.with_context(|| format!("cannot write {}", log_tmp.display()))?;
-    std::fs::rename(&log_tmp, dir.join("log.csv"))
-        .with_context(|| format!("cannot write log.csv into {}", dir.display()))?;
-    driver::write_summary(&dir, &finished.summary)
-        .with_context(|| format!("cannot write results into {}", dir.display()))?;
-    driver::write_plots(&dir, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
-    let s = &finished.summary;
+    let (folder, s) = result?;
     println!("scenario {} ({} / {}), renderer {}", s.scenario, s.controller, s.predictor, s.renderer);
     let shown: Vec<_> =
         METRICS.iter().filter(|m| !m.label.is_empty() && (scenario.fixture.is_some() || !m.assembly)).collect();
     let parts: Vec<String> = shown
         .iter()
-        .zip(metric_texts(s, shown.iter().copied()))
+        .zip(metric_texts(&s, shown.iter().copied()))
         .map(|(m, v)| match (v.as_str(), m.unit) {
             ("—", _) | (_, "") => format!("{} {v}", m.label),
             (_, unit) => format!("{} {v} {unit}", m.label),
@@ -260,91 +205,37 @@ fn run(common: &Common, frames: bool) -> Result<()> {
     for e in &s.events {
         println!("  t = {:6.2} s: {}", e.t, e.what);
     }
-    println!("wrote {}", staged.commit()?.display());
+    println!("wrote {}", folder.display());
     Ok(())
 }
-
-/// The configurations of the comparison: the paper's four (Table 1), the switched law with the
-/// paper's predictor, and the stereo and switched laws with the world-track predictor.
-pub const CONFIGURATIONS: [(ControllerKind, PredictorKind); 7] = [
-    (ControllerKind::Mono, PredictorKind::None),
-    (ControllerKind::Stereo, PredictorKind::None),
-    (ControllerKind::Mono, PredictorKind::Rls),
-    (ControllerKind::Stereo, PredictorKind::Rls),
-    (ControllerKind::Switched, PredictorKind::Rls),
-    (ControllerKind::Stereo, PredictorKind::World),
-    (ControllerKind::Switched, PredictorKind::World),
-];
 
 fn compare(common: &Common) -> Result<()> {
     let base = load(common)?;
-    let staged = output_dir(common, &base)?;
-    let dir = staged.path().to_path_buf();
     let mut renderer = open_renderer(&base, false)?;
-    let mut rows = Vec::new();
-    for (kind, predictor) in CONFIGURATIONS {
-        let mut scenario = base.clone();
-        scenario.controller.kind = kind;
-        scenario.controller.predictor = predictor;
-        let total = (scenario.duration_s / scenario.dt).round() as u64;
-        let progress = Progress::new(total, &format!("{} + {}", kind.as_str(), predictor.as_str()));
-        let mut tick = |k: usize, _n: usize| progress.tick(k);
-        let finished = driver::run(
-            &scenario,
-            renderer.as_mut(),
-            RunOptions { progress: Some(&mut tick), ..RunOptions::default() },
-        )?;
-        progress.finish();
-        let sub = dir.join(format!("{}-{}", kind.as_str(), predictor.as_str()));
-        std::fs::create_dir_all(&sub)?;
-        driver::write_outputs(&sub, &finished)?;
-        driver::write_plots(&sub, &scenario, &finished).map_err(|e| anyhow::anyhow!("cannot draw the plots: {e}"))?;
-        rows.push(finished.summary);
+    // One bar per configuration: a new one when the label changes.
+    let mut bar: Option<(String, Progress)> = None;
+    let total = (base.duration_s / base.dt).round() as u64;
+    let mut tick = |label: &str, k: usize, _n: usize| {
+        if bar.as_ref().is_none_or(|(l, _)| l != label) {
+            if let Some((_, b)) = bar.take() {
+                b.finish();
+            }
+            bar = Some((label.to_string(), Progress::new(total, label)));
+        }
+        if let Some((_, b)) = &bar {
+            b.tick(k);
+        }
+    };
+    let hooks = jobs::Hooks { progress: Some(&mut tick), warn: None };
+    let result = jobs::compare_into(&base, renderer.as_mut(), common.out.as_deref(), common.force, hooks);
+    if let Some((_, b)) = bar.take() {
+        b.finish();
     }
+    let (folder, rows) = result?;
     println!("{}", stereo_servo::sim::compare::table1(&rows));
     println!("{}", stereo_servo::sim::compare::markdown(&rows));
-    stereo_servo::sim::compare::write(&dir, &rows)?;
-    println!("wrote {}", staged.commit()?.display());
+    println!("wrote {}", folder.display());
     Ok(())
-}
-
-/// The first unused out/<stem>-NNN.
-fn numbered_dir(stem: &str) -> Result<PathBuf> {
-    (1..10_000)
-        .map(|k| Path::new("out").join(format!("{stem}-{k:03}")))
-        .find(|p| !p.exists())
-        .context("no free output folder name under out/")
-}
-
-/// Whether two paths are the same place or one lies inside the other, once links, `.` and `..`
-/// are resolved (a path that does not exist yet resolves through its nearest existing parent).
-fn overlaps(a: &Path, b: &Path) -> bool {
-    fn real(p: &Path) -> PathBuf {
-        let absolute =
-            if p.is_absolute() { p.to_path_buf() } else { std::env::current_dir().unwrap_or_default().join(p) };
-        let mut rest = Vec::new();
-        let mut cur = absolute.as_path();
-        loop {
-            if let Ok(r) = cur.canonicalize() {
-                return rest.iter().rev().fold(r, |acc: PathBuf, c: &std::ffi::OsString| acc.join(c));
-            }
-            match (cur.parent(), cur.file_name()) {
-                (Some(parent), Some(name)) => {
-                    rest.push(name.to_os_string());
-                    cur = parent;
-                }
-                _ => return absolute,
-            }
-        }
-    }
-    let (a, b) = (real(a), real(b));
-    a.starts_with(&b) || b.starts_with(&a)
-}
-
-/// Empties a folder that --force allows to be replaced.
-fn is_empty_dir(dir: &Path) -> Result<bool> {
-    Ok(!dir.exists()
-        || std::fs::read_dir(dir).with_context(|| format!("cannot read {}", dir.display()))?.next().is_none())
 }
 
 /// Opens one renderer per sweep worker; names the adapter once.
@@ -393,32 +284,9 @@ fn print_cells(spec: &sweep::Sweep, dir: &Path) -> Result<()> {
 
 fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard, force: bool) -> Result<()> {
     let spec = sweep::Sweep::load(name)?;
-    if jobs == 0 {
-        bail!("--jobs 0: give at least one worker");
-    }
-    let dir = match out {
-        Some(d) => d,
-        None => numbered_dir(&format!("sweep-{}", spec.name))?,
-    };
-    if !is_empty_dir(&dir)? && !sweep::exec::is_sweep_dir(&dir) {
-        // --force replaces a sweep's results, never a folder of something else.
-        bail!(
-            "output folder {} exists and holds something other than a sweep's results: choose another --out \
-             (--force replaces only a sweep folder)",
-            dir.display()
-        );
-    }
-    if force && Path::new(name).is_file() && overlaps(Path::new(name), &dir) {
-        bail!("the sweep file {name} lies inside the output folder {}: choose another --out", dir.display());
-    }
-    // --force starts a sweep folder over: the new sweep runs in a hidden folder beside it and
-    // replaces the earlier results as a whole once it has finished (a forced run that stops or is
-    // killed leaves them as they were). Without it, a folder of the same sweep resumes.
-    let staged = if force && !is_empty_dir(&dir)? { Some(StagedDir::begin(&dir, true)?) } else { None };
-    let work = staged.as_ref().map_or(dir.clone(), |s| s.path().to_path_buf());
     let trials = spec.shard(shard).count();
     eprintln!(
-        "sweep {}: {} cells × {} trials = {} trials{}; output {}",
+        "sweep {}: {} cells × {} trials = {} trials{}",
         spec.name,
         spec.cells.len(),
         spec.trials_per_cell,
@@ -428,22 +296,15 @@ fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard,
         } else {
             String::new()
         },
-        dir.display()
     );
     let factory = renderer_factory();
     let (bar, tick) = sweep_progress(&spec.name);
     let options = sweep::Options { jobs, shard, progress: Some(&tick) };
-    let outcome = sweep::run(&spec, &work, &options, &factory);
+    let result = jobs::sweep_into(&spec, Some(Path::new(name)), out.as_deref(), &options, force, &factory);
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let outcome = outcome.with_context(|| match &staged {
-        Some(_) => format!("the sweep stopped; the earlier results in {} are kept as they were", dir.display()),
-        None => format!("the sweep stopped; finished trials are kept: rerun with --out {} to resume", dir.display()),
-    })?;
-    if let Some(staged) = staged {
-        staged.commit()?;
-    }
+    let jobs::SweepRun { dir, outcome } = result?;
     let ran = outcome.ran;
     let rate = if outcome.wall_s > 0.0 { ran as f64 * 60.0 / outcome.wall_s } else { 0.0 };
     println!(
@@ -468,40 +329,10 @@ fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard,
 }
 
 fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
-    let first = sweep::exec::load_dir(&dirs[0])?;
-    let out = match out {
-        Some(d) => d,
-        None => numbered_dir(&format!("sweep-{}-merged", first.name))?,
-    };
-    // However the paths are spelled (./, .., links): the output is none of the inputs, holds none
-    // and lies in none.
-    if let Some(d) = dirs.iter().find(|d| overlaps(d, &out)) {
-        bail!(
-            "--out {} and the folder to merge {} are the same or one holds the other: choose a new folder",
-            out.display(),
-            d.display()
-        );
-    }
-    if !is_empty_dir(&out)? {
-        if !force {
-            bail!("output folder {} exists and is not empty: choose another --out, or pass --force to replace its contents", out.display());
-        }
-        if !sweep::exec::is_sweep_dir(&out) {
-            bail!(
-                "output folder {} holds something other than a sweep's results: choose another --out \
-                 (--force replaces only a sweep folder)",
-                out.display()
-            );
-        }
-    }
-    // Written beside the output and put in its place once complete: a merge that fails or is
-    // killed leaves an earlier result as it was.
-    let staged = StagedDir::begin(&out, force)?;
-    let outcome = sweep::merge(dirs, staged.path())?;
-    staged.commit()?;
+    let jobs::SweepRun { dir, outcome } = jobs::merge_into(dirs, out.as_deref(), force)?;
     println!("merged {} trials from {} folders; {} invalid", outcome.planned, dirs.len(), outcome.invalid);
-    print_cells(&first, &out)?;
-    println!("wrote {} (trials.csv, cells.csv, plots/)", out.display());
+    print_cells(&sweep::exec::load_dir(&dir)?, &dir)?;
+    println!("wrote {} (trials.csv, cells.csv, plots/)", dir.display());
     Ok(())
 }
 

@@ -5,6 +5,7 @@ pub mod body;
 pub mod capture;
 pub mod compare;
 pub mod driver;
+pub mod jobs;
 pub mod output;
 pub mod plan;
 pub mod plots;
