@@ -39,9 +39,35 @@ pub struct Exact {
     pub depth: [f64; POINTS],
 }
 
+/// The renderer a run draws with: lent by its caller (one renderer serves run after run), or
+/// owned by the run (a simulator that lives on its own, as the Python package's does).
+pub enum RendererRef<'r> {
+    Lent(&'r mut Renderer),
+    Owned(Box<Renderer>),
+}
+
+impl std::ops::Deref for RendererRef<'_> {
+    type Target = Renderer;
+    fn deref(&self) -> &Renderer {
+        match self {
+            RendererRef::Lent(r) => r,
+            RendererRef::Owned(r) => r,
+        }
+    }
+}
+
+impl std::ops::DerefMut for RendererRef<'_> {
+    fn deref_mut(&mut self) -> &mut Renderer {
+        match self {
+            RendererRef::Lent(r) => r,
+            RendererRef::Owned(r) => r,
+        }
+    }
+}
+
 /// Rendering, lens, noise and render-ahead for one run.
 pub struct Capture<'r> {
-    renderer: Option<&'r mut Renderer>,
+    renderer: Option<RendererRef<'r>>,
     views: Option<Views>,
     /// With a distorted lens: the pinhole camera the views render with, and the remap to the lens.
     lens: Option<(Intrinsics, Remap)>,
@@ -61,7 +87,7 @@ impl<'r> Capture<'r> {
         sc: &Scenario,
         true_rig: StereoRig,
         mount: Isometry3<f64>,
-        renderer: Option<&'r mut Renderer>,
+        renderer: Option<RendererRef<'r>>,
         images: bool,
         external_view: bool,
     ) -> Result<Capture<'r>, SimError> {
@@ -203,10 +229,18 @@ fn view_list(v: &Views, rig: &StereoRig, world_from_cameras: &Isometry3<f64>, wi
     list
 }
 
-impl Drop for Capture<'_> {
-    /// Gives the views back to the renderer, which reuses them for the next run.
-    fn drop(&mut self) {
-        if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) {
+impl Capture<'_> {
+    /// Gives the views back and returns the renderer, if the capture owned it.
+    pub fn into_owned_renderer(mut self) -> Option<Renderer> {
+        self.release();
+        match self.renderer.take() {
+            Some(RendererRef::Owned(r)) => Some(*r),
+            _ => None,
+        }
+    }
+
+    fn release(&mut self) {
+        if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), self.views.take()) {
             // A frame foreseen for a step that never came: read it back, freeing its buffers.
             if let Some((_, _, sub)) = self.speculative.take() {
                 let _ = r.collect(sub);
@@ -215,5 +249,12 @@ impl Drop for Capture<'_> {
                 r.release_view(id);
             }
         }
+    }
+}
+
+impl Drop for Capture<'_> {
+    /// Gives the views back to the renderer, which reuses them for the next run.
+    fn drop(&mut self) {
+        self.release();
     }
 }

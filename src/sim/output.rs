@@ -443,42 +443,48 @@ fn num(out: &mut String, v: f64) {
     }
 }
 
-fn pose(out: &mut String, p: Option<&Isometry3<f64>>) {
+fn pose(out: &mut Vec<f64>, p: Option<&Isometry3<f64>>) {
     match p {
         Some(p) => {
             let t = p.translation.vector;
             let q = p.rotation.quaternion();
-            for v in [t.x, t.y, t.z, q.w, q.i, q.j, q.k] {
-                num(out, v);
-            }
+            out.extend([t.x, t.y, t.z, q.w, q.i, q.j, q.k]);
         }
-        None => (0..7).for_each(|_| num(out, f64::NAN)),
+        None => out.extend([f64::NAN; 7]),
     }
+}
+
+/// The numeric columns of a log row, in [`csv_header`]'s order without `phase` and `stage`
+/// (`t` first, then `q1` on): what bindings hand out as numbers.
+pub fn row_values(r: &StepRecord) -> Vec<f64> {
+    let mut v = Vec::with_capacity(96);
+    v.push(r.t);
+    v.extend(r.q);
+    v.extend(r.dq);
+    pose(&mut v, r.world_from_flange.as_ref());
+    pose(&mut v, Some(&r.world_from_rig));
+    pose(&mut v, Some(&r.world_from_cube));
+    pose(&mut v, r.world_from_fixture.as_ref());
+    for i in 0..POINTS {
+        v.extend(r.measured[i]);
+        v.extend(r.truth[i]);
+        v.extend([r.depth[i], r.depth_true[i]]);
+    }
+    v.extend([r.err_px, r.cond]);
+    v.extend(r.twist.iter());
+    v
 }
 
 /// One row of log.csv.
 pub fn csv_row(r: &StepRecord) -> String {
     let mut s = String::with_capacity(1024);
+    let values = row_values(r);
     s.push_str(&format!("{}", r.t));
     s.push(',');
     s.push_str(r.phase.as_str());
     s.push(',');
     s.push_str(r.stage);
-    r.q.iter().for_each(|&v| num(&mut s, v));
-    r.dq.iter().for_each(|&v| num(&mut s, v));
-    pose(&mut s, r.world_from_flange.as_ref());
-    pose(&mut s, Some(&r.world_from_rig));
-    pose(&mut s, Some(&r.world_from_cube));
-    pose(&mut s, r.world_from_fixture.as_ref());
-    for i in 0..POINTS {
-        r.measured[i].iter().for_each(|&v| num(&mut s, v));
-        r.truth[i].iter().for_each(|&v| num(&mut s, v));
-        num(&mut s, r.depth[i]);
-        num(&mut s, r.depth_true[i]);
-    }
-    num(&mut s, r.err_px);
-    num(&mut s, r.cond);
-    r.twist.iter().for_each(|&v| num(&mut s, v));
+    values[1..].iter().for_each(|&v| num(&mut s, v));
     s
 }
 

@@ -7,7 +7,7 @@
 use nalgebra::{Isometry3, Vector3, Vector6};
 
 use super::body::{Body, Posture};
-use super::capture::Capture;
+use super::capture::{Capture, Exact, Frame, RendererRef};
 use super::plan::{CornerPixels, Plan};
 use super::scenario::{Scenario, SourceKind};
 use super::task::{Context, Task};
@@ -79,11 +79,45 @@ pub struct Simulator<'r> {
     task: Task,
     table: Table,
     step: usize,
+    /// The frame [`Simulator::frame_now`] captured for a step, used by that step.
+    held: Option<(usize, Frame)>,
+}
+
+impl Simulator<'static> {
+    /// [`Simulator::new`] with a renderer of its own (a simulator that lives by itself, e.g.
+    /// behind a binding to another language).
+    pub fn owning(scenario: Scenario, renderer: Option<Renderer>, external_view: bool) -> Result<Self, SimError> {
+        Self::with_renderer(scenario, renderer.map(|r| RendererRef::Owned(Box::new(r))), external_view)
+    }
+}
+
+/// The state of a run before its next step: the poses, and the exact projections of the face
+/// the cameras work on (the cube's top face; the fixture's seat in the place phases).
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    /// The step about to run, and its time (s).
+    pub step: usize,
+    pub t: f64,
+    pub phase: Phase,
+    /// The true cameras' rig frame (what log.csv writes as `rig_*`).
+    pub world_from_rig: Isometry3<f64>,
+    pub world_from_cube: Isometry3<f64>,
+    pub world_from_fixture: Option<Isometry3<f64>>,
+    /// Exact pixels (NaN outside an image or behind a camera) and depths in the true rig frame.
+    pub exact: Exact,
 }
 
 impl<'r> Simulator<'r> {
     /// Prepares a run. `renderer` is needed unless the scenario uses the ideal feature source.
     pub fn new(scenario: Scenario, renderer: Option<&'r mut Renderer>, external_view: bool) -> Result<Self, SimError> {
+        Self::with_renderer(scenario, renderer.map(RendererRef::Lent), external_view)
+    }
+
+    fn with_renderer(
+        scenario: Scenario,
+        renderer: Option<RendererRef<'r>>,
+        external_view: bool,
+    ) -> Result<Self, SimError> {
         let plan = Plan::new(&scenario)?;
         let task = Task::new(&scenario, &plan)?;
         let body = Body::new(&plan, &scenario);
@@ -91,7 +125,7 @@ impl<'r> Simulator<'r> {
         let capture = Capture::new(&scenario, plan.true_rig, plan.mount, renderer, images, external_view)?;
         let mut task = task;
         task.outcome.renderer = capture.renderer_name();
-        Ok(Simulator { scenario, plan, body, capture, task, table: Table::default(), step: 0 })
+        Ok(Simulator { scenario, plan, body, capture, task, table: Table::default(), step: 0, held: None })
     }
 
     pub fn phase(&self) -> Phase {
@@ -133,14 +167,14 @@ impl<'r> Simulator<'r> {
         (self.scenario.duration_s / self.scenario.dt).round() as usize
     }
 
-    /// Advances one control period: poses → truth → capture → measure → task → body → record.
-    /// Returns None when the run is over.
-    pub fn step(&mut self, frames: Option<FrameSink>) -> Result<Option<StepRecord>, SimError> {
-        let phase = self.task.phase();
-        if self.step >= self.steps() || phase == Phase::Done {
-            return Ok(None);
-        }
-        let (sc, plan) = (&self.scenario, &self.plan);
+    /// Whether the run is over (its duration, or the task done).
+    pub fn done(&self) -> bool {
+        self.step >= self.steps() || self.task.phase() == Phase::Done
+    }
+
+    /// The poses and exact projections before the next step.
+    pub fn snapshot(&self) -> Snapshot {
+        let (sc, plan, phase) = (&self.scenario, &self.plan, self.task.phase());
         let t = self.step as f64 * sc.dt;
         // Poses: the rig where the robot says it is, the cameras where they really are.
         let world_from_rig = self.body.world_from_rig();
@@ -153,23 +187,135 @@ impl<'r> Simulator<'r> {
             _ => (world_from_cube, sc.cube.size_m),
         };
         let exact = self.capture.exact(&world_from_cameras, &world_from_target, target_size);
-        // Capture and measure: every frame while looking (and, with --frames, always).
-        let mut measurement = StereoMeasurement::default();
-        if phase.looking() || frames.is_some() {
-            let scene = scene(sc, &self.table, t, &world_from_cube, &self.body, None);
-            let next = if self.capture.renders_ahead() { self.next_frame() } else { None };
-            let frame = self.capture.frame(self.step as u64, scene, &world_from_rig, next, frames.is_some())?;
-            let measures = phase.looking() && !sc.faults.frame_dropped(t, sc.dt);
-            let source = &mut self.task.servo_mut().source;
-            match &frame {
-                Some(f) if measures => measurement = source.measure(Some(&f.left), Some(&f.right), &exact.truth),
-                None if measures => measurement = source.measure(None, None, &exact.truth),
-                _ => {}
-            }
-            if let (Some(sink), Some(f)) = (frames, &frame) {
-                sink(self.step, &f.left, &f.right, f.external.as_ref());
+        Snapshot {
+            step: self.step,
+            t,
+            phase,
+            world_from_rig: world_from_cameras,
+            world_from_cube,
+            world_from_fixture,
+            exact,
+        }
+    }
+
+    /// The frame the next step sees (noise included; the overview too when `with_external` and
+    /// the simulator was made with the external view), rendered now and kept for that step,
+    /// which then does not render it again. None without rendered views, or when the run is over.
+    pub fn frame_now(&mut self, with_external: bool) -> Result<Option<&Frame>, SimError> {
+        if self.done() {
+            return Ok(None);
+        }
+        let fresh = match &self.held {
+            Some((k, f)) => *k != self.step || (with_external && f.external.is_none()),
+            None => true,
+        };
+        if fresh {
+            let world_from_rig = self.body.world_from_rig();
+            let frame = self.render(&world_from_rig, with_external)?;
+            self.held = frame.map(|f| (self.step, f));
+        }
+        Ok(self.held.as_ref().map(|(_, f)| f))
+    }
+
+    /// Renders the current step's scene (and submits the next one's, when render-ahead is on).
+    fn render(&mut self, world_from_rig: &Isometry3<f64>, with_external: bool) -> Result<Option<Frame>, SimError> {
+        if let Some((k, f)) = self.held.take() {
+            if k == self.step && (f.external.is_some() || !with_external) {
+                return Ok(Some(f));
             }
         }
+        let sc = &self.scenario;
+        let t = self.step as f64 * sc.dt;
+        let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, world_from_rig);
+        let scene = scene(sc, &self.table, t, &world_from_cube, &self.body, None);
+        let next = if self.capture.renders_ahead() { self.next_frame() } else { None };
+        self.capture.frame(self.step as u64, scene, world_from_rig, next, with_external)
+    }
+
+    /// Advances one control period: poses → truth → capture → measure → task → body → record.
+    /// Returns None when the run is over.
+    pub fn step(&mut self, frames: Option<FrameSink>) -> Result<Option<StepRecord>, SimError> {
+        self.advance(frames, None, None)
+    }
+
+    /// [`Simulator::step`] on features measured elsewhere (a detector of the caller's own, run
+    /// on [`Simulator::frame_now`]'s images) instead of the run's feature source: they are what
+    /// the controller sees this step (a frame the scenario drops is still dropped). Nothing is
+    /// rendered for the step unless `frames` asks for it.
+    pub fn step_given(
+        &mut self,
+        measurement: StereoMeasurement,
+        frames: Option<FrameSink>,
+    ) -> Result<Option<StepRecord>, SimError> {
+        self.advance(frames, Some(measurement), None)
+    }
+
+    /// One control period with the rig's twist given (rig frame, m/s and rad/s) instead of the
+    /// task's controller: the features are still measured (by the run's source, or `given`) and
+    /// recorded, and the twist is held within the arm's speed limits and joints' limits like any
+    /// command; the task's phases do not advance (the caller judges success).
+    pub fn step_commanded(
+        &mut self,
+        twist: Vector6<f64>,
+        given: Option<StereoMeasurement>,
+    ) -> Result<Option<StepRecord>, SimError> {
+        if twist.iter().any(|v| !v.is_finite()) {
+            return Err(SimError::Invalid(format!("the commanded twist {:?} must be finite", twist.as_slice())));
+        }
+        self.advance(None, given, Some(twist))
+    }
+
+    /// The goal pixels of the face the cameras work on now ((ul, vl, ur, vr) per corner).
+    pub fn goal_px(&self) -> CornerPixels {
+        self.task.goal_px()
+    }
+
+    /// Ends the run and gives back the renderer it owned ([`Simulator::owning`]), for the next.
+    pub fn into_renderer(self) -> Option<Renderer> {
+        let Simulator { capture, .. } = self;
+        capture.into_owned_renderer()
+    }
+
+    fn advance(
+        &mut self,
+        frames: Option<FrameSink>,
+        given: Option<StereoMeasurement>,
+        commanded: Option<Vector6<f64>>,
+    ) -> Result<Option<StepRecord>, SimError> {
+        if self.done() {
+            return Ok(None);
+        }
+        let Snapshot {
+            t, phase, world_from_rig: world_from_cameras, world_from_cube, world_from_fixture, exact, ..
+        } = self.snapshot();
+        let world_from_rig = self.body.world_from_rig();
+        // Capture and measure: every frame while looking (and, with --frames, always); with
+        // features given, only what `frames` asks for.
+        let mut measurement = StereoMeasurement::default();
+        let renders = match &given {
+            Some(_) => frames.is_some(),
+            None => phase.looking() || frames.is_some(),
+        };
+        let frame = if renders { self.render(&world_from_rig, frames.is_some())? } else { None };
+        let sc = &self.scenario;
+        let measures = phase.looking() && !sc.faults.frame_dropped(t, sc.dt);
+        match given {
+            Some(m) if measures => measurement = m,
+            Some(_) => {}
+            None if measures => {
+                let source = &mut self.task.servo_mut().source;
+                measurement = match &frame {
+                    Some(f) => source.measure(Some(&f.left), Some(&f.right), &exact.truth),
+                    None => source.measure(None, None, &exact.truth),
+                };
+            }
+            None => {}
+        }
+        if let (Some(sink), Some(f)) = (frames, &frame) {
+            sink(self.step, &f.left, &f.right, f.external.as_ref());
+        }
+        self.held = None;
+        let (sc, plan) = (&self.scenario, &self.plan);
         let measured = measured_row(&measurement);
         let err_px = feature_error(&measured, &self.task.goal_px());
         // Task: the command of the phase, and the next phase.
@@ -185,20 +331,24 @@ impl<'r> Simulator<'r> {
             err_px,
             can_grasp: self.body.can_grasp(),
         };
-        let (command, saturate) = self.task.control(&cx, &measurement);
-        let j = &sc.robot.joints;
-        let twist = if saturate {
-            joints::saturate_twist(&command.twist, j.max_linear_speed, j.max_angular_speed)
-        } else {
-            command.twist
+        let (stage, depth, cond, twist, saturate) = match commanded {
+            // A twist from outside (a learned controller): the task's phases do not advance.
+            Some(twist) => ("external", [f64::NAN; POINTS], f64::NAN, twist, true),
+            None => {
+                let (c, saturate) = self.task.control(&cx, &measurement);
+                (c.stage, c.depth, c.cond, c.twist, saturate)
+            }
         };
+        let j = &sc.robot.joints;
+        let twist =
+            if saturate { joints::saturate_twist(&twist, j.max_linear_speed, j.max_angular_speed) } else { twist };
         // Body: the command acts after the latency; the arm follows within its limits.
         let moved = self.body.advance(twist);
         self.step += 1;
         Ok(Some(StepRecord {
             t,
             phase,
-            stage: command.stage,
+            stage,
             q: moved.q,
             dq: moved.dq,
             world_from_flange: moved.world_from_flange,
@@ -207,10 +357,10 @@ impl<'r> Simulator<'r> {
             world_from_fixture,
             measured,
             truth: exact.px,
-            depth: command.depth,
+            depth,
             depth_true: exact.depth,
             err_px,
-            cond: command.cond,
+            cond,
             twist,
         }))
     }
