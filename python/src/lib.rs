@@ -1,0 +1,466 @@
+//! `stereo_servo._core`: the simulator's Rust code as a Python extension module. The Python
+//! package (`python/stereo_servo/`) wraps it: numpy arrays, keyword overrides, the Gymnasium
+//! environment. Every error of the library arrives as `stereo_servo.Error` (or its subclass
+//! `ScenarioError`) carrying the library's message.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point2, Vector6};
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+
+use stereo_servo::render::{self, Renderer};
+use stereo_servo::servo::POINTS;
+use stereo_servo::sim::jobs;
+use stereo_servo::sim::output::{self, MetricsAccumulator, Summary};
+use stereo_servo::sim::run::{Simulator as Sim, StepRecord};
+use stereo_servo::sim::scenario::{Scenario as Sc, SourceKind};
+use stereo_servo::sim::sweep;
+use stereo_servo::vision::StereoMeasurement;
+
+create_exception!(_core, Error, PyException, "An error of stereo-servo; its message says what is wrong and how to fix it.");
+create_exception!(_core, ScenarioError, Error, "A scenario or sweep that cannot be read or is not valid.");
+
+fn err(e: impl std::fmt::Display) -> PyErr {
+    Error::new_err(e.to_string())
+}
+
+fn scenario_err(e: impl std::fmt::Display) -> PyErr {
+    ScenarioError::new_err(e.to_string())
+}
+
+fn json<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
+    let text = serde_json::to_string(value).map_err(err)?;
+    py.import("json")?.call_method1("loads", (text,))
+}
+
+/// A scenario: a built-in or a file, with keys set on it.
+#[pyclass(module = "stereo_servo._core", from_py_object)]
+#[derive(Clone)]
+pub struct Scenario {
+    name_or_path: String,
+    overrides: Vec<String>,
+    inner: Sc,
+}
+
+#[pymethods]
+impl Scenario {
+    /// Loads a built-in scenario by name or a TOML file by path, with `overrides` ("KEY=VALUE",
+    /// VALUE in TOML) set on it.
+    #[staticmethod]
+    #[pyo3(signature = (name_or_path, overrides=Vec::new()))]
+    fn load(name_or_path: &str, overrides: Vec<String>) -> PyResult<Scenario> {
+        let inner = Sc::load(name_or_path, &overrides).map_err(scenario_err)?;
+        Ok(Scenario { name_or_path: name_or_path.to_string(), overrides, inner })
+    }
+
+    /// Sets KEY to VALUE (VALUE in TOML: `8`, `"stereo"`, `[0.1, 0, 0]`); the scenario is checked
+    /// again as a whole, and left unchanged when the value is refused.
+    fn set(&mut self, key: &str, value_toml: &str) -> PyResult<()> {
+        let mut overrides = self.overrides.clone();
+        overrides.push(format!("{key}={value_toml}"));
+        let seed = self.inner.seed;
+        let mut inner = Sc::load(&self.name_or_path, &overrides).map_err(scenario_err)?;
+        if key != "seed" {
+            inner.seed = seed;
+        }
+        self.inner = inner;
+        self.overrides = overrides;
+        Ok(())
+    }
+
+    /// The value of a key (`camera.noise_sigma`, `task`), as Python values.
+    fn get<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+        let table = toml::Value::try_from(&self.inner).map_err(err)?;
+        let mut v = &table;
+        for part in key.split('.') {
+            v = v.get(part).ok_or_else(|| scenario_err(format!("no key {key} in scenario {}", self.inner.name)))?;
+        }
+        json(py, v)
+    }
+
+    /// The scenario as a TOML document (every key, defaults included).
+    fn to_toml(&self) -> PyResult<String> {
+        toml::to_string(&self.inner).map_err(err)
+    }
+
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name.clone()
+    }
+
+    #[getter]
+    fn description(&self) -> String {
+        self.inner.description.clone()
+    }
+
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.inner.seed
+    }
+
+    #[setter]
+    fn set_seed(&mut self, seed: u64) {
+        self.inner.seed = seed;
+    }
+
+    /// Control period (s) and duration (s).
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.dt
+    }
+
+    #[getter]
+    fn duration_s(&self) -> f64 {
+        self.inner.duration_s
+    }
+
+    /// Image size (width, height) in pixels.
+    #[getter]
+    fn image_size(&self) -> (u32, u32) {
+        (self.inner.camera.width, self.inner.camera.height)
+    }
+
+    /// The "KEY=VALUE" overrides set so far.
+    #[getter]
+    fn overrides(&self) -> Vec<String> {
+        self.overrides.clone()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Scenario({:?}, overrides={:?})", self.name_or_path, self.overrides)
+    }
+}
+
+/// The built-in scenarios: (name, description).
+#[pyfunction]
+fn scenarios() -> Vec<(String, String)> {
+    Sc::built_ins()
+}
+
+/// The built-in sweeps: (name, description).
+#[pyfunction]
+fn sweeps() -> PyResult<Vec<(String, String)>> {
+    sweep::spec::BUILT_IN
+        .iter()
+        .map(|(name, text)| {
+            let s = sweep::Sweep::parse(text, name, None).map_err(scenario_err)?;
+            Ok((name.to_string(), s.description.clone()))
+        })
+        .collect()
+}
+
+/// The graphics adapter the renderer opens (from WGPU_BACKEND / WGPU_ADAPTER_NAME), with the
+/// install hint when there is none.
+fn open_renderer() -> PyResult<Renderer> {
+    let gpu = render::open(&render::AdapterChoice::from_env()).map_err(err)?;
+    Ok(Renderer::new(gpu))
+}
+
+fn needs_renderer(sc: &Sc, external_view: bool) -> bool {
+    sc.vision.source == SourceKind::Pixels || external_view
+}
+
+/// One run of a scenario, stepped from Python.
+#[pyclass(module = "stereo_servo._core", unsendable)]
+pub struct Simulator {
+    scenario: Sc,
+    external_view: bool,
+    sim: Option<Sim<'static>>,
+    metrics: MetricsAccumulator,
+    started: Instant,
+    adapter: String,
+}
+
+impl Simulator {
+    fn sim(&mut self) -> PyResult<&mut Sim<'static>> {
+        self.sim.as_mut().ok_or_else(|| err("the simulator has no run: call reset()"))
+    }
+
+    fn start(&mut self, renderer: Option<Renderer>) -> PyResult<()> {
+        let sim = Sim::owning(self.scenario.clone(), renderer, self.external_view).map_err(err)?;
+        self.adapter = sim.outcome().renderer.clone();
+        self.metrics = MetricsAccumulator::for_scenario(&self.scenario);
+        self.started = Instant::now();
+        self.sim = Some(sim);
+        Ok(())
+    }
+}
+
+fn measurement(features: Vec<Vec<f64>>) -> PyResult<StereoMeasurement> {
+    if features.len() != POINTS || features.iter().any(|r| r.len() != 4) {
+        return Err(err(format!(
+            "features must be {POINTS} rows of (ul, vl, ur, vr) pixels, NaN for a corner not found; got {} rows",
+            features.len()
+        )));
+    }
+    let mut m = StereoMeasurement::default();
+    for (i, row) in features.iter().enumerate() {
+        if row.iter().any(|v| v.is_infinite()) {
+            return Err(err(format!("features row {i} holds an infinite value: use NaN for a corner not found")));
+        }
+        let point = |u: f64, v: f64| (u.is_finite() && v.is_finite()).then(|| Point2::new(u, v));
+        m.left[i] = point(row[0], row[1]);
+        m.right[i] = point(row[2], row[3]);
+    }
+    Ok(m)
+}
+
+fn matrix(p: &Isometry3<f64>) -> Vec<Vec<f64>> {
+    let m = p.to_homogeneous();
+    (0..4).map(|r| (0..4).map(|c| m[(r, c)]).collect()).collect()
+}
+
+fn record_dict<'py>(py: Python<'py>, r: &StepRecord) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let header = output::csv_header();
+    let values = output::row_values(r);
+    let mut numbers = values.iter();
+    for name in header.split(',') {
+        match name {
+            "phase" => d.set_item(name, r.phase.as_str())?,
+            "stage" => d.set_item(name, r.stage)?,
+            _ => d.set_item(name, *numbers.next().expect("one value per numeric column"))?,
+        }
+    }
+    Ok(d)
+}
+
+#[pymethods]
+impl Simulator {
+    /// Prepares a run of `scenario`; the renderer opens when the scenario renders (vision.source
+    /// = "pixels") or `external_view` asks for the overview camera.
+    #[new]
+    #[pyo3(signature = (scenario, external_view=false))]
+    fn new(scenario: &Scenario, external_view: bool) -> PyResult<Simulator> {
+        let sc = scenario.inner.clone();
+        let renderer = if needs_renderer(&sc, external_view) { Some(open_renderer()?) } else { None };
+        let mut s = Simulator {
+            metrics: MetricsAccumulator::for_scenario(&sc),
+            scenario: sc,
+            external_view,
+            sim: None,
+            started: Instant::now(),
+            adapter: String::new(),
+        };
+        s.start(renderer)?;
+        Ok(s)
+    }
+
+    /// Starts the run again from its first step, with `seed` if given (the renderer is kept).
+    #[pyo3(signature = (seed=None))]
+    fn reset(&mut self, seed: Option<u64>) -> PyResult<()> {
+        if let Some(seed) = seed {
+            self.scenario.seed = seed;
+        }
+        let renderer = self.sim.take().and_then(|s| s.into_renderer());
+        self.start(renderer)
+    }
+
+    /// The frame the next step sees: (width, height, left, right, external) with the gray
+    /// images as bytes (row-major, one byte a pixel) and the overview as (width, height, RGBA
+    /// bytes) or None.
+    /// None when nothing renders (ideal features) or the run is over.
+    #[pyo3(signature = (external=false))]
+    fn render<'py>(
+        &mut self,
+        py: Python<'py>,
+        external: bool,
+    ) -> PyResult<Option<(u32, u32, Bound<'py, PyBytes>, Bound<'py, PyBytes>, Option<(u32, u32, Bound<'py, PyBytes>)>)>> {
+        if external && !self.external_view {
+            return Err(err("the overview needs Simulator(scenario, external_view=True)"));
+        }
+        let Some(f) = self.sim()?.frame_now(external).map_err(err)? else { return Ok(None) };
+        let ext = f.external.as_ref().filter(|_| external).map(|e| (e.width(), e.height(), PyBytes::new(py, e.as_raw())));
+        Ok(Some((f.left.width(), f.left.height(), PyBytes::new(py, f.left.as_raw()), PyBytes::new(py, f.right.as_raw()), ext)))
+    }
+
+    /// The state before the next step: time, phase, exact corner pixels ((ul, vl, ur, vr) per
+    /// corner, NaN where out of view), their depths in the rig frame (m), the goal pixels, and
+    /// the world-from-rig, world-from-cube (and fixture) poses as 4×4 matrices.
+    fn truth<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let sim = self.sim()?;
+        let s = sim.snapshot();
+        let d = PyDict::new(py);
+        d.set_item("step", s.step)?;
+        d.set_item("t", s.t)?;
+        d.set_item("phase", s.phase.as_str())?;
+        d.set_item("pixels", s.exact.px.iter().map(|r| r.to_vec()).collect::<Vec<_>>())?;
+        d.set_item("depths", s.exact.depth.to_vec())?;
+        d.set_item("goal_pixels", sim.goal_px().iter().map(|r| r.to_vec()).collect::<Vec<_>>())?;
+        d.set_item("world_from_rig", matrix(&s.world_from_rig))?;
+        d.set_item("world_from_cube", matrix(&s.world_from_cube))?;
+        d.set_item("world_from_fixture", s.world_from_fixture.as_ref().map(matrix))?;
+        Ok(d)
+    }
+
+    /// Runs one control step and returns its record (log.csv's columns), or None when the run is
+    /// over. `features` ((ul, vl, ur, vr) per corner, NaN where not found) replace the built-in
+    /// detector for this step; `twist` (vx, vy, vz, wx, wy, wz in the rig frame) replaces the
+    /// controller's command.
+    #[pyo3(signature = (features=None, twist=None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        features: Option<Vec<Vec<f64>>>,
+        twist: Option<Vec<f64>>,
+    ) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let given = features.map(measurement).transpose()?;
+        let twist = match twist {
+            Some(t) if t.len() == 6 => Some(Vector6::from_column_slice(&t)),
+            Some(t) => return Err(err(format!("twist must hold 6 values (vx, vy, vz, wx, wy, wz), not {}", t.len()))),
+            None => None,
+        };
+        let sim = self.sim()?;
+        let record = match (twist, given) {
+            (Some(t), given) => sim.step_commanded(t, given),
+            (None, Some(m)) => sim.step_given(m, None),
+            (None, None) => sim.step(None),
+        }
+        .map_err(err)?;
+        match record {
+            Some(r) => {
+                self.metrics.push(&r);
+                Ok(Some(record_dict(py, &r)?))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// The run's summary so far (summary.json's keys), or at its end.
+    fn summary<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let wall = self.started.elapsed().as_secs_f64();
+        let sim = self.sim.as_ref().ok_or_else(|| err("the simulator has no run: call reset()"))?;
+        let summary = Summary::new(&self.scenario, sim.outcome(), &self.metrics.metrics(), self.metrics.steps(), wall);
+        json(py, &summary)
+    }
+
+    /// The phase of the task ("servo", "approach", "grasp", …, "done").
+    #[getter]
+    fn phase(&mut self) -> PyResult<String> {
+        Ok(self.sim()?.phase().as_str().to_string())
+    }
+
+    /// Whether the run is over.
+    #[getter]
+    fn done(&mut self) -> PyResult<bool> {
+        Ok(self.sim()?.done())
+    }
+
+    /// The number of control steps the scenario's duration holds.
+    #[getter]
+    fn steps(&mut self) -> PyResult<usize> {
+        Ok(self.sim()?.steps())
+    }
+
+    /// The graphics adapter, or "none (ideal features)".
+    #[getter]
+    fn renderer(&self) -> String {
+        self.adapter.clone()
+    }
+
+    /// log.csv's column names, in order.
+    #[staticmethod]
+    fn columns() -> Vec<String> {
+        output::csv_header().split(',').map(String::from).collect()
+    }
+}
+
+/// Runs a scenario into a folder as `stereo-servo run` does; returns (folder, summary).
+#[pyfunction]
+#[pyo3(signature = (scenario, out=None, force=false, frames=false))]
+fn run<'py>(
+    py: Python<'py>,
+    scenario: &Scenario,
+    out: Option<PathBuf>,
+    force: bool,
+    frames: bool,
+) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
+    let sc = scenario.inner.clone();
+    let result = py.detach(|| -> Result<_, String> {
+        let mut renderer = if sc.vision.source == SourceKind::Pixels || frames {
+            Some(Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?))
+        } else {
+            None
+        };
+        jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, frames, jobs::Hooks::default())
+            .map_err(|e| e.to_string())
+    });
+    let (dir, summary) = result.map_err(err)?;
+    Ok((dir, json(py, &summary)?))
+}
+
+/// Runs the controller comparison as `stereo-servo compare` does; returns (folder, summaries).
+#[pyfunction]
+#[pyo3(signature = (scenario, out=None, force=false))]
+fn compare<'py>(
+    py: Python<'py>,
+    scenario: &Scenario,
+    out: Option<PathBuf>,
+    force: bool,
+) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
+    let sc = scenario.inner.clone();
+    let result = py.detach(|| -> Result<_, String> {
+        let mut renderer = if sc.vision.source == SourceKind::Pixels {
+            Some(Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?))
+        } else {
+            None
+        };
+        jobs::compare_into(&sc, renderer.as_mut(), out.as_deref(), force, jobs::Hooks::default())
+            .map_err(|e| e.to_string())
+    });
+    let (dir, rows) = result.map_err(err)?;
+    Ok((dir, json(py, &rows)?))
+}
+
+/// Runs a sweep as `stereo-servo sweep` does; returns (folder, {planned, ran, already_done,
+/// invalid, complete, wall_s}).
+#[pyfunction]
+#[pyo3(signature = (name_or_path, out=None, jobs=1, shard=(0, 1), force=false))]
+fn run_sweep<'py>(
+    py: Python<'py>,
+    name_or_path: &str,
+    out: Option<PathBuf>,
+    jobs: usize,
+    shard: (usize, usize),
+    force: bool,
+) -> PyResult<(PathBuf, Bound<'py, PyDict>)> {
+    let spec = sweep::Sweep::load(name_or_path).map_err(scenario_err)?;
+    let shard: sweep::Shard = format!("{}/{}", shard.0, shard.1).parse().map_err(err)?;
+    let path = std::path::Path::new(name_or_path).to_path_buf();
+    let result = py.detach(|| {
+        let factory = || -> Result<Renderer, String> {
+            Ok(Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?))
+        };
+        let options = sweep::Options { jobs, shard, progress: None };
+        jobs::sweep_into(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| e.to_string())
+    });
+    let run = result.map_err(err)?;
+    let o = &run.outcome;
+    let d = PyDict::new(py);
+    d.set_item("planned", o.planned)?;
+    d.set_item("ran", o.ran)?;
+    d.set_item("already_done", o.already_done)?;
+    d.set_item("invalid", o.invalid)?;
+    d.set_item("complete", o.complete)?;
+    d.set_item("wall_s", o.wall_s)?;
+    Ok((run.dir, d))
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("Error", m.py().get_type::<Error>())?;
+    m.add("ScenarioError", m.py().get_type::<ScenarioError>())?;
+    m.add_class::<Scenario>()?;
+    m.add_class::<Simulator>()?;
+    m.add_function(wrap_pyfunction!(scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(sweeps, m)?)?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(compare, m)?)?;
+    m.add_function(wrap_pyfunction!(run_sweep, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
