@@ -29,6 +29,13 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+# Mesa's Vulkan and EGL drivers complain on stderr when XDG_RUNTIME_DIR is unset (as on a
+# headless server), though off-screen rendering never needs it; the command line does the same.
+if "XDG_RUNTIME_DIR" not in os.environ:
+    import tempfile
+
+    os.environ["XDG_RUNTIME_DIR"] = tempfile.gettempdir()
+
 from . import _core
 from ._core import Error, ScenarioError
 
@@ -273,6 +280,7 @@ class SweepResult:
     already_done: int = 0
     invalid: int = 0
     complete: bool = False
+    wall_s: float = 0.0
 
 
 def run(

@@ -1,0 +1,24 @@
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="session")
+def cli():
+    """The command line built from this checkout (the test command builds it first)."""
+    exe = Path(os.environ.get("STEREO_SERVO_BIN", ROOT / "target" / "release" / "stereo-servo"))
+    if not exe.exists():
+        subprocess.run(["cargo", "build", "--release", "--bin", "stereo-servo"], cwd=ROOT, check=True)
+    assert exe.exists(), f"no stereo-servo binary at {exe}: run cargo build --release"
+
+    def run(*args, cwd=None):
+        out = subprocess.run([str(exe), *map(str, args)], cwd=cwd, capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        return out
+
+    return run

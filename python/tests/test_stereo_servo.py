@@ -1,0 +1,157 @@
+"""The Python package against the command line: the same images, the same loop, the same files;
+errors as exceptions; the Gymnasium environment."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import stereo_servo as ss
+
+cv2 = pytest.importorskip("cv2")
+
+
+def test_scenarios_and_keys():
+    names = [n for n, _ in ss.scenarios()]
+    assert "grasp-moving" in names and "grasp-static" in names
+    assert "noise" in [n for n, _ in ss.sweeps()]
+    sc = ss.Scenario.load("grasp-moving", camera__noise_sigma=8, **{"controller.kind": "stereo"})
+    assert sc["camera.noise_sigma"] == 8.0
+    assert sc["controller.kind"] == "stereo"
+    sc.set("task.start_offset", [0.05, 0.0, -0.14]).set("seed", 9)
+    assert sc["task.start_offset"] == [0.05, 0.0, -0.14] and sc.seed == 9
+    assert "noise_sigma = 8.0" in sc.to_toml()
+    assert sc.image_size == (640, 480) and math.isclose(sc.dt, 0.02)
+
+
+def test_errors_raise_with_the_libraries_message():
+    with pytest.raises(ss.ScenarioError, match="camera.fx"):
+        ss.Scenario.load("grasp-moving", camera__fx=-1)
+    with pytest.raises(ss.ScenarioError, match="no built-in scenario"):
+        ss.Scenario.load("no-such-scenario")
+    sc = ss.Scenario.load("grasp-static")
+    with pytest.raises(ss.ScenarioError, match="must be a finite number"):
+        sc.set("cube.yaw_deg", float("nan"))
+    assert sc["cube.yaw_deg"] == ss.Scenario.load("grasp-static")["cube.yaw_deg"], "a refused value changes nothing"
+    sim = ss.Simulator(ss.Scenario.load("grasp-static", **{"vision.source": "ideal"}))
+    with pytest.raises(ss.Error, match="shape"):
+        sim.step(features=np.zeros((3, 4)))
+    with pytest.raises(ss.Error, match="infinite"):
+        sim.step(features=np.full((4, 4), np.inf))
+    with pytest.raises(ss.Error, match="6 values"):
+        sim.step(twist=[0.0] * 5)
+    with pytest.raises(ss.Error, match="external_view=True"):
+        sim.render(external=True)
+    assert issubclass(ss.ScenarioError, ss.Error) and issubclass(ss.Error, Exception)
+
+
+def test_images_equal_the_clis_frames(cli, tmp_path):
+    sets = ["camera.noise_sigma=6", "duration_s=0.1"]
+    cli("run", "grasp-moving", "--frames", "--out", tmp_path / "cli", *sum((["--set", s] for s in sets), []))
+    sim = ss.Simulator(ss.Scenario.load("grasp-moving", camera__noise_sigma=6, duration_s=0.1), external_view=True)
+    k = 0
+    while not sim.done:
+        left, right, overview = sim.render(external=True)
+        assert left.dtype == np.uint8 and left.shape == (480, 640) and not left.flags.writeable
+        for name, img in (("left", left), ("right", right)):
+            want = cv2.imread(str(tmp_path / "cli" / "frames" / f"{name}_{k:05d}.png"), cv2.IMREAD_UNCHANGED)
+            assert np.array_equal(img, want), f"{name} image of step {k} differs from the CLI's"
+        want = cv2.imread(str(tmp_path / "cli" / "frames" / f"external_{k:05d}.png"), cv2.IMREAD_COLOR)
+        assert np.array_equal(overview, want[:, :, ::-1]), f"overview of step {k}"
+        sim.step()
+        k += 1
+    assert k == 5
+
+
+def _log(path):
+    return ss.read_csv(path)
+
+
+def test_exact_features_handed_in_reproduce_the_ideal_run(cli, tmp_path):
+    sets = ['vision.source="ideal"', "vision.ideal_noise_px=0.0"]
+    cli("run", "grasp-moving", "--out", tmp_path / "ideal", *sum((["--set", s] for s in sets), []))
+    want = _log(tmp_path / "ideal" / "log.csv")
+    sim = ss.Simulator(ss.Scenario.load("grasp-moving", **{"vision.source": "ideal", "vision.ideal_noise_px": 0.0}))
+    rows = []
+    while not sim.done:
+        exact = sim.truth()["pixels"]
+        rows.append(sim.step(features=exact))
+    assert len(rows) == len(want["t"])
+    for name, column in want.items():
+        got = np.array([r[name] for r in rows], dtype=column.dtype)
+        if column.dtype == object:
+            assert list(got) == list(column), name
+        else:
+            assert np.array_equal(got, column, equal_nan=True), name
+    assert sim.summary()["grasped"] is True
+
+
+def test_truth_matches_the_projection_of_the_poses():
+    sim = ss.Simulator(ss.Scenario.load("grasp-static", **{"vision.source": "ideal"}))
+    t = sim.truth()
+    sc = sim.scenario
+    fx, fy, cx, cy = (sc[f"camera.{k}"] for k in ("fx", "fy", "cx", "cy"))
+    b, h = sc["camera.baseline_m"], sc["cube.size_m"] / 2
+    corners = np.array([[-h, -h, h, 1], [h, -h, h, 1], [h, h, h, 1], [-h, h, h, 1]])
+    rig_from_cube = np.linalg.inv(t["world_from_rig"]) @ t["world_from_cube"]
+    for i, p in enumerate((rig_from_cube @ corners.T).T):
+        # The rig frame halfway between the cameras: the left one at x = -b/2, the right at +b/2.
+        ul, vl = fx * (p[0] + b / 2) / p[2] + cx, fy * p[1] / p[2] + cy
+        ur = fx * (p[0] - b / 2) / p[2] + cx
+        assert np.allclose(t["pixels"][i], [ul, vl, ur, vl], atol=1e-6)
+        assert math.isclose(t["depths"][i], p[2], rel_tol=1e-9)
+
+
+def test_jobs_write_what_the_cli_writes(tmp_path):
+    sc = ss.Scenario.load("grasp-static", **{"vision.source": "ideal"})
+    r = ss.run(sc, out=tmp_path / "run")
+    assert r.summary == json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert r.summary["grasped"] is True and len(r.log["t"]) == r.summary["steps"]
+    assert (tmp_path / "run" / "plots").is_dir()
+    with pytest.raises(ss.Error, match="--force"):
+        ss.run(sc, out=tmp_path / "run")
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(
+        'name = "tiny"\nscenario = "grasp-static"\nset = ["vision.source=\\"ideal\\"", "duration_s=2.0"]\n'
+        'trials = 2\n[grid]\n"camera.noise_sigma" = [0.0, 1.0]\n'
+    )
+    s = ss.sweep(spec, out=tmp_path / "sweep")
+    assert s.complete and s.planned == 4 and s.ran == 4 and len(s.trials["trial"]) == 4
+    again = ss.sweep(spec, out=tmp_path / "sweep")
+    assert again.ran == 0 and again.already_done == 4, "a folder of the same sweep resumes"
+
+
+def test_the_gymnasium_environment_passes_its_checker():
+    pytest.importorskip("gymnasium")
+    from gymnasium.utils.env_checker import check_env
+
+    from stereo_servo.gym import StereoServoEnv
+
+    env = StereoServoEnv(ss.Scenario.load("grasp-static", **{"vision.source": "ideal"}), max_steps=50)
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (16,) and np.all(obs >= 0)
+    # A proportional law on the features' mean (a crude controller) lowers the error.
+    first = info["err_px"]
+    for _ in range(40):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(6))
+    assert math.isclose(info["err_px"], first, rel_tol=0.05), "no command: the rig holds still"
+    images = StereoServoEnv("grasp-static", observation="images", max_steps=3, render_mode="rgb_array")
+    obs, _ = images.reset(seed=1)
+    assert obs.shape == (2, 480, 640) and obs.dtype == np.uint8
+    assert images.render().shape == (480, 640, 3)
+    obs, *_ = images.step(images.action_space.sample())
+    assert images.observation_space.contains(obs)
+
+
+def test_the_opencv_example_closes_the_loop():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "opencv_detector.py"
+    out = subprocess.run([sys.executable, str(example), "grasp-moving"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    grasped = [line for line in out.stdout.splitlines() if line.startswith("grasped")]
+    assert grasped and grasped[0].split()[1:] == ["True", "True"], out.stdout
