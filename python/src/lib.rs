@@ -21,7 +21,12 @@ use stereo_servo::sim::scenario::{Scenario as Sc, SourceKind};
 use stereo_servo::sim::sweep;
 use stereo_servo::vision::StereoMeasurement;
 
-create_exception!(_core, Error, PyException, "An error of stereo-servo; its message says what is wrong and how to fix it.");
+create_exception!(
+    _core,
+    Error,
+    PyException,
+    "An error of stereo-servo; its message says what is wrong and how to fix it."
+);
 create_exception!(_core, ScenarioError, Error, "A scenario or sweep that cannot be read or is not valid.");
 
 fn err(e: impl std::fmt::Display) -> PyErr {
@@ -269,13 +274,21 @@ impl Simulator {
         &mut self,
         py: Python<'py>,
         external: bool,
-    ) -> PyResult<Option<(u32, u32, Bound<'py, PyBytes>, Bound<'py, PyBytes>, Option<(u32, u32, Bound<'py, PyBytes>)>)>> {
+    ) -> PyResult<Option<(u32, u32, Bound<'py, PyBytes>, Bound<'py, PyBytes>, Option<(u32, u32, Bound<'py, PyBytes>)>)>>
+    {
         if external && !self.external_view {
             return Err(err("the overview needs Simulator(scenario, external_view=True)"));
         }
         let Some(f) = self.sim()?.frame_now(external).map_err(err)? else { return Ok(None) };
-        let ext = f.external.as_ref().filter(|_| external).map(|e| (e.width(), e.height(), PyBytes::new(py, e.as_raw())));
-        Ok(Some((f.left.width(), f.left.height(), PyBytes::new(py, f.left.as_raw()), PyBytes::new(py, f.right.as_raw()), ext)))
+        let ext =
+            f.external.as_ref().filter(|_| external).map(|e| (e.width(), e.height(), PyBytes::new(py, e.as_raw())));
+        Ok(Some((
+            f.left.width(),
+            f.left.height(),
+            PyBytes::new(py, f.left.as_raw()),
+            PyBytes::new(py, f.right.as_raw()),
+            ext,
+        )))
     }
 
     /// The state before the next step: time, phase, exact corner pixels ((ul, vl, ur, vr) per
