@@ -111,6 +111,9 @@ def test_jobs_write_what_the_cli_writes(tmp_path):
     assert (tmp_path / "run" / "plots").is_dir()
     with pytest.raises(ss.Error, match="--force"):
         ss.run(sc, out=tmp_path / "run")
+    c = ss.compare(ss.Scenario.load("grasp-static", **{"vision.source": "ideal", "duration_s": 3.0}), out=tmp_path / "cmp")
+    assert len(c.summaries) == 7 and c.summaries == json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    assert [s["controller"] for s in c.summaries][:2] == ["mono", "stereo"]
     spec = tmp_path / "tiny.toml"
     spec.write_text(
         'name = "tiny"\nscenario = "grasp-static"\nset = ["vision.source=\\"ideal\\"", "duration_s=2.0"]\n'

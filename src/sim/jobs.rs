@@ -135,7 +135,7 @@ pub const CONFIGURATIONS: [(ControllerKind, PredictorKind); 7] = [
 ];
 
 /// Runs `base` with each of [`CONFIGURATIONS`] into `out` (default `out/<scenario>-NNN`): one
-/// folder per configuration, and the comparison tables (`table1.md`, `comparison.csv`, …).
+/// folder per configuration (`<controller>-<predictor>/`), and `compare.csv` and `compare.json`.
 /// Returns the folder and the summaries in the order of [`CONFIGURATIONS`].
 pub fn compare_into(
     base: &Scenario,
