@@ -510,3 +510,64 @@ fn an_unmodelled_lens_widens_the_row_tolerance_and_the_servo_converges() {
     assert!(measured_three.count() > 10, "steps servoed on three corners");
     assert!(servoing > 20, "the servo went on after the first pair was dropped ({servoing} steps)");
 }
+
+/// The stepping hooks bindings use: a frame rendered ahead of its step is the one the step
+/// uses, features handed in replace the source, a commanded twist moves the rig, and colour
+/// views leave the gray images alone.
+#[test]
+fn the_stepping_hooks_change_nothing_they_should_not() {
+    use stereo_servo::sim::run::Simulator;
+    use stereo_servo::vision::StereoMeasurement;
+    let Some(mut renderer) = common::gpu::renderer() else { return };
+    let sc = Scenario::load("grasp-moving", &["duration_s=0.3".into(), "camera.noise_sigma=5".into()]).unwrap();
+    // The plain loop, and the loop that looks at each frame first (in colour from step 3 on).
+    let plain: Vec<String> = {
+        let mut sim = Simulator::new(sc.clone(), Some(&mut renderer), false).unwrap();
+        std::iter::from_fn(|| sim.step(None).unwrap()).map(|r| output::csv_row(&r)).collect()
+    };
+    let mut sim = Simulator::owning(sc.clone(), Some(renderer), false).unwrap();
+    let mut looked = Vec::new();
+    while !sim.done() {
+        if sim.snapshot().step == 3 {
+            sim.enable_color().unwrap();
+        }
+        let frame = sim.frame_now(false).unwrap().expect("a rendered scenario renders");
+        let (gray, color) = (frame.left.clone(), frame.color.clone());
+        if let Some((l, _)) = color {
+            let luma = |p: &image::Rgba<u8>| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64;
+            // Noise aside (σ = 5), the gray image is the colour one's luma.
+            let d: f64 = l.pixels().zip(gray.pixels()).map(|(c, g)| (luma(c) - g[0] as f64).abs()).sum::<f64>()
+                / gray.len() as f64;
+            assert!(d < 5.0, "mean |luma − gray| = {d}");
+        }
+        looked.push(output::csv_row(&sim.step(None).unwrap().unwrap()));
+    }
+    assert_eq!(plain, looked, "a frame looked at first is the frame the step uses");
+    // Exact features handed in reproduce the ideal source's run, row for row.
+    let ideal = Scenario::load("grasp-moving", &["vision.source=\"ideal\"".into(), "duration_s=2.0".into()]).unwrap();
+    let want: Vec<String> = {
+        let mut sim = Simulator::new(ideal.clone(), None, false).unwrap();
+        std::iter::from_fn(|| sim.step(None).unwrap()).map(|r| output::csv_row(&r)).collect()
+    };
+    let mut sim = Simulator::new(ideal.clone(), None, false).unwrap();
+    let mut got = Vec::new();
+    while !sim.done() {
+        let truth = sim.snapshot().exact.truth;
+        let m = StereoMeasurement { left: truth.left, right: truth.right, ..Default::default() };
+        got.push(output::csv_row(&sim.step_given(m, None).unwrap().unwrap()));
+    }
+    assert_eq!(want, got);
+    // A commanded twist moves the rig by about twist · dt (after the latency), within the limits.
+    let mut sim = Simulator::new(ideal, None, false).unwrap();
+    let start = sim.snapshot().world_from_rig;
+    let v = nalgebra::Vector6::new(0.02, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut last = None;
+    for _ in 0..25 {
+        last = sim.step_commanded(v, None).unwrap();
+    }
+    let r = last.unwrap();
+    assert_eq!(r.stage, "external");
+    let moved = start.inverse() * sim.snapshot().world_from_rig;
+    assert!((moved.translation.x - 0.02 * 0.02 * 24.0).abs() < 2e-3, "{:?}", moved.translation);
+    assert!(sim.step_commanded(nalgebra::Vector6::repeat(f64::NAN), None).is_err());
+}

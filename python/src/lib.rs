@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point2, Vector6};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyDict};
+use pyo3::types::{PyBytes, PyDict, PyTuple};
 
 use stereo_servo::render::{self, Renderer};
 use stereo_servo::servo::POINTS;
@@ -265,30 +265,25 @@ impl Simulator {
         self.start(renderer)
     }
 
-    /// The frame the next step sees: (width, height, left, right, external) with the gray
-    /// images as bytes (row-major, one byte a pixel) and the overview as (width, height, RGBA
-    /// bytes) or None.
-    /// None when nothing renders (ideal features) or the run is over.
-    #[pyo3(signature = (external=false))]
-    fn render<'py>(
-        &mut self,
-        py: Python<'py>,
-        external: bool,
-    ) -> PyResult<Option<(u32, u32, Bound<'py, PyBytes>, Bound<'py, PyBytes>, Option<(u32, u32, Bound<'py, PyBytes>)>)>>
-    {
+    /// The frame the next step sees: (width, height, left, right, external, color) with the
+    /// gray images as bytes (row-major, one byte a pixel), the overview as (width, height, RGBA
+    /// bytes) or None, and with `rgb` the eyes in colour as (left RGBA, right RGBA) bytes or
+    /// None. None when nothing renders (ideal features) or the run is over.
+    #[pyo3(signature = (external=false, rgb=false))]
+    fn render<'py>(&mut self, py: Python<'py>, external: bool, rgb: bool) -> PyResult<Option<Bound<'py, PyTuple>>> {
         if external && !self.external_view {
             return Err(err("the overview needs Simulator(scenario, external_view=True)"));
         }
-        let Some(f) = self.sim()?.frame_now(external).map_err(err)? else { return Ok(None) };
-        let ext =
-            f.external.as_ref().filter(|_| external).map(|e| (e.width(), e.height(), PyBytes::new(py, e.as_raw())));
-        Ok(Some((
-            f.left.width(),
-            f.left.height(),
-            PyBytes::new(py, f.left.as_raw()),
-            PyBytes::new(py, f.right.as_raw()),
-            ext,
-        )))
+        let sim = self.sim()?;
+        if rgb && !sim.color_enabled() {
+            sim.enable_color().map_err(err)?;
+        }
+        let Some(f) = sim.frame_now(external).map_err(err)? else { return Ok(None) };
+        let bytes = |b: &[u8]| PyBytes::new(py, b);
+        let ext = f.external.as_ref().filter(|_| external).map(|e| (e.width(), e.height(), bytes(e.as_raw())));
+        let color = f.color.as_ref().filter(|_| rgb).map(|(l, r)| (bytes(l.as_raw()), bytes(r.as_raw())));
+        let t = (f.left.width(), f.left.height(), bytes(f.left.as_raw()), bytes(f.right.as_raw()), ext, color);
+        Ok(Some(t.into_pyobject(py)?))
     }
 
     /// The state before the next step: time, phase, exact corner pixels ((ul, vl, ur, vr) per

@@ -166,22 +166,25 @@ class Simulator:
         """Starts the run over from its first step (with ``seed`` for the noise, if given)."""
         self._core.reset(seed)
 
-    def render(self, external: bool = False):
+    def render(self, external: bool = False, rgb: bool = False):
         """The stereo pair the next step sees, noise included: ``(left, right)`` as read-only
-        ``uint8`` arrays of shape (height, width); with ``external=True`` also the overview
-        camera's RGB image (height, width, 3) as a third element. None when nothing is rendered
-        (``vision.source = "ideal"``) or the run is over. The next step uses this same frame."""
-        got = self._core.render(external)
+        ``uint8`` arrays of shape (height, width), the next step's own frame (rendered once).
+        ``external=True`` adds the overview camera's RGB image (480, 640, 3) (the simulator must
+        be made with ``external_view=True``); ``rgb=True`` adds both eyes in colour, (height,
+        width, 3) each (the lens applied, without the sensor's noise). None when nothing is
+        rendered (``vision.source = "ideal"``) or the run is over."""
+        got = self._core.render(external, rgb)
         if got is None:
             return None
-        w, h, left, right, ext = got
-        # The bytes objects are shared with numpy, not copied.
-        pair = (np.frombuffer(left, np.uint8).reshape(h, w), np.frombuffer(right, np.uint8).reshape(h, w))
-        if not external:
-            return pair
-        ew, eh, rgba = ext
-        overview = np.frombuffer(rgba, np.uint8).reshape(eh, ew, 4)[:, :, :3]
-        return pair + (overview,)
+        w, h, left, right, ext, color = got
+        # numpy views of the bytes objects: shared, not copied.
+        out = (np.frombuffer(left, np.uint8).reshape(h, w), np.frombuffer(right, np.uint8).reshape(h, w))
+        if external:
+            ew, eh, rgba = ext
+            out += (np.frombuffer(rgba, np.uint8).reshape(eh, ew, 4)[:, :, :3],)
+        if rgb:
+            out += tuple(np.frombuffer(c, np.uint8).reshape(h, w, 4)[:, :, :3] for c in color)
+        return out
 
     def truth(self) -> Dict[str, Any]:
         """The state before the next step: ``t``, ``step``, ``phase``, ``pixels`` (4, 4) exact

@@ -52,7 +52,8 @@ def test_images_equal_the_clis_frames(cli, tmp_path):
     sim = ss.Simulator(ss.Scenario.load("grasp-moving", camera__noise_sigma=6, duration_s=0.1), external_view=True)
     k = 0
     while not sim.done:
-        left, right, overview = sim.render(external=True)
+        # Asking for the eyes in colour as well (from step 2 on) leaves the gray images alone.
+        left, right, overview, *color = sim.render(external=True, rgb=k >= 2)
         assert left.dtype == np.uint8 and left.shape == (480, 640) and not left.flags.writeable
         for name, img in (("left", left), ("right", right)):
             want = cv2.imread(str(tmp_path / "cli" / "frames" / f"{name}_{k:05d}.png"), cv2.IMREAD_UNCHANGED)
@@ -62,6 +63,16 @@ def test_images_equal_the_clis_frames(cli, tmp_path):
         sim.step()
         k += 1
     assert k == 5
+
+
+def test_color_images_are_the_gray_ones_in_colour():
+    sim = ss.Simulator(ss.Scenario.load("grasp-moving", camera__noise_sigma=0))
+    left, right, left_rgb, right_rgb = sim.render(rgb=True)
+    assert left_rgb.shape == (480, 640, 3) and left_rgb.dtype == np.uint8
+    for gray, rgb in ((left, left_rgb), (right, right_rgb)):
+        luma = rgb @ np.array([0.299, 0.587, 0.114])
+        assert np.abs(luma - gray).max() <= 1.5, "the gray image is the colour one's luma (Rec. 601)"
+    assert np.ptp(left_rgb.reshape(-1, 3).mean(axis=0)) > 1, "the colour images are not gray"
 
 
 def _log(path):

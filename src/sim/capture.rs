@@ -16,6 +16,10 @@ struct Views {
     left: ViewId,
     right: ViewId,
     external: Option<ViewId>,
+    /// Colour images of the two eyes (left, right), when asked for.
+    color: Option<(ViewId, ViewId)>,
+    /// What the eye views render with (the pinhole camera, before any lens remap).
+    eye: RenderConfig,
 }
 
 /// The views a frame renders, each with its world-from-camera pose (optical frame).
@@ -26,6 +30,9 @@ pub struct Frame {
     pub left: GrayImage,
     pub right: GrayImage,
     pub external: Option<RgbaImage>,
+    /// The eyes in colour (RGBA, the lens applied, no sensor noise), once
+    /// [`Capture::enable_color`] was called.
+    pub color: Option<(RgbaImage, RgbaImage)>,
 }
 
 /// The exact projections of a face's corners: what the vision is measured against.
@@ -108,7 +115,7 @@ impl<'r> Capture<'r> {
                 } else {
                     None
                 };
-                Some(Views { left, right, external })
+                Some(Views { left, right, external, color: None, eye: cfg })
             }
             (None, true) => return Err(SimError::Invalid("rendered features need a renderer".into())),
             _ => None,
@@ -125,6 +132,27 @@ impl<'r> Capture<'r> {
     /// Whether frames are rendered (a renderer and views to render).
     pub fn renders(&self) -> bool {
         self.views.is_some()
+    }
+
+    /// From now on every frame also renders the two eyes in colour ([`Frame::color`]). An error
+    /// without rendered views (the ideal feature source and no overview).
+    pub fn enable_color(&mut self) -> Result<(), SimError> {
+        let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), self.views.as_mut()) else {
+            return Err(SimError::Invalid(
+                "colour images need rendered frames: a renderer, and vision.source = \"pixels\"".into(),
+            ));
+        };
+        if v.color.is_none() {
+            let cfg = RenderConfig { format: PixelFormat::Rgba, ..v.eye };
+            let [left, right] = r.add_stereo_views(cfg)?;
+            v.color = Some((left, right));
+        }
+        Ok(())
+    }
+
+    /// Whether frames carry colour images of the eyes.
+    pub fn color_enabled(&self) -> bool {
+        self.views.as_ref().is_some_and(|v| v.color.is_some())
     }
 
     pub fn set_render_ahead(&mut self, on: bool) {
@@ -213,14 +241,42 @@ impl<'r> Capture<'r> {
         self.noise.apply(&mut left, width, frame_index, 0);
         self.noise.apply(&mut right, width, frame_index, 1);
         let external = v.external.filter(|_| with_external).map(|e| r.rgba_image(e));
-        Ok(Some(Frame { left, right, external }))
+        let color = v.color.map(|(l, rr)| {
+            let eye = |id: ViewId| match &self.lens {
+                Some((_, remap)) => {
+                    let c = &self.true_rig.left;
+                    remap_rgba(remap, r.pixels(id), c.width, c.height)
+                }
+                None => r.rgba_image(id),
+            };
+            (eye(l), eye(rr))
+        });
+        Ok(Some(Frame { left, right, external, color }))
     }
+}
+
+/// An RGBA pinhole image through the lens remap, channel by channel.
+fn remap_rgba(remap: &Remap, src: &[u8], width: u32, height: u32) -> RgbaImage {
+    let n = (width * height) as usize;
+    let mut out = vec![0u8; 4 * n];
+    let mut plane_out = vec![0u8; n];
+    for ch in 0..4 {
+        let plane: Vec<u8> = src.iter().skip(ch).step_by(4).copied().collect();
+        remap.apply(&plane, &mut plane_out);
+        for (o, &p) in out.iter_mut().skip(ch).step_by(4).zip(&plane_out) {
+            *o = p;
+        }
+    }
+    RgbaImage::from_raw(width, height, out).expect("sized")
 }
 
 /// The views to render with the true cameras at `world_from_cameras`.
 fn view_list(v: &Views, rig: &StereoRig, world_from_cameras: &Isometry3<f64>, with_external: bool) -> ViewList {
     let mut list =
         vec![(v.left, world_from_cameras * rig.rig_from_left()), (v.right, world_from_cameras * rig.rig_from_right())];
+    if let Some((l, r)) = v.color {
+        list.extend([(l, world_from_cameras * rig.rig_from_left()), (r, world_from_cameras * rig.rig_from_right())]);
+    }
     if let (Some(e), true) = (v.external, with_external) {
         let overview =
             super::world::look_at(&Point3::new(1.25, -1.0, 0.95), &Point3::new(0.3, 0.0, 0.2), &Vector3::z());
@@ -245,7 +301,8 @@ impl Capture<'_> {
             if let Some((_, _, sub)) = self.speculative.take() {
                 let _ = r.collect(sub);
             }
-            for id in [Some(v.left), Some(v.right), v.external].into_iter().flatten() {
+            let color = v.color.map_or([None, None], |(l, r)| [Some(l), Some(r)]);
+            for id in [Some(v.left), Some(v.right), v.external].into_iter().chain(color).flatten() {
                 r.release_view(id);
             }
         }

@@ -142,6 +142,18 @@ impl<'r> Simulator<'r> {
         &self.plan
     }
 
+    /// From now on, every frame also renders both eyes in colour ([`Frame::color`]: the lens
+    /// applied, without the sensor's noise; the gray images stay what the vision sees).
+    pub fn enable_color(&mut self) -> Result<(), SimError> {
+        self.held = None;
+        self.capture.enable_color()
+    }
+
+    /// Whether frames carry colour images of the eyes ([`Simulator::enable_color`]).
+    pub fn color_enabled(&self) -> bool {
+        self.capture.color_enabled()
+    }
+
     /// Whether each step submits the next frame before its own vision and control run (on by
     /// default). The results are the same either way; off, each frame renders only when its step
     /// needs it, which is slower wherever the renderer works beside the CPU (a GPU, or
@@ -206,7 +218,11 @@ impl<'r> Simulator<'r> {
             return Ok(None);
         }
         let fresh = match &self.held {
-            Some((k, f)) => *k != self.step || (with_external && f.external.is_none()),
+            Some((k, f)) => {
+                *k != self.step
+                    || (with_external && f.external.is_none())
+                    || (self.capture.color_enabled() && f.color.is_none())
+            }
             None => true,
         };
         if fresh {
@@ -220,7 +236,10 @@ impl<'r> Simulator<'r> {
     /// Renders the current step's scene (and submits the next one's, when render-ahead is on).
     fn render(&mut self, world_from_rig: &Isometry3<f64>, with_external: bool) -> Result<Option<Frame>, SimError> {
         if let Some((k, f)) = self.held.take() {
-            if k == self.step && (f.external.is_some() || !with_external) {
+            if k == self.step
+                && (f.external.is_some() || !with_external)
+                && (f.color.is_some() || !self.capture.color_enabled())
+            {
                 return Ok(Some(f));
             }
         }
