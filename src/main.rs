@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use stereo_servo::render::{self, Renderer};
-use stereo_servo::sim::jobs;
 use stereo_servo::sim::output::{metric_texts, METRICS};
 use stereo_servo::sim::scenario::{Scenario, SourceKind, DEFAULT};
 use stereo_servo::sim::sweep;
+use stereo_servo::sim::{eval, jobs};
 
 #[derive(Parser)]
 #[command(name = "stereo-servo", version, about = "Renderer-in-the-loop stereo visual servoing of a PILZ PRBT arm")]
@@ -46,6 +46,42 @@ enum Command {
         /// Write left, right and external PNGs of every frame into frames/.
         #[arg(long)]
         frames: bool,
+    },
+    /// Write the frames of a scenario as a dataset without closing the loop: the rig holds its
+    /// start pose while the cube follows the scenario's scripted motion.
+    Render {
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Score a detector's corners (CSV: frame,camera,corner,u,v) against a dataset; exit 2 when
+    /// a limit given here is missed.
+    Eval {
+        /// A dataset: the folder of a run written with --frames, or by `render`.
+        dataset: PathBuf,
+        /// The detections: CSV with columns frame, camera (left/right), corner (0–3), u, v
+        /// (empty or nan: not found), e.g. the dataset's own detections.csv.
+        detections: PathBuf,
+        /// Output folder (default: out/eval-<dataset folder's name>-NNN).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace the contents of an existing output folder.
+        #[arg(long)]
+        force: bool,
+        /// Largest RMS corner error allowed (px).
+        #[arg(long, value_name = "PX")]
+        max_rms: Option<f64>,
+        /// Largest 99th-percentile corner error allowed (px).
+        #[arg(long, value_name = "PX")]
+        max_p99: Option<f64>,
+        /// Largest single corner error allowed (px).
+        #[arg(long, value_name = "PX")]
+        max_error: Option<f64>,
+        /// Smallest detection rate allowed (detected visible corners / visible corners).
+        #[arg(long, value_name = "RATE")]
+        min_detection_rate: Option<f64>,
+        /// Largest false-detection rate allowed (detections of corners out of the image / all).
+        #[arg(long, value_name = "RATE")]
+        max_false_rate: Option<f64>,
     },
     /// Run the five controllers on one scenario and seed; print and write the comparison.
     Compare {
@@ -104,9 +140,31 @@ fn run_cli() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         None => {
-            run(&Common { scenario: DEFAULT.into(), out: None, force: false, seed: None, overrides: vec![] }, false)
+            let common = Common { scenario: DEFAULT.into(), out: None, force: false, seed: None, overrides: vec![] };
+            run(&common, jobs::Outputs::default())
         }
-        Some(Command::Run { common, frames }) => run(&common, frames),
+        Some(Command::Run { common, frames }) => run(&common, jobs::Outputs { frames, ..Default::default() }),
+        Some(Command::Render { common }) => run(&common, jobs::Outputs { frames: true, hold: true }),
+        Some(Command::Eval {
+            dataset,
+            detections,
+            out,
+            force,
+            max_rms,
+            max_p99,
+            max_error,
+            min_detection_rate,
+            max_false_rate,
+        }) => {
+            let limits = eval::Thresholds {
+                max_rms_px: max_rms,
+                max_p99_px: max_p99,
+                max_error_px: max_error,
+                min_detection_rate,
+                max_false_rate,
+            };
+            evaluate(&dataset, &detections, out, force, limits)
+        }
         Some(Command::Compare { common }) => compare(&common),
         Some(Command::Sweep { sweep, out, jobs, shard, force }) => {
             run_sweep(&sweep, out, jobs, shard.unwrap_or_default(), force)
@@ -179,14 +237,14 @@ impl Progress {
     }
 }
 
-fn run(common: &Common, frames: bool) -> Result<()> {
+fn run(common: &Common, outputs: jobs::Outputs) -> Result<()> {
     let scenario = load(common)?;
-    let mut renderer = open_renderer(&scenario, frames)?;
+    let mut renderer = open_renderer(&scenario, outputs.frames || outputs.hold)?;
     let progress = Progress::new((scenario.duration_s / scenario.dt).round() as u64, &scenario.name);
     let mut tick = |_: &str, k: usize, _n: usize| progress.tick(k);
     let mut warn = |w: &str| eprintln!("warning: {w}");
     let hooks = jobs::Hooks { progress: Some(&mut tick), warn: Some(&mut warn) };
-    let result = jobs::run_into(&scenario, renderer.as_mut(), common.out.as_deref(), common.force, frames, hooks);
+    let result = jobs::run_into(&scenario, renderer.as_mut(), common.out.as_deref(), common.force, outputs, hooks);
     progress.finish();
     let (folder, s) = result?;
     println!("scenario {} ({} / {}), renderer {}", s.scenario, s.controller, s.predictor, s.renderer);
@@ -206,6 +264,69 @@ fn run(common: &Common, frames: bool) -> Result<()> {
         println!("  t = {:6.2} s: {}", e.t, e.what);
     }
     println!("wrote {}", folder.display());
+    Ok(())
+}
+
+fn evaluate(
+    dataset: &Path,
+    detections: &Path,
+    out: Option<PathBuf>,
+    force: bool,
+    limits: eval::Thresholds,
+) -> Result<()> {
+    for (name, v) in [
+        ("--max-rms", limits.max_rms_px),
+        ("--max-p99", limits.max_p99_px),
+        ("--max-error", limits.max_error_px),
+        ("--min-detection-rate", limits.min_detection_rate),
+        ("--max-false-rate", limits.max_false_rate),
+    ] {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            anyhow::bail!("{name} {v}: give a non-negative number");
+        }
+    }
+    let (report, scored) = eval::evaluate(dataset, detections)?;
+    let stem = dataset.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
+    let target = match out {
+        Some(d) => d,
+        None => jobs::numbered_dir(&format!("eval-{}", stem.unwrap_or_else(|| "dataset".into())))?,
+    };
+    let staged = stereo_servo::sim::staging::StagedDir::begin(&target, force)?;
+    eval::write(staged.path(), &report, &scored)?;
+    let folder = staged.commit()?;
+    let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.4}"));
+    let e = &report.errors;
+    println!(
+        "{} frames scored ({} corner images detected of {} visible; σ = {} gray levels)",
+        report.frames_scored, report.detected_visible, report.visible, report.noise_sigma
+    );
+    println!(
+        "  error px: RMS {}, median {}, 95 % {}, 99 % {}, max {} (over {})",
+        f(e.rms_px),
+        f(e.median_px),
+        f(e.p95_px),
+        f(e.p99_px),
+        f(e.max_px),
+        e.count
+    );
+    for (phase, s) in &report.per_phase {
+        println!("  {phase}: RMS {} px over {}", f(s.rms_px), s.count);
+    }
+    println!(
+        "  detection rate {}, false-detection rate {} ({} of {})",
+        f(report.detection_rate),
+        f(report.false_detection_rate),
+        report.false_detections,
+        report.detections
+    );
+    println!("wrote {}", folder.display());
+    let missed = limits.missed(&report);
+    if !missed.is_empty() {
+        for m in &missed {
+            eprintln!("limit missed: {m}");
+        }
+        std::process::exit(2);
+    }
     Ok(())
 }
 

@@ -563,11 +563,11 @@ fn the_stepping_hooks_change_nothing_they_should_not() {
     let v = nalgebra::Vector6::new(0.02, 0.0, 0.0, 0.0, 0.0, 0.0);
     let mut last = None;
     for _ in 0..25 {
-        last = sim.step_commanded(v, None).unwrap();
+        last = sim.step_commanded(v, None, None).unwrap();
     }
     let r = last.unwrap();
     assert_eq!(r.stage, "external");
     let moved = start.inverse() * sim.snapshot().world_from_rig;
     assert!((moved.translation.x - 0.02 * 0.02 * 24.0).abs() < 2e-3, "{:?}", moved.translation);
-    assert!(sim.step_commanded(nalgebra::Vector6::repeat(f64::NAN), None).is_err());
+    assert!(sim.step_commanded(nalgebra::Vector6::repeat(f64::NAN), None, None).is_err());
 }

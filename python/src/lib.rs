@@ -324,7 +324,7 @@ impl Simulator {
         };
         let sim = self.sim()?;
         let record = match (twist, given) {
-            (Some(t), given) => sim.step_commanded(t, given),
+            (Some(t), given) => sim.step_commanded(t, given, None),
             (None, Some(m)) => sim.step_given(m, None),
             (None, None) => sim.step(None),
         }
@@ -394,7 +394,8 @@ fn run<'py>(
         } else {
             None
         };
-        jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, frames, jobs::Hooks::default())
+        let outputs = jobs::Outputs { frames, ..Default::default() };
+        jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())
             .map_err(|e| e.to_string())
     });
     let (dir, summary) = result.map_err(err)?;

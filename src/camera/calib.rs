@@ -84,3 +84,41 @@ fn matrix_data(v: &Value, key: &str, err: &dyn Fn(String) -> CameraError) -> Res
         .map(|(i, x)| x.as_f64().ok_or_else(|| err(format!("{key}.data[{i}] is not a number"))))
         .collect()
 }
+
+/// The camera as a ROS `camera_info` YAML document (`camera_calibration_parsers`' format:
+/// plumb_bob distortion, identity rectification, P = [K | 0]), which [`parse`] reads back.
+pub fn to_camera_info(c: &Intrinsics, name: &str) -> String {
+    let d = c.distortion;
+    let num = |v: f64| format!("{v:?}");
+    let k = [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0].map(num).join(", ");
+    let p = [c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0].map(num).join(", ");
+    let dist = [d.k1, d.k2, d.p1, d.p2, d.k3].map(num).join(", ");
+    format!(
+        "image_width: {}\nimage_height: {}\ncamera_name: {name}\n\
+         camera_matrix:\n  rows: 3\n  cols: 3\n  data: [{k}]\n\
+         distortion_model: plumb_bob\n\
+         distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{dist}]\n\
+         rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]\n\
+         projection_matrix:\n  rows: 3\n  cols: 4\n  data: [{p}]\n",
+        c.width, c.height
+    )
+}
+
+#[cfg(test)]
+mod writer_tests {
+    use super::*;
+
+    #[test]
+    fn a_written_camera_info_reads_back_exactly() {
+        let c = Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 601.25,
+            fy: 598.5,
+            cx: 320.125,
+            cy: 241.0,
+            distortion: Distortion { k1: -0.21, k2: 0.05, p1: 1e-4, p2: -2e-4, k3: 0.001 },
+        };
+        assert_eq!(parse(&to_camera_info(&c, "left"), "written").unwrap(), c);
+    }
+}

@@ -6,6 +6,7 @@
 //! It knows the camera model (to build SPEC §3's exact projection) and nothing of vision or
 //! control: it draws a [`Scene`] handed to it and returns pixels.
 
+pub mod depth;
 mod device;
 mod mesh;
 mod overlay;

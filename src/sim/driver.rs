@@ -4,8 +4,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use super::dataset::DatasetWriter;
 use super::output::{self, Summary};
-use super::run::{RunOutcome, SimError, Simulator, StepRecord};
+use super::run::{FrameSink, RunOutcome, SimError, Simulator, StepRecord};
 use super::scenario::Scenario;
 use crate::render::Renderer;
 
@@ -26,11 +27,14 @@ pub struct RunOptions<'a> {
     pub log: Option<&'a mut dyn std::io::Write>,
     /// Keep every k-th step in `Finished::records` (1: all; 0: none). The metrics always see all.
     pub keep_every: usize,
+    /// Hold the rig where it starts (no control): the frames follow the scenario's scripted
+    /// motions only (`stereo-servo render`).
+    pub hold: bool,
 }
 
 impl Default for RunOptions<'_> {
     fn default() -> Self {
-        RunOptions { frames: None, progress: None, log: None, keep_every: 1 }
+        RunOptions { frames: None, progress: None, log: None, keep_every: 1, hold: false }
     }
 }
 
@@ -50,7 +54,24 @@ pub fn run(
         writeln!(log, "{}", output::csv_header())
             .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {}", crate::io_message(&e))))?;
     }
+    // With frames, the run's folder becomes a dataset (the frames' folder is `<run>/frames`).
+    let mut dataset = match options.frames.as_ref().and_then(|f| f.parent()) {
+        Some(root) => Some(
+            DatasetWriter::begin(root, &sim.plan().true_rig, &sim.plan().model_rig, true)
+                .map_err(|e| SimError::Invalid(format!("cannot write the dataset: {}", crate::io_message(&e))))?,
+        ),
+        None => None,
+    };
+    let hold = options.hold;
+    let step = move |sim: &mut Simulator, frames: Option<FrameSink>| {
+        if hold {
+            sim.step_commanded(nalgebra::Vector6::zeros(), None, frames)
+        } else {
+            sim.step(frames)
+        }
+    };
     loop {
+        let before = dataset.as_ref().map(|_| (sim.snapshot(), sim.scene_now()));
         let record = match &options.frames {
             Some(dir) => {
                 let dir = dir.clone();
@@ -71,11 +92,15 @@ pub fn run(
                         frame_error.get_or_insert(text);
                     }
                 };
-                sim.step(Some(&mut sink))?
+                step(&mut sim, Some(&mut sink))?
             }
-            None => sim.step(None)?,
+            None => step(&mut sim, None)?,
         };
         let Some(record) = record else { break };
+        if let (Some(d), Some((snap, scene))) = (dataset.as_mut(), before) {
+            d.frame(snap.step, &snap, &scene, &record)
+                .map_err(|e| SimError::Invalid(format!("cannot write the dataset: {}", crate::io_message(&e))))?;
+        }
         metrics.push(&record);
         let k = metrics.steps();
         if let Some(log) = options.log.as_mut() {
@@ -93,6 +118,10 @@ pub fn run(
         }
     }
     let outcome = sim.outcome().clone();
+    if let Some(d) = dataset {
+        d.finish(scenario, &outcome.renderer)
+            .map_err(|e| SimError::Invalid(format!("cannot write the dataset: {}", crate::io_message(&e))))?;
+    }
     let summary =
         Summary::new(scenario, &outcome, &metrics.metrics(), metrics.steps(), started.elapsed().as_secs_f64());
     Ok(Finished { records, outcome, summary })

@@ -56,20 +56,32 @@ pub fn numbered_dir(stem: &str) -> Result<PathBuf, JobError> {
         .ok_or_else(|| JobError::Invalid("no free output folder name under out/: pass one (--out)".into()))
 }
 
+/// What a run writes beyond log.csv, summary.json and plots/.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Outputs {
+    /// The frames of every step, as a dataset (frames/, depth images, camera_info/, frames.csv,
+    /// corners.csv, detections.csv, dataset.json).
+    pub frames: bool,
+    /// Hold the rig where it starts, without control (`stereo-servo render`): the frames follow
+    /// the scenario's scripted motions.
+    pub hold: bool,
+}
+
 /// A frames run that would write more than this (before compression) says so before it starts.
 pub const FRAMES_WARNING_BYTES: f64 = 4e9;
 
 /// Runs `scenario` into `out` (default `out/<scenario>-NNN`): `log.csv`, `summary.json`,
-/// `plots/`, and with `frames` the images of every step in `frames/`. Returns the folder and the
-/// summary.
+/// `plots/`, and what `outputs` asks for (a hold run always writes its frames). Returns the
+/// folder and the summary.
 pub fn run_into(
     scenario: &Scenario,
     renderer: Option<&mut Renderer>,
     out: Option<&Path>,
     force: bool,
-    frames: bool,
+    outputs: Outputs,
     hooks: Hooks,
 ) -> Result<(PathBuf, Summary), JobError> {
+    let frames = outputs.frames || outputs.hold;
     let Hooks { mut progress, mut warn } = hooks;
     let target = match out {
         Some(d) => d.to_path_buf(),
@@ -111,7 +123,13 @@ pub fn run_into(
     let mut log = std::io::BufWriter::new(file);
     // Plots need no more than ~20 000 points.
     let keep_every = (total / 20_000).max(1);
-    let options = RunOptions { frames: frames_dir, progress: Some(&mut tick), log: Some(&mut log), keep_every };
+    let options = RunOptions {
+        frames: frames_dir,
+        progress: Some(&mut tick),
+        log: Some(&mut log),
+        keep_every,
+        hold: outputs.hold,
+    };
     let finished = driver::run(scenario, renderer, options)?;
     let file = log.into_inner().map_err(|e| e.into_error()).and_then(|mut f| f.flush().and(f.sync_all()));
     file.map_err(io("cannot write", &log_tmp))?;

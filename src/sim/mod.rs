@@ -4,7 +4,9 @@
 pub mod body;
 pub mod capture;
 pub mod compare;
+pub mod dataset;
 pub mod driver;
+pub mod eval;
 pub mod jobs;
 pub mod output;
 pub mod plan;

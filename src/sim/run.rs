@@ -103,6 +103,13 @@ pub struct Snapshot {
     pub world_from_rig: Isometry3<f64>,
     pub world_from_cube: Isometry3<f64>,
     pub world_from_fixture: Option<Isometry3<f64>>,
+    /// The face the cameras work on: "cube" (its top face) or "seat" (the fixture's), its
+    /// object's pose and edge (its corners are `world::face_corners(size)` in that frame).
+    pub target: &'static str,
+    pub world_from_target: Isometry3<f64>,
+    pub target_size: f64,
+    /// The true cameras' optical frames (left, right).
+    pub world_from_cameras: [Isometry3<f64>; 2],
     /// Exact pixels (NaN outside an image or behind a camera) and depths in the true rig frame.
     pub exact: Exact,
 }
@@ -194,11 +201,12 @@ impl<'r> Simulator<'r> {
         let world_from_cameras = self.capture.world_from_cameras(&world_from_rig);
         let world_from_fixture = sc.world_from_fixture(t);
         // Truth: the exact projections of the face the cameras work on (the cube, or the seat).
-        let (world_from_target, target_size) = match (&sc.fixture, world_from_fixture, phase.on_seat()) {
-            (Some(f), Some(w), true) => (w, f.size_m),
-            _ => (world_from_cube, sc.cube.size_m),
+        let (target, world_from_target, target_size) = match (&sc.fixture, world_from_fixture, phase.on_seat()) {
+            (Some(f), Some(w), true) => ("seat", w, f.size_m),
+            _ => ("cube", world_from_cube, sc.cube.size_m),
         };
         let exact = self.capture.exact(&world_from_cameras, &world_from_target, target_size);
+        let rig = &self.plan.true_rig;
         Snapshot {
             step: self.step,
             t,
@@ -206,8 +214,21 @@ impl<'r> Simulator<'r> {
             world_from_rig: world_from_cameras,
             world_from_cube,
             world_from_fixture,
+            target,
+            world_from_target,
+            target_size,
+            world_from_cameras: [world_from_cameras * rig.rig_from_left(), world_from_cameras * rig.rig_from_right()],
             exact,
         }
+    }
+
+    /// The scene the next step renders (the table, the cube, the fixture, the occluders in
+    /// force, the arm where it is).
+    pub fn scene_now(&self) -> Scene {
+        let sc = &self.scenario;
+        let t = self.step as f64 * sc.dt;
+        let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, &self.body.world_from_rig());
+        scene(sc, &self.table, t, &world_from_cube, &self.body, None)
     }
 
     /// The frame the next step sees (noise included; the overview too when `with_external` and
@@ -277,11 +298,12 @@ impl<'r> Simulator<'r> {
         &mut self,
         twist: Vector6<f64>,
         given: Option<StereoMeasurement>,
+        frames: Option<FrameSink>,
     ) -> Result<Option<StepRecord>, SimError> {
         if twist.iter().any(|v| !v.is_finite()) {
             return Err(SimError::Invalid(format!("the commanded twist {:?} must be finite", twist.as_slice())));
         }
-        self.advance(None, given, Some(twist))
+        self.advance(frames, given, Some(twist))
     }
 
     /// The goal pixels of the face the cameras work on now ((ul, vl, ur, vr) per corner).
