@@ -43,9 +43,14 @@ enum Command {
     Run {
         #[command(flatten)]
         common: Common,
-        /// Write left, right and external PNGs of every frame into frames/.
+        /// Write every frame as a dataset: frames/ (left, right, overview and depth images),
+        /// camera_info/, frames.csv, corners.csv, detections.csv and dataset.json.
         #[arg(long)]
         frames: bool,
+        /// Write the run as an animated GIF (run.gif: the overview beside both eyes, corners and
+        /// goals drawn) and a still (montage.png).
+        #[arg(long)]
+        video: bool,
     },
     /// Write the frames of a scenario as a dataset without closing the loop: the rig holds its
     /// start pose while the cube follows the scenario's scripted motion.
@@ -143,8 +148,8 @@ fn run_cli() -> Result<()> {
             let common = Common { scenario: DEFAULT.into(), out: None, force: false, seed: None, overrides: vec![] };
             run(&common, jobs::Outputs::default())
         }
-        Some(Command::Run { common, frames }) => run(&common, jobs::Outputs { frames, ..Default::default() }),
-        Some(Command::Render { common }) => run(&common, jobs::Outputs { frames: true, hold: true }),
+        Some(Command::Run { common, frames, video }) => run(&common, jobs::Outputs { frames, video, hold: false }),
+        Some(Command::Render { common }) => run(&common, jobs::Outputs { frames: true, hold: true, video: false }),
         Some(Command::Eval {
             dataset,
             detections,
@@ -239,7 +244,7 @@ impl Progress {
 
 fn run(common: &Common, outputs: jobs::Outputs) -> Result<()> {
     let scenario = load(common)?;
-    let mut renderer = open_renderer(&scenario, outputs.frames || outputs.hold)?;
+    let mut renderer = open_renderer(&scenario, outputs.frames || outputs.hold || outputs.video)?;
     let progress = Progress::new((scenario.duration_s / scenario.dt).round() as u64, &scenario.name);
     let mut tick = |_: &str, k: usize, _n: usize| progress.tick(k);
     let mut warn = |w: &str| eprintln!("warning: {w}");

@@ -314,3 +314,25 @@ fn render_holds_the_rig_and_datasets_repeat_byte_for_byte() {
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }
+
+#[test]
+fn a_run_to_watch_is_an_animation_and_a_montage() {
+    if common::gpu::renderer().is_none() {
+        return;
+    }
+    use image::AnimationDecoder;
+    let dir = temp("video");
+    let o = cli(&["run", "grasp-moving", "--video", "--set", "duration_s=1.0", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let file = std::io::BufReader::new(std::fs::File::open(dir.join("run.gif")).unwrap());
+    let frames = image::codecs::gif::GifDecoder::new(file).unwrap().into_frames().collect_frames().unwrap();
+    // 50 steps at 10 frames a second of 50 Hz control: every 5th step.
+    assert_eq!(frames.len(), 10);
+    let first = frames[0].buffer();
+    // The overview (320 wide) beside both eyes (320 each), under a 28-pixel strip of text.
+    assert_eq!(first.dimensions(), (960, 268));
+    assert_eq!(frames[0].delay().numer_denom_ms(), (100, 1));
+    let montage = image::open(dir.join("montage.png")).unwrap();
+    assert_eq!(montage.width(), 1920, "two panels a row");
+    let _ = std::fs::remove_dir_all(&dir);
+}

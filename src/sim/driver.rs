@@ -30,11 +30,13 @@ pub struct RunOptions<'a> {
     /// Hold the rig where it starts (no control): the frames follow the scenario's scripted
     /// motions only (`stereo-servo render`).
     pub hold: bool,
+    /// Write the run as an animation (`run.gif`) and a still (`montage.png`) into this folder.
+    pub video: Option<PathBuf>,
 }
 
 impl Default for RunOptions<'_> {
     fn default() -> Self {
-        RunOptions { frames: None, progress: None, log: None, keep_every: 1, hold: false }
+        RunOptions { frames: None, progress: None, log: None, keep_every: 1, hold: false, video: None }
     }
 }
 
@@ -45,7 +47,8 @@ pub fn run(
     mut options: RunOptions,
 ) -> Result<Finished, SimError> {
     let started = Instant::now();
-    let mut sim = Simulator::new(scenario.clone(), renderer, options.frames.is_some())?;
+    let images = options.frames.is_some() || options.video.is_some();
+    let mut sim = Simulator::new(scenario.clone(), renderer, images)?;
     let total = sim.steps();
     let mut records = Vec::with_capacity(if options.keep_every == 0 { 0 } else { total / options.keep_every + 1 });
     let mut metrics = output::MetricsAccumulator::for_scenario(scenario);
@@ -70,33 +73,50 @@ pub fn run(
             sim.step(frames)
         }
     };
+    let mut video = match &options.video {
+        Some(dir) => Some(
+            super::video::VideoWriter::begin(&dir.join("run.gif"), scenario.dt)
+                .map_err(|e| SimError::Invalid(format!("cannot write run.gif: {}", crate::io_message(&e))))?,
+        ),
+        None => None,
+    };
     loop {
         let before = dataset.as_ref().map(|_| (sim.snapshot(), sim.scene_now()));
-        let record = match &options.frames {
-            Some(dir) => {
-                let dir = dir.clone();
-                let mut sink = |k: usize, l: &image::GrayImage, r: &image::GrayImage, e: Option<&image::RgbaImage>| {
-                    let save = || -> Result<(), image::ImageError> {
-                        l.save(dir.join(format!("left_{k:05}.png")))?;
-                        r.save(dir.join(format!("right_{k:05}.png")))?;
-                        if let Some(e) = e {
-                            e.save(dir.join(format!("external_{k:05}.png")))?;
-                        }
-                        Ok(())
-                    };
-                    if let Err(err) = save() {
-                        let text = match &err {
-                            image::ImageError::IoError(e) => crate::io_message(e),
-                            other => other.to_string(),
-                        };
-                        frame_error.get_or_insert(text);
+        let goal = sim.goal_px();
+        let mut kept = None;
+        let record = if images {
+            let dir = options.frames.clone();
+            let keep = video.is_some();
+            let mut sink = |k: usize, l: &image::GrayImage, r: &image::GrayImage, e: Option<&image::RgbaImage>| {
+                if keep {
+                    kept = Some((l.clone(), r.clone(), e.cloned()));
+                }
+                let Some(dir) = &dir else { return };
+                let save = || -> Result<(), image::ImageError> {
+                    l.save(dir.join(format!("left_{k:05}.png")))?;
+                    r.save(dir.join(format!("right_{k:05}.png")))?;
+                    if let Some(e) = e {
+                        e.save(dir.join(format!("external_{k:05}.png")))?;
                     }
+                    Ok(())
                 };
-                step(&mut sim, Some(&mut sink))?
-            }
-            None => step(&mut sim, None)?,
+                if let Err(err) = save() {
+                    let text = match &err {
+                        image::ImageError::IoError(e) => crate::io_message(e),
+                        other => other.to_string(),
+                    };
+                    frame_error.get_or_insert(text);
+                }
+            };
+            step(&mut sim, Some(&mut sink))?
+        } else {
+            step(&mut sim, None)?
         };
         let Some(record) = record else { break };
+        if let (Some(v), Some((l, r, Some(e)))) = (video.as_mut(), kept.take()) {
+            v.push(metrics.steps(), (&l, &r), &e, &record, &goal)
+                .map_err(|e| SimError::Invalid(format!("cannot write run.gif: {}", crate::io_message(&e))))?;
+        }
         if let (Some(d), Some((snap, scene))) = (dataset.as_mut(), before) {
             d.frame(snap.step, &snap, &scene, &record)
                 .map_err(|e| SimError::Invalid(format!("cannot write the dataset: {}", crate::io_message(&e))))?;
@@ -118,6 +138,10 @@ pub fn run(
         }
     }
     let outcome = sim.outcome().clone();
+    if let (Some(v), Some(dir)) = (video, &options.video) {
+        v.finish(&dir.join("montage.png"))
+            .map_err(|e| SimError::Invalid(format!("cannot write montage.png: {}", crate::io_message(&e))))?;
+    }
     if let Some(d) = dataset {
         d.finish(scenario, &outcome.renderer)
             .map_err(|e| SimError::Invalid(format!("cannot write the dataset: {}", crate::io_message(&e))))?;

@@ -65,6 +65,8 @@ pub struct Outputs {
     /// Hold the rig where it starts, without control (`stereo-servo render`): the frames follow
     /// the scenario's scripted motions.
     pub hold: bool,
+    /// The run as an animation (`run.gif`) and a still (`montage.png`).
+    pub video: bool,
 }
 
 /// A frames run that would write more than this (before compression) says so before it starts.
@@ -129,6 +131,7 @@ pub fn run_into(
         log: Some(&mut log),
         keep_every,
         hold: outputs.hold,
+        video: outputs.video.then(|| dir.clone()),
     };
     let finished = driver::run(scenario, renderer, options)?;
     let file = log.into_inner().map_err(|e| e.into_error()).and_then(|mut f| f.flush().and(f.sync_all()));

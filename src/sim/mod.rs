@@ -17,4 +17,5 @@ pub mod staging;
 pub mod sweep;
 pub mod task;
 pub mod track;
+pub mod video;
 pub mod world;
