@@ -336,3 +336,80 @@ fn a_run_to_watch_is_an_animation_and_a_montage() {
     assert_eq!(montage.width(), 1920, "two panels a row");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The dataset of a short scenario, checked in (`tests/data/dataset-grasp-static`: three frames
+/// of grasp-static at σ = 4, without the depth and overview images): the built-in detector must
+/// find its corners as it did when the dataset was written (`detect.csv`, a regression
+/// reference) and within 0.15 px of the truth; and on lavapipe the images render again byte for
+/// byte, so the reference stays what the renderer makes.
+#[test]
+fn the_checked_in_dataset_is_the_vision_stages_reference() {
+    use stereo_servo::vision::{CornerDetector, DetectorConfig};
+    let root = common::data("dataset-grasp-static");
+    let truth = csv(&root.join("corners.csv"));
+    let mut found = String::from("frame,camera,corner,u,v\n");
+    let mut worst: f64 = 0.0;
+    for k in 0..3 {
+        for cam in ["left", "right"] {
+            let img = image::open(root.join(format!("frames/{cam}_{k:05}.png"))).unwrap().into_luma8();
+            let quad = CornerDetector::new(DetectorConfig::default()).detect(&img).expect("the face is found");
+            for (i, p) in quad.corners.iter().enumerate() {
+                let t = truth
+                    .iter()
+                    .find(|r| r["frame"] == k.to_string() && r["camera"] == cam && r["corner"] == i.to_string())
+                    .unwrap();
+                worst = worst.max((p.x - f(t, "u")).hypot(p.y - f(t, "v")));
+                found.push_str(&format!("{k},{cam},{i},{},{}\n", p.x, p.y));
+            }
+        }
+    }
+    assert!(worst < 0.15, "the detector is {worst} px from the truth");
+    let reference = root.join("detect.csv");
+    if std::env::var("STEREO_SERVO_UPDATE_REFERENCES").is_ok_and(|v| v == "1") {
+        std::fs::write(&reference, &found).unwrap();
+    }
+    let want = csv(&reference);
+    let got: Vec<BTreeMap<String, String>> = {
+        let p = temp("detect.csv");
+        std::fs::write(&p, &found).unwrap();
+        let rows = csv(&p);
+        let _ = std::fs::remove_file(&p);
+        rows
+    };
+    assert_eq!(want.len(), got.len());
+    for (w, g) in want.iter().zip(&got) {
+        let d = (f(w, "u") - f(g, "u")).hypot(f(w, "v") - f(g, "v"));
+        assert!(d < 1e-9, "the detector moved by {d} px on frame {}, {} camera, corner {} (STEREO_SERVO_UPDATE_REFERENCES=1 rewrites detect.csv when that is meant)", w["frame"], w["camera"], w["corner"]);
+    }
+    // The images again, on the backend that wrote them.
+    let Some(renderer) = common::gpu::renderer() else { return };
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("dataset.json")).unwrap()).unwrap();
+    if renderer.adapter() != meta["renderer"].as_str().unwrap() {
+        eprintln!(
+            "renderer {} is not the dataset's ({}): its images are not compared",
+            renderer.adapter(),
+            meta["renderer"]
+        );
+        return;
+    }
+    let dir = temp("reference");
+    run_frames(&dir, "grasp-static", &["duration_s=0.06", "camera.noise_sigma=4"], "run");
+    for k in 0..3 {
+        for cam in ["left", "right"] {
+            let name = format!("frames/{cam}_{k:05}.png");
+            assert!(
+                std::fs::read(dir.join(&name)).unwrap() == std::fs::read(root.join(&name)).unwrap(),
+                "{name} renders otherwise now"
+            );
+        }
+    }
+    for name in ["corners.csv", "frames.csv", "detections.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(dir.join(name)).unwrap(),
+            std::fs::read_to_string(root.join(name)).unwrap(),
+            "{name}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
