@@ -31,9 +31,19 @@ impl RayScene {
 
     /// The smallest t > 0 at which `origin + t·dir` meets a surface (world frame), if any.
     pub fn first_hit(&self, origin: &Point3<f64>, dir: &Vector3<f64>) -> Option<f64> {
+        self.first_hit_among(origin, dir, 0..self.objects.len())
+    }
+
+    /// [`RayScene::first_hit`] over the objects `among` (indices).
+    fn first_hit_among(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        among: impl Iterator<Item = usize>,
+    ) -> Option<f64> {
         let dd = dir.norm_squared();
         let mut best = f64::INFINITY;
-        for (object_from_world, shape, centre, radius) in &self.objects {
+        for (object_from_world, shape, centre, radius) in among.map(|k| &self.objects[k]) {
             // Bounding sphere first: most rays miss most objects.
             let oc = centre - origin;
             let along = oc.dot(dir) / dd;
@@ -55,17 +65,78 @@ impl RayScene {
     /// (or the lens model cannot be inverted).
     pub fn depth_image(&self, camera: &Intrinsics, world_from_camera: &Isometry3<f64>) -> Vec<f32> {
         let origin = Point3::from(world_from_camera.translation.vector);
-        let mut out = vec![0f32; (camera.width * camera.height) as usize];
-        for j in 0..camera.height {
-            for i in 0..camera.width {
-                let Some(n) = camera.normalized_from_pixel(Point2::new(i as f64, j as f64)) else { continue };
+        let width = camera.width as usize;
+        let mut out = vec![0f32; width * camera.height as usize];
+        // Each object's bounding sphere as a disc of normalized image coordinates (x/z, y/z): a
+        // ray outside the disc cannot meet the object. An object the camera is inside of, or
+        // that reaches behind the camera, is tried by every ray.
+        let camera_from_world = world_from_camera.inverse();
+        // (An object wholly behind the camera, which no forward ray meets, gets an empty disc.)
+        let discs: Vec<Option<(f64, f64, f64)>> = self
+            .objects
+            .iter()
+            .map(|(_, _, centre, radius)| {
+                let c = camera_from_world * centre;
+                let d = c.coords.norm();
+                if c.z < -radius * 1.01 {
+                    return Some((0.0, 0.0, -1.0));
+                }
+                if c.z <= *radius * 1.01 || d <= *radius * 1.01 {
+                    return None;
+                }
+                // The sphere's silhouette cone has half-angle asin(r/d) around the centre's ray;
+                // bound it in normalized coordinates by the disc through the cone's widest reach.
+                let half = (radius / d).asin();
+                let axis = (c.x.hypot(c.y) / c.z).atan();
+                if axis + half >= std::f64::consts::FRAC_PI_2 - 1e-3 {
+                    // The silhouette reaches the image plane's horizon: no bounded disc.
+                    return None;
+                }
+                let far = (axis + half).tan();
+                let rho = far - (axis - half).max(0.0).tan().min(far);
+                let (cx, cy) = (c.x / c.z, c.y / c.z);
+                Some((cx, cy, rho.max(far - cx.hypot(cy))))
+            })
+            .collect();
+        let row = |j: usize, line: &mut [f32]| {
+            let rays: Vec<Option<nalgebra::Vector2<f64>>> =
+                (0..line.len()).map(|i| camera.normalized_from_pixel(Point2::new(i as f64, j as f64))).collect();
+            let (lo, hi) =
+                rays.iter().flatten().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), n| (a.min(n.y), b.max(n.y)));
+            // The objects this row can meet.
+            let near: Vec<usize> = (0..self.objects.len())
+                .filter(|&k| match discs[k] {
+                    None => true,
+                    Some((_, cy, rho)) => rho >= 0.0 && cy + rho >= lo && cy - rho <= hi,
+                })
+                .collect();
+            for (z, n) in line.iter_mut().zip(&rays) {
+                let Some(n) = n else { continue };
+                let among = near.iter().copied().filter(|&k| match discs[k] {
+                    None => true,
+                    Some((cx, cy, rho)) => (n.x - cx).powi(2) + (n.y - cy).powi(2) <= rho * rho,
+                });
                 // A ray of unit Z in the camera frame: its parameter t is the depth.
                 let dir = world_from_camera.rotation * Vector3::new(n.x, n.y, 1.0);
-                if let Some(t) = self.first_hit(&origin, &dir) {
-                    out[(j * camera.width + i) as usize] = t as f32;
+                if let Some(t) = self.first_hit_among(&origin, &dir, among) {
+                    *z = t as f32;
                 }
             }
-        }
+        };
+        // Rows in bands, one per core: each pixel is computed alone, so the image is the same
+        // however it is split.
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(8);
+        let band = (camera.height as usize).div_ceil(threads).max(1);
+        std::thread::scope(|scope| {
+            for (b, chunk) in out.chunks_mut(band * width).enumerate() {
+                let row = &row;
+                scope.spawn(move || {
+                    for (r, line) in chunk.chunks_mut(width).enumerate() {
+                        row(b * band + r, line);
+                    }
+                });
+            }
+        });
         out
     }
 
@@ -183,6 +254,45 @@ mod tests {
         // From inside, the exit; behind the origin, nothing.
         assert!((b.first_hit(&Point3::new(0.0, 0.0, 1.0), &z).unwrap() - 0.05).abs() < 1e-12);
         assert!(b.first_hit(&o, &-z).is_none());
+    }
+
+    #[test]
+    fn culling_changes_no_pixel() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut s = Scene::default();
+        for k in 0..40 {
+            let at = Vector3::new(rng.gen_range(-0.6..0.6), rng.gen_range(-0.5..0.5), rng.gen_range(-0.3..1.5));
+            let rot = nalgebra::UnitQuaternion::from_euler_angles(rng.gen(), rng.gen(), rng.gen());
+            let size = rng.gen_range(0.02..0.3);
+            let shape = match k % 3 {
+                0 => Shape::Box { size: Vector3::new(size, 0.5 * size, 1.5 * size) },
+                1 => Shape::Sphere { radius: 0.5 * size },
+                _ => Shape::Cylinder { radius: 0.3 * size, length: 2.0 * size },
+            };
+            s.objects.push(SceneObject {
+                world_from_object: Isometry3::from_parts(at.into(), rot),
+                shape,
+                rgba: [1.0; 4],
+                material: Material::Plain,
+            });
+        }
+        let rays = RayScene::new(&s);
+        let mut cam =
+            Intrinsics { width: 80, height: 60, fx: 40.0, fy: 40.0, cx: 39.5, cy: 29.5, ..Default::default() };
+        cam.distortion.k1 = -0.05;
+        let pose = Isometry3::identity();
+        let depth = rays.depth_image(&cam, &pose);
+        let mut hits = 0;
+        for j in 0..cam.height {
+            for i in 0..cam.width {
+                let n = cam.normalized_from_pixel(Point2::new(i as f64, j as f64)).unwrap();
+                let want = rays.first_hit(&Point3::origin(), &Vector3::new(n.x, n.y, 1.0)).map_or(0.0, |t| t as f32);
+                assert_eq!(depth[(j * cam.width + i) as usize], want, "pixel ({i}, {j})");
+                hits += (want > 0.0) as usize;
+            }
+        }
+        assert!(hits > 1000, "{hits} pixels see something");
     }
 
     #[test]
