@@ -402,6 +402,46 @@ fn run<'py>(
     Ok((dir, json(py, &summary)?))
 }
 
+/// Writes a scenario's frames as a dataset without closing the loop, as `stereo-servo render`
+/// does (the rig held, the cube on its scripted motion); returns (folder, summary).
+#[pyfunction]
+#[pyo3(signature = (scenario, out=None, force=false))]
+fn render_dataset<'py>(
+    py: Python<'py>,
+    scenario: &Scenario,
+    out: Option<PathBuf>,
+    force: bool,
+) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
+    let sc = scenario.inner.clone();
+    let result = py.detach(|| -> Result<_, String> {
+        let mut renderer = Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?);
+        let outputs = jobs::Outputs { frames: true, hold: true, video: false };
+        jobs::run_into(&sc, Some(&mut renderer), out.as_deref(), force, outputs, jobs::Hooks::default())
+            .map_err(|e| e.to_string())
+    });
+    let (dir, summary) = result.map_err(err)?;
+    Ok((dir, json(py, &summary)?))
+}
+
+/// Scores a detections CSV against a dataset as `stereo-servo eval` does; returns the report
+/// (eval.json's keys) and, with `out`, writes eval.json, eval.csv, bins.csv and the plots there.
+#[pyfunction]
+#[pyo3(signature = (dataset, detections, out=None))]
+fn evaluate<'py>(
+    py: Python<'py>,
+    dataset: PathBuf,
+    detections: PathBuf,
+    out: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (report, scored) = stereo_servo::sim::eval::evaluate(&dataset, &detections).map_err(err)?;
+    if let Some(dir) = out {
+        let staged = stereo_servo::sim::staging::StagedDir::begin(&dir, false).map_err(err)?;
+        stereo_servo::sim::eval::write(staged.path(), &report, &scored).map_err(err)?;
+        staged.commit().map_err(err)?;
+    }
+    json(py, &report)
+}
+
 /// Runs the controller comparison as `stereo-servo compare` does; returns (folder, summaries).
 #[pyfunction]
 #[pyo3(signature = (scenario, out=None, force=false))]
@@ -470,6 +510,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(compare, m)?)?;
     m.add_function(wrap_pyfunction!(run_sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(render_dataset, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

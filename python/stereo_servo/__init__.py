@@ -52,6 +52,8 @@ __all__ = [
     "run",
     "compare",
     "sweep",
+    "render",
+    "evaluate",
     "read_csv",
     "__version__",
 ]
@@ -321,3 +323,27 @@ def sweep(
     dir_ = Path(dir_)
     cells = read_csv(dir_ / "cells.csv") if (dir_ / "cells.csv").exists() else None
     return SweepResult(dir_, read_csv(dir_ / "trials.csv"), cells, **o)
+
+
+def render(
+    scenario: Union[Scenario, str, os.PathLike],
+    out: Optional[Union[str, os.PathLike]] = None,
+    force: bool = False,
+) -> RunResult:
+    """Writes the scenario's frames as a dataset without closing the loop (the rig held where it
+    starts, the cube on its scripted motion), as ``stereo-servo render``."""
+    dir_, summary = _core.render_dataset(_as_scenario(scenario)._inner, None if out is None else os.fspath(out), force)
+    dir_ = Path(dir_)
+    return RunResult(dir_, summary, read_csv(dir_ / "log.csv"))
+
+
+def evaluate(
+    dataset: Union[str, os.PathLike],
+    detections: Union[str, os.PathLike],
+    out: Optional[Union[str, os.PathLike]] = None,
+) -> Dict[str, Any]:
+    """Scores a detections CSV (frame, camera, corner, u, v) against a dataset (a run written
+    with ``frames=True``, or by :func:`render`) as ``stereo-servo eval``: returns eval.json's
+    report (``errors``, ``per_camera``, ``per_phase``, ``detection_rate``, …) and, with ``out``,
+    writes eval.json, eval.csv, bins.csv and the plots there."""
+    return _core.evaluate(os.fspath(dataset), os.fspath(detections), None if out is None else os.fspath(out))

@@ -169,3 +169,24 @@ def test_the_opencv_example_closes_the_loop():
     assert out.returncode == 0, out.stderr
     grasped = [line for line in out.stdout.splitlines() if line.startswith("grasped")]
     assert grasped and grasped[0].split()[1:] == ["True", "True"], out.stdout
+
+
+def test_datasets_from_python_score_a_detector(tmp_path):
+    r = ss.render(ss.Scenario.load("track-circle", duration_s=0.2, camera__noise_sigma=6), out=tmp_path / "ds")
+    frames = ss.read_csv(r.out / "frames.csv")
+    assert len(frames["frame"]) == 10 and np.ptp(frames["rig_x"]) == 0.0, "the rig holds still"
+    corners = ss.read_csv(r.out / "corners.csv")
+    # A detector of one's own, here the exact corners plus 0.5 px in u, in eval's format.
+    rows = ["frame,camera,corner,u,v"]
+    for f, c, i, u, v in zip(corners["frame"], corners["camera"], corners["corner"], corners["u"], corners["v"]):
+        rows.append(f"{int(f)},{c},{int(i)},{u + 0.5},{v}")
+    (tmp_path / "mine.csv").write_text("\n".join(rows) + "\n")
+    report = ss.evaluate(r.out, tmp_path / "mine.csv", out=tmp_path / "scored")
+    assert math.isclose(report["errors"]["rms_px"], 0.5, rel_tol=1e-9)
+    assert math.isclose(report["errors"]["mean_u_px"], 0.5, rel_tol=1e-9)
+    assert (tmp_path / "scored" / "eval.json").exists()
+    builtin = ss.evaluate(r.out, r.out / "detections.csv")
+    assert builtin["errors"]["rms_px"] < 0.2 and builtin["detection_rate"] > 0.99
+    with pytest.raises(ss.Error, match="no column 'v'"):
+        (tmp_path / "bad.csv").write_text("frame,camera,corner,u\n0,left,0,1\n")
+        ss.evaluate(r.out, tmp_path / "bad.csv")
