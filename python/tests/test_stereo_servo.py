@@ -190,3 +190,12 @@ def test_datasets_from_python_score_a_detector(tmp_path):
     with pytest.raises(ss.Error, match="no column 'v'"):
         (tmp_path / "bad.csv").write_text("frame,camera,corner,u\n0,left,0,1\n")
         ss.evaluate(r.out, tmp_path / "bad.csv")
+
+
+def test_the_readme_example_runs_as_written(capsys):
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    block = readme.split("## From Python", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    exec(compile(block, "README.md", "exec"), {})
+    assert capsys.readouterr().out.startswith("grasped ")
