@@ -165,6 +165,14 @@ fn open_renderer() -> PyResult<Renderer> {
     Ok(Renderer::new(gpu))
 }
 
+/// A renderer when `needed` (for the jobs, which run without the GIL).
+fn renderer_if(needed: bool) -> Result<Option<Renderer>, String> {
+    if !needed {
+        return Ok(None);
+    }
+    Ok(Some(Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?)))
+}
+
 fn needs_renderer(sc: &Sc, external_view: bool) -> bool {
     sc.vision.source == SourceKind::Pixels || external_view
 }
@@ -389,11 +397,7 @@ fn run<'py>(
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
     let result = py.detach(|| -> Result<_, String> {
-        let mut renderer = if sc.vision.source == SourceKind::Pixels || frames {
-            Some(Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?))
-        } else {
-            None
-        };
+        let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames)?;
         let outputs = jobs::Outputs { frames, ..Default::default() };
         jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())
             .map_err(|e| e.to_string())
@@ -414,9 +418,9 @@ fn render_dataset<'py>(
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
     let result = py.detach(|| -> Result<_, String> {
-        let mut renderer = Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?);
+        let mut renderer = renderer_if(true)?;
         let outputs = jobs::Outputs { frames: true, hold: true, video: false };
-        jobs::run_into(&sc, Some(&mut renderer), out.as_deref(), force, outputs, jobs::Hooks::default())
+        jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())
             .map_err(|e| e.to_string())
     });
     let (dir, summary) = result.map_err(err)?;
@@ -453,11 +457,7 @@ fn compare<'py>(
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
     let result = py.detach(|| -> Result<_, String> {
-        let mut renderer = if sc.vision.source == SourceKind::Pixels {
-            Some(Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?))
-        } else {
-            None
-        };
+        let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels)?;
         jobs::compare_into(&sc, renderer.as_mut(), out.as_deref(), force, jobs::Hooks::default())
             .map_err(|e| e.to_string())
     });
@@ -481,9 +481,7 @@ fn run_sweep<'py>(
     let shard: sweep::Shard = format!("{}/{}", shard.0, shard.1).parse().map_err(err)?;
     let path = std::path::Path::new(name_or_path).to_path_buf();
     let result = py.detach(|| {
-        let factory = || -> Result<Renderer, String> {
-            Ok(Renderer::new(render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?))
-        };
+        let factory = || -> Result<Renderer, String> { renderer_if(true).map(|r| r.expect("asked for")) };
         let options = sweep::Options { jobs, shard, progress: None };
         jobs::sweep_into(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| e.to_string())
     });
