@@ -1,6 +1,7 @@
 //! One stereo pair, render plus read back, at 640 × 480 and 1280 × 960, gray, 1 and 4 samples;
-//! and the same pipelined (frame k+1 submitted before frame k is read). The view is the
-//! simulator's: the table filling it, the cube, the arm.
+//! and the same pipelined (frame k+1 submitted before frame k is read); and the ground-truth
+//! depth of the pair, ray cast on the CPU (datasets). The view is the simulator's: the table
+//! filling it, the cube, the arm.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use stereo_servo::camera::Intrinsics;
@@ -66,6 +67,14 @@ fn bench(c: &mut Criterion) {
     let [l, rr] = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
     let views = [(l, off(-0.05)), (rr, off(0.05))];
     c.bench_function("stereo pair, cube only/640x480/1 spp", |b| b.iter(|| r.render(&cube_only, &views).unwrap()));
+    // The datasets' ground-truth depth: both eyes ray cast on the CPU, against the rendered pair.
+    let rays = |s: &Scene| render::depth::RayScene::new(s);
+    c.bench_function("depth pair, ray cast/640x480", |b| {
+        b.iter(|| {
+            let rs = rays(&scene);
+            (rs.depth_image(&cam, &off(-0.05)), rs.depth_image(&cam, &off(0.05)))
+        })
+    });
 }
 
 criterion_group!(benches, bench);
