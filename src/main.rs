@@ -39,7 +39,8 @@ struct Common {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run one scenario and write log.csv, summary.json (and frames/ with --frames).
+    /// Run one scenario and write log.csv, summary.json, plots/ (a dataset with --frames, an
+    /// animation with --video).
     Run {
         #[command(flatten)]
         common: Common,
