@@ -62,11 +62,12 @@ enum Command {
     /// Score a detector's corners (CSV: frame,camera,corner,u,v) against a dataset; exit 2 when
     /// a limit given here is missed.
     Eval {
-        /// A dataset: the folder of a run written with --frames, or by `render`.
-        dataset: PathBuf,
-        /// The detections: CSV with columns frame, camera (left/right), corner (0–3), u, v
-        /// (empty or nan: not found), e.g. the dataset's own detections.csv.
-        detections: PathBuf,
+        /// DATASET DETECTIONS.csv, and more such pairs to score together (e.g. one scenario at
+        /// several noise levels). A dataset is the folder of a run written with --frames, or by
+        /// `render`; detections are CSV with columns frame, camera (left/right), corner (0–3),
+        /// u, v (empty or nan: not found), e.g. the dataset's own detections.csv.
+        #[arg(required = true, value_name = "DATASET DETECTIONS")]
+        inputs: Vec<PathBuf>,
         /// Output folder (default: out/eval-<dataset folder's name>-NNN).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -151,17 +152,7 @@ fn run_cli() -> Result<()> {
         }
         Some(Command::Run { common, frames, video }) => run(&common, jobs::Outputs { frames, video, hold: false }),
         Some(Command::Render { common }) => run(&common, jobs::Outputs { frames: true, hold: true, video: false }),
-        Some(Command::Eval {
-            dataset,
-            detections,
-            out,
-            force,
-            max_rms,
-            max_p99,
-            max_error,
-            min_detection_rate,
-            max_false_rate,
-        }) => {
+        Some(Command::Eval { inputs, out, force, max_rms, max_p99, max_error, min_detection_rate, max_false_rate }) => {
             let limits = eval::Thresholds {
                 max_rms_px: max_rms,
                 max_p99_px: max_p99,
@@ -169,7 +160,7 @@ fn run_cli() -> Result<()> {
                 min_detection_rate,
                 max_false_rate,
             };
-            evaluate(&dataset, &detections, out, force, limits)
+            evaluate(&inputs, out, force, limits)
         }
         Some(Command::Compare { common }) => compare(&common),
         Some(Command::Sweep { sweep, out, jobs, shard, force }) => {
@@ -273,13 +264,7 @@ fn run(common: &Common, outputs: jobs::Outputs) -> Result<()> {
     Ok(())
 }
 
-fn evaluate(
-    dataset: &Path,
-    detections: &Path,
-    out: Option<PathBuf>,
-    force: bool,
-    limits: eval::Thresholds,
-) -> Result<()> {
+fn evaluate(inputs: &[PathBuf], out: Option<PathBuf>, force: bool, limits: eval::Thresholds) -> Result<()> {
     for (name, v) in [
         ("--max-rms", limits.max_rms_px),
         ("--max-p99", limits.max_p99_px),
@@ -291,8 +276,16 @@ fn evaluate(
             anyhow::bail!("{name} {v}: give a non-negative number");
         }
     }
-    let (report, scored) = eval::evaluate(dataset, detections)?;
-    let stem = dataset.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
+    if inputs.len() % 2 != 0 {
+        anyhow::bail!(
+            "eval takes pairs DATASET DETECTIONS.csv; {} path{} given: the last dataset has no detections file",
+            inputs.len(),
+            if inputs.len() == 1 { "" } else { "s" }
+        );
+    }
+    let pairs: Vec<(PathBuf, PathBuf)> = inputs.chunks(2).map(|p| (p[0].clone(), p[1].clone())).collect();
+    let (report, scored) = eval::evaluate_all(&pairs)?;
+    let stem = pairs[0].0.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
     let target = match out {
         Some(d) => d,
         None => jobs::numbered_dir(&format!("eval-{}", stem.unwrap_or_else(|| "dataset".into())))?,
@@ -303,8 +296,11 @@ fn evaluate(
     let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.4}"));
     let e = &report.errors;
     println!(
-        "{} frames scored ({} corner images detected of {} visible; σ = {} gray levels)",
-        report.frames_scored, report.detected_visible, report.visible, report.noise_sigma
+        "{} frames scored ({} corner images detected of {} visible; noise σ {} gray levels)",
+        report.frames_scored,
+        report.detected_visible,
+        report.visible,
+        report.inputs.iter().map(|i| i.noise_sigma.to_string()).collect::<Vec<_>>().join(", ")
     );
     println!(
         "  error px: RMS {}, median {}, 95 % {}, 99 % {}, max {} (over {})",
@@ -317,6 +313,11 @@ fn evaluate(
     );
     for (phase, s) in &report.per_phase {
         println!("  {phase}: RMS {} px over {}", f(s.rms_px), s.count);
+    }
+    if report.by_noise.len() > 1 {
+        for b in &report.by_noise {
+            println!("  σ = {}: RMS {} px over {}", b.from, f(b.stats.rms_px), b.stats.count);
+        }
     }
     println!(
         "  detection rate {}, false-detection rate {} ({} of {})",

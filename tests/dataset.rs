@@ -184,7 +184,7 @@ fn eval_reproduces_the_runs_vision_figures_and_catches_a_bias() {
     assert!((report.errors.rms_px.unwrap() - rms).abs() < 1e-9, "{:?} vs {rms}", report.errors.rms_px);
     let servo = summary["vision_rms_error_servo_px"].as_f64().unwrap();
     assert!((report.per_phase["servo"].rms_px.unwrap() - servo).abs() < 1e-9);
-    assert_eq!(report.noise_sigma, 12.0);
+    assert_eq!(report.noise_sigma, Some(12.0));
     assert_eq!(report.false_detections, 0);
     assert!(report.detection_rate.unwrap() > 0.99);
     assert_eq!(scored.len(), report.frames_scored * 8);
@@ -230,6 +230,32 @@ fn eval_reproduces_the_runs_vision_figures_and_catches_a_bias() {
         "0.3",
     ]);
     assert!(o.status.success());
+    // The error against the noise: the same scenario at σ = 2 scored with it.
+    let quiet = temp("eval-quiet");
+    run_frames(&quiet, "grasp-moving", &["duration_s=1.0", "camera.noise_sigma=2"], "run");
+    let pairs = [(dir.clone(), dir.join("detections.csv")), (quiet.clone(), quiet.join("detections.csv"))];
+    let (both, _) = eval::evaluate_all(&pairs).unwrap();
+    assert_eq!(both.noise_sigma, None);
+    let levels: Vec<(f64, f64)> = both.by_noise.iter().map(|b| (b.from, b.stats.rms_px.unwrap())).collect();
+    assert_eq!(levels.len(), 2);
+    assert!(levels[0].0 == 2.0 && levels[1].0 == 12.0 && levels[0].1 < levels[1].1, "{levels:?}");
+    assert!((levels[1].1 - rms).abs() < 1e-9);
+    let (d, q) = (dir.join("detections.csv"), quiet.join("detections.csv"));
+    let noise_out = out.join("noise");
+    let o = cli(&[
+        "eval",
+        dir.to_str().unwrap(),
+        d.to_str().unwrap(),
+        quiet.to_str().unwrap(),
+        q.to_str().unwrap(),
+        "--out",
+        noise_out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(noise_out.join("error_vs_noise.png").is_file());
+    let o = cli(&["eval", dir.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("pairs DATASET DETECTIONS.csv"));
+    let _ = std::fs::remove_dir_all(&quiet);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -93,6 +93,8 @@ fn camera_index(name: &str) -> Option<usize> {
 /// One scored corner image.
 #[derive(Debug, Clone, Serialize)]
 pub struct Scored {
+    /// The dataset's sensor noise (gray levels).
+    pub noise_sigma: f64,
     pub frame: usize,
     pub camera: &'static str,
     pub corner: usize,
@@ -165,9 +167,10 @@ pub struct Bin {
 /// The whole evaluation.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
-    pub dataset: String,
-    pub detections_file: String,
-    pub noise_sigma: f64,
+    /// The (dataset, detections) pairs scored, each with its noise level and frames.
+    pub inputs: Vec<Input>,
+    /// The datasets' sensor noise (gray levels), when they all share one.
+    pub noise_sigma: Option<f64>,
     pub frames_scored: usize,
     /// Over the corner images whose exact pixel lies in the image (visible or occluded).
     pub errors: ErrorStats,
@@ -188,6 +191,17 @@ pub struct Report {
     pub detections: usize,
     pub by_distance: Vec<Bin>,
     pub by_view_angle: Vec<Bin>,
+    /// One bin per noise level among the datasets (`from` = `to` = σ).
+    pub by_noise: Vec<Bin>,
+}
+
+/// One scored pair of files.
+#[derive(Debug, Clone, Serialize)]
+pub struct Input {
+    pub dataset: String,
+    pub detections: String,
+    pub noise_sigma: f64,
+    pub frames_scored: usize,
 }
 
 fn phase_group(phase: &str) -> &str {
@@ -200,6 +214,28 @@ fn phase_group(phase: &str) -> &str {
 
 /// Scores `detections` against the dataset in `dataset` (a run's folder with dataset.json).
 pub fn evaluate(dataset: &Path, detections: &Path) -> Result<(Report, Vec<Scored>), EvalError> {
+    evaluate_all(&[(dataset.to_path_buf(), detections.to_path_buf())])
+}
+
+/// Scores several (dataset, detections) pairs as one (e.g. the same scenario at several noise
+/// levels: the report's `by_noise` then holds the error against the noise).
+pub fn evaluate_all(pairs: &[(PathBuf, PathBuf)]) -> Result<(Report, Vec<Scored>), EvalError> {
+    let mut inputs = Vec::new();
+    let mut scored = Vec::new();
+    for (dataset, detections) in pairs {
+        let (noise_sigma, frames, mut s) = score(dataset, detections)?;
+        inputs.push(Input {
+            dataset: dataset.display().to_string(),
+            detections: detections.display().to_string(),
+            noise_sigma,
+            frames_scored: frames,
+        });
+        scored.append(&mut s);
+    }
+    Ok((summarize(inputs, &scored), scored))
+}
+
+fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>), EvalError> {
     let meta_path = dataset.join("dataset.json");
     let meta: serde_json::Value =
         serde_json::from_str(&crate::read_text(&meta_path, "dataset.json", 1 << 20).map_err(|e| {
@@ -330,6 +366,7 @@ pub fn evaluate(dataset: &Path, detections: &Path) -> Result<(Report, Vec<Scored
                 let sight = fi.eyes[cam] - c;
                 let view_angle_deg = (sight.dot(&fi.normal).abs() / sight.norm()).clamp(0.0, 1.0).acos().to_degrees();
                 scored.push(Scored {
+                    noise_sigma,
                     frame,
                     camera: ["left", "right"][cam],
                     corner,
@@ -346,7 +383,7 @@ pub fn evaluate(dataset: &Path, detections: &Path) -> Result<(Report, Vec<Scored
             }
         }
     }
-    Ok((summarize(dataset, detections, noise_sigma, scored_frames.len(), &scored), scored))
+    Ok((noise_sigma, scored_frames.len(), scored))
 }
 
 fn bins(scored: &[Scored], value: impl Fn(&Scored) -> f64, width: f64) -> Vec<Bin> {
@@ -360,7 +397,7 @@ fn bins(scored: &[Scored], value: impl Fn(&Scored) -> f64, width: f64) -> Vec<Bi
         .collect()
 }
 
-fn summarize(dataset: &Path, detections_file: &Path, noise_sigma: f64, frames: usize, scored: &[Scored]) -> Report {
+fn summarize(inputs: Vec<Input>, scored: &[Scored]) -> Report {
     let visible = scored.iter().filter(|s| s.visibility == "visible").count();
     let detected = |s: &&Scored| s.u.is_finite() && s.v.is_finite();
     let detected_visible = scored.iter().filter(|s| s.visibility == "visible").filter(detected).count();
@@ -384,10 +421,11 @@ fn summarize(dataset: &Path, detections_file: &Path, noise_sigma: f64, frames: u
         }
     }
     Report {
-        dataset: dataset.display().to_string(),
-        detections_file: detections_file.display().to_string(),
-        noise_sigma,
-        frames_scored: frames,
+        noise_sigma: inputs
+            .first()
+            .map(|i| i.noise_sigma)
+            .filter(|&n| inputs.iter().all(|i| i.noise_sigma == n || (n.is_nan() && i.noise_sigma.is_nan()))),
+        frames_scored: inputs.iter().map(|i| i.frames_scored).sum(),
         errors: ErrorStats::of(scored.iter()),
         per_camera,
         per_corner,
@@ -401,6 +439,16 @@ fn summarize(dataset: &Path, detections_file: &Path, noise_sigma: f64, frames: u
         detections,
         by_distance: bins(scored, |s| s.depth_m, 0.05),
         by_view_angle: bins(scored, |s| s.view_angle_deg, 10.0),
+        by_noise: {
+            let mut levels: Vec<f64> = inputs.iter().map(|i| i.noise_sigma).filter(|n| n.is_finite()).collect();
+            levels.sort_by(f64::total_cmp);
+            levels.dedup();
+            levels
+                .into_iter()
+                .map(|n| Bin { from: n, to: n, stats: ErrorStats::of(scored.iter().filter(|s| s.noise_sigma == n)) })
+                .collect()
+        },
+        inputs,
     }
 }
 
@@ -472,7 +520,11 @@ pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<
     let mut bins_csv = Vec::new();
     writeln!(bins_csv, "quantity,from,to,count,rms_px,median_px,p95_px,max_px")?;
     let opt = |v: Option<f64>| v.map_or("nan".to_string(), |v| format!("{v}"));
-    for (name, bins) in [("distance_m", &report.by_distance), ("view_angle_deg", &report.by_view_angle)] {
+    for (name, bins) in [
+        ("distance_m", &report.by_distance),
+        ("view_angle_deg", &report.by_view_angle),
+        ("noise_sigma", &report.by_noise),
+    ] {
         for b in bins {
             writeln!(
                 bins_csv,
@@ -512,6 +564,11 @@ pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<
             "angle to the face's normal (deg)",
             series(&report.by_view_angle, 1.0),
         )?;
+    }
+    if report.by_noise.len() > 1 {
+        // Each level is a bin of zero width: its midpoint is the level.
+        let s = series(&report.by_noise, 1.0);
+        plot("error_vs_noise.png", "Corner error against sensor noise", "noise σ (gray levels)", s)?;
     }
     Ok(())
 }
