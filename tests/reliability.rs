@@ -316,7 +316,7 @@ fn output_folders_are_replaced_whole_and_locked() {
     sweep::run(&spec, &sweep_dir, &sweep::Options::default(), &no_renderer).unwrap();
     assert!(!sweep_lock.exists(), "the lock goes with the sweep");
     std::fs::write(root.join(".merged.lock"), std::os::unix::process::parent_id().to_string()).unwrap();
-    let e = sweep::merge(&[sweep_dir.clone()], &root.join("merged")).unwrap_err();
+    let e = sweep::merge(std::slice::from_ref(&sweep_dir), &root.join("merged")).unwrap_err();
     assert!(e.to_string().contains("being written by another run"), "{e}");
     assert!(!root.join("merged").exists());
     std::fs::remove_dir_all(&root).unwrap();

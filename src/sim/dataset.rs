@@ -153,7 +153,7 @@ impl DatasetWriter {
             frames_csv,
             corners_csv,
             detections_csv,
-            rig: rig.clone(),
+            rig: *rig,
             frames: 0,
             depth,
         })

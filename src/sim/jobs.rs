@@ -39,11 +39,14 @@ fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> JobErro
     move |e| JobError::Io { what, path, message: crate::io_message(&e) }
 }
 
+/// Called after each step of a run with (label, step, total steps).
+pub type ProgressHook<'a> = &'a mut dyn FnMut(&str, usize, usize);
+
 /// What a job tells its caller as it goes (all optional).
 #[derive(Default)]
 pub struct Hooks<'a> {
     /// (label, step, total steps) after each step of a run.
-    pub progress: Option<&'a mut dyn FnMut(&str, usize, usize)>,
+    pub progress: Option<ProgressHook<'a>>,
     /// A warning a user should see before the job starts (e.g. the size of a frames run).
     pub warn: Option<&'a mut dyn FnMut(&str)>,
 }
