@@ -38,3 +38,21 @@ pub fn io_message(e: &std::io::Error) -> String {
         _ => e.to_string(),
     }
 }
+
+/// Why `name` cannot name an output folder (`out/<name>-NNN`), if it cannot: a name from a file
+/// must never make a path outside the output folder, so it is one plain path component of
+/// letters, digits, `-`, `_` and `.`, not starting with `.`, at most 100 characters.
+pub fn folder_name_problem(name: &str) -> Option<String> {
+    let ok = |c: char| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.');
+    if name.is_empty() {
+        Some("is empty".into())
+    } else if name.len() > 100 {
+        Some(format!("is {} characters long; at most 100", name.len()))
+    } else if name.starts_with('.') {
+        Some("starts with '.'".into())
+    } else if let Some(c) = name.chars().find(|&c| !ok(c)) {
+        Some(format!("holds {c:?}"))
+    } else {
+        None
+    }
+}

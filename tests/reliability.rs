@@ -427,3 +427,24 @@ fn calibration_files_give_the_cameras_and_the_belief() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A name from a file names an output folder (out/<name>-NNN): it never makes a path outside it.
+#[test]
+fn names_from_files_never_make_paths_outside_the_output_folder() {
+    use stereo_servo::sim::scenario::Scenario;
+    use stereo_servo::sim::sweep::Sweep;
+    for name in ["../../evil", "a/b", ".hidden", "x\\\\y", "", "with space"] {
+        let e = Scenario::parse(&format!("name = \"{name}\"\n"), "n.toml", &[]).unwrap_err().to_string();
+        assert!(e.contains("n.toml, line 1: name = ") && e.contains("names the output folder"), "{name:?}: {e}");
+        let e = Sweep::parse(&format!("name = \"{name}\"\nscenario = \"grasp-static\"\ntrials = 1\n"), "s.toml", None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("names the output folder"), "{name:?}: {e}");
+    }
+    let e = refused(&["name=\"../x\""]);
+    assert!(e.contains("(--set): name"), "{e}");
+    assert!(Scenario::parse("name = \"my-grasp_2.v1\"\n", "n.toml", &[]).is_ok());
+    // Whatever a caller builds in code, the default folder stays one component under out/.
+    let dir = stereo_servo::sim::jobs::numbered_dir("../../x/y").unwrap();
+    assert_eq!(dir.parent(), Some(std::path::Path::new("out")), "{}", dir.display());
+}

@@ -53,6 +53,11 @@ pub struct Hooks<'a> {
 
 /// The first unused `out/<stem>-NNN`.
 pub fn numbered_dir(stem: &str) -> Result<PathBuf, JobError> {
+    // Scenario and sweep names are checked where they are read; whatever a caller builds, the
+    // folder stays one component under out/.
+    let stem: String =
+        stem.chars().map(|c| if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') { c } else { '_' }).collect();
+    let stem = stem.trim_start_matches('.');
     (1..10_000)
         .map(|k| Path::new("out").join(format!("{stem}-{k:03}")))
         .find(|p| !p.exists())

@@ -793,6 +793,16 @@ impl Scenario {
                 Err(bad(key, v.to_string(), "must be a positive number"))
             }
         };
+        if let Some(problem) = crate::folder_name_problem(&self.name) {
+            return Err(bad(
+                "name",
+                format!("{:?}", self.name),
+                &format!(
+                    "{problem}: the name names the output folder (out/<name>-NNN), so it takes letters, digits, \
+                     '-', '_' and '.' only (e.g. name = \"my-grasp\")"
+                ),
+            ));
+        }
         positive("dt", self.dt)?;
         positive("duration_s", self.duration_s)?;
         if self.latency_frames > 50 {

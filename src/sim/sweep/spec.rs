@@ -429,6 +429,13 @@ impl Sweep {
         if file.trials == 0 {
             return Err(invalid("trials = 0: each cell needs at least one trial".into()));
         }
+        if let Some(problem) = crate::folder_name_problem(&file.name) {
+            return Err(invalid(format!(
+                "name = {:?}: {problem}: the name names the output folder (out/sweep-<name>-NNN), so it takes \
+                 letters, digits, '-', '_' and '.' only",
+                file.name
+            )));
+        }
         // The base scenario: a built-in, or a file next to the sweep file.
         let base_name = match folder {
             Some(f) if !scenario::BUILT_IN.iter().any(|(n, _)| *n == file.scenario) => {
