@@ -250,6 +250,9 @@ fn matching_rejects_wrong_pairs_and_depth_is_accurate_at_half_a_metre() {
 
 /// The corner extractor on the inputs the fuzzer (fuzz/fuzz_targets/corners.rs) found to fail,
 /// rebuilt the way that target builds them: corners found lie inside the image, or a typed failure.
+/// The `far-crossing-*` inputs (a 108 × 28 image whose outline's fitted sides cross far outside
+/// it) took up to 7 s a call and exhausted memory before the fitted corners were checked ahead of
+/// each refinement; they now fail at once (about 50 µs).
 #[test]
 fn fuzzer_findings_give_corners_inside_the_image_or_a_failure() {
     let dir = common::data("fuzz-corners");

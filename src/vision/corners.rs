@@ -411,7 +411,26 @@ impl CornerDetector {
         if shoelace(&coarse) > 0.0 {
             coarse.reverse();
         }
+        // The fitted corners must stay inside the image and near the outline's (a fit on a
+        // degenerate outline can put its lines' crossing far away; found by fuzzing). Checked
+        // before every refinement too: a pass scans the sides' length, so a far crossing would
+        // cost time and memory out of all proportion to the window (found by fuzzing: 7 s and
+        // gigabytes for a 108 × 28 image).
+        let side = (0..4).map(|k| (coarse[k] - coarse[(k + 1) % 4]).norm()).fold(f64::INFINITY, f64::min);
+        let plausible = |corners: &[Vector2<f64>; 4]| {
+            let moved = corners
+                .iter()
+                .map(|c| coarse.iter().map(|o| (c - o).norm()).fold(f64::INFINITY, f64::min))
+                .fold(0.0, f64::max);
+            let inside = corners.iter().all(|c| c.x >= 0.0 && c.y >= 0.0 && c.x <= iw as f64 && c.y <= ih as f64);
+            if inside && moved <= (0.25 * side).max(3.0) {
+                Ok(())
+            } else {
+                Err(DetectionFailure::BadFit { moved_px: moved })
+            }
+        };
         let mut corners = Self::fit_outline(points, &coarse).ok_or(DetectionFailure::Occluded { vertices: 4 })?;
+        plausible(&corners)?;
         let mut result = None;
         // A wide window first (the coarse outline may be a pixel or two off), then a narrow one,
         // twice (the second from lines already within a fraction of a pixel, so that every
@@ -420,22 +439,12 @@ impl CornerDetector {
         for win in [self.config.edge_window.clamp(2, 7), 1, 1] {
             let refined = self.refine(img, &corners, win)?;
             corners = [refined.0[0], refined.0[1], refined.0[2], refined.0[3]];
+            plausible(&corners)?;
             result = Some(refined);
         }
         let (_, edge_rms, face_level, contrast) = result.expect("refined");
         if contrast < cfg.min_contrast || edge_rms > cfg.max_edge_rms {
             return Err(DetectionFailure::TooNoisy { contrast, edge_rms });
-        }
-        // The fitted corners must stay inside the image and near the outline's (a fit on a
-        // degenerate outline can put its lines' crossing far away; found by fuzzing).
-        let side = (0..4).map(|k| (coarse[k] - coarse[(k + 1) % 4]).norm()).fold(f64::INFINITY, f64::min);
-        let moved = corners
-            .iter()
-            .map(|c| coarse.iter().map(|o| (c - o).norm()).fold(f64::INFINITY, f64::min))
-            .fold(0.0, f64::max);
-        let inside = corners.iter().all(|c| c.x >= 0.0 && c.y >= 0.0 && c.x <= iw as f64 && c.y <= ih as f64);
-        if !inside || moved > (0.25 * side).max(3.0) {
-            return Err(DetectionFailure::BadFit { moved_px: moved });
         }
         let noise = Self::face_level(img, &corners).1;
         let zero = self.mark_corner(img, &corners, face_level, noise)?;
