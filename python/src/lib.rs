@@ -385,41 +385,24 @@ impl Simulator {
     }
 }
 
-/// Runs a scenario into a folder as `stereo-servo run` does; returns (folder, summary).
+/// Runs a scenario into a folder as `stereo-servo run` does (with `frames`, `run --frames`; with
+/// `video`, `run --video`; with `hold`, `stereo-servo render`: the frames as a dataset, the rig
+/// held while the cube follows its scripted motion); returns (folder, summary).
 #[pyfunction]
-#[pyo3(signature = (scenario, out=None, force=false, frames=false))]
+#[pyo3(signature = (scenario, out=None, force=false, frames=false, video=false, hold=false))]
 fn run<'py>(
     py: Python<'py>,
     scenario: &Scenario,
     out: Option<PathBuf>,
     force: bool,
     frames: bool,
+    video: bool,
+    hold: bool,
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
+    let outputs = jobs::Outputs { frames: frames || hold, video, hold };
     let result = py.detach(|| -> Result<_, String> {
-        let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames)?;
-        let outputs = jobs::Outputs { frames, ..Default::default() };
-        jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())
-            .map_err(|e| e.to_string())
-    });
-    let (dir, summary) = result.map_err(err)?;
-    Ok((dir, json(py, &summary)?))
-}
-
-/// Writes a scenario's frames as a dataset without closing the loop, as `stereo-servo render`
-/// does (the rig held, the cube on its scripted motion); returns (folder, summary).
-#[pyfunction]
-#[pyo3(signature = (scenario, out=None, force=false))]
-fn render_dataset<'py>(
-    py: Python<'py>,
-    scenario: &Scenario,
-    out: Option<PathBuf>,
-    force: bool,
-) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
-    let sc = scenario.inner.clone();
-    let result = py.detach(|| -> Result<_, String> {
-        let mut renderer = renderer_if(true)?;
-        let outputs = jobs::Outputs { frames: true, hold: true, video: false };
+        let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
         jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())
             .map_err(|e| e.to_string())
     });
@@ -508,7 +491,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(compare, m)?)?;
     m.add_function(wrap_pyfunction!(run_sweep, m)?)?;
-    m.add_function(wrap_pyfunction!(render_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

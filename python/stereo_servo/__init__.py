@@ -293,9 +293,12 @@ def run(
     out: Optional[Union[str, os.PathLike]] = None,
     force: bool = False,
     frames: bool = False,
+    video: bool = False,
 ) -> RunResult:
-    """Runs a scenario into ``out`` (default ``out/<scenario>-NNN``) as ``stereo-servo run``."""
-    dir_, summary = _core.run(_as_scenario(scenario)._inner, None if out is None else os.fspath(out), force, frames)
+    """Runs a scenario into ``out`` (default ``out/<scenario>-NNN``) as ``stereo-servo run``:
+    with ``frames`` the run as a dataset, with ``video`` run.gif and montage.png."""
+    out = None if out is None else os.fspath(out)
+    dir_, summary = _core.run(_as_scenario(scenario)._inner, out, force, frames, video, False)
     dir_ = Path(dir_)
     return RunResult(dir_, summary, read_csv(dir_ / "log.csv"))
 
@@ -332,7 +335,8 @@ def render(
 ) -> RunResult:
     """Writes the scenario's frames as a dataset without closing the loop (the rig held where it
     starts, the cube on its scripted motion), as ``stereo-servo render``."""
-    dir_, summary = _core.render_dataset(_as_scenario(scenario)._inner, None if out is None else os.fspath(out), force)
+    out = None if out is None else os.fspath(out)
+    dir_, summary = _core.run(_as_scenario(scenario)._inner, out, force, True, False, True)
     dir_ = Path(dir_)
     return RunResult(dir_, summary, read_csv(dir_ / "log.csv"))
 
