@@ -238,19 +238,10 @@ impl<'r> Simulator<'r> {
         if self.done() {
             return Ok(None);
         }
-        let fresh = match &self.held {
-            Some((k, f)) => {
-                *k != self.step
-                    || (with_external && f.external.is_none())
-                    || (self.capture.color_enabled() && f.color.is_none())
-            }
-            None => true,
-        };
-        if fresh {
-            let world_from_rig = self.body.world_from_rig();
-            let frame = self.render(&world_from_rig, with_external)?;
-            self.held = frame.map(|f| (self.step, f));
-        }
+        // `render` hands back the held frame when it still fits, so nothing renders twice.
+        let world_from_rig = self.body.world_from_rig();
+        let frame = self.render(&world_from_rig, with_external)?;
+        self.held = frame.map(|f| (self.step, f));
         Ok(self.held.as_ref().map(|(_, f)| f))
     }
 
