@@ -40,6 +40,11 @@ impl Default for RunOptions<'_> {
     }
 }
 
+/// An I/O error while writing `what`, as the run reports it.
+fn cannot_write(what: &'static str) -> impl FnOnce(std::io::Error) -> SimError {
+    move |e| SimError::Invalid(format!("cannot write {what}: {}", crate::io_message(&e)))
+}
+
 /// Runs `scenario` to its end.
 pub fn run(
     scenario: &Scenario,
@@ -54,14 +59,13 @@ pub fn run(
     let mut metrics = output::MetricsAccumulator::for_scenario(scenario);
     let mut frame_error: Option<String> = None;
     if let Some(log) = options.log.as_mut() {
-        writeln!(log, "{}", output::csv_header())
-            .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {}", crate::io_message(&e))))?;
+        writeln!(log, "{}", output::csv_header()).map_err(cannot_write("log.csv"))?;
     }
     // With frames, the run's folder becomes a dataset (the frames' folder is `<run>/frames`).
     let mut dataset = match options.frames.as_ref().and_then(|f| f.parent()) {
         Some(root) => Some(
             DatasetWriter::begin(root, &sim.plan().true_rig, &sim.plan().model_rig, true)
-                .map_err(|e| SimError::Invalid(format!("cannot write the dataset: {}", crate::io_message(&e))))?,
+                .map_err(cannot_write("the dataset"))?,
         ),
         None => None,
     };
@@ -74,10 +78,9 @@ pub fn run(
         }
     };
     let mut video = match &options.video {
-        Some(dir) => Some(
-            super::video::VideoWriter::begin(&dir.join("run.gif"), scenario.dt)
-                .map_err(|e| SimError::Invalid(format!("cannot write run.gif: {}", crate::io_message(&e))))?,
-        ),
+        Some(dir) => {
+            Some(super::video::VideoWriter::begin(&dir.join("run.gif"), scenario.dt).map_err(cannot_write("run.gif"))?)
+        }
         None => None,
     };
     loop {
@@ -86,7 +89,8 @@ pub fn run(
         let mut kept = None;
         let record = if images {
             let dir = options.frames.clone();
-            let keep = video.is_some();
+            // The eyes are copied only for the steps the animation keeps.
+            let keep = video.as_ref().is_some_and(|v| v.wants(metrics.steps(), sim.phase().as_str()));
             let mut sink = |k: usize, l: &image::GrayImage, r: &image::GrayImage, e: Option<&image::RgbaImage>| {
                 if keep {
                     kept = Some((l.clone(), r.clone(), e.cloned()));
@@ -114,18 +118,15 @@ pub fn run(
         };
         let Some(record) = record else { break };
         if let (Some(v), Some((l, r, Some(e)))) = (video.as_mut(), kept.take()) {
-            v.push(metrics.steps(), (&l, &r), &e, &record, &goal)
-                .map_err(|e| SimError::Invalid(format!("cannot write run.gif: {}", crate::io_message(&e))))?;
+            v.push(metrics.steps(), (&l, &r), &e, &record, &goal).map_err(cannot_write("run.gif"))?;
         }
         if let (Some(d), Some((snap, scene))) = (dataset.as_mut(), before) {
-            d.frame(snap.step, &snap, &scene, &record)
-                .map_err(|e| SimError::Invalid(format!("cannot write the dataset: {}", crate::io_message(&e))))?;
+            d.frame(snap.step, &snap, &scene, &record).map_err(cannot_write("the dataset"))?;
         }
         metrics.push(&record);
         let k = metrics.steps();
         if let Some(log) = options.log.as_mut() {
-            writeln!(log, "{}", output::csv_row(&record))
-                .map_err(|e| SimError::Invalid(format!("cannot write log.csv: {}", crate::io_message(&e))))?;
+            writeln!(log, "{}", output::csv_row(&record)).map_err(cannot_write("log.csv"))?;
         }
         if options.keep_every > 0 && (k - 1) % options.keep_every == 0 {
             records.push(record);
@@ -139,12 +140,10 @@ pub fn run(
     }
     let outcome = sim.outcome().clone();
     if let (Some(v), Some(dir)) = (video, &options.video) {
-        v.finish(&dir.join("montage.png"))
-            .map_err(|e| SimError::Invalid(format!("cannot write montage.png: {}", crate::io_message(&e))))?;
+        v.finish(&dir.join("montage.png")).map_err(cannot_write("montage.png"))?;
     }
     if let Some(d) = dataset {
-        d.finish(scenario, &outcome.renderer)
-            .map_err(|e| SimError::Invalid(format!("cannot write the dataset: {}", crate::io_message(&e))))?;
+        d.finish(scenario, &outcome.renderer).map_err(cannot_write("the dataset"))?;
     }
     let summary =
         Summary::new(scenario, &outcome, &metrics.metrics(), metrics.steps(), started.elapsed().as_secs_f64());

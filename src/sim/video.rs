@@ -77,6 +77,11 @@ impl VideoWriter {
         })
     }
 
+    /// Whether step `k`, in `phase`, goes into the animation or the montage.
+    pub fn wants(&self, k: usize, phase: &str) -> bool {
+        k % self.every == 0 || self.phase != Some(phase)
+    }
+
     /// Adds step `k` (kept if it falls on the animation's frame rate, or starts a phase).
     pub fn push(
         &mut self,
@@ -86,10 +91,10 @@ impl VideoWriter {
         record: &StepRecord,
         goal: &CornerPixels,
     ) -> std::io::Result<()> {
-        let new_phase = self.phase != Some(record.phase.as_str());
-        if k % self.every != 0 && !new_phase {
+        if !self.wants(k, record.phase.as_str()) {
             return Ok(());
         }
+        let new_phase = self.phase != Some(record.phase.as_str());
         let panel = compose(eyes, external, record, goal).map_err(|e| std::io::Error::other(e.to_string()))?;
         if new_phase {
             self.phase = Some(record.phase.as_str());
