@@ -90,7 +90,7 @@ enum Command {
         #[arg(long, value_name = "RATE")]
         max_false_rate: Option<f64>,
     },
-    /// Run the five controllers on one scenario and seed; print and write the comparison.
+    /// Run the controllers (mono, stereo, the switched law and the paper's strict three-stage law, with and without prediction) on one scenario and seed; print and write the comparison.
     Compare {
         #[command(flatten)]
         common: Common,

@@ -48,6 +48,9 @@ fn the_metrics_of_a_hand_made_log() {
     assert!((m.rms_tracking_error_px.unwrap() - rms).abs() < 1e-12);
     // The largest increase of the distance over its start: 0.58 − 0.5.
     assert!((m.max_retreat_m.unwrap() - 0.08).abs() < 1e-12);
+    // The rig's path over the servo steps: out 0.08 m, then back 0.28 m (the approach is not
+    // the servo phase).
+    assert!((m.path_length_m.unwrap() - (0.08 + 0.28)).abs() < 1e-12, "{:?}", m.path_length_m);
     assert_eq!(m.final_feature_error_px, Some(0.4));
     assert!((m.max_joint_velocity_deg_s.unwrap() - 0.1f64.to_degrees()).abs() < 1e-12);
     // A servo phase shorter than the window has no tracking error; one that never converges has

@@ -413,3 +413,179 @@ fn image_rotation_measures_turns_of_the_quadrilateral() {
         assert!((theta - a).abs() < 1e-9, "{deg}: {}", theta.to_degrees());
     }
 }
+
+/// The rig turned by `angle` about the line through the cube's centre along the goal's optical
+/// axis: the centroid stays, the quadrilateral turns in both images.
+fn turned_about_target(angle: f64) -> Isometry3<f64> {
+    let centre = servo_sim::rig_from_cube_goal().translation.vector;
+    let turn = Translation3::from(centre)
+        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle)
+        * Translation3::from(-centre);
+    world_from_rig_goal() * turn
+}
+
+/// A controller of `kind` (no predictor) and the observation of a rig at `world_from_rig`.
+fn controller_and_view(
+    kind: ControllerKind,
+    world_from_rig: &Isometry3<f64>,
+) -> (Ibvs, stereo_servo::servo::Observation) {
+    let cfg = ControllerConfig { kind, predictor: PredictorKind::None, ..Default::default() };
+    let ctl = Ibvs::new(cfg, rig(), servo_sim::goal()).unwrap();
+    (ctl, servo_sim::observe(&rig(), &(world_from_rig.inverse() * static_cube(0.0))))
+}
+
+#[test]
+fn rotation_stage_turns_about_the_target_at_a_ramped_rate() {
+    let sw = ControllerConfig::default().switching;
+    let (dt, angle) = (0.02, 120f64.to_radians());
+    let (mut ctl, obs) = controller_and_view(ControllerKind::Switched, &turned_about_target(angle));
+    let mut rates = Vec::new();
+    for _ in 0..60 {
+        let out = ctl.step(&obs, dt);
+        assert_eq!(out.stage, Stage::Rotation);
+        let t = out.twist;
+        // A turn about the optical axis through the target: no tilt, no motion along the axis
+        // (no retreat), and the lateral velocity that keeps the target's centre still, v = p × ω.
+        assert!(t[3].abs() < 1e-6 * t[5].abs() && t[4].abs() < 1e-6 * t[5].abs(), "tilt in {t:?}");
+        assert!(t[2].abs() < 1e-6 * t[5].abs(), "motion along the optical axis in {t:?}");
+        let p = servo_sim::rig_from_cube_goal().translation.vector;
+        let v = p.cross(&Vector3::new(0.0, 0.0, t[5]));
+        assert!((Vector3::new(t[0], t[1], t[2]) - v).norm() < 1e-6 * t[5].abs(), "{t:?} against {v:?}");
+        rates.push(t[5]);
+    }
+    // The rig turned by +θ about its optical axis turns back: ω_z < 0.
+    assert!(rates.iter().all(|w| *w < 0.0));
+    // From rest the rate grows by turn_accel·dt per step up to the angular speed limit.
+    for (k, w) in rates.iter().map(|w| -w).enumerate() {
+        let expected = (sw.turn_accel * dt * (k + 1) as f64).min(sw.turn_rate_limit);
+        assert!((w - expected).abs() < 1e-6, "step {k}: {w} rad/s, expected {expected}");
+    }
+}
+
+#[test]
+fn rotation_stage_brakes_at_the_turn_deceleration_then_decays_at_its_gain() {
+    let sw = ControllerConfig::default().switching;
+    // Near the exit the rate is λ_r·θ; further out √(2·a·θ), whichever is smaller (the limit
+    // and the ramp out of the way: a controller that has been turning at the limit).
+    for deg in [10.0f64, 20.0, 40.0, 60.0] {
+        let angle = deg.to_radians();
+        let (mut ctl, _) = controller_and_view(ControllerKind::Switched, &turned_about_target(angle));
+        // Enter the rotation stage far away, turning at the limit, then look at `angle`.
+        let (_, far) = controller_and_view(ControllerKind::Switched, &turned_about_target(150f64.to_radians()));
+        for _ in 0..60 {
+            ctl.step(&far, 0.02);
+        }
+        let (_, near) = controller_and_view(ControllerKind::Switched, &turned_about_target(angle));
+        let out = ctl.step(&near, 0.02);
+        let expected = (sw.rotation_gain * angle).min((2.0 * sw.turn_accel * angle).sqrt()).min(sw.turn_rate_limit);
+        assert_eq!(out.stage, Stage::Rotation, "{deg}°: still above the exit threshold");
+        assert!(
+            (out.twist[5] + expected).abs() < 1e-6 * expected,
+            "{deg}°: {} rad/s, expected −{expected}",
+            out.twist[5]
+        );
+    }
+}
+
+#[test]
+fn rotation_stage_corrects_the_offset_while_it_turns() {
+    // Turned 90° and shifted 3 cm sideways: the turn goes on, and the image velocity asked for
+    // moves the centroid toward the goal's at the hybrid gain.
+    let start = turned_about_target(90f64.to_radians()) * Isometry3::translation(0.03, 0.0, 0.0);
+    let (mut ctl, obs) = controller_and_view(ControllerKind::Switched, &start);
+    let out = ctl.step(&obs, 0.02);
+    assert_eq!(out.stage, Stage::Rotation);
+    // The rig moves toward the goal: its velocity has a component along the offset back.
+    let back = (start.inverse() * turned_about_target(90f64.to_radians())).translation.vector.normalize();
+    let v = Vector3::new(out.twist[0], out.twist[1], out.twist[2]);
+    let p = servo_sim::rig_from_cube_goal().translation.vector;
+    let lateral =
+        v - (start.inverse() * world_from_rig_goal()).rotation * p.cross(&Vector3::new(0.0, 0.0, out.twist[5]));
+    assert!(lateral.dot(&back) > 0.0, "no correction of the offset: {lateral:?} against {back:?}");
+}
+
+#[test]
+fn switched_law_is_the_stereo_law_below_the_rotation_threshold() {
+    // Small turns (below rotation_enter_deg) and offsets: the same twists, step for step.
+    let mut compared = 0;
+    for (k, start) in servo_sim::random_starts(8, 31).iter().enumerate() {
+        let a = run_free(
+            ControllerConfig { kind: ControllerKind::Switched, ..Default::default() },
+            *start,
+            static_cube,
+            200,
+            0.02,
+        );
+        let b = run_free(
+            ControllerConfig { kind: ControllerKind::Stereo, ..Default::default() },
+            *start,
+            static_cube,
+            200,
+            0.02,
+        );
+        if a.stages.iter().any(|s| *s != Stage::Hybrid) {
+            continue; // a start turned further than rotation_enter_deg
+        }
+        compared += 1;
+        for (i, (x, y)) in a.twists.iter().zip(&b.twists).enumerate() {
+            assert!((x - y).norm() <= 1e-12 * y.norm().max(1.0), "start {k}, step {i}: {x:?} against {y:?}");
+        }
+    }
+    assert!(compared >= 4, "only {compared} of 8 random starts stayed below the rotation threshold");
+}
+
+#[test]
+fn turn_stage_switches_with_hysteresis_on_the_image_rotation() {
+    let sw = ControllerConfig::default().switching;
+    let at = |deg: f64| controller_and_view(ControllerKind::Switched, &turned_about_target(deg.to_radians())).1;
+    let between = 0.5 * (sw.rotation_enter_deg + sw.rotation_exit_deg);
+    // From hybrid, a turn between the thresholds stays hybrid; above the entry, rotation.
+    let (mut ctl, _) = controller_and_view(ControllerKind::Switched, &world_from_rig_goal());
+    assert_eq!(ctl.step(&at(between), 0.02).stage, Stage::Hybrid);
+    assert_eq!(ctl.step(&at(sw.rotation_enter_deg + 1.0), 0.02).stage, Stage::Rotation);
+    // Once turning, it keeps turning down to the exit threshold, then hands over.
+    assert_eq!(ctl.step(&at(between), 0.02).stage, Stage::Rotation);
+    assert_eq!(ctl.step(&at(sw.rotation_exit_deg + 0.5), 0.02).stage, Stage::Rotation);
+    assert_eq!(ctl.step(&at(sw.rotation_exit_deg - 0.5), 0.02).stage, Stage::Hybrid);
+    assert_eq!(ctl.step(&at(between), 0.02).stage, Stage::Hybrid);
+    // Negative turns the same way.
+    assert_eq!(ctl.step(&at(-sw.rotation_enter_deg - 1.0), 0.02).stage, Stage::Rotation);
+}
+
+#[test]
+fn strict_law_runs_its_three_stages_in_sequence() {
+    let start = half_turn_start() * Isometry3::translation(0.03, -0.02, -0.05);
+    let cfg =
+        ControllerConfig { kind: ControllerKind::SwitchedStrict, predictor: PredictorKind::None, ..Default::default() };
+    let trace = run_free(cfg, start, static_cube, 900, 0.02);
+    let mut order: Vec<Stage> = Vec::new();
+    for s in &trace.stages {
+        if order.last() != Some(s) {
+            order.push(*s);
+        }
+    }
+    assert_eq!(order, [Stage::Rotation, Stage::Translation, Stage::Hybrid], "stages {order:?}");
+    // Pure rotation: no translation but the one that keeps the target's centre; pure translation: no rotation.
+    for (s, t) in trace.stages.iter().zip(&trace.twists) {
+        if *s == Stage::Translation {
+            assert_eq!((t[3], t[4], t[5]), (0.0, 0.0, 0.0));
+        }
+        if *s == Stage::Rotation {
+            assert_eq!((t[3], t[4]), (0.0, 0.0));
+        }
+    }
+    assert!(trace.final_error() < 0.05, "final error {}", trace.final_error());
+}
+
+#[test]
+fn switched_law_turns_a_half_turn_near_the_time_the_limits_allow() {
+    let sw = ControllerConfig::default().switching;
+    let cfg = ControllerConfig { predictor: PredictorKind::None, ..Default::default() };
+    let trace = run_free(cfg, half_turn_start(), static_cube, 600, 0.02);
+    let last_above = trace.error_px.iter().rposition(|e| *e > 2.0).expect("starts far");
+    let time = (last_above + 1) as f64 * 0.02;
+    // A half turn at ω_max, ramped up at a and braked at a, takes π/ω_max + ω_max/a: 2.52 s.
+    let bound = std::f64::consts::PI / sw.turn_rate_limit + sw.turn_rate_limit / sw.turn_accel;
+    assert!(time >= bound - 0.1 && time < bound + 0.4, "converged in {time:.2} s, the limits allow {bound:.2} s");
+    assert!(trace.twists.iter().all(|t| t[5].abs() <= sw.turn_rate_limit + 1e-9));
+}

@@ -8,13 +8,14 @@ use stereo_servo::sim::output;
 use stereo_servo::sim::scenario::{Scenario, BUILT_IN};
 
 /// The metrics of summary.json, in the order of compare.csv's columns.
-const METRIC_KEYS: [&str; 26] = [
+const METRIC_KEYS: [&str; 27] = [
     "outcome",
     "converged",
     "convergence_time_s",
     "max_tracking_error_px",
     "rms_tracking_error_px",
     "max_retreat_m",
+    "path_length_m",
     "max_joint_velocity_deg_s",
     "final_feature_error_px",
     "vision_rms_error_px",
@@ -570,4 +571,35 @@ fn the_stepping_hooks_change_nothing_they_should_not() {
     let moved = start.inverse() * sim.snapshot().world_from_rig;
     assert!((moved.translation.x - 0.02 * 0.02 * 24.0).abs() < 2e-3, "{:?}", moved.translation);
     assert!(sim.step_commanded(nalgebra::Vector6::repeat(f64::NAN), None, None).is_err());
+}
+
+/// `task.start_pivot = "target"` turns the start about the cube's centre: the centre sits where
+/// it sits in the pre-grasp view, however far the rig is turned and tilted; about the rig's
+/// origin (the default) the same turn moves it.
+#[test]
+fn a_start_turned_about_the_target_keeps_it_where_the_goal_view_has_it() {
+    use stereo_servo::sim::plan::Plan;
+    let centre_in_rig = |pivot: &str, rotation: &str| {
+        let set = [
+            format!("task.start_pivot=\"{pivot}\""),
+            format!("task.start_rotation_deg={rotation}"),
+            "task.start_offset=[0.0, 0.0, 0.0]".to_string(),
+            "cube.position=[0.40, 0.0]".to_string(),
+        ];
+        let sc = Scenario::load("grasp-static", &set).unwrap();
+        // About the rig's origin a tilt may turn the cube out of view: no start then.
+        Plan::new(&sc).ok().map(|plan| (plan.world_from_rig0.inverse() * sc.world_from_cube(0.0)).translation.vector)
+    };
+    let goal = centre_in_rig("rig", "[0.0, 0.0, 0.0]").unwrap();
+    for rotation in ["[0.0, 20.0, 0.0]", "[0.0, 0.0, 135.0]", "[-10.0, 25.0, 60.0]"] {
+        let orbit = centre_in_rig("target", rotation).expect("in view");
+        assert!((orbit - goal).norm() < 1e-6, "{rotation}: the cube's centre moved by {:.2e} m", (orbit - goal).norm());
+        if let Some(turned) = centre_in_rig("rig", rotation) {
+            assert!((turned - goal).norm() > 0.02, "{rotation}: a turn about the rig moves it");
+        }
+    }
+    assert!(
+        centre_in_rig("rig", "[0.0, 0.0, 135.0]").is_some(),
+        "a turn about the optical axis keeps the cube in view"
+    );
 }

@@ -127,6 +127,42 @@ target_speed = [0.02, 0.08]
 }
 
 #[test]
+fn one_component_of_a_list_sweeps_alone() {
+    let text = r#"
+name = "turns"
+scenario = "grasp-moving"
+trials = 2
+[grid]
+"task.start_rotation_deg[2]" = [0.0, 90.0]
+[random]
+"task.start_rotation_deg[0]" = { add_uniform = [-1.0, 1.0] }
+"#;
+    let s = Sweep::parse(text, "turns.toml", None).unwrap();
+    let base = s.base_scenario().task.start_rotation_deg;
+    for id in 0..s.total_trials() {
+        let trial = s.trial(id);
+        let r = trial.scenario.unwrap().task.start_rotation_deg;
+        // The swept component takes the cell's value, the drawn one its draw about the base
+        // value, and the third keeps the base scenario's.
+        assert_eq!(r[2], [0.0, 90.0][trial.cell]);
+        assert!((r[0] - base[0]).abs() <= 1.0 && r[0] != base[0]);
+        assert_eq!(r[1], base[1]);
+        assert_eq!(trial.values[1], sweep::spec::Value::Number(r[0]));
+    }
+    assert_eq!(
+        s.params.iter().flat_map(|p| p.columns()).collect::<Vec<_>>(),
+        ["task.start_rotation_deg[2]", "task.start_rotation_deg[0]"]
+    );
+    for (key, expected) in
+        [("task.start_rotation_deg[3]", "not a list with a component 3"), ("seed[0]", "not a list with a component 0")]
+    {
+        let bad = text.replace("task.start_rotation_deg[2]", key);
+        let e = Sweep::parse(&bad, "turns.toml", None).unwrap_err().to_string();
+        assert!(e.contains(expected), "{key}: {e}");
+    }
+}
+
+#[test]
 fn bad_sweep_files_say_what_is_wrong() {
     let cases: [(&str, &str); 9] = [
         ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 0\n", "at least one trial"),

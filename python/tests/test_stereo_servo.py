@@ -125,7 +125,7 @@ def test_jobs_write_what_the_cli_writes(tmp_path):
     watched = ss.run(ss.Scenario.load("grasp-static", duration_s=0.5), out=tmp_path / "video", video=True)
     assert (watched.out / "run.gif").stat().st_size > 0 and (watched.out / "montage.png").exists()
     c = ss.compare(ss.Scenario.load("grasp-static", **{"vision.source": "ideal", "duration_s": 3.0}), out=tmp_path / "cmp")
-    assert len(c.summaries) == 7 and c.summaries == json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    assert len(c.summaries) == 8 and c.summaries == json.loads((tmp_path / "cmp" / "compare.json").read_text())
     assert [s["controller"] for s in c.summaries][:2] == ["mono", "stereo"]
     spec = tmp_path / "tiny.toml"
     spec.write_text(

@@ -7,7 +7,9 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{DMatrix, DVector, Point3, Vector2, Vector3, Vector6};
+use std::f64::consts::{FRAC_PI_2, TAU};
+
+use nalgebra::{DMatrix, DVector, Point3, Rotation2, Vector2, Vector3, Vector6};
 
 use super::interaction::{point, rig_to_camera};
 use super::predictor::{FeatureFilter, PredictorConfig};
@@ -97,8 +99,11 @@ pub enum ControllerKind {
     Mono,
     /// Stereo-IBVS with disparity depth.
     Stereo,
-    /// The three-stage switched stereo controller.
+    /// The switched stereo controller: a turn at the arm's capacity with the translation and
+    /// tilt corrected at the same time while the target is turned far, then the stereo law.
     Switched,
+    /// The paper's strict three-stage law: pure rotation, then pure translation, then hybrid.
+    SwitchedStrict,
 }
 
 impl ControllerKind {
@@ -107,6 +112,7 @@ impl ControllerKind {
             ControllerKind::Mono => "mono",
             ControllerKind::Stereo => "stereo",
             ControllerKind::Switched => "switched",
+            ControllerKind::SwitchedStrict => "switched_strict",
         }
     }
 }
@@ -247,19 +253,41 @@ impl Gain {
     }
 }
 
-/// The switching rule of the three-stage controller, with hysteresis on both quantities.
+/// The switching rules and stage gains of both switched controllers, with hysteresis on every
+/// quantity a rule switches on.
 ///
 /// θ is the in-image rotation of the current quadrilateral against the desired one (about their
-/// centroids, averaged over both images). e_t is the part of the feature error that a pure
-/// translation can remove: the largest per-feature norm, in pixels, of J_v·J_v⁺·e (J_v the
-/// translational columns of the stacked interaction matrix). Using e_t rather than the whole
-/// error matters: a tilt leaves an error that no translation removes, and a rule on the whole
-/// error would keep the translation stage on forever.
-/// - any stage → rotation when |θ| > `rotation_enter_deg`;
+/// centroids, averaged over both images): the one error an IBVS law corrects badly, by
+/// retreating along the optical axis (Chaumette's classic failure).
+///
+/// **`switched`** (the default) has two stages.
+/// - *rotation* while |θ| is large: any stage → rotation when |θ| > `rotation_enter_deg`, back to
+///   hybrid when |θ| < `rotation_exit_deg`. The law asks the features for the image velocity of
+///   the quadrilateral turning about its centroid at the rate ω(θ) = sign θ · min(λ_r·|θ|,
+///   √(2·a·|θ|), ω_max) (λ_r = `rotation_gain`, a = `turn_accel`, ω_max the rig's angular speed
+///   limit, `robot.joints.max_angular_speed`): the arm's capacity while far, braking at a
+///   constant deceleration, and an exponential tail. At the same time the error that is left
+///   once the turn is taken out (the current quadrilateral turned back by −θ about its centroid,
+///   against the goal) is corrected at the hybrid gain λ: offset, distance and tilt shrink
+///   during the turn instead of after it. The target's own image motion is fed forward. The
+///   twist is the least-squares one for that image velocity through the stacked stereo
+///   interaction matrix of all 6 degrees of freedom.
+/// - *hybrid* otherwise: exactly the Stereo-IBVS law (`gain`), so that wherever the rotation is
+///   small the two controllers coincide.
+///
+/// **`switched_strict`** is the paper's three stages, strictly in sequence. e_t is the part of
+/// the feature error that a pure translation can remove: the largest per-feature norm, in
+/// pixels, of J_v·J_v⁺·e (J_v the translational columns of the stacked interaction matrix).
+/// Using e_t rather than the whole error matters: a tilt leaves an error that no translation
+/// removes, and a rule on the whole error would keep the translation stage on forever.
+/// - any stage → rotation when |θ| > `rotation_enter_deg`; the rotation stage commands
+///   ω_z = λ_r·θ about the line through the target's centre along the optical axis, and no other
+///   motion;
 /// - rotation → translation (or hybrid, if e_t is already below `hybrid_exit_px`) when
 ///   |θ| < `rotation_exit_deg`;
 /// - translation → hybrid when e_t < `hybrid_enter_px`; hybrid → translation when
-///   e_t > `hybrid_exit_px`.
+///   e_t > `hybrid_exit_px`. The translation stage commands v = −J_v⁺·(λ_t·e + ∂ê/∂t)
+///   (λ_t = `translation_gain`).
 ///
 /// Because each exit threshold lies strictly inside its entry threshold, noise smaller than the
 /// gap cannot make the stage chatter.
@@ -270,10 +298,17 @@ pub struct SwitchConfig {
     pub rotation_exit_deg: f64,
     pub hybrid_enter_px: f64,
     pub hybrid_exit_px: f64,
-    /// λ of the pure-rotation stage: ω_z = λ·θ about the optical axis (1/s).
+    /// λ_r of the rotation stage: the turn rate ω = λ_r·θ near the goal (1/s).
     pub rotation_gain: f64,
-    /// λ of the pure-translation stage (1/s).
+    /// λ_t of the strict law's pure-translation stage (1/s).
     pub translation_gain: f64,
+    /// `switched`: the deceleration the turn brakes at, rad/s² (below the PRBT's 3.49 rad/s²
+    /// joint limit, so the wrist that does most of a turn about the optical axis can follow).
+    pub turn_accel: f64,
+    /// `switched`: the fastest turn, rad/s. Not a key of its own: the simulator sets it from
+    /// the rig's angular speed limit, `robot.joints.max_angular_speed`.
+    #[serde(skip)]
+    pub turn_rate_limit: f64,
 }
 
 impl Default for SwitchConfig {
@@ -283,8 +318,10 @@ impl Default for SwitchConfig {
             rotation_exit_deg: 4.0,
             hybrid_enter_px: 20.0,
             hybrid_exit_px: 40.0,
-            rotation_gain: 3.0,
+            rotation_gain: 4.0,
             translation_gain: 2.0,
+            turn_accel: 3.0,
+            turn_rate_limit: 1.57,
         }
     }
 }
@@ -372,6 +409,13 @@ impl ControllerConfig {
         }
         Gain::Constant(s.rotation_gain).validate("controller.switching.rotation_gain")?;
         Gain::Constant(s.translation_gain).validate("controller.switching.translation_gain")?;
+        Gain::Constant(s.turn_accel).validate("controller.switching.turn_accel")?;
+        if !(s.turn_rate_limit > 0.0 && s.turn_rate_limit.is_finite()) {
+            return Err(format!(
+                "the turn rate limit ({} rad/s, from robot.joints.max_angular_speed) must be a positive speed",
+                s.turn_rate_limit
+            ));
+        }
         if !(self.depth_constant > 0.0 && self.depth_constant.is_finite()) {
             return Err(format!(
                 "controller.depth_constant = {} must be a positive depth in metres",
@@ -427,6 +471,8 @@ pub struct Ibvs {
     /// wrist joint at its limit): frames blocked so far, and the sign of ω_z it is locked to.
     blocked_frames: usize,
     turn_lock: Option<f64>,
+    /// The turn rate the rotation stage of `switched` commanded last (rad/s, image frame).
+    turn_rate: f64,
 }
 
 /// Per-image features the law uses this step, and their target-velocity estimates.
@@ -452,6 +498,7 @@ impl Ibvs {
             previous: None,
             blocked_frames: 0,
             turn_lock: None,
+            turn_rate: 0.0,
         })
     }
 
@@ -566,7 +613,7 @@ impl Ibvs {
     /// Depths for this step, by the controller's policy.
     fn update_depths(&mut self, obs: &Observation, used: &Used, dt: f64) {
         match self.config.kind {
-            ControllerKind::Stereo | ControllerKind::Switched => {
+            ControllerKind::Stereo | ControllerKind::Switched | ControllerKind::SwitchedStrict => {
                 for i in 0..POINTS {
                     if let (Some(l), Some(r)) = (used.s[0][i], used.s[1][i]) {
                         let d = l.x - r.x;
@@ -671,8 +718,97 @@ impl Ibvs {
         sum / n
     }
 
+    /// The two-stage rule of `switched`: rotation while |θ| is large, with hysteresis.
+    fn select_turn_stage(&mut self, theta: f64) -> Stage {
+        let s = self.config.switching;
+        let th = theta.abs().to_degrees();
+        let next = match self.stage {
+            Some(Stage::Rotation) if th >= s.rotation_exit_deg => Stage::Rotation,
+            _ if th > s.rotation_enter_deg => Stage::Rotation,
+            _ => Stage::Hybrid,
+        };
+        self.stage = Some(next);
+        next
+    }
+
+    /// The angle the rotation stage turns through: θ, or the long way round (θ ∓ 2π) once the
+    /// short way was found blocked (the rig does not follow the commanded turn: a wrist joint
+    /// at its limit) for 0.3 s, well past the arm's acceleration ramp. Reversed once per turn.
+    fn turn_angle(&mut self, obs: &Observation, theta: f64, dt: f64) -> f64 {
+        let commanded = self.applied(1)[5];
+        let blocked =
+            commanded.abs() > 0.1 && obs.rig_twist.is_some_and(|t| t[5] * commanded < 0.1 * commanded * commanded);
+        self.blocked_frames = if blocked { self.blocked_frames + 1 } else { 0 };
+        if self.turn_lock.is_none() && self.blocked_frames as f64 * dt >= 0.3 && theta.abs() > FRAC_PI_2 {
+            self.turn_lock = Some(-commanded.signum());
+        }
+        match self.turn_lock {
+            Some(sign) if theta * sign < 0.0 => theta - TAU * theta.signum(),
+            _ => theta,
+        }
+    }
+
+    /// The rotation stage of `switched` (see [`SwitchConfig`]): the twist whose image velocity
+    /// best matches the quadrilateral turning about its centroid at ω(turn) while the error left
+    /// once the turn is taken out shrinks at the hybrid gain, the target's motion fed forward.
+    /// Returns the twist and the condition number of the stacked interaction matrix.
+    fn turn_law(
+        &mut self,
+        used: &Used,
+        j: &DMatrix<f64>,
+        ff: &DVector<f64>,
+        turn: f64,
+        dt: f64,
+    ) -> Option<(Vector6<f64>, f64)> {
+        let sw = self.config.switching;
+        let fx = self.rig.left.fx;
+        let profile = turn.signum()
+            * (sw.rotation_gain * turn.abs()).min((2.0 * sw.turn_accel * turn.abs()).sqrt()).min(sw.turn_rate_limit);
+        // The turn speeds up at `turn_accel` at most (the profile itself brakes at it): a rate
+        // the arm can follow keeps the turn on the centroid.
+        let step = sw.turn_accel * dt;
+        let rate = if profile.abs() > self.turn_rate.abs() || profile * self.turn_rate < 0.0 {
+            profile.clamp(self.turn_rate - step, self.turn_rate + step)
+        } else {
+            profile
+        };
+        self.turn_rate = rate;
+        // Per image, the quadrilateral is its centroid c and its shape turned by θ. Turned back
+        // about c, each point q_i = c + R(−θ)(s_i − c) should reach s*_i along q̇_i = −λ(q_i − s*_i)
+        // while θ̇ = −ω: differentiating s_i = c + R(θ)(q_i − c) gives, with d_i = s_i − c,
+        // ṡ_i = −λ(c − c*) − ω·(−d_y, d_x) − λ(d_i − R(θ)(s*_i − c*)).
+        let mut parts: Vec<(Vector2<f64>, Vector2<f64>, Vector2<f64>)> = Vec::new();
+        let mut untwisted_px: f64 = 0.0;
+        for &c in self.cameras() {
+            let goal = self.goal.image(c);
+            let present: Vec<usize> = (0..POINTS).filter(|&i| used.s[c][i].is_some()).collect();
+            let cur: Vec<Vector2<f64>> = present.iter().map(|&i| used.s[c][i].expect("present")).collect();
+            let des: Vec<Vector2<f64>> = present.iter().map(|&i| goal[i]).collect();
+            let n = cur.len().max(1) as f64;
+            let theta_c = if cur.len() >= 2 { image_rotation(&des, &cur) } else { 0.0 };
+            let (centre, centre_goal) = (cur.iter().sum::<Vector2<f64>>() / n, des.iter().sum::<Vector2<f64>>() / n);
+            let (back, forth) = (Rotation2::new(-theta_c), Rotation2::new(theta_c));
+            for (s, sd) in cur.iter().zip(&des) {
+                let d = s - centre;
+                let shape = d - forth * (sd - centre_goal);
+                untwisted_px = untwisted_px.max((centre - centre_goal + back * shape).norm() * fx);
+                parts.push((centre - centre_goal, d, shape));
+            }
+        }
+        let lambda = self.config.gain.at(untwisted_px);
+        let mut wanted = DVector::zeros(j.nrows());
+        for (row, (offset, d, shape)) in parts.iter().enumerate() {
+            let v = -(offset + shape) * lambda - rate * Vector2::new(-d.y, d.x);
+            wanted.fixed_rows_mut::<2>(2 * row).copy_from(&v);
+        }
+        let (pinv, cond) = pinv_cond(j)?;
+        let t = pinv * (wanted - ff);
+        Some((Vector6::from_iterator(t.iter().copied()), cond))
+    }
+
     fn lost_output(&mut self) -> ControlOutput {
         self.remember(Vector6::zeros());
+        self.turn_rate = 0.0;
         self.stage = Some(Stage::Lost);
         ControlOutput {
             twist: Vector6::zeros(),
@@ -697,8 +833,12 @@ pub fn image_rotation(desired: &[Vector2<f64>], current: &[Vector2<f64>]) -> f64
         cross += d.x * c.y - d.y * c.x;
         dot += d.dot(&c);
     }
-    let theta = cross.atan2(dot);
-    // An exact half turn has cross = 0 and dot < 0: atan2 gives +π, turn the positive way.
+    half_turn_positive(cross.atan2(dot))
+}
+
+/// An angle from atan2 with an exact half turn read as +π (atan2 gives −π for a −0 sine):
+/// turn the positive way.
+fn half_turn_positive(theta: f64) -> f64 {
     if theta <= -std::f64::consts::PI + 1e-12 {
         std::f64::consts::PI
     } else {
@@ -722,7 +862,9 @@ impl Controller for Ibvs {
         let mut ff = DVector::zeros(rows);
         let mut j = DMatrix::zeros(rows, 6);
         let mut error_px: f64 = 0.0;
-        let (mut theta_sum, mut theta_images) = (0.0, 0.0);
+        // The images' rotations, averaged on the circle: near a half turn one image may read
+        // +179° and the other −179°, whose mean is 180°, not 0°.
+        let (mut theta_sin, mut theta_cos) = (0.0, 0.0);
         let mut row = 0;
         for &c in cams {
             let w = rig_to_camera(&self.rig.camera_offset(c));
@@ -748,62 +890,59 @@ impl Controller for Ibvs {
             }
             // The rotation of an image needs two of its points.
             if cur.len() >= 2 {
-                theta_sum += image_rotation(&des, &cur);
-                theta_images += 1.0;
+                let theta = image_rotation(&des, &cur);
+                theta_sin += theta.sin();
+                theta_cos += theta.cos();
             }
         }
-        let theta = theta_sum / theta_images;
+        let theta = half_turn_positive(theta_sin.atan2(theta_cos));
         let sw = self.config.switching;
         // A law that cannot be computed (a non-finite feature, depth or matrix) stops the arm.
-        let (twist, cond, stage) = if self.config.kind == ControllerKind::Switched {
-            let jv = j.columns(0, 3).into_owned();
-            let Some((jv_pinv, jv_cond)) = pinv_cond(&jv) else { return self.lost_output() };
-            let correctable = &jv * (&jv_pinv * &e);
-            let e_t = (0..rows / 2)
-                .map(|k| Vector2::new(correctable[2 * k], correctable[2 * k + 1]).norm() * fx)
-                .fold(0.0, f64::max);
-            match self.select_stage(theta, e_t) {
-                Stage::Rotation => {
-                    // Turn about the line through the target's centre parallel to the optical
-                    // axis: the quadrilateral turns about its centroid and stays in view.
-                    // ω_z = λ·θ reduces θ (the image turns by −ω_z); v = p_c × ω. When the rig
-                    // does not follow (the arm's wrist at a limit), turn the other way round.
-                    let commanded = self.applied(1)[5];
-                    let blocked = commanded.abs() > 0.1
-                        && obs.rig_twist.is_some_and(|t| t[5] * commanded < 0.1 * commanded * commanded);
-                    self.blocked_frames = if blocked { self.blocked_frames + 1 } else { 0 };
-                    // Blocked for 0.3 s (well past the arm's acceleration ramp): reverse, once.
-                    if self.turn_lock.is_none()
-                        && self.blocked_frames as f64 * dt >= 0.3
-                        && theta.abs() > std::f64::consts::FRAC_PI_2
-                    {
-                        self.turn_lock = Some(-commanded.signum());
+        let turning = self.config.kind == ControllerKind::Switched && self.select_turn_stage(theta) == Stage::Rotation;
+        let (twist, cond, stage) = match self.config.kind {
+            ControllerKind::SwitchedStrict => {
+                let jv = j.columns(0, 3).into_owned();
+                let Some((jv_pinv, jv_cond)) = pinv_cond(&jv) else { return self.lost_output() };
+                let correctable = &jv * (&jv_pinv * &e);
+                let e_t = (0..rows / 2)
+                    .map(|k| Vector2::new(correctable[2 * k], correctable[2 * k + 1]).norm() * fx)
+                    .fold(0.0, f64::max);
+                match self.select_stage(theta, e_t) {
+                    Stage::Rotation => {
+                        // Turn about the line through the target's centre parallel to the optical
+                        // axis: the quadrilateral turns about its centroid and stays in view.
+                        // ω_z = λ·θ reduces θ (the image turns by −ω_z); v = p_c × ω.
+                        let turn = self.turn_angle(obs, theta, dt);
+                        let omega = Vector3::new(0.0, 0.0, sw.rotation_gain * turn);
+                        let v = self.target_centre(&used).cross(&omega);
+                        (Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z), f64::NAN, Stage::Rotation)
                     }
-                    let turn = match self.turn_lock {
-                        Some(sign) if theta * sign < 0.0 => theta - std::f64::consts::TAU * theta.signum(),
-                        _ => theta,
-                    };
-                    let omega = Vector3::new(0.0, 0.0, sw.rotation_gain * turn);
-                    let v = self.target_centre(&used).cross(&omega);
-                    (Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z), f64::NAN, Stage::Rotation)
-                }
-                Stage::Translation => {
-                    let v = -jv_pinv * (e.scale(sw.translation_gain) + &ff);
-                    (Vector6::new(v[0], v[1], v[2], 0.0, 0.0, 0.0), jv_cond, Stage::Translation)
-                }
-                stage => {
-                    self.turn_lock = None;
-                    let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
-                        return self.lost_output();
-                    };
-                    (t, cond, stage)
+                    Stage::Translation => {
+                        let v = -jv_pinv * (e.scale(sw.translation_gain) + &ff);
+                        (Vector6::new(v[0], v[1], v[2], 0.0, 0.0, 0.0), jv_cond, Stage::Translation)
+                    }
+                    stage => {
+                        self.turn_lock = None;
+                        let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
+                            return self.lost_output();
+                        };
+                        (t, cond, stage)
+                    }
                 }
             }
-        } else {
-            let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
-                return self.lost_output();
-            };
-            (t, cond, Stage::Hybrid)
+            ControllerKind::Switched if turning => {
+                let turn = self.turn_angle(obs, theta, dt);
+                let Some((t, cond)) = self.turn_law(&used, &j, &ff, turn, dt) else { return self.lost_output() };
+                (t, cond, Stage::Rotation)
+            }
+            _ => {
+                self.turn_lock = None;
+                self.turn_rate = 0.0;
+                let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
+                    return self.lost_output();
+                };
+                (t, cond, Stage::Hybrid)
+            }
         };
         if !twist.iter().all(|v| v.is_finite()) {
             return self.lost_output();
@@ -826,6 +965,9 @@ impl Controller for Ibvs {
         self.depth_num = [0.0; POINTS];
         self.depth_den = [0.0; POINTS];
         self.previous = None;
+        self.blocked_frames = 0;
+        self.turn_lock = None;
+        self.turn_rate = 0.0;
     }
 }
 

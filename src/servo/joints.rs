@@ -32,7 +32,7 @@ impl Default for JointConfig {
             position_margin: 0.05,
             velocity_scale: 1.0,
             max_linear_speed: 0.25,
-            max_angular_speed: 1.0,
+            max_angular_speed: 1.57,
         }
     }
 }

@@ -34,6 +34,7 @@ pub fn system_name(controller: &str, predictor: &str) -> String {
         "mono" => "Mono-IBVS",
         "stereo" => "Stereo-IBVS",
         "switched" => "Switched stereo",
+        "switched_strict" => "Strict three-stage stereo (paper)",
         other => other,
     };
     match predictor {

@@ -151,14 +151,16 @@ pub fn run_into(
     Ok((folder, finished.summary))
 }
 
-/// The configurations of the comparison: the paper's four (Table 1), the switched law with the
-/// paper's predictor, and the stereo and switched laws with the world-track predictor.
-pub const CONFIGURATIONS: [(ControllerKind, PredictorKind); 7] = [
+/// The configurations of the comparison: the paper's four (Table 1), the switched law and the
+/// paper's strict three-stage law with the paper's predictor, and the stereo and switched laws
+/// with the world-track predictor.
+pub const CONFIGURATIONS: [(ControllerKind, PredictorKind); 8] = [
     (ControllerKind::Mono, PredictorKind::None),
     (ControllerKind::Stereo, PredictorKind::None),
     (ControllerKind::Mono, PredictorKind::Rls),
     (ControllerKind::Stereo, PredictorKind::Rls),
     (ControllerKind::Switched, PredictorKind::Rls),
+    (ControllerKind::SwitchedStrict, PredictorKind::Rls),
     (ControllerKind::Stereo, PredictorKind::World),
     (ControllerKind::Switched, PredictorKind::World),
 ];

@@ -27,6 +27,8 @@ pub struct Metrics {
     pub rms_tracking_error_px: Option<f64>,
     /// The largest increase of the rig's distance to the cube over its start value, m.
     pub max_retreat_m: Option<f64>,
+    /// The length of the rig's path over the servo phase, m.
+    pub path_length_m: Option<f64>,
     /// Over the whole run.
     pub max_joint_velocity_deg_s: Option<f64>,
     pub final_feature_error_px: Option<f64>,
@@ -59,6 +61,9 @@ pub struct MetricsAccumulator {
     /// The rig's distance to the cube at the first servo step, and the largest increase on it.
     start_distance: Option<f64>,
     retreat: f64,
+    /// The rig's position at the last servo step, and the length of its path so far.
+    last_rig: Option<nalgebra::Vector3<f64>>,
+    path: f64,
     final_err: Option<f64>,
     max_dq: Option<f64>,
     /// Σ squared error and count, over the run and per phase (servo, approach, place).
@@ -81,6 +86,8 @@ impl MetricsAccumulator {
             since: None,
             start_distance: None,
             retreat: 0.0,
+            last_rig: None,
+            path: 0.0,
             final_err: None,
             max_dq: None,
             sq: 0.0,
@@ -114,6 +121,10 @@ impl MetricsAccumulator {
             let d = (r.world_from_rig.translation.vector - r.world_from_cube.translation.vector).norm();
             let d0 = *self.start_distance.get_or_insert(d);
             self.retreat = self.retreat.max(d - d0);
+            let p = r.world_from_rig.translation.vector;
+            if let Some(last) = self.last_rig.replace(p) {
+                self.path += (p - last).norm();
+            }
         }
         for v in r.dq.iter().filter(|v| v.is_finite()) {
             let d = v.abs().to_degrees();
@@ -164,6 +175,7 @@ impl MetricsAccumulator {
             max_tracking_error_px: full.then_some(max),
             rms_tracking_error_px: full.then_some(rms),
             max_retreat_m: self.start_distance.map(|_| self.retreat),
+            path_length_m: self.last_rig.map(|_| self.path),
             max_joint_velocity_deg_s: self.max_dq,
             final_feature_error_px: self.final_err.filter(|e| e.is_finite()),
             vision_rms_error_px: (self.n > 0).then(|| (self.sq / self.n as f64).sqrt()),
@@ -250,6 +262,7 @@ pub struct Summary {
     pub max_tracking_error_px: Option<f64>,
     pub rms_tracking_error_px: Option<f64>,
     pub max_retreat_m: Option<f64>,
+    pub path_length_m: Option<f64>,
     pub max_joint_velocity_deg_s: Option<f64>,
     pub final_feature_error_px: Option<f64>,
     pub vision_rms_error_px: Option<f64>,
@@ -291,6 +304,7 @@ impl Summary {
             max_tracking_error_px: m.max_tracking_error_px,
             rms_tracking_error_px: m.rms_tracking_error_px,
             max_retreat_m: m.max_retreat_m,
+            path_length_m: m.path_length_m,
             max_joint_velocity_deg_s: m.max_joint_velocity_deg_s,
             final_feature_error_px: m.final_feature_error_px,
             vision_rms_error_px: m.vision_rms_error_px,
@@ -349,6 +363,7 @@ pub const METRICS: &[Metric] = &[
     metric("max_tracking_error_px", "max tracking error", "px", 2),
     metric("rms_tracking_error_px", "RMS tracking error", "px", 2),
     metric("max_retreat_m", "max retreat", "m", 3),
+    metric("path_length_m", "path length", "m", 3),
     metric("max_joint_velocity_deg_s", "max joint velocity", "deg/s", 1),
     metric("final_feature_error_px", "", "px", 2),
     metric("vision_rms_error_px", "vision RMS", "px", 3),

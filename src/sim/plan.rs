@@ -6,7 +6,7 @@
 use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 
 use super::run::SimError;
-use super::scenario::{Platform, Scenario, TaskKind};
+use super::scenario::{Platform, Scenario, StartPivot, TaskKind};
 use super::world::face_corners;
 use crate::camera::{EpipolarBound, StereoRig};
 use crate::robot::{urdf, Chain, RobotError};
@@ -191,7 +191,9 @@ impl Plan {
         let (goal_px, goal) = teach(&true_rig, &model_rig, &rig_from_cube_goal, &corners, "the cube")?;
         let cube = ServoTarget { turn: grasp_turn, object_from_rig_goal: cube_from_rig_goal, goal_px, goal };
 
-        let (start_q, world_from_rig0) = start(sc, chain.as_ref(), rig_link, &(world_from_cube0 * cube_from_rig_goal))?;
+        let pivot = cube_from_rig_goal.inverse() * Point3::origin();
+        let (start_q, world_from_rig0) =
+            start(sc, chain.as_ref(), rig_link, &(world_from_cube0 * cube_from_rig_goal), &pivot)?;
         let start_view = sight(&true_rig, &((world_from_rig0 * mount).inverse() * world_from_cube0), &corners);
         for (i, s) in start_view.iter().enumerate() {
             for (cam, name) in [(0, "left"), (1, "right")] {
@@ -272,18 +274,27 @@ fn plan_seat(
 
 /// The start configuration and rig pose: `task.start_offset` and `task.start_rotation_deg`
 /// relative to the pre-grasp rig pose (solved on the pre-grasp pose's branch of the arm), or
-/// `robot.start_q`.
+/// `robot.start_q`. The rotation turns about the offset rig's origin, or, with
+/// `task.start_pivot = "target"`, about `pivot` (the target's centre in the pre-grasp rig frame)
+/// carried along by the offset.
 fn start(
     sc: &Scenario,
     chain: Option<&Chain>,
     rig_link: usize,
     world_from_rig_pregrasp: &Isometry3<f64>,
+    pivot: &Point3<f64>,
 ) -> Result<(Vec<f64>, Isometry3<f64>), SimError> {
     let r = sc.task.start_rotation_deg.map(f64::to_radians);
-    let goal_rig_from_start = Isometry3::from_parts(
-        Translation3::from(Vector3::from(sc.task.start_offset)),
-        UnitQuaternion::from_euler_angles(r[0], r[1], r[2]),
-    );
+    let turn = UnitQuaternion::from_euler_angles(r[0], r[1], r[2]);
+    let about = match sc.task.start_pivot {
+        StartPivot::Rig => Isometry3::from_parts(Translation3::identity(), turn),
+        StartPivot::Target => {
+            Translation3::from(pivot.coords)
+                * Isometry3::from_parts(Translation3::identity(), turn)
+                * Translation3::from(-pivot.coords)
+        }
+    };
+    let goal_rig_from_start = Translation3::from(Vector3::from(sc.task.start_offset)) * about;
     let mut world_from_rig0 = world_from_rig_pregrasp * goal_rig_from_start;
     let Some(c) = chain else {
         return Ok((vec![0.0; 6], world_from_rig0));

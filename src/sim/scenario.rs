@@ -306,6 +306,18 @@ pub enum TaskKind {
     Assemble,
 }
 
+/// The point the start rotation turns about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartPivot {
+    /// The rig's origin: a turn moves the target across the image (a tilt of 20° moves it by
+    /// about 220 px).
+    Rig,
+    /// The target's centre: the rig orbits the target, which stays where the offset put it in
+    /// the image (start poses on a sphere about the target, for studies of large tilts).
+    Target,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TaskSection {
@@ -329,6 +341,9 @@ pub struct TaskSection {
     /// the pre-grasp rig frame, m; then roll, pitch, yaw in degrees).
     pub start_offset: [f64; 3],
     pub start_rotation_deg: [f64; 3],
+    /// What `start_rotation_deg` turns about: "rig" (its origin) or "target" (the target's
+    /// centre).
+    pub start_pivot: StartPivot,
     /// Gain of the Cartesian servo that drives the approach, the lift and the transfer, 1/s.
     pub cartesian_gain: f64,
     /// A closing motion (the approach, the insertion) is on its reference within these.
@@ -355,6 +370,7 @@ impl Default for TaskSection {
             grasp_tolerance_deg: 3.0,
             start_offset: [0.06, 0.05, -0.14],
             start_rotation_deg: [8.0, -6.0, 35.0],
+            start_pivot: StartPivot::Rig,
             cartesian_gain: 4.0,
             arrival_tolerance_mm: 2.0,
             arrival_tolerance_deg: 0.5,

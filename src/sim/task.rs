@@ -278,6 +278,7 @@ impl VisualServo {
     fn new(what: &'static str, target: ServoTarget, sc: &Scenario, plan: &Plan, seed: u64) -> Result<Self, SimError> {
         let mut controller_cfg = sc.controller;
         controller_cfg.latency_frames = sc.latency_frames;
+        controller_cfg.switching.turn_rate_limit = sc.robot.joints.max_angular_speed;
         let controller = Ibvs::new(controller_cfg, plan.model_rig, target.goal).map_err(SimError::Invalid)?;
         let source: Box<dyn FeatureSource> = match sc.vision.source {
             SourceKind::Pixels => {

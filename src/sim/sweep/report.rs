@@ -19,7 +19,7 @@ pub fn metric_columns() -> impl Iterator<Item = &'static Metric> {
 }
 
 /// The columns of cells.csv, after the cell's grid parameters.
-pub const CELL_COLUMNS: [&str; 27] = [
+pub const CELL_COLUMNS: [&str; 30] = [
     "controller",
     "predictor",
     "trials",
@@ -39,6 +39,9 @@ pub const CELL_COLUMNS: [&str; 27] = [
     "grasp_orientation_error_median_deg",
     "vision_rms_median_px",
     "max_joint_velocity_deg_s",
+    "max_retreat_median_m",
+    "max_retreat_max_m",
+    "path_length_median_m",
     "outcome_grasped",
     "outcome_placed",
     "outcome_tracking",
@@ -173,6 +176,10 @@ pub struct Stats {
     pub grasp_orientation_error_median_deg: Option<f64>,
     pub vision_rms_median_px: Option<f64>,
     pub max_joint_velocity_deg_s: Option<f64>,
+    /// The median and the largest max retreat of the cell's trials, m.
+    pub max_retreat_median_m: Option<f64>,
+    pub max_retreat_max_m: Option<f64>,
+    pub path_length_median_m: Option<f64>,
 }
 
 pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
@@ -211,6 +218,9 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
         grasp_orientation_error_median_deg: quantile(&of(&|m| m.result.grasp_orientation_error_deg), 0.5),
         vision_rms_median_px: quantile(&of(&|m| m.vision_rms_error_px), 0.5),
         max_joint_velocity_deg_s: of(&|m| m.max_joint_velocity_deg_s).into_iter().reduce(f64::max),
+        max_retreat_median_m: quantile(&of(&|m| m.max_retreat_m), 0.5),
+        max_retreat_max_m: of(&|m| m.max_retreat_m).into_iter().reduce(f64::max),
+        path_length_median_m: quantile(&of(&|m| m.path_length_m), 0.5),
     }
 }
 
@@ -258,6 +268,9 @@ pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Strin
             st.grasp_orientation_error_median_deg,
             st.vision_rms_median_px,
             st.max_joint_velocity_deg_s,
+            st.max_retreat_median_m,
+            st.max_retreat_max_m,
+            st.path_length_median_m,
         ] {
             f.push(opt(v));
         }

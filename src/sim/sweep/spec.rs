@@ -21,6 +21,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("noise", include_str!("../../../assets/sweeps/noise.toml")),
     ("calibration", include_str!("../../../assets/sweeps/calibration.toml")),
     ("phase", include_str!("../../../assets/sweeps/phase.toml")),
+    ("poses", include_str!("../../../assets/sweeps/poses.toml")),
 ];
 
 /// The most trials one sweep may plan.
@@ -191,6 +192,8 @@ pub struct Sweep {
     base: toml::Table,
     base_source: String,
     base_scenario: Scenario,
+    /// The base scenario with every default filled in (where a list's component starts from).
+    resolved: toml::Value,
     /// The sweep file's text and the resolved base scenario: what makes two runs the same sweep.
     pub text: String,
     pub base_resolved: String,
@@ -213,19 +216,37 @@ fn lookup<'a>(root: &'a toml::Value, key: &str) -> Option<&'a toml::Value> {
     key.split('.').try_fold(root, |v, part| v.as_table()?.get(part))
 }
 
+/// A key naming one component of a list, `task.start_rotation_deg[2]`: the list's key and the
+/// index.
+fn component(key: &str) -> Option<(&str, usize)> {
+    let (list, rest) = key.strip_suffix(']')?.rsplit_once('[')?;
+    Some((list, rest.trim().parse().ok()?))
+}
+
+/// A key's value in a scenario's table: a component of a list for `key[i]`.
+fn lookup_value(root: &toml::Value, key: &str) -> Option<toml::Value> {
+    match component(key) {
+        Some((list, i)) => lookup(root, list)?.as_array()?.get(i).cloned(),
+        None => lookup(root, key).cloned(),
+    }
+}
+
 fn shape_of(resolved: &toml::Value, key: &str) -> Result<Shape, String> {
     match key {
         CONTROLLER => return Ok(Shape::Text),
         TARGET_SPEED => return Ok(Shape::Scalar { integer: false }),
         _ => {}
     }
-    let v = lookup(resolved, key).ok_or_else(|| {
-        format!(
+    let v = lookup_value(resolved, key).ok_or_else(|| match component(key) {
+        Some((list, i)) => {
+            format!("'{key}': the base scenario's {list} is not a list with a component {i} (components count from 0)")
+        }
+        None => format!(
             "'{key}' is not a key of the base scenario (a dotted key as --set takes, e.g. camera.noise_sigma, \
-             or '{CONTROLLER}' or '{TARGET_SPEED}')"
-        )
+             one component of a list, e.g. task.start_rotation_deg[2], or '{CONTROLLER}' or '{TARGET_SPEED}')"
+        ),
     })?;
-    Ok(match v {
+    Ok(match &v {
         toml::Value::Integer(_) => Shape::Scalar { integer: true },
         toml::Value::Float(_) => Shape::Scalar { integer: false },
         toml::Value::String(_) => Shape::Text,
@@ -487,8 +508,8 @@ impl Sweep {
                 let base = match key.as_str() {
                     TARGET_SPEED => Value::Number(base_scenario.cube.motion.peak_speed()),
                     CONTROLLER => unreachable!("not numeric"),
-                    _ => lookup(&resolved, key)
-                        .map(|v| value_of(key, shape, v))
+                    _ => lookup_value(&resolved, key)
+                        .map(|v| value_of(key, shape, &v))
                         .expect("shape_of found it")
                         .map_err(&invalid)?,
                 };
@@ -538,6 +559,7 @@ impl Sweep {
             base,
             base_source,
             base_scenario,
+            resolved,
             text: text.to_string(),
             base_resolved,
         };
@@ -648,6 +670,16 @@ impl Sweep {
                     }
                 }
                 (TARGET_SPEED, Value::Number(x)) => speed = Some(*x),
+                (key, Value::Number(x)) if component(key).is_some() => {
+                    let (list, i) = component(key).expect("a component");
+                    let current = lookup(&toml::Value::Table(table.clone()), list)
+                        .or_else(|| lookup(&self.resolved, list))
+                        .cloned();
+                    let mut items =
+                        current.and_then(|v| v.as_array().cloned()).ok_or(format!("{list} is not a list"))?;
+                    *items.get_mut(i).ok_or(format!("{list} has no component {i}"))? = toml::Value::Float(*x);
+                    scenario::set_value(&mut table, list, toml::Value::Array(items)).map_err(|e| e.to_string())?;
+                }
                 (key, v) => scenario::set_value(&mut table, key, to_toml(v, p.shape)).map_err(|e| e.to_string())?,
             }
         }
