@@ -506,7 +506,9 @@ fn rotation_stage_corrects_the_offset_while_it_turns() {
 
 #[test]
 fn switched_law_is_the_stereo_law_below_the_rotation_threshold() {
-    // Small turns (below rotation_enter_deg) and offsets: the same twists, step for step.
+    // Small turns (below rotation_enter_deg) and offsets: the same twists, step for step, as
+    // the stereo law at the switched law's hybrid gain.
+    let hybrid = ControllerConfig::default().switching.hybrid_gain;
     let mut compared = 0;
     for (k, start) in servo_sim::random_starts(8, 31).iter().enumerate() {
         let a = run_free(
@@ -517,7 +519,7 @@ fn switched_law_is_the_stereo_law_below_the_rotation_threshold() {
             0.02,
         );
         let b = run_free(
-            ControllerConfig { kind: ControllerKind::Stereo, ..Default::default() },
+            ControllerConfig { kind: ControllerKind::Stereo, gain: hybrid, ..Default::default() },
             *start,
             static_cube,
             200,
@@ -588,4 +590,21 @@ fn switched_law_turns_a_half_turn_near_the_time_the_limits_allow() {
     let bound = std::f64::consts::PI / sw.turn_rate_limit + sw.turn_rate_limit / sw.turn_accel;
     assert!(time >= bound - 0.1 && time < bound + 0.4, "converged in {time:.2} s, the limits allow {bound:.2} s");
     assert!(trace.twists.iter().all(|t| t[5].abs() <= sw.turn_rate_limit + 1e-9));
+}
+
+#[test]
+fn rotation_stage_takes_the_long_way_where_the_wrist_has_no_room_for_the_short_one() {
+    // Turned 120°: the short way back is a negative turn (see the ramp test).
+    for kind in [ControllerKind::Switched, ControllerKind::SwitchedStrict] {
+        let turn_to = |room: Option<[f64; 2]>| {
+            let (mut ctl, mut obs) = controller_and_view(kind, &turned_about_target(120f64.to_radians()));
+            obs.turn_room = room;
+            ctl.step(&obs, 0.02).twist[5]
+        };
+        assert!(turn_to(None) < 0.0, "{kind:?}: the short way without word of the wrist");
+        assert!(turn_to(Some([6.0, 2.5])) < 0.0, "{kind:?}: room both ways: the short way");
+        assert!(turn_to(Some([6.0, 1.0])) > 0.0, "{kind:?}: 1 rad of room for a 2.1 rad turn: the long way");
+        // No room either way: the short way, and the joint limits stop it where they must.
+        assert!(turn_to(Some([1.0, 1.0])) < 0.0, "{kind:?}: no way round: the short way");
+    }
 }

@@ -603,3 +603,28 @@ fn a_start_turned_about_the_target_keeps_it_where_the_goal_view_has_it() {
         "a turn about the optical axis keeps the cube in view"
     );
 }
+
+/// The arm says how far its wrist lets the rig turn about the optical axis each way: the last
+/// joint's distance to its limits (less the margin), on the side that turn moves it.
+#[test]
+fn the_arm_reports_the_wrists_room_to_turn_the_cameras() {
+    use stereo_servo::sim::{body::Body, plan::Plan};
+    for name in ["rotate-180", "grasp-moving"] {
+        let sc = Scenario::load(name, &[]).unwrap();
+        let plan = Plan::new(&sc).unwrap();
+        let chain = plan.chain.as_ref().unwrap();
+        let [up, down] = Body::new(&plan, &sc).turn_room().expect("the PRBT's wrist turns the cameras");
+        let (q, limits, margin) = (plan.start_q.clone(), chain.limits()[5], sc.robot.joints.position_margin);
+        assert!((up + down - (limits.upper - limits.lower - 2.0 * margin)).abs() < 1e-9, "{name}");
+        // Which side: a small turn of the last joint turns the rig about its z one way.
+        let mut q2 = q.clone();
+        q2[5] += 1e-3;
+        let turn = chain.forward_index(&q, plan.rig_link).inverse() * chain.forward_index(&q2, plan.rig_link);
+        let about_z = turn.rotation.scaled_axis().z;
+        assert!(about_z.abs() > 0.8e-3, "{name}: the last joint turns the rig about its optical axis");
+        let toward_upper = if about_z > 0.0 { up } else { down };
+        assert!((toward_upper - (limits.upper - margin - q[5])).abs() < 1e-9, "{name}");
+    }
+    let free = Scenario::load("free-camera", &[]).unwrap();
+    assert_eq!(Body::new(&Plan::new(&free).unwrap(), &free).turn_room(), None);
+}

@@ -32,6 +32,10 @@ pub struct Observation {
     /// The target's velocity (m/s, rig frame) while this step's command acts, when the caller
     /// models the target's world motion; the `world` predictor feeds it forward.
     pub target_velocity: Option<Vector3<f64>>,
+    /// How far the rig can turn about its optical axis before a joint reaches its limit (the
+    /// wrist's range), positive and negative turn (rad, both ≥ 0), when the body knows. The
+    /// rotation stage then takes the long way round at once where the short way is blocked.
+    pub turn_room: Option<[f64; 2]>,
 }
 
 /// The desired features s* in both images and their depths Z* (in the rig frame).
@@ -302,6 +306,9 @@ pub struct SwitchConfig {
     pub rotation_gain: f64,
     /// λ_t of the strict law's pure-translation stage (1/s).
     pub translation_gain: f64,
+    /// `switched`: λ of its hybrid stage, and of the offset's correction during the turn: the
+    /// arm's capacity rather than the single laws' `gain` (see [`SwitchConfig::default`]).
+    pub hybrid_gain: Gain,
     /// `switched`: the deceleration the turn brakes at, rad/s² (below the PRBT's 3.49 rad/s²
     /// joint limit, so the wrist that does most of a turn about the optical axis can follow).
     pub turn_accel: f64,
@@ -312,6 +319,17 @@ pub struct SwitchConfig {
 }
 
 impl Default for SwitchConfig {
+    /// The defaults, and why:
+    /// - `rotation_enter_deg` 30, `rotation_exit_deg` 4: below 30° the classic laws turn without
+    ///   retreating (the `poses` sweep); 4° leaves the hybrid stage a turn it corrects at once.
+    /// - `rotation_gain` 4 /s and `turn_accel` 3 rad/s²: on `rotate-180` a gain of 3 leaves a
+    ///   one-second exponential tail (3.0 s in all), 4 brings the run to 2.7 s; above 4 the
+    ///   braking at `turn_accel` decides. 3 rad/s² keeps the wrist, which does most of a turn
+    ///   about the optical axis, below its 3.49 rad/s².
+    /// - `hybrid_gain` 4 /s near the goal, 3 /s far from it: with the one frame of latency and
+    ///   the 50 Hz loop, λ·(2 frames) = 0.16, well inside the delay margin; the single laws keep
+    ///   the more cautious `gain` (3 → 2) their comparisons were made with.
+    /// - the strict law's `hybrid_enter_px` 20, `hybrid_exit_px` 40 and `translation_gain` 2.
     fn default() -> Self {
         SwitchConfig {
             rotation_enter_deg: 30.0,
@@ -320,6 +338,7 @@ impl Default for SwitchConfig {
             hybrid_exit_px: 40.0,
             rotation_gain: 4.0,
             translation_gain: 2.0,
+            hybrid_gain: Gain::Adaptive { at_zero: 4.0, at_infinity: 3.0, slope_at_zero: 0.3 },
             turn_accel: 3.0,
             turn_rate_limit: 1.57,
         }
@@ -410,6 +429,7 @@ impl ControllerConfig {
         Gain::Constant(s.rotation_gain).validate("controller.switching.rotation_gain")?;
         Gain::Constant(s.translation_gain).validate("controller.switching.translation_gain")?;
         Gain::Constant(s.turn_accel).validate("controller.switching.turn_accel")?;
+        s.hybrid_gain.validate("controller.switching.hybrid_gain")?;
         if !(s.turn_rate_limit > 0.0 && s.turn_rate_limit.is_finite()) {
             return Err(format!(
                 "the turn rate limit ({} rad/s, from robot.joints.max_angular_speed) must be a positive speed",
@@ -735,7 +755,19 @@ impl Ibvs {
     /// short way was found blocked (the rig does not follow the commanded turn: a wrist joint
     /// at its limit) for 0.3 s, well past the arm's acceleration ramp. Reversed once per turn.
     fn turn_angle(&mut self, obs: &Observation, theta: f64, dt: f64) -> f64 {
-        let commanded = self.applied(1)[5];
+        // The rig turns by θ (ω_z has its sign). Where the body says the short way is out of
+        // the wrist's range and the long way is not, take the long way from the start.
+        if let (None, Some([up, down])) = (self.turn_lock, obs.turn_room) {
+            let (short, long) = if theta > 0.0 { (up, down) } else { (down, up) };
+            let margin = 0.05;
+            if theta.abs() + margin > short && TAU - theta.abs() + margin <= long {
+                self.turn_lock = Some(-theta.signum());
+            }
+        }
+        // Blocked: the rig turns at under a tenth of the rate asked (as far as the rig's angular
+        // speed limit lets it be asked).
+        let last = self.applied(1)[5];
+        let commanded = last.signum() * last.abs().min(self.config.switching.turn_rate_limit);
         let blocked =
             commanded.abs() > 0.1 && obs.rig_twist.is_some_and(|t| t[5] * commanded < 0.1 * commanded * commanded);
         self.blocked_frames = if blocked { self.blocked_frames + 1 } else { 0 };
@@ -795,7 +827,7 @@ impl Ibvs {
                 parts.push((centre - centre_goal, d, shape));
             }
         }
-        let lambda = self.config.gain.at(untwisted_px);
+        let lambda = sw.hybrid_gain.at(untwisted_px);
         let mut wanted = DVector::zeros(j.nrows());
         for (row, (offset, d, shape)) in parts.iter().enumerate() {
             let v = -(offset + shape) * lambda - rate * Vector2::new(-d.y, d.x);
@@ -935,10 +967,11 @@ impl Controller for Ibvs {
                 let Some((t, cond)) = self.turn_law(&used, &j, &ff, turn, dt) else { return self.lost_output() };
                 (t, cond, Stage::Rotation)
             }
-            _ => {
+            kind => {
                 self.turn_lock = None;
                 self.turn_rate = 0.0;
-                let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
+                let gain = if kind == ControllerKind::Switched { sw.hybrid_gain } else { self.config.gain };
+                let Some((t, cond)) = full_law(&j, &e, &ff, gain.at(error_px)) else {
                     return self.lost_output();
                 };
                 (t, cond, Stage::Hybrid)

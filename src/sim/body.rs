@@ -5,7 +5,7 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{DVector, Isometry3, Matrix6xX, Vector6};
+use nalgebra::{DVector, Isometry3, Matrix6xX, Vector3, Vector6};
 
 use super::plan::Plan;
 use super::scenario::Scenario;
@@ -86,6 +86,26 @@ impl Body {
     /// on their way (the latency queue) applied to where it is, as rig twists.
     pub fn rig_at_effect(&self) -> Isometry3<f64> {
         self.pending.iter().fold(self.world_from_rig(), |pose, twist| pose * exp_twist(twist, self.dt))
+    }
+
+    /// How far the rig can turn about its optical axis, positive and negative (rad), before the
+    /// joint that does such a turn (the last, when its axis lies within 37° of the optical
+    /// axis) reaches its position limit less `robot.joints.position_margin`; None for a free rig
+    /// or an arm whose last joint does not turn the cameras about their axis.
+    pub fn turn_room(&self) -> Option<[f64; 2]> {
+        let Kind::Arm { chain, rig_link, q, .. } = &self.kind else { return None };
+        let last = chain.dof().checked_sub(1)?;
+        let (root_from_rig, jac) = chain.jacobian_root_index(q, *rig_link);
+        let axis = Vector3::new(jac[(3, last)], jac[(4, last)], jac[(5, last)]);
+        // The joint's axis against the rig's optical axis (its z), both in the chain's root frame.
+        let along = axis.dot(&(root_from_rig.rotation * Vector3::z()));
+        if along.abs() < 0.8 {
+            return None;
+        }
+        let limits = chain.limits()[last];
+        let margin = self.joints.position_margin;
+        let (up, down) = ((limits.upper - margin - q[last]).max(0.0), (q[last] - limits.lower - margin).max(0.0));
+        Some(if along > 0.0 { [up, down] } else { [down, up] })
     }
 
     /// The rig's twist over the last control period, after the arm's limits.

@@ -359,6 +359,7 @@ impl<'r> Simulator<'r> {
             world_from_rig,
             rig_at_effect: self.body.rig_at_effect(),
             executed: self.body.executed(),
+            turn_room: self.body.turn_room(),
             depth_true: exact.depth,
             err_px,
             can_grasp: self.body.can_grasp(),

@@ -366,6 +366,8 @@ pub struct Context<'a> {
     pub rig_at_effect: Isometry3<f64>,
     /// The rig's twist over the last period, and the true depths (for the oracle depth policy).
     pub executed: Vector6<f64>,
+    /// How far the rig can turn about its optical axis before a joint limit ([`Observation`]).
+    pub turn_room: Option<[f64; 2]>,
     pub depth_true: [f64; POINTS],
     /// Largest distance of a measured feature from its goal (NaN with a feature missing).
     pub err_px: f64,
@@ -378,6 +380,7 @@ fn observation(cx: &Context, m: &StereoMeasurement, track: &CubeTrack) -> Observ
     let mut obs = Observation {
         true_depth: Some(cx.depth_true),
         rig_twist: Some(cx.executed),
+        turn_room: cx.turn_room,
         target_velocity: target_velocity(cx, track),
         ..Default::default()
     };
