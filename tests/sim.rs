@@ -328,7 +328,13 @@ fn a_sudden_jump_is_recovered() {
 fn a_target_leaving_the_view_is_reported_and_the_arm_stops() {
     let f = run("fault-leave-view", &["vision.source=\"ideal\""], None);
     let lost_at = f.summary.result.target_lost_s.expect("lost");
-    assert!(lost_at > 2.0 && lost_at < 2.6, "lost at {lost_at}");
+    // The cube slides from 2.0 s to 2.5 s and its face leaves the view on the way; the law goes
+    // on while an image holds three corners, the predictor bridges 10 frames (0.2 s) more, then
+    // the target counts as lost.
+    let first_miss =
+        f.records.iter().find(|r| r.measured.iter().flatten().any(|v| v.is_nan())).expect("a corner leaves the view").t;
+    assert!(first_miss > 2.0 && first_miss <= 2.5, "the face left the view at {first_miss} s");
+    assert!(lost_at > first_miss && lost_at <= 2.5 + 10.0 * 0.02 + 0.021, "lost at {lost_at}");
     let last = f.records.last().unwrap();
     assert!(last.dq.iter().all(|v| v.abs() < 1e-9), "at rest at the end: {:?}", last.dq);
     assert!(!f.summary.converged);

@@ -60,6 +60,7 @@ fn step(
         world_from_rig,
         rig_at_effect: world_from_rig,
         executed: Default::default(),
+        turn_room: None,
         depth_true: [0.3; 4],
         err_px,
         can_grasp: plan.chain.is_some(),

@@ -272,12 +272,14 @@ impl Gain {
 ///   limit, `robot.joints.max_angular_speed`): the arm's capacity while far, braking at a
 ///   constant deceleration, and an exponential tail. At the same time the error that is left
 ///   once the turn is taken out (the current quadrilateral turned back by −θ about its centroid,
-///   against the goal) is corrected at the hybrid gain λ: offset, distance and tilt shrink
+///   against the goal) is corrected at the hybrid gain λ (`hybrid_gain`): offset, distance and tilt shrink
 ///   during the turn instead of after it. The target's own image motion is fed forward. The
 ///   twist is the least-squares one for that image velocity through the stacked stereo
 ///   interaction matrix of all 6 degrees of freedom.
-/// - *hybrid* otherwise: exactly the Stereo-IBVS law (`gain`), so that wherever the rotation is
-///   small the two controllers coincide.
+///   Where the body reports that the wrist has no room for the short way round
+///   ([`Observation::turn_room`]) and has it for the long way, the turn goes the long way.
+/// - *hybrid* otherwise: the Stereo-IBVS law at `hybrid_gain`, so that wherever the rotation is
+///   small the two controllers differ by their gain only.
 ///
 /// **`switched_strict`** is the paper's three stages, strictly in sequence. e_t is the part of
 /// the feature error that a pure translation can remove: the largest per-feature norm, in
