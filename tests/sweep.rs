@@ -326,7 +326,11 @@ fn shards_merge_into_the_same_result_as_one_run() {
         }
     }
     assert!(converged_cells >= 2, "the percentile checks ran on {converged_cells} cells");
-    for p in ["success_vs_calibration_focal_error.png", "convergence_vs_calibration_baseline_error.png"] {
+    for p in [
+        "success_vs_calibration_focal_error.png",
+        "convergence_vs_calibration_baseline_error.png",
+        "retreat_vs_calibration_focal_error.png",
+    ] {
         assert!(whole.join("plots").join(p).exists(), "{p}");
     }
     // The same trial with another result in two shards is refused, naming both.

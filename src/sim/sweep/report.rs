@@ -336,15 +336,14 @@ fn x_of(sweep: &Sweep, p_index: usize, r: &TrialRecord) -> Option<f64> {
     }
 }
 
-/// Points (x, success rate with its Wilson interval) and (x, median convergence time with its
-/// 10th–90th percentiles) per controller for one parameter:
-/// grid parameters at their values, random ones in up to eight bins of equal count.
-#[allow(clippy::type_complexity)]
-pub fn curves(
-    sweep: &Sweep,
-    p_index: usize,
-    records: &BTreeMap<usize, TrialRecord>,
-) -> (Vec<(String, Vec<XyPoint>)>, Vec<(String, Vec<XyPoint>)>) {
+/// One line per controller: its label and its points.
+pub type Curves = Vec<(String, Vec<XyPoint>)>;
+
+/// Points (x, success rate with its Wilson interval), (x, median convergence time with its
+/// 10th–90th percentiles) and (x, median max retreat, bar up to the largest) per controller for
+/// one parameter: grid parameters at their values, random ones in up to eight bins of equal
+/// count.
+pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialRecord>) -> (Curves, Curves, Curves) {
     let xs: Vec<(f64, &TrialRecord)> =
         records.values().filter_map(|r| x_of(sweep, p_index, r).map(|x| (x, r))).collect();
     // The bin (by its representative x) of each trial.
@@ -372,6 +371,7 @@ pub fn curves(
     }
     let mut success = Vec::new();
     let mut time = Vec::new();
+    let mut retreat = Vec::new();
     for (label, bins) in groups {
         let mut pts: Vec<(f64, Stats)> = bins.into_values().map(|(x, rs)| (x, stats(rs))).collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -381,6 +381,15 @@ pub fn curves(
                 .filter_map(|(x, s)| {
                     let (lo, hi) = s.success_interval?;
                     Some(XyPoint { x: *x, y: s.success_rate?, lo, hi })
+                })
+                .collect(),
+        ));
+        retreat.push((
+            label.clone(),
+            pts.iter()
+                .filter_map(|(x, s)| {
+                    let y = s.max_retreat_median_m?;
+                    Some(XyPoint { x: *x, y, lo: y, hi: s.max_retreat_max_m.unwrap_or(y) })
                 })
                 .collect(),
         ));
@@ -400,7 +409,7 @@ pub fn curves(
                 .collect(),
         ));
     }
-    (success, time)
+    (success, time, retreat)
 }
 
 fn file_safe(key: &str) -> String {
@@ -431,7 +440,7 @@ pub fn write(
         if p.key == CONTROLLER || !matches!(p.shape, Shape::Scalar { .. } | Shape::Vector(_)) {
             continue;
         }
-        let (success, time) = curves(sweep, i, records);
+        let (success, time, retreat) = curves(sweep, i, records);
         let label = match (&p.source, p.shape) {
             (Source::Perturb { .. }, Shape::Vector(_)) => format!("{}: distance from the base value", p.key),
             (Source::Perturb { .. }, _) => format!("{}: change from the base value", p.key),
@@ -458,6 +467,15 @@ pub fn write(
             &label,
             "convergence time (s)",
             &time,
+            None,
+        )
+        .map_err(plot_err)?;
+        plots::xy_plot(
+            &plot_dir.join(format!("retreat_vs_{name}.png")),
+            &format!("Max retreat (median, bar to the largest) against {}", p.key),
+            &label,
+            "max retreat (m)",
+            &retreat,
             None,
         )
         .map_err(plot_err)?;
