@@ -753,9 +753,11 @@ impl Ibvs {
         next
     }
 
-    /// The angle the rotation stage turns through: θ, or the long way round (θ ∓ 2π) once the
-    /// short way was found blocked (the rig does not follow the commanded turn: a wrist joint
-    /// at its limit) for 0.3 s, well past the arm's acceleration ramp. Reversed once per turn.
+    /// The angle the rotation stage turns through: θ, or the long way round (θ ∓ 2π) when the
+    /// body reports no room for the short way and room for the long one
+    /// ([`Observation::turn_room`]), or once the short way was found blocked (the rig does not
+    /// follow the commanded turn: a wrist joint at its limit) for 0.3 s, well past the arm's
+    /// acceleration ramp. The way, once chosen, holds until the hybrid stage.
     fn turn_angle(&mut self, obs: &Observation, theta: f64, dt: f64) -> f64 {
         // The rig turns by θ (ω_z has its sign). Where the body says the short way is out of
         // the wrist's range and the long way is not, take the long way from the start.
