@@ -608,3 +608,38 @@ fn rotation_stage_takes_the_long_way_where_the_wrist_has_no_room_for_the_short_o
         assert!(turn_to(Some([1.0, 1.0])) < 0.0, "{kind:?}: no way round: the short way");
     }
 }
+
+#[test]
+fn strict_law_switches_on_the_error_a_translation_can_correct_with_hysteresis() {
+    let sw = ControllerConfig::default().switching;
+    // A sideways offset of the rig: an error that a pure translation corrects whole, of
+    // 600 px · δx / 0.3 m in every feature.
+    let at = |px: f64| {
+        let start = world_from_rig_goal() * Isometry3::translation(px * 0.3 / 600.0, 0.0, 0.0);
+        controller_and_view(ControllerKind::SwitchedStrict, &start).1
+    };
+    let (between, below, above) =
+        (0.5 * (sw.hybrid_enter_px + sw.hybrid_exit_px), sw.hybrid_enter_px - 5.0, sw.hybrid_exit_px + 5.0);
+    let (mut ctl, _) = controller_and_view(ControllerKind::SwitchedStrict, &world_from_rig_goal());
+    let stages: Vec<Stage> =
+        [between, between, below, between, above, between].iter().map(|px| ctl.step(&at(*px), 0.02).stage).collect();
+    assert_eq!(
+        stages,
+        [
+            Stage::Translation, // entered above hybrid_enter_px
+            Stage::Translation, // stays until below it
+            Stage::Hybrid,
+            Stage::Hybrid, // stays until above hybrid_exit_px
+            Stage::Translation,
+            Stage::Translation,
+        ]
+    );
+    // The translation stage commands no rotation, and moves the rig back toward the goal.
+    let (mut ctl, obs) = controller_and_view(
+        ControllerKind::SwitchedStrict,
+        &(world_from_rig_goal() * Isometry3::translation(0.02, 0.0, 0.0)),
+    );
+    let t = ctl.step(&obs, 0.02).twist;
+    assert_eq!((t[3], t[4], t[5]), (0.0, 0.0, 0.0));
+    assert!(t[0] < 0.0 && t[1].abs() < 1e-9 * t[0].abs() && t[2].abs() < 1e-9 * t[0].abs(), "{t:?}");
+}
