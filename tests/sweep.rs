@@ -330,6 +330,8 @@ fn shards_merge_into_the_same_result_as_one_run() {
         "success_vs_calibration_focal_error.png",
         "convergence_vs_calibration_baseline_error.png",
         "retreat_vs_calibration_focal_error.png",
+        "path_vs_calibration_focal_error.png",
+        "joint_velocity_vs_calibration_baseline_error.png",
     ] {
         assert!(whole.join("plots").join(p).exists(), "{p}");
     }

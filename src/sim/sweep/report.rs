@@ -179,7 +179,13 @@ pub struct Stats {
     /// The median and the largest max retreat of the cell's trials, m.
     pub max_retreat_median_m: Option<f64>,
     pub max_retreat_max_m: Option<f64>,
+    /// The median path length of the rig over the servo phase, and its 10th and 90th percentiles.
     pub path_length_median_m: Option<f64>,
+    pub path_length_p10_m: Option<f64>,
+    pub path_length_p90_m: Option<f64>,
+    /// The median over the trials of each one's largest joint velocity (the largest of them all
+    /// is `max_joint_velocity_deg_s`).
+    pub max_joint_velocity_median_deg_s: Option<f64>,
 }
 
 pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
@@ -221,6 +227,9 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
         max_retreat_median_m: quantile(&of(&|m| m.max_retreat_m), 0.5),
         max_retreat_max_m: of(&|m| m.max_retreat_m).into_iter().reduce(f64::max),
         path_length_median_m: quantile(&of(&|m| m.path_length_m), 0.5),
+        path_length_p10_m: quantile(&of(&|m| m.path_length_m), 0.1),
+        path_length_p90_m: quantile(&of(&|m| m.path_length_m), 0.9),
+        max_joint_velocity_median_deg_s: quantile(&of(&|m| m.max_joint_velocity_deg_s), 0.5),
     }
 }
 
@@ -339,11 +348,23 @@ fn x_of(sweep: &Sweep, p_index: usize, r: &TrialRecord) -> Option<f64> {
 /// One line per controller: its label and its points.
 pub type Curves = Vec<(String, Vec<XyPoint>)>;
 
-/// Points (x, success rate with its Wilson interval), (x, median convergence time with its
-/// 10th–90th percentiles) and (x, median max retreat, bar up to the largest) per controller for
-/// one parameter: grid parameters at their values, random ones in up to eight bins of equal
-/// count.
-pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialRecord>) -> (Curves, Curves, Curves) {
+/// A sweep's plotted curves against one parameter, one line per controller each.
+pub struct SweepCurves {
+    /// The success rate with its 95 % Wilson interval.
+    pub success: Curves,
+    /// The median convergence time, bar from the 10th to the 90th percentile.
+    pub time: Curves,
+    /// The median max retreat, bar up to the largest.
+    pub retreat: Curves,
+    /// The median path length, bar from the 10th to the 90th percentile.
+    pub path: Curves,
+    /// The median of the trials' peak joint velocities, bar up to the largest.
+    pub joint_velocity: Curves,
+}
+
+/// The curves of [`SweepCurves`] for one parameter: grid parameters at their values, random ones
+/// in up to eight bins of equal count.
+pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialRecord>) -> SweepCurves {
     let xs: Vec<(f64, &TrialRecord)> =
         records.values().filter_map(|r| x_of(sweep, p_index, r).map(|x| (x, r))).collect();
     // The bin (by its representative x) of each trial.
@@ -372,6 +393,8 @@ pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialReco
     let mut success = Vec::new();
     let mut time = Vec::new();
     let mut retreat = Vec::new();
+    let mut path = Vec::new();
+    let mut joint_velocity = Vec::new();
     for (label, bins) in groups {
         let mut pts: Vec<(f64, Stats)> = bins.into_values().map(|(x, rs)| (x, stats(rs))).collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -384,14 +407,30 @@ pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialReco
                 })
                 .collect(),
         ));
-        retreat.push((
-            label.clone(),
+        // A median with a bar from `lo` to `hi` (each the median where missing).
+        let band = |mid: &dyn Fn(&Stats) -> Option<f64>,
+                    lo: &dyn Fn(&Stats) -> Option<f64>,
+                    hi: &dyn Fn(&Stats) -> Option<f64>| {
             pts.iter()
                 .filter_map(|(x, s)| {
-                    let y = s.max_retreat_median_m?;
-                    Some(XyPoint { x: *x, y, lo: y, hi: s.max_retreat_max_m.unwrap_or(y) })
+                    let y = mid(s)?;
+                    Some(XyPoint { x: *x, y, lo: lo(s).unwrap_or(y), hi: hi(s).unwrap_or(y) })
                 })
-                .collect(),
+                .collect::<Vec<_>>()
+        };
+        path.push((
+            label.clone(),
+            band(&|s| s.path_length_median_m, &|s| s.path_length_p10_m, &|s| s.path_length_p90_m),
+        ));
+        joint_velocity.push((
+            label.clone(),
+            band(&|s| s.max_joint_velocity_median_deg_s, &|s| s.max_joint_velocity_median_deg_s, &|s| {
+                s.max_joint_velocity_deg_s
+            }),
+        ));
+        retreat.push((
+            label.clone(),
+            band(&|s| s.max_retreat_median_m, &|s| s.max_retreat_median_m, &|s| s.max_retreat_max_m),
         ));
         time.push((
             label,
@@ -409,7 +448,7 @@ pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialReco
                 .collect(),
         ));
     }
-    (success, time, retreat)
+    SweepCurves { success, time, retreat, path, joint_velocity }
 }
 
 fn file_safe(key: &str) -> String {
@@ -440,7 +479,7 @@ pub fn write(
         if p.key == CONTROLLER || !matches!(p.shape, Shape::Scalar { .. } | Shape::Vector(_)) {
             continue;
         }
-        let (success, time, retreat) = curves(sweep, i, records);
+        let SweepCurves { success, time, retreat, path, joint_velocity } = curves(sweep, i, records);
         let label = match (&p.source, p.shape) {
             (Source::Perturb { .. }, Shape::Vector(_)) => format!("{}: distance from the base value", p.key),
             (Source::Perturb { .. }, _) => format!("{}: change from the base value", p.key),
@@ -476,6 +515,24 @@ pub fn write(
             &label,
             "max retreat (m)",
             &retreat,
+            None,
+        )
+        .map_err(plot_err)?;
+        plots::xy_plot(
+            &plot_dir.join(format!("path_vs_{name}.png")),
+            &format!("Path length of the rig (median, 10–90 %) against {}", p.key),
+            &label,
+            "path length (m)",
+            &path,
+            None,
+        )
+        .map_err(plot_err)?;
+        plots::xy_plot(
+            &plot_dir.join(format!("joint_velocity_vs_{name}.png")),
+            &format!("Peak joint velocity (median, bar to the largest) against {}", p.key),
+            &label,
+            "peak joint velocity (deg/s)",
+            &joint_velocity,
             None,
         )
         .map_err(plot_err)?;
