@@ -643,3 +643,28 @@ fn strict_law_switches_on_the_error_a_translation_can_correct_with_hysteresis() 
     assert_eq!((t[3], t[4], t[5]), (0.0, 0.0, 0.0));
     assert!(t[0] < 0.0 && t[1].abs() < 1e-9 * t[0].abs() && t[2].abs() < 1e-9 * t[0].abs(), "{t:?}");
 }
+
+#[test]
+fn the_images_rotations_are_averaged_on_the_circle() {
+    // One image reads the quadrilateral turned by +179°, the other by −179°: a half turn, which
+    // a plain mean of the two angles would call no turn at all.
+    let goal = servo_sim::goal();
+    let turn = |points: &[Vector2<f64>; 4], deg: f64| {
+        let c = points.iter().sum::<Vector2<f64>>() / 4.0;
+        let r = nalgebra::Rotation2::new(deg.to_radians());
+        points.map(|p| Some(r * (p - c) + c))
+    };
+    let obs = stereo_servo::servo::Observation {
+        left: turn(&goal.left, 179.0),
+        right: turn(&goal.right, -179.0),
+        ..Default::default()
+    };
+    for kind in [ControllerKind::Stereo, ControllerKind::Switched, ControllerKind::SwitchedStrict] {
+        let cfg = ControllerConfig { kind, predictor: PredictorKind::None, ..Default::default() };
+        let out = Ibvs::new(cfg, rig(), goal).unwrap().step(&obs, 0.02);
+        assert!((out.image_rotation.abs() - std::f64::consts::PI).abs() < 1e-9, "{kind:?}: {}", out.image_rotation);
+        if kind != ControllerKind::Stereo {
+            assert_eq!(out.stage, Stage::Rotation, "{kind:?}");
+        }
+    }
+}
