@@ -491,51 +491,31 @@ pub fn write(
             message: format!("cannot draw: {e}"),
         };
         let name = file_safe(&p.key);
-        plots::xy_plot(
-            &plot_dir.join(format!("success_vs_{name}.png")),
-            &format!("Success rate (95 % Wilson interval) against {}", p.key),
-            &label,
-            "success rate",
-            &success,
-            Some((-0.02, 1.02)),
-        )
-        .map_err(plot_err)?;
-        plots::xy_plot(
-            &plot_dir.join(format!("convergence_vs_{name}.png")),
-            &format!("Convergence time (median, 10–90 %) against {}", p.key),
-            &label,
-            "convergence time (s)",
-            &time,
-            None,
-        )
-        .map_err(plot_err)?;
-        plots::xy_plot(
-            &plot_dir.join(format!("retreat_vs_{name}.png")),
-            &format!("Max retreat (median, bar to the largest) against {}", p.key),
-            &label,
-            "max retreat (m)",
-            &retreat,
-            None,
-        )
-        .map_err(plot_err)?;
-        plots::xy_plot(
-            &plot_dir.join(format!("path_vs_{name}.png")),
-            &format!("Path length of the rig (median, 10–90 %) against {}", p.key),
-            &label,
-            "path length (m)",
-            &path,
-            None,
-        )
-        .map_err(plot_err)?;
-        plots::xy_plot(
-            &plot_dir.join(format!("joint_velocity_vs_{name}.png")),
-            &format!("Peak joint velocity (median, bar to the largest) against {}", p.key),
-            &label,
-            "peak joint velocity (deg/s)",
-            &joint_velocity,
-            None,
-        )
-        .map_err(plot_err)?;
+        // (file, title, y axis, curves, y range)
+        let figures: [(&str, &str, &str, &Curves, Option<(f64, f64)>); 5] = [
+            ("success", "Success rate (95 % Wilson interval)", "success rate", &success, Some((-0.02, 1.02))),
+            ("convergence", "Convergence time (median, 10–90 %)", "convergence time (s)", &time, None),
+            ("retreat", "Max retreat (median, bar to the largest)", "max retreat (m)", &retreat, None),
+            ("path", "Path length of the rig (median, 10–90 %)", "path length (m)", &path, None),
+            (
+                "joint_velocity",
+                "Peak joint velocity (median, bar to the largest)",
+                "peak joint velocity (deg/s)",
+                &joint_velocity,
+                None,
+            ),
+        ];
+        for (file, title, y_label, lines, range) in figures {
+            plots::xy_plot(
+                &plot_dir.join(format!("{file}_vs_{name}.png")),
+                &format!("{title} against {}", p.key),
+                &label,
+                y_label,
+                lines,
+                range,
+            )
+            .map_err(plot_err)?;
+        }
     }
     Ok(())
 }
