@@ -668,3 +668,23 @@ fn the_images_rotations_are_averaged_on_the_circle() {
         }
     }
 }
+
+#[test]
+fn a_turn_at_the_rigs_speed_limit_is_not_taken_for_a_blocked_one() {
+    // The strict law asks ω_z = λ·θ, far above the rig's limit on a half turn; the rig turning
+    // at its limit is following, not blocked, and the turn must not reverse.
+    let sw = ControllerConfig::default().switching;
+    for kind in [ControllerKind::SwitchedStrict, ControllerKind::Switched] {
+        let (mut ctl, mut obs) = controller_and_view(kind, &turned_about_target(170f64.to_radians()));
+        let mut executed = 0.0f64;
+        let mut signs = Vec::new();
+        for _ in 0..50 {
+            obs.rig_twist = Some(Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, executed));
+            let w = ctl.step(&obs, 0.02).twist[5];
+            signs.push(w.signum());
+            // The rig follows at up to its angular speed limit, ramping at 3 rad/s².
+            executed = w.clamp(-sw.turn_rate_limit, sw.turn_rate_limit).clamp(executed - 0.06, executed + 0.06);
+        }
+        assert!(signs.iter().all(|s| *s == signs[0]), "{kind:?} reversed its turn: {signs:?}");
+    }
+}
