@@ -322,11 +322,12 @@ pub struct SwitchConfig {
 
 impl Default for SwitchConfig {
     /// The defaults, and why:
-    /// - `rotation_enter_deg` 30, `rotation_exit_deg` 4: below 30° the classic laws turn without
-    ///   retreating (the `poses` sweep); 4° leaves the hybrid stage a turn it corrects at once.
+    /// - `rotation_enter_deg` 30, `rotation_exit_deg` 4: small turns the classic laws correct
+    ///   with little retreat (in the `poses` sweep, at 45° Stereo-IBVS retreats 1.1 mm at most,
+    ///   at 90° 3.3 cm); 4° leaves the hybrid stage a turn it corrects at once.
     /// - `rotation_gain` 4 /s and `turn_accel` 3 rad/s²: on `rotate-180` a gain of 3 leaves a
-    ///   one-second exponential tail (3.0 s in all), 4 brings the run to 2.7 s; above 4 the
-    ///   braking at `turn_accel` decides. 3 rad/s² keeps the wrist, which does most of a turn
+    ///   longer exponential tail (2.9 s in all), 4 brings the run to 2.6 s; above 4 the braking
+    ///   at `turn_accel` decides. 3 rad/s² keeps the wrist, which does most of a turn
     ///   about the optical axis, below its 3.49 rad/s².
     /// - `hybrid_gain` 4 /s near the goal, 3 /s far from it: with the one frame of latency and
     ///   the 50 Hz loop, λ·(2 frames) = 0.16, well inside the delay margin; the single laws keep
