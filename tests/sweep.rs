@@ -160,6 +160,11 @@ trials = 2
         let e = Sweep::parse(&bad, "turns.toml", None).unwrap_err().to_string();
         assert!(e.contains(expected), "{key}: {e}");
     }
+    // A component that is itself a list (a dropout's [start, frames]) is no number to sweep.
+    let nested =
+        "name = \"x\"\nscenario = \"fault-dropout\"\ntrials = 1\n[grid]\n\"faults.dropped_frames[0]\" = [1.0]\n";
+    let e = Sweep::parse(nested, "nested.toml", None).unwrap_err().to_string();
+    assert!(e.contains("not a number"), "{e}");
 }
 
 #[test]

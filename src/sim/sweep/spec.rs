@@ -246,6 +246,9 @@ fn shape_of(resolved: &toml::Value, key: &str) -> Result<Shape, String> {
              one component of a list, e.g. task.start_rotation_deg[2], or '{CONTROLLER}' or '{TARGET_SPEED}')"
         ),
     })?;
+    if component(key).is_some() && !(v.is_float() || v.is_integer()) {
+        return Err(format!("'{key}' is {v}, not a number: a component swept alone must be a number"));
+    }
     Ok(match &v {
         toml::Value::Integer(_) => Shape::Scalar { integer: true },
         toml::Value::Float(_) => Shape::Scalar { integer: false },
@@ -670,14 +673,14 @@ impl Sweep {
                     }
                 }
                 (TARGET_SPEED, Value::Number(x)) => speed = Some(*x),
-                (key, Value::Number(x)) if component(key).is_some() => {
+                (key, v @ Value::Number(_)) if component(key).is_some() => {
                     let (list, i) = component(key).expect("a component");
                     let current = lookup(&toml::Value::Table(table.clone()), list)
                         .or_else(|| lookup(&self.resolved, list))
                         .cloned();
                     let mut items =
                         current.and_then(|v| v.as_array().cloned()).ok_or(format!("{list} is not a list"))?;
-                    *items.get_mut(i).ok_or(format!("{list} has no component {i}"))? = toml::Value::Float(*x);
+                    *items.get_mut(i).ok_or(format!("{list} has no component {i}"))? = to_toml(v, p.shape);
                     scenario::set_value(&mut table, list, toml::Value::Array(items)).map_err(|e| e.to_string())?;
                 }
                 (key, v) => scenario::set_value(&mut table, key, to_toml(v, p.shape)).map_err(|e| e.to_string())?,
