@@ -634,3 +634,42 @@ fn the_arm_reports_the_wrists_room_to_turn_the_cameras() {
     let free = Scenario::load("free-camera", &[]).unwrap();
     assert_eq!(Body::new(&Plan::new(&free).unwrap(), &free).turn_room(), None);
 }
+
+/// A free rig's mount is data: `robot.tcp_offset_m` (or the `rig` and `tcp` links of the URDF
+/// given) says where its tool centre point sits, so a rig can be centred on its target.
+#[test]
+fn a_free_rigs_mount_comes_from_its_description_or_its_keys() {
+    use stereo_servo::sim::plan::Plan;
+    // The goal view's centroid per image, pixels.
+    let centroid = |set: &[String]| {
+        let sc = Scenario::load("free-camera", set).unwrap();
+        let px = Plan::new(&sc).unwrap().cube.goal_px;
+        let mean = |k: usize| px.iter().map(|c| c[k]).sum::<f64>() / 4.0;
+        (sc, [mean(0), mean(1), mean(2), mean(3)])
+    };
+    // Centred between the cameras, 6 cm along the optical axis: the target's centre sits on the
+    // rig's axis, half the disparity either side of the principal point, on its row.
+    let (sc, [ul, vl, ur, vr]) = centroid(&["robot.tcp_offset_m=[0.0, 0.0, 0.06]".into()]);
+    let (cx, cy) = (sc.camera.cx, sc.camera.cy);
+    assert!((ul + ur - 2.0 * cx).abs() < 1e-6 && ul > cx, "u: {ul}, {ur}");
+    assert!((vl - cy).abs() < 0.5 && (vr - cy).abs() < 0.5, "v: {vl}, {vr}");
+    // The default is the built-in description's mount: the target off to one side.
+    let (_, [_, v_default, _, _]) = centroid(&[]);
+    assert!((v_default - cy).abs() > 50.0, "{v_default}");
+    // The same mount read from a description file: the built-in one with its rig moved.
+    let dir = std::env::temp_dir().join(format!("stereo-servo-mount-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = dir.join("centred.urdf");
+    let text = stereo_servo::robot::PRBT_URDF
+        .replace(r#"<origin xyz="0 -0.055 0.04" rpy="0 0 0"/>"#, r#"<origin xyz="0 0 0.04" rpy="0 0 0"/>"#);
+    assert_ne!(text, stereo_servo::robot::PRBT_URDF, "the rig joint's origin was found");
+    std::fs::write(&urdf, text).unwrap();
+    let (_, [ul2, vl2, ur2, vr2]) = centroid(&[format!("robot.urdf={:?}", urdf.display().to_string())]);
+    for (a, b) in [(ul, ul2), (vl, vl2), (ur, ur2), (vr, vr2)] {
+        assert!((a - b).abs() < 1e-6, "{a} against {b}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    // An arm's tool centre point is its gripper's: the key is refused there.
+    let e = Scenario::load("grasp-static", &["robot.tcp_offset_m=[0.0, 0.0, 0.06]".into()]).unwrap_err().to_string();
+    assert!(e.contains("robot.tcp_offset_m") && e.contains("free rig"), "{e}");
+}

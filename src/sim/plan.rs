@@ -129,41 +129,50 @@ impl Plan {
         // A camera tilt turns the rig toward the tool about its x axis (the optical axis leans
         // toward +y, where the tool centre point sits).
         let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -sc.robot.camera_tilt_deg.to_radians());
+        let description = || -> Result<Chain, SimError> {
+            let mut c = if sc.robot.urdf == "builtin" {
+                let mut c = urdf::prbt();
+                c.set_acceleration_limit(sc.robot.acceleration_limit);
+                c
+            } else {
+                urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit)?
+            };
+            if sc.robot.camera_tilt_deg != 0.0 {
+                c.rotate_fixed_link("rig", &tilt).map_err(|_| {
+                    SimError::Invalid("robot.camera_tilt_deg needs a `rig` link on a fixed joint".into())
+                })?;
+            }
+            Ok(c)
+        };
         let chain = match sc.robot.platform {
             Platform::Free => None,
-            Platform::Arm => {
-                let mut c = if sc.robot.urdf == "builtin" {
-                    let mut c = urdf::prbt();
-                    c.set_acceleration_limit(sc.robot.acceleration_limit);
-                    c
-                } else {
-                    urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit)?
-                };
-                if sc.robot.camera_tilt_deg != 0.0 {
-                    c.rotate_fixed_link("rig", &tilt).map_err(|_| {
-                        SimError::Invalid("robot.camera_tilt_deg needs a `rig` link on a fixed joint".into())
-                    })?;
-                }
-                Some(c)
-            }
+            Platform::Arm => Some(description()?),
         };
         let link = |c: &Chain, n: &str| c.link_index(n).map_err(|_| SimError::MissingLink(n.to_string()));
+        // The tool centre point of a robot description's mount, in its rig frame.
+        let mount_of = |c: &Chain| -> Result<Isometry3<f64>, SimError> {
+            let (r, t) = (link(c, "rig")?, link(c, "tcp")?);
+            let q0 = vec![0.0; c.dof()];
+            Ok(c.forward_index(&q0, r).inverse() * c.forward_index(&q0, t))
+        };
         let (rig_link, flange_link, rig_from_tcp) = match &chain {
             Some(c) => {
                 if c.dof() != 6 {
                     return Err(SimError::Invalid(format!("the arm has {} joints; the simulator logs six", c.dof())));
                 }
-                let (r, t) = (link(c, "rig")?, link(c, "tcp")?);
-                let q0 = vec![0.0; c.dof()];
-                let rig_from_tcp = c.forward_index(&q0, r).inverse() * c.forward_index(&q0, t);
-                (r, c.link_index("prbt_flange").ok(), rig_from_tcp)
+                (link(c, "rig")?, c.link_index("prbt_flange").ok(), mount_of(c)?)
             }
-            // A free rig carries the same mount: tcp 0.055 m along +y and 0.06 m along +z.
-            None => (
-                0,
-                None,
-                Isometry3::from_parts(Default::default(), tilt.inverse()) * Isometry3::translation(0.0, 0.055, 0.06),
-            ),
+            // A free rig carries the mount it is given, or its description's: the built-in one
+            // puts the tool centre point 0.055 m along +y and 0.06 m along +z.
+            None => {
+                let untilted = Isometry3::from_parts(Default::default(), tilt.inverse());
+                let rig_from_tcp = match (sc.robot.tcp_offset_m, sc.robot.urdf.as_str()) {
+                    (Some([x, y, z]), _) => untilted * Isometry3::translation(x, y, z),
+                    (None, "builtin") => untilted * Isometry3::translation(0.0, 0.055, 0.06),
+                    (None, _) => mount_of(&description()?)?,
+                };
+                (0, None, rig_from_tcp)
+            }
         };
         // Pre-grasp: the tool centre point `standoff` above the cube's centre, tool z down, the
         // fingers across the side that leaves the joints furthest from their limits.

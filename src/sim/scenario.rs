@@ -451,6 +451,11 @@ pub struct RobotSection {
     /// An explicit start configuration (rad); when given, it replaces `task.start_offset` and
     /// `task.start_rotation_deg`, and must lie within the joint limits.
     pub start_q: Option<[f64; 6]>,
+    /// A free rig's tool centre point in the rig frame (m, before `camera_tilt_deg`), its tool
+    /// axis along the optical axis: where the goal view puts the target. None: the `rig` and
+    /// `tcp` links of `urdf` (the built-in description's mount: 0.055 m along +y, 0.06 m along
+    /// +z). An arm's tool centre point is its description's `tcp` link.
+    pub tcp_offset_m: Option<[f64; 3]>,
     pub joints: JointConfig,
 }
 
@@ -463,6 +468,7 @@ impl Default for RobotSection {
             seed: [0.0, 0.3, -1.6, 0.0, -1.24, 0.0],
             camera_tilt_deg: 0.0,
             start_q: None,
+            tcp_offset_m: None,
             joints: JointConfig::default(),
         }
     }
@@ -945,6 +951,18 @@ impl Scenario {
         self.robot.joints.validate().map_err(|(k, v, m)| bad(&format!("robot.joints.{k}"), v, &m))?;
         if !(self.robot.camera_tilt_deg.abs() <= 30.0) {
             return Err(bad("robot.camera_tilt_deg", self.robot.camera_tilt_deg.to_string(), "must lie within ±30°"));
+        }
+        if let Some(t) = self.robot.tcp_offset_m {
+            if self.robot.platform == Platform::Arm {
+                return Err(bad(
+                    "robot.tcp_offset_m",
+                    format!("{t:?}"),
+                    "is for a free rig: an arm's tool centre point is its robot description's `tcp` link",
+                ));
+            }
+            if !t.iter().all(|x| x.is_finite() && x.abs() <= 1.0) {
+                return Err(bad("robot.tcp_offset_m", format!("{t:?}"), "must be three finite lengths within ±1 m"));
+            }
         }
         match (&self.fixture, self.task.kind) {
             (None, TaskKind::Assemble) => {
