@@ -795,6 +795,7 @@ impl Ibvs {
         j: &DMatrix<f64>,
         ff: &DVector<f64>,
         turn: f64,
+        image_thetas: &[f64; 2],
         dt: f64,
     ) -> Option<(Vector6<f64>, f64)> {
         let sw = self.config.switching;
@@ -822,7 +823,7 @@ impl Ibvs {
             let cur: Vec<Vector2<f64>> = present.iter().map(|&i| used.s[c][i].expect("present")).collect();
             let des: Vec<Vector2<f64>> = present.iter().map(|&i| goal[i]).collect();
             let n = cur.len().max(1) as f64;
-            let theta_c = if cur.len() >= 2 { image_rotation(&des, &cur) } else { 0.0 };
+            let theta_c = image_thetas[c];
             let (centre, centre_goal) = (cur.iter().sum::<Vector2<f64>>() / n, des.iter().sum::<Vector2<f64>>() / n);
             let (back, forth) = (Rotation2::new(-theta_c), Rotation2::new(theta_c));
             for (s, sd) in cur.iter().zip(&des) {
@@ -902,6 +903,8 @@ impl Controller for Ibvs {
         // The images' rotations, averaged on the circle: near a half turn one image may read
         // +179° and the other −179°, whose mean is 180°, not 0°.
         let (mut theta_sin, mut theta_cos) = (0.0, 0.0);
+        // Each image's own rotation (the rotation stage turns each image back by it).
+        let mut image_thetas = [0.0; 2];
         let mut row = 0;
         for &c in cams {
             let w = rig_to_camera(&self.rig.camera_offset(c));
@@ -928,6 +931,7 @@ impl Controller for Ibvs {
             // The rotation of an image needs two of its points.
             if cur.len() >= 2 {
                 let theta = image_rotation(&des, &cur);
+                image_thetas[c] = theta;
                 theta_sin += theta.sin();
                 theta_cos += theta.cos();
             }
@@ -969,7 +973,9 @@ impl Controller for Ibvs {
             }
             ControllerKind::Switched if turning => {
                 let turn = self.turn_angle(obs, theta, dt);
-                let Some((t, cond)) = self.turn_law(&used, &j, &ff, turn, dt) else { return self.lost_output() };
+                let Some((t, cond)) = self.turn_law(&used, &j, &ff, turn, &image_thetas, dt) else {
+                    return self.lost_output();
+                };
                 (t, cond, Stage::Rotation)
             }
             kind => {

@@ -102,7 +102,7 @@ impl Body {
         if along.abs() < 0.8 {
             return None;
         }
-        let limits = chain.limits()[last];
+        let limits = chain.movable_joints().last()?.limits;
         let margin = self.joints.position_margin;
         let (up, down) = ((limits.upper - margin - q[last]).max(0.0), (q[last] - limits.lower - margin).max(0.0));
         Some(if along > 0.0 { [up, down] } else { [down, up] })
