@@ -450,3 +450,74 @@ fn views_match_their_reference_images() {
     check_reference("arm-right", &backend, &r.gray_image(rr));
     check_reference("arm-overview", &backend, &image::DynamicImage::ImageRgba8(r.rgba_image(e)).to_luma8());
 }
+
+// ---- areas of interest --------------------------------------------------------------------
+
+/// A window of a view renders the pixels the whole image has there: the same camera and
+/// projection, the viewport placed so that the window lands in a small target. The right eye
+/// of a pair already lands 640 px along its target; a window moves the triangles' pixel
+/// coordinates by whole pixels too, and in f32 a pixel centre within rounding of a triangle's
+/// edge may fall to the other side (see `stereo_views_in_one_target_match_separate_views`): a
+/// few edge pixels may differ, never more.
+#[test]
+fn windows_render_the_pixels_of_the_whole_image() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let mut rng = common::rng(17);
+    let (mut compared, mut differ, mut worst) = (0usize, 0usize, 0usize);
+    for samples in [1, 4] {
+        let pair = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, samples)).unwrap();
+        for trial in 0..24 {
+            let (cube, left) = views::random_view(&mut rng, &cam, 0.2, 0.6);
+            let right = left * Isometry3::translation(0.1, 0.0, 0.0);
+            let (mut scene, _) = arm_scene();
+            // The arm's links and the table around this view's cube.
+            scene.objects[1] = stereo_servo::sim::world::cube_object(cube, views::SIZE);
+            let list = [(pair[0], left), (pair[1], right)];
+            r.render(&scene, &list).unwrap();
+            let full = [r.pixels(pair[0]).to_vec(), r.pixels(pair[1]).to_vec()];
+            let full_rect = stereo_servo::camera::PixelRect::full(cam.width, cam.height);
+            let window = |rng: &mut rand_chacha::ChaCha8Rng| {
+                let w = common::uniform(rng, 9.0, 400.0) as u32;
+                let h = common::uniform(rng, 9.0, 300.0) as u32;
+                let x = common::uniform(rng, 0.0, (cam.width - w) as f64) as u32;
+                let y = common::uniform(rng, 0.0, (cam.height - h) as f64) as u32;
+                stereo_servo::camera::PixelRect::new(x, y, w, h)
+            };
+            // One eye windowed and the other whole, or both windowed.
+            let windows = match trial % 3 {
+                0 => [Some(window(&mut rng)), None],
+                _ => [Some(window(&mut rng)), Some(window(&mut rng))],
+            };
+            let s = r.submit_windows(&scene, &list, &windows).unwrap();
+            r.collect(s).unwrap();
+            for eye in 0..2 {
+                let rect = windows[eye].unwrap_or(full_rect);
+                assert_eq!(r.pixels_window(pair[eye]), rect);
+                let expect = rect.crop_from(&full[eye], &full_rect);
+                let n = expect.iter().zip(r.pixels(pair[eye])).filter(|(a, b)| a != b).count();
+                compared += expect.len();
+                differ += n;
+                worst = worst.max(n);
+                assert!(n <= 20, "{samples} spp, trial {trial}, eye {eye}, window {rect:?}: {n} pixels differ");
+            }
+        }
+    }
+    eprintln!("{differ} of {compared} pixels differ, at most {worst} in one window");
+    assert!(compared > 1_000_000);
+}
+
+#[test]
+fn a_window_outside_the_image_is_refused() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let v = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let (scene, rig) = arm_scene();
+    for bad in
+        [stereo_servo::camera::PixelRect::new(600, 0, 100, 10), stereo_servo::camera::PixelRect::new(0, 0, 0, 10)]
+    {
+        let e = r.submit_windows(&scene, &[(v, rig)], &[Some(bad)]).unwrap_err().to_string();
+        assert!(e.contains("not inside the 640x480 image"), "{e}");
+    }
+    assert!(r.submit_windows(&scene, &[(v, rig)], &[]).is_err());
+}

@@ -8,9 +8,11 @@ pub mod calib;
 mod intrinsics;
 pub mod remap;
 mod stereo;
+mod window;
 
 pub use intrinsics::{Distortion, Intrinsics};
 pub use stereo::{EpipolarBound, StereoRig, Triangulated};
+pub use window::PixelRect;
 
 use thiserror::Error;
 

@@ -8,7 +8,7 @@ use super::mesh::{self, MeshData, Vertex, WorldVertex};
 use super::overlay::{project_target, OverlayGpu, OverlayVertex, MAX_TARGETS, MAX_VERTICES_PER_TARGET};
 use super::scene::{Material, Scene, Shape};
 use super::{Gpu, RenderError};
-use crate::camera::Intrinsics;
+use crate::camera::{Intrinsics, PixelRect};
 
 /// What a view's pixels are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,6 +79,33 @@ struct Surface {
     padded_row: u32,
     /// Two read-back buffers, so frame k can be read while frame k+1 renders.
     readback: [Readback; 2],
+    /// Submissions that draw into it and are not collected yet (a window surface in use is
+    /// never given up).
+    pending: u32,
+}
+
+/// A surface that windows of views render into (areas of interest), kept for reuse: its
+/// pixel format, samples and size, and when it was last used.
+struct WindowSurface {
+    key: (PixelFormat, u32, u32, u32),
+    surface: usize,
+    last_used: u64,
+}
+
+/// Window surfaces kept at most; the least recently used is given up for a new size.
+const MAX_WINDOW_SURFACES: usize = 24;
+/// Window slots are rounded up to this many pixels each way, so that a window that grows or
+/// shrinks a little reuses its surface.
+const WINDOW_GRANULE: u32 = 32;
+
+/// Where a view's pixels go in the current frame: its surface, where the camera's pixel (0, 0)
+/// lands in it (left of or above the surface for a window), and the part of the camera's
+/// image drawn and read back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Placement {
+    surface: usize,
+    offset: (i32, i32),
+    rect: PixelRect,
 }
 
 /// How one view draws the current frame, decided before its surface's pass.
@@ -113,8 +140,11 @@ struct View {
     cover: wgpu::Buffer,
     cover_capacity: usize,
     frame: ViewFrame,
-    /// The last frame read back, without padding.
+    /// Where the frame being drawn goes.
+    placement: Placement,
+    /// The last frame read back, without padding, and the part of the image it holds.
     pixels: Vec<u8>,
+    pixels_rect: PixelRect,
     /// Given back by its user (see [`Renderer::release_view`]); `add_view` reuses it.
     released: bool,
 }
@@ -145,7 +175,7 @@ struct ViewUniform {
 #[must_use = "collect the submission to read its pixels"]
 pub struct Submission {
     slot: usize,
-    views: Vec<ViewId>,
+    views: Vec<(ViewId, Placement)>,
     surfaces: Vec<usize>,
 }
 
@@ -194,6 +224,9 @@ pub struct Renderer {
     ranges: [std::ops::Range<u32>; 4],
     views: Vec<View>,
     surfaces: Vec<Surface>,
+    window_surfaces: Vec<WindowSurface>,
+    /// Submissions so far: the clock of `WindowSurface::last_used`.
+    submissions: u64,
     next_slot: usize,
 }
 
@@ -350,6 +383,8 @@ impl Renderer {
             ranges: [0..0, 0..0, 0..0, 0..0],
             views: Vec::new(),
             surfaces: Vec::new(),
+            window_surfaces: Vec::new(),
+            submissions: 0,
             next_slot: 0,
         }
     }
@@ -572,54 +607,11 @@ impl Renderer {
         self.pipeline(config.format, config.samples);
         self.backdrop_pipeline(config.format, config.samples);
         self.overlay_pipeline(config.format, config.samples);
-        let device = &self.gpu.device;
-        let (width, height) = (config.camera.width * count, config.camera.height);
-        let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
-        let texture = |label, format, samples, usage| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size,
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let color = texture(
-            "color",
-            config.format.texture(),
-            1,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        );
-        let msaa_view = (config.samples > 1).then(|| {
-            texture("msaa", config.format.texture(), config.samples, wgpu::TextureUsages::RENDER_ATTACHMENT)
-                .create_view(&Default::default())
-        });
-        let depth = texture("depth", DEPTH_FORMAT, config.samples, wgpu::TextureUsages::RENDER_ATTACHMENT);
-        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let padded_row = (width * config.format.channels() as u32).div_ceil(align) * align;
-        let readback = [0, 1].map(|_| Readback {
-            buffer: device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("readback"),
-                size: padded_row as u64 * height as u64,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            }),
-            ready: Arc::new(AtomicBool::new(false)),
-        });
-        self.surfaces.push(Surface {
-            color_view: color.create_view(&Default::default()),
-            color,
-            msaa_view,
-            depth_view: depth.create_view(&Default::default()),
-            width,
-            height,
-            padded_row,
-            readback,
-        });
+        let surface =
+            self.new_surface(config.format, config.samples, config.camera.width * count, config.camera.height);
+        self.surfaces.push(surface);
         let surface = self.surfaces.len() - 1;
+        let device = &self.gpu.device;
         let mut ids = Vec::new();
         for k in 0..count {
             let uniform = device.create_buffer(&wgpu::BufferDescriptor {
@@ -672,12 +664,96 @@ impl Renderer {
                 cover,
                 cover_capacity,
                 frame: ViewFrame { draws: Vec::with_capacity(MAX_TARGETS), ..Default::default() },
+                placement: Placement {
+                    surface,
+                    offset: ((k * config.camera.width) as i32, 0),
+                    rect: PixelRect::full(config.camera.width, config.camera.height),
+                },
                 pixels: vec![0; row * config.camera.height as usize],
+                pixels_rect: PixelRect::full(config.camera.width, config.camera.height),
                 released: false,
             });
             ids.push(ViewId(self.views.len() - 1));
         }
         Ok(ids)
+    }
+
+    /// A colour target (with its multisampled twin), depth buffer and read-back buffers.
+    fn new_surface(&self, format: PixelFormat, samples: u32, width: u32, height: u32) -> Surface {
+        let device = &self.gpu.device;
+        let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
+        let texture = |label, format, samples, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let color = texture(
+            "color",
+            format.texture(),
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let msaa_view = (samples > 1).then(|| {
+            texture("msaa", format.texture(), samples, wgpu::TextureUsages::RENDER_ATTACHMENT)
+                .create_view(&Default::default())
+        });
+        let depth = texture("depth", DEPTH_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_row = (width * format.channels() as u32).div_ceil(align) * align;
+        let readback = [0, 1].map(|_| Readback {
+            buffer: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: padded_row as u64 * height as u64,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            ready: Arc::new(AtomicBool::new(false)),
+        });
+        Surface {
+            color_view: color.create_view(&Default::default()),
+            color,
+            msaa_view,
+            depth_view: depth.create_view(&Default::default()),
+            width,
+            height,
+            padded_row,
+            readback,
+            pending: 0,
+        }
+    }
+
+    /// A window surface of this format, samples and size: one kept from before, or a new one
+    /// (in place of the least recently used when enough are kept and it is not in use).
+    fn window_surface(&mut self, format: PixelFormat, samples: u32, width: u32, height: u32) -> usize {
+        let key = (format, samples, width, height);
+        let now = self.submissions;
+        if let Some(w) = self.window_surfaces.iter_mut().find(|w| w.key == key) {
+            w.last_used = now;
+            return w.surface;
+        }
+        let surface = self.new_surface(format, samples, width, height);
+        if self.window_surfaces.len() >= MAX_WINDOW_SURFACES {
+            let oldest = (0..self.window_surfaces.len())
+                .filter(|&k| self.surfaces[self.window_surfaces[k].surface].pending == 0)
+                .min_by_key(|&k| self.window_surfaces[k].last_used);
+            if let Some(k) = oldest {
+                let index = self.window_surfaces[k].surface;
+                self.surfaces[index] = surface;
+                self.window_surfaces[k] = WindowSurface { key, surface: index, last_used: now };
+                return index;
+            }
+        }
+        self.surfaces.push(surface);
+        let index = self.surfaces.len() - 1;
+        self.window_surfaces.push(WindowSurface { key, surface: index, last_used: now });
+        index
     }
 
     /// Gives a view back: its id must not be used again; a later `add_view` with the same
@@ -812,7 +888,8 @@ impl Renderer {
                 slot.size = [c.camera.width as f32, c.camera.height as f32, 0.0, 0.0];
                 slot.intrinsics = [c.camera.fx as f32, c.camera.fy as f32, c.camera.cx as f32, c.camera.cy as f32];
                 slot.clip = [c.near as f32, c.far as f32, 0.0, 0.0];
-                slot.origin = [view.origin_x as f32, 0.0, 0.0, 0.0];
+                let (x, y) = view.placement.offset;
+                slot.origin = [x as f32, y as f32, 0.0, 0.0];
                 self.gpu.queue.write_buffer(
                     &view.overlay_uniform,
                     i as u64 * self.overlay_stride,
@@ -870,16 +947,122 @@ impl Renderer {
     /// Renders `scene` from each (view, world_from_camera) pair in one submission and starts the
     /// read-back. World-from-camera poses are optical frames (x right, y down, z forward).
     pub fn submit(&mut self, scene: &Scene, views: &[(ViewId, Isometry3<f64>)]) -> Submission {
+        self.submit_placed(scene, views, &[])
+    }
+
+    /// [`Renderer::submit`], rendering only a window of each view's image where one is given
+    /// (an area of interest; None renders the whole image): the same camera and projection,
+    /// so a window's pixels are the pixels of the whole image there, at a cost that scales
+    /// with the window's area. [`Renderer::pixels`] then holds the window alone
+    /// ([`Renderer::pixels_window`] says which). An error for a window that is empty or not
+    /// inside its view's image, or a list of windows that does not match the views.
+    pub fn submit_windows(
+        &mut self,
+        scene: &Scene,
+        views: &[(ViewId, Isometry3<f64>)],
+        windows: &[Option<PixelRect>],
+    ) -> Result<Submission, RenderError> {
+        if windows.len() != views.len() {
+            return Err(RenderError::Invalid(format!("{} windows for {} views", windows.len(), views.len())));
+        }
+        for ((id, _), w) in views.iter().zip(windows) {
+            let c = &self.views[id.0].config.camera;
+            if let Some(w) = w {
+                if w.is_empty() || !PixelRect::full(c.width, c.height).contains(w) {
+                    return Err(RenderError::Invalid(format!(
+                        "window {w:?} is empty or not inside the {}x{} image",
+                        c.width, c.height
+                    )));
+                }
+            }
+        }
+        Ok(self.submit_placed(scene, views, windows))
+    }
+
+    /// Decides where each view draws: its own surface for a whole image; for windows, one
+    /// window surface per home surface (a stereo pair's windows side by side), sized up to
+    /// whole granules so that it is reused from frame to frame.
+    fn place(&mut self, views: &[(ViewId, Isometry3<f64>)], windows: &[Option<PixelRect>]) {
+        let max = self.gpu.device.limits().max_texture_dimension_2d;
+        let mut homes: Vec<usize> = Vec::new();
+        for (k, (id, _)) in views.iter().enumerate() {
+            let view = &mut self.views[id.0];
+            let c = view.config.camera;
+            view.placement = Placement {
+                surface: view.surface,
+                offset: (view.origin_x as i32, 0),
+                rect: PixelRect::full(c.width, c.height),
+            };
+            if windows.get(k).copied().flatten().is_some() && !homes.contains(&view.surface) {
+                homes.push(view.surface);
+            }
+        }
+        for home in homes {
+            let members: Vec<(ViewId, PixelRect)> = views
+                .iter()
+                .zip(windows)
+                .filter_map(|((id, _), w)| w.filter(|_| self.views[id.0].surface == home).map(|w| (*id, w)))
+                .collect();
+            let slot = |w: u32| w.div_ceil(WINDOW_GRANULE) * WINDOW_GRANULE;
+            let width: u32 = members.iter().map(|(_, w)| slot(w.width)).sum();
+            let height = members.iter().map(|(_, w)| slot(w.height)).max().unwrap_or(0);
+            if width > max || height > max {
+                continue;
+            }
+            let c = self.views[members[0].0 .0].config;
+            let surface = self.window_surface(c.format, c.samples, width, height);
+            let mut x = 0;
+            for (id, rect) in members {
+                self.views[id.0].placement =
+                    Placement { surface, offset: (x as i32 - rect.x as i32, -(rect.y as i32)), rect };
+                x += slot(rect.width);
+            }
+        }
+    }
+
+    fn submit_placed(
+        &mut self,
+        scene: &Scene,
+        views: &[(ViewId, Isometry3<f64>)],
+        windows: &[Option<PixelRect>],
+    ) -> Submission {
         self.upload_scene(scene);
+        self.submissions += 1;
         let slot = self.next_slot;
         self.next_slot = 1 - slot;
+        self.place(views, windows);
         for (id, world_from_camera) in views {
             self.prepare_view(*id, world_from_camera, scene);
         }
-        // The surfaces, in the order their views come.
-        let mut surfaces: Vec<usize> = Vec::with_capacity(views.len());
+        // Views that share a surface when drawn whole clear to one colour: where they want
+        // different ones (one eye sees past the table's edge), they all draw the table in full
+        // on the background. Decided by that surface whether or not they draw windows, so that
+        // a window's pixels are the whole image's.
+        let mut homes: Vec<usize> = Vec::with_capacity(views.len());
         for (id, _) in views {
             let s = self.views[id.0].surface;
+            if !homes.contains(&s) {
+                homes.push(s);
+            }
+        }
+        for home in homes {
+            let mut members = std::mem::take(&mut self.member_scratch);
+            members.clear();
+            members.extend(views.iter().map(|(id, _)| *id).filter(|id| self.views[id.0].surface == home));
+            let first = self.views[members[0].0].frame.clear;
+            if members.iter().any(|id| self.views[id.0].frame.clear != first) {
+                for id in &members {
+                    let frame = &mut self.views[id.0].frame;
+                    frame.cover = None;
+                    frame.clear = scene.background;
+                }
+            }
+            self.member_scratch = members;
+        }
+        // The surfaces drawn into, in the order their views come.
+        let mut surfaces: Vec<usize> = Vec::with_capacity(views.len());
+        for (id, _) in views {
+            let s = self.views[id.0].placement.surface;
             if !surfaces.contains(&s) {
                 surfaces.push(s);
             }
@@ -888,17 +1071,9 @@ impl Renderer {
         for &surface_index in &surfaces {
             let mut members = std::mem::take(&mut self.member_scratch);
             members.clear();
-            members.extend(views.iter().map(|(id, _)| *id).filter(|id| self.views[id.0].surface == surface_index));
-            // One pass clears the whole surface: views that want different colours (one eye
-            // sees past the table's edge) all draw the table in full on the background.
-            let first = &self.views[members[0].0].frame;
-            if members.iter().any(|id| self.views[id.0].frame.clear != first.clear) {
-                for id in &members {
-                    let frame = &mut self.views[id.0].frame;
-                    frame.cover = None;
-                    frame.clear = scene.background;
-                }
-            }
+            members.extend(
+                views.iter().map(|(id, _)| *id).filter(|id| self.views[id.0].placement.surface == surface_index),
+            );
             let [r, g, b] = self.views[members[0].0].frame.clear;
             let surface = &self.surfaces[surface_index];
             let (target, resolve) = match &surface.msaa_view {
@@ -954,7 +1129,9 @@ impl Renderer {
         }
         self.gpu.queue.submit(Some(encoder.finish()));
         for &s in &surfaces {
-            let rb = &self.surfaces[s].readback[slot];
+            let surface = &mut self.surfaces[s];
+            surface.pending += 1;
+            let rb = &surface.readback[slot];
             rb.ready.store(false, Ordering::Release);
             let ready = rb.ready.clone();
             rb.buffer.map_async(wgpu::MapMode::Read, .., move |r| {
@@ -963,7 +1140,7 @@ impl Renderer {
                 }
             });
         }
-        Submission { slot, views: views.iter().map(|(v, _)| *v).collect(), surfaces }
+        Submission { slot, views: views.iter().map(|(v, _)| (*v, self.views[v.0].placement)).collect(), surfaces }
     }
 
     /// Records one view's draws into its surface's pass, within its viewport.
@@ -971,8 +1148,11 @@ impl Renderer {
         let view = &self.views[id.0];
         let frame = &view.frame;
         let (w, h) = (view.config.camera.width, view.config.camera.height);
-        pass.set_viewport(view.origin_x as f32, 0.0, w as f32, h as f32, 0.0, 1.0);
-        pass.set_scissor_rect(view.origin_x, 0, w, h);
+        let Placement { offset: (x, y), rect, .. } = view.placement;
+        // The whole camera's viewport, placed so that the window lands in the surface; the
+        // scissor keeps the draws to the window.
+        pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
+        pass.set_scissor_rect((x + rect.x as i32) as u32, (y + rect.y as i32) as u32, rect.width, rect.height);
         pass.set_bind_group(0, &view.bind_group, &[]);
         let key = (view.config.format, view.config.samples);
         let [backdrop_first, backdrop_after] =
@@ -1023,7 +1203,8 @@ impl Renderer {
     pub fn collect(&mut self, submission: Submission) -> Result<(), RenderError> {
         self.gpu.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| RenderError::Readback(e.to_string()))?;
         for &s in &submission.surfaces {
-            let surface = &self.surfaces[s];
+            let surface = &mut self.surfaces[s];
+            surface.pending = surface.pending.saturating_sub(1);
             let rb = &surface.readback[submission.slot];
             if !rb.ready.load(Ordering::Acquire) {
                 return Err(RenderError::Readback("the read-back buffer was not mapped".into()));
@@ -1031,17 +1212,20 @@ impl Renderer {
             {
                 let data = rb.buffer.get_mapped_range(..).map_err(|e| RenderError::Readback(e.to_string()))?;
                 let stride = surface.padded_row as usize;
-                for id in &submission.views {
-                    let view = &mut self.views[id.0];
-                    if view.surface != s {
+                for (id, p) in &submission.views {
+                    if p.surface != s {
                         continue;
                     }
+                    let view = &mut self.views[id.0];
                     let channels = view.config.format.channels();
-                    let (start, row) =
-                        (view.origin_x as usize * channels, view.config.camera.width as usize * channels);
-                    for (row_out, row_in) in view.pixels.chunks_exact_mut(row).zip(data.chunks_exact(stride)) {
-                        row_out.copy_from_slice(&row_in[start..start + row]);
+                    let (x, y) = ((p.offset.0 + p.rect.x as i32) as usize, (p.offset.1 + p.rect.y as i32) as usize);
+                    let row = p.rect.width as usize * channels;
+                    view.pixels.resize(row * p.rect.height as usize, 0);
+                    for (r, out) in view.pixels.chunks_exact_mut(row).enumerate() {
+                        let start = (y + r) * stride + x * channels;
+                        out.copy_from_slice(&data[start..start + row]);
                     }
+                    view.pixels_rect = p.rect;
                 }
             }
             rb.buffer.unmap();
@@ -1049,9 +1233,15 @@ impl Renderer {
         Ok(())
     }
 
-    /// The pixels of a view's last collected frame, rows top to bottom, without padding.
+    /// The pixels of a view's last collected frame, rows top to bottom, without padding: the
+    /// whole image, or the window it rendered ([`Renderer::pixels_window`]).
     pub fn pixels(&self, view: ViewId) -> &[u8] {
         &self.views[view.0].pixels
+    }
+
+    /// The part of the view's image that [`Renderer::pixels`] holds.
+    pub fn pixels_window(&self, view: ViewId) -> PixelRect {
+        self.views[view.0].pixels_rect
     }
 
     /// Renders and reads back in one call.
@@ -1060,18 +1250,20 @@ impl Renderer {
         self.collect(s)
     }
 
-    /// The last collected frame of a gray view as an image.
+    /// The last collected frame of a gray view as an image (the window alone, when it rendered
+    /// one).
     pub fn gray_image(&self, view: ViewId) -> image::GrayImage {
-        let c = &self.views[view.0].config;
-        assert_eq!(c.format, PixelFormat::Gray, "gray_image of an RGBA view");
-        image::GrayImage::from_raw(c.camera.width, c.camera.height, self.pixels(view).to_vec()).expect("sized")
+        let v = &self.views[view.0];
+        assert_eq!(v.config.format, PixelFormat::Gray, "gray_image of an RGBA view");
+        image::GrayImage::from_raw(v.pixels_rect.width, v.pixels_rect.height, v.pixels.clone()).expect("sized")
     }
 
-    /// The last collected frame of an RGBA view as an image.
+    /// The last collected frame of an RGBA view as an image (the window alone, when it
+    /// rendered one).
     pub fn rgba_image(&self, view: ViewId) -> image::RgbaImage {
-        let c = &self.views[view.0].config;
-        assert_eq!(c.format, PixelFormat::Rgba, "rgba_image of a gray view");
-        image::RgbaImage::from_raw(c.camera.width, c.camera.height, self.pixels(view).to_vec()).expect("sized")
+        let v = &self.views[view.0];
+        assert_eq!(v.config.format, PixelFormat::Rgba, "rgba_image of a gray view");
+        image::RgbaImage::from_raw(v.pixels_rect.width, v.pixels_rect.height, v.pixels.clone()).expect("sized")
     }
 }
 

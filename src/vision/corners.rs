@@ -13,6 +13,8 @@ use imageproc::geometry::approximate_polygon_dp;
 use imageproc::point::Point;
 use nalgebra::{Point2, Vector2};
 
+use crate::camera::PixelRect;
+
 /// The target's mark, which tells corner 0 apart: a dark square on the top face, centred at
 /// (`MARK_CENTRE`, `MARK_CENTRE`) of the face in unit-cube coordinates (corner 0 at (−½, −½), so a
 /// quarter of the diagonal in from corner 0), `2 · MARK_HALF` of the side wide.
@@ -249,12 +251,25 @@ impl CornerDetector {
 
     /// Detects the face in the whole image.
     pub fn detect(&mut self, img: &GrayImage) -> Result<Quad, DetectionFailure> {
-        self.detect_in(img, 0, 0, img.width(), img.height(), true)
+        let r = self.find(std::borrow::Cow::Borrowed(img), 0, 0, true);
+        self.note(&r);
+        r
     }
 
     /// Tracking mode: searches only around `predicted` corners (in pixels), falling back to the
     /// whole image when the face is not found there.
     pub fn track(&mut self, img: &GrayImage, predicted: &[Point2<f64>; 4]) -> Result<Quad, DetectionFailure> {
+        let (w, h) = (img.width(), img.height());
+        let r = self.attempt(img, PixelRect::full(w, h), w, h, Some(predicted)).expect("the whole image suffices");
+        self.note(&r);
+        r
+    }
+
+    /// The window that tracking mode searches around `predicted` corners in a `width × height`
+    /// image: their bounding box with a margin of `track_margin_px` and a tenth of the
+    /// quadrilateral's longer diagonal, clipped to the image. None when tracking would search
+    /// the whole image (the prediction spans it, or leaves less than 9 × 9 pixels of it).
+    pub fn track_window(&self, predicted: &[Point2<f64>; 4], width: u32, height: u32) -> Option<PixelRect> {
         let m = self.config.track_margin_px
             + 0.1 * (predicted[0] - predicted[2]).norm().max((predicted[1] - predicted[3]).norm());
         let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
@@ -264,17 +279,49 @@ impl CornerDetector {
             x1 = x1.max(p.x);
             y1 = y1.max(p.y);
         }
-        let (w, h) = (img.width() as f64, img.height() as f64);
+        let (w, h) = (width as f64, height as f64);
+        if !((x1 - x0) < w && (y1 - y0) < h) {
+            return None;
+        }
         let rx0 = (x0 - m).floor().clamp(0.0, w - 1.0) as u32;
         let ry0 = (y0 - m).floor().clamp(0.0, h - 1.0) as u32;
         let rx1 = (x1 + m).ceil().clamp(0.0, w) as u32;
         let ry1 = (y1 + m).ceil().clamp(0.0, h) as u32;
-        if rx1 > rx0 + 8 && ry1 > ry0 + 8 && (x1 - x0) < w && (y1 - y0) < h {
-            if let Ok(q) = self.detect_window(img, (rx0, ry0, rx1 - rx0, ry1 - ry0)) {
-                return Ok(q);
+        (rx1 > rx0 + 8 && ry1 > ry0 + 8).then(|| PixelRect::new(rx0, ry0, rx1 - rx0, ry1 - ry0))
+    }
+
+    /// What [`CornerDetector::track`] (with `predicted`) or [`CornerDetector::detect`]
+    /// (without) finds in a `width × height` image of which `img` holds the window `rect`,
+    /// without changing the detector: None when that needs pixels outside the window (the
+    /// tracking window is not inside it, or the face was not found there and the whole image
+    /// must be searched).
+    pub(crate) fn attempt(
+        &mut self,
+        img: &GrayImage,
+        rect: PixelRect,
+        width: u32,
+        height: u32,
+        predicted: Option<&[Point2<f64>; 4]>,
+    ) -> Option<Result<Quad, DetectionFailure>> {
+        if let Some(window) = predicted.and_then(|p| self.track_window(p, width, height)) {
+            if !rect.contains(&window) {
+                return None;
+            }
+            let roi =
+                GrayImage::from_raw(window.width, window.height, window.crop_from(img.as_raw(), &rect)).expect("sized");
+            if let Ok(q) = self.find(std::borrow::Cow::Owned(roi), window.x, window.y, false) {
+                return Some(Ok(q));
             }
         }
-        self.detect(img)
+        (rect == PixelRect::full(width, height)).then(|| self.find(std::borrow::Cow::Borrowed(img), 0, 0, true))
+    }
+
+    /// Keeps what tracking needs from a result: the threshold halfway between the face found
+    /// and its surroundings.
+    pub(crate) fn note(&mut self, result: &Result<Quad, DetectionFailure>) {
+        if let Ok(q) = result {
+            self.tracked_threshold = Some((q.face_level - 0.5 * q.contrast).round().clamp(1.0, 254.0) as u8);
+        }
     }
 
     /// Detects the face inside one window of the image, `(x0, y0, width, height)` in pixels,
@@ -287,32 +334,24 @@ impl CornerDetector {
         let y0 = y0.min(img.height().saturating_sub(1));
         let w = w.min(img.width() - x0);
         let h = h.min(img.height() - y0);
-        self.detect_in(img, x0, y0, w, h, false)
+        let rect = PixelRect::new(x0, y0, w, h);
+        let roi = GrayImage::from_raw(w, h, rect.crop_from(img.as_raw(), &PixelRect::full(img.width(), img.height())))
+            .expect("sized");
+        let r = self.find(std::borrow::Cow::Owned(roi), x0, y0, false);
+        self.note(&r);
+        r
     }
 
-    fn detect_in(
+    /// Searches `roi`, the window of the image whose top-left pixel is (`x0`, `y0`) (the whole
+    /// image when `full`), and returns the corners in the image's pixels.
+    fn find(
         &mut self,
-        img: &GrayImage,
+        roi: std::borrow::Cow<GrayImage>,
         x0: u32,
         y0: u32,
-        w: u32,
-        h: u32,
         full: bool,
     ) -> Result<Quad, DetectionFailure> {
         let cfg = self.config;
-        // The window's own pixels: everything below reads only these.
-        let roi: std::borrow::Cow<GrayImage> = if full {
-            std::borrow::Cow::Borrowed(img)
-        } else {
-            // Row slices: much faster than a generic pixel-by-pixel crop.
-            let stride = img.width() as usize;
-            let mut data = Vec::with_capacity((w * h) as usize);
-            for row in y0..y0 + h {
-                let start = row as usize * stride + x0 as usize;
-                data.extend_from_slice(&img.as_raw()[start..start + w as usize]);
-            }
-            std::borrow::Cow::Owned(GrayImage::from_raw(w, h, data).expect("sized"))
-        };
         let smooth = box3(&roi);
         let threshold = match (cfg.threshold, full, self.tracked_threshold) {
             (Some(t), _, _) => t,
@@ -348,7 +387,6 @@ impl CornerDetector {
                 Ok(mut q) => {
                     let offset = Vector2::new(x0 as f64, y0 as f64);
                     q.corners = q.corners.map(|c| c + offset);
-                    self.tracked_threshold = Some((q.face_level - 0.5 * q.contrast).round().clamp(1.0, 254.0) as u8);
                     return Ok(q);
                 }
                 Err(e) => {

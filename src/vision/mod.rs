@@ -9,5 +9,5 @@ pub mod source;
 pub mod stereo;
 
 pub use corners::{CornerDetector, DetectionFailure, DetectorConfig, Quad};
-pub use source::{FeatureSource, IdealSource, PixelPipeline, StereoMeasurement, Truth};
+pub use source::{FeatureSource, IdealSource, ImageWindow, PixelPipeline, StereoMeasurement, Truth};
 pub use stereo::{match_stereo, MatchFailure, RowTolerance, StereoMatch};

@@ -8,10 +8,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::corners::{CornerDetector, DetectionFailure, DetectorConfig};
+use super::corners::{CornerDetector, DetectionFailure, DetectorConfig, Quad};
 use super::stereo::{match_stereo, MatchFailure, RowTolerance};
 use crate::camera::remap::Remap;
-use crate::camera::{Intrinsics, StereoRig};
+use crate::camera::{Intrinsics, PixelRect, StereoRig};
 
 /// Exact projections of the four corners into both images, pixels (None where a corner is behind
 /// a camera or outside its image). The ideal source measures from these; the pixel pipeline
@@ -65,6 +65,31 @@ pub trait FeatureSource {
     }
     /// Measures the corners in one stereo frame.
     fn measure(&mut self, left: Option<&GrayImage>, right: Option<&GrayImage>, truth: &Truth) -> StereoMeasurement;
+
+    /// The part of each image (left, right) that the next [`FeatureSource::measure`] will
+    /// read, where the source knows it before the frame exists (a tracker searching around
+    /// its last corners); None for the whole image (the default). A simulator then renders
+    /// only these areas of interest and calls [`FeatureSource::measure_windows`].
+    fn areas_of_interest(&self) -> [Option<PixelRect>; 2] {
+        [None, None]
+    }
+
+    /// Measures from a window of each image, each holding at least its area of interest (or
+    /// the whole image): exactly what [`FeatureSource::measure`] would measure from the whole
+    /// images. None when the windows are not enough after all (the tracker lost the face and
+    /// must search the whole image): then the source is unchanged, and the caller measures
+    /// the whole images. The default never measures from windows.
+    fn measure_windows(&mut self, left: ImageWindow, right: ImageWindow, truth: &Truth) -> Option<StereoMeasurement> {
+        let _ = (left, right, truth);
+        None
+    }
+}
+
+/// A window of a camera's image: `image` holds the pixels of `rect` of it.
+#[derive(Debug, Clone, Copy)]
+pub struct ImageWindow<'a> {
+    pub image: &'a GrayImage,
+    pub rect: PixelRect,
 }
 
 /// The pixel pipeline: corner detection in each image (tracking around the last corners, full
@@ -86,18 +111,28 @@ struct CameraVision {
 }
 
 impl CameraVision {
-    fn detect(&mut self, img: &GrayImage) -> Result<[Point2<f64>; 4], DetectionFailure> {
-        let img = match &mut self.rectify {
+    /// What this camera's detector finds in `window` of a `width × height` image (tracking
+    /// around the last corners, else detecting), without changing it: None when that needs
+    /// pixels outside the window. With a lens to rectify, only the whole image will do.
+    fn attempt(&mut self, window: ImageWindow, width: u32, height: u32) -> Option<Result<Quad, DetectionFailure>> {
+        let full = PixelRect::full(width, height);
+        if window.image.dimensions() != (window.rect.width, window.rect.height) || !full.contains(&window.rect) {
+            return None;
+        }
+        let (img, rect) = match &mut self.rectify {
+            Some(_) if window.rect != full => return None,
             Some((remap, out)) => {
-                remap.apply(img.as_raw(), out);
-                &*out
+                remap.apply(window.image.as_raw(), out);
+                (&*out, full)
             }
-            None => img,
+            None => (window.image, window.rect),
         };
-        let result = match self.previous {
-            Some(prev) => self.detector.track(img, &prev),
-            None => self.detector.detect(img),
-        };
+        self.detector.attempt(img, rect, width, height, self.previous.as_ref())
+    }
+
+    /// Keeps a result for the next frame's tracking and returns its corners in the raw image.
+    fn commit(&mut self, result: Result<Quad, DetectionFailure>) -> Result<[Point2<f64>; 4], DetectionFailure> {
+        self.detector.note(&result);
         self.previous = result.as_ref().ok().map(|q| q.corners);
         let intr = self.intrinsics;
         result.map(|q| match &self.rectify {
@@ -108,6 +143,23 @@ impl CameraVision {
             }),
             None => q.corners,
         })
+    }
+
+    /// Detects in a whole image.
+    fn detect(&mut self, img: &GrayImage) -> Result<[Point2<f64>; 4], DetectionFailure> {
+        let (w, h) = (img.width(), img.height());
+        let window = ImageWindow { image: img, rect: PixelRect::full(w, h) };
+        let result = self.attempt(window, w, h).expect("the whole image suffices");
+        self.commit(result)
+    }
+
+    /// The window the next frame's search reads, when it is not the whole image.
+    fn area_of_interest(&self) -> Option<PixelRect> {
+        if self.rectify.is_some() {
+            return None;
+        }
+        let p = self.previous.as_ref()?;
+        self.detector.track_window(p, self.intrinsics.width, self.intrinsics.height)
     }
 }
 
@@ -135,12 +187,38 @@ impl FeatureSource for PixelPipeline {
     }
 
     fn measure(&mut self, left: Option<&GrayImage>, right: Option<&GrayImage>, _truth: &Truth) -> StereoMeasurement {
-        let mut m = StereoMeasurement::default();
         // (Searching the two images on two threads is slower in the simulator, whose next frame
         // renders on the renderer's threads meanwhile.)
         let [cam_left, cam_right] = &mut self.cameras;
         let l = left.map(|img| cam_left.detect(img));
         let r = right.map(|img| cam_right.detect(img));
+        self.finish(l, r)
+    }
+
+    fn areas_of_interest(&self) -> [Option<PixelRect>; 2] {
+        [self.cameras[0].area_of_interest(), self.cameras[1].area_of_interest()]
+    }
+
+    fn measure_windows(&mut self, left: ImageWindow, right: ImageWindow, _truth: &Truth) -> Option<StereoMeasurement> {
+        // Both cameras' searches first, then both kept: a frame whose right image needs the
+        // whole image leaves the left camera's tracker as it was too.
+        let [cam_left, cam_right] = &mut self.cameras;
+        let l = cam_left.attempt(left, cam_left.intrinsics.width, cam_left.intrinsics.height)?;
+        let r = cam_right.attempt(right, cam_right.intrinsics.width, cam_right.intrinsics.height)?;
+        let (l, r) = (cam_left.commit(l), cam_right.commit(r));
+        Some(self.finish(Some(l), Some(r)))
+    }
+}
+
+impl PixelPipeline {
+    /// The measurement from each camera's corners (or why it found none), after left–right
+    /// matching.
+    fn finish(
+        &self,
+        l: Option<Result<[Point2<f64>; 4], DetectionFailure>>,
+        r: Option<Result<[Point2<f64>; 4], DetectionFailure>>,
+    ) -> StereoMeasurement {
+        let mut m = StereoMeasurement::default();
         for (result, out, failure) in [(l, &mut m.left, &mut m.left_failure), (r, &mut m.right, &mut m.right_failure)] {
             match result {
                 Some(Ok(c)) => *out = c.map(Some),
