@@ -6,6 +6,8 @@ struct View {
     clip_from_world: mat4x4<f32>,
     // xyz: direction toward the light in world; w: ambient fraction.
     light: vec4<f32>,
+    // xy: the view's image size, pixels.
+    image: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> view: View;
@@ -81,7 +83,7 @@ fn vs_main(in: VertexIn) -> VertexOut {
     } else if (material == 2u) {
         out.pattern = 2u;
     }
-    out.clip = view.clip_from_world * world;
+    out.clip = on_pixel_grid(view.clip_from_world * world, view.image.xy);
     out.color = albedo * light;
     return out;
 }
@@ -131,7 +133,7 @@ fn vs_world(in: WorldIn) -> FlatOut {
     let ambient = view.light.w;
     let light = ambient + (1.0 - ambient) * max(dot(normalize(in.normal), normalize(view.light.xyz)), 0.0);
     var out: FlatOut;
-    out.clip = view.clip_from_world * vec4<f32>(in.position, 1.0);
+    out.clip = on_pixel_grid(view.clip_from_world * vec4<f32>(in.position, 1.0), view.image.xy);
     out.color = in.albedo * light;
     return out;
 }

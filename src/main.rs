@@ -52,6 +52,11 @@ enum Command {
         /// goals drawn) and a still (montage.png).
         #[arg(long)]
         video: bool,
+        /// Render every frame whole: no areas of interest (by default, while the detector
+        /// tracks, only the windows it reads are rendered; on lavapipe that gives the same
+        /// results as whole frames, at a fraction of the cost).
+        #[arg(long)]
+        full_frames: bool,
     },
     /// Write the frames of a scenario as a dataset without closing the loop: the rig holds its
     /// start pose while the cube follows the scenario's scripted motion.
@@ -150,8 +155,12 @@ fn run_cli() -> Result<()> {
             let common = Common { scenario: DEFAULT.into(), out: None, force: false, seed: None, overrides: vec![] };
             run(&common, jobs::Outputs::default())
         }
-        Some(Command::Run { common, frames, video }) => run(&common, jobs::Outputs { frames, video, hold: false }),
-        Some(Command::Render { common }) => run(&common, jobs::Outputs { frames: true, hold: true, video: false }),
+        Some(Command::Run { common, frames, video, full_frames }) => {
+            run(&common, jobs::Outputs { frames, video, hold: false, full_frames })
+        }
+        Some(Command::Render { common }) => {
+            run(&common, jobs::Outputs { frames: true, hold: true, video: false, full_frames: true })
+        }
         Some(Command::Eval { inputs, out, force, max_rms, max_p99, max_error, min_detection_rate, max_false_rate }) => {
             let limits = eval::Thresholds {
                 max_rms_px: max_rms,
@@ -243,7 +252,7 @@ fn run(common: &Common, outputs: jobs::Outputs) -> Result<()> {
     let hooks = jobs::Hooks { progress: Some(&mut tick), warn: Some(&mut warn) };
     let result = jobs::run_into(&scenario, renderer.as_mut(), common.out.as_deref(), common.force, outputs, hooks);
     progress.finish();
-    let (folder, s) = result?;
+    let (folder, s, capture) = result?;
     println!("scenario {} ({} / {}), renderer {}", s.scenario, s.controller, s.predictor, s.renderer);
     let shown: Vec<_> =
         METRICS.iter().filter(|m| !m.label.is_empty() && (scenario.fixture.is_some() || !m.assembly)).collect();
@@ -256,7 +265,15 @@ fn run(common: &Common, outputs: jobs::Outputs) -> Result<()> {
         })
         .collect();
     println!("  {}", parts.join(", "));
-    println!("  {} steps at {:.0} steps/s", s.steps, s.loop_rate_hz);
+    let share = |n: u64| if capture.frames == 0 { 0.0 } else { 100.0 * n as f64 / capture.frames as f64 };
+    println!(
+        "  {} steps at {:.0} steps/s; {} frames, {:.0} % as areas of interest, {:.0} % rendered ahead",
+        s.steps,
+        s.loop_rate_hz,
+        capture.frames,
+        share(capture.windowed),
+        share(capture.foreseen)
+    );
     for e in &s.events {
         println!("  t = {:6.2} s: {}", e.t, e.what);
     }

@@ -372,8 +372,9 @@ fn stereo_views_in_one_target_match_separate_views() {
         let a = [r.pixels(pair[0]).to_vec(), r.pixels(pair[1]).to_vec()];
         r.render(&scene, &[(single[0], left), (single[1], right)]).unwrap();
         for eye in 0..2 {
-            // The right eye's triangles land 640 px further right, in f32: a pixel centre within
-            // rounding of a triangle's edge may fall to the other side.
+            // The right eye's triangles land 640 px further right; the vertex shaders put them on
+            // the same subpixel grid point (shaders/grid.wgsl), so no edge moves: on lavapipe
+            // none differ; a colour interpolated across a triangle may differ in the last bit.
             let differ = a[eye].iter().zip(r.pixels(single[eye])).filter(|(x, y)| x != y).count();
             assert!(differ <= 20, "case {k}, eye {eye}: {differ} pixels differ");
         }
@@ -454,17 +455,18 @@ fn views_match_their_reference_images() {
 // ---- areas of interest --------------------------------------------------------------------
 
 /// A window of a view renders the pixels the whole image has there: the same camera and
-/// projection, the viewport placed so that the window lands in a small target. The right eye
-/// of a pair already lands 640 px along its target; a window moves the triangles' pixel
-/// coordinates by whole pixels too, and in f32 a pixel centre within rounding of a triangle's
-/// edge may fall to the other side (see `stereo_views_in_one_target_match_separate_views`): a
-/// few edge pixels may differ, never more.
+/// projection, the viewport placed so that the window lands in a small target, every vertex on
+/// the same subpixel grid point of the image (shaders/grid.wgsl). What may differ is a colour
+/// interpolated across a triangle (a lit cylinder of the arm), by one gray level where it
+/// rounds at the last bit: measured on lavapipe, 1 pixel of 7.2 million.
 #[test]
 fn windows_render_the_pixels_of_the_whole_image() {
     let Some(mut r) = common::gpu::renderer() else { return };
     let cam = Intrinsics::default();
     let mut rng = common::rng(17);
     let (mut compared, mut differ, mut worst) = (0usize, 0usize, 0usize);
+    // The windows hold the table's squares, the cube's faces and the arm, not one flat gray.
+    let mut levels = std::collections::BTreeSet::new();
     for samples in [1, 4] {
         let pair = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, samples)).unwrap();
         for trial in 0..24 {
@@ -496,7 +498,15 @@ fn windows_render_the_pixels_of_the_whole_image() {
                 assert_eq!(r.pixels_window(pair[eye]), rect);
                 let expect = rect.crop_from(&full[eye], &full_rect);
                 let n = expect.iter().zip(r.pixels(pair[eye])).filter(|(a, b)| a != b).count();
+                for (i, (a, b)) in expect.iter().zip(r.pixels(pair[eye])).enumerate().filter(|(_, (a, b))| a != b) {
+                    let (x, y) = (rect.x + i as u32 % rect.width, rect.y + i as u32 / rect.width);
+                    assert!(
+                        a.abs_diff(*b) <= 1,
+                        "{samples} spp, trial {trial}, eye {eye}, pixel ({x}, {y}): {a} vs {b}"
+                    );
+                }
                 compared += expect.len();
+                levels.extend(expect.iter().copied());
                 differ += n;
                 worst = worst.max(n);
                 assert!(n <= 20, "{samples} spp, trial {trial}, eye {eye}, window {rect:?}: {n} pixels differ");
@@ -504,7 +514,8 @@ fn windows_render_the_pixels_of_the_whole_image() {
         }
     }
     eprintln!("{differ} of {compared} pixels differ, at most {worst} in one window");
-    assert!(compared > 1_000_000);
+    assert!(compared > 1_000_000 && levels.len() > 30, "{compared} pixels, {} gray levels", levels.len());
+    assert!(differ as f64 <= 1e-5 * compared as f64, "{differ} of {compared} pixels differ");
 }
 
 #[test]

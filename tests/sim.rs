@@ -163,6 +163,52 @@ fn rendering_the_next_frame_ahead_gives_the_same_log() {
     assert!(logs[0] == logs[1], "the logs differ");
 }
 
+/// Rendering only the areas of interest (the default) changes nothing: the logs of a moving
+/// cube under noise, a face occluded in part (its trackers lose it: whole frames), and a
+/// target leaving the view are byte-identical with every frame rendered whole, with the
+/// render ahead on and off. While tracking, nearly every frame renders windows, a small part
+/// of the image.
+#[test]
+fn areas_of_interest_give_the_same_log_as_whole_frames() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let full_area = 640.0 * 480.0;
+    for (name, overrides) in [
+        ("grasp-moving", vec!["camera.noise_sigma=4.0"]),
+        ("fault-occlusion", vec![]),
+        ("fault-leave-view", vec!["duration_s=3.0"]),
+    ] {
+        let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        let scenario = Scenario::load(name, &overrides).unwrap();
+        let mut logs = Vec::new();
+        for (aoi, ahead) in [(false, true), (true, true), (true, false)] {
+            let mut sim = stereo_servo::sim::run::Simulator::new(scenario.clone(), Some(&mut r), false).unwrap();
+            sim.set_areas_of_interest(aoi);
+            sim.set_render_ahead(ahead);
+            let mut records = Vec::new();
+            while let Some(rec) = sim.step(None).unwrap() {
+                records.push(rec);
+            }
+            let stats = sim.capture_stats();
+            let share = stats.windowed as f64 / stats.frames as f64;
+            let pixels = stats.pixels as f64 / stats.frames as f64 / full_area;
+            eprintln!("{name}, areas of interest {aoi}, ahead {ahead}: {stats:?}: {share:.2} windowed, {pixels:.3} of the pixels");
+            if aoi {
+                // (The target leaving the view is lost for the last third of its run.)
+                let (least, most) = if name == "fault-leave-view" { (0.5, 0.5) } else { (0.8, 0.3) };
+                assert!(
+                    share >= least && pixels < most,
+                    "{name}: {share:.2} of the frames windowed, {pixels:.3} of the pixels"
+                );
+            } else {
+                assert_eq!(stats.windowed, 0);
+            }
+            logs.push(output::csv(&records));
+        }
+        assert!(logs[0] == logs[1], "{name}: the logs with and without areas of interest differ");
+        assert!(logs[1] == logs[2], "{name}: the logs with and without the render ahead differ");
+    }
+}
+
 #[test]
 fn switched_stereo_with_prediction_tracks_and_grasps_the_moving_cube_on_rendered_pixels() {
     let Some(mut r) = common::gpu::renderer() else { return };

@@ -1,7 +1,7 @@
 mod common;
 
 use common::views;
-use nalgebra::Point2;
+use nalgebra::{Isometry3, Point2};
 use stereo_servo::camera::{Intrinsics, StereoRig};
 use stereo_servo::render::{sensor::PixelNoise, PixelFormat, RenderConfig};
 use stereo_servo::vision::{stereo, CornerDetector, DetectionFailure, MatchFailure};
@@ -347,4 +347,87 @@ fn windows_filled_by_the_face_give_the_full_images_corners() {
     }
     assert_eq!(checked, 30);
     assert!(fullest > 0.93, "the fullest window held {fullest:.2} face");
+}
+
+/// The pixel pipeline on areas of interest: two pipelines primed on the same frame, then shown
+/// the next frame, one whole and one as the windows its trackers asked for (rendered alone,
+/// with the whole image's noise there), find the same corners over many poses; with a tracker
+/// lost (a jump too far for its window) the windows are refused, and the pipeline is unchanged.
+#[test]
+fn the_pipeline_finds_the_same_corners_in_its_areas_of_interest_as_in_whole_images() {
+    use stereo_servo::camera::PixelRect;
+    use stereo_servo::vision::{FeatureSource, ImageWindow, PixelPipeline, RowTolerance, Truth};
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let rig = StereoRig::new(cam, 0.1).unwrap();
+    let pair = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let noise = PixelNoise::new(3.0, 9).unwrap();
+    let mut rng = common::rng(35);
+    let full = PixelRect::full(cam.width, cam.height);
+    let truth = Truth::default();
+    let (mut compared, mut refused, mut worst) = (0, 0, 0.0f64);
+    for k in 0..40u64 {
+        let cube = views::world_from_cube(common::uniform(&mut rng, -3.0, 3.0));
+        let aim =
+            nalgebra::Vector3::new(common::uniform(&mut rng, -0.05, 0.05), common::uniform(&mut rng, -0.04, 0.04), 0.0);
+        let tilt = common::uniform(&mut rng, 0.0, 0.5);
+        let roll = common::uniform(&mut rng, -3.0, 3.0);
+        let d = common::uniform(&mut rng, 0.25, 0.6);
+        let at = |step: f64| views::camera_pose(&cube, d - 0.01 * step, tilt, 1.0, roll + 0.02 * step, aim);
+        let scene = views::scene(&cube);
+        // Every fifth trial jumps 8 cm between the frames: the trackers' windows miss the face.
+        let jump = if k % 5 == 4 { Isometry3::translation(0.08, 0.0, 0.0) } else { Isometry3::identity() };
+        let poses = [at(0.0), jump * at(1.0)];
+        let images = |r: &mut stereo_servo::render::Renderer, pose: Isometry3<f64>, windows: [Option<PixelRect>; 2]| {
+            let list = [(pair[0], pose * rig.rig_from_left()), (pair[1], pose * rig.rig_from_right())];
+            let s = r.submit_windows(&scene, &list, &windows).unwrap();
+            r.collect(s).unwrap();
+            [0, 1].map(|eye| {
+                let mut img = r.gray_image(pair[eye]);
+                let rect = r.pixels_window(pair[eye]);
+                let w = img.width() as usize;
+                noise.apply_window(&mut img, w, (rect.x as usize, rect.y as usize), cam.width as usize, k, eye as u32);
+                (img, rect)
+            })
+        };
+        let mut whole = PixelPipeline::new(rig.clone(), Default::default(), RowTolerance::constant(1.0));
+        let mut windowed = PixelPipeline::new(rig.clone(), Default::default(), RowTolerance::constant(1.0));
+        let [(l0, _), (r0, _)] = images(&mut r, poses[0], [None, None]);
+        let first = whole.measure(Some(&l0), Some(&r0), &truth);
+        assert_eq!(windowed.measure(Some(&l0), Some(&r0), &truth), first);
+        if first.left.iter().chain(&first.right).any(|c| c.is_none()) {
+            continue;
+        }
+        let asked = windowed.areas_of_interest();
+        assert!(asked.iter().all(|a| a.is_some_and(|a| a.area() < full.area() / 4)), "{asked:?}");
+        let [(l1, _), (r1, _)] = images(&mut r, poses[1], [None, None]);
+        let expect = whole.measure(Some(&l1), Some(&r1), &truth);
+        let [(lw, lr), (rw, rr)] = images(&mut r, poses[1], asked);
+        assert_eq!((lr, rr), (asked[0].unwrap(), asked[1].unwrap()));
+        match windowed.measure_windows(
+            ImageWindow { image: &lw, rect: lr },
+            ImageWindow { image: &rw, rect: rr },
+            &truth,
+        ) {
+            Some(m) => {
+                for (a, b) in m.left.iter().chain(&m.right).zip(expect.left.iter().chain(&expect.right)) {
+                    let (a, b) = (a.unwrap(), b.unwrap());
+                    worst = worst.max((a - b).norm());
+                }
+                assert_eq!(m.left_failure, expect.left_failure);
+                compared += 1;
+            }
+            None => {
+                assert!(k % 5 == 4, "trial {k}: the windows were refused without a jump");
+                refused += 1;
+                // Unchanged: the whole images give what the other pipeline found.
+                assert_eq!(windowed.measure(Some(&l1), Some(&r1), &truth), expect);
+            }
+        }
+        // The windows hold exactly the whole image's pixels (noise included).
+        assert_eq!(lw.as_raw(), &lr.crop_from(l1.as_raw(), &full));
+    }
+    eprintln!("{compared} frames from windows (worst corner {worst:.2e} px apart), {refused} refused");
+    assert!(compared >= 25 && refused >= 5, "{compared} compared, {refused} refused");
+    assert!(worst <= 0.005, "corners {worst} px apart");
 }

@@ -400,13 +400,13 @@ fn run<'py>(
     hold: bool,
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
-    let outputs = jobs::Outputs { frames: frames || hold, video, hold };
+    let outputs = jobs::Outputs { frames: frames || hold, video, hold, full_frames: false };
     let result = py.detach(|| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
         jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())
             .map_err(|e| e.to_string())
     });
-    let (dir, summary) = result.map_err(err)?;
+    let (dir, summary, _) = result.map_err(err)?;
     Ok((dir, json(py, &summary)?))
 }
 

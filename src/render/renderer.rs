@@ -168,6 +168,7 @@ struct Instance {
 struct ViewUniform {
     clip_from_world: [[f32; 4]; 4],
     light: [f32; 4],
+    image: [f32; 4],
 }
 
 /// A frame submitted to the GPU, to be read back with [`Renderer::collect`].
@@ -230,8 +231,8 @@ pub struct Renderer {
     next_slot: usize,
 }
 
-const SHADER: &str = include_str!("../../shaders/scene.wgsl");
-const TARGET_SHADER: &str = include_str!("../../shaders/target.wgsl");
+const SHADER: &str = concat!(include_str!("../../shaders/grid.wgsl"), include_str!("../../shaders/scene.wgsl"));
+const TARGET_SHADER: &str = concat!(include_str!("../../shaders/grid.wgsl"), include_str!("../../shaders/target.wgsl"));
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// Triangles counter-clockwise seen from outside stay counter-clockwise in clip space: the
 /// projection flips y (image rows run down, clip y up) and the optical frame looks along +z,
@@ -855,6 +856,7 @@ impl Renderer {
         let uniform = ViewUniform {
             clip_from_world: to_cols(&clip),
             light: [light.x as f32, light.y as f32, light.z as f32, scene.ambient as f32],
+            image: [c.camera.width as f32, c.camera.height as f32, 0.0, 0.0],
         };
         self.gpu.queue.write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
         // The target cubes with analytic coverage, unless one is too close to the near plane

@@ -7,7 +7,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use super::plan::{sight, CornerPixels};
 use super::run::SimError;
 use super::scenario::Scenario;
-use crate::camera::{remap::Remap, Intrinsics, StereoRig};
+use crate::camera::{remap::Remap, Intrinsics, PixelRect, StereoRig};
 use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, Submission, ViewId};
 use crate::servo::POINTS;
 use crate::vision::Truth;
@@ -27,8 +27,12 @@ type ViewList = Vec<(ViewId, Isometry3<f64>)>;
 
 /// One captured stereo frame (noise included), and the overview image when frames are written.
 pub struct Frame {
+    /// The left and right images: whole, or the windows `windows` of them.
     pub left: GrayImage,
     pub right: GrayImage,
+    /// The part of each camera's image that `left` and `right` hold, when they are areas of
+    /// interest (windows); None for whole images.
+    pub windows: Option<[PixelRect; 2]>,
     pub external: Option<RgbaImage>,
     /// The eyes in colour (RGBA, the lens applied, no sensor noise), once
     /// [`Capture::enable_color`] was called.
@@ -84,9 +88,39 @@ pub struct Capture<'r> {
     mount: Isometry3<f64>,
     /// The next frame, submitted before this frame's vision and control ran, with the scene and
     /// views it was rendered from: used only if the next frame's scene and views equal them.
-    speculative: Option<(Scene, ViewList, Submission)>,
+    speculative: Option<Speculative>,
     render_ahead: bool,
+    /// Render only the areas the feature source reads, when it says which.
+    areas_of_interest: bool,
+    /// The areas asked for in the last frame, to foresee the next frame's.
+    last_asked: Option<[PixelRect; 2]>,
+    pub stats: CaptureStats,
 }
+
+/// A frame submitted ahead: its scene, views and windows (None: whole images).
+struct Speculative {
+    scene: Scene,
+    list: ViewList,
+    windows: Option<[PixelRect; 2]>,
+    submission: Submission,
+}
+
+/// How the frames of a run were captured.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CaptureStats {
+    /// Frames captured.
+    pub frames: u64,
+    /// Frames captured as areas of interest (windows) rather than whole images.
+    pub windowed: u64,
+    /// Frames whose render ahead was used (it had foreseen the scene, the poses and, for a
+    /// window, the area asked for).
+    pub foreseen: u64,
+    /// Pixels rendered per camera, summed over the frames.
+    pub pixels: u64,
+}
+
+/// Pixels added on every side of a foreseen area of interest, beyond the motion foreseen.
+const FORESIGHT_PAD_PX: i64 = 4;
 
 impl<'r> Capture<'r> {
     /// `renderer` is needed when `images` (the feature source reads pixels) or `external_view`.
@@ -121,7 +155,19 @@ impl<'r> Capture<'r> {
             _ => None,
         };
         let noise = PixelNoise::new(sc.camera.noise_sigma, sc.seed ^ 0x5eed).map_err(SimError::Invalid)?;
-        Ok(Capture { renderer, views, lens, noise, true_rig, mount, speculative: None, render_ahead: true })
+        Ok(Capture {
+            renderer,
+            views,
+            lens,
+            noise,
+            true_rig,
+            mount,
+            speculative: None,
+            render_ahead: true,
+            areas_of_interest: true,
+            last_asked: None,
+            stats: CaptureStats::default(),
+        })
     }
 
     /// The adapter's name, or what stands in for one.
@@ -159,6 +205,16 @@ impl<'r> Capture<'r> {
         self.render_ahead = on;
     }
 
+    /// Whether frames render only the areas of interest that the feature source asks for (on
+    /// by default); off, every frame renders the whole images.
+    pub fn set_areas_of_interest(&mut self, on: bool) {
+        self.areas_of_interest = on;
+    }
+
+    pub fn areas_of_interest(&self) -> bool {
+        self.areas_of_interest
+    }
+
     /// Whether a frame rendered ahead would be used (render-ahead on, and views to render).
     pub fn renders_ahead(&self) -> bool {
         self.render_ahead && self.views.is_some()
@@ -193,7 +249,10 @@ impl<'r> Capture<'r> {
     /// Renders frame `frame_index` (the control step: it keys the sensor noise) of `scene` with
     /// the rig at `world_from_rig` (the frame submitted ahead, when it was
     /// foreseen right) and submits `next`, the next frame's scene and rig, to render while this
-    /// one is searched. None when there is nothing to render with (the ideal feature source).
+    /// one is searched. `asked`: the areas of interest the feature source will read (rendered
+    /// alone when both are given, areas of interest are on, and neither a lens remap, colour
+    /// nor the overview needs the whole images). None when there is nothing to render with
+    /// (the ideal feature source).
     pub fn frame(
         &mut self,
         frame_index: u64,
@@ -201,31 +260,67 @@ impl<'r> Capture<'r> {
         world_from_rig: &Isometry3<f64>,
         next: Option<(Scene, Isometry3<f64>)>,
         with_external: bool,
+        asked: [Option<PixelRect>; 2],
     ) -> Result<Option<Frame>, SimError> {
         let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) else {
             return Ok(None);
+        };
+        let windows = match asked {
+            [Some(l), Some(rr)]
+                if self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external =>
+            {
+                Some([l, rr])
+            }
+            _ => None,
         };
         let list = view_list(v, &self.true_rig, &(world_from_rig * self.mount), with_external);
         let next = next.map(|(s, rig)| {
             let l = view_list(v, &self.true_rig, &(rig * self.mount), with_external);
             (s, l)
         });
-        // This frame: the one submitted at the last step if it was foreseen right.
-        let submission = match self.speculative.take() {
-            Some((s, l, sub)) if s == scene && l == list => sub,
-            Some((_, _, stale)) => {
-                r.collect(stale)?;
-                r.submit(&scene, &list)
+        // This frame: the one submitted at the last step if it was foreseen right (a whole
+        // frame serves any window).
+        let submit = |r: &mut Renderer, scene: &Scene, list: &ViewList, windows: Option<[PixelRect; 2]>| match windows {
+            Some([a, b]) => {
+                let mut w = vec![None; list.len()];
+                w[0] = Some(a);
+                w[1] = Some(b);
+                r.submit_windows(scene, list, &w).map_err(SimError::from)
             }
-            None => r.submit(&scene, &list),
+            None => Ok(r.submit(scene, list)),
+        };
+        let covers = |had: &Option<[PixelRect; 2]>| match (had, &windows) {
+            (None, _) => true,
+            (Some(_), None) => false,
+            (Some(h), Some(w)) => h[0].contains(&w[0]) && h[1].contains(&w[1]),
+        };
+        let (submission, rendered) = match self.speculative.take() {
+            Some(sp) if sp.scene == scene && sp.list == list && covers(&sp.windows) => {
+                self.stats.foreseen += 1;
+                (sp.submission, sp.windows)
+            }
+            Some(stale) => {
+                r.collect(stale.submission)?;
+                (submit(r, &scene, &list, windows)?, windows)
+            }
+            None => (submit(r, &scene, &list, windows)?, windows),
         };
         r.collect(submission)?;
-        // The next frame renders while this one's pixels are searched. (Kept at once: a
-        // submission must be collected, here or when the capture is dropped.)
-        self.speculative = next.map(|(s, l)| {
-            let sub = r.submit(&s, &l);
-            (s, l, sub)
+        // The next frame renders while this one's pixels are searched, its windows foreseen
+        // from this frame's and the last one's. (Kept at once: a submission must be collected,
+        // here or when the capture is dropped.)
+        let foreseen = windows.map(|w| {
+            let (width, height) = (self.true_rig.left.width, self.true_rig.left.height);
+            [0, 1].map(|k| foresee(&w[k], self.last_asked.map(|l| l[k]).as_ref(), width, height))
         });
+        self.last_asked = windows;
+        self.speculative = match next {
+            Some((s, l)) => {
+                let submission = submit(r, &s, &l, foreseen)?;
+                Some(Speculative { scene: s, list: l, windows: foreseen, submission })
+            }
+            None => None,
+        };
         let (mut left, mut right) = match &self.lens {
             Some((_, remap)) => {
                 let c = &self.true_rig.left;
@@ -237,9 +332,15 @@ impl<'r> Capture<'r> {
             }
             None => (r.gray_image(v.left), r.gray_image(v.right)),
         };
-        let width = left.width() as usize;
-        self.noise.apply(&mut left, width, frame_index, 0);
-        self.noise.apply(&mut right, width, frame_index, 1);
+        let full_width = self.true_rig.left.width as usize;
+        let rects = rendered.unwrap_or([PixelRect::full(left.width(), left.height()); 2]);
+        for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
+            let (w, rect) = (img.width() as usize, rects[k]);
+            self.noise.apply_window(img, w, (rect.x as usize, rect.y as usize), full_width, frame_index, k as u32);
+        }
+        self.stats.frames += 1;
+        self.stats.windowed += rendered.is_some() as u64;
+        self.stats.pixels += rects[0].area();
         let external = v.external.filter(|_| with_external).map(|e| r.rgba_image(e));
         let color = v.color.map(|(l, rr)| {
             let eye = |id: ViewId| match &self.lens {
@@ -251,8 +352,27 @@ impl<'r> Capture<'r> {
             };
             (eye(l), eye(rr))
         });
-        Ok(Some(Frame { left, right, external, color }))
+        Ok(Some(Frame { left, right, windows: rendered, external, color }))
     }
+}
+
+/// The area of interest to render ahead for the next frame, from this frame's (`now`) and
+/// the last one's: each edge where it moved to at the rate it moved, with room for twice that
+/// motion and a few pixels more, clipped to the `width × height` image.
+fn foresee(now: &PixelRect, last: Option<&PixelRect>, width: u32, height: u32) -> PixelRect {
+    let edges = |r: &PixelRect| [r.x as i64, r.y as i64, r.right() as i64, r.bottom() as i64];
+    let e = edges(now);
+    let d = last.map_or([0; 4], |l| {
+        let p = edges(l);
+        [e[0] - p[0], e[1] - p[1], e[2] - p[2], e[3] - p[3]]
+    });
+    let lo = |k: usize| e[k] + (2 * d[k]).min(0) - FORESIGHT_PAD_PX;
+    let hi = |k: usize| e[k] + (2 * d[k]).max(0) + FORESIGHT_PAD_PX;
+    let x0 = lo(0).clamp(0, width as i64 - 1);
+    let y0 = lo(1).clamp(0, height as i64 - 1);
+    let x1 = hi(2).clamp(x0 + 1, width as i64);
+    let y1 = hi(3).clamp(y0 + 1, height as i64);
+    PixelRect::new(x0 as u32, y0 as u32, (x1 - x0) as u32, (y1 - y0) as u32)
 }
 
 /// An RGBA pinhole image through the lens remap, channel by channel.
@@ -298,8 +418,8 @@ impl Capture<'_> {
     fn release(&mut self) {
         if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), self.views.take()) {
             // A frame foreseen for a step that never came: read it back, freeing its buffers.
-            if let Some((_, _, sub)) = self.speculative.take() {
-                let _ = r.collect(sub);
+            if let Some(sp) = self.speculative.take() {
+                let _ = r.collect(sp.submission);
             }
             let color = v.color.map_or([None, None], |(l, r)| [Some(l), Some(r)]);
             for id in [Some(v.left), Some(v.right), v.external].into_iter().chain(color).flatten() {

@@ -4,6 +4,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use super::capture::CaptureStats;
 use super::dataset::DatasetWriter;
 use super::output::{self, Summary};
 use super::run::{FrameSink, RunOutcome, SimError, Simulator, StepRecord};
@@ -15,6 +16,8 @@ pub struct Finished {
     pub records: Vec<StepRecord>,
     pub outcome: RunOutcome,
     pub summary: Summary,
+    /// How the frames were captured (areas of interest, render ahead).
+    pub capture: CaptureStats,
 }
 
 /// Options of a run.
@@ -32,11 +35,21 @@ pub struct RunOptions<'a> {
     pub hold: bool,
     /// Write the run as an animation (`run.gif`) and a still (`montage.png`) into this folder.
     pub video: Option<PathBuf>,
+    /// Render every frame whole (no areas of interest: see [`Simulator::set_areas_of_interest`]).
+    pub full_frames: bool,
 }
 
 impl Default for RunOptions<'_> {
     fn default() -> Self {
-        RunOptions { frames: None, progress: None, log: None, keep_every: 1, hold: false, video: None }
+        RunOptions {
+            frames: None,
+            progress: None,
+            log: None,
+            keep_every: 1,
+            hold: false,
+            video: None,
+            full_frames: false,
+        }
     }
 }
 
@@ -54,6 +67,7 @@ pub fn run(
     let started = Instant::now();
     let images = options.frames.is_some() || options.video.is_some();
     let mut sim = Simulator::new(scenario.clone(), renderer, images)?;
+    sim.set_areas_of_interest(!options.full_frames);
     let total = sim.steps();
     let mut records = Vec::with_capacity(if options.keep_every == 0 { 0 } else { total / options.keep_every + 1 });
     let mut metrics = output::MetricsAccumulator::for_scenario(scenario);
@@ -147,7 +161,7 @@ pub fn run(
     }
     let summary =
         Summary::new(scenario, &outcome, &metrics.metrics(), metrics.steps(), started.elapsed().as_secs_f64());
-    Ok(Finished { records, outcome, summary })
+    Ok(Finished { records, outcome, summary, capture: sim.capture_stats() })
 }
 
 /// Writes log.csv (from the kept records: all of them with the default options) and

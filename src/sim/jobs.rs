@@ -75,6 +75,8 @@ pub struct Outputs {
     pub hold: bool,
     /// The run as an animation (`run.gif`) and a still (`montage.png`).
     pub video: bool,
+    /// Every frame rendered whole (no areas of interest).
+    pub full_frames: bool,
 }
 
 /// A frames run that would write more than this (before compression) says so before it starts.
@@ -82,7 +84,7 @@ pub const FRAMES_WARNING_BYTES: f64 = 4e9;
 
 /// Runs `scenario` into `out` (default `out/<scenario>-NNN`): `log.csv`, `summary.json`,
 /// `plots/`, and what `outputs` asks for (a hold run always writes its frames). Returns the
-/// folder and the summary.
+/// folder, the summary and how the frames were captured.
 pub fn run_into(
     scenario: &Scenario,
     renderer: Option<&mut Renderer>,
@@ -90,7 +92,7 @@ pub fn run_into(
     force: bool,
     outputs: Outputs,
     hooks: Hooks,
-) -> Result<(PathBuf, Summary), JobError> {
+) -> Result<(PathBuf, Summary, super::capture::CaptureStats), JobError> {
     let frames = outputs.frames || outputs.hold;
     let Hooks { mut progress, mut warn } = hooks;
     let target = match out {
@@ -140,6 +142,7 @@ pub fn run_into(
         keep_every,
         hold: outputs.hold,
         video: outputs.video.then(|| dir.clone()),
+        full_frames: outputs.full_frames,
     };
     let finished = driver::run(scenario, renderer, options)?;
     let file = log.into_inner().map_err(|e| e.into_error()).and_then(|mut f| f.flush().and(f.sync_all()));
@@ -148,7 +151,7 @@ pub fn run_into(
     driver::write_summary(&dir, &finished.summary).map_err(io("cannot write summary.json into", &dir))?;
     driver::write_plots(&dir, scenario, &finished).map_err(JobError::Plots)?;
     let folder = staged.commit()?;
-    Ok((folder, finished.summary))
+    Ok((folder, finished.summary, finished.capture))
 }
 
 /// The configurations of the comparison: the paper's four (Table 1), the switched law and the

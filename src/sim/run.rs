@@ -7,7 +7,7 @@
 use nalgebra::{Isometry3, Vector3, Vector6};
 
 use super::body::{Body, Posture};
-use super::capture::{Capture, Exact, Frame, RendererRef};
+use super::capture::{Capture, CaptureStats, Exact, Frame, RendererRef};
 use super::plan::{CornerPixels, Plan};
 use super::scenario::{Scenario, SourceKind};
 use super::task::{Context, Task};
@@ -16,7 +16,7 @@ use super::world::{cube_object, face_corners, table_object, Table};
 use crate::render::{Renderer, Scene};
 use crate::robot::RobotError;
 use crate::servo::{joints, POINTS};
-use crate::vision::{FeatureSource, StereoMeasurement};
+use crate::vision::{FeatureSource, ImageWindow, StereoMeasurement};
 
 /// Why a run could not start.
 #[derive(Debug, thiserror::Error)]
@@ -169,6 +169,23 @@ impl<'r> Simulator<'r> {
         self.capture.set_render_ahead(on);
     }
 
+    /// Whether frames render only the areas of interest (on by default): while the feature
+    /// source tracks and says which windows of the images it will read, only those windows
+    /// are rendered (with the same camera and projection, and the noise the whole image has
+    /// there), and the source measures from them; acquisition, a lost face, written frames,
+    /// colour, the overview and a distorted lens render the whole images. On lavapipe the
+    /// results are byte-identical either way; off, every frame renders whole (for a renderer
+    /// whose windows differ from its whole images in the last bits).
+    pub fn set_areas_of_interest(&mut self, on: bool) {
+        self.capture.set_areas_of_interest(on);
+    }
+
+    /// How the frames so far were captured (how many as areas of interest, how many foreseen
+    /// by the render ahead, pixels per camera).
+    pub fn capture_stats(&self) -> CaptureStats {
+        self.capture.stats
+    }
+
     /// Closes the loop on `source` instead of the built-in detector for the cube (an
     /// assembly's seat keeps its own). A source that reads pixels needs the renderer.
     pub fn set_feature_source(&mut self, source: Box<dyn FeatureSource>) -> Result<(), SimError> {
@@ -240,13 +257,19 @@ impl<'r> Simulator<'r> {
         }
         // `render` hands back the held frame when it still fits, so nothing renders twice.
         let world_from_rig = self.body.world_from_rig();
-        let frame = self.render(&world_from_rig, with_external)?;
+        let frame = self.render(&world_from_rig, with_external, [None, None])?;
         self.held = frame.map(|f| (self.step, f));
         Ok(self.held.as_ref().map(|(_, f)| f))
     }
 
-    /// Renders the current step's scene (and submits the next one's, when render-ahead is on).
-    fn render(&mut self, world_from_rig: &Isometry3<f64>, with_external: bool) -> Result<Option<Frame>, SimError> {
+    /// Renders the current step's scene (only the areas `asked`, where both are given and
+    /// areas of interest are on), and submits the next one's when render-ahead is on.
+    fn render(
+        &mut self,
+        world_from_rig: &Isometry3<f64>,
+        with_external: bool,
+        asked: [Option<crate::camera::PixelRect>; 2],
+    ) -> Result<Option<Frame>, SimError> {
         if let Some((k, f)) = self.held.take() {
             if k == self.step
                 && (f.external.is_some() || !with_external)
@@ -260,7 +283,7 @@ impl<'r> Simulator<'r> {
         let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, world_from_rig);
         let scene = scene(sc, &self.table, t, &world_from_cube, &self.body, None);
         let next = if self.capture.renders_ahead() { self.next_frame() } else { None };
-        self.capture.frame(self.step as u64, scene, world_from_rig, next, with_external)
+        self.capture.frame(self.step as u64, scene, world_from_rig, next, with_external, asked)
     }
 
     /// Advances one control period: poses → truth → capture → measure → task → body → record.
@@ -328,17 +351,42 @@ impl<'r> Simulator<'r> {
             Some(_) => frames.is_some(),
             None => phase.looking() || frames.is_some(),
         };
-        let frame = if renders { self.render(&world_from_rig, frames.is_some())? } else { None };
         let sc = &self.scenario;
         let measures = phase.looking() && !sc.faults.frame_dropped(t, sc.dt);
+        // Only the areas the feature source will read, when it can tell and nothing else needs
+        // the whole images.
+        let asked = match (&given, &frames, measures) {
+            (None, None, true) => self.task.servo_mut().source.areas_of_interest(),
+            _ => [None, None],
+        };
+        let mut frame = if renders { self.render(&world_from_rig, frames.is_some(), asked)? } else { None };
         match given {
             Some(m) if measures => measurement = m,
             Some(_) => {}
             None if measures => {
                 let source = &mut self.task.servo_mut().source;
-                measurement = match &frame {
-                    Some(f) => source.measure(Some(&f.left), Some(&f.right), &exact.truth),
-                    None => source.measure(None, None, &exact.truth),
+                let from_windows = match &frame {
+                    Some(Frame { left, right, windows: Some([wl, wr]), .. }) => source.measure_windows(
+                        ImageWindow { image: left, rect: *wl },
+                        ImageWindow { image: right, rect: *wr },
+                        &exact.truth,
+                    ),
+                    _ => None,
+                };
+                measurement = match from_windows {
+                    Some(m) => m,
+                    None => {
+                        // The windows were not enough (the tracker lost the face): the whole
+                        // images of the same frame.
+                        if frame.as_ref().is_some_and(|f| f.windows.is_some()) {
+                            frame = self.render(&world_from_rig, false, [None, None])?;
+                        }
+                        let source = &mut self.task.servo_mut().source;
+                        match &frame {
+                            Some(f) => source.measure(Some(&f.left), Some(&f.right), &exact.truth),
+                            None => source.measure(None, None, &exact.truth),
+                        }
+                    }
                 };
             }
             None => {}
