@@ -4,10 +4,10 @@
 //! filling it, the cube, the arm.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use stereo_servo::camera::Intrinsics;
+use stereo_servo::camera::{Intrinsics, PixelRect};
 use stereo_servo::render::{self, Material, PixelFormat, RenderConfig, Renderer, Scene};
 use stereo_servo::robot::urdf;
-use stereo_servo::sim::world::{cube_object, look_at, push_arm, table_object, Table};
+use stereo_servo::sim::world::{cube_object, face_corners, look_at, push_arm, table_object, Table};
 
 /// A realistic eye-in-hand view: the rig 0.3 m above the cube, the table filling the image.
 fn scene() -> (Scene, Isometry3<f64>) {
@@ -21,6 +21,11 @@ fn scene() -> (Scene, Isometry3<f64>) {
     s.objects.push(cube_object(cube, 0.05));
     push_arm(&mut s, &prbt, &q, &Isometry3::identity());
     (s, world_from_rig)
+}
+
+/// The pose of the scene's target cube.
+fn cube_pose(scene: &Scene) -> Isometry3<f64> {
+    scene.objects.iter().find(|o| o.material == Material::TargetCube).expect("a cube").world_from_object
 }
 
 fn bench(c: &mut Criterion) {
@@ -57,6 +62,47 @@ fn bench(c: &mut Criterion) {
             });
         }
     }
+    // Areas of interest: each eye renders only the window its tracker reads around the cube's
+    // top face (the face's bounding box, 12 px and a tenth of its diagonal more), against the
+    // whole pair in the same run.
+    let cam = Intrinsics::default();
+    let [l, rr] = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let views = [(l, off(-0.05)), (rr, off(0.05))];
+    let windows = views.map(|(_, pose)| {
+        let px: Vec<_> = face_corners(0.05)
+            .iter()
+            .map(|c| cam.project(&(pose.inverse() * cube_pose(&scene) * c)).expect("in front"))
+            .collect();
+        let (x0, x1) =
+            (px.iter().map(|p| p.x).fold(f64::MAX, f64::min), px.iter().map(|p| p.x).fold(f64::MIN, f64::max));
+        let (y0, y1) =
+            (px.iter().map(|p| p.y).fold(f64::MAX, f64::min), px.iter().map(|p| p.y).fold(f64::MIN, f64::max));
+        let m = 12.0 + 0.1 * (px[0] - px[2]).norm().max((px[1] - px[3]).norm());
+        Some(PixelRect::covering(x0 - m, y0 - m, x1 + m, y1 + m, cam.width, cam.height).expect("in view"))
+    });
+    let w = windows[0].unwrap();
+    eprintln!(
+        "areas of interest: {}x{} and {}x{} px",
+        w.width,
+        w.height,
+        windows[1].unwrap().width,
+        windows[1].unwrap().height
+    );
+    group.bench_function(BenchmarkId::new("640x480", "whole pair"), |b| b.iter(|| r.render(&scene, &views).unwrap()));
+    group.bench_function(BenchmarkId::new("640x480", "areas of interest"), |b| {
+        b.iter(|| {
+            let s = r.submit_windows(&scene, &views, &windows).unwrap();
+            r.collect(s).unwrap()
+        })
+    });
+    group.bench_function(BenchmarkId::new("640x480 pipelined", "areas of interest"), |b| {
+        let mut pending = Some(r.submit_windows(&scene, &views, &windows).unwrap());
+        b.iter(|| {
+            let next = r.submit_windows(&scene, &views, &windows).unwrap();
+            r.collect(pending.replace(next).unwrap()).unwrap();
+        });
+        r.collect(pending.take().unwrap()).unwrap();
+    });
     group.finish();
     // SPEC §3's naive trial drew a lit cube alone: the same view with only the cube (drawn
     // with analytic coverage) on the background.

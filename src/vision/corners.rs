@@ -8,7 +8,9 @@
 //! edge's position inside a pixel (unlike a gradient peak or a 50 % crossing).
 
 use image::GrayImage;
-use imageproc::contours::{find_contours_with_threshold, BorderType};
+use imageproc::contours::BorderType;
+
+use super::contours::find_contours_with_threshold;
 use imageproc::geometry::approximate_polygon_dp;
 use imageproc::point::Point;
 use nalgebra::{Point2, Vector2};
@@ -167,9 +169,21 @@ fn shoelace(p: &[Vector2<f64>]) -> f64 {
 /// that the brightest `area / 2` pixels exceed (inside the face, which is the brightest surface
 /// of the scene by design). Err(median) when nothing stands out from the median by `contrast`.
 fn auto_threshold(pixels: &[u8], area: f64, contrast: f64) -> Result<u8, u8> {
+    // Four histograms summed: consecutive equal pixels (most of an image) then do not wait on
+    // each other's increments.
+    let mut lanes = [[0u32; 256]; 4];
+    let mut quads = pixels.chunks_exact(4);
+    for q in &mut quads {
+        for (lane, &p) in lanes.iter_mut().zip(q) {
+            lane[p as usize] += 1;
+        }
+    }
+    for &p in quads.remainder() {
+        lanes[0][p as usize] += 1;
+    }
     let mut hist = [0u32; 256];
-    for &p in pixels {
-        hist[p as usize] += 1;
+    for (i, h) in hist.iter_mut().enumerate() {
+        *h = lanes[0][i] + lanes[1][i] + lanes[2][i] + lanes[3][i];
     }
     let n = pixels.len() as u32;
     let (mut acc, mut median) = (0, 0);
@@ -359,7 +373,7 @@ impl CornerDetector {
             (None, _, _) => auto_threshold(smooth.as_raw(), cfg.min_area_px, cfg.min_contrast)
                 .map_err(|threshold| DetectionFailure::NotFound { threshold })?,
         };
-        let contours = find_contours_with_threshold::<i32>(&smooth, threshold);
+        let contours = find_contours_with_threshold(&smooth, threshold);
         // Candidates: the largest outer borders; the face is the first that passes every check
         // (a bright table square or a lit arm link may be larger, but has no mark or 4 corners).
         let mut candidates: Vec<(f64, usize)> = contours

@@ -4,6 +4,7 @@
 //! Pure image processing on `image::GrayImage` buffers: no rendering, no control. Every failure
 //! is a typed outcome with its reason; the detector never invents a corner.
 
+mod contours;
 pub mod corners;
 pub mod source;
 pub mod stereo;
