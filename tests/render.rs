@@ -532,3 +532,52 @@ fn a_window_outside_the_image_is_refused() {
     }
     assert!(r.submit_windows(&scene, &[(v, rig)], &[]).is_err());
 }
+
+/// Batching: frames of several simulations recorded while batching and handed to the GPU in
+/// one submission come back as each renders alone, whatever their scenes (another table, the
+/// arm or not), windows, or a view drawn twice in one batch (the batch so far goes first).
+#[test]
+fn a_batch_renders_each_frame_as_it_renders_alone() {
+    use stereo_servo::camera::PixelRect;
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let config = RenderConfig::new(cam, PixelFormat::Gray, 1);
+    let pairs: Vec<[stereo_servo::render::ViewId; 2]> = (0..3).map(|_| r.add_stereo_views(config).unwrap()).collect();
+    let (arm, rig) = arm_scene();
+    let mut other_table = views::scene(&views::world_from_cube(1.1));
+    other_table.objects[0] = stereo_servo::sim::world::table_object(&stereo_servo::sim::world::Table {
+        centre: nalgebra::Vector3::new(0.4, 0.1, -0.03),
+        size: nalgebra::Vector3::new(0.9, 0.8, 0.06),
+    });
+    let plain = views::scene(&views::world_from_cube(-0.7));
+    let near = |k: f64| rig * Isometry3::translation(0.01 * k, -0.02 * k, 0.03 * k);
+    let window = Some(PixelRect::new(200, 120, 220, 210));
+    // (pair, scene, pose, windows)
+    let frames = [
+        (0, &arm, near(0.0), [None, None]),
+        (1, &other_table, near(1.0), [window, None]),
+        (2, &plain, near(2.0), [window, window]),
+        (0, &plain, near(3.0), [None, window]),
+    ];
+    let list = |f: &(usize, &Scene, Isometry3<f64>, [Option<PixelRect>; 2])| {
+        [(pairs[f.0][0], f.2), (pairs[f.0][1], f.2 * Isometry3::translation(0.1, 0.0, 0.0))]
+    };
+    let mut alone = Vec::new();
+    for f in &frames {
+        let s = r.submit_windows(f.1, &list(f), &f.3).unwrap();
+        r.collect(s).unwrap();
+        alone.push([r.pixels(pairs[f.0][0]).to_vec(), r.pixels(pairs[f.0][1]).to_vec()]);
+    }
+    r.set_batching(true);
+    let submissions: Vec<_> = frames.iter().map(|f| r.submit_windows(f.1, &list(f), &f.3).unwrap()).collect();
+    r.flush();
+    // (Frame 3 draws pair 0 again: frame 0 went to the GPU before it was recorded.)
+    for (k, s) in submissions.into_iter().enumerate() {
+        r.collect(s).unwrap();
+        for eye in 0..2 {
+            assert!(r.pixels(pairs[frames[k].0][eye]) == alone[k][eye], "frame {k}, eye {eye} differs in the batch");
+        }
+    }
+    r.set_batching(false);
+    assert!(alone[1][0] != alone[2][0] && alone[0][0] != alone[3][0]);
+}

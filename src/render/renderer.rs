@@ -175,6 +175,8 @@ struct ViewUniform {
 #[derive(Debug)]
 #[must_use = "collect the submission to read its pixels"]
 pub struct Submission {
+    /// Its number among the renderer's submissions.
+    serial: u64,
     slot: usize,
     views: Vec<(ViewId, Placement)>,
     surfaces: Vec<usize>,
@@ -229,6 +231,16 @@ pub struct Renderer {
     /// Submissions so far: the clock of `WindowSurface::last_used`.
     submissions: u64,
     next_slot: usize,
+    /// Batching (see [`Renderer::set_batching`]): the commands recorded since the last flush,
+    /// and the read-back buffers (surface, slot) they fill.
+    batching: bool,
+    batch: Option<(wgpu::CommandEncoder, Vec<(usize, usize)>)>,
+    /// The serial of the last submission handed to the GPU.
+    flushed: u64,
+    /// Where the next frame's instances go in `instances` (past a batch's earlier frames'),
+    /// and the views in the batch being recorded.
+    instance_base: usize,
+    batch_views: Vec<ViewId>,
 }
 
 const SHADER: &str = concat!(include_str!("../../shaders/grid.wgsl"), include_str!("../../shaders/scene.wgsl"));
@@ -387,6 +399,11 @@ impl Renderer {
             window_surfaces: Vec::new(),
             submissions: 0,
             next_slot: 0,
+            batching: false,
+            batch: None,
+            flushed: 0,
+            instance_base: 0,
+            batch_views: Vec::new(),
         }
     }
 
@@ -730,12 +747,14 @@ impl Renderer {
         }
     }
 
-    /// A window surface of this format, samples and size: one kept from before, or a new one
-    /// (in place of the least recently used when enough are kept and it is not in use).
+    /// A window surface of this format, samples and size that no submission in flight draws
+    /// into: one kept from before, or a new one (in place of the least recently used when
+    /// enough are kept and it is not in use).
     fn window_surface(&mut self, format: PixelFormat, samples: u32, width: u32, height: u32) -> usize {
         let key = (format, samples, width, height);
         let now = self.submissions;
-        if let Some(w) = self.window_surfaces.iter_mut().find(|w| w.key == key) {
+        let surfaces = &self.surfaces;
+        if let Some(w) = self.window_surfaces.iter_mut().find(|w| w.key == key && surfaces[w.surface].pending == 0) {
             w.last_used = now;
             return w.surface;
         }
@@ -789,8 +808,10 @@ impl Renderer {
                 let Shape::Box { size } = o.shape else { unreachable!("backdrop objects are boxes") };
                 vertices.extend(mesh::checker_box(&o.world_from_object, &size, [o.rgba[0], o.rgba[1], o.rgba[2]]));
             }
-            if vertices.len() > self.backdrop_capacity {
-                self.backdrop_capacity = vertices.len().next_power_of_two();
+            // A batch's earlier frames keep the buffer they were recorded with: the writes of a
+            // batch all land before any of its frames renders.
+            if vertices.len() > self.backdrop_capacity || self.batch.is_some() {
+                self.backdrop_capacity = self.backdrop_capacity.max(vertices.len().next_power_of_two());
                 self.backdrop = Self::backdrop_buffer(&self.gpu.device, self.backdrop_capacity);
             }
             self.gpu.queue.write_buffer(&self.backdrop, 0, bytemuck::cast_slice(&vertices));
@@ -839,11 +860,24 @@ impl Renderer {
             }
             self.ranges[k] = start..self.instance_data.len() as u32;
         }
-        if self.instance_data.len() > self.instance_capacity {
-            self.instance_capacity = self.instance_data.len().next_power_of_two();
+        // While a batch is recorded, each frame's instances follow the last frame's in the
+        // buffer (its writes all land before any of its frames renders); a batch that outgrows
+        // the buffer goes on in a new one, the frames recorded so far keeping the old.
+        let n = self.instance_data.len();
+        if self.instance_base + n > self.instance_capacity {
+            self.instance_capacity = self.instance_capacity.max((2 * n).next_power_of_two());
             self.instances = Self::instance_buffer(&self.gpu.device, self.instance_capacity);
+            self.instance_base = 0;
         }
-        self.gpu.queue.write_buffer(&self.instances, 0, bytemuck::cast_slice(&self.instance_data));
+        let base = self.instance_base as u32;
+        for r in &mut self.ranges {
+            *r = r.start + base..r.end + base;
+        }
+        let offset = (self.instance_base * std::mem::size_of::<Instance>()) as u64;
+        self.gpu.queue.write_buffer(&self.instances, offset, bytemuck::cast_slice(&self.instance_data));
+        if self.batching {
+            self.instance_base += n;
+        }
     }
 
     /// Writes one view's uniforms and geometry for this frame and decides how it draws
@@ -1028,6 +1062,11 @@ impl Renderer {
         views: &[(ViewId, Isometry3<f64>)],
         windows: &[Option<PixelRect>],
     ) -> Submission {
+        // A view drawn twice in one batch would see its second frame's uniforms in both: the
+        // batch so far goes first.
+        if self.batching && views.iter().any(|(id, _)| self.batch_views.contains(id)) {
+            self.flush();
+        }
         self.upload_scene(scene);
         self.submissions += 1;
         let slot = self.next_slot;
@@ -1069,7 +1108,13 @@ impl Renderer {
                 surfaces.push(s);
             }
         }
-        let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
+        let mut encoder = match self.batch.take() {
+            Some((encoder, maps)) => {
+                self.batch = Some((self.gpu.device.create_command_encoder(&Default::default()), maps));
+                encoder
+            }
+            None => self.gpu.device.create_command_encoder(&Default::default()),
+        };
         for &surface_index in &surfaces {
             let mut members = std::mem::take(&mut self.member_scratch);
             members.clear();
@@ -1129,20 +1174,70 @@ impl Renderer {
             );
             self.member_scratch = members;
         }
-        self.gpu.queue.submit(Some(encoder.finish()));
         for &s in &surfaces {
             let surface = &mut self.surfaces[s];
             surface.pending += 1;
-            let rb = &surface.readback[slot];
-            rb.ready.store(false, Ordering::Release);
-            let ready = rb.ready.clone();
-            rb.buffer.map_async(wgpu::MapMode::Read, .., move |r| {
-                if r.is_ok() {
-                    ready.store(true, Ordering::Release);
-                }
-            });
+            surface.readback[slot].ready.store(false, Ordering::Release);
         }
-        Submission { slot, views: views.iter().map(|(v, _)| (*v, self.views[v.0].placement)).collect(), surfaces }
+        let submission = Submission {
+            serial: self.submissions,
+            slot,
+            views: views.iter().map(|(v, _)| (*v, self.views[v.0].placement)).collect(),
+            surfaces,
+        };
+        if self.batching {
+            // Kept for the flush: one queue submission for every frame of the batch.
+            let maps = match self.batch.take() {
+                Some((_, maps)) => maps,
+                None => Vec::new(),
+            };
+            let mut maps = maps;
+            maps.extend(submission.surfaces.iter().map(|&s| (s, slot)));
+            self.batch = Some((encoder, maps));
+            self.batch_views.extend(views.iter().map(|(id, _)| *id));
+        } else {
+            self.gpu.queue.submit(Some(encoder.finish()));
+            for &s in &submission.surfaces {
+                self.map_readback(s, slot);
+            }
+            self.flushed = self.submissions;
+        }
+        submission
+    }
+
+    /// Starts reading a surface's read-back buffer back once the GPU has filled it.
+    fn map_readback(&self, surface: usize, slot: usize) {
+        let rb = &self.surfaces[surface].readback[slot];
+        let ready = rb.ready.clone();
+        rb.buffer.map_async(wgpu::MapMode::Read, .., move |r| {
+            if r.is_ok() {
+                ready.store(true, Ordering::Release);
+            }
+        });
+    }
+
+    /// Batching: while on, [`Renderer::submit`] records its frame without handing it to the
+    /// GPU, and [`Renderer::flush`] (or the first [`Renderer::collect`]) submits everything
+    /// recorded in one submission: a program stepping many simulations in lock-step renders
+    /// all their frames with one submission and one wait. Turning it off flushes.
+    pub fn set_batching(&mut self, on: bool) {
+        if !on {
+            self.flush();
+        }
+        self.batching = on;
+    }
+
+    /// Submits the frames recorded while batching (nothing when there are none).
+    pub fn flush(&mut self) {
+        if let Some((encoder, maps)) = self.batch.take() {
+            self.gpu.queue.submit(Some(encoder.finish()));
+            for (s, slot) in maps {
+                self.map_readback(s, slot);
+            }
+        }
+        self.flushed = self.submissions;
+        self.instance_base = 0;
+        self.batch_views.clear();
     }
 
     /// Records one view's draws into its surface's pass, within its viewport.
@@ -1203,6 +1298,10 @@ impl Renderer {
     /// Waits for a submission and copies its pixels out of the padded buffers; afterwards
     /// [`Renderer::pixels`] returns them.
     pub fn collect(&mut self, submission: Submission) -> Result<(), RenderError> {
+        // A frame still in the batch goes to the GPU now (with the rest of the batch).
+        if submission.serial > self.flushed {
+            self.flush();
+        }
         self.gpu.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| RenderError::Readback(e.to_string()))?;
         for &s in &submission.surfaces {
             let surface = &mut self.surfaces[s];

@@ -50,28 +50,48 @@ pub struct Exact {
     pub depth: [f64; POINTS],
 }
 
-/// The renderer a run draws with: lent by its caller (one renderer serves run after run), or
-/// owned by the run (a simulator that lives on its own, as the Python package's does).
+/// The renderer a run draws with: lent by its caller (one renderer serves run after run),
+/// owned by the run (a simulator that lives on its own, as the Python package's does), or
+/// shared with other runs stepped in lock-step (a batch, see [`Renderer::set_batching`]).
 pub enum RendererRef<'r> {
     Lent(&'r mut Renderer),
     Owned(Box<Renderer>),
+    Shared(std::sync::Arc<std::sync::Mutex<Renderer>>),
 }
 
-impl std::ops::Deref for RendererRef<'_> {
+/// The renderer while a run uses it.
+pub enum RendererMut<'a> {
+    Direct(&'a mut Renderer),
+    Locked(std::sync::MutexGuard<'a, Renderer>),
+}
+
+impl std::ops::Deref for RendererMut<'_> {
     type Target = Renderer;
     fn deref(&self) -> &Renderer {
         match self {
-            RendererRef::Lent(r) => r,
-            RendererRef::Owned(r) => r,
+            RendererMut::Direct(r) => r,
+            RendererMut::Locked(r) => r,
         }
     }
 }
 
-impl std::ops::DerefMut for RendererRef<'_> {
+impl std::ops::DerefMut for RendererMut<'_> {
     fn deref_mut(&mut self) -> &mut Renderer {
         match self {
-            RendererRef::Lent(r) => r,
-            RendererRef::Owned(r) => r,
+            RendererMut::Direct(r) => r,
+            RendererMut::Locked(r) => r,
+        }
+    }
+}
+
+impl RendererRef<'_> {
+    /// The renderer, for one use (a shared one locked meanwhile; one that a panic left locked
+    /// is still a renderer: its state is rebuilt by every submission).
+    pub fn get(&mut self) -> RendererMut<'_> {
+        match self {
+            RendererRef::Lent(r) => RendererMut::Direct(r),
+            RendererRef::Owned(r) => RendererMut::Direct(r),
+            RendererRef::Shared(r) => RendererMut::Locked(r.lock().unwrap_or_else(|e| e.into_inner())),
         }
     }
 }
@@ -135,8 +155,8 @@ impl<'r> Capture<'r> {
         let true_cam = sc.camera.intrinsics();
         let lens = (!true_cam.distortion.is_zero()).then(|| Remap::distorting(&true_cam));
         let mut renderer = renderer;
-        let views = match (&mut renderer, images || external_view) {
-            (Some(r), true) => {
+        let views = match (renderer.as_mut().map(|r| r.get()), images || external_view) {
+            (Some(mut r), true) => {
                 // A distorted lens: render a pinhole image large enough, then remap it.
                 let render_cam = match &lens {
                     Some((pinhole, _)) => *pinhole,
@@ -172,7 +192,12 @@ impl<'r> Capture<'r> {
 
     /// The adapter's name, or what stands in for one.
     pub fn renderer_name(&self) -> String {
-        self.renderer.as_ref().map(|r| r.adapter()).unwrap_or_else(|| "none (ideal features)".into())
+        match &self.renderer {
+            Some(RendererRef::Lent(r)) => r.adapter(),
+            Some(RendererRef::Owned(r)) => r.adapter(),
+            Some(RendererRef::Shared(r)) => r.lock().unwrap_or_else(|e| e.into_inner()).adapter(),
+            None => "none (ideal features)".into(),
+        }
     }
 
     /// Whether frames are rendered (a renderer and views to render).
@@ -183,7 +208,7 @@ impl<'r> Capture<'r> {
     /// From now on every frame also renders the two eyes in colour ([`Frame::color`]). An error
     /// without rendered views (the ideal feature source and no overview).
     pub fn enable_color(&mut self) -> Result<(), SimError> {
-        let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), self.views.as_mut()) else {
+        let (Some(mut r), Some(v)) = (self.renderer.as_mut().map(|r| r.get()), self.views.as_mut()) else {
             return Err(SimError::Invalid(
                 "colour images need rendered frames: a renderer, and vision.source = \"pixels\"".into(),
             ));
@@ -262,9 +287,10 @@ impl<'r> Capture<'r> {
         with_external: bool,
         asked: [Option<PixelRect>; 2],
     ) -> Result<Option<Frame>, SimError> {
-        let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), &self.views) else {
+        let (Some(mut guard), Some(v)) = (self.renderer.as_mut().map(|r| r.get()), &self.views) else {
             return Ok(None);
         };
+        let r: &mut Renderer = &mut guard;
         let windows = match asked {
             [Some(l), Some(rr)]
                 if self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external =>
@@ -416,7 +442,7 @@ impl Capture<'_> {
     }
 
     fn release(&mut self) {
-        if let (Some(r), Some(v)) = (self.renderer.as_deref_mut(), self.views.take()) {
+        if let (Some(mut r), Some(v)) = (self.renderer.as_mut().map(|r| r.get()), self.views.take()) {
             // A frame foreseen for a step that never came: read it back, freeing its buffers.
             if let Some(sp) = self.speculative.take() {
                 let _ = r.collect(sp.submission);
