@@ -111,6 +111,10 @@ enum Command {
         /// Worker threads, each with its own renderer.
         #[arg(long, default_value_t = 1)]
         jobs: usize,
+        /// Trials each worker steps in lock-step, rendering all their frames in one submission
+        /// (1: one trial at a time). The results are the same either way.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
+        batch: u32,
         /// Run only shard K of N (0 ≤ K < N: trials K, K+N, K+2N, …), e.g. --shard $SLURM_ARRAY_TASK_ID/16.
         #[arg(long, value_name = "K/N")]
         shard: Option<sweep::Shard>,
@@ -172,8 +176,8 @@ fn run_cli() -> Result<()> {
             evaluate(&inputs, out, force, limits)
         }
         Some(Command::Compare { common }) => compare(&common),
-        Some(Command::Sweep { sweep, out, jobs, shard, force }) => {
-            run_sweep(&sweep, out, jobs, shard.unwrap_or_default(), force)
+        Some(Command::Sweep { sweep, out, jobs, batch, shard, force }) => {
+            run_sweep(&sweep, out, jobs, batch as usize, shard.unwrap_or_default(), force)
         }
         Some(Command::Merge { dirs, out, force }) => merge(&dirs, out, force),
         Some(Command::Sweeps) => {
@@ -427,7 +431,14 @@ fn print_cells(spec: &sweep::Sweep, dir: &Path) -> Result<()> {
     Ok(())
 }
 
-fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard, force: bool) -> Result<()> {
+fn run_sweep(
+    name: &str,
+    out: Option<PathBuf>,
+    jobs: usize,
+    batch: usize,
+    shard: sweep::Shard,
+    force: bool,
+) -> Result<()> {
     let spec = sweep::Sweep::load(name)?;
     let trials = spec.shard(shard).count();
     eprintln!(
@@ -444,7 +455,7 @@ fn run_sweep(name: &str, out: Option<PathBuf>, jobs: usize, shard: sweep::Shard,
     );
     let factory = renderer_factory();
     let (bar, tick) = sweep_progress(&spec.name);
-    let options = sweep::Options { jobs, shard, progress: Some(&tick) };
+    let options = sweep::Options { jobs, batch, shard, progress: Some(&tick) };
     let result = jobs::sweep_into(&spec, Some(Path::new(name)), out.as_deref(), &options, force, &factory);
     if let Some(b) = bar {
         b.finish_and_clear();

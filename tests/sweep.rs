@@ -391,6 +391,47 @@ trials = 2
     let _ = (std::fs::remove_dir_all(a), std::fs::remove_dir_all(b));
 }
 
+/// Batched trials (a worker stepping several in lock-step, their frames rendered in one
+/// submission) give the records of trials run one at a time: runs of different lengths that
+/// leave the batch at different steps, and trials that render nothing among them.
+#[test]
+fn batched_trials_give_the_same_results_as_trials_run_one_at_a_time() {
+    let Some(probe) = common::gpu::renderer() else { return };
+    drop(probe);
+    let text = r#"
+name = "batched"
+scenario = "grasp-moving"
+trials = 1
+[grid]
+"camera.noise_sigma" = [0.0, 8.0]
+"vision.source" = ["pixels", "ideal"]
+duration_s = [0.3, 0.6]
+"#;
+    let s = Sweep::parse(text, "batched.toml", None).unwrap();
+    let factory = || {
+        stereo_servo::render::open(&stereo_servo::render::AdapterChoice::from_env())
+            .map(stereo_servo::render::Renderer::new)
+            .map_err(|e| e.to_string())
+    };
+    let dirs = [temp("b1"), temp("b2"), temp("b3")];
+    for (dir, (jobs, batch)) in dirs.iter().zip([(1, 1), (1, 5), (2, 3)]) {
+        sweep::run(&s, dir, &sweep::Options { jobs, batch, ..Default::default() }, &factory).unwrap();
+    }
+    let csv = |d: &std::path::Path| std::fs::read_to_string(d.join("trials.csv")).unwrap();
+    let one = csv(&dirs[0]);
+    assert_eq!(one, csv(&dirs[1]), "a batch of 5 on one worker");
+    assert_eq!(one, csv(&dirs[2]), "batches of 3 on two workers");
+    let records = sweep::exec::load_records(&dirs[0]).unwrap();
+    assert_eq!(records.len(), 8);
+    assert!(records.values().all(|r| r.status == "ok"), "{one}");
+    let steps: std::collections::BTreeSet<usize> =
+        records.values().filter_map(|r| r.summary.as_ref().map(|m| m.steps)).collect();
+    assert_eq!(steps.into_iter().collect::<Vec<_>>(), vec![15, 30]);
+    for d in dirs {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
 #[test]
 fn a_killed_sweep_resumes_and_finishes_every_trial_exactly_once() {
     // Long ideal-feature tracking trials (~0.1–0.3 s each), so that the kill lands mid-sweep.

@@ -465,7 +465,7 @@ fn run_sweep<'py>(
     let path = std::path::Path::new(name_or_path).to_path_buf();
     let result = py.detach(|| {
         let factory = || -> Result<Renderer, String> { renderer_if(true).map(|r| r.expect("asked for")) };
-        let options = sweep::Options { jobs, shard, progress: None };
+        let options = sweep::Options { jobs, shard, progress: None, ..Default::default() };
         jobs::sweep_into(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| e.to_string())
     });
     let run = result.map_err(err)?;

@@ -164,6 +164,92 @@ pub fn run(
     Ok(Finished { records, outcome, summary, capture: sim.capture_stats() })
 }
 
+/// Runs stepped in lock-step on one renderer: each round renders the next frame of every run
+/// in one submission (the renderer batching), then steps each run while those frames render.
+/// Each run's results are what it gives alone (the same log and metrics; only its wall-clock
+/// times differ). Runs come and go: a sweep's worker keeps its batch full.
+pub struct Batch {
+    renderer: std::sync::Arc<std::sync::Mutex<Renderer>>,
+    runs: Vec<BatchRun>,
+}
+
+struct BatchRun {
+    id: usize,
+    scenario: Scenario,
+    sim: Simulator<'static>,
+    metrics: output::MetricsAccumulator,
+    started: Instant,
+}
+
+impl Batch {
+    pub fn new(mut renderer: Renderer) -> Batch {
+        renderer.set_batching(true);
+        Batch { renderer: std::sync::Arc::new(std::sync::Mutex::new(renderer)), runs: Vec::new() }
+    }
+
+    /// Runs in the batch.
+    pub fn len(&self) -> usize {
+        self.runs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.runs.is_empty()
+    }
+
+    /// Adds a run of `scenario`, known by `id`; an error when it cannot start.
+    pub fn add(&mut self, id: usize, scenario: &Scenario) -> Result<(), SimError> {
+        let sim = Simulator::sharing(scenario.clone(), self.renderer.clone(), false)?;
+        let metrics = output::MetricsAccumulator::for_scenario(scenario);
+        self.runs.push(BatchRun { id, scenario: scenario.clone(), sim, metrics, started: Instant::now() });
+        Ok(())
+    }
+
+    /// One step of every run; returns the runs that ended (their ids and results), which
+    /// leave the batch.
+    pub fn step(&mut self) -> Vec<(usize, Result<Finished, SimError>)> {
+        let mut failed: Vec<Option<SimError>> = self.runs.iter_mut().map(|r| r.sim.prepare_frame().err()).collect();
+        self.renderer.lock().unwrap_or_else(|e| e.into_inner()).flush();
+        let mut ended = vec![false; self.runs.len()];
+        for (k, run) in self.runs.iter_mut().enumerate() {
+            if failed[k].is_some() {
+                continue;
+            }
+            match run.sim.step(None) {
+                Ok(Some(record)) => run.metrics.push(&record),
+                Ok(None) => ended[k] = true,
+                Err(e) => failed[k] = Some(e),
+            }
+        }
+        let mut out = Vec::new();
+        for k in (0..self.runs.len()).rev() {
+            if let Some(e) = failed[k].take() {
+                out.push((self.runs.remove(k).id, Err(e)));
+            } else if ended[k] {
+                let run = self.runs.remove(k);
+                let outcome = run.sim.outcome().clone();
+                let (m, steps) = (run.metrics.metrics(), run.metrics.steps());
+                let summary = Summary::new(&run.scenario, &outcome, &m, steps, run.started.elapsed().as_secs_f64());
+                let capture = run.sim.capture_stats();
+                out.push((run.id, Ok(Finished { records: Vec::new(), outcome, summary, capture })));
+            }
+        }
+        out.reverse();
+        out
+    }
+
+    /// Ends the runs left and gives the renderer back (batching off).
+    pub fn into_renderer(self) -> Renderer {
+        let Batch { renderer, runs } = self;
+        drop(runs);
+        let mut r = match std::sync::Arc::try_unwrap(renderer) {
+            Ok(m) => m.into_inner().unwrap_or_else(|e| e.into_inner()),
+            Err(_) => unreachable!("the runs, the only other holders, were dropped"),
+        };
+        r.set_batching(false);
+        r
+    }
+}
+
 /// Writes log.csv (from the kept records: all of them with the default options) and
 /// summary.json into `dir` (which must exist).
 pub fn write_outputs(dir: &Path, finished: &Finished) -> std::io::Result<()> {

@@ -89,6 +89,16 @@ impl Simulator<'static> {
     pub fn owning(scenario: Scenario, renderer: Option<Renderer>, external_view: bool) -> Result<Self, SimError> {
         Self::with_renderer(scenario, renderer.map(|r| RendererRef::Owned(Box::new(r))), external_view)
     }
+
+    /// [`Simulator::new`] on a renderer shared with other simulations (stepped in lock-step on
+    /// one thread, their frames batched: see [`Simulator::prepare_frame`]).
+    pub fn sharing(
+        scenario: Scenario,
+        renderer: std::sync::Arc<std::sync::Mutex<Renderer>>,
+        external_view: bool,
+    ) -> Result<Self, SimError> {
+        Self::with_renderer(scenario, Some(RendererRef::Shared(renderer)), external_view)
+    }
 }
 
 /// The state of a run before its next step: the poses, and the exact projections of the face
@@ -271,7 +281,14 @@ impl<'r> Simulator<'r> {
         asked: [Option<crate::camera::PixelRect>; 2],
     ) -> Result<Option<Frame>, SimError> {
         if let Some((k, f)) = self.held.take() {
+            // A held window serves a step that reads no more than it.
+            let windows_fit = match (f.windows, asked) {
+                (None, _) => true,
+                (Some(w), [Some(a), Some(b)]) => w[0].contains(&a) && w[1].contains(&b),
+                (Some(_), _) => false,
+            };
             if k == self.step
+                && windows_fit
                 && (f.external.is_some() || !with_external)
                 && (f.color.is_some() || !self.capture.color_enabled())
             {
@@ -351,8 +368,7 @@ impl<'r> Simulator<'r> {
             Some(_) => frames.is_some(),
             None => phase.looking() || frames.is_some(),
         };
-        let sc = &self.scenario;
-        let measures = phase.looking() && !sc.faults.frame_dropped(t, sc.dt);
+        let measures = self.measures(phase, t);
         // Only the areas the feature source will read, when it can tell and nothing else needs
         // the whole images.
         let asked = match (&given, &frames, measures) {
@@ -444,6 +460,33 @@ impl<'r> Simulator<'r> {
             cond,
             twist,
         }))
+    }
+
+    /// Whether a step at time `t` in `phase` measures features (it looks, and its frame is not
+    /// dropped).
+    fn measures(&self, phase: Phase, t: f64) -> bool {
+        let sc = &self.scenario;
+        phase.looking() && !sc.faults.frame_dropped(t, sc.dt)
+    }
+
+    /// Renders the frame the next [`Simulator::step`] (without frames to write) will see, as
+    /// that step would (the areas of interest its feature source asks for), and keeps it for
+    /// that step; nothing when that step renders nothing. A program stepping many simulations
+    /// on one batching renderer ([`Renderer::set_batching`]) calls this on each, flushes, and
+    /// then steps each: their next frames render together while the steps run. The results
+    /// are the same as stepping alone.
+    pub fn prepare_frame(&mut self) -> Result<(), SimError> {
+        let phase = self.task.phase();
+        if self.done() || !phase.looking() {
+            return Ok(());
+        }
+        let t = self.step as f64 * self.scenario.dt;
+        let asked =
+            if self.measures(phase, t) { self.task.servo_mut().source.areas_of_interest() } else { [None, None] };
+        let world_from_rig = self.body.world_from_rig();
+        let frame = self.render(&world_from_rig, false, asked)?;
+        self.held = frame.map(|f| (self.step, f));
+        Ok(())
     }
 
     /// What the next step will most likely render, known before this step's vision runs: with

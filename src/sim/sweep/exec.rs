@@ -20,7 +20,7 @@ use crate::render::Renderer;
 use crate::sim::driver::{self, RunOptions};
 use crate::sim::output::{write_atomic, Summary};
 use crate::sim::run::SimError;
-use crate::sim::scenario::{SourceKind, TaskKind};
+use crate::sim::scenario::{Scenario, SourceKind, TaskKind};
 
 /// One finished trial (a file in `trials/`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -69,13 +69,16 @@ pub struct Progress {
 pub struct Options<'a> {
     /// Worker threads, each with its own renderer.
     pub jobs: usize,
+    /// Trials each worker steps in lock-step, their frames rendered in one submission (1: one
+    /// trial at a time).
+    pub batch: usize,
     pub shard: Shard,
     pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
 }
 
 impl Default for Options<'_> {
     fn default() -> Self {
-        Options { jobs: 1, shard: Shard::default(), progress: None }
+        Options { jobs: 1, batch: 1, shard: Shard::default(), progress: None }
     }
 }
 
@@ -181,17 +184,12 @@ fn plan_agrees(sweep: &Sweep, id: usize, record: &TrialRecord) -> Result<(), Str
     Ok(())
 }
 
-/// Runs one trial.
-fn run_trial(
-    sweep: &Sweep,
-    id: usize,
-    renderer: &mut Option<Renderer>,
-    factory: RendererFactory,
-) -> Result<TrialRecord, SweepError> {
+/// A trial's record before it runs (status "ok", not yet successful), and its scenario (an
+/// error when its values make none).
+fn new_record(sweep: &Sweep, id: usize) -> (TrialRecord, Result<Scenario, String>) {
     let plan = sweep.trial(id);
-    let started = Instant::now();
     let base = sweep.base_scenario();
-    let mut record = TrialRecord {
+    let record = TrialRecord {
         trial: id,
         cell: plan.cell,
         repeat: plan.repeat,
@@ -204,33 +202,121 @@ fn run_trial(
         summary: None,
         wall_time_s: 0.0,
     };
-    match &plan.scenario {
+    (record, plan.scenario.map_err(|e| e.to_string()))
+}
+
+/// Fills a trial's record from its run. A broken renderer is not an outcome of the trial: the
+/// sweep stops, to resume later.
+fn finish_record(
+    record: &mut TrialRecord,
+    sc: &Scenario,
+    result: Result<driver::Finished, SimError>,
+) -> Result<(), SweepError> {
+    record.controller = sc.controller.kind.as_str().into();
+    record.predictor = sc.controller.predictor.as_str().into();
+    match result {
+        Ok(finished) => {
+            let m = finished.summary;
+            record.success = match sc.task.kind {
+                TaskKind::Grasp => m.result.grasped,
+                TaskKind::Track => m.converged,
+                TaskKind::Assemble => m.result.placed,
+            };
+            record.summary = Some(m);
+        }
+        Err(SimError::Render(e)) => return Err(SweepError::Render(e.to_string())),
+        Err(e) => record.status = format!("invalid: {e}"),
+    }
+    Ok(())
+}
+
+/// Runs one trial.
+fn run_trial(
+    sweep: &Sweep,
+    id: usize,
+    renderer: &mut Option<Renderer>,
+    factory: RendererFactory,
+) -> Result<TrialRecord, SweepError> {
+    let started = Instant::now();
+    let (mut record, scenario) = new_record(sweep, id);
+    match &scenario {
         Err(e) => record.status = format!("invalid: {e}"),
         Ok(sc) => {
-            record.controller = sc.controller.kind.as_str().into();
-            record.predictor = sc.controller.predictor.as_str().into();
             if sc.vision.source == SourceKind::Pixels && renderer.is_none() {
                 *renderer = Some(factory().map_err(SweepError::Render)?);
             }
             let r = if sc.vision.source == SourceKind::Pixels { renderer.as_mut() } else { None };
-            match driver::run(sc, r, RunOptions { keep_every: 0, ..RunOptions::default() }) {
-                Ok(finished) => {
-                    let m = finished.summary;
-                    record.success = match sc.task.kind {
-                        TaskKind::Grasp => m.result.grasped,
-                        TaskKind::Track => m.converged,
-                        TaskKind::Assemble => m.result.placed,
-                    };
-                    record.summary = Some(m);
-                }
-                // A broken renderer is not an outcome of the trial: stop, and resume later.
-                Err(SimError::Render(e)) => return Err(SweepError::Render(e.to_string())),
-                Err(e) => record.status = format!("invalid: {e}"),
-            }
+            let result = driver::run(sc, r, RunOptions { keep_every: 0, ..RunOptions::default() });
+            finish_record(&mut record, sc, result)?;
         }
     }
     record.wall_time_s = started.elapsed().as_secs_f64();
     Ok(record)
+}
+
+/// A worker's trials in lock-step, `size` at a time on its one renderer ([`driver::Batch`]):
+/// takes trial ids from `next` until it returns None, and hands each finished record to
+/// `done`. Trials that render nothing, or whose values make no scenario, run at once.
+fn run_batched(
+    sweep: &Sweep,
+    size: usize,
+    factory: RendererFactory,
+    next: &mut dyn FnMut() -> Option<usize>,
+    done: &mut dyn FnMut(TrialRecord) -> Result<(), SweepError>,
+) -> Result<(), SweepError> {
+    let mut batch: Option<driver::Batch> = None;
+    let mut waiting: BTreeMap<usize, (TrialRecord, Scenario, Instant)> = BTreeMap::new();
+    let mut exhausted = false;
+    loop {
+        while !exhausted && waiting.len() < size {
+            let Some(id) = next() else {
+                exhausted = true;
+                break;
+            };
+            let started = Instant::now();
+            let (mut record, scenario) = new_record(sweep, id);
+            match scenario {
+                Ok(sc) if sc.vision.source == SourceKind::Pixels => {
+                    if batch.is_none() {
+                        batch = Some(driver::Batch::new(factory().map_err(SweepError::Render)?));
+                    }
+                    let b = batch.as_mut().expect("made above");
+                    match b.add(id, &sc) {
+                        Ok(()) => {
+                            waiting.insert(id, (record, sc, started));
+                        }
+                        Err(e) => {
+                            finish_record(&mut record, &sc, Err(e))?;
+                            record.wall_time_s = started.elapsed().as_secs_f64();
+                            done(record)?;
+                        }
+                    }
+                }
+                Ok(sc) => {
+                    let result = driver::run(&sc, None, RunOptions { keep_every: 0, ..RunOptions::default() });
+                    finish_record(&mut record, &sc, result)?;
+                    record.wall_time_s = started.elapsed().as_secs_f64();
+                    done(record)?;
+                }
+                Err(e) => {
+                    record.status = format!("invalid: {e}");
+                    done(record)?;
+                }
+            }
+        }
+        let Some(b) = batch.as_mut().filter(|b| !b.is_empty()) else {
+            if exhausted {
+                return Ok(());
+            }
+            continue;
+        };
+        for (id, result) in b.step() {
+            let (mut record, sc, started) = waiting.remove(&id).expect("a trial of the batch");
+            finish_record(&mut record, &sc, result)?;
+            record.wall_time_s = started.elapsed().as_secs_f64();
+            done(record)?;
+        }
+    }
 }
 
 /// Runs the trials of `options.shard` that `dir` does not hold yet, then writes the results.
@@ -255,31 +341,41 @@ pub fn run(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFactor
     std::thread::scope(|scope| {
         for _ in 0..workers {
             scope.spawn(|| {
-                let mut renderer = None;
-                while !stop.load(Ordering::Relaxed) {
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&id) = todo.get(k) else { break };
-                    let result = run_trial(sweep, id, &mut renderer, factory).and_then(|record| {
-                        if record.status != "ok" {
-                            invalid.fetch_add(1, Ordering::Relaxed);
-                        }
-                        let path = trial_path(dir, id);
-                        let json = serde_json::to_string_pretty(&record).expect("records serialize");
-                        write_atomic(&path, json.as_bytes())
-                            .map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))
-                    });
-                    match result {
-                        Ok(()) => {
-                            let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
-                            if let Some(p) = options.progress {
-                                p(Progress { done: n, total: planned.len() });
-                            }
-                        }
-                        Err(e) => {
-                            stop.store(true, Ordering::Relaxed);
-                            first_error.lock().expect("no panics hold it").get_or_insert(e);
-                        }
+                let mut next_id = || {
+                    if stop.load(Ordering::Relaxed) {
+                        return None;
                     }
+                    todo.get(next.fetch_add(1, Ordering::Relaxed)).copied()
+                };
+                let mut done = |record: TrialRecord| -> Result<(), SweepError> {
+                    if record.status != "ok" {
+                        invalid.fetch_add(1, Ordering::Relaxed);
+                    }
+                    let path = trial_path(dir, record.trial);
+                    let json = serde_json::to_string_pretty(&record).expect("records serialize");
+                    write_atomic(&path, json.as_bytes())
+                        .map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))?;
+                    let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
+                    if let Some(p) = options.progress {
+                        p(Progress { done: n, total: planned.len() });
+                    }
+                    Ok(())
+                };
+                let result = if options.batch > 1 {
+                    run_batched(sweep, options.batch, factory, &mut next_id, &mut done)
+                } else {
+                    let mut renderer = None;
+                    let mut go = || -> Result<(), SweepError> {
+                        while let Some(id) = next_id() {
+                            done(run_trial(sweep, id, &mut renderer, factory)?)?;
+                        }
+                        Ok(())
+                    };
+                    go()
+                };
+                if let Err(e) = result {
+                    stop.store(true, Ordering::Relaxed);
+                    first_error.lock().expect("no panics hold it").get_or_insert(e);
                 }
             });
         }
