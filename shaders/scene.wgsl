@@ -83,7 +83,7 @@ fn vs_main(in: VertexIn) -> VertexOut {
     } else if (material == 2u) {
         out.pattern = 2u;
     }
-    out.clip = on_pixel_grid(view.clip_from_world * world, view.image.xy);
+    out.clip = on_pixel_grid(view.clip_from_world * world, view.image);
     out.color = albedo * light;
     return out;
 }
@@ -133,7 +133,7 @@ fn vs_world(in: WorldIn) -> FlatOut {
     let ambient = view.light.w;
     let light = ambient + (1.0 - ambient) * max(dot(normalize(in.normal), normalize(view.light.xyz)), 0.0);
     var out: FlatOut;
-    out.clip = on_pixel_grid(view.clip_from_world * vec4<f32>(in.position, 1.0), view.image.xy);
+    out.clip = on_pixel_grid(view.clip_from_world * vec4<f32>(in.position, 1.0), view.image);
     out.color = in.albedo * light;
     return out;
 }

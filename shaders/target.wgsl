@@ -67,7 +67,7 @@ struct VertexIn {
 @vertex
 fn vs_overlay(in: VertexIn) -> Out {
     var out: Out;
-    out.clip = on_pixel_grid(in.position, overlay.size.xy);
+    out.clip = on_pixel_grid(in.position, overlay.size);
     return out;
 }
 
@@ -79,7 +79,7 @@ struct InteriorOut {
 @vertex
 fn vs_interior(in: VertexIn) -> InteriorOut {
     var out: InteriorOut;
-    out.clip = on_pixel_grid(in.position, overlay.size.xy);
+    out.clip = on_pixel_grid(in.position, overlay.size);
     out.color = overlay.cube.colors[in.ids.y].rgb;
     return out;
 }

@@ -890,7 +890,7 @@ impl Renderer {
         let uniform = ViewUniform {
             clip_from_world: to_cols(&clip),
             light: [light.x as f32, light.y as f32, light.z as f32, scene.ambient as f32],
-            image: [c.camera.width as f32, c.camera.height as f32, 0.0, 0.0],
+            image: [c.camera.width as f32, c.camera.height as f32, view.origin_x as f32, 0.0],
         };
         self.gpu.queue.write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
         // The target cubes with analytic coverage, unless one is too close to the near plane
@@ -921,7 +921,7 @@ impl Renderer {
         let view = &self.views[id.0];
         if frame.overlay_ok && !self.targets.is_empty() {
             for (i, slot) in overlay.iter_mut().enumerate().take(self.targets.len()) {
-                slot.size = [c.camera.width as f32, c.camera.height as f32, 0.0, 0.0];
+                slot.size = [c.camera.width as f32, c.camera.height as f32, view.origin_x as f32, 0.0];
                 slot.intrinsics = [c.camera.fx as f32, c.camera.fy as f32, c.camera.cx as f32, c.camera.cy as f32];
                 slot.clip = [c.near as f32, c.far as f32, 0.0, 0.0];
                 let (x, y) = view.placement.offset;

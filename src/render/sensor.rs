@@ -123,19 +123,33 @@ impl PixelNoise {
         }
         let stream =
             mix64(self.seed ^ mix64(frame.wrapping_mul(2).wrapping_add(camera as u64) ^ 0x6a09_e667_f3bc_c909));
+        let word = |block: u64| mix64(stream.wrapping_add(block.wrapping_mul(GOLDEN)));
+        // Round half up by truncation after the clamp (the table holds the ½).
+        let add = |p: &mut u8, bits: u64| *p = (*p as f32 + table[(bits & 0xffff) as usize]).clamp(0.0, 255.0) as u8;
         for (row, line) in pixels.chunks_mut(window_width).enumerate() {
-            let start = (origin.1 + row) * full_width + origin.0;
-            let mut block = u64::MAX;
-            let mut word = 0;
-            for (k, p) in line.iter_mut().enumerate() {
-                let i = (start + k) as u64;
-                if i >> 2 != block {
-                    block = i >> 2;
-                    word = mix64(stream.wrapping_add(block.wrapping_mul(GOLDEN)));
+            let start = ((origin.1 + row) * full_width + origin.0) as u64;
+            // The pixels before the row's first whole word, the whole words (four pixels
+            // each), the pixels after.
+            let head = (((4 - (start & 3)) & 3) as usize).min(line.len());
+            let (first, rest) = line.split_at_mut(head);
+            let w = word(start >> 2);
+            for (k, p) in first.iter_mut().enumerate() {
+                add(p, w >> (16 * ((start + k as u64) & 3)));
+            }
+            let aligned = start + head as u64;
+            let whole = rest.len() / 4 * 4;
+            let mut quads = rest.chunks_exact_mut(4);
+            for (q, quad) in (&mut quads).enumerate() {
+                let w = word((aligned >> 2) + q as u64);
+                for (j, p) in quad.iter_mut().enumerate() {
+                    add(p, w >> (16 * j));
                 }
-                let bits = (word >> (16 * (i & 3))) & 0xffff;
-                // Round half up by truncation after the clamp (the table holds the ½).
-                *p = (*p as f32 + table[bits as usize]).clamp(0.0, 255.0) as u8;
+            }
+            let tail = quads.into_remainder();
+            let at = aligned + whole as u64;
+            let w = word(at >> 2);
+            for (k, p) in tail.iter_mut().enumerate() {
+                add(p, w >> (16 * k));
             }
         }
     }
@@ -244,6 +258,26 @@ mod tests {
                     assert_eq!(window[row * ww + col], full[(y0 + row) * w + x0 + col], "window at ({x0}, {y0})");
                 }
             }
+        }
+        // Pixel by pixel, as defined (word i / 4 of the stream, its 16 bits i mod 4), on levels
+        // that reach both clamps: what the word-at-a-time loop must give, at every alignment.
+        let reference = |img: &mut [u8], ww: usize, (x0, y0): (usize, usize), frame: u64, camera: u32| {
+            let table = noise.table.as_ref().unwrap();
+            let stream =
+                mix64(noise.seed ^ mix64(frame.wrapping_mul(2).wrapping_add(camera as u64) ^ 0x6a09_e667_f3bc_c909));
+            for (k, p) in img.iter_mut().enumerate() {
+                let i = ((y0 + k / ww) * w + x0 + k % ww) as u64;
+                let bits = (mix64(stream.wrapping_add((i >> 2).wrapping_mul(GOLDEN))) >> (16 * (i & 3))) & 0xffff;
+                *p = (*p as f32 + table[bits as usize]).clamp(0.0, 255.0) as u8;
+            }
+        };
+        for (x0, y0, ww, wh) in [(0, 0, 640, 3), (1, 2, 3, 4), (2, 7, 6, 2), (3, 1, 9, 5), (5, 0, 1, 3), (636, 9, 4, 2)]
+        {
+            let levels: Vec<u8> = (0..ww * wh).map(|k| [0u8, 3, 128, 251, 255][k % 5]).collect();
+            let (mut a, mut b) = (levels.clone(), levels);
+            noise.apply_window(&mut a, ww, (x0, y0), w, 7, 0);
+            reference(&mut b, ww, (x0, y0), 7, 0);
+            assert_eq!(a, b, "window at ({x0}, {y0}), {ww} wide");
         }
         // No noise: the image is left as it is.
         let mut clean = vec![100u8; 64];

@@ -1,0 +1,39 @@
+//! Sweep throughput, trials per minute: a slice of the built-in `noise` sweep (grasp-moving
+//! under pixel noise, four controllers; every 50th trial, 8 trials) run one trial at a time
+//! and batched (a worker stepping 4 trials in lock-step, their frames in one submission),
+//! on one worker and on two, in the same run. Each iteration runs the slice into a fresh
+//! folder; the figure is 8 / (time per iteration) × 60.
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use stereo_servo::render::{self, Renderer};
+use stereo_servo::sim::sweep::{self, Shard, Sweep};
+
+fn bench(c: &mut Criterion) {
+    let jobs_max = 2;
+    if std::env::var_os("LP_NUM_THREADS").is_none() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        std::env::set_var("LP_NUM_THREADS", cores.saturating_sub(2 * jobs_max).to_string());
+    }
+    let spec = Sweep::load("noise").unwrap();
+    let factory = || render::open(&render::AdapterChoice::from_env()).map(Renderer::new).map_err(|e| e.to_string());
+    let shard = Shard { index: 0, count: 50 };
+    eprintln!("{} trials per iteration", spec.shard(shard).count());
+    let dir = std::env::temp_dir().join(format!("stereo-servo-bench-sweep-{}", std::process::id()));
+    let mut group = c.benchmark_group("noise sweep, 8 trials");
+    group.sample_size(10);
+    for jobs in [1, jobs_max] {
+        for batch in [1, 4] {
+            group.bench_function(BenchmarkId::new(format!("{jobs} job(s)"), format!("batch {batch}")), |b| {
+                b.iter(|| {
+                    let _ = std::fs::remove_dir_all(&dir);
+                    let options = sweep::Options { jobs, batch, shard, progress: None };
+                    sweep::run(&spec, &dir, &options, &factory).unwrap()
+                })
+            });
+        }
+    }
+    group.finish();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
