@@ -108,9 +108,10 @@ enum Command {
         /// Output folder (default: out/sweep-<name>-NNN). A folder of the same sweep resumes.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Worker threads, each with its own renderer.
-        #[arg(long, default_value_t = 1)]
-        jobs: usize,
+        /// Worker threads, each with its own renderer (default: one per core, the fastest on
+        /// two cores). The results are the same for any number.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+        jobs: Option<u32>,
         /// Trials each worker steps in lock-step, rendering all their frames in one submission
         /// (1: one trial at a time). The results are the same either way.
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
@@ -160,15 +161,19 @@ fn main() {
 /// before any thread starts: setting the environment is not safe once others may read it.
 fn share_cores_with_lavapipe(simulations: usize) {
     if std::env::var_os("LP_NUM_THREADS").is_none() {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        std::env::set_var("LP_NUM_THREADS", cores.saturating_sub(2 * simulations.max(1)).to_string());
+        std::env::set_var("LP_NUM_THREADS", cores().saturating_sub(2 * simulations.max(1)).to_string());
     }
+}
+
+/// The cores this process may use.
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 fn run_cli() -> Result<()> {
     let cli = Cli::parse();
     let simulations = match &cli.command {
-        Some(Command::Sweep { jobs, .. }) => *jobs,
+        Some(Command::Sweep { jobs, .. }) => jobs.map_or_else(cores, |j| j as usize),
         _ => 1,
     };
     share_cores_with_lavapipe(simulations);
@@ -195,6 +200,7 @@ fn run_cli() -> Result<()> {
         }
         Some(Command::Compare { common }) => compare(&common),
         Some(Command::Sweep { sweep, out, jobs, batch, shard, force }) => {
+            let jobs = jobs.map_or_else(cores, |j| j as usize);
             run_sweep(&sweep, out, jobs, batch as usize, shard.unwrap_or_default(), force)
         }
         Some(Command::Merge { dirs, out, force }) => merge(&dirs, out, force),

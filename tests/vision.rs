@@ -390,8 +390,8 @@ fn the_pipeline_finds_the_same_corners_in_its_areas_of_interest_as_in_whole_imag
                 (img, rect)
             })
         };
-        let mut whole = PixelPipeline::new(rig.clone(), Default::default(), RowTolerance::constant(1.0));
-        let mut windowed = PixelPipeline::new(rig.clone(), Default::default(), RowTolerance::constant(1.0));
+        let mut whole = PixelPipeline::new(rig, Default::default(), RowTolerance::constant(1.0));
+        let mut windowed = PixelPipeline::new(rig, Default::default(), RowTolerance::constant(1.0));
         let [(l0, _), (r0, _)] = images(&mut r, poses[0], [None, None]);
         let first = whole.measure(Some(&l0), Some(&r0), &truth);
         assert_eq!(windowed.measure(Some(&l0), Some(&r0), &truth), first);
