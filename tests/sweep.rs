@@ -360,6 +360,13 @@ fn shards_merge_into_the_same_result_as_one_run() {
     }
 }
 
+/// A worker's renderer, as the command line opens one.
+fn open_renderer() -> Result<stereo_servo::render::Renderer, String> {
+    stereo_servo::render::open(&stereo_servo::render::AdapterChoice::from_env())
+        .map(stereo_servo::render::Renderer::new)
+        .map_err(|e| e.to_string())
+}
+
 #[test]
 fn rendered_trials_give_the_same_results_on_one_worker_or_two() {
     let Some(probe) = common::gpu::renderer() else { return };
@@ -373,11 +380,7 @@ trials = 2
 "camera.noise_sigma" = [0.0, 8.0]
 "#;
     let s = Sweep::parse(text, "rendered.toml", None).unwrap();
-    let factory = || {
-        stereo_servo::render::open(&stereo_servo::render::AdapterChoice::from_env())
-            .map(stereo_servo::render::Renderer::new)
-            .map_err(|e| e.to_string())
-    };
+    let factory = open_renderer;
     let (a, b) = (temp("r1"), temp("r2"));
     sweep::run(&s, &a, &sweep::Options { jobs: 1, ..Default::default() }, &factory).unwrap();
     sweep::run(&s, &b, &sweep::Options { jobs: 2, ..Default::default() }, &factory).unwrap();
@@ -408,11 +411,7 @@ trials = 1
 duration_s = [0.3, 0.6]
 "#;
     let s = Sweep::parse(text, "batched.toml", None).unwrap();
-    let factory = || {
-        stereo_servo::render::open(&stereo_servo::render::AdapterChoice::from_env())
-            .map(stereo_servo::render::Renderer::new)
-            .map_err(|e| e.to_string())
-    };
+    let factory = open_renderer;
     let dirs = [temp("b1"), temp("b2"), temp("b3")];
     for (dir, (jobs, batch)) in dirs.iter().zip([(1, 1), (1, 5), (2, 3)]) {
         sweep::run(&s, dir, &sweep::Options { jobs, batch, ..Default::default() }, &factory).unwrap();
