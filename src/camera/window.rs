@@ -43,13 +43,6 @@ impl PixelRect {
         other.x >= self.x && other.y >= self.y && other.right() <= self.right() && other.bottom() <= self.bottom()
     }
 
-    /// The smallest rectangle holding both.
-    pub fn union(&self, other: &PixelRect) -> PixelRect {
-        let (x, y) = (self.x.min(other.x), self.y.min(other.y));
-        let (r, b) = (self.right().max(other.right()), self.bottom().max(other.bottom()));
-        PixelRect { x, y, width: r - x, height: b - y }
-    }
-
     /// The pixels of the continuous box `[x0, x1] × [y0, y1]` (pixel `i` spans `[i, i + 1)`),
     /// clipped to a `width × height` image; None when nothing of it lies in the image.
     pub fn covering(x0: f64, y0: f64, x1: f64, y1: f64, width: u32, height: u32) -> Option<PixelRect> {
@@ -101,6 +94,5 @@ mod tests {
         assert_eq!(inner.crop_from(&mid.crop_from(&pixels, &full), &mid), inner.crop_from(&pixels, &full));
         assert_eq!(inner.crop_from(&pixels, &full), vec![16, 17, 23, 24]);
         assert!(mid.contains(&inner) && !inner.contains(&mid));
-        assert_eq!(inner.union(&PixelRect::new(5, 0, 1, 1)), PixelRect::new(2, 0, 4, 4));
     }
 }

@@ -1108,12 +1108,10 @@ impl Renderer {
                 surfaces.push(s);
             }
         }
-        let mut encoder = match self.batch.take() {
-            Some((encoder, maps)) => {
-                self.batch = Some((self.gpu.device.create_command_encoder(&Default::default()), maps));
-                encoder
-            }
-            None => self.gpu.device.create_command_encoder(&Default::default()),
+        // Batching: the batch's command buffer so far, and the read-back buffers it fills.
+        let (mut encoder, mut maps) = match self.batch.take() {
+            Some(batch) => batch,
+            None => (self.gpu.device.create_command_encoder(&Default::default()), Vec::new()),
         };
         for &surface_index in &surfaces {
             let mut members = std::mem::take(&mut self.member_scratch);
@@ -1187,11 +1185,6 @@ impl Renderer {
         };
         if self.batching {
             // Kept for the flush: one queue submission for every frame of the batch.
-            let maps = match self.batch.take() {
-                Some((_, maps)) => maps,
-                None => Vec::new(),
-            };
-            let mut maps = maps;
             maps.extend(submission.surfaces.iter().map(|&s| (s, slot)));
             self.batch = Some((encoder, maps));
             self.batch_views.extend(views.iter().map(|(id, _)| *id));

@@ -236,10 +236,6 @@ impl<'r> Capture<'r> {
         self.areas_of_interest = on;
     }
 
-    pub fn areas_of_interest(&self) -> bool {
-        self.areas_of_interest
-    }
-
     /// Whether a frame rendered ahead would be used (render-ahead on, and views to render).
     pub fn renders_ahead(&self) -> bool {
         self.render_ahead && self.views.is_some()
