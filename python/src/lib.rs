@@ -387,9 +387,11 @@ impl Simulator {
 
 /// Runs a scenario into a folder as `stereo-servo run` does (with `frames`, `run --frames`; with
 /// `video`, `run --video`; with `hold`, `stereo-servo render`: the frames as a dataset, the rig
-/// held while the cube follows its scripted motion); returns (folder, summary).
+/// held while the cube follows its scripted motion; with `full_frames`, `run --full-frames`);
+/// returns (folder, summary).
 #[pyfunction]
-#[pyo3(signature = (scenario, out=None, force=false, frames=false, video=false, hold=false))]
+#[pyo3(signature = (scenario, out=None, force=false, frames=false, video=false, hold=false, full_frames=false))]
+#[allow(clippy::too_many_arguments)]
 fn run<'py>(
     py: Python<'py>,
     scenario: &Scenario,
@@ -398,9 +400,10 @@ fn run<'py>(
     frames: bool,
     video: bool,
     hold: bool,
+    full_frames: bool,
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
-    let outputs = jobs::Outputs { frames: frames || hold, video, hold, full_frames: false };
+    let outputs = jobs::Outputs { frames: frames || hold, video, hold, full_frames };
     let result = py.detach(|| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
         jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())
@@ -448,15 +451,16 @@ fn compare<'py>(
     Ok((dir, json(py, &rows)?))
 }
 
-/// Runs a sweep as `stereo-servo sweep` does; returns (folder, {planned, ran, already_done,
-/// invalid, complete, wall_s}).
+/// Runs a sweep as `stereo-servo sweep` does (`batch`: `--batch`); returns (folder, {planned,
+/// ran, already_done, invalid, complete, wall_s}).
 #[pyfunction]
-#[pyo3(signature = (name_or_path, out=None, jobs=1, shard=(0, 1), force=false))]
+#[pyo3(signature = (name_or_path, out=None, jobs=1, batch=1, shard=(0, 1), force=false))]
 fn run_sweep<'py>(
     py: Python<'py>,
     name_or_path: &str,
     out: Option<PathBuf>,
     jobs: usize,
+    batch: usize,
     shard: (usize, usize),
     force: bool,
 ) -> PyResult<(PathBuf, Bound<'py, PyDict>)> {
@@ -465,7 +469,7 @@ fn run_sweep<'py>(
     let path = std::path::Path::new(name_or_path).to_path_buf();
     let result = py.detach(|| {
         let factory = || -> Result<Renderer, String> { renderer_if(true).map(|r| r.expect("asked for")) };
-        let options = sweep::Options { jobs, shard, progress: None, ..Default::default() };
+        let options = sweep::Options { jobs, batch: batch.max(1), shard, progress: None };
         jobs::sweep_into(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| e.to_string())
     });
     let run = result.map_err(err)?;

@@ -294,11 +294,13 @@ def run(
     force: bool = False,
     frames: bool = False,
     video: bool = False,
+    full_frames: bool = False,
 ) -> RunResult:
     """Runs a scenario into ``out`` (default ``out/<scenario>-NNN``) as ``stereo-servo run``:
-    with ``frames`` the run as a dataset, with ``video`` run.gif and montage.png."""
+    with ``frames`` the run as a dataset, with ``video`` run.gif and montage.png, with
+    ``full_frames`` every frame rendered whole (no areas of interest; the same results)."""
     out = None if out is None else os.fspath(out)
-    dir_, summary = _core.run(_as_scenario(scenario)._inner, out, force, frames, video, False)
+    dir_, summary = _core.run(_as_scenario(scenario)._inner, out, force, frames, video, False, full_frames)
     dir_ = Path(dir_)
     return RunResult(dir_, summary, read_csv(dir_ / "log.csv"))
 
@@ -319,10 +321,13 @@ def sweep(
     jobs: int = 1,
     shard: Sequence[int] = (0, 1),
     force: bool = False,
+    batch: int = 1,
 ) -> SweepResult:
-    """Runs a sweep into ``out`` as ``stereo-servo sweep`` (a folder of the same sweep resumes)."""
+    """Runs a sweep into ``out`` as ``stereo-servo sweep`` (a folder of the same sweep resumes);
+    ``batch`` trials per worker in lock-step, their frames rendered together (the same results)."""
     k, n = shard
-    dir_, o = _core.run_sweep(os.fspath(name_or_path), None if out is None else os.fspath(out), jobs, (k, n), force)
+    out = None if out is None else os.fspath(out)
+    dir_, o = _core.run_sweep(os.fspath(name_or_path), out, jobs, batch, (k, n), force)
     dir_ = Path(dir_)
     cells = read_csv(dir_ / "cells.csv") if (dir_ / "cells.csv").exists() else None
     return SweepResult(dir_, read_csv(dir_ / "trials.csv"), cells, **o)

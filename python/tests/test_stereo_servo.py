@@ -136,6 +136,21 @@ def test_jobs_write_what_the_cli_writes(tmp_path):
     assert s.complete and s.planned == 4 and s.ran == 4 and len(s.trials["trial"]) == 4
     again = ss.sweep(spec, out=tmp_path / "sweep")
     assert again.ran == 0 and again.already_done == 4, "a folder of the same sweep resumes"
+    # Rendered trials, batched or one at a time: the same trials.csv; a run with every frame
+    # rendered whole gives the same log.
+    rendered = tmp_path / "rendered.toml"
+    rendered.write_text(
+        'name = "rendered"\nscenario = "grasp-static"\nset = ["duration_s=0.3"]\n'
+        'trials = 2\n[grid]\n"camera.noise_sigma" = [0.0, 4.0]\n'
+    )
+    one = ss.sweep(rendered, out=tmp_path / "one")
+    batched = ss.sweep(rendered, out=tmp_path / "batched", batch=3)
+    assert (tmp_path / "one" / "trials.csv").read_text() == (tmp_path / "batched" / "trials.csv").read_text()
+    assert one.complete and batched.complete and len(batched.trials["trial"]) == 4
+    short = ss.Scenario.load("grasp-static", duration_s=0.3)
+    windows = ss.run(short, out=tmp_path / "windows")
+    whole = ss.run(short, out=tmp_path / "whole", full_frames=True)
+    assert (windows.out / "log.csv").read_text() == (whole.out / "log.csv").read_text()
 
 
 def test_the_gymnasium_environment_passes_its_checker():
