@@ -11,10 +11,7 @@ use stereo_servo::sim::run::Simulator;
 use stereo_servo::sim::scenario::Scenario;
 
 fn bench(c: &mut Criterion) {
-    if std::env::var_os("LP_NUM_THREADS").is_none() {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        std::env::set_var("LP_NUM_THREADS", cores.saturating_sub(2).to_string());
-    }
+    render::share_cores_with_lavapipe(1);
     let mut renderer = Renderer::new(render::open(&render::AdapterChoice::from_env()).expect("an adapter"));
     eprintln!("renderer: {}", renderer.adapter());
     for (predictor, areas) in [("world", true), ("world", false), ("rls", true)] {

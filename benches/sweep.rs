@@ -9,10 +9,7 @@ use stereo_servo::sim::sweep::{self, Shard, Sweep};
 
 fn bench(c: &mut Criterion) {
     let jobs_max = 2;
-    if std::env::var_os("LP_NUM_THREADS").is_none() {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        std::env::set_var("LP_NUM_THREADS", cores.saturating_sub(2 * jobs_max).to_string());
-    }
+    render::share_cores_with_lavapipe(jobs_max);
     let spec = Sweep::load("noise").unwrap();
     let factory = || render::open(&render::AdapterChoice::from_env()).map(Renderer::new).map_err(|e| e.to_string());
     let shard = Shard { index: 0, count: 50 };

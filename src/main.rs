@@ -153,18 +153,6 @@ fn main() {
     }
 }
 
-/// Lavapipe's rasterizer threads, unless the user chose (LP_NUM_THREADS): each simulation
-/// keeps a thread busy with its vision and control and lavapipe's queue thread busy with its
-/// rendering, so the rasterizer gets the cores those leave, none on a two-core machine. (With
-/// areas of interest a frame is a few small windows; on two cores the closed loop ran 10–12 %
-/// faster with no rasterizer threads than with two, and a two-job sweep 20 % faster.) Called
-/// before any thread starts: setting the environment is not safe once others may read it.
-fn share_cores_with_lavapipe(simulations: usize) {
-    if std::env::var_os("LP_NUM_THREADS").is_none() {
-        std::env::set_var("LP_NUM_THREADS", cores().saturating_sub(2 * simulations.max(1)).to_string());
-    }
-}
-
 /// The cores this process may use.
 fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -176,7 +164,7 @@ fn run_cli() -> Result<()> {
         Some(Command::Sweep { jobs, .. }) => jobs.map_or_else(cores, |j| j as usize),
         _ => 1,
     };
-    share_cores_with_lavapipe(simulations);
+    stereo_servo::render::share_cores_with_lavapipe(simulations);
     match cli.command {
         None => {
             let common = Common { scenario: DEFAULT.into(), out: None, force: false, seed: None, overrides: vec![] };

@@ -48,6 +48,20 @@ fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
     (backend, kind)
 }
 
+/// Lavapipe's rasterizer threads, unless the user chose (`LP_NUM_THREADS`): each of
+/// `simulations` keeps a thread busy with its vision and control and lavapipe's queue thread busy
+/// with its rendering, so the rasterizer gets the cores those leave, none on a two-core machine.
+/// (With areas of interest a frame is a few small windows; on two cores the closed loop ran
+/// 10–12 % faster with no rasterizer threads than with two, and a two-job sweep 20 % faster.)
+/// Call it before any thread starts (and before the first adapter opens): setting the
+/// environment is not safe once others may read it. Other drivers ignore the variable.
+pub fn share_cores_with_lavapipe(simulations: usize) {
+    if std::env::var_os("LP_NUM_THREADS").is_none() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        std::env::set_var("LP_NUM_THREADS", cores.saturating_sub(2 * simulations.max(1)).to_string());
+    }
+}
+
 /// Opens a headless device: Vulkan preferred, GL (EGL) as the fallback, filtered by name.
 pub fn open(choice: &AdapterChoice) -> Result<Gpu, RenderError> {
     // Without WGPU_BACKEND: Vulkan first, GL only when Vulkan has no adapter (probing EGL is

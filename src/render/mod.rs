@@ -14,7 +14,7 @@ mod renderer;
 mod scene;
 pub mod sensor;
 
-pub use device::{open, AdapterChoice, Gpu};
+pub use device::{open, share_cores_with_lavapipe, AdapterChoice, Gpu};
 pub use renderer::{PixelFormat, RenderConfig, Renderer, Submission, ViewId};
 pub use scene::{Material, Scene, SceneObject, Shape};
 
