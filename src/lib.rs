@@ -3,6 +3,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod camera;
+pub mod mesh;
 pub mod render;
 pub mod robot;
 pub mod servo;

@@ -274,7 +274,7 @@ fn the_table_drawn_fast_matches_the_table_drawn_in_full() {
         let pose = views::camera_pose(&cube, 0.3, 0.5, 0.7, 0.2, nalgebra::Vector3::zeros());
         let fast = views::scene(&cube);
         let mut full = fast.clone();
-        full.objects.push(far_table);
+        full.objects.push(far_table.clone());
         r.render(&fast, &[(view, pose)]).unwrap();
         let a = r.pixels(view).to_vec();
         r.render(&full, &[(view, pose)]).unwrap();

@@ -128,7 +128,7 @@ fn prbt_jacobians_match_central_differences() {
 }
 
 fn ur5() -> Chain {
-    urdf::load(&common::data("ur5.urdf"), 15.0).unwrap()
+    urdf::load(&common::data("ur5.urdf"), 15.0, &Default::default()).unwrap().chain
 }
 
 #[test]
@@ -161,7 +161,7 @@ fn second_arm_matches_its_dh_parameters() {
 }
 
 fn load_err(name: &str) -> String {
-    let err = urdf::load(&common::data(name), 3.49).unwrap_err();
+    let err = urdf::load(&common::data(name), 3.49, &Default::default()).unwrap_err();
     let text = err.to_string();
     assert!(text.contains(name), "the error names the file: {text}");
     text

@@ -1,6 +1,7 @@
-//! Depth by ray casting the scene's exact shapes (boxes, cylinders, spheres), on the CPU: the
-//! ground-truth depth image of a camera and whether a point is hidden from it. Exact where the
-//! rasterizer approximates (its cylinders are tessellated), and independent of the GPU.
+//! Depth by ray casting the scene's exact shapes (boxes, cylinders, spheres, and meshes
+//! through their bounding volume hierarchy), on the CPU: the ground-truth depth image of a
+//! camera and whether a point is hidden from it. Exact where the rasterizer approximates (its
+//! cylinders are tessellated), and independent of the GPU.
 
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 
@@ -18,12 +19,19 @@ impl RayScene {
             .objects
             .iter()
             .map(|o| {
-                let radius = match o.shape {
-                    Shape::Box { size } => 0.5 * size.norm(),
-                    Shape::Cylinder { radius, length } => (radius * radius + 0.25 * length * length).sqrt(),
-                    Shape::Sphere { radius } => radius,
+                let (centre, radius) = match &o.shape {
+                    Shape::Box { size } => (Point3::origin(), 0.5 * size.norm()),
+                    Shape::Cylinder { radius, length } => {
+                        (Point3::origin(), (radius * radius + 0.25 * length * length).sqrt())
+                    }
+                    Shape::Sphere { radius } => (Point3::origin(), *radius),
+                    Shape::Mesh { mesh, scale } => {
+                        let (lo, hi) = mesh.bounds();
+                        let centre = Point3::from(nalgebra::center(&lo, &hi).coords.component_mul(scale));
+                        (centre, 0.5 * (hi - lo).component_mul(scale).norm())
+                    }
                 };
-                (o.world_from_object.inverse(), o.shape, Point3::from(o.world_from_object.translation.vector), radius)
+                (o.world_from_object.inverse(), o.shape.clone(), o.world_from_object * centre, radius)
             })
             .collect();
         RayScene { objects }
@@ -170,6 +178,10 @@ fn hit(shape: &Shape, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
                 t1 = t1.min(ta.max(tb));
             }
             entry(t0, t1)
+        }
+        Shape::Mesh { ref mesh, scale } => {
+            // Scaling the ray with the mesh keeps its parameter t.
+            mesh.ray_hit(&Point3::from(o.coords.component_div(&scale)), &d.component_div(&scale))
         }
         Shape::Sphere { radius } => {
             let ov = o.coords;

@@ -1,3 +1,4 @@
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -9,6 +10,7 @@ use super::overlay::{project_target, OverlayGpu, OverlayVertex, MAX_TARGETS, MAX
 use super::scene::{Material, Scene, Shape};
 use super::{Gpu, RenderError};
 use crate::camera::{Intrinsics, PixelRect};
+use crate::mesh::TriMesh;
 
 /// What a view's pixels are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,6 +96,8 @@ struct WindowSurface {
 
 /// Window surfaces kept at most; the least recently used is given up for a new size.
 const MAX_WINDOW_SURFACES: usize = 24;
+/// Meshes kept on the device before those no scene holds any longer are let go.
+const MESH_STORE: usize = 512;
 /// Window slots are rounded up to this many pixels each way, so that a window that grows or
 /// shrinks a little reuses its surface.
 const WINDOW_GRANULE: u32 = 32;
@@ -190,8 +194,9 @@ pub struct Renderer {
     layout: wgpu::BindGroupLayout,
     shader: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,
-    /// Pipelines keyed by (format, samples).
-    pipelines: Vec<((PixelFormat, u32), wgpu::RenderPipeline)>,
+    /// Pipelines keyed by (format, samples): back faces culled (closed meshes), and drawn
+    /// (open meshes).
+    pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
     /// The backdrop's pipelines (checker objects, drawn flat), keyed by (format, samples): drawn
     /// first with no depth work, and drawn after the other geometry with depth.
     backdrop_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
@@ -219,6 +224,12 @@ pub struct Renderer {
     /// Target cubes of the current scene: (world_from_cube, edge length).
     targets: Vec<(Isometry3<f64>, f64)>,
     meshes: [GpuMesh; 3],
+    /// Triangle meshes uploaded so far, each once (kept while anyone else holds the mesh),
+    /// and where each lies in the list by its id.
+    mesh_store: Vec<(Arc<TriMesh>, GpuMesh)>,
+    mesh_index: HashMap<u64, usize>,
+    /// This frame's mesh draws: (entry of `mesh_store`, its instances).
+    mesh_draws: Vec<(usize, std::ops::Range<u32>)>,
     instances: wgpu::Buffer,
     instance_capacity: usize,
     instance_data: Vec<Instance>,
@@ -250,6 +261,22 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// projection flips y (image rows run down, clip y up) and the optical frame looks along +z,
 /// and the two flips cancel.
 const FRONT_FACE: wgpu::FrontFace = wgpu::FrontFace::Ccw;
+
+fn upload_mesh(device: &wgpu::Device, m: &MeshData, name: &str) -> GpuMesh {
+    GpuMesh {
+        vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(name),
+            contents: bytemuck::cast_slice(&m.vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        }),
+        indices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(name),
+            contents: bytemuck::cast_slice(&m.indices),
+            usage: wgpu::BufferUsages::INDEX,
+        }),
+        count: m.indices.len() as u32,
+    }
+}
 
 fn shader_module(device: &wgpu::Device, label: &str, source: &str) -> wgpu::ShaderModule {
     device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -346,19 +373,7 @@ impl Renderer {
         let (overlay_layout, overlay_pipeline_layout) = uniform_layouts(device, "overlay", true);
         let align = device.limits().min_uniform_buffer_offset_alignment as u64;
         let overlay_stride = (std::mem::size_of::<OverlayGpu>() as u64).div_ceil(align) * align;
-        let upload = |m: MeshData, name: &str| GpuMesh {
-            vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(name),
-                contents: bytemuck::cast_slice(&m.vertices),
-                usage: wgpu::BufferUsages::VERTEX,
-            }),
-            indices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(name),
-                contents: bytemuck::cast_slice(&m.indices),
-                usage: wgpu::BufferUsages::INDEX,
-            }),
-            count: m.indices.len() as u32,
-        };
+        let upload = |m: MeshData, name: &str| upload_mesh(device, &m, name);
         let meshes = [
             upload(mesh::unit_box(), "box"),
             upload(mesh::unit_cylinder(32), "cylinder"),
@@ -390,6 +405,9 @@ impl Renderer {
             member_scratch: Vec::new(),
             targets: Vec::new(),
             meshes,
+            mesh_store: Vec::new(),
+            mesh_index: HashMap::new(),
+            mesh_draws: Vec::new(),
             instances,
             instance_capacity,
             instance_data: Vec::with_capacity(instance_capacity),
@@ -491,36 +509,41 @@ impl Renderer {
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
         ];
         let instance_attrs = [f32x4(2, 0), f32x4(3, 16), f32x4(4, 32), f32x4(5, 48), f32x4(6, 64), f32x4(7, 80)];
-        let pipeline = render_pipeline(
-            &self.gpu.device,
-            &PipelineSpec {
-                label: "scene",
-                layout: &self.pipeline_layout,
-                module: &self.shader,
-                vertex: "vs_main",
-                buffers: &[
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<Vertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &vertex_attrs,
-                    }),
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<Instance>() as u64,
-                        step_mode: wgpu::VertexStepMode::Instance,
-                        attributes: &instance_attrs,
-                    }),
-                ],
-                // Closed meshes, counter-clockwise from outside: back faces never show, so skip them.
-                cull: Some(wgpu::Face::Back),
-                depth_write: true,
-                depth_compare: wgpu::CompareFunction::Less,
-                fragment: ["fs_gray", "fs_main"],
-                format,
-                samples,
-                blend: None,
-            },
-        );
-        self.pipelines.push(((format, samples), pipeline));
+        let buffers = [
+            Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<Vertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &vertex_attrs,
+            }),
+            Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<Instance>() as u64,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &instance_attrs,
+            }),
+        ];
+        let variant = |label, cull| {
+            render_pipeline(
+                &self.gpu.device,
+                &PipelineSpec {
+                    label,
+                    layout: &self.pipeline_layout,
+                    module: &self.shader,
+                    vertex: "vs_main",
+                    buffers: &buffers,
+                    cull,
+                    depth_write: true,
+                    depth_compare: wgpu::CompareFunction::Less,
+                    fragment: ["fs_gray", "fs_main"],
+                    format,
+                    samples,
+                    blend: None,
+                },
+            )
+        };
+        // Closed meshes, counter-clockwise from outside: back faces never show, so skip them.
+        // An open mesh (a file's surface with holes) shows its inside through them.
+        let pipelines = [variant("scene", Some(wgpu::Face::Back)), variant("scene, two-sided", None)];
+        self.pipelines.push(((format, samples), pipelines));
     }
 
     fn overlay_pipeline(&mut self, format: PixelFormat, samples: u32) {
@@ -802,7 +825,7 @@ impl Renderer {
         let is_backdrop = |o: &super::SceneObject| o.material == Material::Checker && is_box(o);
         // The backdrop (checker boxes: the table), rebuilt when it changes.
         if !scene.objects.iter().filter(|o| is_backdrop(o)).eq(self.backdrop_objects.iter()) {
-            self.backdrop_objects = scene.objects.iter().filter(|o| is_backdrop(o)).copied().collect();
+            self.backdrop_objects = scene.objects.iter().filter(|o| is_backdrop(o)).cloned().collect();
             let mut vertices = Vec::new();
             for o in &self.backdrop_objects {
                 let Shape::Box { size } = o.shape else { unreachable!("backdrop objects are boxes") };
@@ -832,6 +855,7 @@ impl Renderer {
                     Shape::Box { size } => size,
                     Shape::Cylinder { radius, length } => Vector3::new(radius, radius, length),
                     Shape::Sphere { radius } => Vector3::repeat(radius),
+                    Shape::Mesh { .. } => unreachable!("meshes are drawn after the simple shapes"),
                 };
                 if k == 3 {
                     self.targets.push((o.world_from_object, scale.x));
@@ -840,25 +864,30 @@ impl Renderer {
                 let half = match o.shape {
                     Shape::Box { .. } => scale / 2.0,
                     Shape::Cylinder { .. } => Vector3::new(scale.x, scale.y, scale.z / 2.0),
-                    Shape::Sphere { .. } => scale,
+                    _ => scale,
                 };
-                for i in 0..8 {
-                    let c = |bit: usize, h: f64| if i & bit == 0 { -h } else { h };
-                    self.bounds.push(o.world_from_object * Point3::new(c(1, half.x), c(2, half.y), c(4, half.z)));
-                }
-                let model = o.world_from_object.to_homogeneous() * Matrix4::new_nonuniform_scaling(&scale);
-                let material = match o.material {
-                    Material::Plain => 0.0,
-                    Material::TargetCube => 1.0,
-                    Material::Checker => 2.0,
-                };
-                self.instance_data.push(Instance {
-                    model: to_cols(&model),
-                    scale_material: [scale.x as f32, scale.y as f32, scale.z as f32, material],
-                    color: o.rgba,
-                });
+                self.push_instance(o, scale, (-half, half));
             }
             self.ranges[k] = start..self.instance_data.len() as u32;
+        }
+        // Meshes: uploaded the first time they are drawn, then one draw per mesh.
+        self.mesh_draws.clear();
+        let mut mesh_objects: Vec<(usize, &super::SceneObject)> = Vec::new();
+        for o in &scene.objects {
+            if let Shape::Mesh { mesh, .. } = &o.shape {
+                mesh_objects.push((self.mesh_entry(mesh), o));
+            }
+        }
+        mesh_objects.sort_by_key(|(entry, _)| *entry);
+        for (entry, o) in mesh_objects {
+            let Shape::Mesh { mesh, scale } = &o.shape else { unreachable!("only meshes") };
+            let (lo, hi) = mesh.bounds();
+            let k = self.instance_data.len() as u32;
+            self.push_instance(o, *scale, (lo.coords.component_mul(scale), hi.coords.component_mul(scale)));
+            match self.mesh_draws.last_mut() {
+                Some((e, range)) if *e == entry => range.end = k + 1,
+                _ => self.mesh_draws.push((entry, k..k + 1)),
+            }
         }
         // While a batch is recorded, each frame's instances follow the last frame's in the
         // buffer (its writes all land before any of its frames renders); a batch that outgrows
@@ -870,7 +899,7 @@ impl Renderer {
             self.instance_base = 0;
         }
         let base = self.instance_base as u32;
-        for r in &mut self.ranges {
+        for r in self.ranges.iter_mut().chain(self.mesh_draws.iter_mut().map(|(_, r)| r)) {
             *r = r.start + base..r.end + base;
         }
         let offset = (self.instance_base * std::mem::size_of::<Instance>()) as u64;
@@ -878,6 +907,50 @@ impl Renderer {
         if self.batching {
             self.instance_base += n;
         }
+    }
+
+    /// One object's instance (its model matrix scaled by `scale`), and the corners of its
+    /// bounding box `(lower, upper)` in its scaled frame for `mesh::clear_of_box`.
+    fn push_instance(&mut self, o: &super::SceneObject, scale: Vector3<f64>, (lo, hi): (Vector3<f64>, Vector3<f64>)) {
+        for i in 0..8 {
+            let c = |bit: usize, a: usize| if i & bit == 0 { lo[a] } else { hi[a] };
+            self.bounds.push(o.world_from_object * Point3::new(c(1, 0), c(2, 1), c(4, 2)));
+        }
+        let model = o.world_from_object.to_homogeneous() * Matrix4::new_nonuniform_scaling(&scale);
+        let material = match o.material {
+            Material::Plain => 0.0,
+            Material::TargetCube => 1.0,
+            Material::Checker => 2.0,
+        };
+        self.instance_data.push(Instance {
+            model: to_cols(&model),
+            scale_material: [scale.x as f32, scale.y as f32, scale.z as f32, material],
+            color: o.rgba,
+        });
+    }
+
+    /// Where `mesh` lies in `mesh_store`, uploading it the first time. Meshes no one else
+    /// holds any longer are let go when the store grows past `MESH_STORE`.
+    fn mesh_entry(&mut self, mesh: &Arc<TriMesh>) -> usize {
+        if let Some(&e) = self.mesh_index.get(&mesh.id()) {
+            return e;
+        }
+        if self.mesh_store.len() >= MESH_STORE {
+            self.mesh_store.retain(|(m, _)| Arc::strong_count(m) > 1);
+            self.mesh_index = self.mesh_store.iter().enumerate().map(|(e, (m, _))| (m.id(), e)).collect();
+        }
+        let data = MeshData {
+            vertices: mesh
+                .positions()
+                .iter()
+                .zip(mesh.normals())
+                .map(|(&position, &normal)| Vertex { position, normal })
+                .collect(),
+            indices: mesh.triangles().iter().flatten().copied().collect(),
+        };
+        self.mesh_store.push((mesh.clone(), upload_mesh(&self.gpu.device, &data, "robot mesh")));
+        self.mesh_index.insert(mesh.id(), self.mesh_store.len() - 1);
+        self.mesh_store.len() - 1
     }
 
     /// Writes one view's uniforms and geometry for this frame and decides how it draws
@@ -1256,8 +1329,8 @@ impl Renderer {
             pass.set_vertex_buffer(0, buffer.slice(..));
             pass.draw(0..count, 0..1);
         }
-        let pipeline = &self.pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
-        pass.set_pipeline(pipeline);
+        let [culled, two_sided] = &self.pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+        pass.set_pipeline(culled);
         pass.set_vertex_buffer(1, self.instances.slice(..));
         for k in 0..4 {
             if self.ranges[k].is_empty() || (k == 3 && frame.overlay_ok) {
@@ -1267,6 +1340,17 @@ impl Renderer {
             pass.set_vertex_buffer(0, mesh.vertices.slice(..));
             pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
+        }
+        let mut culling = true;
+        for (entry, instances) in &self.mesh_draws {
+            let (source, mesh) = &self.mesh_store[*entry];
+            if source.is_closed() != culling {
+                culling = source.is_closed();
+                pass.set_pipeline(if culling { culled } else { two_sided });
+            }
+            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..mesh.count, 0, instances.clone());
         }
         if !frame.clear_of_table && count > 0 {
             pass.set_pipeline(backdrop_after);
@@ -1366,6 +1450,7 @@ fn shape_kind(s: &Shape) -> usize {
         Shape::Box { .. } => 0,
         Shape::Cylinder { .. } => 1,
         Shape::Sphere { .. } => 2,
+        Shape::Mesh { .. } => usize::MAX,
     }
 }
 

@@ -1,11 +1,18 @@
+use std::sync::Arc;
+
 use nalgebra::{Isometry3, Vector3};
 
-/// A simple shape, centred on its object frame (cylinders along z).
-#[derive(Debug, Clone, Copy, PartialEq)]
+use crate::mesh::TriMesh;
+
+/// A shape in its object frame: a simple one centred on the origin (cylinders along z), or a
+/// triangle mesh scaled along its own axes (uploaded to the device the first time a renderer
+/// draws it, and kept there).
+#[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
     Box { size: Vector3<f64> },
     Cylinder { radius: f64, length: f64 },
     Sphere { radius: f64 },
+    Mesh { mesh: Arc<TriMesh>, scale: Vector3<f64> },
 }
 
 /// How a surface is coloured.
@@ -21,7 +28,7 @@ pub enum Material {
 }
 
 /// One object to draw.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SceneObject {
     pub world_from_object: Isometry3<f64>,
     pub shape: Shape,

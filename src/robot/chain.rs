@@ -1,4 +1,8 @@
+use std::sync::Arc;
+
 use nalgebra::{Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
+
+use crate::mesh::TriMesh;
 
 use super::RobotError;
 
@@ -35,6 +39,13 @@ pub enum Geometry {
     },
     Sphere {
         radius: f64,
+    },
+    /// A triangle mesh (one part of a mesh file), scaled along its own axes.
+    Mesh {
+        mesh: Arc<TriMesh>,
+        scale: Vector3<f64>,
+        /// The file, as the description names it.
+        filename: String,
     },
 }
 

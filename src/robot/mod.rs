@@ -7,9 +7,11 @@
 
 mod chain;
 mod ik;
+mod meshes;
 pub mod urdf;
 
 pub use chain::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, Visual};
+pub use meshes::{MeshOptions, MAX_MESH_FILE_BYTES, MAX_TRIANGLES, MAX_VERTICES};
 
 use thiserror::Error;
 
@@ -18,6 +20,20 @@ pub const PRBT_ACCELERATION_LIMIT: f64 = 3.49;
 
 /// The PRBT description shipped with the project (arm, gripper and stereo rig).
 pub const PRBT_URDF: &str = include_str!("../../assets/prbt.urdf");
+
+/// The UR-style arm's description (assets/ur_style), its meshes built in beside it.
+pub const UR_STYLE_URDF: &str = include_str!("../../assets/ur_style/ur_style.urdf");
+/// Its meshes, by their path relative to the description's folder.
+pub(crate) const UR_STYLE_FILES: &[(&str, &[u8])] = &[
+    ("meshes/base.stl", include_bytes!("../../assets/ur_style/meshes/base.stl")),
+    ("meshes/shoulder.obj", include_bytes!("../../assets/ur_style/meshes/shoulder.obj")),
+    ("meshes/upper_arm.obj", include_bytes!("../../assets/ur_style/meshes/upper_arm.obj")),
+    ("meshes/forearm.dae", include_bytes!("../../assets/ur_style/meshes/forearm.dae")),
+    ("meshes/wrist_1.stl", include_bytes!("../../assets/ur_style/meshes/wrist_1.stl")),
+    ("meshes/wrist_2.stl", include_bytes!("../../assets/ur_style/meshes/wrist_2.stl")),
+    ("meshes/wrist_3.obj", include_bytes!("../../assets/ur_style/meshes/wrist_3.obj")),
+    ("meshes/gripper.dae", include_bytes!("../../assets/ur_style/meshes/gripper.dae")),
+];
 
 /// Errors from building or querying a robot model.
 #[derive(Debug, Error)]
@@ -33,6 +49,8 @@ pub enum RobotError {
     UnsupportedJoint { path: String, joint: String, kind: String },
     #[error("robot description {path}: the movable joints branch at link '{link}' (joints {joints}); a serial chain needs one path of movable joints")]
     Branches { path: String, link: String, joints: String },
+    #[error("robot description {path}: a visual of link '{link}': {message}")]
+    Mesh { path: String, link: String, message: String },
     #[error("no link named '{0}' in the robot model")]
     UnknownLink(String),
     #[error("expected {expected} joint values, got {got}")]

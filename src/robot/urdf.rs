@@ -1,28 +1,50 @@
 //! URDF to [`Chain`]: the only place in the crate that touches `urdf_rs` types.
 //!
-//! Mesh visuals are skipped (the renderer draws boxes, cylinders and spheres only); the
-//! kinematics never depend on them.
+//! Mesh visuals are read through [`super::meshes`] (found, limited, cached); the kinematics
+//! never depend on them.
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
+use super::meshes::{self, Budget, Files, MeshOptions, MeshProblem};
 use super::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, RobotError, Visual};
+
+/// A robot description as read: the chain, and what the reader let pass with a warning (a
+/// missing mesh under [`MeshOptions::allow_missing`]).
+#[derive(Debug, Clone)]
+pub struct Loaded {
+    pub chain: Chain,
+    pub warnings: Vec<String>,
+}
 
 /// The most links (and joints) a robot description may have.
 pub const MAX_LINKS: usize = 256;
 
-/// Reads a URDF file into a chain. `acceleration_limit` applies to every movable joint.
-pub fn load(path: &Path, acceleration_limit: f64) -> Result<Chain, RobotError> {
+/// Reads a URDF file into a chain, its meshes relative to the file's folder (and found as
+/// `options` says). `acceleration_limit` applies to every movable joint.
+pub fn load(path: &Path, acceleration_limit: f64, options: &MeshOptions) -> Result<Loaded, RobotError> {
     let name = path.display().to_string();
     let text = crate::read_text(path, "a robot description", 16 << 20)
         .map_err(|source| RobotError::Io { path: name.clone(), source })?;
-    parse(&text, &name, acceleration_limit)
+    let folder = path.parent();
+    read(&text, &name, acceleration_limit, Files::Disk { urdf_folder: folder }, options)
 }
 
-/// Parses URDF text; `source` names it in errors (a path, or "built-in PRBT").
+/// Parses URDF text; `source` names it in errors (a path, or "built-in PRBT"). Relative mesh
+/// paths are relative to the working directory; a missing mesh is an error.
 pub fn parse(text: &str, source: &str, acceleration_limit: f64) -> Result<Chain, RobotError> {
+    read(text, source, acceleration_limit, Files::Disk { urdf_folder: None }, &MeshOptions::default()).map(|l| l.chain)
+}
+
+fn read(
+    text: &str,
+    source: &str,
+    acceleration_limit: f64,
+    files: Files,
+    options: &MeshOptions,
+) -> Result<Loaded, RobotError> {
     let robot = urdf_rs::read_from_string(text)
         .map_err(|e| RobotError::Parse { path: source.to_string(), message: e.to_string() })?;
     // The chain's paths from the root cost links × depth: a description of a serial arm has tens
@@ -39,14 +61,31 @@ pub fn parse(text: &str, source: &str, acceleration_limit: f64) -> Result<Chain,
     }
     let colors: HashMap<String, [f32; 4]> =
         robot.materials.iter().filter_map(|m| m.color.as_ref().map(|c| (m.name.clone(), rgba(&c.rgba.0)))).collect();
-    let links = robot
-        .links
-        .iter()
-        .map(|l| LinkSpec {
-            name: l.name.clone(),
-            visuals: l.visual.iter().filter_map(|v| visual(v, &colors)).collect(),
-        })
-        .collect();
+    let mut budget = Budget::default();
+    let mut warnings = Vec::new();
+    let mut links = Vec::with_capacity(robot.links.len());
+    for l in &robot.links {
+        let mut visuals = Vec::new();
+        for v in &l.visual {
+            match visual(v, &colors, files, options, &mut budget) {
+                Ok(mut vs) => visuals.append(&mut vs),
+                Err(MeshProblem::Missing(m)) if options.allow_missing => {
+                    warnings.push(format!("{source}: link '{}' is drawn without its mesh: {m}", l.name));
+                }
+                Err(MeshProblem::Missing(m)) => {
+                    return Err(RobotError::Mesh {
+                        path: source.to_string(),
+                        link: l.name.clone(),
+                        message: format!("{m} (robot.allow_missing_meshes = true draws the arm without it)"),
+                    })
+                }
+                Err(MeshProblem::Bad(m)) => {
+                    return Err(RobotError::Mesh { path: source.to_string(), link: l.name.clone(), message: m })
+                }
+            }
+        }
+        links.push(LinkSpec { name: l.name.clone(), visuals });
+    }
     let mut joints = Vec::with_capacity(robot.joints.len());
     for j in &robot.joints {
         // An error in a joint's values names the line of its <joint> element.
@@ -56,7 +95,7 @@ pub fn parse(text: &str, source: &str, acceleration_limit: f64) -> Result<Chain,
         };
         joints.push(joint(j, &located, acceleration_limit)?);
     }
-    Chain::new(&robot.name, links, joints, source)
+    Ok(Loaded { chain: Chain::new(&robot.name, links, joints, source)?, warnings })
 }
 
 /// The line (from 1) of the `<joint name="NAME" …>` element in URDF text.
@@ -85,21 +124,49 @@ fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(roll, pitch, yaw))
 }
 
-fn visual(v: &urdf_rs::Visual, colors: &HashMap<String, [f32; 4]>) -> Option<Visual> {
-    let geometry = match &v.geometry {
-        urdf_rs::Geometry::Box { size } => Geometry::Box { size: Vector3::from(size.0) },
-        urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => {
-            Geometry::Cylinder { radius: *radius, length: *length }
-        }
-        urdf_rs::Geometry::Sphere { radius } => Geometry::Sphere { radius: *radius },
-        urdf_rs::Geometry::Mesh { .. } => return None,
-    };
-    let rgba = v
+/// The colour of a visual that neither its description nor its mesh file colours.
+pub const DEFAULT_RGBA: [f32; 4] = [0.7, 0.7, 0.7, 1.0];
+
+/// A visual's shapes: one, or one per part of a mesh file. The description's material colour
+/// wins; a mesh part without one takes its file's (diffuse) colour.
+fn visual(
+    v: &urdf_rs::Visual,
+    colors: &HashMap<String, [f32; 4]>,
+    files: Files,
+    options: &MeshOptions,
+    budget: &mut Budget,
+) -> Result<Vec<Visual>, MeshProblem> {
+    let described = v
         .material
         .as_ref()
-        .and_then(|m| m.color.as_ref().map(|c| rgba(&c.rgba.0)).or_else(|| colors.get(&m.name).copied()))
-        .unwrap_or([0.7, 0.7, 0.7, 1.0]);
-    Some(Visual { link_from_shape: pose(&v.origin), geometry, rgba })
+        .and_then(|m| m.color.as_ref().map(|c| rgba(&c.rgba.0)).or_else(|| colors.get(&m.name).copied()));
+    let link_from_shape = pose(&v.origin);
+    let one = |geometry| vec![Visual { link_from_shape, geometry, rgba: described.unwrap_or(DEFAULT_RGBA) }];
+    Ok(match &v.geometry {
+        urdf_rs::Geometry::Box { size } => one(Geometry::Box { size: Vector3::from(size.0) }),
+        urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => {
+            one(Geometry::Cylinder { radius: *radius, length: *length })
+        }
+        urdf_rs::Geometry::Sphere { radius } => one(Geometry::Sphere { radius: *radius }),
+        urdf_rs::Geometry::Mesh { filename, scale } => {
+            let scale = Vector3::from(scale.map_or([1.0; 3], |s| s.0));
+            if !scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
+                return Err(MeshProblem::Bad(format!(
+                    "mesh {filename} has scale {:?}: each factor must be a positive number (a mirrored \
+                     mesh needs its own file)",
+                    scale.as_slice()
+                )));
+            }
+            meshes::load(filename, files, options, budget)?
+                .into_iter()
+                .map(|part| Visual {
+                    link_from_shape,
+                    rgba: described.or(part.rgba).unwrap_or(DEFAULT_RGBA),
+                    geometry: Geometry::Mesh { mesh: part.mesh, scale, filename: filename.clone() },
+                })
+                .collect()
+        }
+    })
 }
 
 fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpec, RobotError> {
@@ -177,4 +244,29 @@ pub fn prbt() -> Chain {
 /// Whether a joint type's position limits bound it (a continuous joint turns freely).
 fn kind_has_position_limits(t: &urdf_rs::JointType) -> bool {
     matches!(t, urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic)
+}
+
+/// The robot descriptions built into the binary, by the names `robot.urdf` gives them.
+pub const BUILT_IN: [&str; 3] = ["builtin", "builtin:prbt", "builtin:ur_style"];
+
+/// A built-in description by its name in [`BUILT_IN`] (None for any other name): "builtin" and
+/// "builtin:prbt" are the PRBT, "builtin:ur_style" the UR-style arm drawn from meshes.
+pub fn built_in(name: &str) -> Option<Result<Loaded, RobotError>> {
+    match name {
+        "builtin" | "builtin:prbt" => Some(Ok(Loaded { chain: prbt(), warnings: Vec::new() })),
+        "builtin:ur_style" => Some(ur_style()),
+        _ => None,
+    }
+}
+
+/// The UR-style arm (assets/ur_style): a six-axis arm with UR5 kinematics, its links drawn from
+/// STL, OBJ and COLLADA meshes built into the binary, with the PRBT's gripper and stereo rig.
+pub fn ur_style() -> Result<Loaded, RobotError> {
+    read(
+        super::UR_STYLE_URDF,
+        "built-in assets/ur_style/ur_style.urdf",
+        super::PRBT_ACCELERATION_LIMIT,
+        Files::BuiltIn(super::UR_STYLE_FILES),
+        &MeshOptions::default(),
+    )
 }

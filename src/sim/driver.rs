@@ -265,9 +265,14 @@ pub fn write_summary(dir: &Path, summary: &Summary) -> std::io::Result<()> {
 
 /// Writes the figures of a run into `dir/plots`.
 pub fn write_plots(dir: &Path, scenario: &Scenario, finished: &Finished) -> Result<(), String> {
-    // The velocity limit line: the built-in PRBT's (the same on every joint), read from its URDF.
-    let limit = (scenario.robot.platform == super::scenario::Platform::Arm && scenario.robot.urdf == "builtin")
-        .then(|| crate::robot::urdf::prbt().limits()[0].velocity);
+    // The velocity limit line: a built-in arm's, where every joint has the same.
+    let limit = match (scenario.robot.platform, crate::robot::urdf::built_in(&scenario.robot.urdf)) {
+        (super::scenario::Platform::Arm, Some(Ok(loaded))) => {
+            let v: Vec<f64> = loaded.chain.limits().iter().map(|l| l.velocity).collect();
+            v.iter().all(|x| *x == v[0]).then_some(v[0])
+        }
+        _ => None,
+    };
     super::plots::write(
         &dir.join("plots"),
         &finished.records,

@@ -62,6 +62,9 @@ pub struct Plan {
     pub world_from_rig0: Isometry3<f64>,
     pub cube: ServoTarget,
     pub seat: Option<SeatPlan>,
+    /// What reading the robot description let pass (a mesh left out under
+    /// `robot.allow_missing_meshes`), for the user to see.
+    pub warnings: Vec<String>,
 }
 
 /// Where each corner of a face lies in the cameras: its depth in the rig frame and its exact
@@ -129,14 +132,22 @@ impl Plan {
         // A camera tilt turns the rig toward the tool about its x axis (the optical axis leans
         // toward +y, where the tool centre point sits).
         let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -sc.robot.camera_tilt_deg.to_radians());
-        let description = || -> Result<Chain, SimError> {
-            let mut c = if sc.robot.urdf == "builtin" {
-                let mut c = urdf::prbt();
-                c.set_acceleration_limit(sc.robot.acceleration_limit);
-                c
-            } else {
-                urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit)?
+        let mut warnings = Vec::new();
+        let mut description = || -> Result<Chain, SimError> {
+            let options = crate::robot::MeshOptions {
+                package_paths: sc.robot.package_paths.iter().map(std::path::PathBuf::from).collect(),
+                allow_missing: sc.robot.allow_missing_meshes,
             };
+            let loaded = match urdf::built_in(&sc.robot.urdf) {
+                Some(built_in) => {
+                    let mut l = built_in?;
+                    l.chain.set_acceleration_limit(sc.robot.acceleration_limit);
+                    l
+                }
+                None => urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit, &options)?,
+            };
+            warnings.extend(loaded.warnings);
+            let mut c = loaded.chain;
             if sc.robot.camera_tilt_deg != 0.0 {
                 c.rotate_fixed_link("rig", &tilt).map_err(|_| {
                     SimError::Invalid("robot.camera_tilt_deg needs a `rig` link on a fixed joint".into())
@@ -160,7 +171,8 @@ impl Plan {
                 if c.dof() != 6 {
                     return Err(SimError::Invalid(format!("the arm has {} joints; the simulator logs six", c.dof())));
                 }
-                (link(c, "rig")?, c.link_index("prbt_flange").ok(), mount_of(c)?)
+                let flange = ["prbt_flange", "flange", "tool0"].iter().find_map(|n| c.link_index(n).ok());
+                (link(c, "rig")?, flange, mount_of(c)?)
             }
             // A free rig carries the mount it is given, or its description's: the built-in one
             // puts the tool centre point 0.055 m along +y and 0.06 m along +z.
@@ -168,7 +180,7 @@ impl Plan {
                 let untilted = Isometry3::from_parts(Default::default(), tilt.inverse());
                 let rig_from_tcp = match (sc.robot.tcp_offset_m, sc.robot.urdf.as_str()) {
                     (Some([x, y, z]), _) => untilted * Isometry3::translation(x, y, z),
-                    (None, "builtin") => untilted * Isometry3::translation(0.0, 0.055, 0.06),
+                    (None, "builtin" | "builtin:prbt") => untilted * Isometry3::translation(0.0, 0.055, 0.06),
                     (None, _) => mount_of(&description()?)?,
                 };
                 (0, None, rig_from_tcp)
@@ -203,6 +215,14 @@ impl Plan {
         let pivot = cube_from_rig_goal.inverse() * Point3::origin();
         let (start_q, world_from_rig0) =
             start(sc, chain.as_ref(), rig_link, &(world_from_cube0 * cube_from_rig_goal), &pivot)?;
+        // The grasp itself (the cube where it starts) must not take the arm through the table
+        // either: the branch the start lies on reaches down to it.
+        if let Some(c) = &chain {
+            let world_from_rig_grasp = world_from_cube0 * cube_from_tcp(0.0, grasp_turn) * rig_from_tcp.inverse();
+            if let Ok(q) = c.inverse_kinematics("rig", &world_from_rig_grasp, &start_q) {
+                above_table(c, &q, "the grasp configuration")?;
+            }
+        }
         let start_view = sight(&true_rig, &((world_from_rig0 * mount).inverse() * world_from_cube0), &corners);
         for (i, s) in start_view.iter().enumerate() {
             for (cam, name) in [(0, "left"), (1, "right")] {
@@ -236,6 +256,7 @@ impl Plan {
             world_from_rig0,
             cube,
             seat,
+            warnings,
         })
     }
 }
@@ -312,8 +333,10 @@ fn start(
     // from it, so that both lie on the same branch of the arm.
     let pre =
         c.inverse_kinematics("rig", world_from_rig_pregrasp, &sc.robot.seed).map_err(SimError::GoalUnreachable)?;
+    above_table(c, &pre, "the pre-grasp configuration")?;
     if let Some(q) = sc.robot.start_q {
         c.check_within_limits(&q).map_err(SimError::StartUnreachable)?;
+        above_table(c, &q, "robot.start_q")?;
         world_from_rig0 = c.forward_index(&q, rig_link);
         return Ok((q.to_vec(), world_from_rig0));
     }
@@ -331,13 +354,35 @@ fn start(
             seed[n - 1] += d6;
         }
         match c.inverse_kinematics("rig", &world_from_rig0, &seed) {
-            Ok(q) => return Ok((q, world_from_rig0)),
+            Ok(q) => {
+                above_table(c, &q, "the start configuration")?;
+                return Ok((q, world_from_rig0));
+            }
             Err(e) => {
                 first_error.get_or_insert(e);
             }
         }
     }
     Err(SimError::StartUnreachable(first_error.expect("tried")))
+}
+
+/// Refuses a configuration that puts a link's origin (a joint) below the table's top: an arm
+/// through the table is a branch of the inverse kinematics no real arm can take.
+fn above_table(chain: &Chain, q: &[f64], what: &str) -> Result<(), SimError> {
+    let table = super::world::Table::default();
+    let top = table.centre.z + table.size.z / 2.0;
+    for (index, name) in chain.link_names().enumerate() {
+        let z = chain.forward_index(q, index).translation.z;
+        if z < top - 1e-3 {
+            return Err(SimError::Invalid(format!(
+                "{what} puts link '{name}' {:.3} m below the table's top (joints {}): choose a robot.seed \
+                 on the arm's branch above the table (or a robot.start_q)",
+                top - z,
+                q.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(", ")
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Of the four quarter turns of the gripper over an object (the cube looks the same to it every

@@ -24,6 +24,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("fault-jump", include_str!("../../assets/scenarios/fault-jump.toml")),
     ("fault-leave-view", include_str!("../../assets/scenarios/fault-leave-view.toml")),
     ("assemble", include_str!("../../assets/scenarios/assemble.toml")),
+    ("grasp-moving-ur", include_str!("../../assets/scenarios/grasp-moving-ur.toml")),
 ];
 
 /// The scenario `cargo run --release` runs.
@@ -440,7 +441,9 @@ pub enum Platform {
 #[serde(deny_unknown_fields, default)]
 pub struct RobotSection {
     pub platform: Platform,
-    /// "builtin" (assets/prbt.urdf) or a path to a URDF with `rig` and `tcp` links.
+    /// "builtin" or "builtin:prbt" (assets/prbt.urdf), "builtin:ur_style" (assets/ur_style, an
+    /// arm drawn from meshes), or a path to a URDF with `rig` and `tcp` links, relative to the
+    /// scenario file's folder.
     pub urdf: String,
     pub acceleration_limit: f64,
     /// Seed configuration for the inverse kinematics of the start pose.
@@ -456,6 +459,13 @@ pub struct RobotSection {
     /// `tcp` links of `urdf` (the built-in description's mount: 0.055 m along +y, 0.06 m along
     /// +z). An arm's tool centre point is its description's `tcp` link.
     pub tcp_offset_m: Option<[f64; 3]>,
+    /// Folders searched for a mesh's `package://NAME/…` (each the package's folder or one
+    /// that holds it), relative to the scenario file's folder, before `ROS_PACKAGE_PATH` and
+    /// the folders above the robot description.
+    pub package_paths: Vec<String>,
+    /// A mesh file that cannot be found leaves its visual out with a warning, instead of an
+    /// error.
+    pub allow_missing_meshes: bool,
     pub joints: JointConfig,
 }
 
@@ -469,6 +479,8 @@ impl Default for RobotSection {
             camera_tilt_deg: 0.0,
             start_q: None,
             tcp_offset_m: None,
+            package_paths: Vec::new(),
+            allow_missing_meshes: false,
             joints: JointConfig::default(),
         }
     }
@@ -680,6 +692,20 @@ impl Scenario {
         Ok(scenario)
     }
 
+    /// `robot.urdf` and `robot.package_paths` relative to `folder` (the scenario file's; the
+    /// working directory for built-ins and overrides).
+    fn place_robot_files(&mut self, folder: Option<&Path>) {
+        let Some(folder) = folder.filter(|f| !f.as_os_str().is_empty()) else { return };
+        let place = |p: &str| match Path::new(p).is_relative() {
+            true => folder.join(p).display().to_string(),
+            false => p.to_string(),
+        };
+        if !self.robot.urdf.starts_with("builtin") {
+            self.robot.urdf = place(&self.robot.urdf);
+        }
+        self.robot.package_paths = self.robot.package_paths.iter().map(|p| place(p)).collect();
+    }
+
     /// Reads `camera.calibration_file` and `calibration.camera_file`, relative to `folder` (the
     /// scenario file's; the working directory for built-ins and overrides).
     fn read_calibration_files(&mut self, folder: Option<&Path>, source_name: &str) -> Result<(), ScenarioError> {
@@ -796,6 +822,7 @@ impl Scenario {
         scenario.check_as_written(&table, source_name)?;
         let mut scenario = scenario;
         scenario.read_calibration_files(folder, source_name)?;
+        scenario.place_robot_files(folder);
         scenario.validate(source_name)?;
         Ok(scenario)
     }
@@ -936,7 +963,17 @@ impl Scenario {
         }
         self.vision.detector.validate().map_err(|(k, v, m)| bad(&format!("vision.detector.{k}"), v, &m))?;
         positive("robot.acceleration_limit", self.robot.acceleration_limit)?;
-        if self.robot.urdf == "builtin"
+        if self.robot.urdf.starts_with("builtin") && !crate::robot::urdf::BUILT_IN.contains(&self.robot.urdf.as_str()) {
+            return Err(bad(
+                "robot.urdf",
+                format!("{:?}", self.robot.urdf),
+                &format!(
+                    "names no built-in description (there are {}); a file's path must not start with \"builtin\"",
+                    crate::robot::urdf::BUILT_IN.join(", ")
+                ),
+            ));
+        }
+        if matches!(self.robot.urdf.as_str(), "builtin" | "builtin:prbt")
             && self.robot.acceleration_limit > crate::robot::PRBT_ACCELERATION_LIMIT * (1.0 + 1e-9)
         {
             return Err(bad(

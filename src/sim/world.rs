@@ -54,10 +54,11 @@ pub fn push_arm(scene: &mut Scene, chain: &Chain, q: &[f64], world_from_base: &I
         }
         let world_from_link = world_from_base * chain.forward_index(q, index);
         for v in visuals {
-            let shape = match v.geometry {
-                Geometry::Box { size } => Shape::Box { size },
-                Geometry::Cylinder { radius, length } => Shape::Cylinder { radius, length },
-                Geometry::Sphere { radius } => Shape::Sphere { radius },
+            let shape = match &v.geometry {
+                &Geometry::Box { size } => Shape::Box { size },
+                &Geometry::Cylinder { radius, length } => Shape::Cylinder { radius, length },
+                &Geometry::Sphere { radius } => Shape::Sphere { radius },
+                Geometry::Mesh { mesh, scale, .. } => Shape::Mesh { mesh: mesh.clone(), scale: *scale },
             };
             scene.objects.push(SceneObject {
                 world_from_object: world_from_link * v.link_from_shape,

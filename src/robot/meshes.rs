@@ -1,0 +1,281 @@
+//! Mesh visuals of a robot description: where a `<mesh filename=…>` lies (`package://`,
+//! `file://`, relative or absolute paths), reading it (STL, OBJ, COLLADA through `mesh-loader`)
+//! within limits, and a cache that reads each file once per process. The only file that sees
+//! `mesh_loader` types.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+use crate::mesh::TriMesh;
+
+/// The largest mesh file read, bytes (a binary STL of this size holds 2.7 million triangles).
+pub const MAX_MESH_FILE_BYTES: u64 = 128 << 20;
+/// The most triangles one robot description's meshes may hold together.
+pub const MAX_TRIANGLES: usize = 4_000_000;
+/// The most vertices one robot description's meshes may hold together.
+pub const MAX_VERTICES: usize = 12_000_000;
+
+/// How a description's meshes are found and read.
+#[derive(Debug, Clone, Default)]
+pub struct MeshOptions {
+    /// Folders searched for `package://NAME/…`, before `ROS_PACKAGE_PATH`: each is either the
+    /// package's own folder (named NAME) or a folder that holds it.
+    pub package_paths: Vec<PathBuf>,
+    /// A mesh file that cannot be found is a warning and the visual is left out, instead of an
+    /// error.
+    pub allow_missing: bool,
+}
+
+/// Where mesh files come from: the disk, or files built into the binary (the built-in
+/// descriptions), by their path relative to the description's folder.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Files<'a> {
+    Disk { urdf_folder: Option<&'a Path> },
+    BuiltIn(&'static [(&'static str, &'static [u8])]),
+}
+
+/// One part of a mesh file: its triangles and the colour its file gives it, if any.
+#[derive(Debug, Clone)]
+pub(crate) struct Part {
+    pub mesh: Arc<TriMesh>,
+    pub rgba: Option<[f32; 4]>,
+}
+
+/// Why a mesh visual could not be read.
+#[derive(Debug)]
+pub(crate) enum MeshProblem {
+    /// The file is not where the filename says (the places tried).
+    Missing(String),
+    /// The file is there but cannot be used.
+    Bad(String),
+}
+
+/// Running totals of one description's meshes, against the limits.
+#[derive(Debug, Default)]
+pub(crate) struct Budget {
+    pub triangles: usize,
+    pub vertices: usize,
+}
+
+/// Where `filename` (as a URDF writes it) lies: a path on disk or a built-in file's name.
+fn locate(filename: &str, files: Files, options: &MeshOptions) -> Result<PathBuf, MeshProblem> {
+    if let Some(rest) = filename.strip_prefix("package://") {
+        let (package, inner) = rest.split_once('/').ok_or_else(|| {
+            MeshProblem::Bad(format!("'{filename}' names no file inside its package (package://NAME/PATH)"))
+        })?;
+        if package.is_empty() || inner.is_empty() {
+            return Err(MeshProblem::Bad(format!("'{filename}' has an empty package name or path")));
+        }
+        return match files {
+            Files::BuiltIn(_) => Ok(PathBuf::from(inner)),
+            Files::Disk { urdf_folder } => locate_package(package, inner, urdf_folder, options),
+        };
+    }
+    let path = filename.strip_prefix("file://").unwrap_or(filename);
+    if path.is_empty() {
+        return Err(MeshProblem::Bad("a mesh with an empty filename".into()));
+    }
+    match files {
+        Files::BuiltIn(_) => Ok(PathBuf::from(path)),
+        Files::Disk { urdf_folder } => {
+            let p = Path::new(path);
+            let p = match urdf_folder {
+                Some(f) if p.is_relative() => f.join(p),
+                _ => p.to_path_buf(),
+            };
+            if p.is_file() {
+                Ok(p)
+            } else {
+                Err(MeshProblem::Missing(format!("{} does not exist", p.display())))
+            }
+        }
+    }
+}
+
+/// `package://PACKAGE/INNER`: the package folder among `robot.package_paths`, then
+/// `ROS_PACKAGE_PATH`'s folders, then the description's own folder and those above it.
+fn locate_package(
+    package: &str,
+    inner: &str,
+    urdf_folder: Option<&Path>,
+    options: &MeshOptions,
+) -> Result<PathBuf, MeshProblem> {
+    let mut roots: Vec<PathBuf> = options.package_paths.clone();
+    if let Some(ros) = std::env::var_os("ROS_PACKAGE_PATH") {
+        roots.extend(std::env::split_paths(&ros).filter(|p| !p.as_os_str().is_empty()));
+    }
+    if let Some(f) = urdf_folder {
+        let f = if f.as_os_str().is_empty() { Path::new(".") } else { f };
+        roots.extend(f.ancestors().map(Path::to_path_buf));
+    }
+    let mut tried = Vec::new();
+    for root in &roots {
+        let candidates = [root.join(package), root.to_path_buf()];
+        for (k, folder) in candidates.iter().enumerate() {
+            // The root itself counts only where it is the package's folder.
+            if k == 1 && root.file_name().and_then(|n| n.to_str()) != Some(package) {
+                continue;
+            }
+            let p = folder.join(inner);
+            if p.is_file() {
+                return Ok(p);
+            }
+            tried.push(p.display().to_string());
+        }
+    }
+    Err(MeshProblem::Missing(format!(
+        "package '{package}' holds no {inner} in any place searched ({}); name the folder that holds \
+         the package with robot.package_paths or ROS_PACKAGE_PATH",
+        if tried.is_empty() { "none".to_string() } else { tried.join(", ") }
+    )))
+}
+
+type Cached = (u64, Option<std::time::SystemTime>, Vec<Part>);
+
+/// Mesh files read so far in this process, by path (built-ins by name): a sweep's trials and
+/// every run in one process share one copy, which the renderer uploads once.
+fn cache() -> &'static Mutex<HashMap<String, Cached>> {
+    static CACHE: OnceLock<Mutex<HashMap<String, Cached>>> = OnceLock::new();
+    CACHE.get_or_init(|| Mutex::new(HashMap::new()))
+}
+
+/// The most files the cache keeps; past it, it starts again empty.
+const CACHE_FILES: usize = 256;
+
+/// Reads the parts of mesh `filename`, counting them against `budget`.
+pub(crate) fn load(
+    filename: &str,
+    files: Files,
+    options: &MeshOptions,
+    budget: &mut Budget,
+) -> Result<Vec<Part>, MeshProblem> {
+    let path = locate(filename, files, options)?;
+    let (key, bytes_len, modified) = match files {
+        Files::BuiltIn(table) => {
+            let name = path.to_string_lossy().replace('\\', "/");
+            let Some((_, bytes)) = table.iter().find(|(n, _)| *n == name) else {
+                return Err(MeshProblem::Missing(format!("no built-in file {name}")));
+            };
+            (format!("builtin:{name}"), bytes.len() as u64, None)
+        }
+        Files::Disk { .. } => {
+            let meta =
+                std::fs::metadata(&path).map_err(|e| MeshProblem::Missing(format!("{}: {e}", path.display())))?;
+            let key = std::fs::canonicalize(&path).unwrap_or(path.clone()).display().to_string();
+            (key, meta.len(), meta.modified().ok())
+        }
+    };
+    if bytes_len > MAX_MESH_FILE_BYTES {
+        return Err(MeshProblem::Bad(format!(
+            "{} is {bytes_len} bytes; a mesh file is at most {MAX_MESH_FILE_BYTES} bytes (decimate it, e.g. \
+             with MeshLab's quadric edge collapse)",
+            path.display()
+        )));
+    }
+    let hit = cache()
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .get(&key)
+        .and_then(|(len, m, parts)| (*len == bytes_len && *m == modified).then(|| parts.clone()));
+    let parts = match hit {
+        Some(parts) => parts,
+        None => {
+            let parts = read(&path, files)?;
+            let mut cache = cache().lock().unwrap_or_else(|e| e.into_inner());
+            if cache.len() >= CACHE_FILES {
+                cache.clear();
+            }
+            cache.insert(key, (bytes_len, modified, parts.clone()));
+            parts
+        }
+    };
+    for p in &parts {
+        budget.triangles += p.mesh.triangles().len();
+        budget.vertices += p.mesh.positions().len();
+    }
+    if budget.triangles > MAX_TRIANGLES || budget.vertices > MAX_VERTICES {
+        return Err(MeshProblem::Bad(format!(
+            "with {} the description's meshes hold {} triangles and {} vertices; at most {MAX_TRIANGLES} \
+             triangles and {MAX_VERTICES} vertices are read (decimate the meshes)",
+            path.display(),
+            budget.triangles,
+            budget.vertices
+        )));
+    }
+    Ok(parts)
+}
+
+fn read(path: &Path, files: Files) -> Result<Vec<Part>, MeshProblem> {
+    let bad = |m: String| MeshProblem::Bad(format!("{}: {m}", path.display()));
+    let loader = mesh_loader::Loader::default();
+    let scene = match files {
+        Files::BuiltIn(table) => {
+            let name = path.to_string_lossy().replace('\\', "/");
+            let bytes = table.iter().find(|(n, _)| *n == name).map(|(_, b)| *b).unwrap_or_default();
+            loader.load_from_slice(bytes, path)
+        }
+        Files::Disk { .. } => {
+            // An OBJ's material library is read beside it, within the same size limit.
+            let reader = |p: &Path| -> std::io::Result<Vec<u8>> {
+                let len = std::fs::metadata(p)?.len();
+                if len > MAX_MESH_FILE_BYTES {
+                    return Err(std::io::Error::new(
+                        std::io::ErrorKind::InvalidData,
+                        format!("{} is {len} bytes, over the {MAX_MESH_FILE_BYTES}-byte limit", p.display()),
+                    ));
+                }
+                std::fs::read(p)
+            };
+            loader.load_with_reader(path, reader)
+        }
+    }
+    .map_err(|e| bad(e.to_string()))?;
+    let mut parts = Vec::new();
+    for (k, m) in scene.meshes.into_iter().enumerate() {
+        if m.faces.is_empty() {
+            continue;
+        }
+        let normals = (!m.normals.is_empty()).then_some(m.normals);
+        let mesh = TriMesh::new(m.vertices, normals, m.faces).map_err(|e| bad(format!("part {k}: {e}")))?;
+        let rgba = scene.materials.get(k).and_then(|mat| mat.color.diffuse);
+        parts.push(Part { mesh: Arc::new(mesh), rgba });
+    }
+    if parts.is_empty() {
+        return Err(bad("the file holds no triangles".into()));
+    }
+    Ok(parts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn package_urls_resolve_against_the_given_folders_then_the_descriptions_ancestors() {
+        let dir = std::env::temp_dir().join(format!("ss-mesh-locate-{}", std::process::id()));
+        let pkg = dir.join("share").join("my_robot");
+        std::fs::create_dir_all(pkg.join("meshes")).unwrap();
+        std::fs::create_dir_all(pkg.join("urdf")).unwrap();
+        std::fs::write(pkg.join("meshes/a.stl"), b"solid a\nendsolid a\n").unwrap();
+        let no = MeshOptions::default();
+        let urdf_folder = pkg.join("urdf");
+        let disk = Files::Disk { urdf_folder: Some(&urdf_folder) };
+        // From the description's folder up: my_robot is an ancestor.
+        assert_eq!(locate("package://my_robot/meshes/a.stl", disk, &no).unwrap(), pkg.join("meshes/a.stl"));
+        // Relative to the description, and file:// absolute.
+        assert_eq!(locate("../meshes/a.stl", disk, &no).unwrap(), urdf_folder.join("../meshes/a.stl"));
+        let abs = format!("file://{}", pkg.join("meshes/a.stl").display());
+        assert_eq!(locate(&abs, disk, &no).unwrap(), pkg.join("meshes/a.stl"));
+        // From elsewhere: found only through package_paths (the folder holding the package).
+        let elsewhere = Files::Disk { urdf_folder: Some(&dir) };
+        let err = locate("package://my_robot/meshes/a.stl", elsewhere, &no).unwrap_err();
+        let MeshProblem::Missing(m) = err else { panic!("{err:?}") };
+        assert!(m.contains("package 'my_robot'") && m.contains("robot.package_paths"), "{m}");
+        let with = MeshOptions { package_paths: vec![dir.join("share")], ..Default::default() };
+        assert_eq!(locate("package://my_robot/meshes/a.stl", elsewhere, &with).unwrap(), pkg.join("meshes/a.stl"));
+        assert!(matches!(locate("package://my_robot", disk, &no), Err(MeshProblem::Bad(_))));
+        assert!(matches!(locate("nothing.stl", disk, &no), Err(MeshProblem::Missing(_))));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
