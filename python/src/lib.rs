@@ -404,6 +404,10 @@ fn run<'py>(
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
     let outputs = jobs::Outputs { frames: frames || hold, video, hold, full_frames };
+    // What the robot description let pass (a mesh left out), as Python warnings.
+    for w in jobs::plan_warnings(&sc) {
+        py.import("warnings")?.call_method1("warn", (w,))?;
+    }
     let result = py.detach(|| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
         jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())

@@ -17,7 +17,7 @@ pub const MAX_TRIANGLES: usize = 4_000_000;
 pub const MAX_VERTICES: usize = 12_000_000;
 
 /// How a description's meshes are found and read.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct MeshOptions {
     /// Folders searched for `package://NAME/…`, before `ROS_PACKAGE_PATH`: each is either the
     /// package's own folder (named NAME) or a folder that holds it.
@@ -25,6 +25,24 @@ pub struct MeshOptions {
     /// A mesh file that cannot be found is a warning and the visual is left out, instead of an
     /// error.
     pub allow_missing: bool,
+    /// The largest mesh file read, bytes ([`MAX_MESH_FILE_BYTES`]).
+    pub max_file_bytes: u64,
+    /// The most triangles and vertices the description's meshes hold together
+    /// ([`MAX_TRIANGLES`], [`MAX_VERTICES`]).
+    pub max_triangles: usize,
+    pub max_vertices: usize,
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        MeshOptions {
+            package_paths: Vec::new(),
+            allow_missing: false,
+            max_file_bytes: MAX_MESH_FILE_BYTES,
+            max_triangles: MAX_TRIANGLES,
+            max_vertices: MAX_VERTICES,
+        }
+    }
 }
 
 /// Where mesh files come from: the disk, or files built into the binary (the built-in
@@ -166,11 +184,12 @@ pub(crate) fn load(
             (key, meta.len(), meta.modified().ok())
         }
     };
-    if bytes_len > MAX_MESH_FILE_BYTES {
+    if bytes_len > options.max_file_bytes {
         return Err(MeshProblem::Bad(format!(
-            "{} is {bytes_len} bytes; a mesh file is at most {MAX_MESH_FILE_BYTES} bytes (decimate it, e.g. \
-             with MeshLab's quadric edge collapse)",
-            path.display()
+            "{} is {bytes_len} bytes; a mesh file is at most {} bytes (decimate it, e.g. with MeshLab's \
+             quadric edge collapse)",
+            path.display(),
+            options.max_file_bytes
         )));
     }
     let hit = cache()
@@ -181,7 +200,7 @@ pub(crate) fn load(
     let parts = match hit {
         Some(parts) => parts,
         None => {
-            let parts = read(&path, files)?;
+            let parts = read(&path, files, options.max_file_bytes)?;
             let mut cache = cache().lock().unwrap_or_else(|e| e.into_inner());
             if cache.len() >= CACHE_FILES {
                 cache.clear();
@@ -194,19 +213,21 @@ pub(crate) fn load(
         budget.triangles += p.mesh.triangles().len();
         budget.vertices += p.mesh.positions().len();
     }
-    if budget.triangles > MAX_TRIANGLES || budget.vertices > MAX_VERTICES {
+    if budget.triangles > options.max_triangles || budget.vertices > options.max_vertices {
         return Err(MeshProblem::Bad(format!(
-            "with {} the description's meshes hold {} triangles and {} vertices; at most {MAX_TRIANGLES} \
-             triangles and {MAX_VERTICES} vertices are read (decimate the meshes)",
+            "with {} the description's meshes hold {} triangles and {} vertices; at most {} triangles and \
+             {} vertices are read (decimate the meshes)",
             path.display(),
             budget.triangles,
-            budget.vertices
+            budget.vertices,
+            options.max_triangles,
+            options.max_vertices
         )));
     }
     Ok(parts)
 }
 
-fn read(path: &Path, files: Files) -> Result<Vec<Part>, MeshProblem> {
+fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, MeshProblem> {
     let bad = |m: String| MeshProblem::Bad(format!("{}: {m}", path.display()));
     let loader = mesh_loader::Loader::default();
     let scene = match files {
@@ -219,10 +240,10 @@ fn read(path: &Path, files: Files) -> Result<Vec<Part>, MeshProblem> {
             // An OBJ's material library is read beside it, within the same size limit.
             let reader = |p: &Path| -> std::io::Result<Vec<u8>> {
                 let len = std::fs::metadata(p)?.len();
-                if len > MAX_MESH_FILE_BYTES {
+                if len > max_file_bytes {
                     return Err(std::io::Error::new(
                         std::io::ErrorKind::InvalidData,
-                        format!("{} is {len} bytes, over the {MAX_MESH_FILE_BYTES}-byte limit", p.display()),
+                        format!("{} is {len} bytes, over the {max_file_bytes}-byte limit", p.display()),
                     ));
                 }
                 std::fs::read(p)

@@ -51,6 +51,12 @@ pub struct Hooks<'a> {
     pub warn: Option<&'a mut dyn FnMut(&str)>,
 }
 
+/// What planning `scenario` lets pass with a warning (a mesh left out under
+/// `robot.allow_missing_meshes`); empty where it cannot be planned (the run says why).
+pub fn plan_warnings(scenario: &Scenario) -> Vec<String> {
+    super::plan::Plan::new(scenario).map(|p| p.warnings).unwrap_or_default()
+}
+
 /// The first unused `out/<stem>-NNN`.
 pub fn numbered_dir(stem: &str) -> Result<PathBuf, JobError> {
     // Scenario and sweep names are checked where they are read; whatever a caller builds, the
@@ -144,6 +150,9 @@ pub fn run_into(
         video: outputs.video.then(|| dir.clone()),
         full_frames: outputs.full_frames,
     };
+    if let Some(w) = warn.as_mut() {
+        plan_warnings(scenario).iter().for_each(|m| w(m));
+    }
     let finished = driver::run(scenario, renderer, options)?;
     let file = log.into_inner().map_err(|e| e.into_error()).and_then(|mut f| f.flush().and(f.sync_all()));
     file.map_err(io("cannot write", &log_tmp))?;

@@ -137,6 +137,7 @@ impl Plan {
             let options = crate::robot::MeshOptions {
                 package_paths: sc.robot.package_paths.iter().map(std::path::PathBuf::from).collect(),
                 allow_missing: sc.robot.allow_missing_meshes,
+                ..Default::default()
             };
             let loaded = match urdf::built_in(&sc.robot.urdf) {
                 Some(built_in) => {

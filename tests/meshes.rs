@@ -1,0 +1,366 @@
+//! Robots drawn from meshes: reading STL, OBJ and COLLADA visuals (paths, colours, limits,
+//! errors), the built-in UR-style arm, and what the renderer makes of meshes (the same pixels as
+//! the simple shapes, occlusion where ray casting the triangles says).
+
+mod common;
+#[path = "../examples/ur_style_meshes.rs"]
+#[allow(dead_code)]
+mod ur_style_meshes;
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use stereo_servo::camera::Intrinsics;
+use stereo_servo::render::depth::RayScene;
+use stereo_servo::render::{Material, PixelFormat, RenderConfig, Scene, SceneObject, Shape};
+use stereo_servo::robot::{urdf, Geometry, MeshOptions};
+use stereo_servo::sim::world::{cube_object, look_at, push_arm};
+
+/// A fresh folder for one test.
+fn folder(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ss-meshes-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A description of one link drawn by `visuals` (URDF elements).
+fn one_link(visuals: &str) -> String {
+    format!("<robot name=\"t\"><material name=\"red\"><color rgba=\"0.8 0.1 0.1 1\"/></material><link name=\"base\">{visuals}</link></robot>")
+}
+
+fn mesh_visual(filename: &str, extra: &str) -> String {
+    format!("<visual><geometry><mesh filename=\"{filename}\" {extra}/></geometry></visual>")
+}
+
+/// Writes a box of `size` in each format into `dir`: box.stl, box.obj, box.dae.
+fn write_boxes(dir: &Path, size: [f64; 3]) {
+    let b = ur_style_meshes::cuboid([0.0; 3], size);
+    ur_style_meshes::write_stl(&dir.join("box.stl"), &b).unwrap();
+    ur_style_meshes::write_obj(&dir.join("box.obj"), &b).unwrap();
+    ur_style_meshes::write_dae(&dir.join("box.dae"), &b, [0.2, 0.6, 0.3, 1.0]).unwrap();
+}
+
+fn load(dir: &Path, urdf_text: &str, options: &MeshOptions) -> Result<urdf::Loaded, String> {
+    let path = dir.join("robot.urdf");
+    std::fs::write(&path, urdf_text).unwrap();
+    urdf::load(&path, 3.49, options).map_err(|e| e.to_string())
+}
+
+#[test]
+fn the_shipped_meshes_are_what_their_generator_writes() {
+    let dir = folder("generated");
+    let triangles = ur_style_meshes::write_all(&dir, ur_style_meshes::SEGMENTS).unwrap();
+    assert!(triangles > 1000, "{triangles}");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ur_style/meshes");
+    let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    names.sort();
+    let mut shipped_names: Vec<_> = std::fs::read_dir(&shipped).unwrap().map(|e| e.unwrap().file_name()).collect();
+    shipped_names.sort();
+    assert_eq!(names, shipped_names);
+    for n in names {
+        assert!(
+            std::fs::read(dir.join(&n)).unwrap() == std::fs::read(shipped.join(&n)).unwrap(),
+            "{n:?} differs from `cargo run --release --example ur_style_meshes`'s"
+        );
+    }
+}
+
+#[test]
+fn the_ur_style_arm_has_ur5_kinematics_and_every_link_drawn_from_its_meshes() {
+    let loaded = urdf::ur_style().unwrap();
+    assert!(loaded.warnings.is_empty());
+    let arm = loaded.chain;
+    assert_eq!(arm.dof(), 6);
+    let a = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0];
+    let d = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823];
+    let h = std::f64::consts::FRAC_PI_2;
+    let alpha = [h, 0.0, 0.0, h, -h, 0.0];
+    let mut rng = common::rng(8);
+    for _ in 0..100 {
+        let q: Vec<f64> = (0..6).map(|_| common::uniform(&mut rng, -3.0, 3.0)).collect();
+        let mut t = Isometry3::identity();
+        for i in 0..6 {
+            t = t
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q[i])
+                * Translation3::new(a[i], 0.0, d[i])
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), alpha[i]);
+        }
+        let fk = arm.forward(&q, "flange").unwrap();
+        assert!((fk.to_homogeneous() - t.to_homogeneous()).abs().max() < 1e-9);
+    }
+    // Each moving link carries a mesh, of the three formats.
+    let mut formats = std::collections::BTreeSet::new();
+    for link in [
+        "base_link",
+        "shoulder_link",
+        "upper_arm_link",
+        "forearm_link",
+        "wrist_1_link",
+        "wrist_2_link",
+        "wrist_3_link",
+        "flange",
+    ] {
+        let meshes: Vec<_> = arm
+            .visuals(link)
+            .unwrap()
+            .iter()
+            .filter_map(|v| match &v.geometry {
+                Geometry::Mesh { mesh, filename, .. } => Some((mesh.clone(), filename.clone())),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(meshes.len(), 1, "{link}");
+        assert!(meshes[0].0.is_closed(), "{link}: a closed surface");
+        formats.insert(meshes[0].1.rsplit('.').next().unwrap().to_string());
+    }
+    assert_eq!(formats.into_iter().collect::<Vec<_>>(), ["dae", "obj", "stl"]);
+    // Loaded once: a second reading shares the first one's meshes.
+    let again = urdf::ur_style().unwrap().chain;
+    let first = |c: &stereo_servo::robot::Chain| match &c.visuals("forearm_link").unwrap()[0].geometry {
+        Geometry::Mesh { mesh, .. } => mesh.id(),
+        _ => unreachable!(),
+    };
+    assert_eq!(first(&arm), first(&again));
+}
+
+#[test]
+fn mesh_files_read_with_their_scale_origin_and_colours() {
+    let dir = folder("read");
+    write_boxes(&dir, [0.1, 0.2, 0.3]);
+    let text = one_link(&format!(
+        "{}{}{}",
+        mesh_visual("box.stl", "scale=\"2 1 0.5\""),
+        // A file's own colour where the description gives none; the description's wins.
+        mesh_visual("box.dae", ""),
+        "<visual><origin xyz=\"0 0 1\"/><geometry><mesh filename=\"box.obj\"/></geometry><material name=\"red\"/></visual>"
+    ));
+    let chain = load(&dir, &text, &MeshOptions::default()).unwrap().chain;
+    let v = chain.visuals("base").unwrap();
+    assert_eq!(v.len(), 3);
+    for (visual, rgba) in v.iter().zip([urdf::DEFAULT_RGBA, [0.2, 0.6, 0.3, 1.0], [0.8, 0.1, 0.1, 1.0]]) {
+        assert_eq!(visual.rgba, rgba);
+        let Geometry::Mesh { mesh, .. } = &visual.geometry else { panic!("a mesh") };
+        let (lo, hi) = mesh.bounds();
+        assert!((hi - lo - Vector3::new(0.1, 0.2, 0.3)).norm() < 1e-6, "{lo} {hi}");
+        assert_eq!(mesh.triangles().len(), 12);
+        assert!(mesh.is_closed());
+    }
+    let Geometry::Mesh { scale, .. } = &v[0].geometry else { unreachable!() };
+    assert_eq!(*scale, Vector3::new(2.0, 1.0, 0.5));
+    assert_eq!(v[2].link_from_shape.translation.vector, Vector3::new(0.0, 0.0, 1.0));
+}
+
+#[test]
+fn a_missing_mesh_is_an_error_that_names_it_or_a_warning_when_allowed() {
+    let dir = folder("missing");
+    let text = one_link(&mesh_visual("package://nowhere/meshes/gone.stl", ""));
+    let err = load(&dir, &text, &MeshOptions::default()).unwrap_err();
+    for part in
+        ["robot.urdf", "link 'base'", "package 'nowhere'", "meshes/gone.stl", "allow_missing_meshes", "package_paths"]
+    {
+        assert!(err.contains(part), "{part:?} not in: {err}");
+    }
+    let relative = load(&dir, &one_link(&mesh_visual("gone.obj", "")), &MeshOptions::default()).unwrap_err();
+    assert!(relative.contains(&dir.join("gone.obj").display().to_string()), "{relative}");
+    let allowed = MeshOptions { allow_missing: true, ..Default::default() };
+    let loaded = load(&dir, &text, &allowed).unwrap();
+    assert!(loaded.chain.visuals("base").unwrap().is_empty());
+    assert_eq!(loaded.warnings.len(), 1);
+    assert!(loaded.warnings[0].contains("gone.stl") && loaded.warnings[0].contains("'base'"), "{:?}", loaded.warnings);
+}
+
+#[test]
+fn bad_and_oversized_meshes_are_refused_with_what_to_do() {
+    let dir = folder("bad");
+    write_boxes(&dir, [0.1, 0.1, 0.1]);
+    std::fs::write(dir.join("junk.stl"), b"solid x\nfacet normal oops\n").unwrap();
+    let junk = load(&dir, &one_link(&mesh_visual("junk.stl", "")), &MeshOptions::default()).unwrap_err();
+    assert!(junk.contains("junk.stl") && junk.contains("link 'base'"), "{junk}");
+    let mirrored = load(&dir, &one_link(&mesh_visual("box.stl", "scale=\"-1 1 1\"")), &MeshOptions::default());
+    assert!(mirrored.unwrap_err().contains("positive"));
+    // Limits on the file's size and on what the description's meshes hold together.
+    let two = one_link(&format!("{}{}", mesh_visual("box.stl", ""), mesh_visual("box.obj", "")));
+    let few = MeshOptions { max_triangles: 20, ..Default::default() };
+    let err = load(&dir, &two, &few).unwrap_err();
+    assert!(err.contains("24 triangles") && err.contains("at most 20") && err.contains("decimate"), "{err}");
+    let small = MeshOptions { max_file_bytes: 100, ..Default::default() };
+    let err = load(&dir, &two, &small).unwrap_err();
+    assert!(err.contains("684 bytes") && err.contains("at most 100 bytes"), "{err}");
+    assert!(load(&dir, &two, &MeshOptions::default()).is_ok());
+}
+
+#[test]
+fn package_paths_of_a_scenario_are_relative_to_its_folder() {
+    // A free rig whose description lies away from its package: found only through the
+    // scenario's robot.package_paths.
+    let dir = folder("packages");
+    let meshes = dir.join("share/my_rig/meshes");
+    std::fs::create_dir_all(&meshes).unwrap();
+    write_boxes(&meshes, [0.14, 0.03, 0.03]);
+    std::fs::create_dir_all(dir.join("robots")).unwrap();
+    std::fs::write(
+        dir.join("robots/rig.urdf"),
+        "<robot name=\"rig\"><link name=\"rig\"><visual><geometry><mesh filename=\"package://my_rig/meshes/box.dae\"/>\
+         </geometry></visual></link><link name=\"tcp\"/><joint name=\"t\" type=\"fixed\"><parent link=\"rig\"/>\
+         <child link=\"tcp\"/><origin xyz=\"0 0 0.06\"/></joint></robot>",
+    )
+    .unwrap();
+    let scenario = dir.join("scenarios/free.toml");
+    std::fs::create_dir_all(scenario.parent().unwrap()).unwrap();
+    let write = |paths: &str| {
+        std::fs::write(
+            &scenario,
+            format!("[robot]\nplatform = \"free\"\nurdf = \"../robots/rig.urdf\"\npackage_paths = [{paths}]\n[task]\nkind = \"track\"\n"),
+        )
+        .unwrap();
+        stereo_servo::sim::scenario::Scenario::load(scenario.to_str().unwrap(), &[]).unwrap()
+    };
+    let sc = write("\"../share\"");
+    assert_eq!(Path::new(&sc.robot.urdf), dir.join("scenarios/../robots/rig.urdf"));
+    let plan = stereo_servo::sim::plan::Plan::new(&sc).unwrap();
+    // The centred mount: the tool 0.06 m straight ahead of the rig's origin.
+    assert!((plan.rig_from_tcp.translation.vector - Vector3::new(0.0, 0.0, 0.06)).norm() < 1e-12);
+    let err = stereo_servo::sim::plan::Plan::new(&write("")).unwrap_err().to_string();
+    assert!(err.contains("package 'my_rig'") && err.contains("box.dae"), "{err}");
+}
+
+/// Pixels where `a` and `b` differ that are not edge pixels of `a` (a 3×3 neighbourhood that
+/// is not all one value), and all that differ.
+fn differences_off_edges(a: &[u8], b: &[u8], width: usize) -> (usize, usize) {
+    let height = a.len() / width;
+    let (mut off_edge, mut all) = (0, 0);
+    for j in 0..height {
+        for i in 0..width {
+            let k = j * width + i;
+            if a[k] == b[k] {
+                continue;
+            }
+            all += 1;
+            let flat = (j.saturating_sub(1)..(j + 2).min(height))
+                .all(|y| (i.saturating_sub(1)..(i + 2).min(width)).all(|x| a[y * width + x] == a[k]));
+            if flat {
+                off_edge += 1;
+            }
+        }
+    }
+    (off_edge, all)
+}
+
+#[test]
+fn a_mesh_box_renders_the_pixels_of_the_simple_box() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let dir = folder("render-box");
+    let size = [0.12, 0.07, 0.05];
+    write_boxes(&dir, size);
+    // A unit box scaled by the description, too.
+    ur_style_meshes::write_stl(&dir.join("unit.stl"), &ur_style_meshes::cuboid([0.0; 3], [1.0; 3])).unwrap();
+    let cam = Intrinsics::default();
+    let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let pose =
+        Isometry3::from_parts(Translation3::new(0.45, 0.02, 0.06), UnitQuaternion::from_euler_angles(0.3, -0.2, 0.7));
+    let object =
+        |shape| SceneObject { world_from_object: pose, shape, rgba: [0.8, 0.5, 0.3, 1.0], material: Material::Plain };
+    let eye = look_at(&Point3::new(0.2, -0.25, 0.45), &Point3::new(0.45, 0.02, 0.06), &Vector3::z());
+    let draw = |r: &mut stereo_servo::render::Renderer, shape| {
+        let mut s = common::views::scene(&common::views::world_from_cube(0.3));
+        s.objects.push(object(shape));
+        r.render(&s, &[(view, eye)]).unwrap();
+        r.pixels(view).to_vec()
+    };
+    let simple = draw(&mut r, Shape::Box { size: Vector3::from(size) });
+    let mut none = common::views::scene(&common::views::world_from_cube(0.3));
+    r.render(&none, &[(view, eye)]).unwrap();
+    let box_pixels = simple.iter().zip(r.pixels(view)).filter(|(a, b)| a != b).count();
+    assert!(box_pixels > 5000, "the box covers {box_pixels} pixels");
+    none.objects.clear();
+    for (file, scale) in [("box.stl", [1.0; 3]), ("box.obj", [1.0; 3]), ("box.dae", [1.0; 3]), ("unit.stl", size)] {
+        let text = one_link(&mesh_visual(file, &format!("scale=\"{} {} {}\"", scale[0], scale[1], scale[2])));
+        let chain = load(&dir, &text, &MeshOptions::default()).unwrap().chain;
+        let Geometry::Mesh { mesh, scale, .. } = chain.visuals("base").unwrap()[0].geometry.clone() else { panic!() };
+        let drawn = draw(&mut r, Shape::Mesh { mesh, scale });
+        let (off_edge, all) = differences_off_edges(&simple, &drawn, cam.width as usize);
+        assert_eq!(off_edge, 0, "{file}: {off_edge} pixels differ away from the edges");
+        assert!(all * 200 <= box_pixels, "{file}: {all} edge pixels of {box_pixels} differ");
+    }
+}
+
+#[test]
+fn an_arm_drawn_from_meshes_hides_the_cube_where_its_triangles_do() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let arm = urdf::ur_style().unwrap().chain;
+    let q = [0.3, -2.04, -1.05, 1.52, -1.57, -1.6];
+    // The camera looks across the forearm at a cube behind it, off the tube's centre line so
+    // that the cube shows on both sides of it.
+    let forearm = arm.forward(&q, "forearm_link").unwrap();
+    let mid = forearm * Point3::new(-0.2, 0.0, 0.016);
+    let across = forearm.rotation * Vector3::y();
+    let eye = mid - 0.6 * across;
+    let cube_at = mid + 0.15 * across + forearm.rotation * Vector3::new(0.0, 0.0, 0.05);
+    let camera = look_at(&eye, &cube_at, &Vector3::z());
+    let cube =
+        Isometry3::from_parts(Translation3::from(cube_at.coords), UnitQuaternion::from_euler_angles(0.2, 0.1, 0.4));
+    let mut arm_only = Scene::default();
+    push_arm(&mut arm_only, &arm, &q, &Isometry3::identity());
+    let mut cube_only = Scene::default();
+    cube_only.objects.push(cube_object(cube, 0.1));
+    let mut both = arm_only.clone();
+    both.objects.push(cube_object(cube, 0.1));
+
+    let cam = Intrinsics::default();
+    let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let mut draw = |s: &Scene| {
+        r.render(s, &[(view, camera)]).unwrap();
+        r.pixels(view).to_vec()
+    };
+    let (a, c, ac) = (draw(&arm_only), draw(&cube_only), draw(&both));
+    let depth_arm = RayScene::new(&arm_only).depth_image(&cam, &camera);
+    let depth_cube = RayScene::new(&cube_only).depth_image(&cam, &camera);
+    // Per pixel, what the ray meets first: 0 nothing, 1 the arm, 2 the cube.
+    let first: Vec<u8> = depth_arm
+        .iter()
+        .zip(&depth_cube)
+        .map(|(&da, &dc)| match (da > 0.0, dc > 0.0) {
+            (false, false) => 0,
+            (true, false) => 1,
+            (false, true) => 2,
+            (true, true) if (da - dc).abs() < 1e-3 => 3,
+            (true, true) => {
+                if da < dc {
+                    1
+                } else {
+                    2
+                }
+            }
+        })
+        .collect();
+    let w = cam.width as usize;
+    let (mut hidden, mut shown, mut wrong) = (0, 0, Vec::new());
+    for j in 1..cam.height as usize - 1 {
+        for i in 1..w - 1 {
+            let k = j * w + i;
+            // Away from every edge of what the rays meet.
+            if !(j - 1..j + 2).all(|y| (i - 1..i + 2).all(|x| first[y * w + x] == first[k])) {
+                continue;
+            }
+            let cube_behind = depth_cube[k] > 0.0;
+            match first[k] {
+                1 if cube_behind => {
+                    hidden += 1;
+                    if ac[k] != a[k] {
+                        wrong.push((i, j, "the cube shows through the arm"));
+                    }
+                }
+                2 => {
+                    shown += 1;
+                    if ac[k] != c[k] {
+                        wrong.push((i, j, "the arm covers the cube where it is behind it"));
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    assert!(hidden > 2000 && shown > 2000, "the view must show both: {hidden} pixels hidden, {shown} shown");
+    assert!(wrong.is_empty(), "{} pixels wrong, e.g. {:?}", wrong.len(), &wrong[..wrong.len().min(5)]);
+}
