@@ -1,13 +1,20 @@
 //! One stereo pair, render plus read back, at 640 × 480 and 1280 × 960, gray, 1 and 4 samples;
 //! and the same pipelined (frame k+1 submitted before frame k is read); and the ground-truth
 //! depth of the pair, ray cast on the CPU (datasets). The view is the simulator's: the table
-//! filling it, the cube, the arm.
+//! filling it, the cube, the arm. Then the arm drawn from meshes: the UR-style arm with its
+//! shipped meshes (1 612 triangles) and with the same meshes tessellated to about 100 000
+//! triangles, against the PRBT's simple shapes in the same run, from the eyes and from the
+//! overview camera that sees the whole arm.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use stereo_servo::camera::{Intrinsics, PixelRect};
 use stereo_servo::render::{self, Material, PixelFormat, RenderConfig, Renderer, Scene};
-use stereo_servo::robot::urdf;
+use stereo_servo::robot::{urdf, MeshOptions};
 use stereo_servo::sim::world::{cube_object, face_corners, look_at, push_arm, table_object, Table};
+
+#[path = "../examples/ur_style_meshes.rs"]
+#[allow(dead_code)]
+mod ur_style_meshes;
 
 /// A realistic eye-in-hand view: the rig 0.3 m above the cube, the table filling the image.
 fn scene() -> (Scene, Isometry3<f64>) {
@@ -107,7 +114,7 @@ fn bench(c: &mut Criterion) {
     // SPEC §3's naive trial drew a lit cube alone: the same view with only the cube (drawn
     // with analytic coverage) on the background.
     let mut cube_only = Scene::default();
-    cube_only.objects.extend(scene.objects.iter().filter(|o| o.material == Material::TargetCube).copied());
+    cube_only.objects.extend(scene.objects.iter().filter(|o| o.material == Material::TargetCube).cloned());
     let cam =
         Intrinsics { width: 640, height: 480, fx: 600.0, fy: 600.0, cx: 319.5, cy: 239.5, ..Intrinsics::default() };
     let [l, rr] = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
@@ -123,5 +130,64 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+/// The view of [`scene`] with the UR-style arm read from `urdf_path` reaching the same rig pose.
+fn mesh_arm_scene(urdf_path: Option<&std::path::Path>) -> (Scene, Isometry3<f64>, usize) {
+    let arm = match urdf_path {
+        Some(p) => urdf::load(p, 3.49, &MeshOptions::default()).expect("the dense arm").chain,
+        None => urdf::ur_style().expect("the built-in arm").chain,
+    };
+    let (mut s, world_from_rig) = scene();
+    s.objects.retain(|o| o.material != Material::Plain);
+    let q = arm.inverse_kinematics("rig", &world_from_rig, &[0.3, -2.0, -1.05, 1.5, -1.57, -1.6]).unwrap();
+    push_arm(&mut s, &arm, &q, &Isometry3::identity());
+    let triangles = s
+        .objects
+        .iter()
+        .map(|o| match &o.shape {
+            render::Shape::Mesh { mesh, .. } => mesh.triangles().len(),
+            _ => 0,
+        })
+        .sum();
+    (s, world_from_rig, triangles)
+}
+
+fn mesh_bench(c: &mut Criterion) {
+    let gpu = render::open(&render::AdapterChoice::from_env()).expect("an adapter");
+    let mut r = Renderer::new(gpu);
+    // The dense arm: the shipped meshes' generator at 2 500 segments a circle, beside a copy
+    // of the description (its package:// names found through the folder above it).
+    let dir = std::env::temp_dir().join(format!("ss-bench-dense-{}", std::process::id())).join("ur_style");
+    ur_style_meshes::write_all(&dir.join("meshes"), 2500).expect("writes the dense meshes");
+    std::fs::write(dir.join("ur_style.urdf"), stereo_servo::robot::UR_STYLE_URDF).unwrap();
+    let cam = Intrinsics::default();
+    let [l, rr] = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let overview = r.add_view(RenderConfig::new(cam, PixelFormat::Rgba, 1)).unwrap();
+    let from_above = look_at(&Point3::new(1.2, -1.1, 0.9), &Point3::new(0.25, 0.0, 0.3), &Vector3::z());
+    let mut group = c.benchmark_group("mesh arm");
+    let (prbt, rig) = scene();
+    let cases = [
+        ("PRBT, simple shapes".to_string(), prbt, rig),
+        {
+            let (s, rig, n) = mesh_arm_scene(None);
+            (format!("UR-style, {n} triangles"), s, rig)
+        },
+        {
+            let (s, rig, n) = mesh_arm_scene(Some(&dir.join("ur_style.urdf")));
+            (format!("UR-style, {n} triangles"), s, rig)
+        },
+    ];
+    for (name, s, rig) in &cases {
+        let off = |x: f64| rig * Isometry3::translation(x, 0.0, 0.0);
+        let views = [(l, off(-0.05)), (rr, off(0.05))];
+        group
+            .bench_function(BenchmarkId::new("stereo pair 640x480", name), |b| b.iter(|| r.render(s, &views).unwrap()));
+        group.bench_function(BenchmarkId::new("overview 640x480 RGBA", name), |b| {
+            b.iter(|| r.render(s, &[(overview, from_above)]).unwrap())
+        });
+    }
+    group.finish();
+    let _ = std::fs::remove_dir_all(dir.parent().unwrap());
+}
+
+criterion_group!(benches, bench, mesh_bench);
 criterion_main!(benches);

@@ -364,3 +364,32 @@ fn an_arm_drawn_from_meshes_hides_the_cube_where_its_triangles_do() {
     assert!(hidden > 2000 && shown > 2000, "the view must show both: {hidden} pixels hidden, {shown} shown");
     assert!(wrong.is_empty(), "{} pixels wrong, e.g. {:?}", wrong.len(), &wrong[..wrong.len().min(5)]);
 }
+
+/// The paper's task on the second robot: the same cube, start offset, gripper and rig; the
+/// UR-style arm's joints may turn twice as fast as the PRBT's (π against π/2 rad/s), so it is
+/// never held back by a joint limit where the PRBT is, and converges no later.
+#[test]
+fn grasp_moving_on_the_mesh_arm_grasps_with_the_prbts_metrics() {
+    use stereo_servo::sim::driver::{self, RunOptions};
+    use stereo_servo::sim::scenario::Scenario;
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let mut run = |name: &str| {
+        let sc = Scenario::load(name, &[]).unwrap();
+        driver::run(&sc, Some(&mut r), RunOptions::default()).unwrap().summary
+    };
+    let (prbt, ur) = (run("grasp-moving"), run("grasp-moving-ur"));
+    for s in [&prbt, &ur] {
+        assert!(s.result.grasped, "{}: {:?}", s.scenario, s.events.iter().map(|e| &e.what).collect::<Vec<_>>());
+        assert!(s.result.grasp_position_error_mm.unwrap() < 1.0 && s.result.grasp_orientation_error_deg.unwrap() < 0.5);
+        assert!(s.vision_rms_error_px.unwrap() < 0.05, "{}: the arm never disturbs the vision", s.scenario);
+        assert_eq!(s.detection_rate, Some(1.0));
+    }
+    let (p, u) = (prbt.path_length_m.unwrap(), ur.path_length_m.unwrap());
+    assert!((u / p - 1.0).abs() < 0.05, "path lengths {p:.4} and {u:.4} m");
+    let (p, u) = (prbt.rms_tracking_error_px.unwrap(), ur.rms_tracking_error_px.unwrap());
+    assert!((u - p).abs() < 0.02, "RMS tracking errors {p:.4} and {u:.4} px");
+    let (p, u) = (prbt.result.grasp_time_s.unwrap(), ur.result.grasp_time_s.unwrap());
+    assert!((u - p).abs() <= 0.3, "grasped at {p} and {u} s");
+    assert!(ur.convergence_time_s.unwrap() <= prbt.convergence_time_s.unwrap() + 0.1);
+    assert!(prbt.max_joint_velocity_deg_s.unwrap() <= 90.0 + 1e-6 && ur.max_joint_velocity_deg_s.unwrap() <= 180.0);
+}

@@ -126,6 +126,9 @@ struct ViewFrame {
     cover: Option<u32>,
     /// The clear colour this view wants (the background, or the table's light squares).
     clear: [f64; 3],
+    /// The mesh draws of the frame that can show in this view: (entry of `mesh_store`, its
+    /// instances), those wholly outside the view's frustum left out.
+    meshes: Vec<(usize, std::ops::Range<u32>)>,
 }
 
 struct View {
@@ -228,8 +231,10 @@ pub struct Renderer {
     /// and where each lies in the list by its id.
     mesh_store: Vec<(Arc<TriMesh>, GpuMesh)>,
     mesh_index: HashMap<u64, usize>,
-    /// This frame's mesh draws: (entry of `mesh_store`, its instances).
+    /// This frame's mesh draws: (entry of `mesh_store`, its instances), and the first
+    /// instance's place in the buffer (`bounds` holds 8 corners per instance from there).
     mesh_draws: Vec<(usize, std::ops::Range<u32>)>,
+    frame_base: u32,
     instances: wgpu::Buffer,
     instance_capacity: usize,
     instance_data: Vec<Instance>,
@@ -408,6 +413,7 @@ impl Renderer {
             mesh_store: Vec::new(),
             mesh_index: HashMap::new(),
             mesh_draws: Vec::new(),
+            frame_base: 0,
             instances,
             instance_capacity,
             instance_data: Vec::with_capacity(instance_capacity),
@@ -899,6 +905,7 @@ impl Renderer {
             self.instance_base = 0;
         }
         let base = self.instance_base as u32;
+        self.frame_base = base;
         for r in self.ranges.iter_mut().chain(self.mesh_draws.iter_mut().map(|(_, r)| r)) {
             *r = r.start + base..r.end + base;
         }
@@ -987,6 +994,30 @@ impl Renderer {
                     frame.draws.push((t.gpu.depth[0], i as u32, start..middle, middle..vertices.len() as u32));
                 }
                 None => frame.overlay_ok = false,
+            }
+        }
+        // Meshes wholly outside the view's frustum (all eight corners of the bounding box
+        // beyond one of its planes) draw nothing: left out, they cost no vertex work.
+        frame.meshes.clear();
+        for (entry, instances) in &self.mesh_draws {
+            for k in instances.clone() {
+                let local = (k - self.frame_base) as usize;
+                let corners = &self.bounds[8 * local..8 * local + 8];
+                let clipped: [nalgebra::Vector4<f64>; 8] = std::array::from_fn(|i| clip * corners[i].to_homogeneous());
+                let beyond = |f: &dyn Fn(&nalgebra::Vector4<f64>) -> bool| clipped.iter().all(f);
+                let outside = beyond(&|c| c.x < -c.w)
+                    || beyond(&|c| c.x > c.w)
+                    || beyond(&|c| c.y < -c.w)
+                    || beyond(&|c| c.y > c.w)
+                    || beyond(&|c| c.z < 0.0)
+                    || beyond(&|c| c.z > c.w);
+                if outside {
+                    continue;
+                }
+                match frame.meshes.last_mut() {
+                    Some((e, range)) if *e == *entry && range.end == k => range.end = k + 1,
+                    _ => frame.meshes.push((*entry, k..k + 1)),
+                }
             }
         }
         // Far to near: a target's rim blends over the targets behind it, drawn before.
@@ -1342,7 +1373,7 @@ impl Renderer {
             pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
         }
         let mut culling = true;
-        for (entry, instances) in &self.mesh_draws {
+        for (entry, instances) in &frame.meshes {
             let (source, mesh) = &self.mesh_store[*entry];
             if source.is_closed() != culling {
                 culling = source.is_closed();
