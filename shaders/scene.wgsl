@@ -59,6 +59,10 @@ fn target_albedo(n: vec3<f32>) -> vec3<f32> {
 
 @vertex
 fn vs_main(in: VertexIn) -> VertexOut {
+    return transform(in);
+}
+
+fn transform(in: VertexIn) -> VertexOut {
     let model = mat4x4<f32>(in.m0, in.m1, in.m2, in.m3);
     let world = model * vec4<f32>(in.position, 1.0);
     let s = in.scale_material.xyz;
@@ -112,6 +116,42 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
 fn fs_gray(in: VertexOut) -> @location(0) vec4<f32> {
     let c = shade(in);
     let y = dot(c, vec3<f32>(0.299, 0.587, 0.114));
+    return vec4<f32>(y, y, y, 1.0);
+}
+
+// Textured meshes: the lit colour times the texture (Rgba8Unorm, its rows top to bottom; the
+// mesh's v runs up from the image's bottom row), sampled bilinearly, repeating.
+@group(1) @binding(0) var texture_image: texture_2d<f32>;
+@group(1) @binding(1) var texture_sampler: sampler;
+
+struct TexturedOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) color: vec3<f32>,
+    @location(1) tex: vec2<f32>,
+};
+
+@vertex
+fn vs_textured(in: VertexIn, @location(8) tex: vec2<f32>) -> TexturedOut {
+    let base = transform(in);
+    var out: TexturedOut;
+    out.clip = base.clip;
+    out.color = base.color;
+    out.tex = vec2<f32>(tex.x, 1.0 - tex.y);
+    return out;
+}
+
+fn shade_textured(in: TexturedOut) -> vec3<f32> {
+    return in.color * textureSample(texture_image, texture_sampler, in.tex).rgb;
+}
+
+@fragment
+fn fs_textured(in: TexturedOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(shade_textured(in), 1.0);
+}
+
+@fragment
+fn fs_textured_gray(in: TexturedOut) -> @location(0) vec4<f32> {
+    let y = dot(shade_textured(in), vec3<f32>(0.299, 0.587, 0.114));
     return vec4<f32>(y, y, y, 1.0);
 }
 

@@ -22,6 +22,50 @@ pub enum MeshError {
     IndexOutOfRange { triangle: usize, index: u32, vertices: usize },
     #[error("vertex {0} has a coordinate that is not a finite number")]
     NotFinite(usize),
+    #[error("{got} texture coordinates for {vertices} vertices")]
+    TexCoordCount { got: usize, vertices: usize },
+    #[error("a {width}×{height} texture needs {expected} bytes of RGBA, got {got}")]
+    TextureSize { width: u32, height: u32, expected: usize, got: usize },
+}
+
+/// An RGBA8 image (rows top to bottom, sRGB as stored) that a mesh's texture coordinates
+/// index: u across, v up from the image's bottom row (the convention of OBJ and COLLADA).
+#[derive(Debug)]
+pub struct Texture {
+    id: u64,
+    width: u32,
+    height: u32,
+    rgba: Vec<u8>,
+}
+
+impl Texture {
+    pub fn new(width: u32, height: u32, rgba: Vec<u8>) -> Result<Texture, MeshError> {
+        let expected = 4 * width as usize * height as usize;
+        if width == 0 || height == 0 || rgba.len() != expected {
+            return Err(MeshError::TextureSize { width, height, expected, got: rgba.len() });
+        }
+        Ok(Texture { id: NEXT_ID.fetch_add(1, Ordering::Relaxed), width, height, rgba })
+    }
+
+    /// Unique for the life of the process (shared with the meshes' ids).
+    pub fn id(&self) -> u64 {
+        self.id
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    pub fn rgba(&self) -> &[u8] {
+        &self.rgba
+    }
+}
+
+/// Textures are equal when they are the same texture (the same [`Texture::id`]).
+impl PartialEq for Texture {
+    fn eq(&self, other: &Self) -> bool {
+        self.id == other.id
+    }
 }
 
 /// A triangle mesh in its own frame (metres), triangles counter-clockwise seen from outside.
@@ -30,6 +74,8 @@ pub struct TriMesh {
     id: u64,
     positions: Vec<[f32; 3]>,
     normals: Vec<[f32; 3]>,
+    /// Texture coordinates, one per position, or none.
+    uvs: Vec<[f32; 2]>,
     triangles: Vec<[u32; 3]>,
     lower: [f32; 3],
     upper: [f32; 3],
@@ -56,6 +102,20 @@ impl TriMesh {
         normals: Option<Vec<[f32; 3]>>,
         triangles: Vec<[u32; 3]>,
     ) -> Result<TriMesh, MeshError> {
+        TriMesh::textured(positions, normals, None, triangles)
+    }
+
+    /// [`TriMesh::new`] with texture coordinates, one per position (u, v: see [`Texture`]).
+    pub fn textured(
+        positions: Vec<[f32; 3]>,
+        normals: Option<Vec<[f32; 3]>>,
+        uvs: Option<Vec<[f32; 2]>>,
+        triangles: Vec<[u32; 3]>,
+    ) -> Result<TriMesh, MeshError> {
+        let uvs = uvs.unwrap_or_default();
+        if !uvs.is_empty() && uvs.len() != positions.len() {
+            return Err(MeshError::TexCoordCount { got: uvs.len(), vertices: positions.len() });
+        }
         if let Some(i) = positions.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
             return Err(MeshError::NotFinite(i));
         }
@@ -74,23 +134,27 @@ impl TriMesh {
             n.len() == positions.len()
                 && n.iter().all(|v| v.iter().all(|c| c.is_finite()) && Vector3::from(*v).norm() > 1e-12)
         };
-        let (positions, normals, triangles) = match normals {
+        let (positions, normals, uvs, triangles) = match normals {
             Some(n) if usable(&n) => {
                 let n = n.iter().map(|v| Vector3::from(*v).normalize().into()).collect();
-                (positions, n, triangles)
+                (positions, n, uvs, triangles)
             }
             _ => {
                 let mut flat_positions = Vec::with_capacity(3 * triangles.len());
                 let mut flat_normals = Vec::with_capacity(3 * triangles.len());
+                let mut flat_uvs = Vec::with_capacity(if uvs.is_empty() { 0 } else { 3 * triangles.len() });
                 for t in &triangles {
                     let n: [f32; 3] = face_normal(t).normalize().cast::<f32>().into();
                     for &i in t {
                         flat_positions.push(positions[i as usize]);
                         flat_normals.push(n);
+                        if !uvs.is_empty() {
+                            flat_uvs.push(uvs[i as usize]);
+                        }
                     }
                 }
                 let flat = (0..triangles.len() as u32).map(|k| [3 * k, 3 * k + 1, 3 * k + 2]).collect();
-                (flat_positions, flat_normals, flat)
+                (flat_positions, flat_normals, flat_uvs, flat)
             }
         };
         let mut lower = [f32::INFINITY; 3];
@@ -109,6 +173,7 @@ impl TriMesh {
             id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
             positions,
             normals,
+            uvs,
             triangles,
             lower,
             upper,
@@ -159,6 +224,11 @@ impl TriMesh {
     /// Unit normals, one per position.
     pub fn normals(&self) -> &[[f32; 3]] {
         &self.normals
+    }
+
+    /// Texture coordinates, one per position; empty when the mesh has none.
+    pub fn uvs(&self) -> &[[f32; 2]] {
+        &self.uvs
     }
 
     pub fn triangles(&self) -> &[[u32; 3]] {

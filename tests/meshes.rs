@@ -278,7 +278,7 @@ fn a_mesh_box_renders_the_pixels_of_the_simple_box() {
         let text = one_link(&mesh_visual(file, &format!("scale=\"{} {} {}\"", scale[0], scale[1], scale[2])));
         let chain = load(&dir, &text, &MeshOptions::default()).unwrap().chain;
         let Geometry::Mesh { mesh, scale, .. } = chain.visuals("base").unwrap()[0].geometry.clone() else { panic!() };
-        let drawn = draw(&mut r, Shape::Mesh { mesh, scale });
+        let drawn = draw(&mut r, Shape::Mesh { mesh, scale, texture: None });
         let (off_edge, all) = differences_off_edges(&simple, &drawn, cam.width as usize);
         assert_eq!(off_edge, 0, "{file}: {off_edge} pixels differ away from the edges");
         assert!(all * 200 <= box_pixels, "{file}: {all} edge pixels of {box_pixels} differ");
@@ -392,4 +392,79 @@ fn grasp_moving_on_the_mesh_arm_grasps_with_the_prbts_metrics() {
     assert!((u - p).abs() <= 0.3, "grasped at {p} and {u} s");
     assert!(ur.convergence_time_s.unwrap() <= prbt.convergence_time_s.unwrap() + 0.1);
     assert!(prbt.max_joint_velocity_deg_s.unwrap() <= 90.0 + 1e-6 && ur.max_joint_velocity_deg_s.unwrap() <= 180.0);
+}
+
+/// A quad of 0.2 m in z = 0 whose texture coordinates run 0 to 1 across it (OBJ with `vt`),
+/// with `mtl` as its material library line, and a 64 × 64 texture: the left half dark (30), the
+/// right bright (230), the top 16 rows (v near 1, the quad's +y edge) grey (130).
+fn write_textured_quad(dir: &Path, mtl: &str) {
+    let obj = format!(
+        "{mtl}v -0.1 -0.1 0\nv 0.1 -0.1 0\nv 0.1 0.1 0\nv -0.1 0.1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\n\
+         f 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/4/1\n"
+    );
+    std::fs::write(dir.join("quad.obj"), obj).unwrap();
+    std::fs::write(dir.join("quad.mtl"), "newmtl paint\nKd 1 1 1\nmap_Kd texture.png\n").unwrap();
+    let image = image::RgbaImage::from_fn(64, 64, |x, y| {
+        let v = if y < 16 {
+            130
+        } else if x < 32 {
+            30
+        } else {
+            230
+        };
+        image::Rgba([v, v, v, 255])
+    });
+    image.save(dir.join("texture.png")).unwrap();
+}
+
+#[test]
+fn textures_of_mesh_files_and_of_descriptions_are_drawn_where_their_coordinates_say() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let dir = folder("textures");
+    let cam = Intrinsics::default();
+    let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let at = Isometry3::translation(0.45, 0.0, 0.05);
+    let eye = look_at(&Point3::new(0.45, -0.02, 0.55), &Point3::new(0.45, 0.0, 0.05), &Vector3::y());
+    // The quad faces the light at n·l = 1/|(0.3, -0.4, 1)|: lit by ambient 0.45 and the rest.
+    let light = 0.45 + 0.55 / (0.3f64 * 0.3 + 0.4 * 0.4 + 1.0).sqrt();
+    let expect = |p: [f64; 2], texel: f64| {
+        let px = cam.project(&(eye.inverse() * at * Point3::new(p[0], p[1], 0.0))).unwrap();
+        (px, light * texel)
+    };
+    let probes = [expect([-0.05, -0.05], 30.0), expect([0.05, -0.05], 230.0), expect([0.0, 0.085], 130.0)];
+    for (case, mtl, material) in [
+        ("the file's texture", "mtllib quad.mtl\nusemtl paint\n", ""),
+        ("the description's texture", "", "<material name=\"t\"><texture filename=\"texture.png\"/></material>"),
+    ] {
+        write_textured_quad(&dir, mtl);
+        let text = one_link(&format!(
+            "<visual><origin xyz=\"0.45 0 0.05\"/><geometry><mesh filename=\"quad.obj\"/></geometry>{material}</visual>"
+        ));
+        let loaded = load(&dir, &text, &MeshOptions::default()).unwrap();
+        assert!(loaded.warnings.is_empty(), "{case}: {:?}", loaded.warnings);
+        let mut scene = Scene::default();
+        push_arm(&mut scene, &loaded.chain, &[], &Isometry3::identity());
+        let Shape::Mesh { texture, mesh, .. } = &scene.objects[0].shape else { panic!("a mesh") };
+        assert!(texture.is_some() && !mesh.is_closed(), "{case}");
+        assert_eq!(scene.objects[0].rgba, [1.0; 4], "{case}: a texture without a colour is drawn as it is");
+        r.render(&scene, &[(view, eye)]).unwrap();
+        for (px, want) in probes {
+            let got = r.pixels(view)[px.y.round() as usize * cam.width as usize + px.x.round() as usize] as f64;
+            assert!((got - want).abs() <= 1.5, "{case}: pixel {px} is {got}, the texture lit gives {want:.1}");
+        }
+    }
+    // What cannot be drawn is said, and the visual drawn in its colour.
+    let text = one_link(
+        "<visual><geometry><box size=\"0.1 0.1 0.1\"/></geometry><material name=\"t\"><texture filename=\"texture.png\"/></material></visual>\
+         <visual><geometry><mesh filename=\"quad.obj\"/></geometry><material name=\"u\"><texture filename=\"gone.png\"/></material></visual>",
+    );
+    let loaded = load(&dir, &text, &MeshOptions::default()).unwrap();
+    assert_eq!(loaded.warnings.len(), 2, "{:?}", loaded.warnings);
+    assert!(
+        loaded.warnings[0].contains("only on meshes") && loaded.warnings[1].contains("gone.png"),
+        "{:?}",
+        loaded.warnings
+    );
+    let v = loaded.chain.visuals("base").unwrap();
+    assert!(matches!(&v[1].geometry, Geometry::Mesh { texture: None, .. }));
 }

@@ -25,7 +25,7 @@ impl RayScene {
                         (Point3::origin(), (radius * radius + 0.25 * length * length).sqrt())
                     }
                     Shape::Sphere { radius } => (Point3::origin(), *radius),
-                    Shape::Mesh { mesh, scale } => {
+                    Shape::Mesh { mesh, scale, .. } => {
                         let (lo, hi) = mesh.bounds();
                         let centre = Point3::from(nalgebra::center(&lo, &hi).coords.component_mul(scale));
                         (centre, 0.5 * (hi - lo).component_mul(scale).norm())
@@ -179,7 +179,7 @@ fn hit(shape: &Shape, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
             }
             entry(t0, t1)
         }
-        Shape::Mesh { ref mesh, scale } => {
+        Shape::Mesh { ref mesh, scale, .. } => {
             // Scaling the ray with the mesh keeps its parameter t.
             mesh.ray_hit(&Point3::from(o.coords.component_div(&scale)), &d.component_div(&scale))
         }

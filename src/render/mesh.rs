@@ -5,6 +5,8 @@
 pub struct Vertex {
     pub position: [f32; 3],
     pub normal: [f32; 3],
+    /// Texture coordinates (textured meshes only; 0 elsewhere).
+    pub uv: [f32; 2],
 }
 
 pub struct MeshData {
@@ -26,7 +28,7 @@ pub fn unit_box() -> MeshData {
                 p[axis] = 0.5 * sign;
                 p[u] = a;
                 p[v] = b;
-                vertices.push(Vertex { position: p, normal: n });
+                vertices.push(Vertex { position: p, normal: n, uv: [0.0; 2] });
             }
             // Counter-clockwise seen from outside (back faces are culled).
             if sign > 0.0 {
@@ -51,15 +53,15 @@ pub fn unit_cylinder(segments: u32) -> MeshData {
         let (c1, s1) = ring(k + 1);
         let base = vertices.len() as u32;
         for (c, s, z) in [(c0, s0, -0.5), (c1, s1, -0.5), (c1, s1, 0.5), (c0, s0, 0.5)] {
-            vertices.push(Vertex { position: [c, s, z], normal: [c, s, 0.0] });
+            vertices.push(Vertex { position: [c, s, z], normal: [c, s, 0.0], uv: [0.0; 2] });
         }
         indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
         for z in [-0.5f32, 0.5] {
             let base = vertices.len() as u32;
             let n = [0.0, 0.0, 2.0 * z];
-            vertices.push(Vertex { position: [0.0, 0.0, z], normal: n });
-            vertices.push(Vertex { position: [c0, s0, z], normal: n });
-            vertices.push(Vertex { position: [c1, s1, z], normal: n });
+            vertices.push(Vertex { position: [0.0, 0.0, z], normal: n, uv: [0.0; 2] });
+            vertices.push(Vertex { position: [c0, s0, z], normal: n, uv: [0.0; 2] });
+            vertices.push(Vertex { position: [c1, s1, z], normal: n, uv: [0.0; 2] });
             if z > 0.0 {
                 indices.extend_from_slice(&[base, base + 1, base + 2]);
             } else {
@@ -78,7 +80,7 @@ pub fn unit_sphere(rings: u32, segments: u32) -> MeshData {
         for s in 0..=segments {
             let th = s as f32 / segments as f32 * std::f32::consts::TAU;
             let p = [phi.sin() * th.cos(), phi.sin() * th.sin(), phi.cos()];
-            vertices.push(Vertex { position: p, normal: p });
+            vertices.push(Vertex { position: p, normal: p, uv: [0.0; 2] });
         }
     }
     let w = segments + 1;

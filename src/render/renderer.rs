@@ -10,7 +10,7 @@ use super::overlay::{project_target, OverlayGpu, OverlayVertex, MAX_TARGETS, MAX
 use super::scene::{Material, Scene, Shape};
 use super::{Gpu, RenderError};
 use crate::camera::{Intrinsics, PixelRect};
-use crate::mesh::TriMesh;
+use crate::mesh::{Texture, TriMesh};
 
 /// What a view's pixels are.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -126,10 +126,14 @@ struct ViewFrame {
     cover: Option<u32>,
     /// The clear colour this view wants (the background, or the table's light squares).
     clear: [f64; 3],
-    /// The mesh draws of the frame that can show in this view: (entry of `mesh_store`, its
-    /// instances), those wholly outside the view's frustum left out.
-    meshes: Vec<(usize, std::ops::Range<u32>)>,
+    /// The mesh draws of the frame that can show in this view, those wholly outside the
+    /// view's frustum left out.
+    meshes: Vec<MeshDraw>,
 }
+
+/// One draw of a mesh: its entry in `mesh_store`, its texture's in `texture_store`, its
+/// instances.
+type MeshDraw = (usize, Option<usize>, std::ops::Range<u32>);
 
 struct View {
     config: RenderConfig,
@@ -198,8 +202,15 @@ pub struct Renderer {
     shader: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,
     /// Pipelines keyed by (format, samples): back faces culled (closed meshes), and drawn
-    /// (open meshes).
-    pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
+    /// (open meshes); then the same two for textured meshes.
+    pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 4])>,
+    /// Textured meshes: the texture's bind group (group 1), the layouts with it, the sampler.
+    texture_layout: wgpu::BindGroupLayout,
+    textured_pipeline_layout: wgpu::PipelineLayout,
+    sampler: wgpu::Sampler,
+    /// Textures uploaded so far, each once (kept while anyone else holds them), by id.
+    texture_store: Vec<(Arc<Texture>, wgpu::BindGroup)>,
+    texture_index: HashMap<u64, usize>,
     /// The backdrop's pipelines (checker objects, drawn flat), keyed by (format, samples): drawn
     /// first with no depth work, and drawn after the other geometry with depth.
     backdrop_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
@@ -231,9 +242,10 @@ pub struct Renderer {
     /// and where each lies in the list by its id.
     mesh_store: Vec<(Arc<TriMesh>, GpuMesh)>,
     mesh_index: HashMap<u64, usize>,
-    /// This frame's mesh draws: (entry of `mesh_store`, its instances), and the first
-    /// instance's place in the buffer (`bounds` holds 8 corners per instance from there).
-    mesh_draws: Vec<(usize, std::ops::Range<u32>)>,
+    /// This frame's mesh draws: (entry of `mesh_store`, entry of `texture_store` if textured,
+    /// its instances), and the first instance's place in the buffer (`bounds` holds 8 corners
+    /// per instance from there).
+    mesh_draws: Vec<MeshDraw>,
     frame_base: u32,
     instances: wgpu::Buffer,
     instance_capacity: usize,
@@ -376,6 +388,40 @@ impl Renderer {
         let (layout, pipeline_layout) = uniform_layouts(device, "view", false);
         let overlay_shader = shader_module(device, "target.wgsl", TARGET_SHADER);
         let (overlay_layout, overlay_pipeline_layout) = uniform_layouts(device, "overlay", true);
+        let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("texture"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let textured_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("textured"),
+            bind_group_layouts: &[Some(&layout), Some(&texture_layout)],
+            immediate_size: 0,
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("texture"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
         let align = device.limits().min_uniform_buffer_offset_alignment as u64;
         let overlay_stride = (std::mem::size_of::<OverlayGpu>() as u64).div_ceil(align) * align;
         let upload = |m: MeshData, name: &str| upload_mesh(device, &m, name);
@@ -393,6 +439,11 @@ impl Renderer {
             shader,
             pipeline_layout,
             pipelines: Vec::new(),
+            texture_layout,
+            textured_pipeline_layout,
+            sampler,
+            texture_store: Vec::new(),
+            texture_index: HashMap::new(),
             backdrop_pipelines: Vec::new(),
             backdrop_objects: Vec::new(),
             backdrop,
@@ -527,19 +578,32 @@ impl Renderer {
                 attributes: &instance_attrs,
             }),
         ];
-        let variant = |label, cull| {
+        let textured_attrs = [
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
+            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x2, offset: 24, shader_location: 8 },
+        ];
+        let textured_buffers = [
+            Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<Vertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &textured_attrs,
+            }),
+            buffers[1].clone(),
+        ];
+        let variant = |label, cull, textured: bool| {
             render_pipeline(
                 &self.gpu.device,
                 &PipelineSpec {
                     label,
-                    layout: &self.pipeline_layout,
+                    layout: if textured { &self.textured_pipeline_layout } else { &self.pipeline_layout },
                     module: &self.shader,
-                    vertex: "vs_main",
-                    buffers: &buffers,
+                    vertex: if textured { "vs_textured" } else { "vs_main" },
+                    buffers: if textured { &textured_buffers } else { &buffers },
                     cull,
                     depth_write: true,
                     depth_compare: wgpu::CompareFunction::Less,
-                    fragment: ["fs_gray", "fs_main"],
+                    fragment: if textured { ["fs_textured_gray", "fs_textured"] } else { ["fs_gray", "fs_main"] },
                     format,
                     samples,
                     blend: None,
@@ -548,7 +612,13 @@ impl Renderer {
         };
         // Closed meshes, counter-clockwise from outside: back faces never show, so skip them.
         // An open mesh (a file's surface with holes) shows its inside through them.
-        let pipelines = [variant("scene", Some(wgpu::Face::Back)), variant("scene, two-sided", None)];
+        let back = Some(wgpu::Face::Back);
+        let pipelines = [
+            variant("scene", back, false),
+            variant("scene, two-sided", None, false),
+            variant("textured", back, true),
+            variant("textured, two-sided", None, true),
+        ];
         self.pipelines.push(((format, samples), pipelines));
     }
 
@@ -876,23 +946,26 @@ impl Renderer {
             }
             self.ranges[k] = start..self.instance_data.len() as u32;
         }
-        // Meshes: uploaded the first time they are drawn, then one draw per mesh.
+        // Meshes (and their textures): uploaded the first time they are drawn, then one draw
+        // per mesh and texture.
         self.mesh_draws.clear();
-        let mut mesh_objects: Vec<(usize, &super::SceneObject)> = Vec::new();
+        let mut mesh_objects: Vec<(usize, Option<usize>, &super::SceneObject)> = Vec::new();
         for o in &scene.objects {
-            if let Shape::Mesh { mesh, .. } = &o.shape {
-                mesh_objects.push((self.mesh_entry(mesh), o));
+            if let Shape::Mesh { mesh, texture, .. } = &o.shape {
+                let entry = self.mesh_entry(mesh);
+                let texture = texture.as_ref().filter(|_| !mesh.uvs().is_empty()).map(|t| self.texture_entry(t));
+                mesh_objects.push((entry, texture, o));
             }
         }
-        mesh_objects.sort_by_key(|(entry, _)| *entry);
-        for (entry, o) in mesh_objects {
-            let Shape::Mesh { mesh, scale } = &o.shape else { unreachable!("only meshes") };
+        mesh_objects.sort_by_key(|(entry, texture, _)| (*entry, *texture));
+        for (entry, texture, o) in mesh_objects {
+            let Shape::Mesh { mesh, scale, .. } = &o.shape else { unreachable!("only meshes") };
             let (lo, hi) = mesh.bounds();
             let k = self.instance_data.len() as u32;
             self.push_instance(o, *scale, (lo.coords.component_mul(scale), hi.coords.component_mul(scale)));
             match self.mesh_draws.last_mut() {
-                Some((e, range)) if *e == entry => range.end = k + 1,
-                _ => self.mesh_draws.push((entry, k..k + 1)),
+                Some((e, t, range)) if (*e, *t) == (entry, texture) => range.end = k + 1,
+                _ => self.mesh_draws.push((entry, texture, k..k + 1)),
             }
         }
         // While a batch is recorded, each frame's instances follow the last frame's in the
@@ -906,7 +979,7 @@ impl Renderer {
         }
         let base = self.instance_base as u32;
         self.frame_base = base;
-        for r in self.ranges.iter_mut().chain(self.mesh_draws.iter_mut().map(|(_, r)| r)) {
+        for r in self.ranges.iter_mut().chain(self.mesh_draws.iter_mut().map(|(_, _, r)| r)) {
             *r = r.start + base..r.end + base;
         }
         let offset = (self.instance_base * std::mem::size_of::<Instance>()) as u64;
@@ -951,13 +1024,58 @@ impl Renderer {
                 .positions()
                 .iter()
                 .zip(mesh.normals())
-                .map(|(&position, &normal)| Vertex { position, normal })
+                .enumerate()
+                .map(|(i, (&position, &normal))| Vertex {
+                    position,
+                    normal,
+                    uv: mesh.uvs().get(i).copied().unwrap_or_default(),
+                })
                 .collect(),
             indices: mesh.triangles().iter().flatten().copied().collect(),
         };
         self.mesh_store.push((mesh.clone(), upload_mesh(&self.gpu.device, &data, "robot mesh")));
         self.mesh_index.insert(mesh.id(), self.mesh_store.len() - 1);
         self.mesh_store.len() - 1
+    }
+
+    /// Where `texture` lies in `texture_store`, uploading it the first time (as the meshes).
+    fn texture_entry(&mut self, texture: &Arc<Texture>) -> usize {
+        if let Some(&e) = self.texture_index.get(&texture.id()) {
+            return e;
+        }
+        if self.texture_store.len() >= MESH_STORE {
+            self.texture_store.retain(|(t, _)| Arc::strong_count(t) > 1);
+            self.texture_index = self.texture_store.iter().enumerate().map(|(e, (t, _))| (t.id(), e)).collect();
+        }
+        let device = &self.gpu.device;
+        let (width, height) = texture.size();
+        let image = device.create_texture_with_data(
+            &self.gpu.queue,
+            &wgpu::TextureDescriptor {
+                label: Some("mesh texture"),
+                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba8Unorm,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            texture.rgba(),
+        );
+        let view = image.create_view(&Default::default());
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("mesh texture"),
+            layout: &self.texture_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
+            ],
+        });
+        self.texture_store.push((texture.clone(), bind_group));
+        self.texture_index.insert(texture.id(), self.texture_store.len() - 1);
+        self.texture_store.len() - 1
     }
 
     /// Writes one view's uniforms and geometry for this frame and decides how it draws
@@ -999,7 +1117,7 @@ impl Renderer {
         // Meshes wholly outside the view's frustum (all eight corners of the bounding box
         // beyond one of its planes) draw nothing: left out, they cost no vertex work.
         frame.meshes.clear();
-        for (entry, instances) in &self.mesh_draws {
+        for (entry, texture, instances) in &self.mesh_draws {
             for k in instances.clone() {
                 let local = (k - self.frame_base) as usize;
                 let corners = &self.bounds[8 * local..8 * local + 8];
@@ -1015,8 +1133,8 @@ impl Renderer {
                     continue;
                 }
                 match frame.meshes.last_mut() {
-                    Some((e, range)) if *e == *entry && range.end == k => range.end = k + 1,
-                    _ => frame.meshes.push((*entry, k..k + 1)),
+                    Some((e, t, range)) if (*e, *t) == (*entry, *texture) && range.end == k => range.end = k + 1,
+                    _ => frame.meshes.push((*entry, *texture, k..k + 1)),
                 }
             }
         }
@@ -1360,7 +1478,8 @@ impl Renderer {
             pass.set_vertex_buffer(0, buffer.slice(..));
             pass.draw(0..count, 0..1);
         }
-        let [culled, two_sided] = &self.pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+        let pipelines = &self.pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+        let culled = &pipelines[0];
         pass.set_pipeline(culled);
         pass.set_vertex_buffer(1, self.instances.slice(..));
         for k in 0..4 {
@@ -1372,12 +1491,17 @@ impl Renderer {
             pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..mesh.count, 0, self.ranges[k].clone());
         }
-        let mut culling = true;
-        for (entry, instances) in &frame.meshes {
+        // (culled, textured) of the pipeline set last.
+        let mut set = (true, false);
+        for (entry, texture, instances) in &frame.meshes {
             let (source, mesh) = &self.mesh_store[*entry];
-            if source.is_closed() != culling {
-                culling = source.is_closed();
-                pass.set_pipeline(if culling { culled } else { two_sided });
+            let wanted = (source.is_closed(), texture.is_some());
+            if wanted != set {
+                set = wanted;
+                pass.set_pipeline(&pipelines[usize::from(!set.0) + 2 * usize::from(set.1)]);
+            }
+            if let Some(t) = texture {
+                pass.set_bind_group(1, &self.texture_store[*t].1, &[]);
             }
             pass.set_vertex_buffer(0, mesh.vertices.slice(..));
             pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);

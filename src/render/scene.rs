@@ -2,17 +2,17 @@ use std::sync::Arc;
 
 use nalgebra::{Isometry3, Vector3};
 
-use crate::mesh::TriMesh;
+use crate::mesh::{Texture, TriMesh};
 
 /// A shape in its object frame: a simple one centred on the origin (cylinders along z), or a
-/// triangle mesh scaled along its own axes (uploaded to the device the first time a renderer
-/// draws it, and kept there).
+/// triangle mesh scaled along its own axes, with the texture its coordinates index (each
+/// uploaded to the device the first time a renderer draws it, and kept there).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
     Box { size: Vector3<f64> },
     Cylinder { radius: f64, length: f64 },
     Sphere { radius: f64 },
-    Mesh { mesh: Arc<TriMesh>, scale: Vector3<f64> },
+    Mesh { mesh: Arc<TriMesh>, scale: Vector3<f64>, texture: Option<Arc<Texture>> },
 }
 
 /// How a surface is coloured.

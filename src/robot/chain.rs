@@ -2,7 +2,7 @@ use std::sync::Arc;
 
 use nalgebra::{Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
 
-use crate::mesh::TriMesh;
+use crate::mesh::{Texture, TriMesh};
 
 use super::RobotError;
 
@@ -40,10 +40,12 @@ pub enum Geometry {
     Sphere {
         radius: f64,
     },
-    /// A triangle mesh (one part of a mesh file), scaled along its own axes.
+    /// A triangle mesh (one part of a mesh file), scaled along its own axes, with the texture
+    /// its coordinates index (the visual's colour then multiplies it).
     Mesh {
         mesh: Arc<TriMesh>,
         scale: Vector3<f64>,
+        texture: Option<Arc<Texture>>,
         /// The file, as the description names it.
         filename: String,
     },

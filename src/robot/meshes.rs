@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 
-use crate::mesh::TriMesh;
+use crate::mesh::{Texture, TriMesh};
 
 /// The largest mesh file read, bytes (a binary STL of this size holds 2.7 million triangles).
 pub const MAX_MESH_FILE_BYTES: u64 = 128 << 20;
@@ -53,12 +53,17 @@ pub(crate) enum Files<'a> {
     BuiltIn(&'static [(&'static str, &'static [u8])]),
 }
 
-/// One part of a mesh file: its triangles and the colour its file gives it, if any.
+/// One part of a mesh file: its triangles, and the colour and texture its file gives it, if
+/// any (a texture that could not be read is a warning instead).
 #[derive(Debug, Clone)]
 pub(crate) struct Part {
     pub mesh: Arc<TriMesh>,
     pub rgba: Option<[f32; 4]>,
+    pub texture: Result<Option<Arc<Texture>>, String>,
 }
+
+/// The largest texture read, pixels a side.
+pub const MAX_TEXTURE_SIDE: u32 = 8192;
 
 /// Why a mesh visual could not be read.
 #[derive(Debug)]
@@ -156,6 +161,69 @@ type Cached = (u64, Option<std::time::SystemTime>, Vec<Part>);
 fn cache() -> &'static Mutex<HashMap<String, Cached>> {
     static CACHE: OnceLock<Mutex<HashMap<String, Cached>>> = OnceLock::new();
     CACHE.get_or_init(|| Mutex::new(HashMap::new()))
+}
+
+/// Reads an image file (PNG or JPEG) as a texture, once per process.
+fn read_texture(path: &Path, bytes: Option<&[u8]>, max_file_bytes: u64) -> Result<Arc<Texture>, String> {
+    static TEXTURES: OnceLock<Mutex<HashMap<String, Arc<Texture>>>> = OnceLock::new();
+    let cache = TEXTURES.get_or_init(|| Mutex::new(HashMap::new()));
+    let key = match bytes {
+        Some(b) => format!("builtin:{}:{}", path.display(), b.len()),
+        None => {
+            let meta = std::fs::metadata(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            if meta.len() > max_file_bytes {
+                return Err(format!(
+                    "{} is {} bytes, over the {max_file_bytes}-byte limit",
+                    path.display(),
+                    meta.len()
+                ));
+            }
+            let canonical = std::fs::canonicalize(path).unwrap_or(path.to_path_buf());
+            format!("{}:{}:{:?}", canonical.display(), meta.len(), meta.modified().ok())
+        }
+    };
+    if let Some(t) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+        return Ok(t.clone());
+    }
+    let data = match bytes {
+        Some(b) => b.to_vec(),
+        None => std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?,
+    };
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(data))
+        .with_guessed_format()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_TEXTURE_SIDE);
+    limits.max_image_height = Some(MAX_TEXTURE_SIDE);
+    reader.limits(limits);
+    let image = reader.decode().map_err(|e| {
+        format!("{}: {e} (textures are PNG or JPEG, at most {MAX_TEXTURE_SIDE} px a side)", path.display())
+    })?;
+    let rgba = image.to_rgba8();
+    let texture = Texture::new(rgba.width(), rgba.height(), rgba.into_raw()).map_err(|e| e.to_string())?;
+    let texture = Arc::new(texture);
+    let mut cache = cache.lock().unwrap_or_else(|e| e.into_inner());
+    if cache.len() >= CACHE_FILES {
+        cache.clear();
+    }
+    cache.insert(key, texture.clone());
+    Ok(texture)
+}
+
+/// A texture a description names (`<material><texture filename=…>`), found as a mesh is.
+pub(crate) fn load_texture(filename: &str, files: Files, options: &MeshOptions) -> Result<Arc<Texture>, String> {
+    let path = locate(filename, files, options).map_err(|p| match p {
+        MeshProblem::Missing(m) | MeshProblem::Bad(m) => m,
+    })?;
+    match files {
+        Files::BuiltIn(table) => {
+            let name = path.to_string_lossy().replace('\\', "/");
+            let (_, bytes) =
+                table.iter().find(|(n, _)| *n == name).ok_or_else(|| format!("no built-in file {name}"))?;
+            read_texture(&path, Some(bytes), options.max_file_bytes)
+        }
+        Files::Disk { .. } => read_texture(&path, None, options.max_file_bytes),
+    }
 }
 
 /// The most files the cache keeps; past it, it starts again empty.
@@ -258,9 +326,29 @@ fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, Mes
             continue;
         }
         let normals = (!m.normals.is_empty()).then_some(m.normals);
-        let mesh = TriMesh::new(m.vertices, normals, m.faces).map_err(|e| bad(format!("part {k}: {e}")))?;
-        let rgba = scene.materials.get(k).and_then(|mat| mat.color.diffuse);
-        parts.push(Part { mesh: Arc::new(mesh), rgba });
+        let [uvs, _] = m.texcoords;
+        // COLLADA and OBJ give (u, v) with v up from the image's bottom, as `Texture` takes them.
+        let uvs = (uvs.len() == m.vertices.len() && !uvs.is_empty()).then_some(uvs);
+        let mesh = TriMesh::textured(m.vertices, normals, uvs, m.faces).map_err(|e| bad(format!("part {k}: {e}")))?;
+        let material = scene.materials.get(k);
+        let rgba = material.and_then(|mat| mat.color.diffuse);
+        let texture = match material.and_then(|mat| mat.texture.diffuse.as_ref()) {
+            None => Ok(None),
+            Some(_) if mesh.uvs().is_empty() => {
+                Err(format!("part {k} of {} has a texture but no texture coordinates", path.display()))
+            }
+            Some(t) => match files {
+                Files::BuiltIn(table) => {
+                    let name = t.to_string_lossy().replace('\\', "/");
+                    match table.iter().find(|(n, _)| *n == name) {
+                        Some((_, bytes)) => read_texture(t, Some(bytes), max_file_bytes).map(Some),
+                        None => Err(format!("no built-in file {name}")),
+                    }
+                }
+                Files::Disk { .. } => read_texture(t, None, max_file_bytes).map(Some),
+            },
+        };
+        parts.push(Part { mesh: Arc::new(mesh), rgba, texture });
     }
     if parts.is_empty() {
         return Err(bad("the file holds no triangles".into()));

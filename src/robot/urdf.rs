@@ -61,13 +61,22 @@ fn read(
     }
     let colors: HashMap<String, [f32; 4]> =
         robot.materials.iter().filter_map(|m| m.color.as_ref().map(|c| (m.name.clone(), rgba(&c.rgba.0)))).collect();
+    let textures: HashMap<String, String> = robot
+        .materials
+        .iter()
+        .filter_map(|m| m.texture.as_ref().map(|t| (m.name.clone(), t.filename.clone())))
+        .collect();
     let mut budget = Budget::default();
     let mut warnings = Vec::new();
     let mut links = Vec::with_capacity(robot.links.len());
     for l in &robot.links {
         let mut visuals = Vec::new();
         for v in &l.visual {
-            match visual(v, &colors, files, options, &mut budget) {
+            let named = Named { colors: &colors, textures: &textures };
+            let mut notes = Vec::new();
+            let result = visual(v, &named, files, options, &mut budget, &mut notes);
+            warnings.extend(notes.into_iter().map(|n| format!("{source}: link '{}': {n}", l.name)));
+            match result {
                 Ok(mut vs) => visuals.append(&mut vs),
                 Err(MeshProblem::Missing(m)) if options.allow_missing => {
                     warnings.push(format!("{source}: link '{}' is drawn without its mesh: {m}", l.name));
@@ -127,27 +136,51 @@ fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
 /// The colour of a visual that neither its description nor its mesh file colours.
 pub const DEFAULT_RGBA: [f32; 4] = [0.7, 0.7, 0.7, 1.0];
 
+/// The description's named materials: their colours and textures.
+struct Named<'a> {
+    colors: &'a HashMap<String, [f32; 4]>,
+    textures: &'a HashMap<String, String>,
+}
+
 /// A visual's shapes: one, or one per part of a mesh file. The description's material colour
-/// wins; a mesh part without one takes its file's (diffuse) colour.
+/// wins; a mesh part without one takes its file's (diffuse) colour. A texture (the
+/// description's, else the file's) is drawn on a mesh with texture coordinates, multiplied by
+/// the colour (white where none is given); one that cannot be drawn is a note, and the visual
+/// is drawn in its colour.
 fn visual(
     v: &urdf_rs::Visual,
-    colors: &HashMap<String, [f32; 4]>,
+    named: &Named,
     files: Files,
     options: &MeshOptions,
     budget: &mut Budget,
+    notes: &mut Vec<String>,
 ) -> Result<Vec<Visual>, MeshProblem> {
-    let described = v
-        .material
-        .as_ref()
-        .and_then(|m| m.color.as_ref().map(|c| rgba(&c.rgba.0)).or_else(|| colors.get(&m.name).copied()));
+    let material = v.material.as_ref();
+    let described =
+        material.and_then(|m| m.color.as_ref().map(|c| rgba(&c.rgba.0)).or_else(|| named.colors.get(&m.name).copied()));
+    let texture_name = material
+        .and_then(|m| m.texture.as_ref().map(|t| t.filename.clone()).or_else(|| named.textures.get(&m.name).cloned()))
+        .filter(|t| !t.is_empty());
     let link_from_shape = pose(&v.origin);
-    let one = |geometry| vec![Visual { link_from_shape, geometry, rgba: described.unwrap_or(DEFAULT_RGBA) }];
-    Ok(match &v.geometry {
-        urdf_rs::Geometry::Box { size } => one(Geometry::Box { size: Vector3::from(size.0) }),
-        urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => {
-            one(Geometry::Cylinder { radius: *radius, length: *length })
+    let simple = |geometry, notes: &mut Vec<String>| {
+        if let Some(t) = &texture_name {
+            notes.push(format!(
+                "texture {t} is drawn only on meshes with texture coordinates: this {} is drawn in its colour",
+                match &geometry {
+                    Geometry::Box { .. } => "box",
+                    Geometry::Cylinder { .. } => "cylinder",
+                    _ => "sphere",
+                }
+            ));
         }
-        urdf_rs::Geometry::Sphere { radius } => one(Geometry::Sphere { radius: *radius }),
+        vec![Visual { link_from_shape, geometry, rgba: described.unwrap_or(DEFAULT_RGBA) }]
+    };
+    Ok(match &v.geometry {
+        urdf_rs::Geometry::Box { size } => simple(Geometry::Box { size: Vector3::from(size.0) }, notes),
+        urdf_rs::Geometry::Cylinder { radius, length } | urdf_rs::Geometry::Capsule { radius, length } => {
+            simple(Geometry::Cylinder { radius: *radius, length: *length }, notes)
+        }
+        urdf_rs::Geometry::Sphere { radius } => simple(Geometry::Sphere { radius: *radius }, notes),
         urdf_rs::Geometry::Mesh { filename, scale } => {
             let scale = Vector3::from(scale.map_or([1.0; 3], |s| s.0));
             if !scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
@@ -157,14 +190,36 @@ fn visual(
                     scale.as_slice()
                 )));
             }
-            meshes::load(filename, files, options, budget)?
-                .into_iter()
-                .map(|part| Visual {
+            let described_texture = texture_name.as_ref().map(|t| meshes::load_texture(t, files, options));
+            let mut out = Vec::new();
+            for part in meshes::load(filename, files, options, budget)? {
+                let texture = match (&described_texture, &part.texture) {
+                    (Some(Ok(t)), _) if !part.mesh.uvs().is_empty() => Some(t.clone()),
+                    (Some(Ok(_)), _) => {
+                        notes.push(format!(
+                            "texture {} needs texture coordinates, which {filename} lacks: drawn in its colour",
+                            texture_name.as_deref().unwrap_or_default()
+                        ));
+                        None
+                    }
+                    (Some(Err(e)), _) => {
+                        notes.push(format!("texture cannot be read ({e}): {filename} is drawn in its colour"));
+                        None
+                    }
+                    (None, Ok(t)) => t.clone(),
+                    (None, Err(e)) => {
+                        notes.push(format!("texture cannot be drawn ({e}): {filename} is drawn in its colour"));
+                        None
+                    }
+                };
+                let plain = if texture.is_some() { [1.0; 4] } else { DEFAULT_RGBA };
+                out.push(Visual {
                     link_from_shape,
-                    rgba: described.or(part.rgba).unwrap_or(DEFAULT_RGBA),
-                    geometry: Geometry::Mesh { mesh: part.mesh, scale, filename: filename.clone() },
-                })
-                .collect()
+                    rgba: described.or(part.rgba).unwrap_or(plain),
+                    geometry: Geometry::Mesh { mesh: part.mesh, scale, texture, filename: filename.clone() },
+                });
+            }
+            out
         }
     })
 }

@@ -58,7 +58,9 @@ pub fn push_arm(scene: &mut Scene, chain: &Chain, q: &[f64], world_from_base: &I
                 &Geometry::Box { size } => Shape::Box { size },
                 &Geometry::Cylinder { radius, length } => Shape::Cylinder { radius, length },
                 &Geometry::Sphere { radius } => Shape::Sphere { radius },
-                Geometry::Mesh { mesh, scale, .. } => Shape::Mesh { mesh: mesh.clone(), scale: *scale },
+                Geometry::Mesh { mesh, scale, texture, .. } => {
+                    Shape::Mesh { mesh: mesh.clone(), scale: *scale, texture: texture.clone() }
+                }
             };
             scene.objects.push(SceneObject {
                 world_from_object: world_from_link * v.link_from_shape,
