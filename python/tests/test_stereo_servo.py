@@ -216,3 +216,20 @@ def test_the_readme_example_runs_as_written(capsys):
     block = readme.split("## From Python", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
     exec(compile(block, "README.md", "exec"), {})
     assert capsys.readouterr().out.startswith("grasped ")
+
+
+def test_a_missing_mesh_is_an_error_or_with_allow_missing_meshes_a_warning(tmp_path):
+    (tmp_path / "rig.urdf").write_text(
+        '<robot name="r"><link name="rig"><visual><geometry><mesh filename="gone.stl"/></geometry></visual></link>'
+        '<link name="tcp"/><joint name="t" type="fixed"><parent link="rig"/><child link="tcp"/>'
+        '<origin xyz="0 0 0.06"/></joint></robot>'
+    )
+    sc = ss.Scenario.load(
+        "free-camera", **{"robot.urdf": str(tmp_path / "rig.urdf"), "duration_s": 0.1, "vision.source": "ideal"}
+    )
+    with pytest.raises(ss.Error, match="gone.stl"):
+        ss.run(sc, out=tmp_path / "refused")
+    sc.set("robot.allow_missing_meshes", True)
+    with pytest.warns(UserWarning, match="gone.stl"):
+        ss.run(sc, out=tmp_path / "warned")
+    assert (tmp_path / "warned" / "summary.json").exists()
