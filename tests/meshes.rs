@@ -468,3 +468,20 @@ fn textures_of_mesh_files_and_of_descriptions_are_drawn_where_their_coordinates_
     let v = loaded.chain.visuals("base").unwrap();
     assert!(matches!(&v[1].geometry, Geometry::Mesh { texture: None, .. }));
 }
+
+/// The files in assets/ur_style (its package:// meshes found through the folder above the
+/// description) are the built-in arm: the same run, byte for byte.
+#[test]
+fn the_ur_style_description_on_disk_runs_as_the_built_in_one() {
+    use stereo_servo::sim::driver::{self, RunOptions};
+    use stereo_servo::sim::output;
+    use stereo_servo::sim::scenario::Scenario;
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ur_style/ur_style.urdf");
+    let mut log = |urdf: &str| {
+        let sets = vec![format!("robot.urdf={urdf:?}"), "duration_s=1.0".into()];
+        let sc = Scenario::load("grasp-moving-ur", &sets).unwrap();
+        output::csv(&driver::run(&sc, Some(&mut r), RunOptions::default()).unwrap().records)
+    };
+    assert!(log("builtin:ur_style") == log(path.to_str().unwrap()));
+}

@@ -131,7 +131,44 @@ struct ViewFrame {
     meshes: Vec<MeshDraw>,
 }
 
-/// One draw of a mesh: its entry in `mesh_store`, its texture's in `texture_store`, its
+/// Device copies of shared data (meshes, textures), each made once and kept while anyone
+/// else still holds the data: past `MESH_STORE` entries, those no one else holds are let go.
+struct DeviceStore<T, G> {
+    /// (the data's id, the data, its device copy).
+    entries: Vec<(u64, Arc<T>, G)>,
+    /// Where each lies in `entries`, by the data's id.
+    index: HashMap<u64, usize>,
+}
+
+impl<T, G> Default for DeviceStore<T, G> {
+    fn default() -> Self {
+        DeviceStore { entries: Vec::new(), index: HashMap::new() }
+    }
+}
+
+impl<T, G> DeviceStore<T, G> {
+    /// The entry of `data` (whose id is `id`), made by `make` the first time.
+    fn entry(&mut self, data: &Arc<T>, id: u64, make: impl FnOnce() -> G) -> usize {
+        if let Some(&e) = self.index.get(&id) {
+            return e;
+        }
+        if self.entries.len() >= MESH_STORE {
+            self.entries.retain(|(_, d, _)| Arc::strong_count(d) > 1);
+            self.index = self.entries.iter().enumerate().map(|(e, (id, _, _))| (*id, e)).collect();
+        }
+        self.entries.push((id, data.clone(), make()));
+        self.index.insert(id, self.entries.len() - 1);
+        self.entries.len() - 1
+    }
+
+    /// The data of an entry and its device copy.
+    fn get(&self, entry: usize) -> (&Arc<T>, &G) {
+        let (_, data, copy) = &self.entries[entry];
+        (data, copy)
+    }
+}
+
+/// One draw of a mesh: its entry in `meshes_on_device`, its texture's in `textures`, its
 /// instances.
 type MeshDraw = (usize, Option<usize>, std::ops::Range<u32>);
 
@@ -208,9 +245,8 @@ pub struct Renderer {
     texture_layout: wgpu::BindGroupLayout,
     textured_pipeline_layout: wgpu::PipelineLayout,
     sampler: wgpu::Sampler,
-    /// Textures uploaded so far, each once (kept while anyone else holds them), by id.
-    texture_store: Vec<(Arc<Texture>, wgpu::BindGroup)>,
-    texture_index: HashMap<u64, usize>,
+    /// Textures uploaded so far, and their bind groups.
+    textures: DeviceStore<Texture, wgpu::BindGroup>,
     /// The backdrop's pipelines (checker objects, drawn flat), keyed by (format, samples): drawn
     /// first with no depth work, and drawn after the other geometry with depth.
     backdrop_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
@@ -238,11 +274,9 @@ pub struct Renderer {
     /// Target cubes of the current scene: (world_from_cube, edge length).
     targets: Vec<(Isometry3<f64>, f64)>,
     meshes: [GpuMesh; 3],
-    /// Triangle meshes uploaded so far, each once (kept while anyone else holds the mesh),
-    /// and where each lies in the list by its id.
-    mesh_store: Vec<(Arc<TriMesh>, GpuMesh)>,
-    mesh_index: HashMap<u64, usize>,
-    /// This frame's mesh draws: (entry of `mesh_store`, entry of `texture_store` if textured,
+    /// Triangle meshes uploaded so far.
+    meshes_on_device: DeviceStore<TriMesh, GpuMesh>,
+    /// This frame's mesh draws: (entry of `meshes_on_device`, entry of `textures` if textured,
     /// its instances), and the first instance's place in the buffer (`bounds` holds 8 corners
     /// per instance from there).
     mesh_draws: Vec<MeshDraw>,
@@ -442,8 +476,7 @@ impl Renderer {
             texture_layout,
             textured_pipeline_layout,
             sampler,
-            texture_store: Vec::new(),
-            texture_index: HashMap::new(),
+            textures: DeviceStore::default(),
             backdrop_pipelines: Vec::new(),
             backdrop_objects: Vec::new(),
             backdrop,
@@ -461,8 +494,7 @@ impl Renderer {
             member_scratch: Vec::new(),
             targets: Vec::new(),
             meshes,
-            mesh_store: Vec::new(),
-            mesh_index: HashMap::new(),
+            meshes_on_device: DeviceStore::default(),
             mesh_draws: Vec::new(),
             frame_base: 0,
             instances,
@@ -1009,18 +1041,11 @@ impl Renderer {
         });
     }
 
-    /// Where `mesh` lies in `mesh_store`, uploading it the first time. Meshes no one else
-    /// holds any longer are let go when the store grows past `MESH_STORE`.
+    /// Where `mesh` lies in `meshes_on_device`, uploading it the first time.
     fn mesh_entry(&mut self, mesh: &Arc<TriMesh>) -> usize {
-        if let Some(&e) = self.mesh_index.get(&mesh.id()) {
-            return e;
-        }
-        if self.mesh_store.len() >= MESH_STORE {
-            self.mesh_store.retain(|(m, _)| Arc::strong_count(m) > 1);
-            self.mesh_index = self.mesh_store.iter().enumerate().map(|(e, (m, _))| (m.id(), e)).collect();
-        }
-        let data = MeshData {
-            vertices: mesh
+        let device = &self.gpu.device;
+        self.meshes_on_device.entry(mesh, mesh.id(), || {
+            let vertices = mesh
                 .positions()
                 .iter()
                 .zip(mesh.normals())
@@ -1030,52 +1055,44 @@ impl Renderer {
                     normal,
                     uv: mesh.uvs().get(i).copied().unwrap_or_default(),
                 })
-                .collect(),
-            indices: mesh.triangles().iter().flatten().copied().collect(),
-        };
-        self.mesh_store.push((mesh.clone(), upload_mesh(&self.gpu.device, &data, "robot mesh")));
-        self.mesh_index.insert(mesh.id(), self.mesh_store.len() - 1);
-        self.mesh_store.len() - 1
+                .collect();
+            let indices = mesh.triangles().iter().flatten().copied().collect();
+            upload_mesh(device, &MeshData { vertices, indices }, "robot mesh")
+        })
     }
 
-    /// Where `texture` lies in `texture_store`, uploading it the first time (as the meshes).
+    /// Where `texture` lies in `textures`, uploading it (and making its bind group) the first
+    /// time.
     fn texture_entry(&mut self, texture: &Arc<Texture>) -> usize {
-        if let Some(&e) = self.texture_index.get(&texture.id()) {
-            return e;
-        }
-        if self.texture_store.len() >= MESH_STORE {
-            self.texture_store.retain(|(t, _)| Arc::strong_count(t) > 1);
-            self.texture_index = self.texture_store.iter().enumerate().map(|(e, (t, _))| (t.id(), e)).collect();
-        }
-        let device = &self.gpu.device;
-        let (width, height) = texture.size();
-        let image = device.create_texture_with_data(
-            &self.gpu.queue,
-            &wgpu::TextureDescriptor {
+        let (device, queue) = (&self.gpu.device, &self.gpu.queue);
+        let (layout, sampler) = (&self.texture_layout, &self.sampler);
+        self.textures.entry(texture, texture.id(), || {
+            let (width, height) = texture.size();
+            let image = device.create_texture_with_data(
+                queue,
+                &wgpu::TextureDescriptor {
+                    label: Some("mesh texture"),
+                    size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba8Unorm,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                },
+                wgpu::util::TextureDataOrder::LayerMajor,
+                texture.rgba(),
+            );
+            let view = image.create_view(&Default::default());
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("mesh texture"),
-                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Rgba8Unorm,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING,
-                view_formats: &[],
-            },
-            wgpu::util::TextureDataOrder::LayerMajor,
-            texture.rgba(),
-        );
-        let view = image.create_view(&Default::default());
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("mesh texture"),
-            layout: &self.texture_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
-            ],
-        });
-        self.texture_store.push((texture.clone(), bind_group));
-        self.texture_index.insert(texture.id(), self.texture_store.len() - 1);
-        self.texture_store.len() - 1
+                layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(sampler) },
+                ],
+            })
+        })
     }
 
     /// Writes one view's uniforms and geometry for this frame and decides how it draws
@@ -1494,14 +1511,14 @@ impl Renderer {
         // (culled, textured) of the pipeline set last.
         let mut set = (true, false);
         for (entry, texture, instances) in &frame.meshes {
-            let (source, mesh) = &self.mesh_store[*entry];
+            let (source, mesh) = self.meshes_on_device.get(*entry);
             let wanted = (source.is_closed(), texture.is_some());
             if wanted != set {
                 set = wanted;
                 pass.set_pipeline(&pipelines[usize::from(!set.0) + 2 * usize::from(set.1)]);
             }
             if let Some(t) = texture {
-                pass.set_bind_group(1, &self.texture_store[*t].1, &[]);
+                pass.set_bind_group(1, self.textures.get(*t).1, &[]);
             }
             pass.set_vertex_buffer(0, mesh.vertices.slice(..));
             pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
