@@ -1635,3 +1635,36 @@ fn to_cols(m: &Matrix4<f64>) -> [[f32; 4]; 4] {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_device_store_makes_each_copy_once_and_lets_go_only_of_what_no_one_holds() {
+        let mut store: DeviceStore<u32, usize> = DeviceStore::default();
+        let mut made = 0;
+        let held: Vec<Arc<u32>> = (0..3).map(Arc::new).collect();
+        for (i, d) in held.iter().enumerate() {
+            assert_eq!(
+                store.entry(d, i as u64, || {
+                    made += 1;
+                    made
+                }),
+                i
+            );
+        }
+        assert_eq!(store.entry(&held[1], 1, || unreachable!("made once")), 1);
+        // Fill it with data no one else holds; the next new entry lets those go.
+        for i in 3..MESH_STORE as u64 {
+            store.entry(&Arc::new(0), i, || 0);
+        }
+        let e = store.entry(&Arc::new(7), 10_000, || 7);
+        assert_eq!(store.entries.len(), 4, "the three held and the new one");
+        assert_eq!(*store.get(e).1, 7);
+        for (i, d) in held.iter().enumerate() {
+            let e = store.entry(d, i as u64, || unreachable!("kept"));
+            assert!(Arc::ptr_eq(store.get(e).0, d));
+        }
+    }
+}
