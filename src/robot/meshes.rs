@@ -81,6 +81,12 @@ pub(crate) struct Budget {
     pub vertices: usize,
 }
 
+/// A built-in file's bytes by its path relative to the description's folder.
+fn built_in_bytes(table: &'static [(&'static str, &'static [u8])], path: &Path) -> Result<&'static [u8], String> {
+    let name = path.to_string_lossy().replace('\\', "/");
+    table.iter().find(|(n, _)| *n == name).map(|(_, b)| *b).ok_or_else(|| format!("no built-in file {name}"))
+}
+
 /// Where `filename` (as a URDF writes it) lies: a path on disk or a built-in file's name.
 fn locate(filename: &str, files: Files, options: &MeshOptions) -> Result<PathBuf, MeshProblem> {
     if let Some(rest) = filename.strip_prefix("package://") {
@@ -216,12 +222,7 @@ pub(crate) fn load_texture(filename: &str, files: Files, options: &MeshOptions) 
         MeshProblem::Missing(m) | MeshProblem::Bad(m) => m,
     })?;
     match files {
-        Files::BuiltIn(table) => {
-            let name = path.to_string_lossy().replace('\\', "/");
-            let (_, bytes) =
-                table.iter().find(|(n, _)| *n == name).ok_or_else(|| format!("no built-in file {name}"))?;
-            read_texture(&path, Some(bytes), options.max_file_bytes)
-        }
+        Files::BuiltIn(table) => read_texture(&path, Some(built_in_bytes(table, &path)?), options.max_file_bytes),
         Files::Disk { .. } => read_texture(&path, None, options.max_file_bytes),
     }
 }
@@ -239,11 +240,8 @@ pub(crate) fn load(
     let path = locate(filename, files, options)?;
     let (key, bytes_len, modified) = match files {
         Files::BuiltIn(table) => {
-            let name = path.to_string_lossy().replace('\\', "/");
-            let Some((_, bytes)) = table.iter().find(|(n, _)| *n == name) else {
-                return Err(MeshProblem::Missing(format!("no built-in file {name}")));
-            };
-            (format!("builtin:{name}"), bytes.len() as u64, None)
+            let bytes = built_in_bytes(table, &path).map_err(MeshProblem::Missing)?;
+            (format!("builtin:{}", path.display()), bytes.len() as u64, None)
         }
         Files::Disk { .. } => {
             let meta =
@@ -300,9 +298,7 @@ fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, Mes
     let loader = mesh_loader::Loader::default();
     let scene = match files {
         Files::BuiltIn(table) => {
-            let name = path.to_string_lossy().replace('\\', "/");
-            let bytes = table.iter().find(|(n, _)| *n == name).map(|(_, b)| *b).unwrap_or_default();
-            loader.load_from_slice(bytes, path)
+            loader.load_from_slice(built_in_bytes(table, path).map_err(MeshProblem::Missing)?, path)
         }
         Files::Disk { .. } => {
             // An OBJ's material library is read beside it, within the same size limit.
@@ -339,11 +335,7 @@ fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, Mes
             }
             Some(t) => match files {
                 Files::BuiltIn(table) => {
-                    let name = t.to_string_lossy().replace('\\', "/");
-                    match table.iter().find(|(n, _)| *n == name) {
-                        Some((_, bytes)) => read_texture(t, Some(bytes), max_file_bytes).map(Some),
-                        None => Err(format!("no built-in file {name}")),
-                    }
+                    built_in_bytes(table, t).and_then(|b| read_texture(t, Some(b), max_file_bytes)).map(Some)
                 }
                 Files::Disk { .. } => read_texture(t, None, max_file_bytes).map(Some),
             },
