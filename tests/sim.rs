@@ -719,3 +719,23 @@ fn a_free_rigs_mount_comes_from_its_description_or_its_keys() {
     let e = Scenario::load("grasp-static", &["robot.tcp_offset_m=[0.0, 0.0, 0.06]".into()]).unwrap_err().to_string();
     assert!(e.contains("robot.tcp_offset_m") && e.contains("free rig"), "{e}");
 }
+
+/// A single camera centred on its target: the tool centre point on the left camera's optical
+/// axis (`robot.tcp_offset_m` = [−b/2, 0, z]) and Mono-IBVS, which servos on the left camera
+/// alone, converges with the face centred on the principal point.
+#[test]
+fn mono_ibvs_on_a_camera_centred_on_its_target_converges_to_the_centre() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let sets = ["robot.tcp_offset_m=[-0.05, 0.0, 0.06]", "controller.kind=\"mono\"", "controller.predictor=\"none\""];
+    let f = run("free-camera", &sets, Some(&mut r));
+    let sc = Scenario::load("free-camera", &sets.map(String::from)).unwrap();
+    assert!(f.summary.converged, "{:?}", f.summary.convergence_time_s);
+    let last = f.records.last().unwrap();
+    let centre = |k: usize| last.measured.iter().map(|c| c[k]).sum::<f64>() / 4.0;
+    assert!(
+        (centre(0) - sc.camera.cx).abs() < 0.1 && (centre(1) - sc.camera.cy).abs() < 0.1,
+        "{} {}",
+        centre(0),
+        centre(1)
+    );
+}
