@@ -485,3 +485,45 @@ fn the_ur_style_description_on_disk_runs_as_the_built_in_one() {
     };
     assert!(log("builtin:ur_style") == log(path.to_str().unwrap()));
 }
+
+/// Damaged mesh files (cut short, bytes flipped) are errors or meshes, never a crash.
+#[test]
+fn damaged_mesh_files_give_errors_not_crashes() {
+    use rand::Rng;
+    let dir = folder("damaged");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ur_style/meshes");
+    let mut rng = common::rng(11);
+    let (mut errors, mut read) = (0, 0);
+    for name in ["base.stl", "shoulder.obj", "forearm.dae", "gripper.dae"] {
+        let bytes = std::fs::read(shipped.join(name)).unwrap();
+        for k in 0..60 {
+            let mut b = bytes.clone();
+            if k % 2 == 0 {
+                b.truncate(rng.gen_range(0..bytes.len()));
+            } else {
+                for _ in 0..rng.gen_range(1..20) {
+                    let i = rng.gen_range(0..b.len());
+                    b[i] = rng.gen();
+                }
+            }
+            let file = format!("d{k}-{name}");
+            std::fs::write(dir.join(&file), &b).unwrap();
+            match load(&dir, &one_link(&mesh_visual(&file, "")), &MeshOptions::default()) {
+                Ok(_) => read += 1,
+                Err(e) => {
+                    assert!(e.contains(&file), "{e}");
+                    errors += 1;
+                }
+            }
+        }
+    }
+    assert!(errors > 20, "{errors} errors, {read} read");
+    // A COLLADA file whose triangles name a vertex source it lacks: mesh-loader 0.1.13 indexes
+    // it out of range (a panic inside it), which the reader turns into this error.
+    let dae = std::fs::read_to_string(shipped.join("gripper.dae")).unwrap();
+    let broken = dae.replace("source=\"#shape-vertices\"", "source=\"#missing\"");
+    assert_ne!(broken, dae);
+    std::fs::write(dir.join("broken.dae"), broken).unwrap();
+    let e = load(&dir, &one_link(&mesh_visual("broken.dae", "")), &MeshOptions::default()).unwrap_err();
+    assert!(e.contains("broken.dae") && e.contains("damaged"), "{e}");
+}

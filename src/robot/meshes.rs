@@ -293,14 +293,51 @@ pub(crate) fn load(
     Ok(parts)
 }
 
+thread_local! {
+    /// Whether this thread is inside the mesh reader (see [`guarded`]).
+    static IN_READER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs the mesh reader, turning a panic of it into an error: `mesh-loader` indexes some
+/// damaged files out of range (a COLLADA reference to a missing element, found by
+/// `tests/meshes.rs`). The process's panic hook is chained once so that it stays quiet for
+/// those panics alone (they are reported as errors); every other panic prints as before.
+fn guarded<T>(read: impl FnOnce() -> std::io::Result<T>) -> Result<T, String> {
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !IN_READER.with(|r| r.get()) {
+                previous(info)
+            }
+        }));
+    });
+    IN_READER.with(|r| r.set(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
+    IN_READER.with(|r| r.set(false));
+    match result {
+        Ok(r) => r.map_err(|e| e.to_string()),
+        Err(panic) => {
+            let why = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "no message".into());
+            Err(format!("the file is damaged: its reader stopped ({why})"))
+        }
+    }
+}
+
 fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, MeshProblem> {
     let bad = |m: String| MeshProblem::Bad(format!("{}: {m}", path.display()));
     let loader = mesh_loader::Loader::default();
-    let scene = match files {
-        Files::BuiltIn(table) => {
-            loader.load_from_slice(built_in_bytes(table, path).map_err(MeshProblem::Missing)?, path)
-        }
-        Files::Disk { .. } => {
+    let built_in = match files {
+        Files::BuiltIn(table) => Some(built_in_bytes(table, path).map_err(MeshProblem::Missing)?),
+        Files::Disk { .. } => None,
+    };
+    let scene = guarded(|| match built_in {
+        Some(bytes) => loader.load_from_slice(bytes, path),
+        None => {
             // An OBJ's material library is read beside it, within the same size limit.
             let reader = |p: &Path| -> std::io::Result<Vec<u8>> {
                 let len = std::fs::metadata(p)?.len();
@@ -314,8 +351,8 @@ fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, Mes
             };
             loader.load_with_reader(path, reader)
         }
-    }
-    .map_err(|e| bad(e.to_string()))?;
+    })
+    .map_err(bad)?;
     let mut parts = Vec::new();
     for (k, m) in scene.meshes.into_iter().enumerate() {
         if m.faces.is_empty() {
