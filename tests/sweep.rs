@@ -642,3 +642,41 @@ fn merge_refuses_records_the_sweep_does_not_define() {
     }
     sweep::merge(&[dir.clone()], &temp("honest-merged")).expect("the untouched records merge");
 }
+
+/// A grid parameter that is no number (a robot description) has no axis to plot against: each
+/// of its values gets lines of its own, and the table lines up however long a cell's name.
+#[test]
+fn a_grid_of_robots_plots_a_line_per_robot_and_controller() {
+    let text = r#"
+name = "arms"
+scenario = "grasp-moving"
+set = ["vision.source=\"ideal\"", "duration_s=2.0"]
+trials = 1
+[grid]
+"robot.urdf" = ["builtin", "builtin:ur_style"]
+"calibration.focal_error" = [0.0, 0.02]
+controller = ["stereo+world", "switched+world"]
+"#;
+    let s = Sweep::parse(text, "arms.toml", None).unwrap();
+    let dir = temp("arms");
+    sweep::run(&s, &dir, &sweep::Options { jobs: 1, ..Default::default() }, &no_renderer).unwrap();
+    let records = sweep::exec::load_records(&dir).unwrap();
+    assert!(records.values().all(|r| r.status == "ok"));
+    let p = s.params.iter().position(|p| p.key == "calibration.focal_error").unwrap();
+    let curves = sweep::report::curves(&s, p, &records);
+    let labels: Vec<&str> = curves.success.iter().map(|(l, _)| l.as_str()).collect();
+    assert_eq!(
+        labels,
+        [
+            "stereo+world robot.urdf=builtin",
+            "stereo+world robot.urdf=builtin:ur_style",
+            "switched+world robot.urdf=builtin",
+            "switched+world robot.urdf=builtin:ur_style"
+        ]
+    );
+    assert!(curves.success.iter().all(|(_, pts)| pts.len() == 2), "two focal errors on each line");
+    let table = sweep::report::cells_table(&s, &records);
+    let columns: Vec<usize> = table.lines().map(|l| l.chars().count()).collect();
+    assert!(columns.iter().all(|&n| n == columns[0]), "{table}");
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -296,8 +296,7 @@ pub fn cells_table(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Str
     let show = |v: Option<f64>| v.map_or("—".to_string(), |x| format!("{x:.2}"));
     let mut by_cell: BTreeMap<usize, Vec<&TrialRecord>> = BTreeMap::new();
     records.values().for_each(|r| by_cell.entry(r.cell).or_default().push(r));
-    let mut s =
-        format!("{:<56} {:>8} {:>13} {:>14} {:>10}\n", "cell", "success", "(95 % CI)", "t conv 50 %", "90 % (s)");
+    let mut rows = Vec::new();
     for (cell, rs) in by_cell {
         let st = stats(rs.iter().copied());
         let grid: Vec<String> = sweep
@@ -312,9 +311,16 @@ pub fn cells_table(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Str
             one_or_mixed(rs.iter().map(|r| r.predictor.as_str()))
         );
         let ci = st.success_interval.map_or("".to_string(), |(lo, hi)| format!("{lo:.2}–{hi:.2}"));
+        let label = format!("{} {who}", grid.join(" ")).trim().to_string();
+        rows.push((label, st, ci));
+    }
+    // The cells' column as wide as its longest name, so that the numbers line up.
+    let w = rows.iter().map(|(label, _, _)| label.chars().count()).max().unwrap_or(0).max(56);
+    let mut s =
+        format!("{:<w$} {:>8} {:>13} {:>14} {:>10}\n", "cell", "success", "(95 % CI)", "t conv 50 %", "90 % (s)");
+    for (label, st, ci) in rows {
         s.push_str(&format!(
-            "{:<56} {:>8} {:>13} {:>14} {:>10}\n",
-            format!("{} {who}", grid.join(" ")).trim(),
+            "{label:<w$} {:>8} {:>13} {:>14} {:>10}\n",
             show(st.success_rate),
             ci,
             show(st.convergence_time_median_s),
@@ -345,7 +351,8 @@ fn x_of(sweep: &Sweep, p_index: usize, r: &TrialRecord) -> Option<f64> {
     }
 }
 
-/// One line per controller: its label and its points.
+/// One line per controller (and value of each grid parameter that is no number): its label and
+/// its points.
 pub type Curves = Vec<(String, Vec<XyPoint>)>;
 
 /// A sweep's plotted curves against one parameter, one line per controller each.
@@ -387,7 +394,15 @@ pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialReco
     let mut groups: BTreeMap<String, BTreeMap<u64, (f64, Vec<&TrialRecord>)>> = BTreeMap::new();
     for (x, r) in &xs {
         let k = key_of(*x);
-        let label = format!("{}+{}", r.controller, r.predictor);
+        // A grid parameter that is no number (a robot description, say) has no axis: each of
+        // its values gets lines of its own rather than being pooled with the others.
+        let words: Vec<String> = sweep
+            .grid_params()
+            .zip(&sweep.cells[r.cell])
+            .filter(|(p, v)| p.key != CONTROLLER && v.magnitude().is_none())
+            .map(|(p, v)| format!("{}={v}", p.key))
+            .collect();
+        let label = format!("{}+{} {}", r.controller, r.predictor, words.join(" ")).trim_end().to_string();
         groups.entry(label).or_default().entry(k.to_bits()).or_insert_with(|| (k, Vec::new())).1.push(r);
     }
     let mut success = Vec::new();

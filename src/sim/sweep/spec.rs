@@ -22,6 +22,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("calibration", include_str!("../../../assets/sweeps/calibration.toml")),
     ("phase", include_str!("../../../assets/sweeps/phase.toml")),
     ("poses", include_str!("../../../assets/sweeps/poses.toml")),
+    ("robots", include_str!("../../../assets/sweeps/robots.toml")),
 ];
 
 /// The most trials one sweep may plan.
