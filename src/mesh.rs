@@ -212,6 +212,24 @@ impl TriMesh {
         TriMesh::new(positions, None, triangles).expect("a box with non-zero edges is a mesh")
     }
 
+    /// The mesh mirrored in the planes whose axes `flip` names (x, y, z): positions and normals
+    /// negated there, and, for an odd number of flips, each triangle's winding reversed so that
+    /// it stays counter-clockwise from outside. A new mesh (its own id).
+    pub fn mirrored(&self, flip: [bool; 3]) -> TriMesh {
+        let sign = flip.map(|f| if f { -1.0f32 } else { 1.0 });
+        let apply = |v: &[f32; 3]| [v[0] * sign[0], v[1] * sign[1], v[2] * sign[2]];
+        let odd = flip.iter().filter(|f| **f).count() % 2 == 1;
+        let triangles = self.triangles.iter().map(|&[a, b, c]| if odd { [a, c, b] } else { [a, b, c] }).collect();
+        let uvs = (!self.uvs.is_empty()).then(|| self.uvs.clone());
+        TriMesh::textured(
+            self.positions.iter().map(apply).collect(),
+            Some(self.normals.iter().map(apply).collect()),
+            uvs,
+            triangles,
+        )
+        .expect("a mirror image of a mesh is a mesh")
+    }
+
     /// Unique for the life of the process.
     pub fn id(&self) -> u64 {
         self.id
@@ -447,6 +465,29 @@ mod tests {
         assert!((t - 0.05).abs() < 1e-7, "{t}");
         assert_eq!(m.ray_hit(&Point3::new(0.5, 0.0, 1.0), &-Vector3::z()), None);
         assert_eq!(m.ray_hit(&Point3::new(0.0, 0.0, 1.0), &Vector3::z()), None, "behind the ray's origin");
+    }
+
+    #[test]
+    fn a_mirrored_mesh_stays_closed_and_wound_from_outside() {
+        let m = TriMesh::new(
+            TriMesh::cuboid(Vector3::new(0.2, 0.1, 0.1)).positions().iter().map(|p| [p[0] + 0.3, p[1], p[2]]).collect(),
+            None,
+            (0..12u32).map(|k| [3 * k, 3 * k + 1, 3 * k + 2]).collect(),
+        )
+        .unwrap();
+        for flip in [[true, false, false], [true, true, false], [true, true, true]] {
+            let r = m.mirrored(flip);
+            assert!(r.is_closed() && r.id() != m.id());
+            let (lo, hi) = r.bounds();
+            let x = if flip[0] { (-0.4, -0.2) } else { (0.2, 0.4) };
+            assert!((lo.x - x.0).abs() < 1e-6 && (hi.x - x.1).abs() < 1e-6, "{lo} {hi}");
+            // Every triangle's winding agrees with its normal: outward.
+            for t in r.triangles() {
+                let p = t.map(|i| Vector3::from(r.positions()[i as usize]).cast::<f64>());
+                let n = Vector3::from(r.normals()[t[0] as usize]).cast::<f64>();
+                assert!((p[1] - p[0]).cross(&(p[2] - p[0])).dot(&n) > 0.0, "{flip:?}");
+            }
+        }
     }
 
     #[test]

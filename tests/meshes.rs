@@ -177,8 +177,8 @@ fn bad_and_oversized_meshes_are_refused_with_what_to_do() {
     std::fs::write(dir.join("junk.stl"), b"solid x\nfacet normal oops\n").unwrap();
     let junk = load(&dir, &one_link(&mesh_visual("junk.stl", "")), &MeshOptions::default()).unwrap_err();
     assert!(junk.contains("junk.stl") && junk.contains("link 'base'"), "{junk}");
-    let mirrored = load(&dir, &one_link(&mesh_visual("box.stl", "scale=\"-1 1 1\"")), &MeshOptions::default());
-    assert!(mirrored.unwrap_err().contains("positive"));
+    let flat = load(&dir, &one_link(&mesh_visual("box.stl", "scale=\"0 1 1\"")), &MeshOptions::default());
+    assert!(flat.unwrap_err().contains("non-zero"));
     // Limits on the file's size and on what the description's meshes hold together.
     let two = one_link(&format!("{}{}", mesh_visual("box.stl", ""), mesh_visual("box.obj", "")));
     let few = MeshOptions { max_triangles: 20, ..Default::default() };
@@ -283,6 +283,23 @@ fn a_mesh_box_renders_the_pixels_of_the_simple_box() {
         assert_eq!(off_edge, 0, "{file}: {off_edge} pixels differ away from the edges");
         assert!(all * 200 <= box_pixels, "{file}: {all} edge pixels of {box_pixels} differ");
     }
+    // A negative scale mirrors: a box 3 cm along +x in its file, scaled by (−1, 1, 1), is the
+    // box 3 cm along −x, drawn from outside.
+    ur_style_meshes::write_stl(&dir.join("offset.stl"), &ur_style_meshes::cuboid([0.03, 0.0, 0.0], size)).unwrap();
+    let chain =
+        load(&dir, &one_link(&mesh_visual("offset.stl", "scale=\"-1 1 1\"")), &MeshOptions::default()).unwrap().chain;
+    let Geometry::Mesh { mesh, scale, .. } = chain.visuals("base").unwrap()[0].geometry.clone() else { panic!() };
+    assert_eq!(scale, Vector3::new(1.0, 1.0, 1.0));
+    let mirrored = draw(&mut r, Shape::Mesh { mesh, scale, texture: None });
+    let moved = SceneObject {
+        world_from_object: pose * Translation3::new(-0.03, 0.0, 0.0),
+        ..object(Shape::Box { size: Vector3::from(size) })
+    };
+    let mut s = common::views::scene(&common::views::world_from_cube(0.3));
+    s.objects.push(moved);
+    r.render(&s, &[(view, eye)]).unwrap();
+    let (off_edge, all) = differences_off_edges(r.pixels(view), &mirrored, cam.width as usize);
+    assert_eq!(off_edge, 0, "mirrored: {off_edge} pixels differ away from the edges ({all} in all)");
 }
 
 #[test]

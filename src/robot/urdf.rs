@@ -183,13 +183,15 @@ fn visual(
         urdf_rs::Geometry::Sphere { radius } => simple(Geometry::Sphere { radius: *radius }, notes),
         urdf_rs::Geometry::Mesh { filename, scale } => {
             let scale = Vector3::from(scale.map_or([1.0; 3], |s| s.0));
-            if !scale.iter().all(|s| *s > 0.0 && s.is_finite()) {
+            if !scale.iter().all(|s| *s != 0.0 && s.is_finite()) {
                 return Err(MeshProblem::Bad(format!(
-                    "mesh {filename} has scale {:?}: each factor must be a positive number (a mirrored \
-                     mesh needs its own file)",
+                    "mesh {filename} has scale {:?}: each factor must be a non-zero number",
                     scale.as_slice()
                 )));
             }
+            // A negative factor mirrors the mesh: drawn as its mirror image, scaled by the rest.
+            let flip = [scale.x < 0.0, scale.y < 0.0, scale.z < 0.0];
+            let scale = scale.abs();
             let described_texture = texture_name.as_ref().map(|t| meshes::load_texture(t, files, options));
             let mut out = Vec::new();
             for part in meshes::load(filename, files, options, budget)? {
@@ -213,10 +215,11 @@ fn visual(
                     }
                 };
                 let plain = if texture.is_some() { [1.0; 4] } else { DEFAULT_RGBA };
+                let mesh = if flip.contains(&true) { meshes::mirrored(&part.mesh, flip) } else { part.mesh };
                 out.push(Visual {
                     link_from_shape,
                     rgba: described.or(part.rgba).unwrap_or(plain),
-                    geometry: Geometry::Mesh { mesh: part.mesh, scale, texture, filename: filename.clone() },
+                    geometry: Geometry::Mesh { mesh, scale, texture, filename: filename.clone() },
                 });
             }
             out
