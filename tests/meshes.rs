@@ -470,6 +470,33 @@ fn textures_of_mesh_files_and_of_descriptions_are_drawn_where_their_coordinates_
             assert!((got - want).abs() <= 1.5, "{case}: pixel {px} is {got}, the texture lit gives {want:.1}");
         }
     }
+    // Far away, a texture of one-texel checks is filtered through its mip chain to its mean
+    // grey, not aliased to its black and white texels.
+    let checks = image::RgbaImage::from_fn(64, 64, |x, y| {
+        let v = if (x + y) % 2 == 0 { 0 } else { 255 };
+        image::Rgba([v, v, v, 255])
+    });
+    write_textured_quad(&dir, "mtllib quad.mtl\nusemtl paint\n");
+    checks.save(dir.join("checks.png")).unwrap();
+    std::fs::write(dir.join("quad.mtl"), "newmtl paint\nKd 1 1 1\nmap_Kd checks.png\n").unwrap();
+    let text =
+        one_link("<visual><origin xyz=\"0.45 0 0.05\"/><geometry><mesh filename=\"quad.obj\"/></geometry></visual>");
+    let mut scene = Scene::default();
+    push_arm(&mut scene, &load(&dir, &text, &MeshOptions::default()).unwrap().chain, &[], &Isometry3::identity());
+    let far = look_at(&Point3::new(0.45, -0.02, 5.05), &Point3::new(0.45, 0.0, 0.05), &Vector3::y());
+    r.render(&scene, &[(view, far)]).unwrap();
+    let centre = cam.project(&(far.inverse() * Point3::new(0.45, 0.0, 0.05))).unwrap();
+    let mean = light * 127.5;
+    for dy in -4i64..=4 {
+        for dx in -4i64..=4 {
+            let (x, y) = (centre.x.round() as i64 + dx, centre.y.round() as i64 + dy);
+            let got = r.pixels(view)[(y * cam.width as i64 + x) as usize] as f64;
+            assert!(
+                (got - mean).abs() < 12.0,
+                "pixel ({x}, {y}) of the far quad is {got}, its texture's mean {mean:.0}"
+            );
+        }
+    }
     // What cannot be drawn is said, and the visual drawn in its colour.
     let text = one_link(
         "<visual><geometry><box size=\"0.1 0.1 0.1\"/></geometry><material name=\"t\"><texture filename=\"texture.png\"/></material></visual>\

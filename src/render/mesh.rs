@@ -9,6 +9,32 @@ pub struct Vertex {
     pub uv: [f32; 2],
 }
 
+/// An RGBA8 image and its mip levels down to 1 × 1, each the 2 × 2 box average of the one
+/// above (an odd edge's last texel counted twice), concatenated level by level: (levels, bytes).
+pub fn mip_chain(width: u32, height: u32, rgba: &[u8]) -> (u32, Vec<u8>) {
+    let mut data = rgba.to_vec();
+    let (mut w, mut h) = (width as usize, height as usize);
+    let mut level = rgba.to_vec();
+    let mut levels = 1;
+    while w > 1 || h > 1 {
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let mut next = vec![0u8; 4 * nw * nh];
+        for y in 0..nh {
+            for x in 0..nw {
+                for c in 0..4 {
+                    let at = |xx: usize, yy: usize| level[4 * (yy.min(h - 1) * w + xx.min(w - 1)) + c] as u32;
+                    let sum = at(2 * x, 2 * y) + at(2 * x + 1, 2 * y) + at(2 * x, 2 * y + 1) + at(2 * x + 1, 2 * y + 1);
+                    next[4 * (y * nw + x) + c] = ((sum + 2) / 4) as u8;
+                }
+            }
+        }
+        data.extend_from_slice(&next);
+        (level, w, h) = (next, nw, nh);
+        levels += 1;
+    }
+    (levels, data)
+}
+
 pub struct MeshData {
     pub vertices: Vec<Vertex>,
     pub indices: Vec<u32>,
@@ -289,6 +315,25 @@ fn clip(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod mip_tests {
+    #[test]
+    fn each_mip_level_averages_the_one_above_down_to_one_texel() {
+        // 4 × 2: left half 0, right half 200 (alpha 255).
+        let rgba: Vec<u8> = (0..8)
+            .flat_map(|i| {
+                let v = if i % 4 < 2 { 0 } else { 200 };
+                [v, v, v, 255]
+            })
+            .collect();
+        let (levels, data) = super::mip_chain(4, 2, &rgba);
+        assert_eq!(levels, 3);
+        assert_eq!(data.len(), 4 * (8 + 2 + 1));
+        assert_eq!(&data[32..40], &[0, 0, 0, 255, 200, 200, 200, 255]);
+        assert_eq!(&data[40..44], &[100, 100, 100, 255]);
+    }
 }
 
 #[cfg(test)]

@@ -454,6 +454,7 @@ impl Renderer {
             address_mode_v: wgpu::AddressMode::Repeat,
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
         let align = device.limits().min_uniform_buffer_offset_alignment as u64;
@@ -1068,12 +1069,15 @@ impl Renderer {
         let (layout, sampler) = (&self.texture_layout, &self.sampler);
         self.textures.entry(texture, texture.id(), || {
             let (width, height) = texture.size();
+            // Every level of the mip chain, one after the other (a distant texture is filtered,
+            // not aliased).
+            let (levels, data) = mesh::mip_chain(width, height, texture.rgba());
             let image = device.create_texture_with_data(
                 queue,
                 &wgpu::TextureDescriptor {
                     label: Some("mesh texture"),
                     size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-                    mip_level_count: 1,
+                    mip_level_count: levels,
                     sample_count: 1,
                     dimension: wgpu::TextureDimension::D2,
                     format: wgpu::TextureFormat::Rgba8Unorm,
@@ -1081,7 +1085,7 @@ impl Renderer {
                     view_formats: &[],
                 },
                 wgpu::util::TextureDataOrder::LayerMajor,
-                texture.rgba(),
+                &data,
             );
             let view = image.create_view(&Default::default());
             device.create_bind_group(&wgpu::BindGroupDescriptor {
