@@ -281,6 +281,8 @@ pub struct Renderer {
     /// per instance from there).
     mesh_draws: Vec<MeshDraw>,
     frame_base: u32,
+    /// Scratch for sorting the frame's meshes: (mesh entry, texture entry, object index).
+    mesh_scratch: Vec<(usize, Option<usize>, usize)>,
     instances: wgpu::Buffer,
     instance_capacity: usize,
     instance_data: Vec<Instance>,
@@ -498,6 +500,7 @@ impl Renderer {
             meshes_on_device: DeviceStore::default(),
             mesh_draws: Vec::new(),
             frame_base: 0,
+            mesh_scratch: Vec::new(),
             instances,
             instance_capacity,
             instance_data: Vec::with_capacity(instance_capacity),
@@ -982,16 +985,18 @@ impl Renderer {
         // Meshes (and their textures): uploaded the first time they are drawn, then one draw
         // per mesh and texture.
         self.mesh_draws.clear();
-        let mut mesh_objects: Vec<(usize, Option<usize>, &super::SceneObject)> = Vec::new();
-        for o in &scene.objects {
+        let mut mesh_objects = std::mem::take(&mut self.mesh_scratch);
+        mesh_objects.clear();
+        for (i, o) in scene.objects.iter().enumerate() {
             if let Shape::Mesh { mesh, texture, .. } = &o.shape {
                 let entry = self.mesh_entry(mesh);
                 let texture = texture.as_ref().filter(|_| !mesh.uvs().is_empty()).map(|t| self.texture_entry(t));
-                mesh_objects.push((entry, texture, o));
+                mesh_objects.push((entry, texture, i));
             }
         }
-        mesh_objects.sort_by_key(|(entry, texture, _)| (*entry, *texture));
-        for (entry, texture, o) in mesh_objects {
+        mesh_objects.sort_unstable();
+        for &(entry, texture, i) in &mesh_objects {
+            let o = &scene.objects[i];
             let Shape::Mesh { mesh, scale, .. } = &o.shape else { unreachable!("only meshes") };
             let (lo, hi) = mesh.bounds();
             let k = self.instance_data.len() as u32;
@@ -1001,6 +1006,7 @@ impl Renderer {
                 _ => self.mesh_draws.push((entry, texture, k..k + 1)),
             }
         }
+        self.mesh_scratch = mesh_objects;
         // While a batch is recorded, each frame's instances follow the last frame's in the
         // buffer (its writes all land before any of its frames renders); a batch that outgrows
         // the buffer goes on in a new one, the frames recorded so far keeping the old.
