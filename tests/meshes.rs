@@ -571,3 +571,17 @@ fn damaged_mesh_files_give_errors_not_crashes() {
     let e = load(&dir, &one_link(&mesh_visual("broken.dae", "")), &MeshOptions::default()).unwrap_err();
     assert!(e.contains("broken.dae") && e.contains("damaged"), "{e}");
 }
+
+/// An inverse-kinematics branch through the table is refused, with what to do: the UR's
+/// "home" seed reaches the cube with its elbow under the table top.
+#[test]
+fn a_branch_of_the_arm_through_the_table_is_refused() {
+    use stereo_servo::sim::plan::Plan;
+    use stereo_servo::sim::scenario::Scenario;
+    let home = "robot.seed=[0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]".to_string();
+    let sc = Scenario::load("grasp-moving-ur", &[home]).unwrap();
+    let e = Plan::new(&sc).unwrap_err().to_string();
+    assert!(e.contains("below the table") && e.contains("robot.seed") && e.contains("forearm_link"), "{e}");
+    // The scenario's own seed, on the branch above the table, plans.
+    assert!(Plan::new(&Scenario::load("grasp-moving-ur", &[]).unwrap()).is_ok());
+}

@@ -345,7 +345,7 @@ fn start(
     // wrist flipped (q4 + π, −q5, q6 + π: the same flange pose).
     let pi = std::f64::consts::PI;
     let seeds = [(0.0, 1.0, 0.0), (0.0, 1.0, pi), (0.0, 1.0, -pi), (pi, -1.0, pi), (-pi, -1.0, -pi)];
-    let mut first_error = None;
+    let (mut first_error, mut through_table) = (None, None);
     for (d4, s5, d6) in seeds {
         let mut seed = pre.clone();
         let n = c.dof();
@@ -355,16 +355,19 @@ fn start(
             seed[n - 1] += d6;
         }
         match c.inverse_kinematics("rig", &world_from_rig0, &seed) {
-            Ok(q) => {
-                above_table(c, &q, "the start configuration")?;
-                return Ok((q, world_from_rig0));
-            }
+            // A solution through the table is no start: the next seed may find one above it.
+            Ok(q) => match above_table(c, &q, "the start configuration") {
+                Ok(()) => return Ok((q, world_from_rig0)),
+                Err(e) => {
+                    through_table.get_or_insert(e);
+                }
+            },
             Err(e) => {
                 first_error.get_or_insert(e);
             }
         }
     }
-    Err(SimError::StartUnreachable(first_error.expect("tried")))
+    Err(through_table.unwrap_or_else(|| SimError::StartUnreachable(first_error.expect("tried"))))
 }
 
 /// Refuses a configuration that puts a link's origin (a joint) below the table's top: an arm
