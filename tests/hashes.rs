@@ -7,7 +7,7 @@
 //! hashes hold for that adapter (lavapipe's output is byte-identical from run to run; GL differs
 //! by a few edge pixels) and the system libraries that come with it, so on another adapter the
 //! test says so and checks nothing. A change that is meant to change results rewrites the list:
-//! `STEREO_SERVO_UPDATE_REFERENCES=1 cargo test --release --test hashes`, and the commit says
+//! `bash tests/update-references.sh hashes`, and the commit says
 //! which hashes changed and why (the test prints them).
 
 use std::fmt::Write as _;
@@ -119,7 +119,7 @@ fn every_output_hash_equals_the_reference() {
     assert!(
         differ.is_empty(),
         "{} of {} outputs differ from {REFERENCE}:\n  {}\n(a change meant to change results: \
-         STEREO_SERVO_UPDATE_REFERENCES=1 cargo test --release --test hashes, and say why in the commit)",
+         bash tests/update-references.sh hashes, and say why in the commit)",
         differ.len(),
         got.len() - 1,
         differ.join("\n  ")

@@ -410,7 +410,7 @@ fn check_reference(name: &str, backend: &str, actual: &image::GrayImage) {
         Ok(i) => i.to_luma8(),
         Err(e) => panic!(
             "no reference image {} ({e}) for backend {backend}: review the output, then create it with \
-             STEREO_SERVO_UPDATE_REFERENCES=1 cargo test --release --test render",
+             bash tests/update-references.sh render",
             path.display()
         ),
     };
