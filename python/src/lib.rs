@@ -404,15 +404,17 @@ fn run<'py>(
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
     let outputs = jobs::Outputs { frames: frames || hold, video, hold, full_frames };
-    // What the robot description let pass (a mesh left out), as Python warnings.
-    for w in jobs::plan_warnings(&sc) {
-        py.import("warnings")?.call_method1("warn", (w,))?;
-    }
+    // What the run let pass with a warning (a mesh left out), raised as Python warnings.
+    let mut warnings = Vec::new();
     let result = py.detach(|| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
-        jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, jobs::Hooks::default())
-            .map_err(|e| e.to_string())
+        let mut warn = |w: &str| warnings.push(w.to_string());
+        let hooks = jobs::Hooks { warn: Some(&mut warn), ..Default::default() };
+        jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, hooks).map_err(|e| e.to_string())
     });
+    for w in warnings {
+        py.import("warnings")?.call_method1("warn", (w,))?;
+    }
     let (dir, summary, _) = result.map_err(err)?;
     Ok((dir, json(py, &summary)?))
 }

@@ -37,6 +37,9 @@ pub struct RunOptions<'a> {
     pub video: Option<PathBuf>,
     /// Render every frame whole (no areas of interest: see [`Simulator::set_areas_of_interest`]).
     pub full_frames: bool,
+    /// Called before the first step with each warning of the run's plan (a mesh left out
+    /// under `robot.allow_missing_meshes`).
+    pub warn: Option<&'a mut dyn FnMut(&str)>,
 }
 
 impl Default for RunOptions<'_> {
@@ -49,6 +52,7 @@ impl Default for RunOptions<'_> {
             hold: false,
             video: None,
             full_frames: false,
+            warn: None,
         }
     }
 }
@@ -67,6 +71,9 @@ pub fn run(
     let started = Instant::now();
     let images = options.frames.is_some() || options.video.is_some();
     let mut sim = Simulator::new(scenario.clone(), renderer, images)?;
+    if let Some(w) = options.warn.as_mut() {
+        sim.plan().warnings.iter().for_each(|m| w(m));
+    }
     sim.set_areas_of_interest(!options.full_frames);
     let total = sim.steps();
     let mut records = Vec::with_capacity(if options.keep_every == 0 { 0 } else { total / options.keep_every + 1 });

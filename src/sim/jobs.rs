@@ -47,14 +47,9 @@ pub type ProgressHook<'a> = &'a mut dyn FnMut(&str, usize, usize);
 pub struct Hooks<'a> {
     /// (label, step, total steps) after each step of a run.
     pub progress: Option<ProgressHook<'a>>,
-    /// A warning a user should see before the job starts (e.g. the size of a frames run).
+    /// A warning a user should see before the job starts (e.g. the size of a frames run, a
+    /// mesh left out).
     pub warn: Option<&'a mut dyn FnMut(&str)>,
-}
-
-/// What planning `scenario` lets pass with a warning (a mesh left out under
-/// `robot.allow_missing_meshes`); empty where it cannot be planned (the run says why).
-pub fn plan_warnings(scenario: &Scenario) -> Vec<String> {
-    super::plan::Plan::new(scenario).map(|p| p.warnings).unwrap_or_default()
 }
 
 /// The first unused `out/<stem>-NNN`.
@@ -149,10 +144,8 @@ pub fn run_into(
         hold: outputs.hold,
         video: outputs.video.then(|| dir.clone()),
         full_frames: outputs.full_frames,
+        warn: warn.as_mut().map(|w| &mut **w as &mut dyn FnMut(&str)),
     };
-    if let Some(w) = warn.as_mut() {
-        plan_warnings(scenario).iter().for_each(|m| w(m));
-    }
     let finished = driver::run(scenario, renderer, options)?;
     let file = log.into_inner().map_err(|e| e.into_error()).and_then(|mut f| f.flush().and(f.sync_all()));
     file.map_err(io("cannot write", &log_tmp))?;
