@@ -7,8 +7,8 @@
 //! beyond two per simulation; none on a two-core machine), unless set already.
 use criterion::{criterion_group, criterion_main, Criterion};
 use stereo_servo::render::{self, Renderer};
+use stereo_servo::scenario::Scenario;
 use stereo_servo::sim::run::Simulator;
-use stereo_servo::sim::scenario::Scenario;
 
 fn bench(c: &mut Criterion) {
     render::share_cores_with_lavapipe(1);

@@ -53,7 +53,7 @@ fn bench(c: &mut Criterion) {
 /// averaged over the samples (with `auto` a tenth of them choose the model anew), against a
 /// fixed constant-velocity model as the baseline.
 fn track(c: &mut Criterion) {
-    use stereo_servo::sim::track::{CubeTrack, MotionModel, TrackerConfig};
+    use stereo_servo::servo::track::{CubeTrack, MotionModel, TrackerConfig};
     let w = 2.0 * std::f64::consts::PI * 0.1273;
     let at = |k: usize| {
         let t = k as f64 * 0.02;

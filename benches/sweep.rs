@@ -4,8 +4,8 @@
 //! on one worker and on two, in the same run. Each iteration runs the slice into a fresh
 //! folder; the figure is 8 / (time per iteration) × 60.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use stereo_servo::jobs::sweep::{self, Shard, Sweep};
 use stereo_servo::render::{self, Renderer};
-use stereo_servo::sim::sweep::{self, Shard, Sweep};
 
 fn bench(c: &mut Criterion) {
     let jobs_max = 2;
@@ -23,7 +23,7 @@ fn bench(c: &mut Criterion) {
                 b.iter(|| {
                     let _ = std::fs::remove_dir_all(&dir);
                     let options = sweep::Options { jobs, batch, shard, progress: None };
-                    sweep::run(&spec, &dir, &options, &factory).unwrap()
+                    sweep::execute(&spec, &dir, &options, &factory).unwrap()
                 })
             });
         }

@@ -3,9 +3,12 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod camera;
+pub mod jobs;
 pub mod mesh;
+pub mod record;
 pub mod render;
 pub mod robot;
+pub mod scenario;
 pub mod servo;
 pub mod sim;
 pub mod vision;

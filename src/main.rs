@@ -5,11 +5,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
+use stereo_servo::jobs::sweep;
+use stereo_servo::jobs::{self, eval};
+use stereo_servo::record::summary::{metric_texts, METRICS};
 use stereo_servo::render::{self, Renderer};
-use stereo_servo::sim::output::{metric_texts, METRICS};
-use stereo_servo::sim::scenario::{Scenario, SourceKind, DEFAULT};
-use stereo_servo::sim::sweep;
-use stereo_servo::sim::{eval, jobs};
+use stereo_servo::scenario::{Scenario, SourceKind, DEFAULT};
 
 #[derive(Parser)]
 #[command(name = "stereo-servo", version, about = "Renderer-in-the-loop stereo visual servoing of a PILZ PRBT arm")]
@@ -266,7 +266,7 @@ fn run(common: &Common, outputs: jobs::Outputs) -> Result<()> {
     let mut tick = |_: &str, k: usize, _n: usize| progress.tick(k);
     let mut warn = |w: &str| eprintln!("warning: {w}");
     let hooks = jobs::Hooks { progress: Some(&mut tick), warn: Some(&mut warn) };
-    let result = jobs::run_into(&scenario, renderer.as_mut(), common.out.as_deref(), common.force, outputs, hooks);
+    let result = jobs::run(&scenario, renderer.as_mut(), common.out.as_deref(), common.force, outputs, hooks);
     progress.finish();
     let (folder, s, capture) = result?;
     println!("scenario {} ({} / {}), renderer {}", s.scenario, s.controller, s.predictor, s.renderer);
@@ -323,7 +323,7 @@ fn evaluate(inputs: &[PathBuf], out: Option<PathBuf>, force: bool, limits: eval:
         Some(d) => d,
         None => jobs::numbered_dir(&format!("eval-{}", stem.unwrap_or_else(|| "dataset".into())))?,
     };
-    let staged = stereo_servo::sim::staging::StagedDir::begin(&target, force)?;
+    let staged = stereo_servo::jobs::staging::StagedDir::begin(&target, force)?;
     eval::write(staged.path(), &report, &scored)?;
     let folder = staged.commit()?;
     let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.4}"));
@@ -388,13 +388,13 @@ fn compare(common: &Common) -> Result<()> {
         }
     };
     let hooks = jobs::Hooks { progress: Some(&mut tick), warn: None };
-    let result = jobs::compare_into(&base, renderer.as_mut(), common.out.as_deref(), common.force, hooks);
+    let result = jobs::compare(&base, renderer.as_mut(), common.out.as_deref(), common.force, hooks);
     if let Some((_, b)) = bar.take() {
         b.finish();
     }
     let (folder, rows) = result?;
-    println!("{}", stereo_servo::sim::compare::table1(&rows));
-    println!("{}", stereo_servo::sim::compare::markdown(&rows));
+    println!("{}", stereo_servo::jobs::compare::table1(&rows));
+    println!("{}", stereo_servo::jobs::compare::markdown(&rows));
     println!("wrote {}", folder.display());
     Ok(())
 }
@@ -468,7 +468,7 @@ fn run_sweep(
     let factory = renderer_factory();
     let (bar, tick) = sweep_progress(&spec.name);
     let options = sweep::Options { jobs, batch, shard, progress: Some(&tick) };
-    let result = jobs::sweep_into(&spec, Some(Path::new(name)), out.as_deref(), &options, force, &factory);
+    let result = jobs::sweep(&spec, Some(Path::new(name)), out.as_deref(), &options, force, &factory);
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -497,7 +497,7 @@ fn run_sweep(
 }
 
 fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
-    let jobs::SweepRun { dir, outcome } = jobs::merge_into(dirs, out.as_deref(), force)?;
+    let jobs::SweepRun { dir, outcome } = jobs::merge(dirs, out.as_deref(), force)?;
     println!("merged {} trials from {} folders; {} invalid", outcome.planned, dirs.len(), outcome.invalid);
     print_cells(&sweep::exec::load_dir(&dir)?, &dir)?;
     println!("wrote {} (trials.csv, cells.csv, plots/)", dir.display());

@@ -3,15 +3,15 @@
 mod common;
 
 use nalgebra::{UnitQuaternion, Vector3};
+use stereo_servo::jobs::{self, Finished, SimulateOptions};
 use stereo_servo::robot::urdf;
-use stereo_servo::sim::driver::{self, Finished, RunOptions};
+use stereo_servo::scenario::Scenario;
 use stereo_servo::sim::run::Phase;
-use stereo_servo::sim::scenario::Scenario;
 
 fn run(overrides: &[&str], renderer: Option<&mut stereo_servo::render::Renderer>) -> (Scenario, Finished) {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let scenario = Scenario::load("assemble", &o).unwrap();
-    let f = driver::run(&scenario, renderer, RunOptions::default()).unwrap();
+    let f = jobs::simulate(&scenario, renderer, SimulateOptions::default()).unwrap();
     (scenario, f)
 }
 
@@ -80,7 +80,7 @@ fn the_assemble_scenario_puts_the_moving_cube_on_the_seat() {
     check_limits(&f, s.dt);
     assert!(m.max_joint_velocity_deg_s.unwrap() <= 90.0 + 1e-6);
     // The outputs carry the fixture and the placement.
-    let header = stereo_servo::sim::output::csv_header();
+    let header = stereo_servo::record::log::csv_header();
     for c in ["phase", "fixture_x", "fixture_qz"] {
         assert!(header.split(',').any(|h| h == c), "{c}");
     }
@@ -121,7 +121,7 @@ fn bad_assemblies_are_clear_errors() {
     assert!(e.contains("fixture.tolerance_mm"), "{e}");
     let ideal = |o: &str| {
         let s = Scenario::load("assemble", &["vision.source=\"ideal\"".into(), o.into()]).unwrap();
-        driver::run(&s, None, RunOptions::default()).err().map(|e| e.to_string()).unwrap_or_default()
+        jobs::simulate(&s, None, SimulateOptions::default()).err().map(|e| e.to_string()).unwrap_or_default()
     };
     let e = ideal("fixture.position=[0.35, -0.30]");
     assert!(e.contains("fixture is in view at the start"), "{e}");
@@ -129,7 +129,7 @@ fn bad_assemblies_are_clear_errors() {
     assert!(e.contains("pre-place pose") && e.contains("closer to the arm"), "{e}");
     // A turn of the seat is taken up by the place servo.
     let s = Scenario::load("assemble", &["vision.source=\"ideal\"".into(), "fixture.yaw_deg=25".into()]).unwrap();
-    let f = driver::run(&s, None, RunOptions::default()).unwrap();
+    let f = jobs::simulate(&s, None, SimulateOptions::default()).unwrap();
     assert!(f.summary.result.placed, "{:?}", f.summary.events);
     let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 25f64.to_radians());
     assert!(f.records.last().unwrap().world_from_fixture.unwrap().rotation.angle_to(&q) < 1e-12);

@@ -38,10 +38,10 @@ fn a_run_writes_its_outputs_and_never_overwrites_them() {
     }
     // The streamed log equals the library's log of the same run, byte for byte.
     let overrides = ["duration_s=0.2".to_string(), "vision.source=\"ideal\"".to_string()];
-    let scenario = stereo_servo::sim::scenario::Scenario::load("grasp-static", &overrides).unwrap();
-    let finished = stereo_servo::sim::driver::run(&scenario, None, Default::default()).unwrap();
+    let scenario = stereo_servo::scenario::Scenario::load("grasp-static", &overrides).unwrap();
+    let finished = stereo_servo::jobs::simulate(&scenario, None, Default::default()).unwrap();
     let streamed = std::fs::read_to_string(dir.join("log.csv")).unwrap();
-    assert_eq!(streamed, stereo_servo::sim::output::csv(&finished.records));
+    assert_eq!(streamed, stereo_servo::record::log::csv(&finished.records));
     assert!(!dir.join("log.csv.tmp").exists());
     let before = std::fs::read(dir.join("summary.json")).unwrap();
     let second = run(&[]);

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use stereo_servo::sim::eval::{self, Thresholds};
+use stereo_servo::jobs::eval::{self, Thresholds};
 
 fn temp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("stereo-servo-dataset-{}-{name}", std::process::id()));

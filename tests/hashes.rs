@@ -15,10 +15,10 @@ use std::fmt::Write as _;
 use sha2::{Digest, Sha256};
 mod common;
 
+use stereo_servo::jobs::sweep;
+use stereo_servo::jobs::{self, SimulateOptions};
 use stereo_servo::render::{self, Renderer};
-use stereo_servo::sim::driver::{self, RunOptions};
-use stereo_servo::sim::scenario::{Scenario, SourceKind};
-use stereo_servo::sim::sweep;
+use stereo_servo::scenario::{Scenario, SourceKind};
 
 /// A small sweep whose `trials.csv` is hashed: noise × two controllers, two trials per cell,
 /// shortened runs.
@@ -47,8 +47,8 @@ fn hex(bytes: &[u8]) -> String {
 /// The hashes of log.csv and of summary.json (less its wall-clock keys) of one run.
 fn run_hashes(scenario: &Scenario, renderer: Option<&mut Renderer>) -> Result<(String, String), String> {
     let mut log = Vec::new();
-    let options = RunOptions { log: Some(&mut log), keep_every: 0, ..RunOptions::default() };
-    let finished = driver::run(scenario, renderer, options).map_err(|e| e.to_string())?;
+    let options = SimulateOptions { log: Some(&mut log), keep_every: 0, ..SimulateOptions::default() };
+    let finished = jobs::simulate(scenario, renderer, options).map_err(|e| e.to_string())?;
     let mut json = serde_json::to_value(&finished.summary).map_err(|e| e.to_string())?;
     if let Some(map) = json.as_object_mut() {
         map.remove("wall_time_s");
@@ -83,7 +83,7 @@ fn hashes(renderer: &mut Renderer) -> Vec<String> {
     let spec = sweep::Sweep::parse(SWEEP, "hash-check", None).expect("the hash sweep parses");
     let factory = || render::open(&render::AdapterChoice::from_env()).map(Renderer::new).map_err(|e| e.to_string());
     let options = sweep::Options { jobs: 2, ..Default::default() };
-    match sweep::exec::run(&spec, &dir, &options, &factory) {
+    match sweep::execute(&spec, &dir, &options, &factory) {
         Ok(_) => {
             let csv = std::fs::read(dir.join("trials.csv")).expect("a finished sweep writes trials.csv");
             lines.push(format!("sweep hash-check trials.csv {}", hex(&csv)));

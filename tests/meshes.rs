@@ -214,7 +214,7 @@ fn package_paths_of_a_scenario_are_relative_to_its_folder() {
             format!("[robot]\nplatform = \"free\"\nurdf = \"../robots/rig.urdf\"\npackage_paths = [{paths}]\n[task]\nkind = \"track\"\n"),
         )
         .unwrap();
-        stereo_servo::sim::scenario::Scenario::load(scenario.to_str().unwrap(), &[]).unwrap()
+        stereo_servo::scenario::Scenario::load(scenario.to_str().unwrap(), &[]).unwrap()
     };
     let sc = write("\"../share\"");
     assert_eq!(Path::new(&sc.robot.urdf), dir.join("scenarios/../robots/rig.urdf"));
@@ -387,12 +387,12 @@ fn an_arm_drawn_from_meshes_hides_the_cube_where_its_triangles_do() {
 /// never held back by a joint limit where the PRBT is, and converges no later.
 #[test]
 fn grasp_moving_on_the_mesh_arm_grasps_with_the_prbts_metrics() {
-    use stereo_servo::sim::driver::{self, RunOptions};
-    use stereo_servo::sim::scenario::Scenario;
+    use stereo_servo::jobs::{self, SimulateOptions};
+    use stereo_servo::scenario::Scenario;
     let Some(mut r) = common::gpu::renderer() else { return };
     let mut run = |name: &str| {
         let sc = Scenario::load(name, &[]).unwrap();
-        driver::run(&sc, Some(&mut r), RunOptions::default()).unwrap().summary
+        jobs::simulate(&sc, Some(&mut r), SimulateOptions::default()).unwrap().summary
     };
     let (prbt, ur) = (run("grasp-moving"), run("grasp-moving-ur"));
     for s in [&prbt, &ur] {
@@ -517,15 +517,15 @@ fn textures_of_mesh_files_and_of_descriptions_are_drawn_where_their_coordinates_
 /// description) are the built-in arm: the same run, byte for byte.
 #[test]
 fn the_ur_style_description_on_disk_runs_as_the_built_in_one() {
-    use stereo_servo::sim::driver::{self, RunOptions};
-    use stereo_servo::sim::output;
-    use stereo_servo::sim::scenario::Scenario;
+    use stereo_servo::jobs::{self, SimulateOptions};
+    use stereo_servo::record::log;
+    use stereo_servo::scenario::Scenario;
     let Some(mut r) = common::gpu::renderer() else { return };
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ur_style/ur_style.urdf");
     let mut log = |urdf: &str| {
         let sets = vec![format!("robot.urdf={urdf:?}"), "duration_s=1.0".into()];
         let sc = Scenario::load("grasp-moving-ur", &sets).unwrap();
-        output::csv(&driver::run(&sc, Some(&mut r), RunOptions::default()).unwrap().records)
+        log::csv(&jobs::simulate(&sc, Some(&mut r), SimulateOptions::default()).unwrap().records)
     };
     assert!(log("builtin:ur_style") == log(path.to_str().unwrap()));
 }
@@ -576,8 +576,8 @@ fn damaged_mesh_files_give_errors_not_crashes() {
 /// "home" seed reaches the cube with its elbow under the table top.
 #[test]
 fn a_branch_of_the_arm_through_the_table_is_refused() {
+    use stereo_servo::scenario::Scenario;
     use stereo_servo::sim::plan::Plan;
-    use stereo_servo::sim::scenario::Scenario;
     let home = "robot.seed=[0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]".to_string();
     let sc = Scenario::load("grasp-moving-ur", &[home]).unwrap();
     let e = Plan::new(&sc).unwrap_err().to_string();

@@ -2,10 +2,10 @@
 //! track on synthetic tracks of each motion kind.
 
 use nalgebra::{Isometry3, Vector3, Vector6};
-use stereo_servo::sim::output::{metrics, outcome_text};
+use stereo_servo::record::summary::{metrics, outcome_text};
+use stereo_servo::scenario::Scenario;
+use stereo_servo::servo::track::{CubeTrack, MotionModel, TrackerConfig};
 use stereo_servo::sim::run::{Phase, RunOutcome, StepRecord};
-use stereo_servo::sim::scenario::Scenario;
-use stereo_servo::sim::track::{CubeTrack, MotionModel, TrackerConfig};
 
 fn record(t: f64, phase: Phase, err_px: f64, distance: f64) -> StepRecord {
     StepRecord {

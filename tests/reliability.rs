@@ -3,11 +3,11 @@
 //! property test that draws random overrides, non-finite and out of range included, and asserts
 //! that every run ends in a clear error or stays within the robot's limits.
 use nalgebra::{DMatrix, Matrix6xX, Vector2, Vector6};
+use stereo_servo::jobs::{self, SimulateOptions};
+use stereo_servo::scenario::Scenario;
 use stereo_servo::servo::joints::{bounded_svd, damped_inverse, JointConfig};
 use stereo_servo::servo::{Controller, ControllerConfig, Ibvs, Observation, Stage};
-use stereo_servo::sim::driver::{self, RunOptions};
 use stereo_servo::sim::plan::Plan;
-use stereo_servo::sim::scenario::Scenario;
 
 mod common;
 use common::servo_sim;
@@ -37,7 +37,7 @@ fn non_finite_numbers_are_refused_by_key() {
 /// A value's error names the line of the file that sets it, or the `--set` that does.
 #[test]
 fn errors_name_the_line_that_sets_the_value() {
-    use stereo_servo::sim::scenario::Scenario;
+    use stereo_servo::scenario::Scenario;
     let scenario = "name = \"lines\"\n\n[camera]\nnoise_sigma = 2.0\nfx = -5.0\n\n[cube.motion]\nkind = \"linear\"\nvelocity = [0.1, 0.0, nan]\n";
     let e = Scenario::parse(scenario, "lines.toml", &[]).unwrap_err().to_string();
     assert!(e.contains("lines.toml, line 9") && e.contains("cube.motion.velocity[2]"), "{e}");
@@ -53,7 +53,7 @@ fn errors_name_the_line_that_sets_the_value() {
     );
     let e = e.unwrap_err().to_string();
     assert!(e.contains("o.toml, line 4") && e.contains("faults.occluders[0].duration_s"), "{e}");
-    use stereo_servo::sim::sweep::Sweep;
+    use stereo_servo::jobs::sweep::Sweep;
     for (body, line) in [
         ("trials = 0\n", 3),
         ("trials = 2\n[grid]\n\"camera.noise_sigma\" = [1.0, nan]\n", 5),
@@ -230,7 +230,7 @@ fn random_overrides_end_in_a_clear_error_or_stay_within_the_limits() {
                 continue;
             }
         };
-        let f = driver::run(&sc, None, RunOptions::default()).unwrap_or_else(|e| panic!("{set:?}: {e}"));
+        let f = jobs::simulate(&sc, None, SimulateOptions::default()).unwrap_or_else(|e| panic!("{set:?}: {e}"));
         let limits = plan.chain.as_ref().expect("the arm").limits();
         let mut previous = [0.0; 6];
         for r in &f.records {
@@ -258,7 +258,7 @@ fn random_overrides_end_in_a_clear_error_or_stay_within_the_limits() {
 /// Output folders are replaced whole, and only by one run at a time.
 #[test]
 fn output_folders_are_replaced_whole_and_locked() {
-    use stereo_servo::sim::staging::{StagedDir, StagingError};
+    use stereo_servo::jobs::staging::{StagedDir, StagingError};
     let root = std::env::temp_dir().join(format!("stereo-servo-staging-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
     let target = root.join("run");
@@ -294,7 +294,7 @@ fn output_folders_are_replaced_whole_and_locked() {
     assert!(!lock.exists());
     // A sweep folder and a merge's output take the same lock: a second sweep or merge writing
     // there while the first is alive is refused, and writes nothing.
-    use stereo_servo::sim::sweep::{self, Sweep};
+    use stereo_servo::jobs::sweep::{self, Sweep};
     let spec = Sweep::parse(
         "name = \"locked\"\nscenario = \"grasp-static\"\nset = [\"vision.source=\\\"ideal\\\"\", \"duration_s=0.5\"]\ntrials = 1\n",
         "locked.toml",
@@ -308,15 +308,15 @@ fn output_folders_are_replaced_whole_and_locked() {
     for dir in
         [sweep_dir.clone(), root.join(".").join("sweep"), root.join("..").join(root.file_name().unwrap()).join("sweep")]
     {
-        let e = sweep::run(&spec, &dir, &sweep::Options::default(), &no_renderer).unwrap_err();
+        let e = sweep::execute(&spec, &dir, &sweep::Options::default(), &no_renderer).unwrap_err();
         assert!(e.to_string().contains("being written by another run"), "{}: {e}", dir.display());
         assert!(!sweep_dir.exists(), "a refused sweep writes nothing");
     }
     std::fs::remove_file(&sweep_lock).unwrap();
-    sweep::run(&spec, &sweep_dir, &sweep::Options::default(), &no_renderer).unwrap();
+    sweep::execute(&spec, &sweep_dir, &sweep::Options::default(), &no_renderer).unwrap();
     assert!(!sweep_lock.exists(), "the lock goes with the sweep");
     std::fs::write(root.join(".merged.lock"), std::os::unix::process::parent_id().to_string()).unwrap();
-    let e = sweep::merge(std::slice::from_ref(&sweep_dir), &root.join("merged")).unwrap_err();
+    let e = sweep::merge_shards(std::slice::from_ref(&sweep_dir), &root.join("merged")).unwrap_err();
     assert!(e.to_string().contains("being written by another run"), "{e}");
     assert!(!root.join("merged").exists());
     std::fs::remove_dir_all(&root).unwrap();
@@ -342,15 +342,15 @@ fn a_full_disk_is_reported_as_such() {
     let other = std::io::Error::from(std::io::ErrorKind::PermissionDenied);
     assert_eq!(stereo_servo::io_message(&other), other.to_string());
     // The run's log goes through the same words: a run whose log lands on a full disk says so.
-    let scenario = stereo_servo::sim::scenario::Scenario::load(
+    let scenario = stereo_servo::scenario::Scenario::load(
         "grasp-static",
         &["vision.source=\"ideal\"".into(), "duration_s=0.2".into()],
     )
     .unwrap();
     let mut log =
         std::io::BufWriter::with_capacity(16, std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap());
-    let options = stereo_servo::sim::driver::RunOptions { log: Some(&mut log), ..Default::default() };
-    let Err(e) = stereo_servo::sim::driver::run(&scenario, None, options) else { panic!("a log on a full disk") };
+    let options = stereo_servo::jobs::SimulateOptions { log: Some(&mut log), ..Default::default() };
+    let Err(e) = stereo_servo::jobs::simulate(&scenario, None, options) else { panic!("a log on a full disk") };
     let e = e.to_string();
     assert!(e.contains("cannot write log.csv") && e.contains("the disk is full"), "{e}");
 }
@@ -431,8 +431,8 @@ fn calibration_files_give_the_cameras_and_the_belief() {
 /// A name from a file names an output folder (out/<name>-NNN): it never makes a path outside it.
 #[test]
 fn names_from_files_never_make_paths_outside_the_output_folder() {
-    use stereo_servo::sim::scenario::Scenario;
-    use stereo_servo::sim::sweep::Sweep;
+    use stereo_servo::jobs::sweep::Sweep;
+    use stereo_servo::scenario::Scenario;
     for name in ["../../evil", "a/b", ".hidden", "x\\\\y", "", "with space"] {
         let e = Scenario::parse(&format!("name = \"{name}\"\n"), "n.toml", &[]).unwrap_err().to_string();
         assert!(e.contains("n.toml, line 1: name = ") && e.contains("names the output folder"), "{name:?}: {e}");
@@ -445,6 +445,6 @@ fn names_from_files_never_make_paths_outside_the_output_folder() {
     assert!(e.contains("(--set): name"), "{e}");
     assert!(Scenario::parse("name = \"my-grasp_2.v1\"\n", "n.toml", &[]).is_ok());
     // Whatever a caller builds in code, the default folder stays one component under out/.
-    let dir = stereo_servo::sim::jobs::numbered_dir("../../x/y").unwrap();
+    let dir = stereo_servo::jobs::numbered_dir("../../x/y").unwrap();
     assert_eq!(dir.parent(), Some(std::path::Path::new("out")), "{}", dir.display());
 }

@@ -2,10 +2,10 @@
 //! determinism, and the grasp task itself.
 mod common;
 
+use stereo_servo::jobs::{self, SimulateOptions};
+use stereo_servo::record::{log, summary};
 use stereo_servo::render::Renderer;
-use stereo_servo::sim::driver::{self, RunOptions};
-use stereo_servo::sim::output;
-use stereo_servo::sim::scenario::{Scenario, BUILT_IN};
+use stereo_servo::scenario::{Scenario, BUILT_IN};
 
 /// The metrics of summary.json, in the order of compare.csv's columns.
 const METRIC_KEYS: [&str; 27] = [
@@ -38,10 +38,10 @@ const METRIC_KEYS: [&str; 27] = [
     "renderer",
 ];
 
-fn run(name: &str, overrides: &[&str], renderer: Option<&mut Renderer>) -> driver::Finished {
+fn run(name: &str, overrides: &[&str], renderer: Option<&mut Renderer>) -> jobs::Finished {
     let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     let scenario = Scenario::load(name, &overrides).unwrap();
-    driver::run(&scenario, renderer, RunOptions::default()).unwrap()
+    jobs::simulate(&scenario, renderer, SimulateOptions::default()).unwrap()
 }
 
 #[test]
@@ -61,7 +61,7 @@ fn log_csv_and_summary_json_follow_the_output_contract() {
     let f = run("grasp-moving", &["duration_s=0.5", "vision.source=\"ideal\""], None);
     let dir = std::env::temp_dir().join(format!("stereo-servo-contract-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    driver::write_outputs(&dir, &f).unwrap();
+    jobs::write_outputs(&dir, &f).unwrap();
     let csv = std::fs::read_to_string(dir.join("log.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -116,7 +116,7 @@ fn log_csv_and_summary_json_follow_the_output_contract() {
 fn metrics_follow_their_definitions() {
     let f = run("grasp-static", &["vision.source=\"ideal\""], None);
     let sc = Scenario::load("grasp-static", &[]).unwrap();
-    let m = output::metrics(&sc, &f.records);
+    let m = summary::metrics(&sc, &f.records);
     let servo: Vec<_> = f.records.iter().filter(|r| r.phase == stereo_servo::sim::run::Phase::Servo).collect();
     let tc = m.convergence_time_s.expect("converges");
     // Independently: every servo step from tc on is within 2 px, the one before it is not.
@@ -131,14 +131,13 @@ fn metrics_follow_their_definitions() {
 fn same_scenario_seed_and_backend_give_a_byte_identical_log() {
     let Some(mut r) = common::gpu::renderer() else { return };
     let overrides = ["duration_s=0.6", "camera.noise_sigma=4.0"];
-    let a = output::csv(&run("grasp-moving", &overrides, Some(&mut r)).records);
-    let b = output::csv(&run("grasp-moving", &overrides, Some(&mut r)).records);
+    let a = log::csv(&run("grasp-moving", &overrides, Some(&mut r)).records);
+    let b = log::csv(&run("grasp-moving", &overrides, Some(&mut r)).records);
     assert!(a == b, "two runs differ");
     // The second run drew on the first run's views, given back when it ended.
     assert_eq!(r.allocated_views(), 2);
-    let c = output::csv(
-        &run("grasp-moving", &["duration_s=0.6", "camera.noise_sigma=4.0", "seed=2"], Some(&mut r)).records,
-    );
+    let c =
+        log::csv(&run("grasp-moving", &["duration_s=0.6", "camera.noise_sigma=4.0", "seed=2"], Some(&mut r)).records);
     assert!(a != c, "another seed gives other noise");
 }
 
@@ -158,7 +157,7 @@ fn rendering_the_next_frame_ahead_gives_the_same_log() {
             records.push(rec);
         }
         assert!(records.iter().any(|r| r.phase == stereo_servo::sim::run::Phase::Place), "reaches the place phase");
-        logs.push(output::csv(&records));
+        logs.push(log::csv(&records));
     }
     assert!(logs[0] == logs[1], "the logs differ");
 }
@@ -202,7 +201,7 @@ fn areas_of_interest_give_the_same_log_as_whole_frames() {
             } else {
                 assert_eq!(stats.windowed, 0);
             }
-            logs.push(output::csv(&records));
+            logs.push(log::csv(&records));
         }
         assert!(logs[0] == logs[1], "{name}: the logs with and without areas of interest differ");
         assert!(logs[1] == logs[2], "{name}: the logs with and without the render ahead differ");
@@ -290,7 +289,7 @@ fn bad_scenarios_are_clear_errors() {
         &["cube.position=[2.0, 0.0]".to_string(), "vision.source=\"ideal\"".to_string()],
     )
     .unwrap();
-    let e = driver::run(&s, None, RunOptions::default()).err().unwrap().to_string();
+    let e = jobs::simulate(&s, None, SimulateOptions::default()).err().unwrap().to_string();
     assert!(e.contains("cannot reach") || e.contains("pre-grasp"), "{e}");
 }
 
@@ -298,9 +297,9 @@ fn bad_scenarios_are_clear_errors() {
 fn plots_are_written_as_png() {
     let scenario =
         Scenario::load("grasp-static", &["duration_s=1.0".into(), "vision.source=\"ideal\"".into()]).unwrap();
-    let f = driver::run(&scenario, None, RunOptions::default()).unwrap();
+    let f = jobs::simulate(&scenario, None, SimulateOptions::default()).unwrap();
     let dir = std::env::temp_dir().join(format!("stereo-servo-plots-{}", std::process::id()));
-    driver::write_plots(&dir, &scenario, &f).unwrap();
+    jobs::write_plots(&dir, &scenario, &f).unwrap();
     for name in [
         "features_left",
         "features_right",
@@ -400,7 +399,7 @@ fn an_explicit_start_configuration_is_used_and_checked_against_the_limits() {
         &["vision.source=\"ideal\"".into(), "robot.start_q=[0.0, 2.6, -1.6, 0.0, -1.2, 0.0]".into()],
     )
     .unwrap();
-    let e = driver::run(&s, None, RunOptions::default()).err().unwrap().to_string();
+    let e = jobs::simulate(&s, None, SimulateOptions::default()).err().unwrap().to_string();
     assert!(e.contains("prbt_joint_2") && e.contains("outside its limits"), "{e}");
 }
 
@@ -461,7 +460,7 @@ fn the_approach_lands_on_the_grasp_pose_from_any_start_frame() {
             let set = [format!("task.settle_s={settle}"), "vision.source=\"ideal\"".to_string()];
             let sc = Scenario::load(name, &set).unwrap();
             let plan = stereo_servo::sim::plan::Plan::new(&sc).unwrap();
-            let f = driver::run(&sc, None, RunOptions::default()).unwrap();
+            let f = jobs::simulate(&sc, None, SimulateOptions::default()).unwrap();
             let s = &f.summary;
             assert!(s.result.grasped, "{name}, settle {settle}: {:?}", s.events);
             assert!(s.result.grasp_position_error_mm.unwrap() < 1.0, "{name}: {:?}", s.result.grasp_position_error_mm);
@@ -502,7 +501,7 @@ fn a_camera_tilt_shortens_the_blind_part_of_the_approach() {
         let set = [format!("robot.camera_tilt_deg={tilt}"), "vision.source=\"ideal\"".to_string()];
         let sc = Scenario::load("grasp-moving", &set).unwrap();
         let plan = stereo_servo::sim::plan::Plan::new(&sc).unwrap();
-        let f = driver::run(&sc, None, RunOptions::default()).unwrap();
+        let f = jobs::simulate(&sc, None, SimulateOptions::default()).unwrap();
         assert!(f.summary.result.grasped, "tilt {tilt}: {:?}", f.summary.events);
         assert!(f.summary.result.grasp_position_error_mm.unwrap() < 1.0);
         f.records
@@ -526,15 +525,15 @@ fn the_comparison_and_sweep_columns_are_the_summary_metrics() {
     let metrics = METRIC_KEYS;
     let mut expected = vec!["controller", "predictor"];
     expected.extend(metrics);
-    assert_eq!(stereo_servo::sim::compare::columns(), expected);
-    let sweep: Vec<&str> = stereo_servo::sim::sweep::report::metric_columns().map(|m| m.key).collect();
+    assert_eq!(stereo_servo::jobs::compare::columns(), expected);
+    let sweep: Vec<&str> = stereo_servo::jobs::sweep::report::metric_columns().map(|m| m.key).collect();
     assert_eq!(sweep, metrics.iter().copied().filter(|k| *k != "loop_rate_hz").collect::<Vec<_>>());
     let f = run("grasp-static", &["vision.source=\"ideal\"", "duration_s=0.5"], None);
     let json = serde_json::to_value(&f.summary).unwrap();
     for k in metrics {
         assert!(json.get(k).is_some(), "summary.json lacks {k}");
     }
-    let csv = stereo_servo::sim::compare::csv(&[f.summary.clone()]);
+    let csv = stereo_servo::jobs::compare::csv(&[f.summary.clone()]);
     assert_eq!(csv.lines().next().unwrap(), expected.join(","));
     assert_eq!(csv.lines().nth(1).unwrap().split(',').count(), expected.len(), "{csv}");
 }
@@ -576,7 +575,7 @@ fn the_stepping_hooks_change_nothing_they_should_not() {
     // The plain loop, and the loop that looks at each frame first (in colour from step 3 on).
     let plain: Vec<String> = {
         let mut sim = Simulator::new(sc.clone(), Some(&mut renderer), false).unwrap();
-        std::iter::from_fn(|| sim.step(None).unwrap()).map(|r| output::csv_row(&r)).collect()
+        std::iter::from_fn(|| sim.step(None).unwrap()).map(|r| log::csv_row(&r)).collect()
     };
     let mut sim = Simulator::owning(sc.clone(), Some(renderer), false).unwrap();
     let mut looked = Vec::new();
@@ -593,21 +592,21 @@ fn the_stepping_hooks_change_nothing_they_should_not() {
                 / gray.len() as f64;
             assert!(d < 5.0, "mean |luma − gray| = {d}");
         }
-        looked.push(output::csv_row(&sim.step(None).unwrap().unwrap()));
+        looked.push(log::csv_row(&sim.step(None).unwrap().unwrap()));
     }
     assert_eq!(plain, looked, "a frame looked at first is the frame the step uses");
     // Exact features handed in reproduce the ideal source's run, row for row.
     let ideal = Scenario::load("grasp-moving", &["vision.source=\"ideal\"".into(), "duration_s=2.0".into()]).unwrap();
     let want: Vec<String> = {
         let mut sim = Simulator::new(ideal.clone(), None, false).unwrap();
-        std::iter::from_fn(|| sim.step(None).unwrap()).map(|r| output::csv_row(&r)).collect()
+        std::iter::from_fn(|| sim.step(None).unwrap()).map(|r| log::csv_row(&r)).collect()
     };
     let mut sim = Simulator::new(ideal.clone(), None, false).unwrap();
     let mut got = Vec::new();
     while !sim.done() {
         let truth = sim.snapshot().exact.truth;
         let m = StereoMeasurement { left: truth.left, right: truth.right, ..Default::default() };
-        got.push(output::csv_row(&sim.step_given(m, None).unwrap().unwrap()));
+        got.push(log::csv_row(&sim.step_given(m, None).unwrap().unwrap()));
     }
     assert_eq!(want, got);
     // A commanded twist moves the rig by about twist · dt (after the latency), within the limits.

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use stereo_servo::sim::sweep::{self, Shard, Sweep, Value};
+use stereo_servo::jobs::sweep::{self, Shard, Sweep, Value};
 
 fn temp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("stereo-servo-sweep-{}-{name}", std::process::id()));
@@ -231,12 +231,12 @@ fn csv_rows(path: &Path) -> (String, BTreeMap<usize, String>) {
 fn shards_merge_into_the_same_result_as_one_run() {
     let s = tiny();
     let whole = temp("whole");
-    let outcome = sweep::run(&s, &whole, &sweep::Options { jobs: 2, ..Default::default() }, &no_renderer).unwrap();
+    let outcome = sweep::execute(&s, &whole, &sweep::Options { jobs: 2, ..Default::default() }, &no_renderer).unwrap();
     assert!(outcome.complete);
     assert_eq!((outcome.ran, outcome.planned), (12, 12));
     let shards: Vec<PathBuf> = (0..3).map(|k| temp(&format!("shard{k}"))).collect();
     for (k, dir) in shards.iter().enumerate() {
-        let o = sweep::run(
+        let o = sweep::execute(
             &s,
             dir,
             &sweep::Options { shard: Shard { index: k, count: 3 }, ..Default::default() },
@@ -251,10 +251,10 @@ fn shards_merge_into_the_same_result_as_one_run() {
     }
     // Merging before every shard is done names what is missing.
     let early = temp("early");
-    let e = sweep::merge(&shards[..2], &early).unwrap_err().to_string();
+    let e = sweep::merge_shards(&shards[..2], &early).unwrap_err().to_string();
     assert!(e.contains("4 of 12 trials are in none") && e.contains("trials 2, 5, 8, 11"), "{e}");
     let merged = temp("merged");
-    sweep::merge(&shards, &merged).unwrap();
+    sweep::merge_shards(&shards, &merged).unwrap();
     // The same trials.csv, byte for byte (rows are in trial order), and the same cells.csv.
     for f in ["trials.csv", "cells.csv"] {
         let (a, b) = (std::fs::read(whole.join(f)).unwrap(), std::fs::read(merged.join(f)).unwrap());
@@ -289,7 +289,7 @@ fn shards_merge_into_the_same_result_as_one_run() {
         // Rerunning the trial's scenario alone gives the same result.
         if *id % 5 == 0 && r.status == "ok" {
             let sc = plan.scenario.unwrap();
-            let f = stereo_servo::sim::driver::run(&sc, None, Default::default()).unwrap();
+            let f = stereo_servo::jobs::simulate(&sc, None, Default::default()).unwrap();
             let m = r.summary.as_ref().unwrap();
             assert_eq!(m.convergence_time_s, f.summary.convergence_time_s);
             assert_eq!(m.vision_rms_error_px, f.summary.vision_rms_error_px);
@@ -346,14 +346,14 @@ fn shards_merge_into_the_same_result_as_one_run() {
     let flipped = !tampered["success"].as_bool().unwrap();
     tampered["success"] = serde_json::Value::Bool(flipped);
     std::fs::write(shards[1].join("trials/00000000.json"), tampered.to_string()).unwrap();
-    let e = sweep::merge(&shards, &temp("tampered")).unwrap_err().to_string();
+    let e = sweep::merge_shards(&shards, &temp("tampered")).unwrap_err().to_string();
     assert!(e.contains("trial 0 has another result"), "{e}");
     // A second run on the finished folder runs nothing and changes nothing.
-    let again = sweep::run(&s, &whole, &Default::default(), &no_renderer).unwrap();
+    let again = sweep::execute(&s, &whole, &Default::default(), &no_renderer).unwrap();
     assert_eq!((again.ran, again.already_done), (0, 12));
     // A folder of another sweep is refused.
     let other = Sweep::parse(&TINY.replace("seed = 11", "seed = 12"), "other.toml", None).unwrap();
-    let e = sweep::run(&other, &whole, &Default::default(), &no_renderer).unwrap_err().to_string();
+    let e = sweep::execute(&other, &whole, &Default::default(), &no_renderer).unwrap_err().to_string();
     assert!(e.contains("holds another sweep"), "{e}");
     for d in [whole, early, merged].iter().chain(&shards) {
         let _ = std::fs::remove_dir_all(d);
@@ -382,8 +382,8 @@ trials = 2
     let s = Sweep::parse(text, "rendered.toml", None).unwrap();
     let factory = open_renderer;
     let (a, b) = (temp("r1"), temp("r2"));
-    sweep::run(&s, &a, &sweep::Options { jobs: 1, ..Default::default() }, &factory).unwrap();
-    sweep::run(&s, &b, &sweep::Options { jobs: 2, ..Default::default() }, &factory).unwrap();
+    sweep::execute(&s, &a, &sweep::Options { jobs: 1, ..Default::default() }, &factory).unwrap();
+    sweep::execute(&s, &b, &sweep::Options { jobs: 2, ..Default::default() }, &factory).unwrap();
     let ta = std::fs::read_to_string(a.join("trials.csv")).unwrap();
     assert_eq!(ta, std::fs::read_to_string(b.join("trials.csv")).unwrap());
     let records = sweep::exec::load_records(&a).unwrap();
@@ -414,7 +414,7 @@ duration_s = [0.3, 0.6]
     let factory = open_renderer;
     let dirs = [temp("b1"), temp("b2"), temp("b3")];
     for (dir, (jobs, batch)) in dirs.iter().zip([(1, 1), (1, 5), (2, 3)]) {
-        sweep::run(&s, dir, &sweep::Options { jobs, batch, ..Default::default() }, &factory).unwrap();
+        sweep::execute(&s, dir, &sweep::Options { jobs, batch, ..Default::default() }, &factory).unwrap();
     }
     let csv = |d: &std::path::Path| std::fs::read_to_string(d.join("trials.csv")).unwrap();
     let one = csv(&dirs[0]);
@@ -599,10 +599,10 @@ fn values_print_as_trials_csv_writes_them() {
 fn every_built_in_scenario_survives_the_round_trip_a_sweep_folder_stores() {
     // A sweep folder keeps its base scenario resolved (every key written out); merging shards
     // reads it back, so it must parse to the same scenario.
-    for (name, _) in stereo_servo::sim::scenario::BUILT_IN {
-        let s = stereo_servo::sim::scenario::Scenario::load(name, &[]).unwrap();
+    for (name, _) in stereo_servo::scenario::BUILT_IN {
+        let s = stereo_servo::scenario::Scenario::load(name, &[]).unwrap();
         let text = toml::to_string(&toml::Value::try_from(&s).unwrap()).unwrap();
-        let back = stereo_servo::sim::scenario::Scenario::parse(&text, "resolved", &[]).unwrap();
+        let back = stereo_servo::scenario::Scenario::parse(&text, "resolved", &[]).unwrap();
         assert_eq!(s, back, "{name}");
     }
 }
@@ -613,7 +613,7 @@ fn every_built_in_scenario_survives_the_round_trip_a_sweep_folder_stores() {
 fn merge_refuses_records_the_sweep_does_not_define() {
     let s = tiny();
     let dir = temp("honest");
-    sweep::run(&s, &dir, &sweep::Options { jobs: 2, ..Default::default() }, &no_renderer).unwrap();
+    sweep::execute(&s, &dir, &sweep::Options { jobs: 2, ..Default::default() }, &no_renderer).unwrap();
     let trials = dir.join("trials");
     let record = |id: usize| std::fs::read_to_string(trials.join(format!("{id:08}.json"))).unwrap();
     let original = record(3);
@@ -633,14 +633,14 @@ fn merge_refuses_records_the_sweep_does_not_define() {
     for (text, id, why) in cases {
         let path = trials.join(format!("{id:08}.json"));
         std::fs::write(&path, &text).unwrap();
-        let e = sweep::merge(&[dir.clone()], &temp("honest-merged")).unwrap_err().to_string();
+        let e = sweep::merge_shards(&[dir.clone()], &temp("honest-merged")).unwrap_err().to_string();
         assert!(e.contains("is not a trial of this sweep") && e.contains(why), "{why}: {e}");
         std::fs::write(trials.join("00000003.json"), &original).unwrap();
         if id != 3 {
             std::fs::remove_file(&path).unwrap();
         }
     }
-    sweep::merge(&[dir.clone()], &temp("honest-merged")).expect("the untouched records merge");
+    sweep::merge_shards(&[dir.clone()], &temp("honest-merged")).expect("the untouched records merge");
 }
 
 /// A grid parameter that is no number (a robot description) has no axis to plot against: each
@@ -659,7 +659,7 @@ controller = ["stereo+world", "switched+world"]
 "#;
     let s = Sweep::parse(text, "arms.toml", None).unwrap();
     let dir = temp("arms");
-    sweep::run(&s, &dir, &sweep::Options { jobs: 1, ..Default::default() }, &no_renderer).unwrap();
+    sweep::execute(&s, &dir, &sweep::Options { jobs: 1, ..Default::default() }, &no_renderer).unwrap();
     let records = sweep::exec::load_records(&dir).unwrap();
     assert!(records.values().all(|r| r.status == "ok"));
     let p = s.params.iter().position(|p| p.key == "calibration.focal_error").unwrap();

@@ -2,9 +2,9 @@
 //! rig is put where a test wants it and the measurements are the exact projections.
 
 use nalgebra::{Isometry3, Point3, Vector3};
+use stereo_servo::scenario::Scenario;
 use stereo_servo::sim::plan::{cube_from_tcp, sight, Plan};
 use stereo_servo::sim::run::{feature_error, Phase, SimError};
-use stereo_servo::sim::scenario::Scenario;
 use stereo_servo::sim::task::{Context, Profile, Task};
 use stereo_servo::vision::StereoMeasurement;
 

@@ -4,8 +4,8 @@
 
 use libfuzzer_sys::fuzz_target;
 use stereo_servo::sim::run::Simulator;
-use stereo_servo::sim::scenario::{Scenario, SourceKind};
-use stereo_servo::sim::sweep::Sweep;
+use stereo_servo::scenario::{Scenario, SourceKind};
+use stereo_servo::jobs::sweep::Sweep;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else { return };

@@ -12,13 +12,14 @@ use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
 
+use stereo_servo::jobs;
+use stereo_servo::jobs::sweep;
+use stereo_servo::record::log;
+use stereo_servo::record::summary::{MetricsAccumulator, Summary};
 use stereo_servo::render::{self, Renderer};
+use stereo_servo::scenario::{Scenario as Sc, SourceKind};
 use stereo_servo::servo::POINTS;
-use stereo_servo::sim::jobs;
-use stereo_servo::sim::output::{self, MetricsAccumulator, Summary};
 use stereo_servo::sim::run::{Simulator as Sim, StepRecord};
-use stereo_servo::sim::scenario::{Scenario as Sc, SourceKind};
-use stereo_servo::sim::sweep;
 use stereo_servo::vision::StereoMeasurement;
 
 create_exception!(
@@ -229,8 +230,8 @@ fn matrix(p: &Isometry3<f64>) -> Vec<Vec<f64>> {
 
 fn record_dict<'py>(py: Python<'py>, r: &StepRecord) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    let header = output::csv_header();
-    let values = output::row_values(r);
+    let header = log::csv_header();
+    let values = log::row_values(r);
     let mut numbers = values.iter();
     for name in header.split(',') {
         match name {
@@ -381,7 +382,7 @@ impl Simulator {
     /// log.csv's column names, in order.
     #[staticmethod]
     fn columns() -> Vec<String> {
-        output::csv_header().split(',').map(String::from).collect()
+        log::csv_header().split(',').map(String::from).collect()
     }
 }
 
@@ -410,7 +411,7 @@ fn run<'py>(
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
         let mut warn = |w: &str| warnings.push(w.to_string());
         let hooks = jobs::Hooks { warn: Some(&mut warn), ..Default::default() };
-        jobs::run_into(&sc, renderer.as_mut(), out.as_deref(), force, outputs, hooks).map_err(|e| e.to_string())
+        jobs::run(&sc, renderer.as_mut(), out.as_deref(), force, outputs, hooks).map_err(|e| e.to_string())
     });
     for w in warnings {
         py.import("warnings")?.call_method1("warn", (w,))?;
@@ -429,10 +430,10 @@ fn evaluate<'py>(
     detections: PathBuf,
     out: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (report, scored) = stereo_servo::sim::eval::evaluate(&dataset, &detections).map_err(err)?;
+    let (report, scored) = stereo_servo::jobs::eval::evaluate(&dataset, &detections).map_err(err)?;
     if let Some(dir) = out {
-        let staged = stereo_servo::sim::staging::StagedDir::begin(&dir, false).map_err(err)?;
-        stereo_servo::sim::eval::write(staged.path(), &report, &scored).map_err(err)?;
+        let staged = stereo_servo::jobs::staging::StagedDir::begin(&dir, false).map_err(err)?;
+        stereo_servo::jobs::eval::write(staged.path(), &report, &scored).map_err(err)?;
         staged.commit().map_err(err)?;
     }
     json(py, &report)
@@ -450,8 +451,7 @@ fn compare<'py>(
     let sc = scenario.inner.clone();
     let result = py.detach(|| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels)?;
-        jobs::compare_into(&sc, renderer.as_mut(), out.as_deref(), force, jobs::Hooks::default())
-            .map_err(|e| e.to_string())
+        jobs::compare(&sc, renderer.as_mut(), out.as_deref(), force, jobs::Hooks::default()).map_err(|e| e.to_string())
     });
     let (dir, rows) = result.map_err(err)?;
     Ok((dir, json(py, &rows)?))
@@ -476,7 +476,7 @@ fn run_sweep<'py>(
     let result = py.detach(|| {
         let factory = || -> Result<Renderer, String> { renderer_if(true).map(|r| r.expect("asked for")) };
         let options = sweep::Options { jobs, batch: batch.max(1), shard, progress: None };
-        jobs::sweep_into(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| e.to_string())
+        jobs::sweep(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| e.to_string())
     });
     let run = result.map_err(err)?;
     let o = &run.outcome;

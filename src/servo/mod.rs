@@ -10,6 +10,7 @@ pub mod interaction;
 pub mod joints;
 pub mod lie;
 pub mod predictor;
+pub mod track;
 
 pub use controller::{
     ControlOutput, Controller, ControllerConfig, ControllerKind, DepthPolicy, Gain, Goal, Ibvs, InteractionChoice,

@@ -8,10 +8,10 @@ use std::collections::VecDeque;
 use nalgebra::{DVector, Isometry3, Matrix6xX, Vector3, Vector6};
 
 use super::plan::Plan;
-use super::scenario::Scenario;
 use super::world::push_arm;
 use crate::render::Scene;
 use crate::robot::Chain;
+use crate::scenario::Scenario;
 use crate::servo::{exp_twist, joints, FreeFlyer, JointConfig};
 
 enum Kind {

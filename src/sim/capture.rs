@@ -4,11 +4,11 @@
 use image::{GrayImage, RgbaImage};
 use nalgebra::{Isometry3, Point3, Vector3};
 
+use super::error::SimError;
 use super::plan::{sight, CornerPixels};
-use super::run::SimError;
-use super::scenario::Scenario;
 use crate::camera::{remap::Remap, Intrinsics, PixelRect, StereoRig};
 use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, Submission, ViewId};
+use crate::scenario::Scenario;
 use crate::servo::POINTS;
 use crate::vision::Truth;
 

@@ -1,21 +1,16 @@
-//! The simulation: the only module that knows all the others. It builds the world, renders it,
-//! runs vision and control, moves the arm, and records what happened.
+//! The closed loop, and nothing else: the world a scenario describes, the plan fixed for a run
+//! (the arm's start, the goal image, the rigs), the arm or free rig that moves, the capture of
+//! the cameras' images, the task's phases and the step that wires them. What a run records is in
+//! [`crate::record`]; the jobs that run it and write folders are in [`crate::jobs`].
 
 pub mod body;
 pub mod capture;
-pub mod compare;
-pub mod dataset;
-pub mod driver;
-pub mod eval;
-pub mod jobs;
-pub mod output;
+mod error;
 pub mod plan;
-pub mod plots;
 pub mod run;
-pub mod scenario;
-pub mod staging;
-pub mod sweep;
 pub mod task;
-pub mod track;
-pub mod video;
 pub mod world;
+
+pub use error::SimError;
+pub use run::{FrameSink, Simulator, Snapshot, StepRecord};
+pub use task::{Phase, RunOutcome, TaskResult};

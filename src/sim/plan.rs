@@ -5,11 +5,11 @@
 
 use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 
-use super::run::SimError;
-use super::scenario::{Platform, Scenario, StartPivot, TaskKind};
+use super::error::SimError;
 use super::world::face_corners;
 use crate::camera::{EpipolarBound, StereoRig};
 use crate::robot::{urdf, Chain, RobotError};
+use crate::scenario::{Platform, Scenario, StartPivot, TaskKind};
 use crate::servo::{Goal, POINTS};
 use crate::vision::RowTolerance;
 

@@ -7,10 +7,10 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
+use super::error::SimError;
 use super::plan::{cube_from_tcp, CornerPixels, Plan, ServoTarget};
-use super::run::SimError;
-use super::scenario::{Scenario, SourceKind, TaskKind};
-use super::track::{CubeTrack, MotionModel};
+use crate::scenario::{Scenario, SourceKind, TaskKind};
+use crate::servo::track::{CubeTrack, MotionModel};
 use crate::servo::{Controller, Ibvs, Observation, PredictorKind, Stage, POINTS};
 use crate::vision::{FeatureSource, IdealSource, PixelPipeline, StereoMeasurement};
 

@@ -11,9 +11,9 @@ use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, GrayImage, RgbImage, RgbaImage};
 use plotters::prelude::*;
 
-use super::plan::CornerPixels;
-use super::run::StepRecord;
 use crate::servo::POINTS;
+use crate::sim::plan::CornerPixels;
+use crate::sim::run::StepRecord;
 
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 const STRIP: u32 = 28;

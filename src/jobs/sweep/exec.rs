@@ -12,52 +12,14 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
-
 use super::report;
-use super::spec::{Shard, Sweep, SweepError, Value};
+use super::spec::{Shard, Sweep, SweepError};
+use super::trial::TrialRecord;
+use crate::jobs::{self, SimulateOptions};
+use crate::record::write_atomic;
 use crate::render::Renderer;
-use crate::sim::driver::{self, RunOptions};
-use crate::sim::output::{write_atomic, Summary};
+use crate::scenario::{Scenario, SourceKind, TaskKind};
 use crate::sim::run::SimError;
-use crate::sim::scenario::{Scenario, SourceKind, TaskKind};
-
-/// One finished trial (a file in `trials/`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrialRecord {
-    pub trial: usize,
-    pub cell: usize,
-    pub repeat: usize,
-    /// The scenario's seed: `stereo-servo run BASE --seed S --set …` reruns the trial.
-    pub seed: u64,
-    /// One per parameter of the sweep, in its order.
-    pub values: Vec<Value>,
-    /// "ok", or "invalid: why" (the values make no valid scenario, or the run cannot start).
-    pub status: String,
-    pub controller: String,
-    pub predictor: String,
-    /// Grasp scenarios: grasped; tracking scenarios: converged; assembly: placed.
-    pub success: bool,
-    /// The run's summary.json (none for an invalid trial).
-    pub summary: Option<Summary>,
-    /// Wall-clock seconds of the trial (kept out of trials.csv: it differs from run to run).
-    pub wall_time_s: f64,
-}
-
-impl TrialRecord {
-    /// Equal as results: the wall-clock figures aside, which differ from run to run.
-    fn same_result(&self, other: &TrialRecord) -> bool {
-        let deterministic = |r: &TrialRecord| {
-            let mut r = r.clone();
-            r.wall_time_s = 0.0;
-            if let Some(s) = r.summary.as_mut() {
-                (s.wall_time_s, s.loop_rate_hz) = (0.0, 0.0);
-            }
-            r
-        };
-        deterministic(self) == deterministic(other)
-    }
-}
 
 /// Progress of a sweep, for a progress bar.
 #[derive(Debug, Clone, Copy)]
@@ -210,7 +172,7 @@ fn new_record(sweep: &Sweep, id: usize) -> (TrialRecord, Result<Scenario, String
 fn finish_record(
     record: &mut TrialRecord,
     sc: &Scenario,
-    result: Result<driver::Finished, SimError>,
+    result: Result<jobs::Finished, SimError>,
 ) -> Result<(), SweepError> {
     record.controller = sc.controller.kind.as_str().into();
     record.predictor = sc.controller.predictor.as_str().into();
@@ -246,7 +208,7 @@ fn run_trial(
                 *renderer = Some(factory().map_err(SweepError::Render)?);
             }
             let r = if sc.vision.source == SourceKind::Pixels { renderer.as_mut() } else { None };
-            let result = driver::run(sc, r, RunOptions { keep_every: 0, ..RunOptions::default() });
+            let result = jobs::simulate(sc, r, SimulateOptions { keep_every: 0, ..SimulateOptions::default() });
             finish_record(&mut record, sc, result)?;
         }
     }
@@ -254,7 +216,7 @@ fn run_trial(
     Ok(record)
 }
 
-/// A worker's trials in lock-step, `size` at a time on its one renderer ([`driver::Batch`]):
+/// A worker's trials in lock-step, `size` at a time on its one renderer ([`jobs::Batch`]):
 /// takes trial ids from `next` until it returns None, and hands each finished record to
 /// `done`. Trials that render nothing, or whose values make no scenario, run at once.
 fn run_batched(
@@ -264,7 +226,7 @@ fn run_batched(
     next: &mut dyn FnMut() -> Option<usize>,
     done: &mut dyn FnMut(TrialRecord) -> Result<(), SweepError>,
 ) -> Result<(), SweepError> {
-    let mut batch: Option<driver::Batch> = None;
+    let mut batch: Option<jobs::Batch> = None;
     let mut waiting: BTreeMap<usize, (TrialRecord, Scenario, Instant)> = BTreeMap::new();
     let mut exhausted = false;
     loop {
@@ -278,7 +240,7 @@ fn run_batched(
             match scenario {
                 Ok(sc) if sc.vision.source == SourceKind::Pixels => {
                     if batch.is_none() {
-                        batch = Some(driver::Batch::new(factory().map_err(SweepError::Render)?));
+                        batch = Some(jobs::Batch::new(factory().map_err(SweepError::Render)?));
                     }
                     let b = batch.as_mut().expect("made above");
                     match b.add(id, &sc) {
@@ -293,7 +255,8 @@ fn run_batched(
                     }
                 }
                 Ok(sc) => {
-                    let result = driver::run(&sc, None, RunOptions { keep_every: 0, ..RunOptions::default() });
+                    let result =
+                        jobs::simulate(&sc, None, SimulateOptions { keep_every: 0, ..SimulateOptions::default() });
                     finish_record(&mut record, &sc, result)?;
                     record.wall_time_s = started.elapsed().as_secs_f64();
                     done(record)?;
@@ -320,10 +283,10 @@ fn run_batched(
 }
 
 /// Runs the trials of `options.shard` that `dir` does not hold yet, then writes the results.
-pub fn run(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFactory) -> Result<Outcome, SweepError> {
+pub fn execute(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFactory) -> Result<Outcome, SweepError> {
     let started = Instant::now();
     // One writer at a time: a second sweep into the same folder is refused while this one runs.
-    let _lock = crate::sim::staging::FolderLock::take(dir)?;
+    let _lock = crate::jobs::staging::FolderLock::take(dir)?;
     prepare(sweep, dir)?;
     let done = load_records(dir)?;
     let planned: Vec<usize> = sweep.shard(options.shard).collect();
@@ -418,10 +381,10 @@ pub fn load_dir(dir: &Path) -> Result<Sweep, SweepError> {
 /// Merges the folders of a sweep's shards into `out`: the same trials.csv, cells.csv and plots as
 /// one unsharded run. Every trial must be in one of the folders (the same trial in two must have
 /// the same result).
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError> {
+pub fn merge_shards(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError> {
     let started = Instant::now();
     let first = dirs.first().ok_or_else(|| io_err(out, "nothing to merge", "name the shards' folders"))?;
-    let _lock = crate::sim::staging::FolderLock::take(out)?;
+    let _lock = crate::jobs::staging::FolderLock::take(out)?;
     let sweep = load_dir(first)?;
     let mut all: BTreeMap<usize, (TrialRecord, &Path)> = BTreeMap::new();
     for dir in dirs {

@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::sim::scenario::{self, Scenario, ScenarioError};
+use crate::scenario::{self, Scenario, ScenarioError};
 
 /// The built-in sweeps, by name (assets/sweeps, built into the binary).
 pub const BUILT_IN: &[(&str, &str)] = &[
@@ -44,7 +44,7 @@ pub enum SweepError {
     Render(String),
     /// The output folder is locked by another run, or cannot be claimed.
     #[error(transparent)]
-    Folder(#[from] crate::sim::staging::StagingError),
+    Folder(#[from] crate::jobs::staging::StagingError),
 }
 
 /// The file, as written.

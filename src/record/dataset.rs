@@ -9,13 +9,13 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3};
 
-use super::run::{Snapshot, StepRecord};
-use super::scenario::Scenario;
-use super::world::face_corners;
 use crate::camera::{calib, Intrinsics, StereoRig};
 use crate::render::depth::RayScene;
 use crate::render::Scene;
+use crate::scenario::Scenario;
 use crate::servo::POINTS;
+use crate::sim::run::{Snapshot, StepRecord};
+use crate::sim::world::face_corners;
 
 /// The unit of the depth PNGs: one count is 0.1 mm (65 535 counts: 6.55 m and beyond).
 pub const DEPTH_UNIT_M: f64 = 1e-4;

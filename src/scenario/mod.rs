@@ -539,7 +539,7 @@ pub struct Scenario {
     pub vision: VisionSection,
     pub controller: ControllerConfig,
     /// The world track of the target and its motion model.
-    pub tracker: crate::sim::track::TrackerConfig,
+    pub tracker: crate::servo::track::TrackerConfig,
     pub faults: FaultsSection,
     /// The fixture of an assembly task (none by default).
     pub fixture: Option<FixtureSection>,

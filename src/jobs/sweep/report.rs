@@ -6,11 +6,11 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::exec::TrialRecord;
 use super::spec::{Shape, Source, Sweep, SweepError, Value, CONTROLLER};
-use crate::sim::output::write_atomic;
-use crate::sim::output::{csv_field, metric_fields, Metric, Summary, METRICS};
-use crate::sim::plots::{self, XyPoint};
+use super::trial::TrialRecord;
+use crate::record::plots::{self, XyPoint};
+use crate::record::summary::{csv_field, metric_fields, Metric, Summary, METRICS};
+use crate::record::write_atomic;
 
 /// The metric columns of trials.csv, after the parameters: summary.json's keys, less the
 /// wall-clock ones, which differ from run to run.

@@ -6,8 +6,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::run::{RunOutcome, StepRecord};
 use crate::servo::POINTS;
+use crate::sim::run::{RunOutcome, StepRecord};
 
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 const SIZE: (u32, u32) = (960, 540);

@@ -4,12 +4,12 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::capture::CaptureStats;
-use super::dataset::DatasetWriter;
-use super::output::{self, Summary};
-use super::run::{FrameSink, RunOutcome, SimError, Simulator, StepRecord};
-use super::scenario::Scenario;
+use crate::record::dataset::DatasetWriter;
+use crate::record::summary::{self, Summary};
 use crate::render::Renderer;
+use crate::scenario::Scenario;
+use crate::sim::capture::CaptureStats;
+use crate::sim::run::{FrameSink, RunOutcome, SimError, Simulator, StepRecord};
 
 /// The result of a finished run.
 pub struct Finished {
@@ -21,7 +21,7 @@ pub struct Finished {
 }
 
 /// Options of a run.
-pub struct RunOptions<'a> {
+pub struct SimulateOptions<'a> {
     /// Write left, right and external PNGs of every frame into this folder.
     pub frames: Option<PathBuf>,
     /// Called after each step with (step, total).
@@ -42,9 +42,9 @@ pub struct RunOptions<'a> {
     pub warn: Option<&'a mut dyn FnMut(&str)>,
 }
 
-impl Default for RunOptions<'_> {
+impl Default for SimulateOptions<'_> {
     fn default() -> Self {
-        RunOptions {
+        SimulateOptions {
             frames: None,
             progress: None,
             log: None,
@@ -63,10 +63,10 @@ fn cannot_write(what: &'static str) -> impl FnOnce(std::io::Error) -> SimError {
 }
 
 /// Runs `scenario` to its end.
-pub fn run(
+pub fn simulate(
     scenario: &Scenario,
     renderer: Option<&mut Renderer>,
-    mut options: RunOptions,
+    mut options: SimulateOptions,
 ) -> Result<Finished, SimError> {
     let started = Instant::now();
     let images = options.frames.is_some() || options.video.is_some();
@@ -77,10 +77,10 @@ pub fn run(
     sim.set_areas_of_interest(!options.full_frames);
     let total = sim.steps();
     let mut records = Vec::with_capacity(if options.keep_every == 0 { 0 } else { total / options.keep_every + 1 });
-    let mut metrics = output::MetricsAccumulator::for_scenario(scenario);
+    let mut metrics = summary::MetricsAccumulator::for_scenario(scenario);
     let mut frame_error: Option<String> = None;
     if let Some(log) = options.log.as_mut() {
-        writeln!(log, "{}", output::csv_header()).map_err(cannot_write("log.csv"))?;
+        writeln!(log, "{}", crate::record::log::csv_header()).map_err(cannot_write("log.csv"))?;
     }
     // With frames, the run's folder becomes a dataset (the frames' folder is `<run>/frames`).
     let mut dataset = match options.frames.as_ref().and_then(|f| f.parent()) {
@@ -99,9 +99,10 @@ pub fn run(
         }
     };
     let mut video = match &options.video {
-        Some(dir) => {
-            Some(super::video::VideoWriter::begin(&dir.join("run.gif"), scenario.dt).map_err(cannot_write("run.gif"))?)
-        }
+        Some(dir) => Some(
+            crate::record::video::VideoWriter::begin(&dir.join("run.gif"), scenario.dt)
+                .map_err(cannot_write("run.gif"))?,
+        ),
         None => None,
     };
     loop {
@@ -147,7 +148,7 @@ pub fn run(
         metrics.push(&record);
         let k = metrics.steps();
         if let Some(log) = options.log.as_mut() {
-            writeln!(log, "{}", output::csv_row(&record)).map_err(cannot_write("log.csv"))?;
+            writeln!(log, "{}", crate::record::log::csv_row(&record)).map_err(cannot_write("log.csv"))?;
         }
         if options.keep_every > 0 && (k - 1) % options.keep_every == 0 {
             records.push(record);
@@ -184,7 +185,7 @@ struct BatchRun {
     id: usize,
     scenario: Scenario,
     sim: Simulator<'static>,
-    metrics: output::MetricsAccumulator,
+    metrics: summary::MetricsAccumulator,
     started: Instant,
 }
 
@@ -206,7 +207,7 @@ impl Batch {
     /// Adds a run of `scenario`, known by `id`; an error when it cannot start.
     pub fn add(&mut self, id: usize, scenario: &Scenario) -> Result<(), SimError> {
         let sim = Simulator::sharing(scenario.clone(), self.renderer.clone(), false)?;
-        let metrics = output::MetricsAccumulator::for_scenario(scenario);
+        let metrics = summary::MetricsAccumulator::for_scenario(scenario);
         self.runs.push(BatchRun { id, scenario: scenario.clone(), sim, metrics, started: Instant::now() });
         Ok(())
     }
@@ -260,27 +261,27 @@ impl Batch {
 /// Writes log.csv (from the kept records: all of them with the default options) and
 /// summary.json into `dir` (which must exist).
 pub fn write_outputs(dir: &Path, finished: &Finished) -> std::io::Result<()> {
-    output::write_atomic(&dir.join("log.csv"), output::csv(&finished.records).as_bytes())?;
+    crate::record::write_atomic(&dir.join("log.csv"), crate::record::log::csv(&finished.records).as_bytes())?;
     write_summary(dir, &finished.summary)
 }
 
 /// Writes summary.json into `dir`.
 pub fn write_summary(dir: &Path, summary: &Summary) -> std::io::Result<()> {
     let json = serde_json::to_string_pretty(summary).expect("summary serializes");
-    output::write_atomic(&dir.join("summary.json"), json.as_bytes())
+    crate::record::write_atomic(&dir.join("summary.json"), json.as_bytes())
 }
 
 /// Writes the figures of a run into `dir/plots`.
 pub fn write_plots(dir: &Path, scenario: &Scenario, finished: &Finished) -> Result<(), String> {
     // The velocity limit line: a built-in arm's, where every joint has the same.
     let limit = match (scenario.robot.platform, crate::robot::urdf::built_in(&scenario.robot.urdf)) {
-        (super::scenario::Platform::Arm, Some(Ok(loaded))) => {
+        (crate::scenario::Platform::Arm, Some(Ok(loaded))) => {
             let v: Vec<f64> = loaded.chain.limits().iter().map(|l| l.velocity).collect();
             v.iter().all(|x| *x == v[0]).then_some(v[0])
         }
         _ => None,
     };
-    super::plots::write(
+    crate::record::plots::write(
         &dir.join("plots"),
         &finished.records,
         &finished.outcome,

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use super::plots::{xy_plot, XyPoint};
+use crate::record::plots::{xy_plot, XyPoint};
 use crate::servo::POINTS;
 
 /// Why a dataset or a detections file cannot be scored.
@@ -275,7 +275,7 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
         let (r, _) = pose(&right_cols)?;
         let (target_p, target_q) = pose(&target_cols)?;
         let size = frames.number(row, *line, f_size)?;
-        let corners = super::world::face_corners(size).map(|c| target_p + target_q * c.coords);
+        let corners = crate::sim::world::face_corners(size).map(|c| target_p + target_q * c.coords);
         let phase = frames.cell(row, *line, f_phase)?.to_string();
         info.insert(k, FrameInfo { phase, eyes: [l, r], corners, normal: target_q * Vector3::z() });
     }
@@ -495,7 +495,7 @@ impl Thresholds {
 pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<()> {
     use std::io::Write;
     let json = serde_json::to_string_pretty(report).expect("serializes");
-    super::output::write_atomic(&dir.join("eval.json"), json.as_bytes())?;
+    crate::record::write_atomic(&dir.join("eval.json"), json.as_bytes())?;
     let num = |v: f64| if v.is_finite() { format!("{v}") } else { "nan".to_string() };
     let mut csv =
         String::from("frame,camera,corner,phase,visibility,u,v,u_true,v_true,error_px,depth_m,view_angle_deg\n");
@@ -516,7 +516,7 @@ pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<
             num(s.view_angle_deg)
         ));
     }
-    super::output::write_atomic(&dir.join("eval.csv"), csv.as_bytes())?;
+    crate::record::write_atomic(&dir.join("eval.csv"), csv.as_bytes())?;
     let mut bins_csv = Vec::new();
     writeln!(bins_csv, "quantity,from,to,count,rms_px,median_px,p95_px,max_px")?;
     let opt = |v: Option<f64>| v.map_or("nan".to_string(), |v| format!("{v}"));
@@ -539,7 +539,7 @@ pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<
             )?;
         }
     }
-    super::output::write_atomic(&dir.join("bins.csv"), &bins_csv)?;
+    crate::record::write_atomic(&dir.join("bins.csv"), &bins_csv)?;
     let series = |bins: &[Bin], scale: f64| -> Vec<(String, Vec<XyPoint>)> {
         let point = |b: &Bin, y: Option<f64>| XyPoint::new(0.5 * (b.from + b.to) * scale, y.unwrap_or(f64::NAN));
         vec![

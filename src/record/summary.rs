@@ -1,18 +1,15 @@
-//! What a run writes: `log.csv` (one row per control step) and `summary.json`, with the columns,
-//! keys and metrics of SPEC §10. Files are written to a temporary name and renamed, so an
-//! interrupted run never leaves a half-written result.
+//! A run's metrics and its `summary.json`: the metrics accumulated step by step, how the run
+//! ended in words, and the one list of metrics ([`METRICS`]) from which every table and CSV of
+//! metrics is made.
 
 use std::collections::VecDeque;
-use std::io::Write;
-use std::path::{Path, PathBuf};
 
-use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 
-use super::run::{Phase, RunOutcome, StepRecord};
-use super::scenario::{Scenario, TaskKind};
-use super::task::TaskResult;
+use crate::scenario::{Scenario, TaskKind};
 use crate::servo::POINTS;
+use crate::sim::run::{Phase, RunOutcome, StepRecord};
+use crate::sim::task::TaskResult;
 
 /// The metrics of a run's servo phase (the visual servo on the cube: before a grasp's approach,
 /// or the whole of a tracking run), and of the whole run where they say so.
@@ -426,101 +423,4 @@ pub fn csv_field(s: &str) -> String {
 pub fn metric_texts<'a>(summary: &Summary, metrics: impl IntoIterator<Item = &'a Metric>) -> Vec<String> {
     let json = serde_json::to_value(summary).expect("summaries serialize");
     metrics.into_iter().map(|m| metric_value(Some(&json), m, Some(m.digits)).unwrap_or_else(|| "—".into())).collect()
-}
-
-/// The header of log.csv.
-pub fn csv_header() -> String {
-    let mut cols: Vec<String> = vec!["t".into(), "phase".into(), "stage".into()];
-    cols.extend((1..=6).map(|i| format!("q{i}")));
-    cols.extend((1..=6).map(|i| format!("dq{i}")));
-    for frame in ["flange", "rig", "cube", "fixture"] {
-        for c in ["x", "y", "z", "qw", "qx", "qy", "qz"] {
-            cols.push(format!("{frame}_{c}"));
-        }
-    }
-    for i in 0..POINTS {
-        cols.extend([format!("ul{i}"), format!("vl{i}"), format!("ur{i}"), format!("vr{i}")]);
-        cols.extend([format!("ul{i}_true"), format!("vl{i}_true"), format!("ur{i}_true"), format!("vr{i}_true")]);
-        cols.extend([format!("z{i}"), format!("z{i}_true")]);
-    }
-    cols.extend(["err_px", "cond", "vx", "vy", "vz", "wx", "wy", "wz"].map(String::from));
-    cols.join(",")
-}
-
-fn num(out: &mut String, v: f64) {
-    use std::fmt::Write;
-    out.push(',');
-    if v.is_finite() {
-        // Shortest representation that round-trips: deterministic and exact.
-        let _ = write!(out, "{v}");
-    } else {
-        out.push_str("nan");
-    }
-}
-
-fn pose(out: &mut Vec<f64>, p: Option<&Isometry3<f64>>) {
-    match p {
-        Some(p) => {
-            let t = p.translation.vector;
-            let q = p.rotation.quaternion();
-            out.extend([t.x, t.y, t.z, q.w, q.i, q.j, q.k]);
-        }
-        None => out.extend([f64::NAN; 7]),
-    }
-}
-
-/// The numeric columns of a log row, in [`csv_header`]'s order without `phase` and `stage`
-/// (`t` first, then `q1` on): what bindings hand out as numbers.
-pub fn row_values(r: &StepRecord) -> Vec<f64> {
-    let mut v = Vec::with_capacity(96);
-    v.push(r.t);
-    v.extend(r.q);
-    v.extend(r.dq);
-    pose(&mut v, r.world_from_flange.as_ref());
-    pose(&mut v, Some(&r.world_from_rig));
-    pose(&mut v, Some(&r.world_from_cube));
-    pose(&mut v, r.world_from_fixture.as_ref());
-    for i in 0..POINTS {
-        v.extend(r.measured[i]);
-        v.extend(r.truth[i]);
-        v.extend([r.depth[i], r.depth_true[i]]);
-    }
-    v.extend([r.err_px, r.cond]);
-    v.extend(r.twist.iter());
-    v
-}
-
-/// One row of log.csv.
-pub fn csv_row(r: &StepRecord) -> String {
-    let mut s = String::with_capacity(1024);
-    let values = row_values(r);
-    s.push_str(&format!("{}", r.t));
-    s.push(',');
-    s.push_str(r.phase.as_str());
-    s.push(',');
-    s.push_str(r.stage);
-    values[1..].iter().for_each(|&v| num(&mut s, v));
-    s
-}
-
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp: PathBuf = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
-}
-
-/// log.csv as one string.
-pub fn csv(records: &[StepRecord]) -> String {
-    let mut s = csv_header();
-    s.push('\n');
-    for r in records {
-        s.push_str(&csv_row(r));
-        s.push('\n');
-    }
-    s
 }

@@ -1,8 +1,16 @@
-//! The comparison table of several runs of one scenario: Markdown for the terminal, CSV and JSON.
+//! The compare job (`stereo-servo compare`): one scenario under every controller configuration,
+//! and the comparison table of their runs: Markdown for the terminal, CSV and JSON.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use super::output::{csv_field, metric_fields, metric_texts, write_atomic, Metric, Summary, METRICS};
+use super::simulate::{self, SimulateOptions};
+use super::staging::StagedDir;
+use super::{io, numbered_dir, Hooks, JobError};
+use crate::record::summary::{csv_field, metric_fields, metric_texts, Metric, Summary, METRICS};
+use crate::record::write_atomic;
+use crate::render::Renderer;
+use crate::scenario::Scenario;
+use crate::servo::{ControllerKind, PredictorKind};
 
 /// The columns of compare.csv, in order: the configuration, then every metric of a run.
 pub fn columns() -> Vec<&'static str> {
@@ -83,4 +91,62 @@ pub fn write(dir: &Path, rows: &[Summary]) -> std::io::Result<()> {
     write_atomic(&dir.join("compare.csv"), csv(rows).as_bytes())?;
     let json = serde_json::to_string_pretty(rows).expect("serializes");
     write_atomic(&dir.join("compare.json"), json.as_bytes())
+}
+
+/// The configurations of the comparison: the paper's four (Table 1), the switched law and the
+/// paper's strict three-stage law with the paper's predictor, and the stereo and switched laws
+/// with the world-track predictor.
+pub const CONFIGURATIONS: [(ControllerKind, PredictorKind); 8] = [
+    (ControllerKind::Mono, PredictorKind::None),
+    (ControllerKind::Stereo, PredictorKind::None),
+    (ControllerKind::Mono, PredictorKind::Rls),
+    (ControllerKind::Stereo, PredictorKind::Rls),
+    (ControllerKind::Switched, PredictorKind::Rls),
+    (ControllerKind::SwitchedStrict, PredictorKind::Rls),
+    (ControllerKind::Stereo, PredictorKind::World),
+    (ControllerKind::Switched, PredictorKind::World),
+];
+
+/// Runs `base` with each of [`CONFIGURATIONS`] into `out` (default `out/<scenario>-NNN`): one
+/// folder per configuration (`<controller>-<predictor>/`), and `compare.csv` and `compare.json`.
+/// Returns the folder and the summaries in the order of [`CONFIGURATIONS`].
+pub fn compare(
+    base: &Scenario,
+    mut renderer: Option<&mut Renderer>,
+    out: Option<&Path>,
+    force: bool,
+    hooks: Hooks,
+) -> Result<(PathBuf, Vec<Summary>), JobError> {
+    let Hooks { mut progress, .. } = hooks;
+    let target = match out {
+        Some(d) => d.to_path_buf(),
+        None => numbered_dir(&base.name)?,
+    };
+    let staged = StagedDir::begin(&target, force)?;
+    let dir = staged.path().to_path_buf();
+    let mut rows = Vec::new();
+    for (kind, predictor) in CONFIGURATIONS {
+        let mut scenario = base.clone();
+        scenario.controller.kind = kind;
+        scenario.controller.predictor = predictor;
+        let label = format!("{} + {}", kind.as_str(), predictor.as_str());
+        let mut tick = |k: usize, n: usize| {
+            if let Some(p) = progress.as_mut() {
+                p(&label, k, n)
+            }
+        };
+        let finished = simulate::simulate(
+            &scenario,
+            renderer.as_deref_mut(),
+            SimulateOptions { progress: Some(&mut tick), ..SimulateOptions::default() },
+        )?;
+        let sub = dir.join(format!("{}-{}", kind.as_str(), predictor.as_str()));
+        std::fs::create_dir_all(&sub).map_err(io("cannot create", &sub))?;
+        simulate::write_outputs(&sub, &finished).map_err(io("cannot write results into", &sub))?;
+        simulate::write_plots(&sub, &scenario, &finished).map_err(JobError::Plots)?;
+        rows.push(finished.summary);
+    }
+    write(&dir, &rows).map_err(io("cannot write the comparison into", &dir))?;
+    let folder = staged.commit()?;
+    Ok((folder, rows))
 }

@@ -1,0 +1,102 @@
+//! The run job (`stereo-servo run`) and the render job (`stereo-servo render`): one scenario
+//! into a folder of its own.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use super::simulate::{self, SimulateOptions};
+use super::staging::StagedDir;
+use super::{io, numbered_dir, Hooks, JobError, Outputs};
+use crate::record::summary::Summary;
+use crate::render::Renderer;
+use crate::scenario::Scenario;
+use crate::sim::capture::CaptureStats;
+
+/// A frames run that would write more than this (before compression) says so before it starts.
+pub const FRAMES_WARNING_BYTES: f64 = 4e9;
+
+/// Runs `scenario` into `out` (default `out/<scenario>-NNN`): `log.csv`, `summary.json`,
+/// `plots/`, and what `outputs` asks for (a hold run always writes its frames). Returns the
+/// folder, the summary and how the frames were captured.
+pub fn run(
+    scenario: &Scenario,
+    renderer: Option<&mut Renderer>,
+    out: Option<&Path>,
+    force: bool,
+    outputs: Outputs,
+    hooks: Hooks,
+) -> Result<(PathBuf, Summary, CaptureStats), JobError> {
+    let frames = outputs.frames || outputs.hold;
+    let Hooks { mut progress, mut warn } = hooks;
+    let target = match out {
+        Some(d) => d.to_path_buf(),
+        None => numbered_dir(&scenario.name)?,
+    };
+    let staged = StagedDir::begin(&target, force)?;
+    let dir = staged.path().to_path_buf();
+    let frames_dir = if frames {
+        // Before the run: what frames will write, at most (the PNGs compress, typically 3 to 5
+        // times): two gray eye images and one RGBA overview per step.
+        let steps = (scenario.duration_s / scenario.dt).round();
+        let per_step = 2.0 * (scenario.camera.width as f64 * scenario.camera.height as f64) + 640.0 * 480.0 * 4.0;
+        let bytes = steps * per_step;
+        if let (true, Some(w)) = (bytes > FRAMES_WARNING_BYTES, warn.as_mut()) {
+            w(&format!(
+                "--frames will write {steps:.0} steps of three images, up to {:.1} GB before compression, into {}; \
+                 stop with Ctrl-C if that is not what you want (the earlier results, if any, stay as they are)",
+                bytes / 1e9,
+                staged.target().display()
+            ));
+        }
+        let d = dir.join("frames");
+        std::fs::create_dir_all(&d).map_err(io("cannot create", &d))?;
+        Some(d)
+    } else {
+        None
+    };
+    let total = (scenario.duration_s / scenario.dt).round() as usize;
+    let label = scenario.name.clone();
+    let mut tick = |k: usize, n: usize| {
+        if let Some(p) = progress.as_mut() {
+            p(&label, k, n)
+        }
+    };
+    // log.csv streams to a temporary file, renamed when the run is complete: an interrupted run
+    // leaves no half-written log, and a long run does not hold its log in memory.
+    let log_tmp = dir.join("log.csv.tmp");
+    let file = std::fs::File::create(&log_tmp).map_err(io("cannot create", &log_tmp))?;
+    let mut log = std::io::BufWriter::new(file);
+    // Plots need no more than ~20 000 points.
+    let keep_every = (total / 20_000).max(1);
+    let options = SimulateOptions {
+        frames: frames_dir,
+        progress: Some(&mut tick),
+        log: Some(&mut log),
+        keep_every,
+        hold: outputs.hold,
+        video: outputs.video.then(|| dir.clone()),
+        full_frames: outputs.full_frames,
+        warn: warn.as_mut().map(|w| &mut **w as &mut dyn FnMut(&str)),
+    };
+    let finished = simulate::simulate(scenario, renderer, options)?;
+    let file = log.into_inner().map_err(|e| e.into_error()).and_then(|mut f| f.flush().and(f.sync_all()));
+    file.map_err(io("cannot write", &log_tmp))?;
+    std::fs::rename(&log_tmp, dir.join("log.csv")).map_err(io("cannot write log.csv into", &dir))?;
+    simulate::write_summary(&dir, &finished.summary).map_err(io("cannot write summary.json into", &dir))?;
+    simulate::write_plots(&dir, scenario, &finished).map_err(JobError::Plots)?;
+    let folder = staged.commit()?;
+    Ok((folder, finished.summary, finished.capture))
+}
+
+/// Renders `scenario` into `out` with the rig held where it starts (no control): the frames
+/// follow the scenario's scripted motions, every frame rendered whole, as a dataset.
+pub fn render(
+    scenario: &Scenario,
+    renderer: Option<&mut Renderer>,
+    out: Option<&Path>,
+    force: bool,
+    hooks: Hooks,
+) -> Result<(PathBuf, Summary, CaptureStats), JobError> {
+    let outputs = Outputs { frames: true, hold: true, video: false, full_frames: true };
+    run(scenario, renderer, out, force, outputs, hooks)
+}

@@ -1,0 +1,84 @@
+//! Robustness studies: many trials of one scenario over grids and random draws of its
+//! parameters, in parallel on one machine and sharded over many (see `spec` for how trials and
+//! seeds are numbered, `exec` for the folder a sweep writes and how it resumes).
+
+pub mod exec;
+pub mod report;
+pub mod spec;
+mod trial;
+
+pub use exec::{execute, merge_shards, Options, Outcome, Progress, RendererFactory};
+pub use spec::{Shard, Sweep, SweepError, Value};
+pub use trial::TrialRecord;
+
+use std::path::{Path, PathBuf};
+
+use super::staging::StagedDir;
+use super::{is_empty_dir, numbered_dir, overlaps, JobError};
+
+/// What [`sweep()`] and [`merge`](super::merge) did.
+#[derive(Debug, Clone)]
+pub struct SweepRun {
+    /// The sweep's folder.
+    pub dir: PathBuf,
+    pub outcome: Outcome,
+}
+
+/// Runs the trials of `spec` (its `shard`) that the folder `out` (default
+/// `out/sweep-<name>-NNN`) does not hold yet. A folder of the same sweep resumes; with `force`
+/// the sweep starts over in a hidden folder beside it and replaces it whole once finished. A
+/// folder of anything else is refused, and so is a sweep file (`spec_path`) inside the folder.
+pub fn sweep(
+    spec: &Sweep,
+    spec_path: Option<&Path>,
+    out: Option<&Path>,
+    options: &Options,
+    force: bool,
+    factory: RendererFactory,
+) -> Result<SweepRun, JobError> {
+    if options.jobs == 0 {
+        return Err(JobError::Invalid("--jobs 0: give at least one worker".into()));
+    }
+    let dir = match out {
+        Some(d) => d.to_path_buf(),
+        None => numbered_dir(&format!("sweep-{}", spec.name))?,
+    };
+    if !is_empty_dir(&dir)? && !exec::is_sweep_dir(&dir) {
+        // --force replaces a sweep's results, never a folder of something else.
+        return Err(JobError::Invalid(format!(
+            "output folder {} exists and holds something other than a sweep's results: choose another --out \
+             (--force replaces only a sweep folder)",
+            dir.display()
+        )));
+    }
+    if let (true, Some(p)) = (force, spec_path) {
+        if p.is_file() && overlaps(p, &dir) {
+            return Err(JobError::Invalid(format!(
+                "the sweep file {} lies inside the output folder {}: choose another --out",
+                p.display(),
+                dir.display()
+            )));
+        }
+    }
+    // --force starts a sweep folder over: the new sweep runs in a hidden folder beside it and
+    // replaces the earlier results as a whole once it has finished (a forced run that stops or is
+    // killed leaves them as they were). Without it, a folder of the same sweep resumes.
+    let staged = if force && !is_empty_dir(&dir)? { Some(StagedDir::begin(&dir, true)?) } else { None };
+    let work = staged.as_ref().map_or(dir.clone(), |s| s.path().to_path_buf());
+    let outcome = exec::execute(spec, &work, options, factory).map_err(|e| {
+        JobError::Invalid(match &staged {
+            Some(_) => {
+                format!("{e}\nthe sweep stopped; the earlier results in {} are kept as they were", dir.display())
+            }
+            None => format!(
+                "{e}\nthe sweep stopped; finished trials are kept: rerun with --out {} to resume",
+                dir.display()
+            ),
+        })
+    })?;
+    let dir = match staged {
+        Some(s) => s.commit()?,
+        None => dir,
+    };
+    Ok(SweepRun { dir, outcome })
+}
