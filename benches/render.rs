@@ -111,7 +111,7 @@ fn bench(c: &mut Criterion) {
         r.collect(pending.take().unwrap()).unwrap();
     });
     group.finish();
-    // SPEC §3's naive trial drew a lit cube alone: the same view with only the cube (drawn
+    // The first, naive trial drew a lit cube alone: the same view with only the cube (drawn
     // with analytic coverage) on the background.
     let mut cube_only = Scene::default();
     cube_only.objects.extend(scene.objects.iter().filter(|o| o.material == Material::TargetCube).cloned());

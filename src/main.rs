@@ -317,15 +317,7 @@ fn evaluate(inputs: &[PathBuf], out: Option<PathBuf>, force: bool, limits: eval:
         );
     }
     let pairs: Vec<(PathBuf, PathBuf)> = inputs.chunks(2).map(|p| (p[0].clone(), p[1].clone())).collect();
-    let (report, scored) = eval::evaluate_all(&pairs)?;
-    let stem = pairs[0].0.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
-    let target = match out {
-        Some(d) => d,
-        None => jobs::numbered_dir(&format!("eval-{}", stem.unwrap_or_else(|| "dataset".into())))?,
-    };
-    let staged = stereo_servo::jobs::staging::StagedDir::begin(&target, force)?;
-    eval::write(staged.path(), &report, &scored)?;
-    let folder = staged.commit()?;
+    let (folder, report) = eval::eval(&pairs, out.as_deref(), force)?;
     let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.4}"));
     let e = &report.errors;
     println!(

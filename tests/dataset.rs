@@ -204,8 +204,14 @@ fn eval_reproduces_the_runs_vision_figures_and_catches_a_bias() {
     assert!((b.errors.mean_u_px.unwrap() - 0.5 - report.errors.mean_u_px.unwrap()).abs() < 1e-9);
     let missed = limits.missed(&b);
     assert!(missed.len() == 1 && missed[0].contains("RMS"), "{missed:?}");
+    // An output folder inside the dataset it reads is refused, before anything is scored.
+    let inside = dir.join("scored");
+    let o = cli(&["eval", dir.to_str().unwrap(), biased_path.to_str().unwrap(), "--out", inside.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("which this job reads"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!inside.exists());
     // The command line: writes its folder, and exits 2 on a missed limit.
-    let out = dir.join("scored");
+    let out = temp("eval-scored");
     let o = cli(&[
         "eval",
         dir.to_str().unwrap(),
@@ -256,6 +262,7 @@ fn eval_reproduces_the_runs_vision_figures_and_catches_a_bias() {
     let o = cli(&["eval", dir.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("pairs DATASET DETECTIONS.csv"));
     let _ = std::fs::remove_dir_all(&quiet);
+    let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -266,30 +266,30 @@ fn output_folders_are_replaced_whole_and_locked() {
     std::fs::write(target.join("summary.json"), "old").unwrap();
     // Without --force a folder with results is refused; with it, a run killed before it is
     // complete (dropped without a commit) leaves the old results as they were, and no trace.
-    assert!(matches!(StagedDir::begin(&target, false), Err(StagingError::NotEmpty(_))));
-    let staged = StagedDir::begin(&target, true).unwrap();
+    assert!(matches!(StagedDir::begin(&target, false, &[]), Err(StagingError::NotEmpty(_))));
+    let staged = StagedDir::begin(&target, true, &[]).unwrap();
     std::fs::write(staged.path().join("summary.json"), "new").unwrap();
     drop(staged);
     assert_eq!(std::fs::read_to_string(target.join("summary.json")).unwrap(), "old");
     assert_eq!(std::fs::read_dir(&root).unwrap().count(), 1, "only the target remains");
     // A complete run replaces the folder whole: the old frames/ does not survive beside it.
-    let staged = StagedDir::begin(&target, true).unwrap();
+    let staged = StagedDir::begin(&target, true, &[]).unwrap();
     std::fs::write(staged.path().join("summary.json"), "new").unwrap();
     assert_eq!(staged.commit().unwrap(), target.canonicalize().unwrap());
     assert_eq!(std::fs::read_to_string(target.join("summary.json")).unwrap(), "new");
     assert!(!target.join("frames").exists());
     // A second run on the same folder, however the path is spelled, is refused while the first
     // writes; the lock of a process that is gone is taken over.
-    let first = StagedDir::begin(&target, true).unwrap();
+    let first = StagedDir::begin(&target, true, &[]).unwrap();
     let lock = root.join(".run.lock");
     std::fs::write(&lock, std::os::unix::process::parent_id().to_string()).unwrap();
     let spelled = root.join("..").join(root.file_name().unwrap()).join("run");
-    let e = StagedDir::begin(&spelled, true).unwrap_err();
+    let e = StagedDir::begin(&spelled, true, &[]).unwrap_err();
     assert!(matches!(e, StagingError::Locked { .. }) && e.to_string().contains("another run"), "{e}");
     std::fs::write(&lock, "4194303").unwrap();
     drop(first);
     std::fs::write(&lock, "4194303").unwrap();
-    let taken = StagedDir::begin(&target, true).expect("a stale lock is taken over");
+    let taken = StagedDir::begin(&target, true, &[]).expect("a stale lock is taken over");
     drop(taken);
     assert!(!lock.exists());
     // A sweep folder and a merge's output take the same lock: a second sweep or merge writing

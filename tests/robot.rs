@@ -43,7 +43,7 @@ fn prbt_limits_come_from_the_urdf() {
     assert!(matches!(err, RobotError::OutOfLimit { ref joint_name, .. } if joint_name == "prbt_joint_2"), "{err}");
 }
 
-/// SPEC §2's equivalent chain with no rotations in the origins.
+/// The PRBT's equivalent chain with no rotations in the origins.
 fn aligned_prbt() -> Chain {
     let z = [0.2604, 0.0, 0.35, 0.0, 0.307, 0.084];
     let axes = [Vector3::z(), Vector3::y(), -Vector3::y(), Vector3::z(), -Vector3::y(), Vector3::z()];

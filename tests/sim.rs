@@ -1,4 +1,4 @@
-//! The closed loop: every built-in scenario in a short version, the output contract of SPEC §10,
+//! The closed loop: every built-in scenario in a short version, the output contract of the README's "Outputs",
 //! determinism, and the grasp task itself.
 mod common;
 

@@ -262,7 +262,7 @@ fn shards_merge_into_the_same_result_as_one_run() {
     }
     let (header, rows) = csv_rows(&whole.join("trials.csv"));
     assert_eq!(rows.len(), 12);
-    // SPEC §10 names, and the values of the records behind them.
+    // summary.json names, and the values of the records behind them.
     for col in [
         "trial",
         "seed",

@@ -430,12 +430,10 @@ fn evaluate<'py>(
     detections: PathBuf,
     out: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let (report, scored) = stereo_servo::jobs::eval::evaluate(&dataset, &detections).map_err(err)?;
-    if let Some(dir) = out {
-        let staged = stereo_servo::jobs::staging::StagedDir::begin(&dir, false).map_err(err)?;
-        stereo_servo::jobs::eval::write(staged.path(), &report, &scored).map_err(err)?;
-        staged.commit().map_err(err)?;
-    }
+    let report = match out {
+        Some(dir) => stereo_servo::jobs::eval::eval(&[(dataset, detections)], Some(&dir), false).map_err(err)?.1,
+        None => stereo_servo::jobs::eval::evaluate(&dataset, &detections).map_err(err)?.0,
+    };
     json(py, &report)
 }
 

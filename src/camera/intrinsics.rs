@@ -87,7 +87,7 @@ pub struct Intrinsics {
 }
 
 impl Default for Intrinsics {
-    /// SPEC §3's default camera: 640 × 480, f = 600 px, principal point at the image centre.
+    /// The default camera: 640 × 480, f = 600 px, principal point at the image centre.
     fn default() -> Self {
         Intrinsics {
             width: 640,
@@ -160,7 +160,7 @@ impl Intrinsics {
             && p.y <= self.height as f64 - 0.5 - margin
     }
 
-    /// wgpu clip space from the optical frame (SPEC §3): reproduces the OpenCV pinhole exactly,
+    /// wgpu clip space from the optical frame: reproduces the OpenCV pinhole exactly,
     /// with depth in 0..1 between `near` and `far` (compare Less). The +0.5 moves OpenCV's integer
     /// pixel centres onto wgpu's half-integer ones. Distortion is not representable here; the
     /// renderer applies it in a remap pass.

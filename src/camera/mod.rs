@@ -1,6 +1,6 @@
 //! Camera geometry: pinhole intrinsics with OpenCV's conventions, Brown–Conrady distortion with an
 //! exact (iterative) inverse, the wgpu clip-space matrix that reproduces the pinhole, the parallel
-//! stereo rig and triangulation from disparity (SPEC §1, §3, §4).
+//! stereo rig and triangulation from disparity (the README's "Frames and conventions").
 //!
 //! Pure math; the only I/O-adjacent piece is [`calib`], which parses calibration text handed to it.
 

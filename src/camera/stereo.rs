@@ -2,7 +2,7 @@ use nalgebra::{Isometry3, Point2, Point3, Translation3, Vector3};
 
 use super::{CameraError, Intrinsics};
 
-/// A parallel, rectified stereo rig (SPEC §1): the `rig` frame sits at the middle of the baseline;
+/// A parallel, rectified stereo rig (the README's "Frames and conventions"): the `rig` frame sits at the middle of the baseline;
 /// the left camera's origin is at (−b/2, 0, 0) and the right camera's at (+b/2, 0, 0), both with
 /// the rig's orientation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,7 +59,7 @@ impl StereoRig {
         Some((l, r))
     }
 
-    /// Triangulates a correspondence from disparity (SPEC §4): Z = b/d, X = b(x_l + x_r)/(2d),
+    /// Triangulates a correspondence from disparity: Z = b/d, X = b(x_l + x_r)/(2d),
     /// Y = b·y/d, with y the mean of both rows. Pixels are undistorted first.
     pub fn triangulate(&self, left: Point2<f64>, right: Point2<f64>) -> Result<Triangulated, CameraError> {
         let nl = self

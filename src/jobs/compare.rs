@@ -122,7 +122,7 @@ pub fn compare(
         Some(d) => d.to_path_buf(),
         None => numbered_dir(&base.name)?,
     };
-    let staged = StagedDir::begin(&target, force)?;
+    let staged = StagedDir::begin(&target, force, &base.inputs)?;
     let dir = staged.path().to_path_buf();
     let mut rows = Vec::new();
     for (kind, predictor) in CONFIGURATIONS {

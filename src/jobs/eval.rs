@@ -572,3 +572,29 @@ pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<
     }
     Ok(())
 }
+
+/// The eval job (`stereo-servo eval`): scores each pair (a dataset's folder, a detections file)
+/// and writes `eval.json`, `eval.csv`, `bins.csv` and the plots into `out` (default
+/// `out/eval-<first dataset>-NNN`), whole. An `out` that is, holds or lies in a dataset or a
+/// detections file is refused, and so is a non-empty one without `force`.
+pub fn eval(
+    pairs: &[(PathBuf, PathBuf)],
+    out: Option<&Path>,
+    force: bool,
+) -> Result<(PathBuf, Report), super::JobError> {
+    let target = match out {
+        Some(d) => d.to_path_buf(),
+        None => {
+            let stem = pairs
+                .first()
+                .and_then(|(d, _)| d.canonicalize().ok())
+                .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
+            super::numbered_dir(&format!("eval-{}", stem.unwrap_or_else(|| "dataset".into())))?
+        }
+    };
+    let inputs: Vec<PathBuf> = pairs.iter().flat_map(|(d, f)| [d.clone(), f.clone()]).collect();
+    let staged = super::staging::StagedDir::begin(&target, force, &inputs)?;
+    let (report, scored) = evaluate_all(pairs)?;
+    write(staged.path(), &report, &scored).map_err(super::io("cannot write the evaluation into", &target))?;
+    Ok((staged.commit()?, report))
+}

@@ -39,7 +39,7 @@ pub fn merge(dirs: &[PathBuf], out: Option<&Path>, force: bool) -> Result<SweepR
     }
     // Written beside the output and put in its place once complete: a merge that fails or is
     // killed leaves an earlier result as it was.
-    let staged = StagedDir::begin(&out, force)?;
+    let staged = StagedDir::begin(&out, force, dirs)?;
     let outcome = sweep::merge_shards(dirs, staged.path())?;
     Ok(SweepRun { dir: staged.commit()?, outcome })
 }

@@ -23,6 +23,7 @@ pub use simulate::{simulate, write_outputs, write_plots, write_summary, Batch, F
 pub use sweep::{sweep, SweepRun};
 
 use crate::sim::SimError;
+pub use staging::overlaps;
 use staging::StagingError;
 use sweep::SweepError;
 
@@ -36,6 +37,8 @@ pub enum JobError {
     Sim(#[from] SimError),
     #[error(transparent)]
     Sweep(#[from] SweepError),
+    #[error(transparent)]
+    Eval(#[from] eval::EvalError),
     #[error("{what} {path}: {message}")]
     Io { what: &'static str, path: PathBuf, message: String },
     #[error("cannot draw the plots: {0}")]
@@ -96,31 +99,6 @@ pub fn is_empty_dir(dir: &Path) -> Result<bool, JobError> {
         return Ok(true);
     }
     Ok(std::fs::read_dir(dir).map_err(io("cannot read", dir))?.next().is_none())
-}
-
-/// Whether two paths are the same place or one lies inside the other, once links, `.` and `..`
-/// are resolved (a path that does not exist yet resolves through its nearest existing parent).
-pub fn overlaps(a: &Path, b: &Path) -> bool {
-    fn real(p: &Path) -> PathBuf {
-        let absolute =
-            if p.is_absolute() { p.to_path_buf() } else { std::env::current_dir().unwrap_or_default().join(p) };
-        let mut rest = Vec::new();
-        let mut cur = absolute.as_path();
-        loop {
-            if let Ok(r) = cur.canonicalize() {
-                return rest.iter().rev().fold(r, |acc: PathBuf, c: &std::ffi::OsString| acc.join(c));
-            }
-            match (cur.parent(), cur.file_name()) {
-                (Some(parent), Some(name)) => {
-                    rest.push(name.to_os_string());
-                    cur = parent;
-                }
-                _ => return absolute,
-            }
-        }
-    }
-    let (a, b) = (real(a), real(b));
-    a.starts_with(&b) || b.starts_with(&a)
 }
 
 #[cfg(test)]

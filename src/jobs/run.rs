@@ -32,7 +32,7 @@ pub fn run(
         Some(d) => d.to_path_buf(),
         None => numbered_dir(&scenario.name)?,
     };
-    let staged = StagedDir::begin(&target, force)?;
+    let staged = StagedDir::begin(&target, force, &scenario.inputs)?;
     let dir = staged.path().to_path_buf();
     let frames_dir = if frames {
         // Before the run: what frames will write, at most (the PNGs compress, typically 3 to 5

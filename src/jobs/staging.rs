@@ -16,6 +16,13 @@ pub enum StagingError {
     NotEmpty(PathBuf),
     #[error("output folder {dir} is being written by another run (process {pid}, lock {lock}): wait for it to finish, or choose another --out")]
     Locked { dir: PathBuf, pid: u32, lock: PathBuf },
+    #[error("output folder {dir} is, holds or lies in {input}, which this job reads: choose another output folder")]
+    HoldsInput { dir: PathBuf, input: PathBuf },
+    #[error(
+        "output folder {dir} holds '{entry}', which is none of this program's results: replacing the folder would \
+         delete it; move it out of the folder, or choose another output folder"
+    )]
+    NotResults { dir: PathBuf, entry: String },
     #[error("{what} {path}: {}", crate::io_message(error))]
     Io { what: &'static str, path: PathBuf, error: std::io::Error },
 }
@@ -23,6 +30,69 @@ pub enum StagingError {
 fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> StagingError {
     let path = path.to_path_buf();
     move |error| StagingError::Io { what, path, error }
+}
+
+/// The names a job of this program writes at the top of its folder: a run's (and its dataset's
+/// and animation's), a comparison's (one folder per configuration, `<controller>-<predictor>`),
+/// an evaluation's and a sweep's. A folder that holds anything else is not this program's
+/// results, and forcing a job into it is refused: that would delete a user's file.
+const RESULT_NAMES: &[&str] = &[
+    "log.csv",
+    "summary.json",
+    "plots",
+    "frames",
+    "camera_info",
+    "frames.csv",
+    "corners.csv",
+    "detections.csv",
+    "dataset.json",
+    "run.gif",
+    "montage.png",
+    "compare.csv",
+    "compare.json",
+    "eval.json",
+    "eval.csv",
+    "bins.csv",
+    "error_vs_distance.png",
+    "error_vs_view_angle.png",
+    "error_vs_noise.png",
+    "sweep.toml",
+    "base-scenario.toml",
+    "trials",
+    "trials.csv",
+    "cells.csv",
+];
+
+/// Whether `name` is one a job of this program writes at the top of its folder.
+fn is_result_name(name: &str) -> bool {
+    let configuration =
+        crate::jobs::CONFIGURATIONS.iter().any(|(c, p)| name == format!("{}-{}", c.as_str(), p.as_str()));
+    RESULT_NAMES.contains(&name) || configuration
+}
+
+/// Whether two paths are the same place or one lies inside the other, once links, `.` and `..`
+/// are resolved (a path that does not exist yet resolves through its nearest existing parent).
+pub fn overlaps(a: &Path, b: &Path) -> bool {
+    fn real(p: &Path) -> PathBuf {
+        let absolute =
+            if p.is_absolute() { p.to_path_buf() } else { std::env::current_dir().unwrap_or_default().join(p) };
+        let mut rest = Vec::new();
+        let mut cur = absolute.as_path();
+        loop {
+            if let Ok(r) = cur.canonicalize() {
+                return rest.iter().rev().fold(r, |acc: PathBuf, c: &std::ffi::OsString| acc.join(c));
+            }
+            match (cur.parent(), cur.file_name()) {
+                (Some(parent), Some(name)) => {
+                    rest.push(name.to_os_string());
+                    cur = parent;
+                }
+                _ => return absolute,
+            }
+        }
+    }
+    let (a, b) = (real(a), real(b));
+    a.starts_with(&b) || b.starts_with(&a)
 }
 
 /// `<parent>/.<name>.<what>`: hidden siblings of the target, on its file system.
@@ -124,9 +194,14 @@ pub struct StagedDir {
 
 impl StagedDir {
     /// Takes the lock of `target` and prepares an empty folder to write into. Refused when the
-    /// target holds something and `force` is off, or when a live process holds its lock (a lock
-    /// left by a process that is gone is taken over, and its partial folder removed).
-    pub fn begin(target: &Path, force: bool) -> Result<StagedDir, StagingError> {
+    /// target is, holds or lies in one of the job's `inputs` (with or without `force`); when it
+    /// holds something and `force` is off, or with `force` when it holds anything that is not
+    /// this program's results; or when a live process holds its lock (a lock left by a process
+    /// that is gone is taken over, and its partial folder removed).
+    pub fn begin(target: &Path, force: bool, inputs: &[PathBuf]) -> Result<StagedDir, StagingError> {
+        if let Some(input) = inputs.iter().find(|i| overlaps(i, target)) {
+            return Err(StagingError::HoldsInput { dir: target.to_path_buf(), input: input.clone() });
+        }
         let lock = FolderLock::take(target)?;
         let target = lock.target.clone();
         if let Some(other) = lock.stale {
@@ -140,6 +215,15 @@ impl StagedDir {
                 std::fs::read_dir(&staged.target).map_err(io("cannot read", &staged.target))?.next().is_some();
             if non_empty && !force {
                 return Err(StagingError::NotEmpty(staged.target.clone()));
+            }
+            if non_empty {
+                for entry in std::fs::read_dir(&staged.target).map_err(io("cannot read", &staged.target))? {
+                    let name = entry.map_err(io("cannot read", &staged.target))?.file_name();
+                    let name = name.to_string_lossy();
+                    if !is_result_name(&name) {
+                        return Err(StagingError::NotResults { dir: staged.target.clone(), entry: name.into_owned() });
+                    }
+                }
             }
         }
         if staged.partial.exists() {

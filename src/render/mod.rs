@@ -3,7 +3,7 @@
 //! procedural materials, off-screen targets read back with the row padding stripped, and the
 //! sensor model (pixel noise) applied to what the vision stage sees.
 //!
-//! It knows the camera model (to build SPEC §3's exact projection) and nothing of vision or
+//! It knows the camera model (to build the exact pinhole projection in clip space) and nothing of vision or
 //! control: it draws a [`Scene`] handed to it and returns pixels.
 
 pub mod depth;

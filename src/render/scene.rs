@@ -20,7 +20,7 @@ pub enum Shape {
 pub enum Material {
     /// The object's colour, lit.
     Plain,
-    /// The target cube (SPEC §3b): faces shaded apart, a uniformly bright top face (+z) with a
+    /// The target cube: faces shaded apart, a uniformly bright top face (+z) with a
     /// dark square mark near corner 0. Only for `Shape::Box`.
     TargetCube,
     /// A 5 cm checker over the object's colour (the table).

@@ -324,7 +324,7 @@ impl Chain {
     }
 
     /// The geometric Jacobian of a link in the link's own frame: it maps q̇ to the link's twist
-    /// (v, ω) expressed in that link (SPEC §1's twist convention).
+    /// (v, ω) expressed in that link (the twist convention of the README's "Frames and conventions").
     pub fn jacobian_local(&self, q: &[f64], link: &str) -> Result<Matrix6xX<f64>, RobotError> {
         self.check_dof(q)?;
         let (root_from_link, jac) = self.jacobian_root_index(q, self.link_index(link)?);

@@ -15,7 +15,7 @@ pub use meshes::{MeshOptions, MAX_MESH_FILE_BYTES, MAX_TRIANGLES, MAX_VERTICES};
 
 use thiserror::Error;
 
-/// The PRBT's joint acceleration limit (SPEC §2), applied to every joint; URDF has no field for it.
+/// The PRBT's joint acceleration limit (from its data sheet), applied to every joint; URDF has no field for it.
 pub const PRBT_ACCELERATION_LIMIT: f64 = 3.49;
 
 /// The PRBT description shipped with the project (arm, gripper and stereo rig).

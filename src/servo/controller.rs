@@ -1,6 +1,6 @@
 //! Image-based visual servoing laws behind one interface: Mono-IBVS with a depth policy,
 //! Stereo-IBVS with disparity depth, and the paper's three-stage switched stereo controller, each
-//! with an optional predictor feeding the feed-forward term (SPEC §6–§7).
+//! with an optional predictor feeding the feed-forward term (the README's "The switched controller").
 //!
 //! Features are normalized, undistorted image coordinates; the output is always the twist of the
 //! `rig` frame, in that frame.
@@ -73,7 +73,7 @@ impl Goal {
     }
 }
 
-/// The stage of a step (SPEC §6). Single-stage controllers always report `Hybrid`.
+/// The stage of a step: pure rotation, pure translation or hybrid motion. Single-stage controllers always report `Hybrid`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Stage {

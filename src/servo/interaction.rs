@@ -1,4 +1,4 @@
-//! Interaction matrices (SPEC §5): how image features move under a camera or rig twist.
+//! Interaction matrices: how image features move under a camera or rig twist.
 
 use nalgebra::{Matrix2x6, Matrix3, Matrix4x6, Matrix6, SMatrix, Vector3};
 
@@ -37,7 +37,7 @@ pub fn rig_to_camera(r: &Vector3<f64>) -> Matrix6<f64> {
     w
 }
 
-/// The 4 × 6 stereo interaction matrix of one point for the rig's twist (SPEC §5):
+/// The 4 × 6 stereo interaction matrix of one point for the rig's twist (in the rig frame, as the README's "Frames and conventions" defines it):
 /// [L(x_l, y_l, Z)·W(r_l) ; L(x_r, y_r, Z)·W(r_r)], normalized coordinates.
 pub fn stereo_point(
     left: (f64, f64),

@@ -1,4 +1,4 @@
-//! From a twist to joint velocities (SPEC §6): damped least squares on the Jacobian of the frame
+//! From a twist to joint velocities: damped least squares on the Jacobian of the frame
 //! the twist belongs to, then a position-limit guard, the velocity limits and the acceleration
 //! limits, each applied by scaling (so the direction of the motion is kept).
 

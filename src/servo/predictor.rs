@@ -1,4 +1,4 @@
-//! The target-motion predictor (SPEC §7; paper §3.4 and §4): per feature and per image, a
+//! The target-motion predictor (the paper's §3.4 and §4): per feature and per image, a
 //! recursive estimator of the feature's position and of the part of its velocity that the
 //! target causes.
 //!

@@ -5,6 +5,7 @@
 
 pub mod body;
 pub mod capture;
+mod closing;
 mod error;
 pub mod plan;
 pub mod run;

@@ -39,7 +39,7 @@ pub struct StepRecord {
     pub truth: [[f64; 4]; POINTS],
     pub depth: [f64; POINTS],
     pub depth_true: [f64; POINTS],
-    /// Feature error (SPEC §10), NaN when a feature is missing.
+    /// Feature error (the largest distance of a measured feature from its goal, px), NaN when a feature is missing.
     pub err_px: f64,
     pub cond: f64,
     pub twist: Vector6<f64>,

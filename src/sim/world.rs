@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use crate::render::{Material, Scene, SceneObject, Shape};
 use crate::robot::{Chain, Geometry};
 
-/// Corners of the cube's top face in the cube frame (SPEC §3b).
+/// Corners of the cube's top face in the cube frame, numbered as the README's "Frames and conventions" numbers them.
 pub fn face_corners(size: f64) -> [Point3<f64>; 4] {
     let h = size / 2.0;
     [Point3::new(-h, -h, h), Point3::new(h, -h, h), Point3::new(h, h, h), Point3::new(-h, h, h)]

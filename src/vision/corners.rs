@@ -23,7 +23,7 @@ use crate::camera::PixelRect;
 pub const MARK_CENTRE: f64 = -0.25;
 pub const MARK_HALF: f64 = 0.08;
 
-/// The four corners of the top face, in pixels (OpenCV convention), numbered as SPEC §3b.
+/// The four corners of the top face, in pixels (OpenCV convention), numbered as the README's "Frames and conventions" numbers them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quad {
     pub corners: [Point2<f64>; 4],
@@ -459,7 +459,7 @@ impl CornerDetector {
         if !(turns.iter().all(|&t| t > 0.0) || turns.iter().all(|&t| t < 0.0)) {
             return Err(DetectionFailure::Occluded { vertices: 4 });
         }
-        // Order as SPEC §3b seen from the front: 0→1→2→3 has negative shoelace area in (u, v).
+        // Order as the corners are numbered, seen from the front: 0→1→2→3 has negative shoelace area in (u, v).
         if shoelace(&coarse) > 0.0 {
             coarse.reverse();
         }

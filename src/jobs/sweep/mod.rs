@@ -60,10 +60,11 @@ pub fn sweep(
             )));
         }
     }
+    let inputs: Vec<PathBuf> = spec_path.filter(|p| p.is_file()).map(Path::to_path_buf).into_iter().collect();
     // --force starts a sweep folder over: the new sweep runs in a hidden folder beside it and
     // replaces the earlier results as a whole once it has finished (a forced run that stops or is
     // killed leaves them as they were). Without it, a folder of the same sweep resumes.
-    let staged = if force && !is_empty_dir(&dir)? { Some(StagedDir::begin(&dir, true)?) } else { None };
+    let staged = if force && !is_empty_dir(&dir)? { Some(StagedDir::begin(&dir, true, &inputs)?) } else { None };
     let work = staged.as_ref().map_or(dir.clone(), |s| s.path().to_path_buf());
     let outcome = exec::execute(spec, &work, options, factory).map_err(|e| {
         JobError::Invalid(match &staged {

@@ -1,5 +1,5 @@
 //! What a sweep writes: `trials.csv` (every trial: its cell's parameters, its seed, the summary
-//! metrics under SPEC §10's names), `cells.csv` (per cell: success rate, convergence-time and
+//! metrics under their `summary.json` names), `cells.csv` (per cell: success rate, convergence-time and
 //! tracking-error percentiles) and plots of success rate and convergence time against each swept
 //! parameter, one line per controller.
 

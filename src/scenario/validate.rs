@@ -1,0 +1,311 @@
+//! Checking a scenario: ranges and consistency, one function per section, in the order the
+//! sections are checked (the first problem found is the one reported).
+
+use nalgebra::Vector3;
+
+use super::{Platform, Scenario, ScenarioError, TaskKind};
+
+/// Makes the errors of one scenario: `source_name` names it.
+struct Check<'a> {
+    source_name: &'a str,
+}
+
+impl Check<'_> {
+    fn bad(&self, key: &str, value: String, message: &str) -> ScenarioError {
+        ScenarioError::Invalid {
+            source_name: self.source_name.to_string(),
+            key: key.to_string(),
+            value,
+            message: message.to_string(),
+        }
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.bad(key, v.to_string(), "must be a positive number"))
+        }
+    }
+}
+
+impl Scenario {
+    /// Checks ranges and consistency.
+    pub fn validate(&self, source_name: &str) -> Result<(), ScenarioError> {
+        let ck = Check { source_name };
+        self.validate_run(&ck)?;
+        self.validate_camera(&ck)?;
+        self.validate_calibration(&ck)?;
+        self.validate_cube(&ck)?;
+        self.validate_task(&ck)?;
+        self.validate_vision(&ck)?;
+        self.validate_robot(&ck)?;
+        self.validate_fixture(&ck)?;
+        self.validate_faults(&ck)?;
+        self.validate_control(&ck)
+    }
+
+    /// The top level: the name, the control period, the duration and the latency.
+    fn validate_run(&self, ck: &Check) -> Result<(), ScenarioError> {
+        if let Some(problem) = crate::folder_name_problem(&self.name) {
+            return Err(ck.bad(
+                "name",
+                format!("{:?}", self.name),
+                &format!(
+                    "{problem}: the name names the output folder (out/<name>-NNN), so it takes letters, digits, \
+                     '-', '_' and '.' only (e.g. name = \"my-grasp\")"
+                ),
+            ));
+        }
+        ck.positive("dt", self.dt)?;
+        ck.positive("duration_s", self.duration_s)?;
+        if self.latency_frames > 50 {
+            return Err(ck.bad(
+                "latency_frames",
+                self.latency_frames.to_string(),
+                "must be at most 50 frames (a second at 50 Hz): the latency queue holds that many commands",
+            ));
+        }
+        if self.duration_s / self.dt > 2.0e6 {
+            return Err(ck.bad("duration_s", self.duration_s.to_string(), "more than 2 000 000 control steps"));
+        }
+        Ok(())
+    }
+
+    /// `[camera]`: the image, the intrinsics, the frame rate against the control period, the noise.
+    fn validate_camera(&self, ck: &Check) -> Result<(), ScenarioError> {
+        let c = &self.camera;
+        if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
+            return Err(ck.bad("camera.width/height", format!("{}x{}", c.width, c.height), "must lie in 1..=8192"));
+        }
+        ck.positive("camera.fx", c.fx)?;
+        ck.positive("camera.fy", c.fy)?;
+        ck.positive("camera.baseline_m", c.baseline_m)?;
+        ck.positive("camera.frame_rate_hz", c.frame_rate_hz)?;
+        if self.dt * c.frame_rate_hz < 1.0 - 1e-9 {
+            return Err(ck.bad(
+                "dt",
+                self.dt.to_string(),
+                &format!(
+                    "the control period is shorter than the cameras' frame period (1 / camera.frame_rate_hz = {} s): \
+                     the controller would act on frames that do not exist; make dt ≥ {} s or raise camera.frame_rate_hz \
+                     to ≥ {}",
+                    1.0 / c.frame_rate_hz,
+                    1.0 / c.frame_rate_hz,
+                    1.0 / self.dt
+                ),
+            ));
+        }
+        if !(c.noise_sigma >= 0.0 && c.noise_sigma.is_finite()) {
+            return Err(ck.bad("camera.noise_sigma", c.noise_sigma.to_string(), "must be ≥ 0 gray levels"));
+        }
+        self.camera
+            .intrinsics()
+            .validate()
+            .map_err(|e| ck.bad("camera.distortion", format!("{:?}", c.distortion), &e.to_string()))?;
+        if c.samples != 1 && c.samples != 4 {
+            return Err(ck.bad("camera.samples", c.samples.to_string(), "allowed values: 1, 4"));
+        }
+        Ok(())
+    }
+
+    /// `[calibration]`: the errors of what the controller believes.
+    fn validate_calibration(&self, ck: &Check) -> Result<(), ScenarioError> {
+        if !(self.calibration.focal_error > -0.5 && self.calibration.focal_error < 0.5) {
+            return Err(ck.bad(
+                "calibration.focal_error",
+                self.calibration.focal_error.to_string(),
+                "must lie in (−0.5, 0.5)",
+            ));
+        }
+        if !(self.calibration.baseline_error > -0.5 && self.calibration.baseline_error < 0.5) {
+            return Err(ck.bad(
+                "calibration.baseline_error",
+                self.calibration.baseline_error.to_string(),
+                "must lie in (−0.5, 0.5)",
+            ));
+        }
+        let e = &self.calibration;
+        if e.principal_point_error_px.iter().any(|v| !(v.abs() < 1000.0)) {
+            return Err(ck.bad(
+                "calibration.principal_point_error_px",
+                format!("{:?}", e.principal_point_error_px),
+                "must be finite and within ±1000 px",
+            ));
+        }
+        if e.mount_translation_mm.iter().any(|v| !(v.abs() <= 100.0)) {
+            return Err(ck.bad(
+                "calibration.mount_translation_mm",
+                format!("{:?}", e.mount_translation_mm),
+                "each component must lie within ±100 mm",
+            ));
+        }
+        if e.mount_rotation_deg.iter().any(|v| !(v.abs() <= 45.0)) {
+            return Err(ck.bad(
+                "calibration.mount_rotation_deg",
+                format!("{:?}", e.mount_rotation_deg),
+                "each angle must lie within ±45°",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `[cube]`.
+    fn validate_cube(&self, ck: &Check) -> Result<(), ScenarioError> {
+        ck.positive("cube.size_m", self.cube.size_m)?;
+        self.cube.motion.validate().map_err(|(k, v, m)| ck.bad(&k, v, &m))?;
+        Ok(())
+    }
+
+    /// `[task]`.
+    fn validate_task(&self, ck: &Check) -> Result<(), ScenarioError> {
+        ck.positive("task.standoff_m", self.task.standoff_m)?;
+        ck.positive("task.approach_speed", self.task.approach_speed)?;
+        ck.positive("task.converged_px", self.task.converged_px)?;
+        ck.positive("task.cartesian_gain", self.task.cartesian_gain)?;
+        ck.positive("task.closing_accel", self.task.closing_accel)?;
+        ck.positive("task.arrival_tolerance_mm", self.task.arrival_tolerance_mm)?;
+        ck.positive("task.arrival_tolerance_deg", self.task.arrival_tolerance_deg)?;
+        ck.positive("task.lift_m", self.task.lift_m)?;
+        for (key, v) in [
+            ("task.settle_s", self.task.settle_s),
+            ("task.track_s", self.task.track_s),
+            ("task.closing_timeout_s", self.task.closing_timeout_s),
+            ("task.lift_hold_s", self.task.lift_hold_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ck.bad(key, v.to_string(), "must be a number of seconds ≥ 0"));
+            }
+        }
+        Ok(())
+    }
+
+    /// `[vision]`, with the calibration's epipolar allowance on the matching.
+    fn validate_vision(&self, ck: &Check) -> Result<(), ScenarioError> {
+        if !(self.vision.ideal_noise_px >= 0.0 && self.vision.ideal_noise_px.is_finite()) {
+            return Err(ck.bad("vision.ideal_noise_px", self.vision.ideal_noise_px.to_string(), "must be ≥ 0"));
+        }
+        ck.positive("vision.row_tolerance_px", self.vision.row_tolerance_px)?;
+        // The calibration's epipolar error is the matching's allowance on top of its row tolerance.
+        if let Some(v) = self.calibration.epipolar_error_px {
+            if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
+                return Err(ck.bad("calibration.epipolar_error_px", v.to_string(), "must be a row gap of 0 to 100 px"));
+            }
+        }
+        self.vision.detector.validate().map_err(|(k, v, m)| ck.bad(&format!("vision.detector.{k}"), v, &m))?;
+        Ok(())
+    }
+
+    /// `[robot]`.
+    fn validate_robot(&self, ck: &Check) -> Result<(), ScenarioError> {
+        ck.positive("robot.acceleration_limit", self.robot.acceleration_limit)?;
+        if self.robot.urdf.starts_with("builtin") && !crate::robot::urdf::BUILT_IN.contains(&self.robot.urdf.as_str()) {
+            return Err(ck.bad(
+                "robot.urdf",
+                format!("{:?}", self.robot.urdf),
+                &format!(
+                    "names no built-in description (there are {}); a file's path must not start with \"builtin\"",
+                    crate::robot::urdf::BUILT_IN.join(", ")
+                ),
+            ));
+        }
+        if matches!(self.robot.urdf.as_str(), "builtin" | "builtin:prbt")
+            && self.robot.acceleration_limit > crate::robot::PRBT_ACCELERATION_LIMIT * (1.0 + 1e-9)
+        {
+            return Err(ck.bad(
+                "robot.acceleration_limit",
+                self.robot.acceleration_limit.to_string(),
+                &format!(
+                    "the PRBT's joints accelerate at most {} rad/s²: a lower limit is allowed, a higher one is not",
+                    crate::robot::PRBT_ACCELERATION_LIMIT
+                ),
+            ));
+        }
+        self.robot.joints.validate().map_err(|(k, v, m)| ck.bad(&format!("robot.joints.{k}"), v, &m))?;
+        if !(self.robot.camera_tilt_deg.abs() <= 30.0) {
+            return Err(ck.bad(
+                "robot.camera_tilt_deg",
+                self.robot.camera_tilt_deg.to_string(),
+                "must lie within ±30°",
+            ));
+        }
+        if let Some(t) = self.robot.tcp_offset_m {
+            if self.robot.platform == Platform::Arm {
+                return Err(ck.bad(
+                    "robot.tcp_offset_m",
+                    format!("{t:?}"),
+                    "is for a free rig: an arm's tool centre point is its robot description's `tcp` link",
+                ));
+            }
+            if !t.iter().all(|x| x.is_finite() && x.abs() <= 1.0) {
+                return Err(ck.bad("robot.tcp_offset_m", format!("{t:?}"), "must be three finite lengths within ±1 m"));
+            }
+        }
+        Ok(())
+    }
+
+    /// `[fixture]` against the task.
+    fn validate_fixture(&self, ck: &Check) -> Result<(), ScenarioError> {
+        match (&self.fixture, self.task.kind) {
+            (None, TaskKind::Assemble) => {
+                return Err(ck.bad("task.kind", "\"assemble\"".into(), "an assembly needs a [fixture] section"))
+            }
+            (Some(_), TaskKind::Assemble) if self.robot.platform == Platform::Free => {
+                return Err(ck.bad(
+                    "robot.platform",
+                    "\"free\"".into(),
+                    "an assembly needs the arm (a free-flying rig has no gripper)",
+                ))
+            }
+            (Some(f), _) => {
+                ck.positive("fixture.size_m", f.size_m)?;
+                ck.positive("fixture.standoff_m", f.standoff_m)?;
+                ck.positive("fixture.insert_speed", f.insert_speed)?;
+                ck.positive("fixture.tolerance_mm", f.tolerance_mm)?;
+                ck.positive("fixture.tolerance_deg", f.tolerance_deg)?;
+                ck.positive("fixture.transfer_tolerance_mm", f.transfer_tolerance_mm)?;
+                ck.positive("fixture.transfer_tolerance_deg", f.transfer_tolerance_deg)?;
+                ck.positive("fixture.transfer_timeout_s", f.transfer_timeout_s)?;
+                f.motion.validate().map_err(|(k, v, m)| ck.bad(&k.replace("cube.", "fixture."), v, &m))?;
+                let d = (Vector3::new(f.position[0], f.position[1], 0.0)
+                    - Vector3::new(self.cube.position[0], self.cube.position[1], 0.0))
+                .norm();
+                if d < (f.size_m + self.cube.size_m) {
+                    return Err(ck.bad(
+                        "fixture.position",
+                        format!("{:?}", f.position),
+                        "the fixture overlaps the cube: move it at least a cube and a fixture apart",
+                    ));
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// `[faults]`.
+    fn validate_faults(&self, ck: &Check) -> Result<(), ScenarioError> {
+        for o in &self.faults.occluders {
+            if o.corner > 3 || !(o.duration_s >= 0.0) || !(o.size_m > 0.0) {
+                return Err(ck.bad("faults.occluders", format!("{o:?}"), "corner must be 0–3, duration ≥ 0, size > 0"));
+            }
+        }
+        for d in &self.faults.dropped_frames {
+            if !(d[1] >= 0.0 && d[1].fract() == 0.0) {
+                return Err(ck.bad(
+                    "faults.dropped_frames",
+                    format!("{d:?}"),
+                    "each entry is [start time s, whole number of frames]",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// `[controller]` and `[tracker]`.
+    fn validate_control(&self, ck: &Check) -> Result<(), ScenarioError> {
+        self.controller.validate().map_err(|m| ck.bad("controller", "…".into(), &m))?;
+        self.tracker.validate().map_err(|m| ck.bad("tracker", "…".into(), &m))?;
+        Ok(())
+    }
+}
