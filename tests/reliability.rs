@@ -448,3 +448,71 @@ fn names_from_files_never_make_paths_outside_the_output_folder() {
     let dir = stereo_servo::jobs::numbered_dir("../../x/y").unwrap();
     assert_eq!(dir.parent(), Some(std::path::Path::new("out")), "{}", dir.display());
 }
+
+/// `--force` replaces this program's results and nothing else: an output folder that is, holds
+/// or lies in one of a job's inputs is refused (forced or not), and so is forcing a job over a
+/// folder that holds a file this program did not write. Whatever is refused is left as it was.
+#[test]
+fn force_never_deletes_a_users_files() {
+    let root = std::env::temp_dir().join(format!("stereo-servo-force-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let scenario_text = "name = \"forced\"\nduration_s = 0.2\n[vision]\nsource = \"ideal\"\n";
+    let run_into = |sc: &Scenario, out: &std::path::Path, force: bool| {
+        jobs::run(sc, None, Some(out), force, jobs::Outputs::default(), jobs::Hooks::default())
+    };
+    // A scenario file inside the output folder: refused with and without --force.
+    let mine = root.join("mine");
+    std::fs::create_dir_all(&mine).unwrap();
+    let path = mine.join("forced.toml");
+    std::fs::write(&path, scenario_text).unwrap();
+    let sc = Scenario::load(path.to_str().unwrap(), &[]).unwrap();
+    assert!(sc.inputs.iter().any(|p| p == &path), "{:?}", sc.inputs);
+    for force in [false, true] {
+        let e = run_into(&sc, &mine, force).unwrap_err().to_string();
+        assert!(e.contains("which this job reads") && e.contains("forced.toml"), "{e}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), scenario_text);
+    }
+    // The folder that holds it, and one inside it (the scenario's folder is no input, but the
+    // folder above holds the file).
+    assert!(run_into(&sc, &root, true).unwrap_err().to_string().contains("which this job reads"));
+    // A robot description and a calibration file are inputs too.
+    let urdf_dir = root.join("robot");
+    std::fs::create_dir_all(&urdf_dir).unwrap();
+    let urdf = urdf_dir.join("prbt.urdf");
+    std::fs::copy(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/prbt.urdf"), &urdf).unwrap();
+    let with_urdf = Scenario::load(path.to_str().unwrap(), &[format!("robot.urdf=\"{}\"", urdf.display())]).unwrap();
+    let e = run_into(&with_urdf, &urdf_dir, true).unwrap_err().to_string();
+    assert!(e.contains("prbt.urdf"), "{e}");
+    assert!(urdf.is_file());
+    let calib_dir = root.join("calib");
+    std::fs::create_dir_all(&calib_dir).unwrap();
+    let calib = calib_dir.join("left.yaml");
+    std::fs::copy(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/camera_info.yaml"), &calib).unwrap();
+    let calibrated =
+        Scenario::load(path.to_str().unwrap(), &[format!("camera.calibration_file=\"{}\"", calib.display())])
+            .unwrap();
+    let e = run_into(&calibrated, &calib_dir, true).unwrap_err().to_string();
+    assert!(e.contains("left.yaml"), "{e}");
+    assert!(calib.is_file());
+    // A folder of a user's own files is not this program's results: --force is refused and the
+    // file survives; an earlier run's folder is replaced.
+    let theirs = root.join("theirs");
+    std::fs::create_dir_all(&theirs).unwrap();
+    std::fs::write(theirs.join("notes.txt"), "mine").unwrap();
+    std::fs::write(theirs.join("summary.json"), "{}").unwrap();
+    let e = run_into(&sc, &theirs, true).unwrap_err().to_string();
+    assert!(e.contains("'notes.txt'") && e.contains("none of this program's results"), "{e}");
+    assert_eq!(std::fs::read_to_string(theirs.join("notes.txt")).unwrap(), "mine");
+    let earlier = root.join("earlier");
+    run_into(&sc, &earlier, false).unwrap();
+    assert!(run_into(&sc, &earlier, false).is_err(), "a non-empty folder needs --force");
+    run_into(&sc, &earlier, true).expect("--force replaces an earlier run's results");
+    for name in ["log.csv", "summary.json", "plots"] {
+        assert!(earlier.join(name).exists(), "{name}");
+    }
+    // The comparison and the merge take the same check.
+    let e = jobs::compare(&sc, None, Some(&mine), true, jobs::Hooks::default()).unwrap_err().to_string();
+    assert!(e.contains("which this job reads"), "{e}");
+    let _ = std::fs::remove_dir_all(&root);
+}
