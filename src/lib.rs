@@ -1,6 +1,4 @@
 #![doc = include_str!("../README.md")]
-// `!(x > 0.0)` is written on purpose throughout: unlike `x <= 0.0` it also rejects NaN.
-#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod camera;
 pub mod jobs;
@@ -12,6 +10,10 @@ pub mod scenario;
 pub mod servo;
 pub mod sim;
 pub mod vision;
+
+pub use jobs::JobError;
+pub use scenario::{Scenario, ScenarioError};
+pub use sim::{Phase, SimError, Simulator, StepRecord};
 
 /// Reads a text file of at most `max_bytes` (a scenario, a sweep, a robot description, a
 /// calibration): a larger one is refused before it is read, with an error that says its size and
@@ -54,9 +56,7 @@ pub fn folder_name_problem(name: &str) -> Option<String> {
         Some(format!("is {} characters long; at most 100", name.len()))
     } else if name.starts_with('.') {
         Some("starts with '.'".into())
-    } else if let Some(c) = name.chars().find(|&c| !ok(c)) {
-        Some(format!("holds {c:?}"))
     } else {
-        None
+        name.chars().find(|&c| !ok(c)).map(|c| format!("holds {c:?}"))
     }
 }

@@ -420,7 +420,7 @@ fn sweep_progress(label: &str) -> (Option<indicatif::ProgressBar>, impl Fn(sweep
             b.set_position(p.done as u64);
         }
         None => {
-            let tenth = if p.total == 0 { 10 } else { p.done * 10 / p.total };
+            let tenth = (p.done * 10).checked_div(p.total).unwrap_or(10);
             if last_tenth.swap(tenth, std::sync::atomic::Ordering::Relaxed) != tenth {
                 eprintln!("trials: {}/{}", p.done, p.total);
             }

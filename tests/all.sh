@@ -1,8 +1,15 @@
 #!/usr/bin/env bash
-# Every test: the Rust suite, then the Python package built from this checkout into a virtual
-# environment (.venv, or $STEREO_SERVO_VENV) and its pytest suite.
+# Every test: clippy over every target (warnings are errors), the Rust suite, then the Python
+# package built from this checkout into a virtual environment (.venv, or $STEREO_SERVO_VENV)
+# and its pytest suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+if cargo clippy --version >/dev/null 2>&1; then
+  cargo clippy --all-targets -- -D warnings
+else
+  echo "clippy is not installed, so the lint step is left out: rustup component add clippy" >&2
+fi
 
 cargo test --release
 

@@ -208,7 +208,11 @@ fn eval_reproduces_the_runs_vision_figures_and_catches_a_bias() {
     let inside = dir.join("scored");
     let o = cli(&["eval", dir.to_str().unwrap(), biased_path.to_str().unwrap(), "--out", inside.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("which this job reads"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("which this job reads"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(!inside.exists());
     // The command line: writes its folder, and exits 2 on a missed limit.
     let out = temp("eval-scored");

@@ -490,8 +490,7 @@ fn force_never_deletes_a_users_files() {
     let calib = calib_dir.join("left.yaml");
     std::fs::copy(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/camera_info.yaml"), &calib).unwrap();
     let calibrated =
-        Scenario::load(path.to_str().unwrap(), &[format!("camera.calibration_file=\"{}\"", calib.display())])
-            .unwrap();
+        Scenario::load(path.to_str().unwrap(), &[format!("camera.calibration_file=\"{}\"", calib.display())]).unwrap();
     let e = run_into(&calibrated, &calib_dir, true).unwrap_err().to_string();
     assert!(e.contains("left.yaml"), "{e}");
     assert!(calib.is_file());

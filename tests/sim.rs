@@ -121,7 +121,7 @@ fn metrics_follow_their_definitions() {
     let tc = m.convergence_time_s.expect("converges");
     // Independently: every servo step from tc on is within 2 px, the one before it is not.
     assert!(servo.iter().filter(|r| r.t >= tc).all(|r| r.err_px <= 2.0));
-    let before = servo.iter().filter(|r| r.t < tc).last().unwrap();
+    let before = servo.iter().rfind(|r| r.t < tc).unwrap();
     assert!(!(before.err_px <= 2.0));
     let max_dq = f.records.iter().flat_map(|r| r.dq).map(|v| v.abs()).fold(0.0, f64::max).to_degrees();
     assert!((m.max_joint_velocity_deg_s.unwrap() - max_dq).abs() < 1e-9);
@@ -533,7 +533,7 @@ fn the_comparison_and_sweep_columns_are_the_summary_metrics() {
     for k in metrics {
         assert!(json.get(k).is_some(), "summary.json lacks {k}");
     }
-    let csv = stereo_servo::jobs::compare::csv(&[f.summary.clone()]);
+    let csv = stereo_servo::jobs::compare::csv(std::slice::from_ref(&f.summary));
     assert_eq!(csv.lines().next().unwrap(), expected.join(","));
     assert_eq!(csv.lines().nth(1).unwrap().split(',').count(), expected.len(), "{csv}");
 }

@@ -633,14 +633,14 @@ fn merge_refuses_records_the_sweep_does_not_define() {
     for (text, id, why) in cases {
         let path = trials.join(format!("{id:08}.json"));
         std::fs::write(&path, &text).unwrap();
-        let e = sweep::merge_shards(&[dir.clone()], &temp("honest-merged")).unwrap_err().to_string();
+        let e = sweep::merge_shards(std::slice::from_ref(&dir), &temp("honest-merged")).unwrap_err().to_string();
         assert!(e.contains("is not a trial of this sweep") && e.contains(why), "{why}: {e}");
         std::fs::write(trials.join("00000003.json"), &original).unwrap();
         if id != 3 {
             std::fs::remove_file(&path).unwrap();
         }
     }
-    sweep::merge_shards(&[dir.clone()], &temp("honest-merged")).expect("the untouched records merge");
+    sweep::merge_shards(std::slice::from_ref(&dir), &temp("honest-merged")).expect("the untouched records merge");
 }
 
 /// A grid parameter that is no number (a robot description) has no axis to plot against: each

@@ -7,7 +7,8 @@ use std::path::Path;
 
 use serde_yaml::Value;
 
-use super::{CameraError, Distortion, Intrinsics};
+use super::error::CameraError;
+use super::intrinsics::{Distortion, Intrinsics};
 
 /// Reads a calibration file.
 pub fn load(path: &Path) -> Result<Intrinsics, CameraError> {

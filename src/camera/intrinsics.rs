@@ -1,6 +1,6 @@
 use nalgebra::{Matrix2, Matrix4, Point2, Point3, Vector2};
 
-use super::CameraError;
+use super::error::CameraError;
 
 /// Brown–Conrady lens distortion, with OpenCV's coefficient order (k1, k2, p1, p2, k3).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]

@@ -5,27 +5,13 @@
 //! Pure math; the only I/O-adjacent piece is [`calib`], which parses calibration text handed to it.
 
 pub mod calib;
+mod error;
 mod intrinsics;
 pub mod remap;
 mod stereo;
 mod window;
 
+pub use error::CameraError;
 pub use intrinsics::{Distortion, Intrinsics};
 pub use stereo::{EpipolarBound, StereoRig, Triangulated};
 pub use window::PixelRect;
-
-use thiserror::Error;
-
-/// Errors from camera models and calibration files.
-#[derive(Debug, Error)]
-#[non_exhaustive]
-pub enum CameraError {
-    #[error("invalid camera intrinsics: {0}")]
-    Invalid(String),
-    #[error("cannot read calibration file {path}: {source}")]
-    Io { path: String, source: std::io::Error },
-    #[error("calibration file {path}: {message}")]
-    Calibration { path: String, message: String },
-    #[error("cannot triangulate: {0}")]
-    Triangulation(String),
-}

@@ -4,7 +4,7 @@
 
 use nalgebra::{Point2, Vector2};
 
-use super::Intrinsics;
+use super::intrinsics::Intrinsics;
 
 /// A precomputed bilinear remap from a source image to a destination image.
 #[derive(Debug, Clone)]

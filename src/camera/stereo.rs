@@ -1,6 +1,7 @@
 use nalgebra::{Isometry3, Point2, Point3, Translation3, Vector3};
 
-use super::{CameraError, Intrinsics};
+use super::error::CameraError;
+use super::intrinsics::Intrinsics;
 
 /// A parallel, rectified stereo rig (the README's "Frames and conventions"): the `rig` frame sits at the middle of the baseline;
 /// the left camera's origin is at (−b/2, 0, 0) and the right camera's at (+b/2, 0, 0), both with

@@ -3,9 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
+use super::job::{io, numbered_dir, Hooks, JobError};
 use super::simulate::{self, SimulateOptions};
 use super::staging::StagedDir;
-use super::{io, numbered_dir, Hooks, JobError};
 use crate::record::summary::{csv_field, metric_fields, metric_texts, Metric, Summary, METRICS};
 use crate::record::write_atomic;
 use crate::render::Renderer;

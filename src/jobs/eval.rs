@@ -26,6 +26,10 @@ pub enum EvalError {
     Read { path: PathBuf, message: String },
     #[error("{path}, line {line}: {message}")]
     Line { path: PathBuf, line: usize, message: String },
+    #[error(transparent)]
+    Folder(#[from] super::staging::StagingError),
+    #[error("cannot write the evaluation into {path}: {}", crate::io_message(error))]
+    Write { path: PathBuf, error: std::io::Error },
 }
 
 fn read_err(path: &Path, message: impl std::fmt::Display) -> EvalError {
@@ -577,11 +581,7 @@ pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<
 /// and writes `eval.json`, `eval.csv`, `bins.csv` and the plots into `out` (default
 /// `out/eval-<first dataset>-NNN`), whole. An `out` that is, holds or lies in a dataset or a
 /// detections file is refused, and so is a non-empty one without `force`.
-pub fn eval(
-    pairs: &[(PathBuf, PathBuf)],
-    out: Option<&Path>,
-    force: bool,
-) -> Result<(PathBuf, Report), super::JobError> {
+pub fn eval(pairs: &[(PathBuf, PathBuf)], out: Option<&Path>, force: bool) -> Result<(PathBuf, Report), EvalError> {
     let target = match out {
         Some(d) => d.to_path_buf(),
         None => {
@@ -589,12 +589,12 @@ pub fn eval(
                 .first()
                 .and_then(|(d, _)| d.canonicalize().ok())
                 .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
-            super::numbered_dir(&format!("eval-{}", stem.unwrap_or_else(|| "dataset".into())))?
+            super::staging::numbered_dir(&format!("eval-{}", stem.unwrap_or_else(|| "dataset".into())))?
         }
     };
     let inputs: Vec<PathBuf> = pairs.iter().flat_map(|(d, f)| [d.clone(), f.clone()]).collect();
     let staged = super::staging::StagedDir::begin(&target, force, &inputs)?;
     let (report, scored) = evaluate_all(pairs)?;
-    write(staged.path(), &report, &scored).map_err(super::io("cannot write the evaluation into", &target))?;
+    write(staged.path(), &report, &scored).map_err(|error| EvalError::Write { path: target.clone(), error })?;
     Ok((staged.commit()?, report))
 }

@@ -2,9 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
+use super::job::{is_empty_dir, numbered_dir, JobError};
+use super::staging::overlaps;
 use super::staging::{StagedDir, StagingError};
 use super::sweep::{self, SweepRun};
-use super::{is_empty_dir, numbered_dir, overlaps, JobError};
 
 /// Merges the folders of a sweep's shards into `out` (default `out/sweep-<name>-merged-NNN`),
 /// written whole. `out` may not be, hold or lie in an input; a non-empty `out` is replaced only

@@ -4,9 +4,9 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use super::job::{io, numbered_dir, Hooks, JobError, Outputs};
 use super::simulate::{self, SimulateOptions};
 use super::staging::StagedDir;
-use super::{io, numbered_dir, Hooks, JobError, Outputs};
 use crate::record::summary::Summary;
 use crate::render::Renderer;
 use crate::scenario::Scenario;

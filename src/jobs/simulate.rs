@@ -76,7 +76,7 @@ pub fn simulate(
     }
     sim.set_areas_of_interest(!options.full_frames);
     let total = sim.steps();
-    let mut records = Vec::with_capacity(if options.keep_every == 0 { 0 } else { total / options.keep_every + 1 });
+    let mut records = Vec::with_capacity(total.checked_div(options.keep_every).map_or(0, |n| n + 1));
     let mut metrics = summary::MetricsAccumulator::for_scenario(scenario);
     let mut frame_error: Option<String> = None;
     if let Some(log) = options.log.as_mut() {

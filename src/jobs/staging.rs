@@ -6,6 +6,8 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::servo::{ControllerKind, PredictorKind};
+
 /// Why an output folder cannot be written.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -23,6 +25,8 @@ pub enum StagingError {
          delete it; move it out of the folder, or choose another output folder"
     )]
     NotResults { dir: PathBuf, entry: String },
+    #[error("every output folder name out/<name>-001 to -9999 is taken: name an output folder")]
+    NoFreeName,
     #[error("{what} {path}: {}", crate::io_message(error))]
     Io { what: &'static str, path: PathBuf, error: std::io::Error },
 }
@@ -65,9 +69,23 @@ const RESULT_NAMES: &[&str] = &[
 
 /// Whether `name` is one a job of this program writes at the top of its folder.
 fn is_result_name(name: &str) -> bool {
-    let configuration =
-        crate::jobs::CONFIGURATIONS.iter().any(|(c, p)| name == format!("{}-{}", c.as_str(), p.as_str()));
+    let configuration = ControllerKind::ALL
+        .iter()
+        .any(|c| PredictorKind::ALL.iter().any(|p| name == format!("{}-{}", c.as_str(), p.as_str())));
     RESULT_NAMES.contains(&name) || configuration
+}
+
+/// The first unused `out/<stem>-NNN`.
+pub fn numbered_dir(stem: &str) -> Result<PathBuf, StagingError> {
+    // Scenario and sweep names are checked where they are read; whatever a caller builds, the
+    // folder stays one component under out/.
+    let stem: String =
+        stem.chars().map(|c| if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') { c } else { '_' }).collect();
+    let stem = stem.trim_start_matches('.');
+    (1..10_000)
+        .map(|k| Path::new("out").join(format!("{stem}-{k:03}")))
+        .find(|p| !p.exists())
+        .ok_or(StagingError::NoFreeName)
 }
 
 /// Whether two paths are the same place or one lies inside the other, once links, `.` and `..`
@@ -264,5 +282,20 @@ impl Drop for StagedDir {
         if !self.committed {
             let _ = std::fs::remove_dir_all(&self.partial);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlapping_paths_are_found_however_spelled() {
+        let root = std::env::temp_dir().join(format!("stereo-servo-overlaps-{}", std::process::id()));
+        std::fs::create_dir_all(root.join("a/b")).unwrap();
+        assert!(overlaps(&root.join("a"), &root.join("a/b/c")));
+        assert!(overlaps(&root.join("a/./b"), &root.join("a/b/../b")));
+        assert!(!overlaps(&root.join("a/b"), &root.join("a/bb")));
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }

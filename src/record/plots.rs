@@ -92,7 +92,7 @@ fn time_plot(
         // NaN breaks the line: one segment per run of finite values (at least one, for the legend).
         let mut segments = vec![Vec::new()];
         for (&ti, &v) in t.iter().zip(values) {
-            match (v.is_finite(), segments.last().map_or(true, Vec::is_empty)) {
+            match (v.is_finite(), segments.last().is_none_or(Vec::is_empty)) {
                 (true, _) => segments.last_mut().expect("one").push((ti, v)),
                 (false, false) => segments.push(Vec::new()),
                 (false, true) => {}

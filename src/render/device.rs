@@ -1,4 +1,4 @@
-use super::RenderError;
+use super::error::RenderError;
 
 /// A headless wgpu device and the adapter it runs on.
 pub struct Gpu {

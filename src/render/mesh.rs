@@ -234,7 +234,7 @@ pub fn checker_top_cover(
     world_from_box: &nalgebra::Isometry3<f64>,
     size: &nalgebra::Vector3<f64>,
     albedo: [f32; 3],
-    view: &super::RenderConfig,
+    view: &super::config::RenderConfig,
     world_from_camera: &nalgebra::Isometry3<f64>,
     dark: &mut Vec<WorldVertex>,
 ) -> Option<nalgebra::Vector3<f64>> {

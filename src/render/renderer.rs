@@ -5,57 +5,14 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Matrix4, Point3, Vector3};
 use wgpu::util::DeviceExt;
 
+use super::config::{PixelFormat, RenderConfig};
+use super::device::Gpu;
+use super::error::RenderError;
 use super::mesh::{self, MeshData, Vertex, WorldVertex};
 use super::overlay::{project_target, OverlayGpu, OverlayVertex, MAX_TARGETS, MAX_VERTICES_PER_TARGET};
-use super::scene::{Material, Scene, Shape};
-use super::{Gpu, RenderError};
-use crate::camera::{Intrinsics, PixelRect};
+use super::scene::{Material, Scene, SceneObject, Shape};
+use crate::camera::PixelRect;
 use crate::mesh::{Texture, TriMesh};
-
-/// What a view's pixels are.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PixelFormat {
-    /// 8-bit gray (luma), what the vision stage reads.
-    Gray,
-    /// 8-bit RGBA, for image sequences and figures.
-    Rgba,
-}
-
-impl PixelFormat {
-    fn texture(self) -> wgpu::TextureFormat {
-        match self {
-            PixelFormat::Gray => wgpu::TextureFormat::R8Unorm,
-            PixelFormat::Rgba => wgpu::TextureFormat::Rgba8Unorm,
-        }
-    }
-
-    pub fn channels(self) -> usize {
-        match self {
-            PixelFormat::Gray => 1,
-            PixelFormat::Rgba => 4,
-        }
-    }
-}
-
-/// Settings of one view.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RenderConfig {
-    pub camera: Intrinsics,
-    pub format: PixelFormat,
-    /// Samples per pixel: 1, or 4 for multisampling (edge coverage in quarter pixels).
-    pub samples: u32,
-    pub near: f64,
-    pub far: f64,
-    /// Draw target cubes with exact analytic pixel coverage (a box-filtering sensor); false draws
-    /// them as ordinary geometry, aliased at one sample per pixel.
-    pub analytic_target: bool,
-}
-
-impl RenderConfig {
-    pub fn new(camera: Intrinsics, format: PixelFormat, samples: u32) -> Self {
-        RenderConfig { camera, format, samples, near: 0.01, far: 20.0, analytic_target: true }
-    }
-}
 
 /// A view registered with the renderer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -252,7 +209,7 @@ pub struct Renderer {
     backdrop_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
     /// The checker objects the backdrop mesh was built from, the mesh's buffer, its capacity
     /// and vertex count: rebuilt only when those objects change (the table never does).
-    backdrop_objects: Vec<super::SceneObject>,
+    backdrop_objects: Vec<SceneObject>,
     backdrop: wgpu::Buffer,
     backdrop_capacity: usize,
     backdrop_count: u32,
@@ -932,9 +889,9 @@ impl Renderer {
         self.instance_data.clear();
         self.targets.clear();
         self.bounds.clear();
-        let is_box = |o: &super::SceneObject| matches!(o.shape, Shape::Box { .. });
-        let is_target = |o: &super::SceneObject| o.material == Material::TargetCube && is_box(o);
-        let is_backdrop = |o: &super::SceneObject| o.material == Material::Checker && is_box(o);
+        let is_box = |o: &SceneObject| matches!(o.shape, Shape::Box { .. });
+        let is_target = |o: &SceneObject| o.material == Material::TargetCube && is_box(o);
+        let is_backdrop = |o: &SceneObject| o.material == Material::Checker && is_box(o);
         // The backdrop (checker boxes: the table), rebuilt when it changes.
         if !scene.objects.iter().filter(|o| is_backdrop(o)).eq(self.backdrop_objects.iter()) {
             self.backdrop_objects = scene.objects.iter().filter(|o| is_backdrop(o)).cloned().collect();
@@ -1030,7 +987,7 @@ impl Renderer {
 
     /// One object's instance (its model matrix scaled by `scale`), and the corners of its
     /// bounding box `(lower, upper)` in its scaled frame for `mesh::clear_of_box`.
-    fn push_instance(&mut self, o: &super::SceneObject, scale: Vector3<f64>, (lo, hi): (Vector3<f64>, Vector3<f64>)) {
+    fn push_instance(&mut self, o: &SceneObject, scale: Vector3<f64>, (lo, hi): (Vector3<f64>, Vector3<f64>)) {
         for i in 0..8 {
             let c = |bit: usize, a: usize| if i & bit == 0 { lo[a] } else { hi[a] };
             self.bounds.push(o.world_from_object * Point3::new(c(1, 0), c(2, 1), c(4, 2)));

@@ -4,7 +4,7 @@ use nalgebra::{Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
 
 use crate::mesh::{Texture, TriMesh};
 
-use super::RobotError;
+use super::error::RobotError;
 
 /// How a joint moves its child link.
 #[derive(Debug, Clone, Copy, PartialEq)]

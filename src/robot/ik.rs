@@ -2,7 +2,8 @@
 
 use nalgebra::{DMatrix, DVector, Isometry3, Vector6};
 
-use super::{Chain, RobotError};
+use super::chain::Chain;
+use super::error::RobotError;
 
 /// The pose error of `current` against `target` as a twist in the root frame: (position error,
 /// rotation vector).

@@ -229,7 +229,8 @@ pub(crate) fn load_texture(filename: &str, files: Files, options: &MeshOptions) 
 
 /// `mesh` mirrored in the planes `flip` names, once per process for each mesh and mirror.
 pub(crate) fn mirrored(mesh: &Arc<TriMesh>, flip: [bool; 3]) -> Arc<TriMesh> {
-    static MIRRORS: OnceLock<Mutex<HashMap<(u64, [bool; 3]), Arc<TriMesh>>>> = OnceLock::new();
+    type Mirrors = Mutex<HashMap<(u64, [bool; 3]), Arc<TriMesh>>>;
+    static MIRRORS: OnceLock<Mirrors> = OnceLock::new();
     let cache = MIRRORS.get_or_init(|| Mutex::new(HashMap::new()));
     let mut cache = cache.lock().unwrap_or_else(|e| e.into_inner());
     if cache.len() >= CACHE_FILES {

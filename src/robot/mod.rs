@@ -6,14 +6,14 @@
 //! rendering.
 
 mod chain;
+mod error;
 mod ik;
 mod meshes;
 pub mod urdf;
 
 pub use chain::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, Visual};
+pub use error::RobotError;
 pub use meshes::{MeshOptions, MAX_MESH_FILE_BYTES, MAX_TRIANGLES, MAX_VERTICES};
-
-use thiserror::Error;
 
 /// The PRBT's joint acceleration limit (from its data sheet), applied to every joint; URDF has no field for it.
 pub const PRBT_ACCELERATION_LIMIT: f64 = 3.49;
@@ -34,29 +34,3 @@ pub(crate) const UR_STYLE_FILES: &[(&str, &[u8])] = &[
     ("meshes/wrist_3.obj", include_bytes!("../../assets/ur_style/meshes/wrist_3.obj")),
     ("meshes/gripper.dae", include_bytes!("../../assets/ur_style/meshes/gripper.dae")),
 ];
-
-/// Errors from building or querying a robot model.
-#[derive(Debug, Error)]
-#[non_exhaustive]
-pub enum RobotError {
-    #[error("cannot read robot description {path}: {source}")]
-    Io { path: String, source: std::io::Error },
-    #[error("robot description {path} is not valid URDF: {message}")]
-    Parse { path: String, message: String },
-    #[error("robot description {path}: {message}")]
-    Structure { path: String, message: String },
-    #[error("robot description {path}: joint '{joint}' has type {kind}, which a serial chain cannot use (use revolute, continuous, prismatic or fixed)")]
-    UnsupportedJoint { path: String, joint: String, kind: String },
-    #[error("robot description {path}: the movable joints branch at link '{link}' (joints {joints}); a serial chain needs one path of movable joints")]
-    Branches { path: String, link: String, joints: String },
-    #[error("robot description {path}: a visual of link '{link}': {message}")]
-    Mesh { path: String, link: String, message: String },
-    #[error("no link named '{0}' in the robot model")]
-    UnknownLink(String),
-    #[error("expected {expected} joint values, got {got}")]
-    WrongDof { expected: usize, got: usize },
-    #[error("{link} cannot reach {target} within the joint limits (closest pose error {residual:.4}); move the target closer to the arm or change the start configuration")]
-    Unreachable { link: String, target: String, residual: f64 },
-    #[error("joint '{joint_name}' at {position:.5} rad is outside its limits [{min:.5}, {max:.5}]")]
-    OutOfLimit { joint_name: String, position: f64, min: f64, max: f64 },
-}

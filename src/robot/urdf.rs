@@ -8,8 +8,9 @@ use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
+use super::chain::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, Visual};
+use super::error::RobotError;
 use super::meshes::{self, Budget, Files, MeshOptions, MeshProblem};
-use super::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, RobotError, Visual};
 
 /// A robot description as read: the chain, and what the reader let pass with a warning (a
 /// missing mesh under [`MeshOptions::allow_missing`]).

@@ -8,13 +8,12 @@ use serde::{Deserialize, Serialize};
 use crate::camera::Intrinsics;
 
 mod motion;
-mod parse;
+pub mod parse;
 mod validate;
 
 use crate::servo::{ControllerConfig, JointConfig};
 use crate::vision::DetectorConfig;
 pub use motion::Motion;
-pub use parse::{set_key, set_value};
 
 /// The built-in scenarios, by name (the TOML files of assets/scenarios, built into the binary).
 pub const BUILT_IN: &[(&str, &str)] = &[

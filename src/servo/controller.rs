@@ -111,6 +111,10 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
+    /// Every controller, in the order of the documentation.
+    pub const ALL: [ControllerKind; 4] =
+        [ControllerKind::Mono, ControllerKind::Stereo, ControllerKind::Switched, ControllerKind::SwitchedStrict];
+
     pub fn as_str(&self) -> &'static str {
         match self {
             ControllerKind::Mono => "mono",
@@ -387,6 +391,9 @@ pub enum PredictorKind {
 }
 
 impl PredictorKind {
+    /// Every predictor.
+    pub const ALL: [PredictorKind; 3] = [PredictorKind::None, PredictorKind::Rls, PredictorKind::World];
+
     pub fn as_str(&self) -> &'static str {
         match self {
             PredictorKind::None => "none",

@@ -15,7 +15,7 @@ use std::time::Instant;
 use super::report;
 use super::spec::{Shard, Sweep, SweepError};
 use super::trial::TrialRecord;
-use crate::jobs::{self, SimulateOptions};
+use crate::jobs::simulate::{self as jobs, SimulateOptions};
 use crate::record::write_atomic;
 use crate::render::Renderer;
 use crate::scenario::{Scenario, SourceKind, TaskKind};

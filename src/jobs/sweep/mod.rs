@@ -13,8 +13,9 @@ pub use trial::TrialRecord;
 
 use std::path::{Path, PathBuf};
 
+use super::job::{is_empty_dir, numbered_dir, JobError};
+use super::staging::overlaps;
 use super::staging::StagedDir;
-use super::{is_empty_dir, numbered_dir, overlaps, JobError};
 
 /// What [`sweep()`] and [`merge`](super::merge) did.
 #[derive(Debug, Clone)]

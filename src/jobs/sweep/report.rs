@@ -355,6 +355,9 @@ fn x_of(sweep: &Sweep, p_index: usize, r: &TrialRecord) -> Option<f64> {
 /// its points.
 pub type Curves = Vec<(String, Vec<XyPoint>)>;
 
+/// One figure of a sweep's plots: file, title, y axis, curves and y range.
+type Figure<'a> = (&'a str, &'a str, &'a str, &'a Curves, Option<(f64, f64)>);
+
 /// A sweep's plotted curves against one parameter, one line per controller each.
 pub struct SweepCurves {
     /// The success rate with its 95 % Wilson interval.
@@ -507,7 +510,7 @@ pub fn write(
         };
         let name = file_safe(&p.key);
         // (file, title, y axis, curves, y range)
-        let figures: [(&str, &str, &str, &Curves, Option<(f64, f64)>); 5] = [
+        let figures: [Figure; 5] = [
             ("success", "Success rate (95 % Wilson interval)", "success rate", &success, Some((-0.02, 1.02))),
             ("convergence", "Convergence time (median, 10–90 %)", "convergence time (s)", &time, None),
             ("retreat", "Max retreat (median, bar to the largest)", "max retreat (m)", &retreat, None),

@@ -483,7 +483,7 @@ impl Sweep {
         })?;
         for o in &file.set {
             let (k, v) = o.split_once('=').ok_or_else(|| invalid(format!("set: '{o}' is not KEY=VALUE")))?;
-            scenario::set_key(&mut base, k.trim(), v.trim()).map_err(scenario_err)?;
+            scenario::parse::set_key(&mut base, k.trim(), v.trim()).map_err(scenario_err)?;
         }
         let base_scenario = Scenario::from_table(&base, &base_source).map_err(scenario_err)?;
         let resolved = toml::Value::try_from(&base_scenario).map_err(|e| invalid(e.to_string()))?;
@@ -666,7 +666,8 @@ impl Sweep {
                         None => (s.as_str(), None),
                     };
                     let set = |t: &mut toml::Table, k: &str, v: &str| {
-                        scenario::set_value(t, k, toml::Value::String(v.trim().to_string())).map_err(|e| e.to_string())
+                        scenario::parse::set_value(t, k, toml::Value::String(v.trim().to_string()))
+                            .map_err(|e| e.to_string())
                     };
                     set(&mut table, "controller.kind", kind)?;
                     if let Some(p) = predictor {
@@ -682,12 +683,15 @@ impl Sweep {
                     let mut items =
                         current.and_then(|v| v.as_array().cloned()).ok_or(format!("{list} is not a list"))?;
                     *items.get_mut(i).ok_or(format!("{list} has no component {i}"))? = to_toml(v, p.shape);
-                    scenario::set_value(&mut table, list, toml::Value::Array(items)).map_err(|e| e.to_string())?;
+                    scenario::parse::set_value(&mut table, list, toml::Value::Array(items))
+                        .map_err(|e| e.to_string())?;
                 }
-                (key, v) => scenario::set_value(&mut table, key, to_toml(v, p.shape)).map_err(|e| e.to_string())?,
+                (key, v) => {
+                    scenario::parse::set_value(&mut table, key, to_toml(v, p.shape)).map_err(|e| e.to_string())?
+                }
             }
         }
-        scenario::set_value(&mut table, "seed", toml::Value::Integer(seed as i64)).map_err(|e| e.to_string())?;
+        scenario::parse::set_value(&mut table, "seed", toml::Value::Integer(seed as i64)).map_err(|e| e.to_string())?;
         let mut sc = Scenario::from_table(&table, &self.base_source).map_err(|e| e.to_string())?;
         if let Some(v) = speed {
             sc.cube.motion = sc.cube.motion.with_peak_speed(v).ok_or("target_speed: the cube is static")?;
