@@ -264,7 +264,11 @@ fn run(common: &Common, outputs: jobs::Outputs) -> Result<()> {
     let mut renderer = open_renderer(&scenario, outputs.frames || outputs.hold || outputs.video)?;
     let progress = Progress::new((scenario.duration_s / scenario.dt).round() as u64, &scenario.name);
     let mut tick = |_: &str, k: usize, _n: usize| progress.tick(k);
-    let mut warn = |w: &str| eprintln!("warning: {w}");
+    // The library's warnings name no flag; the command line says which of its flags a warning is about.
+    let mut warn = |w: &jobs::Warning| match w {
+        jobs::Warning::LargeFrames { .. } => eprintln!("warning: --frames: {w}"),
+        _ => eprintln!("warning: {w}"),
+    };
     let hooks = jobs::Hooks { progress: Some(&mut tick), warn: Some(&mut warn) };
     let result = jobs::run(&scenario, renderer.as_mut(), common.out.as_deref(), common.force, outputs, hooks);
     progress.finish();

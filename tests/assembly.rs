@@ -78,7 +78,7 @@ fn the_assemble_scenario_puts_the_moving_cube_on_the_seat() {
     }
     // The arm stayed within its limits throughout, the transfer and the insertion included.
     check_limits(&f, s.dt);
-    assert!(m.max_joint_velocity_deg_s.unwrap() <= 90.0 + 1e-6);
+    assert!(m.metrics.max_joint_velocity_deg_s.unwrap() <= 90.0 + 1e-6);
     // The outputs carry the fixture and the placement.
     let header = stereo_servo::record::log::csv_header();
     for c in ["phase", "fixture_x", "fixture_qz"] {

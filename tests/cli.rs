@@ -110,6 +110,13 @@ fn a_huge_frames_run_says_so_before_it_starts() {
         .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
+    // Should the warning not come, the run is ended after a while instead of running its
+    // 450 huge frames to the end.
+    let pid = child.id();
+    std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_secs(60));
+        let _ = std::process::Command::new("kill").arg(pid.to_string()).status();
+    });
     let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
     let warning = stderr.lines().map_while(Result::ok).take(5).find(|l| l.starts_with("warning: --frames"));
     child.kill().unwrap();

@@ -13,7 +13,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use stereo_servo::camera::Intrinsics;
 use stereo_servo::render::depth::RayScene;
 use stereo_servo::render::{Material, PixelFormat, RenderConfig, Scene, SceneObject, Shape};
-use stereo_servo::robot::{urdf, Geometry, MeshOptions};
+use stereo_servo::robot::{urdf, Geometry, MeshOptions, WarningKind};
 use stereo_servo::sim::world::{cube_object, look_at, push_arm};
 
 /// A fresh folder for one test.
@@ -167,7 +167,12 @@ fn a_missing_mesh_is_an_error_that_names_it_or_a_warning_when_allowed() {
     let loaded = load(&dir, &text, &allowed).unwrap();
     assert!(loaded.chain.visuals("base").unwrap().is_empty());
     assert_eq!(loaded.warnings.len(), 1);
-    assert!(loaded.warnings[0].contains("gone.stl") && loaded.warnings[0].contains("'base'"), "{:?}", loaded.warnings);
+    let w = &loaded.warnings[0];
+    assert!(
+        w.link == "base" && matches!(&w.kind, WarningKind::MeshMissing { message } if message.contains("gone.stl")),
+        "{w:?}"
+    );
+    assert!(w.to_string().contains("gone.stl") && w.to_string().contains("'base'"), "{w}");
 }
 
 #[test]
@@ -398,17 +403,20 @@ fn grasp_moving_on_the_mesh_arm_grasps_with_the_prbts_metrics() {
     for s in [&prbt, &ur] {
         assert!(s.result.grasped, "{}: {:?}", s.scenario, s.events.iter().map(|e| &e.what).collect::<Vec<_>>());
         assert!(s.result.grasp_position_error_mm.unwrap() < 1.0 && s.result.grasp_orientation_error_deg.unwrap() < 0.5);
-        assert!(s.vision_rms_error_px.unwrap() < 0.05, "{}: the arm never disturbs the vision", s.scenario);
-        assert_eq!(s.detection_rate, Some(1.0));
+        assert!(s.metrics.vision_rms_error_px.unwrap() < 0.05, "{}: the arm never disturbs the vision", s.scenario);
+        assert_eq!(s.metrics.detection_rate, Some(1.0));
     }
-    let (p, u) = (prbt.path_length_m.unwrap(), ur.path_length_m.unwrap());
+    let (p, u) = (prbt.metrics.path_length_m.unwrap(), ur.metrics.path_length_m.unwrap());
     assert!((u / p - 1.0).abs() < 0.05, "path lengths {p:.4} and {u:.4} m");
-    let (p, u) = (prbt.rms_tracking_error_px.unwrap(), ur.rms_tracking_error_px.unwrap());
+    let (p, u) = (prbt.metrics.rms_tracking_error_px.unwrap(), ur.metrics.rms_tracking_error_px.unwrap());
     assert!((u - p).abs() < 0.02, "RMS tracking errors {p:.4} and {u:.4} px");
     let (p, u) = (prbt.result.grasp_time_s.unwrap(), ur.result.grasp_time_s.unwrap());
     assert!((u - p).abs() <= 0.3, "grasped at {p} and {u} s");
-    assert!(ur.convergence_time_s.unwrap() <= prbt.convergence_time_s.unwrap() + 0.1);
-    assert!(prbt.max_joint_velocity_deg_s.unwrap() <= 90.0 + 1e-6 && ur.max_joint_velocity_deg_s.unwrap() <= 180.0);
+    assert!(ur.metrics.convergence_time_s.unwrap() <= prbt.metrics.convergence_time_s.unwrap() + 0.1);
+    assert!(
+        prbt.metrics.max_joint_velocity_deg_s.unwrap() <= 90.0 + 1e-6
+            && ur.metrics.max_joint_velocity_deg_s.unwrap() <= 180.0
+    );
 }
 
 /// A quad of 0.2 m in z = 0 whose texture coordinates run 0 to 1 across it (OBJ with `vt`),
@@ -505,7 +513,9 @@ fn textures_of_mesh_files_and_of_descriptions_are_drawn_where_their_coordinates_
     let loaded = load(&dir, &text, &MeshOptions::default()).unwrap();
     assert_eq!(loaded.warnings.len(), 2, "{:?}", loaded.warnings);
     assert!(
-        loaded.warnings[0].contains("only on meshes") && loaded.warnings[1].contains("gone.png"),
+        matches!(&loaded.warnings[0].kind, WarningKind::TextureOnPrimitive { shape: "box", .. })
+            && matches!(&loaded.warnings[1].kind, WarningKind::TextureUnreadable { error, .. } if error.contains("gone.png"))
+            && loaded.warnings[0].to_string().contains("only on meshes"),
         "{:?}",
         loaded.warnings
     );

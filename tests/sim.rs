@@ -52,7 +52,11 @@ fn every_built_in_scenario_parses_and_runs_a_short_version() {
         assert_eq!(f.records.len(), 15, "{name}");
         assert_eq!(f.summary.scenario, *name);
         assert!(f.summary.renderer.contains('('), "the summary names the adapter and backend");
-        assert!(f.summary.vision_rms_error_px.unwrap() < 0.3, "{name}: vision RMS {:?}", f.summary.vision_rms_error_px);
+        assert!(
+            f.summary.metrics.vision_rms_error_px.unwrap() < 0.3,
+            "{name}: vision RMS {:?}",
+            f.summary.metrics.vision_rms_error_px
+        );
     }
 }
 
@@ -213,10 +217,10 @@ fn switched_stereo_with_prediction_tracks_and_grasps_the_moving_cube_on_rendered
     let Some(mut r) = common::gpu::renderer() else { return };
     let f = run("grasp-moving", &[], Some(&mut r));
     let s = &f.summary;
-    assert!(s.convergence_time_s.unwrap() <= 3.0, "converged at {:?}", s.convergence_time_s);
+    assert!(s.metrics.convergence_time_s.unwrap() <= 3.0, "converged at {:?}", s.metrics.convergence_time_s);
     assert!(s.result.grasped, "{:?}", s.events.iter().map(|e| &e.what).collect::<Vec<_>>());
     assert!(s.result.grasp_position_error_mm.unwrap() <= 5.0 && s.result.grasp_orientation_error_deg.unwrap() <= 3.0);
-    assert!(s.max_joint_velocity_deg_s.unwrap() <= 90.0);
+    assert!(s.metrics.max_joint_velocity_deg_s.unwrap() <= 90.0);
     // The start is no small correction: at least 15 cm and 30° from the pre-grasp pose.
     let first = &f.records[0];
     let approach = f.records.iter().find(|r| r.phase != stereo_servo::sim::run::Phase::Servo).unwrap();
@@ -228,14 +232,14 @@ fn switched_stereo_with_prediction_tracks_and_grasps_the_moving_cube_on_rendered
 #[test]
 fn rotate_180_is_solved_by_the_switched_controller_and_not_by_classic_mono_ibvs() {
     let switched = run("rotate-180", &["vision.source=\"ideal\""], None);
-    assert!(switched.summary.converged);
-    assert!(switched.summary.final_feature_error_px.unwrap() < 1.0);
+    assert!(switched.summary.metrics.converged);
+    assert!(switched.summary.metrics.final_feature_error_px.unwrap() < 1.0);
     let mono = run(
         "rotate-180",
         &["vision.source=\"ideal\"", "controller.kind=\"mono\"", "controller.predictor=\"none\""],
         None,
     );
-    assert!(!mono.summary.converged);
+    assert!(!mono.summary.metrics.converged);
 }
 
 #[test]
@@ -323,7 +327,7 @@ fn a_truly_distorted_lens_is_harmless_only_when_the_model_knows_it() {
     let known = run("grasp-static", &[lens], Some(&mut r)).summary;
     let unknown = run("grasp-static", &[lens, "calibration.distortion_modelled=false"], Some(&mut r)).summary;
     // Two bilinear resamplings (the lens remap, then rectification) cost some precision.
-    assert!(known.vision_rms_error_px.unwrap() < 0.15, "{:?}", known.vision_rms_error_px);
+    assert!(known.metrics.vision_rms_error_px.unwrap() < 0.15, "{:?}", known.metrics.vision_rms_error_px);
     assert!(known.result.grasped, "{:?}", known.events);
     // A pinhole model of a distorted lens reads the features as the wrong rays: the servo ends
     // where the pixels match the goal, but the approach's track of the cube, fed by corners
@@ -342,7 +346,7 @@ fn a_short_occlusion_is_bridged_by_the_predictor() {
     assert!(hidden.iter().all(|r| r.measured[2][0].is_nan()), "the plate hides the face from the detector");
     assert!(hidden.iter().all(|r| r.stage != "lost"), "six frames are bridged");
     assert!(f.summary.result.target_lost_s.is_none());
-    assert!(f.summary.converged);
+    assert!(f.summary.metrics.converged);
 }
 
 #[test]
@@ -357,7 +361,7 @@ fn a_long_dropout_stops_the_arm_within_its_limits_and_servoing_resumes() {
     let last_lost = lost.last().unwrap();
     assert!(last_lost.dq.iter().all(|v| v.abs() < 1e-9), "stopped: {:?}", last_lost.dq);
     assert!(f.summary.events.iter().any(|e| e.what.contains("found again")));
-    assert!(f.summary.converged && f.summary.final_feature_error_px.unwrap() < 1.0);
+    assert!(f.summary.metrics.converged && f.summary.metrics.final_feature_error_px.unwrap() < 1.0);
 }
 
 #[test]
@@ -365,8 +369,8 @@ fn a_sudden_jump_is_recovered() {
     let f = run("fault-jump", &["vision.source=\"ideal\""], None);
     let after: Vec<_> = f.records.iter().filter(|r| r.t > 3.0 && r.t < 3.2).collect();
     assert!(after.iter().any(|r| r.err_px > 20.0), "the jump shows in the features");
-    assert!(f.summary.convergence_time_s.unwrap() > 3.0);
-    assert!(f.summary.final_feature_error_px.unwrap() < 1.0);
+    assert!(f.summary.metrics.convergence_time_s.unwrap() > 3.0);
+    assert!(f.summary.metrics.final_feature_error_px.unwrap() < 1.0);
 }
 
 #[test]
@@ -382,7 +386,7 @@ fn a_target_leaving_the_view_is_reported_and_the_arm_stops() {
     assert!(lost_at > first_miss && lost_at <= 2.5 + 10.0 * 0.02 + 0.021, "lost at {lost_at}");
     let last = f.records.last().unwrap();
     assert!(last.dq.iter().all(|v| v.abs() < 1e-9), "at rest at the end: {:?}", last.dq);
-    assert!(!f.summary.converged);
+    assert!(!f.summary.metrics.converged);
 }
 
 #[test]
@@ -548,9 +552,9 @@ fn an_unmodelled_lens_widens_the_row_tolerance_and_the_servo_converges() {
     let Some(mut r) = common::gpu::renderer() else { return };
     let lens = ["camera.distortion={k1=-0.3,k2=0.1}", "calibration.distortion_modelled=false"];
     let f = run("grasp-static", &lens, Some(&mut r));
-    assert!(f.summary.converged, "{:?}", f.summary.events);
+    assert!(f.summary.metrics.converged, "{:?}", f.summary.events);
     assert!(f.summary.row_tolerance_px > 1.5, "{}", f.summary.row_tolerance_px);
-    assert_eq!(f.summary.detection_rate, Some(1.0), "no pair is dropped");
+    assert_eq!(f.summary.metrics.detection_rate, Some(1.0), "no pair is dropped");
     let strict = [lens[0], lens[1], "calibration.epipolar_error_px=0"];
     let f = run("grasp-static", &strict, Some(&mut r));
     let dropped =
@@ -728,7 +732,7 @@ fn mono_ibvs_on_a_camera_centred_on_its_target_converges_to_the_centre() {
     let sets = ["robot.tcp_offset_m=[-0.05, 0.0, 0.06]", "controller.kind=\"mono\"", "controller.predictor=\"none\""];
     let f = run("free-camera", &sets, Some(&mut r));
     let sc = Scenario::load("free-camera", &sets.map(String::from)).unwrap();
-    assert!(f.summary.converged, "{:?}", f.summary.convergence_time_s);
+    assert!(f.summary.metrics.converged, "{:?}", f.summary.metrics.convergence_time_s);
     let last = f.records.last().unwrap();
     let centre = |k: usize| last.measured.iter().map(|c| c[k]).sum::<f64>() / 4.0;
     assert!(

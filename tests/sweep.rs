@@ -291,8 +291,8 @@ fn shards_merge_into_the_same_result_as_one_run() {
             let sc = plan.scenario.unwrap();
             let f = stereo_servo::jobs::simulate(&sc, None, Default::default()).unwrap();
             let m = r.summary.as_ref().unwrap();
-            assert_eq!(m.convergence_time_s, f.summary.convergence_time_s);
-            assert_eq!(m.vision_rms_error_px, f.summary.vision_rms_error_px);
+            assert_eq!(m.metrics.convergence_time_s, f.summary.metrics.convergence_time_s);
+            assert_eq!(m.metrics.vision_rms_error_px, f.summary.metrics.vision_rms_error_px);
             assert_eq!(m.result.grasped, f.summary.result.grasped);
         }
     }
@@ -389,7 +389,7 @@ trials = 2
     let records = sweep::exec::load_records(&a).unwrap();
     assert!(records.values().all(|r| r.status == "ok"), "{ta}");
     // Noise shows in the vision error: the trials really ran on rendered pixels.
-    let rms = |id: usize| records[&id].summary.as_ref().unwrap().vision_rms_error_px.unwrap();
+    let rms = |id: usize| records[&id].summary.as_ref().unwrap().metrics.vision_rms_error_px.unwrap();
     assert!(rms(2) > rms(0) && rms(0) < 0.1, "{} {}", rms(0), rms(2));
     let _ = (std::fs::remove_dir_all(a), std::fs::remove_dir_all(b));
 }

@@ -3,6 +3,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use stereo_servo::scenario::Scenario;
+use stereo_servo::sim::event::{Event, Face};
 use stereo_servo::sim::plan::{cube_from_tcp, sight, Plan};
 use stereo_servo::sim::run::{feature_error, Phase, SimError};
 use stereo_servo::sim::task::{Context, Profile, Task};
@@ -191,11 +192,14 @@ fn servo_settles_then_approaches_grasps_and_lifts() {
     let lift_time = lift_steps as f64 * sc.dt;
     let nominal = sc.task.lift_m / sc.task.approach_speed + sc.task.lift_hold_s;
     assert!((lift_time - nominal).abs() < 0.5 * sc.dt, "lift {lift_time} s after {lift_start} s");
-    let events: Vec<&str> = task.outcome.events.iter().map(|(_, e)| e.as_str()).collect();
+    let events: Vec<&Event> = task.outcome.events.iter().map(|(_, e)| e).collect();
     assert_eq!(events.len(), 4, "{events:?}");
-    assert!(events[0].starts_with("converged") && events[2].starts_with("grasped") && events[3] == "lifted: done");
+    assert!(matches!(events[0], Event::Converged), "{events:?}");
+    assert!(matches!(events[2], Event::Grasped { .. }) && matches!(events[3], Event::Lifted), "{events:?}");
     // The motion model the blind part of the approach used: the cube stood still.
-    assert!(events[1].starts_with("cube track: constant"), "{}", events[1]);
+    assert!(matches!(events[1], Event::CubeTrack { model, .. } if model == "constant"), "{:?}", events[1]);
+    // As summary.json writes them.
+    assert_eq!(events[3].to_string(), "lifted: done");
 }
 
 #[test]
@@ -238,8 +242,10 @@ fn a_lost_target_is_an_event_and_the_arm_stops() {
     let lost = task.outcome.result.target_lost_s.expect("the target was lost");
     assert!(lost > 5.0 * sc.dt, "lost at {lost} s: the predictor bridges the first frames");
     step(&mut task, &sc, &plan, 40, start, &seen);
-    let events: Vec<&str> = task.outcome.events.iter().map(|(_, e)| e.as_str()).collect();
-    assert_eq!(events, ["target lost: the arm stops", "target found again: servoing resumes"]);
+    let events: Vec<&Event> = task.outcome.events.iter().map(|(_, e)| e).collect();
+    assert_eq!(events, [&Event::Lost { face: Face::Target }, &Event::Found { face: Face::Target }]);
+    let texts: Vec<String> = events.iter().map(|e| e.to_string()).collect();
+    assert_eq!(texts, ["target lost: the arm stops", "target found again: servoing resumes"]);
 }
 
 #[test]
@@ -310,7 +316,8 @@ fn a_transfer_that_does_not_arrive_stops_after_its_timeout() {
     let limit = (1.5 / sc.dt).round() as usize;
     assert!(transfer_steps > limit && transfer_steps <= limit + 2, "{transfer_steps} steps");
     let last = &task.outcome.events.last().unwrap().1;
-    assert!(last.contains("did not reach the place location in 1.5 s"), "{last}");
+    assert_eq!(last, &Event::TransferTimedOut { timeout_s: 1.5 });
+    assert!(last.to_string().contains("did not reach the place location in 1.5 s"), "{last}");
 }
 
 #[test]

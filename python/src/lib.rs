@@ -409,7 +409,7 @@ fn run<'py>(
     let mut warnings = Vec::new();
     let result = py.detach(|| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
-        let mut warn = |w: &str| warnings.push(w.to_string());
+        let mut warn = |w: &jobs::Warning| warnings.push(w.to_string());
         let hooks = jobs::Hooks { warn: Some(&mut warn), ..Default::default() };
         jobs::run(&sc, renderer.as_mut(), out.as_deref(), force, outputs, hooks).map_err(|e| e.to_string())
     });

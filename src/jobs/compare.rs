@@ -64,10 +64,10 @@ pub fn table1(rows: &[Summary]) -> String {
         s.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} |\n",
             system_name(&r.controller, &r.predictor),
-            cell(r.max_tracking_error_px, 2),
-            cell(r.rms_tracking_error_px, 2),
-            cell(r.max_joint_velocity_deg_s, 1),
-            cell(r.convergence_time_s, 2),
+            cell(r.metrics.max_tracking_error_px, 2),
+            cell(r.metrics.rms_tracking_error_px, 2),
+            cell(r.metrics.max_joint_velocity_deg_s, 1),
+            cell(r.metrics.convergence_time_s, 2),
             r.outcome
         ));
     }

@@ -41,7 +41,7 @@ pub struct Hooks<'a> {
     pub progress: Option<ProgressHook<'a>>,
     /// A warning a user should see before the job starts (e.g. the size of a frames run, a
     /// mesh left out).
-    pub warn: Option<&'a mut dyn FnMut(&str)>,
+    pub warn: Option<&'a mut dyn FnMut(&Warning)>,
 }
 
 /// What a run writes beyond log.csv, summary.json and plots/.
@@ -65,4 +65,30 @@ pub fn is_empty_dir(dir: &Path) -> Result<bool, JobError> {
         return Ok(true);
     }
     Ok(std::fs::read_dir(dir).map_err(io("cannot read", dir))?.next().is_none())
+}
+
+/// What a job tells its user before it starts, and goes on.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum Warning {
+    /// What reading the robot description let pass (a mesh left out, a texture not drawn).
+    Robot(crate::robot::Warning),
+    /// A run whose frames will take more than [`super::FRAMES_WARNING_BYTES`] before
+    /// compression: `steps` steps of three images, up to `bytes`, into `folder`.
+    LargeFrames { steps: usize, bytes: f64, folder: PathBuf },
+}
+
+impl std::fmt::Display for Warning {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            Warning::Robot(w) => w.fmt(f),
+            Warning::LargeFrames { steps, bytes, folder } => write!(
+                f,
+                "the frames will take {steps} steps of three images, up to {:.1} GB before compression, in {}; \
+                 stop with Ctrl-C if that is not what you want (the earlier results, if any, stay as they are)",
+                bytes / 1e9,
+                folder.display()
+            ),
+        }
+    }
 }

@@ -4,7 +4,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use super::job::{io, numbered_dir, Hooks, JobError, Outputs};
+use super::job::{io, numbered_dir, Hooks, JobError, Outputs, Warning};
 use super::simulate::{self, SimulateOptions};
 use super::staging::StagedDir;
 use crate::record::summary::Summary;
@@ -41,12 +41,7 @@ pub fn run(
         let per_step = 2.0 * (scenario.camera.width as f64 * scenario.camera.height as f64) + 640.0 * 480.0 * 4.0;
         let bytes = steps * per_step;
         if let (true, Some(w)) = (bytes > FRAMES_WARNING_BYTES, warn.as_mut()) {
-            w(&format!(
-                "--frames will write {steps:.0} steps of three images, up to {:.1} GB before compression, into {}; \
-                 stop with Ctrl-C if that is not what you want (the earlier results, if any, stay as they are)",
-                bytes / 1e9,
-                staged.target().display()
-            ));
+            w(&Warning::LargeFrames { steps: steps as usize, bytes, folder: staged.target().to_path_buf() });
         }
         let d = dir.join("frames");
         std::fs::create_dir_all(&d).map_err(io("cannot create", &d))?;
@@ -76,7 +71,7 @@ pub fn run(
         hold: outputs.hold,
         video: outputs.video.then(|| dir.clone()),
         full_frames: outputs.full_frames,
-        warn: warn.as_mut().map(|w| &mut **w as &mut dyn FnMut(&str)),
+        warn: warn.as_mut().map(|w| &mut **w as &mut dyn FnMut(&Warning)),
     };
     let finished = simulate::simulate(scenario, renderer, options)?;
     let file = log.into_inner().map_err(|e| e.into_error()).and_then(|mut f| f.flush().and(f.sync_all()));

@@ -39,7 +39,7 @@ pub struct SimulateOptions<'a> {
     pub full_frames: bool,
     /// Called before the first step with each warning of the run's plan (a mesh left out
     /// under `robot.allow_missing_meshes`).
-    pub warn: Option<&'a mut dyn FnMut(&str)>,
+    pub warn: Option<&'a mut dyn FnMut(&super::job::Warning)>,
 }
 
 impl Default for SimulateOptions<'_> {
@@ -72,7 +72,7 @@ pub fn simulate(
     let images = options.frames.is_some() || options.video.is_some();
     let mut sim = Simulator::new(scenario.clone(), renderer, images)?;
     if let Some(w) = options.warn.as_mut() {
-        sim.plan().warnings.iter().for_each(|m| w(m));
+        sim.plan().warnings.iter().for_each(|m| w(&super::job::Warning::Robot(m.clone())));
     }
     sim.set_areas_of_interest(!options.full_frames);
     let total = sim.steps();

@@ -13,7 +13,7 @@ use crate::sim::task::TaskResult;
 
 /// The metrics of a run's servo phase (the visual servo on the cube: before a grasp's approach,
 /// or the whole of a tracking run), and of the whole run where they say so.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Metrics {
     pub converged: bool,
     /// The first time after which the feature error stays ≤ 2 px to the end of the servo phase.
@@ -254,19 +254,9 @@ pub struct Summary {
     pub predictor: String,
     /// How the run ended ([`outcome_text`]).
     pub outcome: String,
-    pub converged: bool,
-    pub convergence_time_s: Option<f64>,
-    pub max_tracking_error_px: Option<f64>,
-    pub rms_tracking_error_px: Option<f64>,
-    pub max_retreat_m: Option<f64>,
-    pub path_length_m: Option<f64>,
-    pub max_joint_velocity_deg_s: Option<f64>,
-    pub final_feature_error_px: Option<f64>,
-    pub vision_rms_error_px: Option<f64>,
-    pub vision_rms_error_servo_px: Option<f64>,
-    pub vision_rms_error_approach_px: Option<f64>,
-    pub vision_rms_error_place_px: Option<f64>,
-    pub detection_rate: Option<f64>,
+    /// The metrics of the servo phase and of the whole run.
+    #[serde(flatten)]
+    pub metrics: Metrics,
     /// The grasp and the placement.
     #[serde(flatten)]
     pub result: TaskResult,
@@ -296,19 +286,7 @@ impl Summary {
             controller: scenario.controller.kind.as_str().to_string(),
             predictor: scenario.controller.predictor.as_str().to_string(),
             outcome: outcome_text(scenario, outcome, m),
-            converged: m.converged,
-            convergence_time_s: m.convergence_time_s,
-            max_tracking_error_px: m.max_tracking_error_px,
-            rms_tracking_error_px: m.rms_tracking_error_px,
-            max_retreat_m: m.max_retreat_m,
-            path_length_m: m.path_length_m,
-            max_joint_velocity_deg_s: m.max_joint_velocity_deg_s,
-            final_feature_error_px: m.final_feature_error_px,
-            vision_rms_error_px: m.vision_rms_error_px,
-            vision_rms_error_servo_px: m.vision_rms_error_servo_px,
-            vision_rms_error_approach_px: m.vision_rms_error_approach_px,
-            vision_rms_error_place_px: m.vision_rms_error_place_px,
-            detection_rate: m.detection_rate,
+            metrics: m.clone(),
             result: outcome.result.clone(),
             steps,
             sim_time_s: steps as f64 * scenario.dt,
@@ -322,14 +300,41 @@ impl Summary {
             feature_source: format!("{:?}", scenario.vision.source).to_lowercase(),
             noise_sigma: c.noise_sigma,
             row_tolerance_px: outcome.row_tolerance_px,
-            events: outcome.events.iter().map(|(t, w)| Event { t: *t, what: w.clone() }).collect(),
+            events: outcome.events.iter().map(|(t, e)| Event { t: *t, what: e.to_string() }).collect(),
         }
     }
 }
 
-/// One metric of a run: its key in summary.json (and column name everywhere else), and where
-/// it is shown. The summary, compare.csv and compare's table, trials.csv and `run`'s report
-/// are all made from [`METRICS`]: a new metric is a field of [`Summary`] and a line here.
+/// A metric's value in one summary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MetricValue<'a> {
+    Bool(bool),
+    Text(&'a str),
+    Count(usize),
+    /// None: the run has no such figure (e.g. no grasp).
+    Number(Option<f64>),
+}
+
+impl MetricValue<'_> {
+    /// As CSV writes it: a number in its shortest exact form, or rounded to `digits`; None for
+    /// a missing or non-finite number.
+    fn text(self, digits: Option<usize>) -> Option<String> {
+        match (self, digits) {
+            (MetricValue::Bool(b), _) => Some(b.to_string()),
+            (MetricValue::Text(s), _) => Some(s.to_string()),
+            (MetricValue::Count(n), _) => Some(n.to_string()),
+            (MetricValue::Number(Some(x)), Some(d)) if x.is_finite() => Some(format!("{x:.d$}")),
+            (MetricValue::Number(Some(x)), None) if x.is_finite() => Some(format!("{x}")),
+            (MetricValue::Number(_), _) => None,
+        }
+    }
+}
+
+/// One metric of a run: its key in summary.json (and column name everywhere else), where it is
+/// shown, and where its value is in a [`Summary`]. The summary, compare.csv and compare's table,
+/// trials.csv and `run`'s report are all made from [`METRICS`]: a new metric is a field of
+/// [`Metrics`] (or [`TaskResult`]) and a line here; a test checks every key against the
+/// summary's JSON.
 #[derive(Debug, Clone, Copy)]
 pub struct Metric {
     pub key: &'static str,
@@ -342,45 +347,68 @@ pub struct Metric {
     pub wall_clock: bool,
     /// Whether it only means something for an assembly (shown when a run got to the seat).
     pub assembly: bool,
+    /// Its value in a summary.
+    pub value: for<'a> fn(&'a Summary) -> MetricValue<'a>,
 }
 
-const fn metric(key: &'static str, label: &'static str, unit: &'static str, digits: usize) -> Metric {
-    Metric { key, label, unit, digits, wall_clock: false, assembly: false }
+impl Metric {
+    /// Its value in `summary`.
+    pub fn of<'a>(&self, summary: &'a Summary) -> MetricValue<'a> {
+        (self.value)(summary)
+    }
+}
+
+const fn metric(
+    key: &'static str,
+    label: &'static str,
+    unit: &'static str,
+    digits: usize,
+    value: for<'a> fn(&'a Summary) -> MetricValue<'a>,
+) -> Metric {
+    Metric { key, label, unit, digits, wall_clock: false, assembly: false, value }
 }
 
 const fn assembly(m: Metric) -> Metric {
     Metric { assembly: true, ..m }
 }
 
+use MetricValue::{Bool, Count, Number, Text};
+
 /// Every metric of a run, in the order of the CSV columns.
 pub const METRICS: &[Metric] = &[
-    metric("outcome", "outcome", "", 0),
-    metric("converged", "converged", "", 0),
-    metric("convergence_time_s", "convergence time", "s", 2),
-    metric("max_tracking_error_px", "max tracking error", "px", 2),
-    metric("rms_tracking_error_px", "RMS tracking error", "px", 2),
-    metric("max_retreat_m", "max retreat", "m", 3),
-    metric("path_length_m", "path length", "m", 3),
-    metric("max_joint_velocity_deg_s", "max joint velocity", "deg/s", 1),
-    metric("final_feature_error_px", "", "px", 2),
-    metric("vision_rms_error_px", "vision RMS", "px", 3),
-    metric("vision_rms_error_servo_px", "", "px", 3),
-    metric("vision_rms_error_approach_px", "", "px", 3),
-    assembly(metric("vision_rms_error_place_px", "", "px", 3)),
-    metric("detection_rate", "detected", "", 4),
-    metric("grasped", "grasped", "", 0),
-    metric("grasp_position_error_mm", "grasp error", "mm", 2),
-    metric("grasp_orientation_error_deg", "grasp error", "deg", 2),
-    metric("grasp_time_s", "", "s", 2),
-    metric("target_lost_s", "", "s", 2),
-    assembly(metric("placed", "placed", "", 0)),
-    assembly(metric("placement_position_error_mm", "placement error", "mm", 2)),
-    assembly(metric("placement_orientation_error_deg", "placement error", "deg", 2)),
-    assembly(metric("cycle_time_s", "cycle time", "s", 2)),
-    metric("steps", "", "", 0),
-    metric("sim_time_s", "", "s", 2),
-    Metric { wall_clock: true, ..metric("loop_rate_hz", "", "steps/s", 0) },
-    metric("renderer", "", "", 0),
+    metric("outcome", "outcome", "", 0, |s| Text(&s.outcome)),
+    metric("converged", "converged", "", 0, |s| Bool(s.metrics.converged)),
+    metric("convergence_time_s", "convergence time", "s", 2, |s| Number(s.metrics.convergence_time_s)),
+    metric("max_tracking_error_px", "max tracking error", "px", 2, |s| Number(s.metrics.max_tracking_error_px)),
+    metric("rms_tracking_error_px", "RMS tracking error", "px", 2, |s| Number(s.metrics.rms_tracking_error_px)),
+    metric("max_retreat_m", "max retreat", "m", 3, |s| Number(s.metrics.max_retreat_m)),
+    metric("path_length_m", "path length", "m", 3, |s| Number(s.metrics.path_length_m)),
+    metric("max_joint_velocity_deg_s", "max joint velocity", "deg/s", 1, |s| {
+        Number(s.metrics.max_joint_velocity_deg_s)
+    }),
+    metric("final_feature_error_px", "", "px", 2, |s| Number(s.metrics.final_feature_error_px)),
+    metric("vision_rms_error_px", "vision RMS", "px", 3, |s| Number(s.metrics.vision_rms_error_px)),
+    metric("vision_rms_error_servo_px", "", "px", 3, |s| Number(s.metrics.vision_rms_error_servo_px)),
+    metric("vision_rms_error_approach_px", "", "px", 3, |s| Number(s.metrics.vision_rms_error_approach_px)),
+    assembly(metric("vision_rms_error_place_px", "", "px", 3, |s| Number(s.metrics.vision_rms_error_place_px))),
+    metric("detection_rate", "detected", "", 4, |s| Number(s.metrics.detection_rate)),
+    metric("grasped", "grasped", "", 0, |s| Bool(s.result.grasped)),
+    metric("grasp_position_error_mm", "grasp error", "mm", 2, |s| Number(s.result.grasp_position_error_mm)),
+    metric("grasp_orientation_error_deg", "grasp error", "deg", 2, |s| Number(s.result.grasp_orientation_error_deg)),
+    metric("grasp_time_s", "", "s", 2, |s| Number(s.result.grasp_time_s)),
+    metric("target_lost_s", "", "s", 2, |s| Number(s.result.target_lost_s)),
+    assembly(metric("placed", "placed", "", 0, |s| Bool(s.result.placed))),
+    assembly(metric("placement_position_error_mm", "placement error", "mm", 2, |s| {
+        Number(s.result.placement_position_error_mm)
+    })),
+    assembly(metric("placement_orientation_error_deg", "placement error", "deg", 2, |s| {
+        Number(s.result.placement_orientation_error_deg)
+    })),
+    assembly(metric("cycle_time_s", "cycle time", "s", 2, |s| Number(s.result.cycle_time_s))),
+    metric("steps", "", "", 0, |s| Count(s.steps)),
+    metric("sim_time_s", "", "s", 2, |s| Number(Some(s.sim_time_s))),
+    Metric { wall_clock: true, ..metric("loop_rate_hz", "", "steps/s", 0, |s| Number(Some(s.loop_rate_hz))) },
+    metric("renderer", "", "", 0, |s| Text(&s.renderer)),
 ];
 
 /// The fields of `keys` in a summary, as CSV writes them: numbers in their shortest exact form,
@@ -390,24 +418,7 @@ pub fn metric_fields<'a>(
     keys: impl Iterator<Item = &'a Metric>,
     missing: &str,
 ) -> Vec<String> {
-    let json = summary.map(|s| serde_json::to_value(s).expect("summaries serialize"));
-    keys.map(|m| metric_value(json.as_ref(), m, None).unwrap_or_else(|| missing.to_string())).collect()
-}
-
-/// One metric of a summary (as JSON) as text: numbers in their shortest exact form, or rounded
-/// to `digits`; None for a null or a missing key.
-fn metric_value(json: Option<&serde_json::Value>, m: &Metric, digits: Option<usize>) -> Option<String> {
-    match json?.get(m.key)? {
-        serde_json::Value::Bool(b) => Some(b.to_string()),
-        serde_json::Value::String(s) => Some(s.clone()),
-        serde_json::Value::Number(n) => match (n.as_u64(), n.as_f64(), digits) {
-            (Some(u), _, _) => Some(u.to_string()),
-            (None, Some(x), Some(d)) if x.is_finite() => Some(format!("{x:.d$}")),
-            (None, Some(x), None) if x.is_finite() => Some(format!("{x}")),
-            _ => None,
-        },
-        _ => None,
-    }
+    keys.map(|m| summary.and_then(|s| m.of(s).text(None)).unwrap_or_else(|| missing.to_string())).collect()
 }
 
 /// A CSV field: quoted when it holds a comma, a quote or a line break.
@@ -421,6 +432,53 @@ pub fn csv_field(s: &str) -> String {
 
 /// Metrics of a summary for a terminal: rounded to their digits; "—" for a null.
 pub fn metric_texts<'a>(summary: &Summary, metrics: impl IntoIterator<Item = &'a Metric>) -> Vec<String> {
-    let json = serde_json::to_value(summary).expect("summaries serialize");
-    metrics.into_iter().map(|m| metric_value(Some(&json), m, Some(m.digits)).unwrap_or_else(|| "—".into())).collect()
+    metrics.into_iter().map(|m| m.of(summary).text(Some(m.digits)).unwrap_or_else(|| "—".into())).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A summary whose every metric has a value of its own kind.
+    fn sample() -> Summary {
+        let text = r#"{
+            "scenario": "s", "controller": "stereo", "predictor": "rls", "outcome": "grasped",
+            "converged": true, "convergence_time_s": 1.5, "max_tracking_error_px": 0.25,
+            "rms_tracking_error_px": 0.125, "max_retreat_m": 0.01, "path_length_m": 0.2,
+            "max_joint_velocity_deg_s": 80.0, "final_feature_error_px": 0.1, "vision_rms_error_px": 0.01,
+            "vision_rms_error_servo_px": 0.02, "vision_rms_error_approach_px": 0.03,
+            "vision_rms_error_place_px": 0.04, "detection_rate": 0.99, "grasped": true,
+            "grasp_position_error_mm": 0.17, "grasp_orientation_error_deg": 0.5, "grasp_time_s": 5.8,
+            "approach_started_s": 3.0, "target_lost_s": 0.0, "placed": false,
+            "placement_position_error_mm": 1.5, "placement_orientation_error_deg": 2.5,
+            "place_servo_started_s": 7.0, "insert_started_s": 8.0, "place_time_s": 9.0, "cycle_time_s": 9.5,
+            "steps": 300, "sim_time_s": 6.0, "wall_time_s": 2.0, "loop_rate_hz": 150.0, "renderer": "r",
+            "camera": null, "baseline_m": 0.1, "cube_size_m": 0.05, "seed": 1, "feature_source": "pixels",
+            "noise_sigma": 0.0, "row_tolerance_px": 1.0, "events": []
+        }"#;
+        let mut json: serde_json::Value = serde_json::from_str(text).expect("the sample is JSON");
+        json["camera"] = serde_json::to_value(crate::camera::Intrinsics::default()).expect("intrinsics serialize");
+        serde_json::from_value(json).expect("the sample is a summary")
+    }
+
+    #[test]
+    fn every_metric_is_its_summary_json_key() {
+        let s = sample();
+        let json = serde_json::to_value(&s).expect("summaries serialize");
+        for m in METRICS {
+            let v = json.get(m.key).unwrap_or_else(|| panic!("{} is no key of summary.json", m.key));
+            let same = match m.of(&s) {
+                MetricValue::Bool(b) => v.as_bool() == Some(b),
+                MetricValue::Text(t) => v.as_str() == Some(t),
+                MetricValue::Count(n) => v.as_u64() == Some(n as u64),
+                MetricValue::Number(x) => v.as_f64() == x,
+            };
+            assert!(same, "{}: summary.json holds {v}, the metric reads {:?}", m.key, m.of(&s));
+        }
+        // Every metric of the run is listed: each key of Metrics is one of METRICS.
+        let metrics = serde_json::to_value(&s.metrics).expect("metrics serialize");
+        for key in metrics.as_object().expect("an object").keys() {
+            assert!(METRICS.iter().any(|m| m.key == key), "{key} is missing from METRICS");
+        }
+    }
 }

@@ -10,10 +10,12 @@ mod error;
 mod ik;
 mod meshes;
 pub mod urdf;
+mod warning;
 
 pub use chain::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, Visual};
 pub use error::RobotError;
 pub use meshes::{MeshOptions, MAX_MESH_FILE_BYTES, MAX_TRIANGLES, MAX_VERTICES};
+pub use warning::{Warning, WarningKind};
 
 /// The PRBT's joint acceleration limit (from its data sheet), applied to every joint; URDF has no field for it.
 pub const PRBT_ACCELERATION_LIMIT: f64 = 3.49;

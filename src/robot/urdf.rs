@@ -11,13 +11,14 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use super::chain::{Chain, Geometry, JointKind, JointLimits, JointSpec, LinkSpec, Visual};
 use super::error::RobotError;
 use super::meshes::{self, Budget, Files, MeshOptions, MeshProblem};
+use super::warning::{Warning, WarningKind};
 
 /// A robot description as read: the chain, and what the reader let pass with a warning (a
 /// missing mesh under [`MeshOptions::allow_missing`]).
 #[derive(Debug, Clone)]
 pub struct Loaded {
     pub chain: Chain,
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 /// The most links (and joints) a robot description may have.
@@ -76,11 +77,12 @@ fn read(
             let named = Named { colors: &colors, textures: &textures };
             let mut notes = Vec::new();
             let result = visual(v, &named, files, options, &mut budget, &mut notes);
-            warnings.extend(notes.into_iter().map(|n| format!("{source}: link '{}': {n}", l.name)));
+            let warn = |kind| Warning { source: source.to_string(), link: l.name.clone(), kind };
+            warnings.extend(notes.into_iter().map(warn));
             match result {
                 Ok(mut vs) => visuals.append(&mut vs),
                 Err(MeshProblem::Missing(m)) if options.allow_missing => {
-                    warnings.push(format!("{source}: link '{}' is drawn without its mesh: {m}", l.name));
+                    warnings.push(warn(WarningKind::MeshMissing { message: m.to_string() }));
                 }
                 Err(MeshProblem::Missing(m)) => {
                     return Err(RobotError::Mesh {
@@ -154,7 +156,7 @@ fn visual(
     files: Files,
     options: &MeshOptions,
     budget: &mut Budget,
-    notes: &mut Vec<String>,
+    notes: &mut Vec<WarningKind>,
 ) -> Result<Vec<Visual>, MeshProblem> {
     let material = v.material.as_ref();
     let described =
@@ -163,16 +165,14 @@ fn visual(
         .and_then(|m| m.texture.as_ref().map(|t| t.filename.clone()).or_else(|| named.textures.get(&m.name).cloned()))
         .filter(|t| !t.is_empty());
     let link_from_shape = pose(&v.origin);
-    let simple = |geometry, notes: &mut Vec<String>| {
+    let simple = |geometry, notes: &mut Vec<WarningKind>| {
         if let Some(t) = &texture_name {
-            notes.push(format!(
-                "texture {t} is drawn only on meshes with texture coordinates: this {} is drawn in its colour",
-                match &geometry {
-                    Geometry::Box { .. } => "box",
-                    Geometry::Cylinder { .. } => "cylinder",
-                    _ => "sphere",
-                }
-            ));
+            let shape = match &geometry {
+                Geometry::Box { .. } => "box",
+                Geometry::Cylinder { .. } => "cylinder",
+                _ => "sphere",
+            };
+            notes.push(WarningKind::TextureOnPrimitive { texture: t.clone(), shape });
         }
         vec![Visual { link_from_shape, geometry, rgba: described.unwrap_or(DEFAULT_RGBA) }]
     };
@@ -199,19 +199,19 @@ fn visual(
                 let texture = match (&described_texture, &part.texture) {
                     (Some(Ok(t)), _) if !part.mesh.uvs().is_empty() => Some(t.clone()),
                     (Some(Ok(_)), _) => {
-                        notes.push(format!(
-                            "texture {} needs texture coordinates, which {filename} lacks: drawn in its colour",
-                            texture_name.as_deref().unwrap_or_default()
-                        ));
+                        notes.push(WarningKind::TextureWithoutCoordinates {
+                            texture: texture_name.clone().unwrap_or_default(),
+                            mesh: filename.clone(),
+                        });
                         None
                     }
                     (Some(Err(e)), _) => {
-                        notes.push(format!("texture cannot be read ({e}): {filename} is drawn in its colour"));
+                        notes.push(WarningKind::TextureUnreadable { mesh: filename.clone(), error: e.to_string() });
                         None
                     }
                     (None, Ok(t)) => t.clone(),
                     (None, Err(e)) => {
-                        notes.push(format!("texture cannot be drawn ({e}): {filename} is drawn in its colour"));
+                        notes.push(WarningKind::TextureUndrawable { mesh: filename.clone(), error: e.to_string() });
                         None
                     }
                 };

@@ -7,11 +7,13 @@ pub mod body;
 pub mod capture;
 mod closing;
 mod error;
+pub mod event;
 pub mod plan;
 pub mod run;
 pub mod task;
 pub mod world;
 
 pub use error::SimError;
+pub use event::Event;
 pub use run::{FrameSink, Simulator, Snapshot, StepRecord};
 pub use task::{Phase, RunOutcome, TaskResult};

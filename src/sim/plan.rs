@@ -64,7 +64,7 @@ pub struct Plan {
     pub seat: Option<SeatPlan>,
     /// What reading the robot description let pass (a mesh left out under
     /// `robot.allow_missing_meshes`), for the user to see.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<crate::robot::Warning>,
 }
 
 /// Where each corner of a face lies in the cameras: its depth in the rig frame and its exact

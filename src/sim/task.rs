@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 pub use super::closing::{Closing, Profile, Rise};
 use super::error::SimError;
+use super::event::{Event, Eye, Face};
 use super::plan::{cube_from_tcp, CornerPixels, Plan, ServoTarget};
 use crate::scenario::{Scenario, SourceKind, TaskKind};
 use crate::servo::track::{CubeTrack, MotionModel};
@@ -91,7 +92,8 @@ pub struct RunOutcome {
     pub result: TaskResult,
     /// Since when the target is lost (None while it is tracked).
     pub lost_since: Option<f64>,
-    pub events: Vec<(f64, String)>,
+    /// What happened, with the time it happened at.
+    pub events: Vec<(f64, Event)>,
     /// The desired features in pixels (ul, vl, ur, vr) per corner.
     pub goal_px: CornerPixels,
     /// The place servo's desired features (the fixture's seat) in pixels.
@@ -141,8 +143,8 @@ impl State {
 /// A visual servo on one marked face: its target and goal, its own controller and feature
 /// source, and the world track of the face.
 pub struct VisualServo {
-    /// The face, as events name it ("target", "fixture").
-    what: &'static str,
+    /// The face, as events name it.
+    what: Face,
     pub target: ServoTarget,
     controller: Ibvs,
     pub source: Box<dyn FeatureSource>,
@@ -169,7 +171,7 @@ fn kind(debug: String) -> String {
 const MAX_VISION_EVENTS: usize = 20;
 
 impl VisionLog {
-    fn note(&mut self, t: f64, what: &str, m: &StereoMeasurement, events: &mut Vec<(f64, String)>) {
+    fn note(&mut self, t: f64, what: Face, m: &StereoMeasurement, events: &mut Vec<(f64, Event)>) {
         let image =
             |f: &Option<crate::vision::DetectionFailure>| f.as_ref().map(|e| (kind(format!("{e:?}")), e.to_string()));
         let pair =
@@ -188,14 +190,15 @@ impl VisionLog {
             if self.events > MAX_VISION_EVENTS {
                 break;
             }
-            let text = match k {
-                0 => format!("{what}: the left image gave no corners: {reason}"),
-                1 => format!("{what}: the right image gave no corners: {reason}"),
-                i => format!("{what}: corner {} dropped by stereo matching: {reason}", i - 2),
+            let reason = reason.clone();
+            let event = match k {
+                0 => Event::NoCorners { face: what, eye: Eye::Left, reason },
+                1 => Event::NoCorners { face: what, eye: Eye::Right, reason },
+                i => Event::CornerDropped { face: what, corner: i - 2, reason },
             };
-            events.push((t, text));
+            events.push((t, event));
             if self.events == MAX_VISION_EVENTS {
-                events.push((t, format!("{what}: further vision failures are not listed")));
+                events.push((t, Event::VisionEventsCapped { face: what }));
             }
         }
         self.reasons = now.map(|r| r.map(|(kind, _)| kind));
@@ -203,7 +206,7 @@ impl VisionLog {
 }
 
 impl VisualServo {
-    fn new(what: &'static str, target: ServoTarget, sc: &Scenario, plan: &Plan, seed: u64) -> Result<Self, SimError> {
+    fn new(what: Face, target: ServoTarget, sc: &Scenario, plan: &Plan, seed: u64) -> Result<Self, SimError> {
         let mut controller_cfg = sc.controller;
         controller_cfg.latency_frames = sc.latency_frames;
         controller_cfg.switching.turn_rate_limit = sc.robot.joints.max_angular_speed;
@@ -227,7 +230,7 @@ impl VisualServo {
 
     /// One step of the servo on `m`; records a change between tracking and lost as an event and
     /// says whether the face was lost at this step.
-    fn servo(&mut self, cx: &Context, m: &StereoMeasurement, events: &mut Vec<(f64, String)>) -> (Command, bool) {
+    fn servo(&mut self, cx: &Context, m: &StereoMeasurement, events: &mut Vec<(f64, Event)>) -> (Command, bool) {
         self.vision.note(cx.t, self.what, m, events);
         let obs = observation(cx, m, &self.track);
         let out = self.controller.step(&obs, cx.sc.dt);
@@ -235,9 +238,9 @@ impl VisualServo {
         let was_lost = std::mem::replace(&mut self.lost, now_lost);
         let what = self.what;
         if now_lost && !was_lost {
-            events.push((cx.t, format!("{what} lost: the arm stops")));
+            events.push((cx.t, Event::Lost { face: what }));
         } else if was_lost && !now_lost {
-            events.push((cx.t, format!("{what} found again: servoing resumes")));
+            events.push((cx.t, Event::Found { face: what }));
         }
         self.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig, None);
         let command = Command { twist: out.twist, stage: out.stage.as_str(), cond: out.cond, depth: out.depth };
@@ -351,9 +354,9 @@ pub struct Task {
 
 impl Task {
     pub fn new(sc: &Scenario, plan: &Plan) -> Result<Task, SimError> {
-        let cube = VisualServo::new("target", plan.cube.clone(), sc, plan, sc.seed)?;
+        let cube = VisualServo::new(Face::Target, plan.cube.clone(), sc, plan, sc.seed)?;
         let seat = match &plan.seat {
-            Some(s) => Some(VisualServo::new("fixture", s.target.clone(), sc, plan, sc.seed ^ 0xf1c7)?),
+            Some(s) => Some(VisualServo::new(Face::Fixture, s.target.clone(), sc, plan, sc.seed ^ 0xf1c7)?),
             None => None,
         };
         let outcome = RunOutcome {
@@ -535,35 +538,35 @@ impl Task {
         match (self.state, next) {
             (State::Servo { .. }, State::Approach(_)) => {
                 self.outcome.result.approach_started_s = Some(t);
-                events.push((t, "converged: final approach along the tool axis".into()));
+                events.push((t, Event::Converged));
             }
             (State::Approach(_), State::Lift(_)) => {
                 if let Some(f) = self.cube.track.fit() {
                     let seen = self.cube.track.last_seen().unwrap_or(f64::NAN);
-                    events.push((t, format!("cube track: {}, last seen at {seen:.2} s", f.describe())));
+                    events.push((t, Event::CubeTrack { model: f.describe(), last_seen_s: seen }));
                 }
                 self.close_gripper(cx)
             }
             (State::Lift(_), State::Transfer { .. }) => {
-                events.push((t, "lifted: carrying the cube to the fixture".into()));
+                events.push((t, Event::LiftedToFixture));
             }
-            (State::Lift(_), State::Done) => events.push((t, "lifted: done".into())),
+            (State::Lift(_), State::Done) => events.push((t, Event::Lifted)),
             (State::Transfer { .. }, State::Place { .. }) => {
                 self.outcome.result.place_servo_started_s = Some(t);
-                events.push((t, "over the fixture: servoing on its seat".into()));
+                events.push((t, Event::OverFixture));
             }
             (State::Transfer { .. }, State::Done) => {
                 let s = cx.sc.fixture.as_ref().map_or(0.0, |f| f.transfer_timeout_s);
-                events.push((t, format!("the arm did not reach the place location in {s} s: stopped")));
+                events.push((t, Event::TransferTimedOut { timeout_s: s }));
             }
             (State::Place { .. }, State::Insert(_)) => {
                 self.outcome.result.insert_started_s = Some(t);
-                events.push((t, "on the seat's features: putting the cube down along the tool axis".into()));
+                events.push((t, Event::OnSeat));
             }
             (State::Insert(_), State::Retreat(_)) => self.release(cx),
             (State::Retreat(_), State::Done) => {
                 self.outcome.result.cycle_time_s = Some(t);
-                events.push((t, "clear of the fixture: done".into()));
+                events.push((t, Event::Clear));
             }
             _ => {}
         }
@@ -606,15 +609,12 @@ impl Task {
                 .min_by(|a, b| a.angle_to(&tcp_from_cube.rotation).total_cmp(&b.angle_to(&tcp_from_cube.rotation)))
                 .expect("four");
             self.tcp_from_cube = Some(tcp_from_cube);
-            o.events.push((t, format!("grasped: {mm:.2} mm, {deg:.2}° from the grasp pose")));
+            o.events.push((t, Event::Grasped { position_error_mm: mm, orientation_error_deg: deg }));
         } else {
-            o.events.push((
-                t,
-                format!(
-                    "grasp missed: {mm:.2} mm, {deg:.2}° (tolerance {} mm, {}°)",
-                    sc.task.grasp_tolerance_mm, sc.task.grasp_tolerance_deg
-                ),
-            ));
+            let (tolerance_mm, tolerance_deg) = (sc.task.grasp_tolerance_mm, sc.task.grasp_tolerance_deg);
+            let missed =
+                Event::GraspMissed { position_error_mm: mm, orientation_error_deg: deg, tolerance_mm, tolerance_deg };
+            o.events.push((t, missed));
         }
     }
 
@@ -646,15 +646,15 @@ impl Task {
         o.result.place_time_s = Some(t);
         if mm <= f.tolerance_mm && yaw_error <= f.tolerance_deg {
             o.result.placed = true;
-            o.events.push((t, format!("placed: {mm:.2} mm, {yaw_error:.2}° from the seat")));
+            o.events.push((t, Event::Placed { position_error_mm: mm, orientation_error_deg: yaw_error }));
         } else {
-            o.events.push((
-                t,
-                format!(
-                    "placement missed: {mm:.2} mm, {yaw_error:.2}° from the seat (tolerance {} mm, {}°)",
-                    f.tolerance_mm, f.tolerance_deg
-                ),
-            ));
+            let missed = Event::PlacementMissed {
+                position_error_mm: mm,
+                orientation_error_deg: yaw_error,
+                tolerance_mm: f.tolerance_mm,
+                tolerance_deg: f.tolerance_deg,
+            };
+            o.events.push((t, missed));
         }
     }
 }

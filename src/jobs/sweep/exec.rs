@@ -181,7 +181,7 @@ fn finish_record(
             let m = finished.summary;
             record.success = match sc.task.kind {
                 TaskKind::Grasp => m.result.grasped,
-                TaskKind::Track => m.converged,
+                TaskKind::Track => m.metrics.converged,
                 TaskKind::Assemble => m.result.placed,
             };
             record.summary = Some(m);

@@ -195,8 +195,8 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
     let n = valid.len();
     let rate = |k: usize| (n > 0).then(|| k as f64 / n as f64);
     let successes = records.iter().filter(|r| r.success).count();
-    let conv = of(&|m| m.convergence_time_s);
-    let converged = valid.iter().filter(|m| m.converged).count();
+    let conv = of(&|m| m.metrics.convergence_time_s);
+    let converged = valid.iter().filter(|m| m.metrics.converged).count();
     let mut outcomes = [0; 8];
     for r in &records {
         let kind = match &r.summary {
@@ -205,7 +205,7 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
         };
         outcomes[OUTCOME_KINDS.iter().position(|k| *k == kind).expect("a known kind")] += 1;
     }
-    let track = of(&|m| m.max_tracking_error_px);
+    let track = of(&|m| m.metrics.max_tracking_error_px);
     Stats {
         trials: records.len(),
         invalid: records.len() - n,
@@ -222,14 +222,14 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
         tracking_error_p90_px: quantile(&track, 0.9),
         grasp_position_error_median_mm: quantile(&of(&|m| m.result.grasp_position_error_mm), 0.5),
         grasp_orientation_error_median_deg: quantile(&of(&|m| m.result.grasp_orientation_error_deg), 0.5),
-        vision_rms_median_px: quantile(&of(&|m| m.vision_rms_error_px), 0.5),
-        max_joint_velocity_deg_s: of(&|m| m.max_joint_velocity_deg_s).into_iter().reduce(f64::max),
-        max_retreat_median_m: quantile(&of(&|m| m.max_retreat_m), 0.5),
-        max_retreat_max_m: of(&|m| m.max_retreat_m).into_iter().reduce(f64::max),
-        path_length_median_m: quantile(&of(&|m| m.path_length_m), 0.5),
-        path_length_p10_m: quantile(&of(&|m| m.path_length_m), 0.1),
-        path_length_p90_m: quantile(&of(&|m| m.path_length_m), 0.9),
-        max_joint_velocity_median_deg_s: quantile(&of(&|m| m.max_joint_velocity_deg_s), 0.5),
+        vision_rms_median_px: quantile(&of(&|m| m.metrics.vision_rms_error_px), 0.5),
+        max_joint_velocity_deg_s: of(&|m| m.metrics.max_joint_velocity_deg_s).into_iter().reduce(f64::max),
+        max_retreat_median_m: quantile(&of(&|m| m.metrics.max_retreat_m), 0.5),
+        max_retreat_max_m: of(&|m| m.metrics.max_retreat_m).into_iter().reduce(f64::max),
+        path_length_median_m: quantile(&of(&|m| m.metrics.path_length_m), 0.5),
+        path_length_p10_m: quantile(&of(&|m| m.metrics.path_length_m), 0.1),
+        path_length_p90_m: quantile(&of(&|m| m.metrics.path_length_m), 0.9),
+        max_joint_velocity_median_deg_s: quantile(&of(&|m| m.metrics.max_joint_velocity_deg_s), 0.5),
     }
 }
 
