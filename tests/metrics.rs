@@ -15,7 +15,7 @@ fn record(t: f64, phase: Phase, err_px: f64, distance: f64) -> StepRecord {
         q: [0.0; 6],
         dq: [0.1; 6],
         world_from_flange: None,
-        world_from_rig: Isometry3::translation(0.0, 0.0, distance),
+        world_from_true_rig: Isometry3::translation(0.0, 0.0, distance),
         world_from_cube: Isometry3::identity(),
         world_from_fixture: None,
         measured: [[f64::NAN; 4]; 4],

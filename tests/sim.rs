@@ -224,7 +224,7 @@ fn switched_stereo_with_prediction_tracks_and_grasps_the_moving_cube_on_rendered
     // The start is no small correction: at least 15 cm and 30° from the pre-grasp pose.
     let first = &f.records[0];
     let approach = f.records.iter().find(|r| r.phase != stereo_servo::sim::run::Phase::Servo).unwrap();
-    let rel = first.world_from_rig.inverse() * approach.world_from_rig;
+    let rel = first.world_from_true_rig.inverse() * approach.world_from_true_rig;
     assert!(rel.translation.vector.norm() >= 0.15, "{}", rel.translation.vector.norm());
     assert!(rel.rotation.angle().to_degrees() >= 30.0);
 }
@@ -483,7 +483,7 @@ fn the_approach_lands_on_the_grasp_pose_from_any_start_frame() {
                 .iter()
                 .filter(|r| r.phase == Phase::Approach)
                 .map(|r| {
-                    let tcp = r.world_from_rig * plan.rig_from_tcp;
+                    let tcp = r.world_from_true_rig * plan.rig_from_tcp;
                     (tcp.translation.vector - r.world_from_cube.translation.vector).z
                 })
                 .fold(f64::INFINITY, f64::min);
@@ -512,7 +512,8 @@ fn a_camera_tilt_shortens_the_blind_part_of_the_approach() {
             .iter()
             .filter(|r| r.phase == Phase::Approach && r.truth.iter().flatten().all(|v| v.is_finite()))
             .map(|r| {
-                ((r.world_from_rig * plan.rig_from_tcp).translation.vector - r.world_from_cube.translation.vector).z
+                ((r.world_from_true_rig * plan.rig_from_tcp).translation.vector - r.world_from_cube.translation.vector)
+                    .z
             })
             .fold(f64::INFINITY, f64::min)
     };
@@ -615,7 +616,7 @@ fn the_stepping_hooks_change_nothing_they_should_not() {
     assert_eq!(want, got);
     // A commanded twist moves the rig by about twist · dt (after the latency), within the limits.
     let mut sim = Simulator::new(ideal, None, false).unwrap();
-    let start = sim.snapshot().world_from_rig;
+    let start = sim.snapshot().world_from_true_rig;
     let v = nalgebra::Vector6::new(0.02, 0.0, 0.0, 0.0, 0.0, 0.0);
     let mut last = None;
     for _ in 0..25 {
@@ -623,7 +624,7 @@ fn the_stepping_hooks_change_nothing_they_should_not() {
     }
     let r = last.unwrap();
     assert_eq!(r.stage, "external");
-    let moved = start.inverse() * sim.snapshot().world_from_rig;
+    let moved = start.inverse() * sim.snapshot().world_from_true_rig;
     assert!((moved.translation.x - 0.02 * 0.02 * 24.0).abs() < 2e-3, "{:?}", moved.translation);
     assert!(sim.step_commanded(nalgebra::Vector6::repeat(f64::NAN), None, None).is_err());
 }

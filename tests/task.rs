@@ -22,7 +22,7 @@ fn measure(
     world_from_object: &Isometry3<f64>,
     size: f64,
 ) -> StereoMeasurement {
-    let cameras_from_object = (world_from_rig * plan.mount).inverse() * world_from_object;
+    let cameras_from_object = (world_from_rig * plan.model_rig_from_true_rig).inverse() * world_from_object;
     let corners = stereo_servo::sim::world::face_corners(size);
     let mut m = StereoMeasurement::default();
     for (i, s) in sight(&plan.true_rig, &cameras_from_object, &corners).iter().enumerate() {
@@ -58,7 +58,7 @@ fn step(
         plan,
         step: k,
         t,
-        world_from_rig,
+        world_from_model_rig: world_from_rig,
         rig_at_effect: world_from_rig,
         executed: Default::default(),
         turn_room: None,
@@ -86,8 +86,9 @@ fn the_goal_image_is_the_pinhole_view_from_the_pre_grasp_pose() {
     let corners = [(-h, -h), (h, -h), (h, h), (-h, h)].map(|(x, y)| world_from_cube * Point3::new(x, y, h));
     for (i, c) in corners.iter().enumerate() {
         for (k, side) in [-0.5, 0.5].iter().enumerate() {
-            let world_from_camera =
-                world_from_rig * plan.mount * Isometry3::translation(side * sc.camera.baseline_m, 0.0, 0.0);
+            let world_from_camera = world_from_rig
+                * plan.model_rig_from_true_rig
+                * Isometry3::translation(side * sc.camera.baseline_m, 0.0, 0.0);
             let p = world_from_camera.inverse() * c;
             let (u, v) = (cam.fx * p.x / p.z + cam.cx, cam.fy * p.y / p.z + cam.cy);
             assert!((plan.cube.goal_px[i][2 * k] - u).abs() < 1e-9, "corner {i} camera {k}: u");

@@ -308,7 +308,7 @@ impl Simulator {
         d.set_item("pixels", s.exact.px.iter().map(|r| r.to_vec()).collect::<Vec<_>>())?;
         d.set_item("depths", s.exact.depth.to_vec())?;
         d.set_item("goal_pixels", sim.goal_px().iter().map(|r| r.to_vec()).collect::<Vec<_>>())?;
-        d.set_item("world_from_rig", matrix(&s.world_from_rig))?;
+        d.set_item("world_from_rig", matrix(&s.world_from_true_rig))?;
         d.set_item("world_from_cube", matrix(&s.world_from_cube))?;
         d.set_item("world_from_fixture", s.world_from_fixture.as_ref().map(matrix))?;
         Ok(d)

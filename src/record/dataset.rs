@@ -169,7 +169,7 @@ impl DatasetWriter {
             snap.phase.as_str(),
             snap.target,
             snap.target_size,
-            pose_cells(&snap.world_from_rig),
+            pose_cells(&snap.world_from_true_rig),
             pose_cells(&snap.world_from_cameras[0]),
             pose_cells(&snap.world_from_cameras[1]),
             pose_cells(&snap.world_from_target),

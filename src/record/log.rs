@@ -55,7 +55,7 @@ pub fn row_values(r: &StepRecord) -> Vec<f64> {
     v.extend(r.q);
     v.extend(r.dq);
     pose(&mut v, r.world_from_flange.as_ref());
-    pose(&mut v, Some(&r.world_from_rig));
+    pose(&mut v, Some(&r.world_from_true_rig));
     pose(&mut v, Some(&r.world_from_cube));
     pose(&mut v, r.world_from_fixture.as_ref());
     for i in 0..POINTS {

@@ -312,9 +312,9 @@ pub fn write(
         "m",
         &t,
         &[
-            ("rig x".into(), tcp_like(&|r| r.world_from_rig.translation.x)),
-            ("rig y".into(), tcp_like(&|r| r.world_from_rig.translation.y)),
-            ("rig z".into(), tcp_like(&|r| r.world_from_rig.translation.z)),
+            ("rig x".into(), tcp_like(&|r| r.world_from_true_rig.translation.x)),
+            ("rig y".into(), tcp_like(&|r| r.world_from_true_rig.translation.y)),
+            ("rig z".into(), tcp_like(&|r| r.world_from_true_rig.translation.z)),
             ("cube x".into(), tcp_like(&|r| r.world_from_cube.translation.x)),
             ("cube y".into(), tcp_like(&|r| r.world_from_cube.translation.y)),
             ("cube z".into(), tcp_like(&|r| r.world_from_cube.translation.z)),

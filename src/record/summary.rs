@@ -115,10 +115,10 @@ impl MetricsAccumulator {
             if self.recent.len() > self.window {
                 self.recent.pop_front();
             }
-            let d = (r.world_from_rig.translation.vector - r.world_from_cube.translation.vector).norm();
+            let d = (r.world_from_true_rig.translation.vector - r.world_from_cube.translation.vector).norm();
             let d0 = *self.start_distance.get_or_insert(d);
             self.retreat = self.retreat.max(d - d0);
-            let p = r.world_from_rig.translation.vector;
+            let p = r.world_from_true_rig.translation.vector;
             if let Some(last) = self.last_rig.replace(p) {
                 self.path += (p - last).norm();
             }

@@ -23,7 +23,7 @@ enum Kind {
 #[derive(Debug, Clone)]
 pub struct Posture {
     pub q: Vec<f64>,
-    pub world_from_rig: Isometry3<f64>,
+    pub world_from_model_rig: Isometry3<f64>,
 }
 
 /// What one advance did, as log.csv records it (NaN where it does not apply).
@@ -75,7 +75,7 @@ impl Body {
         matches!(self.kind, Kind::Arm { .. })
     }
 
-    pub fn world_from_rig(&self) -> Isometry3<f64> {
+    pub fn world_from_model_rig(&self) -> Isometry3<f64> {
         match &self.kind {
             Kind::Arm { chain, rig_link, q, .. } => chain.forward_index(q, *rig_link),
             Kind::Free(flyer) => flyer.world_from_frame,
@@ -85,7 +85,7 @@ impl Body {
     /// Where the rig will be when a command decided now starts to act: the commands already
     /// on their way (the latency queue) applied to where it is, as rig twists.
     pub fn rig_at_effect(&self) -> Isometry3<f64> {
-        self.pending.iter().fold(self.world_from_rig(), |pose, twist| pose * exp_twist(twist, self.dt))
+        self.pending.iter().fold(self.world_from_model_rig(), |pose, twist| pose * exp_twist(twist, self.dt))
     }
 
     /// How far the rig can turn about its optical axis, positive and negative (rad), before the
@@ -123,12 +123,12 @@ impl Body {
                 let mut q = q.clone();
                 integrate(&mut q, &rates, self.dt);
                 let world_from_rig = chain.forward_index(&q, *rig_link);
-                Posture { q, world_from_rig }
+                Posture { q, world_from_model_rig: world_from_rig }
             }
             Kind::Free(flyer) => {
                 let mut flyer = *flyer;
                 flyer.step(applied, self.dt);
-                Posture { q: Vec::new(), world_from_rig: flyer.world_from_frame }
+                Posture { q: Vec::new(), world_from_model_rig: flyer.world_from_frame }
             }
         })
     }

@@ -105,7 +105,7 @@ pub struct Capture<'r> {
     noise: PixelNoise,
     true_rig: StereoRig,
     /// The true cameras in the modelled rig frame (the hand–eye error).
-    mount: Isometry3<f64>,
+    model_rig_from_true_rig: Isometry3<f64>,
     /// The next frame, submitted before this frame's vision and control ran, with the scene and
     /// views it was rendered from: used only if the next frame's scene and views equal them.
     speculative: Option<Speculative>,
@@ -147,7 +147,7 @@ impl<'r> Capture<'r> {
     pub fn new(
         sc: &Scenario,
         true_rig: StereoRig,
-        mount: Isometry3<f64>,
+        model_rig_from_true_rig: Isometry3<f64>,
         renderer: Option<RendererRef<'r>>,
         images: bool,
         external_view: bool,
@@ -181,7 +181,7 @@ impl<'r> Capture<'r> {
             lens,
             noise,
             true_rig,
-            mount,
+            model_rig_from_true_rig,
             speculative: None,
             render_ahead: true,
             areas_of_interest: true,
@@ -242,13 +242,13 @@ impl<'r> Capture<'r> {
     }
 
     /// The true cameras with the rig at `world_from_rig`.
-    pub fn world_from_cameras(&self, world_from_rig: &Isometry3<f64>) -> Isometry3<f64> {
-        world_from_rig * self.mount
+    pub fn world_from_true_rig(&self, world_from_model_rig: &Isometry3<f64>) -> Isometry3<f64> {
+        world_from_model_rig * self.model_rig_from_true_rig
     }
 
     /// The exact projections of the top face (edge `size`) of the object at `world_from_object`.
-    pub fn exact(&self, world_from_cameras: &Isometry3<f64>, world_from_object: &Isometry3<f64>, size: f64) -> Exact {
-        let rig_from_object = world_from_cameras.inverse() * world_from_object;
+    pub fn exact(&self, world_from_true_rig: &Isometry3<f64>, world_from_object: &Isometry3<f64>, size: f64) -> Exact {
+        let rig_from_object = world_from_true_rig.inverse() * world_from_object;
         let mut out = Exact { truth: Truth::default(), px: [[f64::NAN; 4]; POINTS], depth: [0.0; POINTS] };
         for (i, s) in sight(&self.true_rig, &rig_from_object, &super::world::face_corners(size)).iter().enumerate() {
             out.depth[i] = s.depth;
@@ -295,9 +295,9 @@ impl<'r> Capture<'r> {
             }
             _ => None,
         };
-        let list = view_list(v, &self.true_rig, &(world_from_rig * self.mount), with_external);
+        let list = view_list(v, &self.true_rig, &(world_from_rig * self.model_rig_from_true_rig), with_external);
         let next = next.map(|(s, rig)| {
-            let l = view_list(v, &self.true_rig, &(rig * self.mount), with_external);
+            let l = view_list(v, &self.true_rig, &(rig * self.model_rig_from_true_rig), with_external);
             (s, l)
         });
         // This frame: the one submitted at the last step if it was foreseen right (a whole
@@ -412,12 +412,14 @@ fn remap_rgba(remap: &Remap, src: &[u8], width: u32, height: u32) -> RgbaImage {
     RgbaImage::from_raw(width, height, out).expect("sized")
 }
 
-/// The views to render with the true cameras at `world_from_cameras`.
-fn view_list(v: &Views, rig: &StereoRig, world_from_cameras: &Isometry3<f64>, with_external: bool) -> ViewList {
-    let mut list =
-        vec![(v.left, world_from_cameras * rig.rig_from_left()), (v.right, world_from_cameras * rig.rig_from_right())];
+/// The views to render with the true rig at `world_from_true_rig`.
+fn view_list(v: &Views, rig: &StereoRig, world_from_true_rig: &Isometry3<f64>, with_external: bool) -> ViewList {
+    let mut list = vec![
+        (v.left, world_from_true_rig * rig.rig_from_left()),
+        (v.right, world_from_true_rig * rig.rig_from_right()),
+    ];
     if let Some((l, r)) = v.color {
-        list.extend([(l, world_from_cameras * rig.rig_from_left()), (r, world_from_cameras * rig.rig_from_right())]);
+        list.extend([(l, world_from_true_rig * rig.rig_from_left()), (r, world_from_true_rig * rig.rig_from_right())]);
     }
     if let (Some(e), true) = (v.external, with_external) {
         let overview =

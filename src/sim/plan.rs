@@ -56,7 +56,7 @@ pub struct Plan {
     /// (`vision.row_tolerance_px`) plus the calibration's epipolar error where the pair lies.
     pub row_tolerance: RowTolerance,
     /// Where the cameras really sit in the modelled `rig` frame (the hand–eye error).
-    pub mount: Isometry3<f64>,
+    pub model_rig_from_true_rig: Isometry3<f64>,
     /// The start: the arm's configuration (six zeros for a free rig) and the rig's pose.
     pub start_q: Vec<f64>,
     pub world_from_rig0: Isometry3<f64>,
@@ -68,15 +68,15 @@ pub struct Plan {
 }
 
 /// Where each corner of a face lies in the cameras: its depth in the rig frame and its exact
-/// pixel in each camera (None behind it). `cameras_from_object` places the object in the frame
+/// pixel in each camera (None behind it). `true_rig_from_object` places the object in the frame
 /// of the true rig.
 pub fn sight(
     rig: &StereoRig,
-    cameras_from_object: &Isometry3<f64>,
+    true_rig_from_object: &Isometry3<f64>,
     corners: &[Point3<f64>; POINTS],
 ) -> [Sighting; POINTS] {
     corners.map(|c| {
-        let p = cameras_from_object * c;
+        let p = true_rig_from_object * c;
         let px = [0, 1].map(|cam| rig.camera(cam).project(&(p - rig.camera_offset(cam))));
         Sighting { depth: p.z, px }
     })
@@ -102,13 +102,13 @@ impl Sighting {
 fn teach(
     true_rig: &StereoRig,
     model_rig: &StereoRig,
-    cameras_from_object: &Isometry3<f64>,
+    true_rig_from_object: &Isometry3<f64>,
     corners: &[Point3<f64>; POINTS],
     what: &str,
 ) -> Result<(CornerPixels, Goal), SimError> {
     let mut goal_px = [[f64::NAN; 4]; POINTS];
     let (mut left_px, mut right_px) = ([Point2::origin(); POINTS], [Point2::origin(); POINTS]);
-    for (i, s) in sight(true_rig, cameras_from_object, corners).iter().enumerate() {
+    for (i, s) in sight(true_rig, true_rig_from_object, corners).iter().enumerate() {
         let (Some(l), Some(r)) = (s.px[0], s.px[1]) else {
             return Err(SimError::Invalid(format!("{what} is behind the cameras at its goal pose")));
         };
@@ -207,9 +207,9 @@ impl Plan {
         let cube_from_rig_goal = cube_from_tcp(sc.task.standoff_m, grasp_turn) * rig_from_tcp.inverse();
         // The cameras sit where the mount really puts them (a hand–eye error moves them off the
         // robot description's `rig` frame, which is all the controller knows).
-        let mount = sc.calibration.model_rig_from_true_rig();
+        let model_rig_from_true_rig = sc.calibration.model_rig_from_true_rig();
         let corners = face_corners(sc.cube.size_m);
-        let rig_from_cube_goal = mount.inverse() * cube_from_rig_goal.inverse();
+        let rig_from_cube_goal = model_rig_from_true_rig.inverse() * cube_from_rig_goal.inverse();
         let (goal_px, goal) = teach(&true_rig, &model_rig, &rig_from_cube_goal, &corners, "the cube")?;
         let cube = ServoTarget { turn: grasp_turn, object_from_rig_goal: cube_from_rig_goal, goal_px, goal };
 
@@ -224,7 +224,8 @@ impl Plan {
                 above_table(c, &q, "the grasp configuration")?;
             }
         }
-        let start_view = sight(&true_rig, &((world_from_rig0 * mount).inverse() * world_from_cube0), &corners);
+        let start_view =
+            sight(&true_rig, &((world_from_rig0 * model_rig_from_true_rig).inverse() * world_from_cube0), &corners);
         for (i, s) in start_view.iter().enumerate() {
             for (cam, name) in [(0, "left"), (1, "right")] {
                 if s.in_view(&true_rig, cam, 2.0).is_none() {
@@ -233,9 +234,15 @@ impl Plan {
             }
         }
         let seat = match (&sc.fixture, sc.task.kind) {
-            (Some(_), TaskKind::Assemble) => {
-                Some(plan_seat(sc, chain.as_ref(), &rig_from_tcp, &true_rig, &model_rig, &mount, &world_from_rig0)?)
-            }
+            (Some(_), TaskKind::Assemble) => Some(plan_seat(
+                sc,
+                chain.as_ref(),
+                &rig_from_tcp,
+                &true_rig,
+                &model_rig,
+                &model_rig_from_true_rig,
+                &world_from_rig0,
+            )?),
             _ => None,
         };
         Ok(Plan {
@@ -252,7 +259,7 @@ impl Plan {
             },
             true_rig,
             model_rig,
-            mount,
+            model_rig_from_true_rig,
             start_q,
             world_from_rig0,
             cube,
@@ -271,7 +278,7 @@ fn plan_seat(
     rig_from_tcp: &Isometry3<f64>,
     true_rig: &StereoRig,
     model_rig: &StereoRig,
-    mount: &Isometry3<f64>,
+    model_rig_from_true_rig: &Isometry3<f64>,
     world_from_rig0: &Isometry3<f64>,
 ) -> Result<SeatPlan, SimError> {
     let f = sc.fixture.as_ref().expect("an assembly has a fixture");
@@ -284,12 +291,13 @@ fn plan_seat(
         None => 0.0,
     };
     let seat_from_rig_goal = cube_from_tcp(f.standoff_m, turn) * rig_from_tcp.inverse();
-    let cameras_from_fixture = (seat_from_rig_goal * mount).inverse() * fixture_from_seat.inverse();
+    let true_rig_from_fixture = (seat_from_rig_goal * model_rig_from_true_rig).inverse() * fixture_from_seat.inverse();
     let seat_corners = face_corners(f.size_m);
-    let (goal_px, goal) = teach(true_rig, model_rig, &cameras_from_fixture, &seat_corners, "the seat")?;
+    let (goal_px, goal) = teach(true_rig, model_rig, &true_rig_from_fixture, &seat_corners, "the seat")?;
     // At the start only the cube may be in view: two marked faces would leave the
     // vision stage to guess which one to servo on.
-    let fixture_view = sight(true_rig, &((world_from_rig0 * mount).inverse() * world_from_fixture0), &seat_corners);
+    let fixture_view =
+        sight(true_rig, &((world_from_rig0 * model_rig_from_true_rig).inverse() * world_from_fixture0), &seat_corners);
     if fixture_view.iter().any(|s| (0..2).any(|cam| s.in_view(true_rig, cam, -20.0).is_some())) {
         return Err(SimError::Invalid(
             "the fixture is in view at the start, beside the cube: move it (fixture.position) out of the cameras' view"

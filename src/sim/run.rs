@@ -28,7 +28,7 @@ pub struct StepRecord {
     pub dq: [f64; 6],
     pub world_from_flange: Option<Isometry3<f64>>,
     /// The true camera rig (off the robot description's `rig` frame by any hand–eye error).
-    pub world_from_rig: Isometry3<f64>,
+    pub world_from_true_rig: Isometry3<f64>,
     pub world_from_cube: Isometry3<f64>,
     /// The fixture block (assembly tasks).
     pub world_from_fixture: Option<Isometry3<f64>>,
@@ -88,7 +88,7 @@ pub struct Snapshot {
     pub t: f64,
     pub phase: Phase,
     /// The true cameras' rig frame (what log.csv writes as `rig_*`).
-    pub world_from_rig: Isometry3<f64>,
+    pub world_from_true_rig: Isometry3<f64>,
     pub world_from_cube: Isometry3<f64>,
     pub world_from_fixture: Option<Isometry3<f64>>,
     /// The face the cameras work on: "cube" (its top face) or "seat" (the fixture's), its
@@ -117,7 +117,8 @@ impl<'r> Simulator<'r> {
         let task = Task::new(&scenario, &plan)?;
         let body = Body::new(&plan, &scenario);
         let images = scenario.vision.source == SourceKind::Pixels;
-        let capture = Capture::new(&scenario, plan.true_rig, plan.mount, renderer, images, external_view)?;
+        let capture =
+            Capture::new(&scenario, plan.true_rig, plan.model_rig_from_true_rig, renderer, images, external_view)?;
         let mut task = task;
         task.outcome.renderer = capture.renderer_name();
         Ok(Simulator { scenario, plan, body, capture, task, table: Table::default(), step: 0, held: None })
@@ -201,28 +202,28 @@ impl<'r> Simulator<'r> {
         let (sc, plan, phase) = (&self.scenario, &self.plan, self.task.phase());
         let t = self.step as f64 * sc.dt;
         // Poses: the rig where the robot says it is, the cameras where they really are.
-        let world_from_rig = self.body.world_from_rig();
-        let world_from_cube = self.task.world_from_cube(sc, plan, t, &world_from_rig);
-        let world_from_cameras = self.capture.world_from_cameras(&world_from_rig);
+        let world_from_model_rig = self.body.world_from_model_rig();
+        let world_from_cube = self.task.world_from_cube(sc, plan, t, &world_from_model_rig);
+        let world_from_true_rig = self.capture.world_from_true_rig(&world_from_model_rig);
         let world_from_fixture = sc.world_from_fixture(t);
         // Truth: the exact projections of the face the cameras work on (the cube, or the seat).
         let (target, world_from_target, target_size) = match (&sc.fixture, world_from_fixture, phase.on_seat()) {
             (Some(f), Some(w), true) => ("seat", w, f.size_m),
             _ => ("cube", world_from_cube, sc.cube.size_m),
         };
-        let exact = self.capture.exact(&world_from_cameras, &world_from_target, target_size);
+        let exact = self.capture.exact(&world_from_true_rig, &world_from_target, target_size);
         let rig = &self.plan.true_rig;
         Snapshot {
             step: self.step,
             t,
             phase,
-            world_from_rig: world_from_cameras,
+            world_from_true_rig,
             world_from_cube,
             world_from_fixture,
             target,
             world_from_target,
             target_size,
-            world_from_cameras: [world_from_cameras * rig.rig_from_left(), world_from_cameras * rig.rig_from_right()],
+            world_from_cameras: [world_from_true_rig * rig.rig_from_left(), world_from_true_rig * rig.rig_from_right()],
             exact,
         }
     }
@@ -232,7 +233,7 @@ impl<'r> Simulator<'r> {
     pub fn scene_now(&self) -> Scene {
         let sc = &self.scenario;
         let t = self.step as f64 * sc.dt;
-        let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, &self.body.world_from_rig());
+        let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, &self.body.world_from_model_rig());
         scene(sc, &self.table, t, &world_from_cube, &self.body, None)
     }
 
@@ -244,7 +245,7 @@ impl<'r> Simulator<'r> {
             return Ok(None);
         }
         // `render` hands back the held frame when it still fits, so nothing renders twice.
-        let world_from_rig = self.body.world_from_rig();
+        let world_from_rig = self.body.world_from_model_rig();
         let frame = self.render(&world_from_rig, with_external, [None, None])?;
         self.held = frame.map(|f| (self.step, f));
         Ok(self.held.as_ref().map(|(_, f)| f))
@@ -335,10 +336,9 @@ impl<'r> Simulator<'r> {
         if self.done() {
             return Ok(None);
         }
-        let Snapshot {
-            t, phase, world_from_rig: world_from_cameras, world_from_cube, world_from_fixture, exact, ..
-        } = self.snapshot();
-        let world_from_rig = self.body.world_from_rig();
+        let Snapshot { t, phase, world_from_true_rig, world_from_cube, world_from_fixture, exact, .. } =
+            self.snapshot();
+        let world_from_model_rig = self.body.world_from_model_rig();
         // Capture and measure: every frame while looking (and, with --frames, always); with
         // features given, only what `frames` asks for.
         let mut measurement = StereoMeasurement::default();
@@ -353,7 +353,7 @@ impl<'r> Simulator<'r> {
             (None, None, true) => self.task.servo_mut().source.areas_of_interest(),
             _ => [None, None],
         };
-        let mut frame = if renders { self.render(&world_from_rig, frames.is_some(), asked)? } else { None };
+        let mut frame = if renders { self.render(&world_from_model_rig, frames.is_some(), asked)? } else { None };
         match given {
             Some(m) if measures => measurement = m,
             Some(_) => {}
@@ -373,7 +373,7 @@ impl<'r> Simulator<'r> {
                         // The windows were not enough (the tracker lost the face): the whole
                         // images of the same frame.
                         if frame.as_ref().is_some_and(|f| f.windows.is_some()) {
-                            frame = self.render(&world_from_rig, false, [None, None])?;
+                            frame = self.render(&world_from_model_rig, false, [None, None])?;
                         }
                         let source = &mut self.task.servo_mut().source;
                         match &frame {
@@ -398,7 +398,7 @@ impl<'r> Simulator<'r> {
             plan,
             step: self.step,
             t,
-            world_from_rig,
+            world_from_model_rig,
             rig_at_effect: self.body.rig_at_effect(),
             executed: self.body.executed(),
             turn_room: self.body.turn_room(),
@@ -427,7 +427,7 @@ impl<'r> Simulator<'r> {
             q: moved.q,
             dq: moved.dq,
             world_from_flange: moved.world_from_flange,
-            world_from_rig: world_from_cameras,
+            world_from_true_rig,
             world_from_cube,
             world_from_fixture,
             measured,
@@ -461,7 +461,7 @@ impl<'r> Simulator<'r> {
         let t = self.step as f64 * self.scenario.dt;
         let asked =
             if self.measures(phase, t) { self.task.servo_mut().source.areas_of_interest() } else { [None, None] };
-        let world_from_rig = self.body.world_from_rig();
+        let world_from_rig = self.body.world_from_model_rig();
         let frame = self.render(&world_from_rig, false, asked)?;
         self.held = frame.map(|f| (self.step, f));
         Ok(())
@@ -478,9 +478,10 @@ impl<'r> Simulator<'r> {
         }
         let posture = self.body.peek()?;
         let t_next = (self.step + 1) as f64 * self.scenario.dt;
-        let world_from_cube = self.task.world_from_cube(&self.scenario, &self.plan, t_next, &posture.world_from_rig);
+        let world_from_cube =
+            self.task.world_from_cube(&self.scenario, &self.plan, t_next, &posture.world_from_model_rig);
         let scene = scene(&self.scenario, &self.table, t_next, &world_from_cube, &self.body, Some(&posture));
-        Some((scene, posture.world_from_rig))
+        Some((scene, posture.world_from_model_rig))
     }
 }
 

@@ -242,7 +242,7 @@ impl VisualServo {
         } else if was_lost && !now_lost {
             events.push((cx.t, Event::Found { face: what }));
         }
-        self.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig, None);
+        self.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, None);
         let command = Command { twist: out.twist, stage: out.stage.as_str(), cond: out.cond, depth: out.depth };
         (command, now_lost && !was_lost)
     }
@@ -291,7 +291,7 @@ pub struct Context<'a> {
     pub step: usize,
     pub t: f64,
     /// The rig where the controller believes it is (the robot description's `rig` frame).
-    pub world_from_rig: Isometry3<f64>,
+    pub world_from_model_rig: Isometry3<f64>,
     /// Where the rig will be when this step's command starts to act, after the latency: the
     /// commands already on their way applied to `world_from_rig`.
     pub rig_at_effect: Isometry3<f64>,
@@ -429,9 +429,9 @@ impl Task {
                 // While the cube's face is in view, keep refining its track (on part of the
                 // face too: its orientation is known from the converged servo).
                 let face = self.cube.face(&closing, sc.cube.size_m);
-                self.cube.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig, Some(face));
+                self.cube.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, Some(face));
                 let (twist, done) = closing_twist(cx, &self.cube, &closing, sc.cube.size_m / 2.0);
-                let next = done.then_some(State::Lift(Rise { k0: cx.step, start: cx.world_from_rig }));
+                let next = done.then_some(State::Lift(Rise { k0: cx.step, start: cx.world_from_model_rig }));
                 (Command::motion(twist, Phase::Approach), next)
             }
             State::Lift(rise) | State::Retreat(rise) => self.rise(cx, &rise),
@@ -451,9 +451,9 @@ impl Task {
             State::Insert(closing) => {
                 let seat = self.seat.as_mut().expect("inserting");
                 let face = seat.face(&closing, sc.fixture.as_ref().map_or(sc.cube.size_m, |f| f.size_m));
-                seat.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_rig, Some(face));
+                seat.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, Some(face));
                 let (twist, done) = closing_twist(cx, seat, &closing, -sc.cube.size_m / 2.0);
-                let next = done.then_some(State::Retreat(Rise { k0: cx.step, start: cx.world_from_rig }));
+                let next = done.then_some(State::Retreat(Rise { k0: cx.step, start: cx.world_from_model_rig }));
                 (Command::motion(twist, Phase::Insert), next)
             }
             State::Done => (Command::motion(Vector6::zeros(), Phase::Done), None),
@@ -528,7 +528,7 @@ impl Task {
     /// A closing motion that starts now, from where the vision says the face is.
     fn closing(&self, cx: &Context, standoff_m: f64, speed: f64) -> Closing {
         let profile = Profile::new(standoff_m, speed, cx.sc.task.closing_accel, cx.sc.dt);
-        Closing { k0: cx.step, world_from_rig_at_convergence: cx.world_from_rig, profile }
+        Closing { k0: cx.step, world_from_rig_at_convergence: cx.world_from_model_rig, profile }
     }
 
     /// Enters `next`: what a phase change records and judges (the grasp, the placement).
@@ -576,7 +576,7 @@ impl Task {
     /// Closes the gripper and judges the grasp against the truth.
     fn close_gripper(&mut self, cx: &Context) {
         let (sc, t) = (cx.sc, cx.t);
-        let world_from_tcp = cx.world_from_rig * cx.plan.rig_from_tcp;
+        let world_from_tcp = cx.world_from_model_rig * cx.plan.rig_from_tcp;
         let world_from_cube = sc.world_from_cube(t);
         let grasp = world_from_cube
             * Isometry3::from_parts(
@@ -627,7 +627,7 @@ impl Task {
         let world_from_fixture = sc.world_from_fixture(t).expect("a fixture");
         let seat = world_from_fixture * seat_plan.fixture_from_seat;
         let Some(tcp_from_cube) = self.tcp_from_cube else { return };
-        let carried = cx.world_from_rig * cx.plan.rig_from_tcp * tcp_from_cube;
+        let carried = cx.world_from_model_rig * cx.plan.rig_from_tcp * tcp_from_cube;
         let rel = seat.inverse() * carried;
         let x = rel.rotation * Vector3::x();
         let yaw = x.y.atan2(x.x);
@@ -680,7 +680,7 @@ fn frames(cx: &Context, seconds: f64) -> usize {
 fn transfer(cx: &Context, k0: usize) -> (Command, Option<State>) {
     let f = cx.sc.fixture.as_ref().expect("an assembly has a fixture");
     let target = cx.plan.seat.as_ref().expect("an assembly has a seat").world_from_rig_preplace;
-    let (ep, er) = pose_error(&cx.world_from_rig, &target);
+    let (ep, er) = pose_error(&cx.world_from_model_rig, &target);
     let next = if ep.norm() < f.transfer_tolerance_mm / 1000.0 && er.norm() < f.transfer_tolerance_deg.to_radians() {
         Some(State::Place { calm: 0 })
     } else if cx.step.saturating_sub(k0) >= frames(cx, f.transfer_timeout_s) {
@@ -724,7 +724,7 @@ fn closing_twist(cx: &Context, servo: &VisualServo, closing: &Closing, top_above
     let l = sc.latency_frames;
     let (acting, ahead) = (reference(n + l), reference(n + l + 1));
     let twist = cartesian_twist(cx, &acting, (ahead.translation.vector - acting.translation.vector) / dt);
-    let (ep, er) = pose_error(&cx.world_from_rig, &reference(n));
+    let (ep, er) = pose_error(&cx.world_from_model_rig, &reference(n));
     let arrived =
         ep.norm() < sc.task.arrival_tolerance_mm / 1000.0 && er.norm() < sc.task.arrival_tolerance_deg.to_radians();
     let over = closing.profile.steps;
