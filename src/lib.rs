@@ -36,10 +36,10 @@ pub fn io_message(e: &std::io::Error) -> String {
     use std::io::ErrorKind::{FileTooLarge, QuotaExceeded, StorageFull};
     match e.kind() {
         StorageFull | QuotaExceeded => {
-            format!("the disk is full ({e}): free some space, or write to another disk with --out, and run again")
+            format!("the disk is full ({e}): free some space, or write to another disk, and run again")
         }
         FileTooLarge => {
-            format!("the file is larger than its file system allows ({e}): write to another disk with --out")
+            format!("the file is larger than its file system allows ({e}): write to another disk")
         }
         _ => e.to_string(),
     }

@@ -148,7 +148,11 @@ fn main() {
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
     if let Err(e) = run_cli() {
-        eprintln!("error: {}", error_text(&e));
+        let text = error_text(&e);
+        eprintln!("error: {text}");
+        if let Some(hint) = cli_hint(&text) {
+            eprintln!("hint: {hint}");
+        }
         std::process::exit(1);
     }
 }
@@ -503,6 +507,23 @@ fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
 /// An error and its causes, each cause added only where the text so far does not already say it
 /// (library errors quote their source in their own message); lines longer than 300 characters
 /// (a parser quoting a huge line of its input) are cut.
+/// How to fix an error in the command line's own terms, where the library's words name none of its
+/// flags (an output folder, an override, the workers).
+fn cli_hint(text: &str) -> Option<&'static str> {
+    let hints = [
+        ("exists and is not empty", "pass --out DIR for another folder, or --force to replace this one's results"),
+        ("other than a sweep's results", "pass --out DIR for another folder (--force replaces only a sweep's results)"),
+        ("output folder", "--out DIR names the output folder"),
+        ("the disk is full", "--out DIR writes to another disk"),
+        ("larger than its file system allows", "--out DIR writes to another disk"),
+        ("expected KEY=VALUE", "each --set takes KEY=VALUE"),
+        ("(override)", "the value comes from a --set"),
+        ("after the overrides", "the document after the --set values"),
+        ("no workers", "--jobs N takes N ≥ 1"),
+    ];
+    hints.iter().find(|(words, _)| text.contains(words)).map(|(_, hint)| *hint)
+}
+
 fn error_text(e: &anyhow::Error) -> String {
     let mut text = e.to_string();
     for cause in e.chain().skip(1) {

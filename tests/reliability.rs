@@ -45,7 +45,7 @@ fn errors_name_the_line_that_sets_the_value() {
     let e = Scenario::parse(&fixed, "lines.toml", &[]).unwrap_err().to_string();
     assert!(e.contains("lines.toml, line 5") && e.contains("camera.fx"), "{e}");
     let e = Scenario::parse(&fixed, "lines.toml", &["camera.fx=-2".into()]).unwrap_err().to_string();
-    assert!(e.contains("(--set)") && !e.contains("line 5"), "{e}");
+    assert!(e.contains("(override)") && !e.contains("line 5"), "{e}");
     let e = Scenario::parse(
         "name = \"t\"\n[[faults.occluders]]\nstart_s = 1.0\nduration_s = inf\ncorner = 1\n",
         "o.toml",
@@ -333,7 +333,7 @@ fn a_full_disk_is_reported_as_such() {
     use std::io::Write;
     let enospc = full.write_all(&[0u8; 4096]).and_then(|_| full.flush()).unwrap_err();
     let said = stereo_servo::io_message(&enospc);
-    assert!(said.contains("the disk is full") && said.contains("--out"), "{said}");
+    assert!(said.contains("the disk is full") && said.contains("another disk") && !said.contains("--"), "{said}");
     for kind in [std::io::ErrorKind::StorageFull, std::io::ErrorKind::QuotaExceeded] {
         assert!(stereo_servo::io_message(&std::io::Error::from(kind)).contains("the disk is full"));
     }
@@ -442,7 +442,7 @@ fn names_from_files_never_make_paths_outside_the_output_folder() {
         assert!(e.contains("names the output folder"), "{name:?}: {e}");
     }
     let e = refused(&["name=\"../x\""]);
-    assert!(e.contains("(--set): name"), "{e}");
+    assert!(e.contains("(override): name"), "{e}");
     assert!(Scenario::parse("name = \"my-grasp_2.v1\"\n", "n.toml", &[]).is_ok());
     // Whatever a caller builds in code, the default folder stays one component under out/.
     let dir = stereo_servo::jobs::numbered_dir("../../x/y").unwrap();

@@ -30,8 +30,20 @@ create_exception!(
 );
 create_exception!(_core, ScenarioError, Error, "A scenario or sweep that cannot be read or is not valid.");
 
+/// An error of the library, with how to fix it in this package's terms where its words name an
+/// output folder.
 fn err(e: impl std::fmt::Display) -> PyErr {
-    Error::new_err(e.to_string())
+    let text = e.to_string();
+    let hint = if text.contains("exists and is not empty") {
+        " (out= names another folder; force=True replaces this one's results)"
+    } else if text.contains("other than a sweep's results") {
+        " (out= names another folder; force=True replaces only a sweep's results)"
+    } else if text.contains("no workers") {
+        " (jobs= takes at least 1)"
+    } else {
+        ""
+    };
+    Error::new_err(format!("{text}{hint}"))
 }
 
 fn scenario_err(e: impl std::fmt::Display) -> PyErr {

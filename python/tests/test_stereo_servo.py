@@ -120,7 +120,7 @@ def test_jobs_write_what_the_cli_writes(tmp_path):
     assert r.summary == json.loads((tmp_path / "run" / "summary.json").read_text())
     assert r.summary["grasped"] is True and len(r.log["t"]) == r.summary["steps"]
     assert (tmp_path / "run" / "plots").is_dir()
-    with pytest.raises(ss.Error, match="--force"):
+    with pytest.raises(ss.Error, match="force=True"):
         ss.run(sc, out=tmp_path / "run")
     watched = ss.run(ss.Scenario.load("grasp-static", duration_s=0.5), out=tmp_path / "video", video=True)
     assert (watched.out / "run.gif").stat().st_size > 0 and (watched.out / "montage.png").exists()

@@ -245,7 +245,11 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
         serde_json::from_str(&crate::read_text(&meta_path, "dataset.json", 1 << 20).map_err(|e| {
             read_err(
                 &meta_path,
-                format!("{} (is {} a dataset: a run written with --frames?)", crate::io_message(&e), dataset.display()),
+                format!(
+                    "{} (is {} a dataset, the folder of a run that wrote its frames?)",
+                    crate::io_message(&e),
+                    dataset.display()
+                ),
             )
         })?)
         .map_err(|e| read_err(&meta_path, e))?;

@@ -21,7 +21,7 @@ pub fn merge(dirs: &[PathBuf], out: Option<&Path>, force: bool) -> Result<SweepR
     // and lies in none.
     if let Some(d) = dirs.iter().find(|d| overlaps(d, &out)) {
         return Err(JobError::Invalid(format!(
-            "--out {} and the folder to merge {} are the same or one holds the other: choose a new folder",
+            "the output folder {} and the folder to merge {} are the same or one holds the other: choose a new folder",
             out.display(),
             d.display()
         )));
@@ -32,8 +32,8 @@ pub fn merge(dirs: &[PathBuf], out: Option<&Path>, force: bool) -> Result<SweepR
         }
         if !sweep::exec::is_sweep_dir(&out) {
             return Err(JobError::Invalid(format!(
-                "output folder {} holds something other than a sweep's results: choose another --out \
-                 (--force replaces only a sweep folder)",
+                "output folder {} holds something other than a sweep's results: choose another output folder \
+                 (forcing replaces only a sweep's folder)",
                 out.display()
             )));
         }

@@ -13,10 +13,10 @@ use crate::servo::{ControllerKind, PredictorKind};
 #[non_exhaustive]
 pub enum StagingError {
     #[error(
-        "output folder {0} exists and is not empty: choose another --out, or pass --force to replace its contents"
+        "output folder {0} exists and is not empty: choose another output folder, or force the job to replace its contents"
     )]
     NotEmpty(PathBuf),
-    #[error("output folder {dir} is being written by another run (process {pid}, lock {lock}): wait for it to finish, or choose another --out")]
+    #[error("output folder {dir} is being written by another run (process {pid}, lock {lock}): wait for it to finish, or choose another output folder")]
     Locked { dir: PathBuf, pid: u32, lock: PathBuf },
     #[error("output folder {dir} is, holds or lies in {input}, which this job reads: choose another output folder")]
     HoldsInput { dir: PathBuf, input: PathBuf },

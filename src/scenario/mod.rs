@@ -46,7 +46,7 @@ pub enum ScenarioError {
     Parse { source_name: String, message: String },
     #[error("scenario {source_name}: {key} = {value}: {message}")]
     Invalid { source_name: String, key: String, value: String, message: String },
-    #[error("--set {0}: expected KEY=VALUE, e.g. --set camera.noise_sigma=5")]
+    #[error("override {0}: expected KEY=VALUE, e.g. camera.noise_sigma=5")]
     BadOverride(String),
 }
 

@@ -197,7 +197,7 @@ impl Scenario {
                     key == k || key.starts_with(&format!("{k}.")) || key.starts_with(&format!("{k}["))
                 });
                 let source_name = if by_override {
-                    format!("{source_name} (--set)")
+                    format!("{source_name} (override)")
                 } else {
                     match key_line(text, &key) {
                         Some(line) => format!("{source_name}, line {line}"),
@@ -228,7 +228,7 @@ impl Scenario {
         let scenario: Scenario = if overrides.is_empty() {
             toml::from_str(text).map_err(|e| parse_err(e.to_string()))?
         } else {
-            toml::from_str(&merged).map_err(|e| parse_err(format!("after --set: {e}")))?
+            toml::from_str(&merged).map_err(|e| parse_err(format!("after the overrides: {e}")))?
         };
         scenario.check_as_written(&table, source_name)?;
         let mut scenario = scenario;

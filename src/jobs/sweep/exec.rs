@@ -91,7 +91,7 @@ fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
             return Err(io_err(
                 dir,
                 "holds another sweep",
-                "its sweep.toml or base-scenario.toml differs from this one; choose another --out \
+                "its sweep.toml or base-scenario.toml differs from this one; choose another output folder \
                  (a folder resumes only the sweep that started it)",
             ));
         }
@@ -426,7 +426,7 @@ pub fn merge_shards(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError>
             "cannot merge yet",
             format!(
                 "{} of {} trials are in none of the folders (trials {}{}): finish the shards that hold them \
-                 (rerunning a shard with the same --out resumes it)",
+                 (running a shard again into its own folder resumes it)",
                 missing.len(),
                 sweep.total_trials(),
                 first.join(", "),

@@ -38,7 +38,7 @@ pub fn sweep(
     factory: RendererFactory,
 ) -> Result<SweepRun, JobError> {
     if options.jobs == 0 {
-        return Err(JobError::Invalid("--jobs 0: give at least one worker".into()));
+        return Err(JobError::Invalid("no workers: a sweep needs at least one".into()));
     }
     let dir = match out {
         Some(d) => d.to_path_buf(),
@@ -47,15 +47,15 @@ pub fn sweep(
     if !is_empty_dir(&dir)? && !exec::is_sweep_dir(&dir) {
         // --force replaces a sweep's results, never a folder of something else.
         return Err(JobError::Invalid(format!(
-            "output folder {} exists and holds something other than a sweep's results: choose another --out \
-             (--force replaces only a sweep folder)",
+            "output folder {} exists and holds something other than a sweep's results: choose another output folder \
+             (forcing replaces only a sweep's folder)",
             dir.display()
         )));
     }
     if let (true, Some(p)) = (force, spec_path) {
         if p.is_file() && overlaps(p, &dir) {
             return Err(JobError::Invalid(format!(
-                "the sweep file {} lies inside the output folder {}: choose another --out",
+                "the sweep file {} lies inside the output folder {}: choose another output folder",
                 p.display(),
                 dir.display()
             )));
@@ -73,7 +73,7 @@ pub fn sweep(
                 format!("{e}\nthe sweep stopped; the earlier results in {} are kept as they were", dir.display())
             }
             None => format!(
-                "{e}\nthe sweep stopped; finished trials are kept: rerun with --out {} to resume",
+                "{e}\nthe sweep stopped; finished trials are kept: run it again into {} to resume",
                 dir.display()
             ),
         })

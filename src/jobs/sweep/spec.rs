@@ -243,7 +243,7 @@ fn shape_of(resolved: &toml::Value, key: &str) -> Result<Shape, String> {
             format!("'{key}': the base scenario's {list} is not a list with a component {i} (components count from 0)")
         }
         None => format!(
-            "'{key}' is not a key of the base scenario (a dotted key as --set takes, e.g. camera.noise_sigma, \
+            "'{key}' is not a key of the base scenario (a dotted key of a scenario, e.g. camera.noise_sigma, \
              one component of a list, e.g. task.start_rotation_deg[2], or '{CONTROLLER}' or '{TARGET_SPEED}')"
         ),
     })?;
@@ -723,7 +723,7 @@ impl std::str::FromStr for Shard {
     type Err = String;
     /// "K/N", 0 ≤ K < N (a Slurm array index or a Kubernetes completion index, as they are).
     fn from_str(s: &str) -> Result<Shard, String> {
-        let usage = || format!("--shard {s}: expected K/N with 0 ≤ K < N, e.g. --shard 0/4");
+        let usage = || format!("shard {s}: expected K/N with 0 ≤ K < N, e.g. 0/4");
         let (k, n) = s.split_once('/').ok_or_else(usage)?;
         let (index, count): (usize, usize) =
             (k.trim().parse().map_err(|_| usage())?, n.trim().parse().map_err(|_| usage())?);
