@@ -129,64 +129,8 @@ impl Plan {
             .map_err(|e| SimError::Invalid(e.to_string()))?;
         let model_rig = StereoRig::new(sc.controller_camera(), sc.controller_baseline())
             .map_err(|e| SimError::Invalid(e.to_string()))?;
-        // A camera tilt turns the rig toward the tool about its x axis (the optical axis leans
-        // toward +y, where the tool centre point sits).
-        let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -sc.robot.camera_tilt_deg.to_radians());
         let mut warnings = Vec::new();
-        let mut description = || -> Result<Chain, SimError> {
-            let options = crate::robot::MeshOptions {
-                package_paths: sc.robot.package_paths.iter().map(std::path::PathBuf::from).collect(),
-                allow_missing: sc.robot.allow_missing_meshes,
-                ..Default::default()
-            };
-            let loaded = match urdf::built_in(&sc.robot.urdf) {
-                Some(built_in) => {
-                    let mut l = built_in?;
-                    l.chain.set_acceleration_limit(sc.robot.acceleration_limit);
-                    l
-                }
-                None => urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit, &options)?,
-            };
-            warnings.extend(loaded.warnings);
-            let mut c = loaded.chain;
-            if sc.robot.camera_tilt_deg != 0.0 {
-                c.rotate_fixed_link("rig", &tilt).map_err(|_| {
-                    SimError::Invalid("robot.camera_tilt_deg needs a `rig` link on a fixed joint".into())
-                })?;
-            }
-            Ok(c)
-        };
-        let chain = match sc.robot.platform {
-            Platform::Free => None,
-            Platform::Arm => Some(description()?),
-        };
-        let link = |c: &Chain, n: &str| c.link_index(n).map_err(|_| SimError::MissingLink(n.to_string()));
-        // The tool centre point of a robot description's mount, in its rig frame.
-        let mount_of = |c: &Chain| -> Result<Isometry3<f64>, SimError> {
-            let (r, t) = (link(c, "rig")?, link(c, "tcp")?);
-            let q0 = vec![0.0; c.dof()];
-            Ok(c.forward_index(&q0, r).inverse() * c.forward_index(&q0, t))
-        };
-        let (rig_link, flange_link, rig_from_tcp) = match &chain {
-            Some(c) => {
-                if c.dof() != 6 {
-                    return Err(SimError::Invalid(format!("the arm has {} joints; the simulator logs six", c.dof())));
-                }
-                let flange = ["prbt_flange", "flange", "tool0"].iter().find_map(|n| c.link_index(n).ok());
-                (link(c, "rig")?, flange, mount_of(c)?)
-            }
-            // A free rig carries the mount it is given, or its description's: the built-in one
-            // puts the tool centre point 0.055 m along +y and 0.06 m along +z.
-            None => {
-                let untilted = Isometry3::from_parts(Default::default(), tilt.inverse());
-                let rig_from_tcp = match (sc.robot.tcp_offset_m, sc.robot.urdf.as_str()) {
-                    (Some([x, y, z]), _) => untilted * Isometry3::translation(x, y, z),
-                    (None, "builtin" | "builtin:prbt") => untilted * Isometry3::translation(0.0, 0.055, 0.06),
-                    (None, _) => mount_of(&description()?)?,
-                };
-                (0, None, rig_from_tcp)
-            }
-        };
+        let Mount { chain, rig_link, flange_link, rig_from_tcp } = Mount::of(sc, &mut warnings)?;
         // Pre-grasp: the tool centre point `standoff` above the cube's centre, tool z down, the
         // fingers across the side that leaves the joints furthest from their limits.
         let world_from_cube0 = sc.world_from_cube(0.0);
@@ -267,6 +211,88 @@ impl Plan {
             warnings,
         })
     }
+}
+
+/// The arm (none for a free rig) and where its tool centre point sits.
+struct Mount {
+    chain: Option<Chain>,
+    rig_link: usize,
+    flange_link: Option<usize>,
+    rig_from_tcp: Isometry3<f64>,
+}
+
+impl Mount {
+    /// The arm of `sc` from its robot description and its mount, or a free rig's mount; what
+    /// reading the description let pass goes to `warnings`.
+    fn of(sc: &Scenario, warnings: &mut Vec<crate::robot::Warning>) -> Result<Mount, SimError> {
+        // A camera tilt turns the rig toward the tool about its x axis (the optical axis leans
+        // toward +y, where the tool centre point sits).
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -sc.robot.camera_tilt_deg.to_radians());
+        let chain = match sc.robot.platform {
+            Platform::Free => None,
+            Platform::Arm => Some(description(sc, &tilt, warnings)?),
+        };
+        let (rig_link, flange_link, rig_from_tcp) = match &chain {
+            Some(c) => {
+                if c.dof() != 6 {
+                    return Err(SimError::Invalid(format!("the arm has {} joints; the simulator logs six", c.dof())));
+                }
+                let flange = ["prbt_flange", "flange", "tool0"].iter().find_map(|n| c.link_index(n).ok());
+                (link(c, "rig")?, flange, rig_from_tcp_of(c)?)
+            }
+            // A free rig carries the mount it is given, or its description's: the built-in one
+            // puts the tool centre point 0.055 m along +y and 0.06 m along +z.
+            None => {
+                let untilted = Isometry3::from_parts(Default::default(), tilt.inverse());
+                let rig_from_tcp = match (sc.robot.tcp_offset_m, sc.robot.urdf.as_str()) {
+                    (Some([x, y, z]), _) => untilted * Isometry3::translation(x, y, z),
+                    (None, "builtin" | "builtin:prbt") => untilted * Isometry3::translation(0.0, 0.055, 0.06),
+                    (None, _) => rig_from_tcp_of(&description(sc, &tilt, warnings)?)?,
+                };
+                (0, None, rig_from_tcp)
+            }
+        };
+        Ok(Mount { chain, rig_link, flange_link, rig_from_tcp })
+    }
+}
+
+/// The robot description of `sc` as a chain, its rig turned by the camera tilt.
+fn description(
+    sc: &Scenario,
+    tilt: &UnitQuaternion<f64>,
+    warnings: &mut Vec<crate::robot::Warning>,
+) -> Result<Chain, SimError> {
+    let options = crate::robot::MeshOptions {
+        package_paths: sc.robot.package_paths.iter().map(std::path::PathBuf::from).collect(),
+        allow_missing: sc.robot.allow_missing_meshes,
+        ..Default::default()
+    };
+    let loaded = match urdf::built_in(&sc.robot.urdf) {
+        Some(built_in) => {
+            let mut l = built_in?;
+            l.chain.set_acceleration_limit(sc.robot.acceleration_limit);
+            l
+        }
+        None => urdf::load(std::path::Path::new(&sc.robot.urdf), sc.robot.acceleration_limit, &options)?,
+    };
+    warnings.extend(loaded.warnings);
+    let mut c = loaded.chain;
+    if sc.robot.camera_tilt_deg != 0.0 {
+        c.rotate_fixed_link("rig", tilt)
+            .map_err(|_| SimError::Invalid("robot.camera_tilt_deg needs a `rig` link on a fixed joint".into()))?;
+    }
+    Ok(c)
+}
+
+fn link(c: &Chain, n: &str) -> Result<usize, SimError> {
+    c.link_index(n).map_err(|_| SimError::MissingLink(n.to_string()))
+}
+
+/// The tool centre point of a robot description's mount, in its rig frame.
+fn rig_from_tcp_of(c: &Chain) -> Result<Isometry3<f64>, SimError> {
+    let (r, t) = (link(c, "rig")?, link(c, "tcp")?);
+    let q0 = vec![0.0; c.dof()];
+    Ok(c.forward_index(&q0, r).inverse() * c.forward_index(&q0, t))
 }
 
 /// An assembly's seat: the quarter turn over it with the most joint room, its goal image taught
