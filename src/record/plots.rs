@@ -7,6 +7,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::servo::POINTS;
+use crate::sim::plan::CornerPixels;
 use crate::sim::run::{RunOutcome, StepRecord};
 
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
@@ -240,7 +241,6 @@ pub fn write(
 ) -> PlotResult {
     register_font();
     std::fs::create_dir_all(dir)?;
-    let t: Vec<f64> = records.iter().map(|r| r.t).collect();
     let goal = &outcome.goal_px;
     image_plot(
         &dir.join("features_left.png"),
@@ -258,26 +258,22 @@ pub fn write(
         goal,
         image_size,
     )?;
-    let per_image = |cam: usize| -> Vec<f64> {
-        records
-            .iter()
-            .map(|r| {
-                (0..POINTS)
-                    .map(|i| {
-                        let du = r.measured[i][2 * cam] - goal[i][2 * cam];
-                        let dv = r.measured[i][2 * cam + 1] - goal[i][2 * cam + 1];
-                        (du * du + dv * dv).sqrt()
-                    })
-                    .fold(0.0, |a: f64, b| if b.is_nan() || a.is_nan() { f64::NAN } else { a.max(b) })
-            })
-            .collect()
-    };
+    write_time_plots(dir, records, goal, joint_limit)
+}
+
+/// The figures against time: the feature error (per image, and its log), the commanded twist,
+/// the paths of the rig and the cube, the joint velocities against `joint_limit`, the stage.
+fn write_time_plots(dir: &Path, records: &[StepRecord], goal: &CornerPixels, joint_limit: Option<f64>) -> PlotResult {
+    let t: Vec<f64> = records.iter().map(|r| r.t).collect();
     time_plot(
         &dir.join("feature_error.png"),
         "Feature error (largest distance from the goal)",
         "px",
         &t,
-        &[("left image".into(), per_image(0)), ("right image".into(), per_image(1))],
+        &[
+            ("left image".into(), image_errors(records, goal, 0)),
+            ("right image".into(), image_errors(records, goal, 1)),
+        ],
         &[(2.0, "2 px (converged)")],
     )?;
     let err_log: Vec<f64> = records.iter().map(|r| r.err_px.max(1e-3).log10()).collect();
@@ -334,7 +330,38 @@ pub fn write(
             &[(l, "limit"), (-l, "−limit")],
         )?;
     }
-    let stage: Vec<f64> = records
+    time_plot(
+        &dir.join("stage.png"),
+        "Stage: 0 lost, 1 rotation, 2 translation, 3 hybrid, 4 approach / lift",
+        "stage",
+        &t,
+        &[("stage".into(), stage_levels(records))],
+        &[],
+    )?;
+    Ok(())
+}
+
+/// The largest distance of a measured feature from its goal in image `cam` at each step (NaN
+/// where a feature is missing).
+fn image_errors(records: &[StepRecord], goal: &CornerPixels, cam: usize) -> Vec<f64> {
+    records
+        .iter()
+        .map(|r| {
+            (0..POINTS)
+                .map(|i| {
+                    let du = r.measured[i][2 * cam] - goal[i][2 * cam];
+                    let dv = r.measured[i][2 * cam + 1] - goal[i][2 * cam + 1];
+                    (du * du + dv * dv).sqrt()
+                })
+                .fold(0.0, |a: f64, b| if b.is_nan() || a.is_nan() { f64::NAN } else { a.max(b) })
+        })
+        .collect()
+}
+
+/// The controller's stage at each step as a level: 0 lost, 1 rotation, 2 translation, 3 hybrid,
+/// 4 anything else (the approach, the lift).
+fn stage_levels(records: &[StepRecord]) -> Vec<f64> {
+    records
         .iter()
         .map(|r| match r.stage {
             "rotation" => 1.0,
@@ -343,14 +370,5 @@ pub fn write(
             "lost" => 0.0,
             _ => 4.0,
         })
-        .collect();
-    time_plot(
-        &dir.join("stage.png"),
-        "Stage: 0 lost, 1 rotation, 2 translation, 3 hybrid, 4 approach / lift",
-        "stage",
-        &t,
-        &[("stage".into(), stage)],
-        &[],
-    )?;
-    Ok(())
+        .collect()
 }
