@@ -1,7 +1,7 @@
 //! The jobs the command line runs, one file a command, as library calls that write the same
-//! folders: [`run`] and [`render`] (`log.csv`, `summary.json`, `plots/`, `frames/`),
-//! [`compare`] (the controllers side by side), [`sweep`] and [`merge`] (robustness studies),
-//! and [`eval`] (a detector scored against a dataset). Each is built on [`simulate`], one
+//! folders: [`run()`] (`log.csv`, `summary.json`, `plots/`, `frames/`; also the render command),
+//! [`compare()`] (the controllers side by side), [`sweep()`] and [`merge()`] (robustness studies),
+//! and [`eval`] (a detector scored against a dataset). Each is built on [`simulate()`], one
 //! scenario run to its end in memory. The command line and the Python package both call these,
 //! so that what one writes the other writes too. Folders are written whole
 //! ([`staging::StagedDir`]): never over what a user has unless `force`, never two writers at once.
@@ -16,7 +16,7 @@ pub mod sweep;
 
 pub use compare::{compare, CONFIGURATIONS};
 pub use merge::merge;
-pub use run::{render, run, FRAMES_WARNING_BYTES};
+pub use run::{run, FRAMES_WARNING_BYTES};
 pub use simulate::{simulate, write_outputs, write_plots, write_summary, Batch, Finished, SimulateOptions};
 pub use sweep::{sweep, SweepRun};
 

@@ -1,5 +1,5 @@
-//! The run job (`stereo-servo run`) and the render job (`stereo-servo render`): one scenario
-//! into a folder of its own.
+//! The run job: one scenario into a folder of its own (`stereo-servo run`, and `stereo-servo
+//! render`, which is a run held where it starts: [`Outputs::hold`]).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -81,17 +81,4 @@ pub fn run(
     simulate::write_plots(&dir, scenario, &finished).map_err(JobError::Plots)?;
     let folder = staged.commit()?;
     Ok((folder, finished.summary, finished.capture))
-}
-
-/// Renders `scenario` into `out` with the rig held where it starts (no control): the frames
-/// follow the scenario's scripted motions, every frame rendered whole, as a dataset.
-pub fn render(
-    scenario: &Scenario,
-    renderer: Option<&mut Renderer>,
-    out: Option<&Path>,
-    force: bool,
-    hooks: Hooks,
-) -> Result<(PathBuf, Summary, CaptureStats), JobError> {
-    let outputs = Outputs { frames: true, hold: true, video: false, full_frames: true };
-    run(scenario, renderer, out, force, outputs, hooks)
 }

@@ -47,7 +47,7 @@ impl Default for Options<'_> {
 /// Opens a renderer for a worker (called at most once per worker, and only if a trial renders).
 pub type RendererFactory<'a> = &'a (dyn Fn() -> Result<Renderer, String> + Sync);
 
-/// What a call of [`run`] did.
+/// What a call of [`execute`] did.
 #[derive(Debug, Clone)]
 pub struct Outcome {
     /// Trials of this shard.
