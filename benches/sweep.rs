@@ -11,7 +11,7 @@ fn bench(c: &mut Criterion) {
     let jobs_max = 2;
     render::share_cores_with_lavapipe(jobs_max);
     let spec = Sweep::load("noise").unwrap();
-    let factory = || render::open(&render::AdapterChoice::from_env()).map(Renderer::new).map_err(|e| e.to_string());
+    let factory = || render::open(&render::AdapterChoice::from_env()).map(Renderer::new);
     let shard = Shard { index: 0, count: 50 };
     eprintln!("{} trials per iteration", spec.shard(shard).count());
     let dir = std::env::temp_dir().join(format!("stereo-servo-bench-sweep-{}", std::process::id()));

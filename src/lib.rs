@@ -8,11 +8,13 @@ pub mod render;
 pub mod robot;
 pub mod scenario;
 pub mod servo;
+pub mod setting;
 pub mod sim;
 pub mod vision;
 
 pub use jobs::JobError;
 pub use scenario::{Scenario, ScenarioError};
+pub use setting::InvalidSetting;
 pub use sim::{Phase, SimError, Simulator, StepRecord};
 
 /// Reads a text file of at most `max_bytes` (a scenario, a sweep, a robot description, a

@@ -400,10 +400,10 @@ fn compare(common: &Common) -> Result<()> {
 }
 
 /// Opens one renderer per sweep worker; names the adapter once.
-fn renderer_factory() -> impl Fn() -> std::result::Result<Renderer, String> + Sync {
+fn renderer_factory() -> impl Fn() -> std::result::Result<Renderer, render::RenderError> + Sync {
     let said = std::sync::Once::new();
     move || {
-        let gpu = render::open(&render::AdapterChoice::from_env()).map_err(|e| e.to_string())?;
+        let gpu = render::open(&render::AdapterChoice::from_env())?;
         said.call_once(|| eprintln!("renderer: {}", gpu.describe()));
         Ok(Renderer::new(gpu))
     }

@@ -81,7 +81,7 @@ fn hashes(renderer: &mut Renderer) -> Vec<String> {
     let dir = std::env::temp_dir().join(format!("stereo-servo-hash-sweep-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let spec = sweep::Sweep::parse(SWEEP, "hash-check", None).expect("the hash sweep parses");
-    let factory = || render::open(&render::AdapterChoice::from_env()).map(Renderer::new).map_err(|e| e.to_string());
+    let factory = || render::open(&render::AdapterChoice::from_env()).map(Renderer::new);
     let options = sweep::Options { jobs: 2, ..Default::default() };
     match sweep::execute(&spec, &dir, &options, &factory) {
         Ok(_) => {

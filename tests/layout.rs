@@ -6,7 +6,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// The top-level modules, lowest first: each may use only those before it.
-const ORDER: &[&str] = &["mesh", "camera", "robot", "vision", "servo", "render", "scenario", "sim", "record", "jobs"];
+const ORDER: &[&str] =
+    &["setting", "mesh", "camera", "robot", "vision", "servo", "render", "scenario", "sim", "record", "jobs"];
 
 fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {

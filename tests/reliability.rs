@@ -301,7 +301,9 @@ fn output_folders_are_replaced_whole_and_locked() {
         None,
     )
     .unwrap();
-    let no_renderer = || -> Result<stereo_servo::render::Renderer, String> { Err("ideal features".into()) };
+    let no_renderer = || -> Result<stereo_servo::render::Renderer, stereo_servo::render::RenderError> {
+        Err(stereo_servo::render::RenderError::NoAdapter { tried: "none: ideal features".into() })
+    };
     let sweep_dir = root.join("sweep");
     let sweep_lock = root.join(".sweep.lock");
     std::fs::write(&sweep_lock, std::os::unix::process::parent_id().to_string()).unwrap();

@@ -283,9 +283,12 @@ fn bad_controller_settings_are_rejected() {
     let mut cfg = ControllerConfig::default();
     cfg.switching.rotation_exit_deg = 40.0;
     let err = Ibvs::new(cfg, rig(), servo_sim::goal()).unwrap_err();
-    assert!(err.contains("hysteresis"), "{err}");
+    assert_eq!(err.key, "controller.switching.rotation_exit_deg");
+    assert_eq!(err.value, "40");
+    assert!(err.message.contains("hysteresis"), "{err}");
     let cfg = ControllerConfig { gain: Gain::Constant(-1.0), ..Default::default() };
-    assert!(Ibvs::new(cfg, rig(), servo_sim::goal()).is_err());
+    let err = Ibvs::new(cfg, rig(), servo_sim::goal()).unwrap_err();
+    assert_eq!((err.key.as_str(), err.value.as_str()), ("controller.gain", "-1"));
 }
 
 #[test]

@@ -281,6 +281,11 @@ fn bad_scenarios_are_clear_errors() {
     assert!(Scenario::parse("dt = 0.01\n[camera]\nframe_rate_hz = 100.0", "test.toml", &[]).is_ok());
     let e = err("[calibration]\nmount_rotation_deg = [0.0, 90.0, 0.0]");
     assert!(e.contains("mount_rotation_deg") && e.contains("45"), "{e}");
+    // A component's own check (the controller's, the tracker's) names the key, its value and its line.
+    let e = err("dt = 0.02\n[controller.rls]\nforgetting = 2.0");
+    assert!(e.contains("controller.rls.forgetting = 2: must lie in (0, 1]") && e.contains("line 3"), "{e}");
+    let e = err("[tracker]\nwindow_s = 2.0\nvalidation_s = 3.0");
+    assert!(e.contains("tracker.validation_s = 3") && e.contains("line 3"), "{e}");
     let e = err("[controller]\nkind = \"fast\"");
     assert!(e.contains("fast") && e.contains("mono"), "allowed values are named: {e}");
     let e = Scenario::load("no-such-scenario", &[]).unwrap_err().to_string();

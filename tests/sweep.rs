@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use stereo_servo::jobs::sweep::{self, Shard, Sweep, Value};
+use stereo_servo::jobs::sweep::{self, Shard, Sweep, SweepError, Value};
 
 fn temp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("stereo-servo-sweep-{}-{name}", std::process::id()));
@@ -38,8 +38,10 @@ fn tiny() -> Sweep {
     Sweep::parse(TINY, "tiny.toml", None).unwrap()
 }
 
-fn no_renderer() -> Result<stereo_servo::render::Renderer, String> {
-    Err("these trials use ideal features and never render".into())
+fn no_renderer() -> Result<stereo_servo::render::Renderer, stereo_servo::render::RenderError> {
+    Err(stereo_servo::render::RenderError::NoAdapter {
+        tried: "none: these trials use ideal features and never render".into(),
+    })
 }
 
 #[test]
@@ -169,21 +171,27 @@ trials = 2
 
 #[test]
 fn bad_sweep_files_say_what_is_wrong() {
-    let cases: [(&str, &str); 9] = [
-        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 0\n", "at least one trial"),
-        ("name = \"x\"\nscenario = \"nope\"\ntrials = 1\n", "no built-in scenario 'nope'"),
-        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.nosie_sigma\" = [1.0]\n", "camera.nosie_sigma' is not a key"),
-        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.noise_sigma\" = []\n", "non-empty list"),
-        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.noise_sigma\" = [-1.0]\n", "camera.noise_sigma"),
-        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[random]\n\"camera.noise_sigma\" = { gauss = [0, 1] }\n", "normal = [mean, sd]"),
-        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[random]\n\"camera.noise_sigma\" = { uniform = [2, 1] }\n", "low ≤ high"),
-        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\nlatency_frames = [1.5]\n", "whole number"),
-        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\nspeed = 3\n", "unknown field `speed`"),
+    // What each error says, and the line of the key it is about where it is about one.
+    let cases: [(&str, &str, Option<usize>); 9] = [
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 0\n", "at least one trial", Some(3)),
+        ("name = \"x\"\nscenario = \"nope\"\ntrials = 1\n", "no built-in scenario 'nope'", None),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.nosie_sigma\" = [1.0]\n", "camera.nosie_sigma' is not a key", Some(5)),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.noise_sigma\" = []\n", "non-empty list", Some(5)),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\n\"camera.noise_sigma\" = [-1.0]\n", "camera.noise_sigma", None),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[random]\n\"camera.noise_sigma\" = { gauss = [0, 1] }\n", "normal = [mean, sd]", Some(5)),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[random]\n\"camera.noise_sigma\" = { uniform = [2, 1] }\n", "low ≤ high", Some(5)),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\n[grid]\nlatency_frames = [1.5]\n", "whole number", Some(5)),
+        ("name = \"x\"\nscenario = \"grasp-moving\"\ntrials = 1\nspeed = 3\n", "unknown field `speed`", None),
     ];
-    for (text, expected) in cases {
-        let e = Sweep::parse(text, "bad.toml", None).unwrap_err().to_string();
+    for (text, expected, line) in cases {
+        let e = Sweep::parse(text, "bad.toml", None).unwrap_err();
+        let key_is_located = matches!(&e, SweepError::Invalid { key: Some(_), .. });
+        let e = e.to_string();
         assert!(e.contains(expected), "expected '{expected}' in: {e}");
         assert!(e.contains("bad.toml"), "names the file: {e}");
+        if let Some(line) = line {
+            assert!(key_is_located && e.contains(&format!("bad.toml, line {line}:")), "line {line} in: {e}");
+        }
     }
     for s in ["3/3", "1", "a/2", "0/0"] {
         assert!(s.parse::<Shard>().is_err(), "{s}");
@@ -361,10 +369,9 @@ fn shards_merge_into_the_same_result_as_one_run() {
 }
 
 /// A worker's renderer, as the command line opens one.
-fn open_renderer() -> Result<stereo_servo::render::Renderer, String> {
+fn open_renderer() -> Result<stereo_servo::render::Renderer, stereo_servo::render::RenderError> {
     stereo_servo::render::open(&stereo_servo::render::AdapterChoice::from_env())
         .map(stereo_servo::render::Renderer::new)
-        .map_err(|e| e.to_string())
 }
 
 #[test]

@@ -484,7 +484,7 @@ fn run_sweep<'py>(
     let shard: sweep::Shard = format!("{}/{}", shard.0, shard.1).parse().map_err(err)?;
     let path = std::path::Path::new(name_or_path).to_path_buf();
     let result = py.detach(|| {
-        let factory = || -> Result<Renderer, String> { renderer_if(true).map(|r| r.expect("asked for")) };
+        let factory = || Ok(Renderer::new(render::open(&render::AdapterChoice::from_env())?));
         let options = sweep::Options { jobs, batch: batch.max(1), shard, progress: None };
         jobs::sweep(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| e.to_string())
     });

@@ -21,7 +21,7 @@ pub enum JobError {
     #[error("{what} {path}: {message}")]
     Io { what: &'static str, path: PathBuf, message: String },
     #[error("cannot draw the plots: {0}")]
-    Plots(String),
+    Plots(crate::record::plots::PlotError),
     #[error("{0}")]
     Invalid(String),
 }

@@ -59,7 +59,7 @@ impl Default for SimulateOptions<'_> {
 
 /// An I/O error while writing `what`, as the run reports it.
 fn cannot_write(what: &'static str) -> impl FnOnce(std::io::Error) -> SimError {
-    move |e| SimError::Invalid(format!("cannot write {what}: {}", crate::io_message(&e)))
+    move |source| SimError::Write { what, source }
 }
 
 /// Runs `scenario` to its end.
@@ -78,7 +78,7 @@ pub fn simulate(
     let total = sim.steps();
     let mut records = Vec::with_capacity(total.checked_div(options.keep_every).map_or(0, |n| n + 1));
     let mut metrics = summary::MetricsAccumulator::for_scenario(scenario);
-    let mut frame_error: Option<String> = None;
+    let mut frame_error: Option<image::ImageError> = None;
     if let Some(log) = options.log.as_mut() {
         writeln!(log, "{}", crate::record::log::csv_header()).map_err(cannot_write("log.csv"))?;
     }
@@ -127,11 +127,7 @@ pub fn simulate(
                     Ok(())
                 };
                 if let Err(err) = save() {
-                    let text = match &err {
-                        image::ImageError::IoError(e) => crate::io_message(e),
-                        other => other.to_string(),
-                    };
-                    frame_error.get_or_insert(text);
+                    frame_error.get_or_insert(err);
                 }
             };
             step(&mut sim, Some(&mut sink))?
@@ -157,7 +153,7 @@ pub fn simulate(
             p(k, total);
         }
         if let Some(e) = frame_error.take() {
-            return Err(SimError::Invalid(format!("cannot write frames: {e}")));
+            return Err(SimError::Frames(e));
         }
     }
     let outcome = sim.outcome().clone();
@@ -272,7 +268,7 @@ pub fn write_summary(dir: &Path, summary: &Summary) -> std::io::Result<()> {
 }
 
 /// Writes the figures of a run into `dir/plots`.
-pub fn write_plots(dir: &Path, scenario: &Scenario, finished: &Finished) -> Result<(), String> {
+pub fn write_plots(dir: &Path, scenario: &Scenario, finished: &Finished) -> crate::record::plots::PlotResult {
     // The velocity limit line: a built-in arm's, where every joint has the same.
     let limit = match (scenario.robot.platform, crate::robot::urdf::built_in(&scenario.robot.urdf)) {
         (crate::scenario::Platform::Arm, Some(Ok(loaded))) => {
@@ -288,5 +284,4 @@ pub fn write_plots(dir: &Path, scenario: &Scenario, finished: &Finished) -> Resu
         (scenario.camera.width, scenario.camera.height),
         limit,
     )
-    .map_err(|e| e.to_string())
 }

@@ -21,7 +21,9 @@ const COLORS: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
-pub type PlotResult = Result<(), Box<dyn std::error::Error>>;
+/// Why a figure could not be drawn or written (plotters' errors, the PNG encoder's, I/O).
+pub type PlotError = Box<dyn std::error::Error + Send + Sync>;
+pub type PlotResult = Result<(), PlotError>;
 
 fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();

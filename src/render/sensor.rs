@@ -1,5 +1,7 @@
 //! The sensor model applied to rendered gray images before vision: seeded Gaussian pixel noise.
 
+use crate::setting::InvalidSetting;
+
 /// Seeded additive Gaussian noise of σ gray levels, rounded and clamped to 0..255.
 ///
 /// The noise is a function of the pixel: counter-based, keyed by (seed, frame, camera, pixel),
@@ -86,9 +88,13 @@ fn erfc(x: f64) -> f64 {
 
 impl PixelNoise {
     /// `sigma` in gray levels; 0 disables the noise. Errors on a negative or non-finite σ.
-    pub fn new(sigma: f64, seed: u64) -> Result<Self, String> {
+    pub fn new(sigma: f64, seed: u64) -> Result<Self, InvalidSetting> {
         if !(sigma >= 0.0 && sigma.is_finite()) {
-            return Err(format!("pixel noise σ = {sigma} must be a non-negative number of gray levels"));
+            return Err(InvalidSetting::new(
+                "camera.noise_sigma",
+                sigma,
+                "must be a non-negative noise σ in gray levels",
+            ));
         }
         let table = (sigma > 0.0).then(|| {
             let mut t = Box::new([0f32; 65_536]);

@@ -59,19 +59,27 @@ pub(crate) enum Files<'a> {
 pub(crate) struct Part {
     pub mesh: Arc<TriMesh>,
     pub rgba: Option<[f32; 4]>,
-    pub texture: Result<Option<Arc<Texture>>, String>,
+    pub texture: Result<Option<Arc<Texture>>, MeshProblem>,
 }
 
 /// The largest texture read, pixels a side.
 pub const MAX_TEXTURE_SIDE: u32 = 8192;
 
 /// Why a mesh visual could not be read.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub(crate) enum MeshProblem {
     /// The file is not where the filename says (the places tried).
     Missing(String),
     /// The file is there but cannot be used.
     Bad(String),
+}
+
+impl std::fmt::Display for MeshProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MeshProblem::Missing(m) | MeshProblem::Bad(m) => f.write_str(m),
+        }
+    }
 }
 
 /// Running totals of one description's meshes, against the limits.
@@ -82,9 +90,13 @@ pub(crate) struct Budget {
 }
 
 /// A built-in file's bytes by its path relative to the description's folder.
-fn built_in_bytes(table: &'static [(&'static str, &'static [u8])], path: &Path) -> Result<&'static [u8], String> {
+fn built_in_bytes(table: &'static [(&'static str, &'static [u8])], path: &Path) -> Result<&'static [u8], MeshProblem> {
     let name = path.to_string_lossy().replace('\\', "/");
-    table.iter().find(|(n, _)| *n == name).map(|(_, b)| *b).ok_or_else(|| format!("no built-in file {name}"))
+    table
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, b)| *b)
+        .ok_or_else(|| MeshProblem::Missing(format!("no built-in file {name}")))
 }
 
 /// Where `filename` (as a URDF writes it) lies: a path on disk or a built-in file's name.
@@ -170,19 +182,20 @@ fn cache() -> &'static Mutex<HashMap<String, Cached>> {
 }
 
 /// Reads an image file (PNG or JPEG) as a texture, once per process.
-fn read_texture(path: &Path, bytes: Option<&[u8]>, max_file_bytes: u64) -> Result<Arc<Texture>, String> {
+fn read_texture(path: &Path, bytes: Option<&[u8]>, max_file_bytes: u64) -> Result<Arc<Texture>, MeshProblem> {
+    let bad = |m: String| MeshProblem::Bad(format!("{}: {m}", path.display()));
     static TEXTURES: OnceLock<Mutex<HashMap<String, Arc<Texture>>>> = OnceLock::new();
     let cache = TEXTURES.get_or_init(|| Mutex::new(HashMap::new()));
     let key = match bytes {
         Some(b) => format!("builtin:{}:{}", path.display(), b.len()),
         None => {
-            let meta = std::fs::metadata(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let meta = std::fs::metadata(path).map_err(|e| MeshProblem::Missing(format!("{}: {e}", path.display())))?;
             if meta.len() > max_file_bytes {
-                return Err(format!(
+                return Err(MeshProblem::Bad(format!(
                     "{} is {} bytes, over the {max_file_bytes}-byte limit",
                     path.display(),
                     meta.len()
-                ));
+                )));
             }
             let canonical = std::fs::canonicalize(path).unwrap_or(path.to_path_buf());
             format!("{}:{}:{:?}", canonical.display(), meta.len(), meta.modified().ok())
@@ -193,20 +206,19 @@ fn read_texture(path: &Path, bytes: Option<&[u8]>, max_file_bytes: u64) -> Resul
     }
     let data = match bytes {
         Some(b) => b.to_vec(),
-        None => std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?,
+        None => std::fs::read(path).map_err(|e| bad(e.to_string()))?,
     };
-    let mut reader = image::ImageReader::new(std::io::Cursor::new(data))
-        .with_guessed_format()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut reader =
+        image::ImageReader::new(std::io::Cursor::new(data)).with_guessed_format().map_err(|e| bad(e.to_string()))?;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(MAX_TEXTURE_SIDE);
     limits.max_image_height = Some(MAX_TEXTURE_SIDE);
     reader.limits(limits);
-    let image = reader.decode().map_err(|e| {
-        format!("{}: {e} (textures are PNG or JPEG, at most {MAX_TEXTURE_SIDE} px a side)", path.display())
-    })?;
+    let image = reader
+        .decode()
+        .map_err(|e| bad(format!("{e} (textures are PNG or JPEG, at most {MAX_TEXTURE_SIDE} px a side)")))?;
     let rgba = image.to_rgba8();
-    let texture = Texture::new(rgba.width(), rgba.height(), rgba.into_raw()).map_err(|e| e.to_string())?;
+    let texture = Texture::new(rgba.width(), rgba.height(), rgba.into_raw()).map_err(|e| bad(e.to_string()))?;
     let texture = Arc::new(texture);
     let mut cache = cache.lock().unwrap_or_else(|e| e.into_inner());
     if cache.len() >= CACHE_FILES {
@@ -217,10 +229,8 @@ fn read_texture(path: &Path, bytes: Option<&[u8]>, max_file_bytes: u64) -> Resul
 }
 
 /// A texture a description names (`<material><texture filename=…>`), found as a mesh is.
-pub(crate) fn load_texture(filename: &str, files: Files, options: &MeshOptions) -> Result<Arc<Texture>, String> {
-    let path = locate(filename, files, options).map_err(|p| match p {
-        MeshProblem::Missing(m) | MeshProblem::Bad(m) => m,
-    })?;
+pub(crate) fn load_texture(filename: &str, files: Files, options: &MeshOptions) -> Result<Arc<Texture>, MeshProblem> {
+    let path = locate(filename, files, options)?;
     match files {
         Files::BuiltIn(table) => read_texture(&path, Some(built_in_bytes(table, &path)?), options.max_file_bytes),
         Files::Disk { .. } => read_texture(&path, None, options.max_file_bytes),
@@ -252,7 +262,7 @@ pub(crate) fn load(
     let path = locate(filename, files, options)?;
     let (key, bytes_len, modified) = match files {
         Files::BuiltIn(table) => {
-            let bytes = built_in_bytes(table, &path).map_err(MeshProblem::Missing)?;
+            let bytes = built_in_bytes(table, &path)?;
             (format!("builtin:{}", path.display()), bytes.len() as u64, None)
         }
         Files::Disk { .. } => {
@@ -314,7 +324,7 @@ thread_local! {
 /// damaged files out of range (a COLLADA reference to a missing element, found by
 /// `tests/meshes.rs`). The process's panic hook is chained once so that it stays quiet for
 /// those panics alone (they are reported as errors); every other panic prints as before.
-fn guarded<T>(read: impl FnOnce() -> std::io::Result<T>) -> Result<T, String> {
+fn guarded<T>(read: impl FnOnce() -> std::io::Result<T>) -> Result<T, MeshProblem> {
     static QUIET: std::sync::Once = std::sync::Once::new();
     QUIET.call_once(|| {
         let previous = std::panic::take_hook();
@@ -328,14 +338,14 @@ fn guarded<T>(read: impl FnOnce() -> std::io::Result<T>) -> Result<T, String> {
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(read));
     IN_READER.with(|r| r.set(false));
     match result {
-        Ok(r) => r.map_err(|e| e.to_string()),
+        Ok(r) => r.map_err(|e| MeshProblem::Bad(e.to_string())),
         Err(panic) => {
             let why = panic
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "no message".into());
-            Err(format!("the file is damaged: its reader stopped ({why})"))
+            Err(MeshProblem::Bad(format!("the file is damaged: its reader stopped ({why})")))
         }
     }
 }
@@ -344,7 +354,7 @@ fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, Mes
     let bad = |m: String| MeshProblem::Bad(format!("{}: {m}", path.display()));
     let loader = mesh_loader::Loader::default();
     let built_in = match files {
-        Files::BuiltIn(table) => Some(built_in_bytes(table, path).map_err(MeshProblem::Missing)?),
+        Files::BuiltIn(table) => Some(built_in_bytes(table, path)?),
         Files::Disk { .. } => None,
     };
     let scene = guarded(|| match built_in {
@@ -364,7 +374,7 @@ fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, Mes
             loader.load_with_reader(path, reader)
         }
     })
-    .map_err(bad)?;
+    .map_err(|p| bad(p.to_string()))?;
     let mut parts = Vec::new();
     for (k, m) in scene.meshes.into_iter().enumerate() {
         if m.faces.is_empty() {
@@ -379,9 +389,10 @@ fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, Mes
         let rgba = material.and_then(|mat| mat.color.diffuse);
         let texture = match material.and_then(|mat| mat.texture.diffuse.as_ref()) {
             None => Ok(None),
-            Some(_) if mesh.uvs().is_empty() => {
-                Err(format!("part {k} of {} has a texture but no texture coordinates", path.display()))
-            }
+            Some(_) if mesh.uvs().is_empty() => Err(MeshProblem::Bad(format!(
+                "part {k} of {} has a texture but no texture coordinates",
+                path.display()
+            ))),
             Some(t) => match files {
                 Files::BuiltIn(table) => {
                     built_in_bytes(table, t).and_then(|b| read_texture(t, Some(b), max_file_bytes)).map(Some)

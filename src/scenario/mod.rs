@@ -304,6 +304,17 @@ pub struct FixtureSection {
     pub transfer_timeout_s: f64,
 }
 
+impl FixtureSection {
+    /// The fixture's pose at time `t` (on the table, turned by its yaw, moved by its motion).
+    pub fn world_from_fixture(&self, t: f64) -> Isometry3<f64> {
+        let p = Vector3::new(self.position[0], self.position[1], self.size_m / 2.0) + self.motion.offset(t);
+        Isometry3::from_parts(
+            Translation3::from(p),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw_deg.to_radians()),
+        )
+    }
+}
+
 impl Default for FixtureSection {
     fn default() -> Self {
         FixtureSection {
@@ -547,12 +558,7 @@ impl Scenario {
 
     /// The fixture block's pose at time t (its centre; the seat is its top face).
     pub fn world_from_fixture(&self, t: f64) -> Option<Isometry3<f64>> {
-        let f = self.fixture.as_ref()?;
-        let p = Vector3::new(f.position[0], f.position[1], f.size_m / 2.0) + f.motion.offset(t);
-        Some(Isometry3::from_parts(
-            Translation3::from(p),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), f.yaw_deg.to_radians()),
-        ))
+        self.fixture.as_ref().map(|f| f.world_from_fixture(t))
     }
 
     /// The built-in scenario names with their descriptions.

@@ -4,6 +4,8 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::setting::InvalidSetting;
+
 /// What the cube does over time (world frame, z up).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -98,16 +100,16 @@ impl Motion {
         })
     }
 
-    /// Err((key, value, why)) for a motion no cube can follow.
-    pub(super) fn validate(&self) -> Result<(), (String, String, String)> {
+    /// The problem of a motion no cube can follow.
+    pub(super) fn validate(&self) -> Result<(), InvalidSetting> {
         match self {
             Motion::Sinusoidal { frequency_hz, .. } | Motion::Circular { frequency_hz, .. }
                 if !(*frequency_hz >= 0.0) =>
             {
-                Err(("cube.motion.frequency_hz".into(), frequency_hz.to_string(), "must be ≥ 0".into()))
+                Err(InvalidSetting::new("cube.motion.frequency_hz", frequency_hz, "must be ≥ 0"))
             }
             Motion::Waypoints { points } if points.windows(2).any(|w| !(w[1][0] > w[0][0])) => {
-                Err(("cube.motion.points".into(), format!("{points:?}"), "times must increase".into()))
+                Err(InvalidSetting::new("cube.motion.points", format!("{points:?}"), "times must increase"))
             }
             _ => Ok(()),
         }

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use super::{Scenario, ScenarioError, BUILT_IN};
+use crate::setting::InvalidSetting;
 
 /// Keys that are not (or no longer) where a user may look for them, with where they are.
 fn refuse_moved_keys(table: &toml::Table, source_name: &str) -> Result<(), ScenarioError> {
@@ -172,8 +173,11 @@ impl Scenario {
     fn check_as_written(&self, table: &toml::Table, source_name: &str) -> Result<(), ScenarioError> {
         let read = toml::Value::try_from(self)
             .map_err(|e| ScenarioError::Parse { source_name: source_name.to_string(), message: e.to_string() })?;
-        check_value(&toml::Value::Table(table.clone()), Some(&read), "").map_err(|(key, value, message)| {
-            ScenarioError::Invalid { source_name: source_name.to_string(), key, value, message }
+        check_value(&toml::Value::Table(table.clone()), Some(&read), "").map_err(|e| ScenarioError::Invalid {
+            source_name: source_name.to_string(),
+            key: e.key,
+            value: e.value,
+            message: e.message,
         })
     }
 
@@ -263,14 +267,12 @@ fn key_line(text: &str, key: &str) -> Option<usize> {
 }
 
 /// Walks a scenario document as written beside the scenario as read (`read`, None where the
-/// reading has no counterpart): Err((key, value, why)) for a number that is not finite or a list
-/// of a length the key does not take.
-fn check_value(written: &toml::Value, read: Option<&toml::Value>, path: &str) -> Result<(), (String, String, String)> {
+/// reading has no counterpart): the problem of a number that is not finite or a list of a length
+/// the key does not take.
+fn check_value(written: &toml::Value, read: Option<&toml::Value>, path: &str) -> Result<(), InvalidSetting> {
     let key = |k: &str| if path.is_empty() { k.to_string() } else { format!("{path}.{k}") };
     match written {
-        toml::Value::Float(x) if !x.is_finite() => {
-            Err((path.to_string(), x.to_string(), "must be a finite number".to_string()))
-        }
+        toml::Value::Float(x) if !x.is_finite() => Err(InvalidSetting::new(path, x, "must be a finite number")),
         toml::Value::Table(t) => {
             for (k, v) in t {
                 let r = read.and_then(|r| r.as_table()).and_then(|r| r.get(k));
@@ -281,9 +283,9 @@ fn check_value(written: &toml::Value, read: Option<&toml::Value>, path: &str) ->
         toml::Value::Array(a) => {
             if let Some(toml::Value::Array(r)) = read {
                 if r.len() != a.len() {
-                    return Err((
-                        path.to_string(),
-                        written.to_string(),
+                    return Err(InvalidSetting::new(
+                        path,
+                        written,
                         format!("takes {} values, not {}", r.len(), a.len()),
                     ));
                 }

@@ -4,6 +4,7 @@
 use nalgebra::Vector3;
 
 use super::{Platform, Scenario, ScenarioError, TaskKind};
+use crate::setting::InvalidSetting;
 
 /// Makes the errors of one scenario: `source_name` names it.
 struct Check<'a> {
@@ -11,6 +12,16 @@ struct Check<'a> {
 }
 
 impl Check<'_> {
+    /// A component's own check of its section, reported as this scenario's.
+    fn setting(&self, e: InvalidSetting) -> ScenarioError {
+        ScenarioError::Invalid {
+            source_name: self.source_name.to_string(),
+            key: e.key,
+            value: e.value,
+            message: e.message,
+        }
+    }
+
     fn bad(&self, key: &str, value: String, message: &str) -> ScenarioError {
         ScenarioError::Invalid {
             source_name: self.source_name.to_string(),
@@ -153,7 +164,7 @@ impl Scenario {
     /// `[cube]`.
     fn validate_cube(&self, ck: &Check) -> Result<(), ScenarioError> {
         ck.positive("cube.size_m", self.cube.size_m)?;
-        self.cube.motion.validate().map_err(|(k, v, m)| ck.bad(&k, v, &m))?;
+        self.cube.motion.validate().map_err(|e| ck.setting(e))?;
         Ok(())
     }
 
@@ -192,7 +203,7 @@ impl Scenario {
                 return Err(ck.bad("calibration.epipolar_error_px", v.to_string(), "must be a row gap of 0 to 100 px"));
             }
         }
-        self.vision.detector.validate().map_err(|(k, v, m)| ck.bad(&format!("vision.detector.{k}"), v, &m))?;
+        self.vision.detector.validate().map_err(|e| ck.setting(e.within("vision.detector")))?;
         Ok(())
     }
 
@@ -221,7 +232,7 @@ impl Scenario {
                 ),
             ));
         }
-        self.robot.joints.validate().map_err(|(k, v, m)| ck.bad(&format!("robot.joints.{k}"), v, &m))?;
+        self.robot.joints.validate().map_err(|e| ck.setting(e.within("robot.joints")))?;
         if !(self.robot.camera_tilt_deg.abs() <= 30.0) {
             return Err(ck.bad(
                 "robot.camera_tilt_deg",
@@ -266,7 +277,9 @@ impl Scenario {
                 ck.positive("fixture.transfer_tolerance_mm", f.transfer_tolerance_mm)?;
                 ck.positive("fixture.transfer_tolerance_deg", f.transfer_tolerance_deg)?;
                 ck.positive("fixture.transfer_timeout_s", f.transfer_timeout_s)?;
-                f.motion.validate().map_err(|(k, v, m)| ck.bad(&k.replace("cube.", "fixture."), v, &m))?;
+                f.motion
+                    .validate()
+                    .map_err(|e| ck.setting(InvalidSetting { key: e.key.replace("cube.", "fixture."), ..e }))?;
                 let d = (Vector3::new(f.position[0], f.position[1], 0.0)
                     - Vector3::new(self.cube.position[0], self.cube.position[1], 0.0))
                 .norm();
@@ -304,8 +317,8 @@ impl Scenario {
 
     /// `[controller]` and `[tracker]`.
     fn validate_control(&self, ck: &Check) -> Result<(), ScenarioError> {
-        self.controller.validate().map_err(|m| ck.bad("controller", "…".into(), &m))?;
-        self.tracker.validate().map_err(|m| ck.bad("tracker", "…".into(), &m))?;
+        self.controller.validate().map_err(|e| ck.setting(e))?;
+        self.tracker.validate().map_err(|e| ck.setting(e))?;
         Ok(())
     }
 }

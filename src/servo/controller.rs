@@ -5,6 +5,7 @@
 //! Features are normalized, undistorted image coordinates; the output is always the twist of the
 //! `rig` frame, in that frame.
 
+use crate::setting::InvalidSetting;
 use std::collections::VecDeque;
 
 use std::f64::consts::{FRAC_PI_2, TAU};
@@ -240,7 +241,7 @@ impl Gain {
         }
     }
 
-    fn validate(&self, name: &str) -> Result<(), String> {
+    fn validate(&self, name: &str) -> Result<(), InvalidSetting> {
         let ok = match *self {
             Gain::Constant(l) => l > 0.0 && l.is_finite(),
             Gain::Adaptive { at_zero, at_infinity, slope_at_zero } => {
@@ -254,9 +255,21 @@ impl Gain {
         if ok {
             Ok(())
         } else {
-            Err(format!(
-                "{name} must be a positive number or {{ at_zero, at_infinity, slope_at_zero }} with positive gains"
+            Err(InvalidSetting::new(
+                name,
+                self.describe(),
+                "must be a positive number or { at_zero, at_infinity, slope_at_zero } with positive gains",
             ))
+        }
+    }
+
+    /// The gain as a scenario writes it.
+    fn describe(&self) -> String {
+        match *self {
+            Gain::Constant(l) => l.to_string(),
+            Gain::Adaptive { at_zero, at_infinity, slope_at_zero } => {
+                format!("{{ at_zero = {at_zero}, at_infinity = {at_infinity}, slope_at_zero = {slope_at_zero} }}")
+            }
         }
     }
 }
@@ -421,19 +434,21 @@ impl Default for ControllerConfig {
 }
 
 impl ControllerConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         self.gain.validate("controller.gain")?;
         let s = &self.switching;
         if !(s.rotation_exit_deg >= 0.0 && s.rotation_exit_deg < s.rotation_enter_deg) {
-            return Err(format!(
-                "controller.switching: rotation_exit_deg ({}) must be below rotation_enter_deg ({}) for hysteresis",
-                s.rotation_exit_deg, s.rotation_enter_deg
+            return Err(InvalidSetting::new(
+                "controller.switching.rotation_exit_deg",
+                s.rotation_exit_deg,
+                format!("must be below rotation_enter_deg ({}) for hysteresis", s.rotation_enter_deg),
             ));
         }
         if !(s.hybrid_enter_px > 0.0 && s.hybrid_enter_px < s.hybrid_exit_px) {
-            return Err(format!(
-                "controller.switching: hybrid_enter_px ({}) must be positive and below hybrid_exit_px ({}) for hysteresis",
-                s.hybrid_enter_px, s.hybrid_exit_px
+            return Err(InvalidSetting::new(
+                "controller.switching.hybrid_enter_px",
+                s.hybrid_enter_px,
+                format!("must be positive and below hybrid_exit_px ({}) for hysteresis", s.hybrid_exit_px),
             ));
         }
         Gain::Constant(s.rotation_gain).validate("controller.switching.rotation_gain")?;
@@ -441,19 +456,25 @@ impl ControllerConfig {
         Gain::Constant(s.turn_accel).validate("controller.switching.turn_accel")?;
         s.hybrid_gain.validate("controller.switching.hybrid_gain")?;
         if !(s.turn_rate_limit > 0.0 && s.turn_rate_limit.is_finite()) {
-            return Err(format!(
-                "the turn rate limit ({} rad/s, from robot.joints.max_angular_speed) must be a positive speed",
-                s.turn_rate_limit
+            return Err(InvalidSetting::new(
+                "robot.joints.max_angular_speed",
+                s.turn_rate_limit,
+                "must be a positive speed in rad/s (it limits the rotation stage's turn rate)",
             ));
         }
         if !(self.depth_constant > 0.0 && self.depth_constant.is_finite()) {
-            return Err(format!(
-                "controller.depth_constant = {} must be a positive depth in metres",
-                self.depth_constant
+            return Err(InvalidSetting::new(
+                "controller.depth_constant",
+                self.depth_constant,
+                "must be a positive depth in metres",
             ));
         }
         if !(self.depth_forgetting > 0.0 && self.depth_forgetting <= 1.0) {
-            return Err(format!("controller.depth_forgetting = {} must lie in (0, 1]", self.depth_forgetting));
+            return Err(InvalidSetting::new(
+                "controller.depth_forgetting",
+                self.depth_forgetting,
+                "must lie in (0, 1]",
+            ));
         }
         self.rls.validate()
     }
@@ -513,7 +534,7 @@ struct Used {
 }
 
 impl Ibvs {
-    pub fn new(config: ControllerConfig, rig: StereoRig, goal: Goal) -> Result<Self, String> {
+    pub fn new(config: ControllerConfig, rig: StereoRig, goal: Goal) -> Result<Self, InvalidSetting> {
         config.validate()?;
         Ok(Ibvs {
             config,

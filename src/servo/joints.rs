@@ -2,6 +2,7 @@
 //! the twist belongs to, then a position-limit guard, the velocity limits and the acceleration
 //! limits, each applied by scaling (so the direction of the motion is kept).
 
+use crate::setting::InvalidSetting;
 use nalgebra::{DMatrix, DVector, Matrix6xX, Vector6};
 
 use crate::robot::JointLimits;
@@ -41,7 +42,7 @@ impl JointConfig {
     /// Checks every value: Err((key under `robot.joints`, value, what is allowed)). A speed limit
     /// must be positive (a negative one would turn the twist around), and the velocity scale at
     /// most 1 (no setting lets a joint exceed its description's limit).
-    pub fn validate(&self) -> Result<(), (String, String, String)> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         let checks: [(&str, f64, bool, &str); 6] = [
             (
                 "singular_threshold",
@@ -77,7 +78,7 @@ impl JointConfig {
         ];
         for (key, value, ok, message) in checks {
             if !ok {
-                return Err((key.to_string(), value.to_string(), message.to_string()));
+                return Err(InvalidSetting::new(key, value, message));
             }
         }
         Ok(())

@@ -9,6 +9,7 @@
 //! optional forgetting factor (which inflates the covariance before each prediction, as RLS
 //! with forgetting does). Between measurements the filter predicts, which bridges lost frames.
 
+use crate::setting::InvalidSetting;
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
 
 /// Tuning of the predictor, in normalized image units (divide pixels by fx).
@@ -32,15 +33,19 @@ impl Default for PredictorConfig {
 }
 
 impl PredictorConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         if !(self.process_noise > 0.0 && self.process_noise.is_finite()) {
-            return Err(format!("controller.rls.process_noise = {} must be positive", self.process_noise));
+            return Err(InvalidSetting::new("controller.rls.process_noise", self.process_noise, "must be positive"));
         }
         if !(self.measurement_noise > 0.0 && self.measurement_noise.is_finite()) {
-            return Err(format!("controller.rls.measurement_noise = {} must be positive", self.measurement_noise));
+            return Err(InvalidSetting::new(
+                "controller.rls.measurement_noise",
+                self.measurement_noise,
+                "must be positive",
+            ));
         }
         if !(self.forgetting > 0.0 && self.forgetting <= 1.0) {
-            return Err(format!("controller.rls.forgetting = {} must lie in (0, 1]", self.forgetting));
+            return Err(InvalidSetting::new("controller.rls.forgetting", self.forgetting, "must lie in (0, 1]"));
         }
         Ok(())
     }

@@ -9,6 +9,7 @@
 //! `validation_s` from the samples before them, and the best one is refitted on everything up
 //! to now. The fit is made once per new sample; predictions only evaluate it.
 
+use crate::setting::InvalidSetting;
 use std::collections::VecDeque;
 
 use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
@@ -60,14 +61,15 @@ impl Default for TrackerConfig {
 }
 
 impl TrackerConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         if !(self.window_s.is_finite() && self.window_s > 0.0 && self.window_s <= 600.0) {
-            return Err(format!("tracker.window_s = {} must lie in (0, 600] s", self.window_s));
+            return Err(InvalidSetting::new("tracker.window_s", self.window_s, "must lie in (0, 600] s"));
         }
         if !(self.validation_s.is_finite() && self.validation_s > 0.0 && self.validation_s < self.window_s) {
-            return Err(format!(
-                "tracker.validation_s = {} must be positive and shorter than tracker.window_s = {}",
-                self.validation_s, self.window_s
+            return Err(InvalidSetting::new(
+                "tracker.validation_s",
+                self.validation_s,
+                format!("must be positive and shorter than tracker.window_s = {}", self.window_s),
             ));
         }
         Ok(())

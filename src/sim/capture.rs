@@ -174,7 +174,7 @@ impl<'r> Capture<'r> {
             (None, true) => return Err(SimError::Invalid("rendered features need a renderer".into())),
             _ => None,
         };
-        let noise = PixelNoise::new(sc.camera.noise_sigma, sc.seed ^ 0x5eed).map_err(SimError::Invalid)?;
+        let noise = PixelNoise::new(sc.camera.noise_sigma, sc.seed ^ 0x5eed)?;
         Ok(Capture {
             renderer,
             views,

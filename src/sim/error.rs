@@ -20,6 +20,22 @@ pub enum SimError {
     NotInView { corner: usize, camera: &'static str },
     #[error("the renderer: {0}")]
     Render(#[from] crate::render::RenderError),
+    /// A setting a component of the run cannot work with.
+    #[error("invalid setting: {0}")]
+    Setting(#[from] crate::setting::InvalidSetting),
     #[error("invalid setting: {0}")]
     Invalid(String),
+    /// An output of the run (its log, a video) could not be written.
+    #[error("cannot write {what}: {}", crate::io_message(source))]
+    Write { what: &'static str, source: std::io::Error },
+    /// A frame's images could not be written.
+    #[error("cannot write frames: {}", image_message(.0))]
+    Frames(#[source] image::ImageError),
+}
+
+fn image_message(e: &image::ImageError) -> String {
+    match e {
+        image::ImageError::IoError(e) => crate::io_message(e),
+        other => other.to_string(),
+    }
 }

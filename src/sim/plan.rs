@@ -9,7 +9,7 @@ use super::error::SimError;
 use super::world::face_corners;
 use crate::camera::{EpipolarBound, StereoRig};
 use crate::robot::{urdf, Chain, RobotError};
-use crate::scenario::{Platform, Scenario, StartPivot, TaskKind};
+use crate::scenario::{FixtureSection, Platform, Scenario, StartPivot, TaskKind};
 use crate::servo::{Goal, POINTS};
 use crate::vision::RowTolerance;
 
@@ -38,6 +38,8 @@ pub struct SeatPlan {
     pub fixture_from_seat: Isometry3<f64>,
     /// The taught place location: the pre-place rig pose over where the fixture starts.
     pub world_from_rig_preplace: Isometry3<f64>,
+    /// The fixture the seat is on, as the scenario describes it.
+    pub fixture: FixtureSection,
 }
 
 /// Everything fixed for a run.
@@ -178,8 +180,9 @@ impl Plan {
             }
         }
         let seat = match (&sc.fixture, sc.task.kind) {
-            (Some(_), TaskKind::Assemble) => Some(plan_seat(
+            (Some(f), TaskKind::Assemble) => Some(plan_seat(
                 sc,
+                f,
                 chain.as_ref(),
                 &rig_from_tcp,
                 &true_rig,
@@ -300,6 +303,7 @@ fn rig_from_tcp_of(c: &Chain) -> Result<Isometry3<f64>, SimError> {
 /// the start (two marked faces would leave the vision stage to guess which one to servo on).
 fn plan_seat(
     sc: &Scenario,
+    f: &FixtureSection,
     chain: Option<&Chain>,
     rig_from_tcp: &Isometry3<f64>,
     true_rig: &StereoRig,
@@ -307,8 +311,7 @@ fn plan_seat(
     model_rig_from_true_rig: &Isometry3<f64>,
     world_from_rig0: &Isometry3<f64>,
 ) -> Result<SeatPlan, SimError> {
-    let f = sc.fixture.as_ref().expect("an assembly has a fixture");
-    let world_from_fixture0 = sc.world_from_fixture(0.0).expect("a fixture");
+    let world_from_fixture0 = f.world_from_fixture(0.0);
     let fixture_from_seat = Isometry3::translation(0.0, 0.0, (f.size_m + sc.cube.size_m) / 2.0);
     let seat0 = world_from_fixture0 * fixture_from_seat;
     let turn = match chain {
@@ -334,6 +337,7 @@ fn plan_seat(
         target: ServoTarget { turn, object_from_rig_goal: seat_from_rig_goal, goal_px, goal },
         fixture_from_seat,
         world_from_rig_preplace: seat0 * seat_from_rig_goal,
+        fixture: f.clone(),
     })
 }
 

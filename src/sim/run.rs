@@ -48,6 +48,22 @@ pub struct StepRecord {
 /// The frames a run renders, if asked: (step, left, right, external).
 pub type FrameSink<'a> = &'a mut dyn FnMut(usize, &image::GrayImage, &image::GrayImage, Option<&image::RgbaImage>);
 
+/// Where a step's features come from.
+enum Features {
+    /// The run's own feature source, on the step's rendered frame.
+    Measured,
+    /// Features measured by the caller (see [`Simulator::step_given`]).
+    Given(StereoMeasurement),
+}
+
+/// What commands a step's twist.
+enum Command {
+    /// The task: its phase's controller or motion, and the phases advance.
+    Task,
+    /// A twist given by the caller (see [`Simulator::step_commanded`]); the phases hold.
+    Twist(Vector6<f64>),
+}
+
 /// One run of a scenario: its plan, the body that carries the cameras, the cameras, and the task.
 pub struct Simulator<'r> {
     pub scenario: Scenario,
@@ -285,7 +301,7 @@ impl<'r> Simulator<'r> {
     /// Advances one control period: poses → truth → capture → measure → task → body → record.
     /// Returns None when the run is over.
     pub fn step(&mut self, frames: Option<FrameSink>) -> Result<Option<StepRecord>, SimError> {
-        self.advance(frames, None, None)
+        self.advance(frames, Features::Measured, Command::Task)
     }
 
     /// [`Simulator::step`] on features measured elsewhere (a detector of the caller's own, run
@@ -297,7 +313,7 @@ impl<'r> Simulator<'r> {
         measurement: StereoMeasurement,
         frames: Option<FrameSink>,
     ) -> Result<Option<StepRecord>, SimError> {
-        self.advance(frames, Some(measurement), None)
+        self.advance(frames, Features::Given(measurement), Command::Task)
     }
 
     /// One control period with the rig's twist given (rig frame, m/s and rad/s) instead of the
@@ -313,7 +329,11 @@ impl<'r> Simulator<'r> {
         if twist.iter().any(|v| !v.is_finite()) {
             return Err(SimError::Invalid(format!("the commanded twist {:?} must be finite", twist.as_slice())));
         }
-        self.advance(frames, given, Some(twist))
+        let features = match given {
+            Some(m) => Features::Given(m),
+            None => Features::Measured,
+        };
+        self.advance(frames, features, Command::Twist(twist))
     }
 
     /// The goal pixels of the face the cameras work on now ((ul, vl, ur, vr) per corner).
@@ -330,8 +350,8 @@ impl<'r> Simulator<'r> {
     fn advance(
         &mut self,
         frames: Option<FrameSink>,
-        given: Option<StereoMeasurement>,
-        commanded: Option<Vector6<f64>>,
+        features: Features,
+        command: Command,
     ) -> Result<Option<StepRecord>, SimError> {
         if self.done() {
             return Ok(None);
@@ -342,22 +362,22 @@ impl<'r> Simulator<'r> {
         // Capture and measure: every frame while looking (and, with --frames, always); with
         // features given, only what `frames` asks for.
         let mut measurement = StereoMeasurement::default();
-        let renders = match &given {
-            Some(_) => frames.is_some(),
-            None => phase.looking() || frames.is_some(),
+        let renders = match &features {
+            Features::Given(_) => frames.is_some(),
+            Features::Measured => phase.looking() || frames.is_some(),
         };
         let measures = self.measures(phase, t);
         // Only the areas the feature source will read, when it can tell and nothing else needs
         // the whole images.
-        let asked = match (&given, &frames, measures) {
-            (None, None, true) => self.task.servo_mut().source.areas_of_interest(),
+        let asked = match (&features, &frames, measures) {
+            (Features::Measured, None, true) => self.task.servo_mut().source.areas_of_interest(),
             _ => [None, None],
         };
         let mut frame = if renders { self.render(&world_from_model_rig, frames.is_some(), asked)? } else { None };
-        match given {
-            Some(m) if measures => measurement = m,
-            Some(_) => {}
-            None if measures => {
+        match features {
+            Features::Given(m) if measures => measurement = m,
+            Features::Given(_) => {}
+            Features::Measured if measures => {
                 let source = &mut self.task.servo_mut().source;
                 let from_windows = match &frame {
                     Some(Frame { left, right, windows: Some([wl, wr]), .. }) => source.measure_windows(
@@ -383,7 +403,7 @@ impl<'r> Simulator<'r> {
                     }
                 };
             }
-            None => {}
+            Features::Measured => {}
         }
         if let (Some(sink), Some(f)) = (frames, &frame) {
             sink(self.step, &f.left, &f.right, f.external.as_ref());
@@ -406,10 +426,10 @@ impl<'r> Simulator<'r> {
             err_px,
             can_grasp: self.body.can_grasp(),
         };
-        let (stage, depth, cond, twist, saturate) = match commanded {
+        let (stage, depth, cond, twist, saturate) = match command {
             // A twist from outside (a learned controller): the task's phases do not advance.
-            Some(twist) => ("external", [f64::NAN; POINTS], f64::NAN, twist, true),
-            None => {
+            Command::Twist(twist) => ("external", [f64::NAN; POINTS], f64::NAN, twist, true),
+            Command::Task => {
                 let (c, saturate) = self.task.control(&cx, &measurement);
                 (c.stage, c.depth, c.cond, c.twist, saturate)
             }

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 pub use super::closing::{Closing, Profile, Rise};
 use super::error::SimError;
 use super::event::{Event, Eye, Face};
-use super::plan::{cube_from_tcp, CornerPixels, Plan, ServoTarget};
+use super::plan::{cube_from_tcp, CornerPixels, Plan, SeatPlan, ServoTarget};
 use crate::scenario::{Scenario, SourceKind, TaskKind};
 use crate::servo::track::{CubeTrack, MotionModel};
 use crate::servo::{Controller, Ibvs, Observation, PredictorKind, Stage, POINTS};
@@ -210,12 +210,12 @@ impl VisualServo {
         let mut controller_cfg = sc.controller;
         controller_cfg.latency_frames = sc.latency_frames;
         controller_cfg.switching.turn_rate_limit = sc.robot.joints.max_angular_speed;
-        let controller = Ibvs::new(controller_cfg, plan.model_rig, target.goal).map_err(SimError::Invalid)?;
+        let controller = Ibvs::new(controller_cfg, plan.model_rig, target.goal)?;
         let source: Box<dyn FeatureSource> = match sc.vision.source {
             SourceKind::Pixels => {
                 Box::new(PixelPipeline::new(plan.model_rig, sc.vision.detector, plan.row_tolerance.clone()))
             }
-            SourceKind::Ideal => Box::new(IdealSource::new(sc.vision.ideal_noise_px, seed).map_err(SimError::Invalid)?),
+            SourceKind::Ideal => Box::new(IdealSource::new(sc.vision.ideal_noise_px, seed)?),
         };
         Ok(VisualServo {
             what,
@@ -340,11 +340,22 @@ fn pose_error(current: &Isometry3<f64>, target: &Isometry3<f64>) -> (Vector3<f64
     )
 }
 
+/// Why the transfer, place, insert and release phases have an assembly: the only way into them
+/// is from the lift, and only when the task has one.
+const ASSEMBLY: &str = "the place phases are entered only from the lift of a task with an assembly";
+
+/// An assembly's second half: the servo on the fixture's seat and the seat's plan (with the
+/// fixture), together, so that a task either has all of them or none.
+struct Assembly {
+    servo: VisualServo,
+    seat: SeatPlan,
+}
+
 /// The task of a run.
 pub struct Task {
     state: State,
     cube: VisualServo,
-    seat: Option<VisualServo>,
+    assembly: Option<Assembly>,
     /// The cube in the gripper (tool centre point frame), once grasped.
     tcp_from_cube: Option<Isometry3<f64>>,
     /// The cube on the seat (fixture frame), once released.
@@ -355,8 +366,11 @@ pub struct Task {
 impl Task {
     pub fn new(sc: &Scenario, plan: &Plan) -> Result<Task, SimError> {
         let cube = VisualServo::new(Face::Target, plan.cube.clone(), sc, plan, sc.seed)?;
-        let seat = match &plan.seat {
-            Some(s) => Some(VisualServo::new(Face::Fixture, s.target.clone(), sc, plan, sc.seed ^ 0xf1c7)?),
+        let assembly = match &plan.seat {
+            Some(s) => Some(Assembly {
+                servo: VisualServo::new(Face::Fixture, s.target.clone(), sc, plan, sc.seed ^ 0xf1c7)?,
+                seat: s.clone(),
+            }),
             None => None,
         };
         let outcome = RunOutcome {
@@ -368,7 +382,7 @@ impl Task {
         Ok(Task {
             state: State::Servo { calm: 0, tracked: None },
             cube,
-            seat,
+            assembly,
             tcp_from_cube: None,
             fixture_from_cube: None,
             outcome,
@@ -379,6 +393,11 @@ impl Task {
         self.state.phase()
     }
 
+    /// The assembly, in the phases only an assembly enters (see [`ASSEMBLY`]).
+    fn assembly(&self) -> &Assembly {
+        self.assembly.as_ref().expect(ASSEMBLY)
+    }
+
     /// The cube's servo measures with `source` from now on.
     pub fn set_cube_source(&mut self, source: Box<dyn FeatureSource>) {
         self.cube.source = source;
@@ -386,15 +405,15 @@ impl Task {
 
     /// The servo whose face the cameras work on now (the seat in the place phases).
     pub fn servo_mut(&mut self) -> &mut VisualServo {
-        match (&mut self.seat, self.state.phase().on_seat()) {
-            (Some(s), true) => s,
+        match (&mut self.assembly, self.state.phase().on_seat()) {
+            (Some(a), true) => &mut a.servo,
             _ => &mut self.cube,
         }
     }
 
     pub fn goal_px(&self) -> CornerPixels {
-        match (&self.seat, self.state.phase().on_seat()) {
-            (Some(s), true) => s.target.goal_px,
+        match (&self.assembly, self.state.phase().on_seat()) {
+            (Some(a), true) => a.servo.target.goal_px,
             _ => self.cube.target.goal_px,
         }
     }
@@ -435,24 +454,25 @@ impl Task {
                 (Command::motion(twist, Phase::Approach), next)
             }
             State::Lift(rise) | State::Retreat(rise) => self.rise(cx, &rise),
-            State::Transfer { k0 } => transfer(cx, k0),
+            State::Transfer { k0 } => transfer(cx, k0, &self.assembly().seat),
             State::Place { calm } => {
-                let seat = self.seat.as_mut().expect("placing");
-                let (command, _) = seat.servo(cx, m, &mut self.outcome.events);
-                let calm = calm_frames(calm, cx.err_px, sc.task.converged_px, seat.lost);
+                let events = &mut self.outcome.events;
+                let a = self.assembly.as_mut().expect(ASSEMBLY);
+                let (command, _) = a.servo.servo(cx, m, events);
+                let calm = calm_frames(calm, cx.err_px, sc.task.converged_px, a.servo.lost);
                 let next = if calm >= frames(cx, sc.task.settle_s).max(1) {
-                    let f = sc.fixture.as_ref().expect("an assembly has a fixture");
-                    State::Insert(self.closing(cx, f.standoff_m, f.insert_speed))
+                    let f = &a.seat.fixture;
+                    State::Insert(closing(cx, f.standoff_m, f.insert_speed))
                 } else {
                     State::Place { calm }
                 };
                 (command, Some(next))
             }
             State::Insert(closing) => {
-                let seat = self.seat.as_mut().expect("inserting");
-                let face = seat.face(&closing, sc.fixture.as_ref().map_or(sc.cube.size_m, |f| f.size_m));
-                seat.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, Some(face));
-                let (twist, done) = closing_twist(cx, seat, &closing, -sc.cube.size_m / 2.0);
+                let a = self.assembly.as_mut().expect(ASSEMBLY);
+                let face = a.servo.face(&closing, a.seat.fixture.size_m);
+                a.servo.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, Some(face));
+                let (twist, done) = closing_twist(cx, &a.servo, &closing, -sc.cube.size_m / 2.0);
                 let next = done.then_some(State::Retreat(Rise { k0: cx.step, start: cx.world_from_model_rig }));
                 (Command::motion(twist, Phase::Insert), next)
             }
@@ -497,7 +517,7 @@ impl Task {
         let grasps = matches!(sc.task.kind, TaskKind::Grasp | TaskKind::Assemble) && cx.can_grasp;
         let next = match tracked {
             Some(n) if grasps && settled && n >= frames(cx, sc.task.track_s) => {
-                State::Approach(self.closing(cx, sc.task.standoff_m, sc.task.approach_speed))
+                State::Approach(closing(cx, sc.task.standoff_m, sc.task.approach_speed))
             }
             _ => State::Servo { calm, tracked },
         };
@@ -510,7 +530,9 @@ impl Task {
         let n = cx.step - rise.k0;
         let risen = n >= frames(cx, task.lift_m / task.approach_speed + task.lift_hold_s);
         let next = risen.then(|| match self.state {
-            State::Lift(_) if self.seat.is_some() && self.outcome.result.grasped => State::Transfer { k0: cx.step + 1 },
+            State::Lift(_) if self.assembly.is_some() && self.outcome.result.grasped => {
+                State::Transfer { k0: cx.step + 1 }
+            }
             _ => State::Done,
         });
         // The rise where this command acts (after the latency), and one frame on.
@@ -526,10 +548,6 @@ impl Task {
     }
 
     /// A closing motion that starts now, from where the vision says the face is.
-    fn closing(&self, cx: &Context, standoff_m: f64, speed: f64) -> Closing {
-        let profile = Profile::new(standoff_m, speed, cx.sc.task.closing_accel, cx.sc.dt);
-        Closing { k0: cx.step, world_from_rig_at_convergence: cx.world_from_model_rig, profile }
-    }
 
     /// Enters `next`: what a phase change records and judges (the grasp, the placement).
     fn enter(&mut self, cx: &Context, next: State) {
@@ -556,8 +574,8 @@ impl Task {
                 events.push((t, Event::OverFixture));
             }
             (State::Transfer { .. }, State::Done) => {
-                let s = cx.sc.fixture.as_ref().map_or(0.0, |f| f.transfer_timeout_s);
-                events.push((t, Event::TransferTimedOut { timeout_s: s }));
+                let timeout_s = self.assembly().seat.fixture.transfer_timeout_s;
+                self.outcome.events.push((t, Event::TransferTimedOut { timeout_s }));
             }
             (State::Place { .. }, State::Insert(_)) => {
                 self.outcome.result.insert_started_s = Some(t);
@@ -621,11 +639,10 @@ impl Task {
     /// Opens the gripper on the seat: the cube comes to rest on it (contact takes up any height
     /// error, the seat's flat top any tilt) and the placement is judged against the truth.
     fn release(&mut self, cx: &Context) {
-        let (sc, t) = (cx.sc, cx.t);
-        let f = sc.fixture.as_ref().expect("a fixture");
-        let seat_plan = cx.plan.seat.as_ref().expect("an assembly has a seat");
-        let world_from_fixture = sc.world_from_fixture(t).expect("a fixture");
-        let seat = world_from_fixture * seat_plan.fixture_from_seat;
+        let t = cx.t;
+        let seat_plan = &self.assembly.as_ref().expect(ASSEMBLY).seat;
+        let f = &seat_plan.fixture;
+        let seat = f.world_from_fixture(t) * seat_plan.fixture_from_seat;
         let Some(tcp_from_cube) = self.tcp_from_cube else { return };
         let carried = cx.world_from_model_rig * cx.plan.rig_from_tcp * tcp_from_cube;
         let rel = seat.inverse() * carried;
@@ -659,6 +676,12 @@ impl Task {
     }
 }
 
+/// A closing motion over `standoff_m` at `speed` from where the rig is now.
+fn closing(cx: &Context, standoff_m: f64, speed: f64) -> Closing {
+    let profile = Profile::new(standoff_m, speed, cx.sc.task.closing_accel, cx.sc.dt);
+    Closing { k0: cx.step, world_from_rig_at_convergence: cx.world_from_model_rig, profile }
+}
+
 /// Frames the error has stayed at or below `converged_px`: a frame above it starts the count
 /// over; a frame without features (NaN) neither counts nor starts it over while the servo
 /// bridges it, and starts it over once the target is lost.
@@ -677,9 +700,9 @@ fn frames(cx: &Context, seconds: f64) -> usize {
 
 /// The transfer (assembly): to the taught place location over the fixture, until the rig is
 /// there (on to the place servo) or `fixture.transfer_timeout_s` has passed (the run stops).
-fn transfer(cx: &Context, k0: usize) -> (Command, Option<State>) {
-    let f = cx.sc.fixture.as_ref().expect("an assembly has a fixture");
-    let target = cx.plan.seat.as_ref().expect("an assembly has a seat").world_from_rig_preplace;
+fn transfer(cx: &Context, k0: usize, seat: &SeatPlan) -> (Command, Option<State>) {
+    let f = &seat.fixture;
+    let target = seat.world_from_rig_preplace;
     let (ep, er) = pose_error(&cx.world_from_model_rig, &target);
     let next = if ep.norm() < f.transfer_tolerance_mm / 1000.0 && er.norm() < f.transfer_tolerance_deg.to_radians() {
         Some(State::Place { calm: 0 })

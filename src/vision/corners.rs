@@ -7,6 +7,7 @@
 //! summed across the edge equal the inside length exactly, so the estimate has no bias from the
 //! edge's position inside a pixel (unlike a gradient peak or a 50 % crossing).
 
+use crate::setting::InvalidSetting;
 use image::GrayImage;
 use imageproc::contours::BorderType;
 
@@ -90,9 +91,9 @@ impl Default for DetectorConfig {
 }
 
 impl DetectorConfig {
-    /// Checks every value: Err((key, value, what is allowed)).
-    pub fn validate(&self) -> Result<(), (String, String, String)> {
-        let bad = |k: &str, v: f64, m: &str| Err((k.to_string(), v.to_string(), m.to_string()));
+    /// Checks every value; the error's key is the field's name.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let bad = |k: &str, v: f64, m: &str| Err(InvalidSetting::new(k, v, m));
         if !(self.min_area_px.is_finite() && self.min_area_px >= 9.0) {
             return bad("min_area_px", self.min_area_px, "must be a face area of at least 9 px²");
         }

@@ -2,6 +2,7 @@
 //! projections plus optional noise), behind one interface a user can implement with a detector of
 //! their own.
 
+use crate::setting::InvalidSetting;
 use image::GrayImage;
 use nalgebra::Point2;
 use rand::SeedableRng;
@@ -244,9 +245,13 @@ pub struct IdealSource {
 }
 
 impl IdealSource {
-    pub fn new(sigma_px: f64, seed: u64) -> Result<Self, String> {
+    pub fn new(sigma_px: f64, seed: u64) -> Result<Self, InvalidSetting> {
         if !(sigma_px >= 0.0 && sigma_px.is_finite()) {
-            return Err(format!("ideal feature noise σ = {sigma_px} px must be non-negative"));
+            return Err(InvalidSetting::new(
+                "vision.ideal_noise_px",
+                sigma_px,
+                "must be a non-negative noise σ in pixels",
+            ));
         }
         Ok(IdealSource {
             rng: ChaCha8Rng::seed_from_u64(seed),

@@ -17,8 +17,8 @@ use super::spec::{Shard, Sweep, SweepError};
 use super::trial::TrialRecord;
 use crate::jobs::simulate::{self as jobs, SimulateOptions};
 use crate::record::write_atomic;
-use crate::render::Renderer;
-use crate::scenario::{Scenario, SourceKind, TaskKind};
+use crate::render::{RenderError, Renderer};
+use crate::scenario::{Scenario, ScenarioError, SourceKind, TaskKind};
 use crate::sim::run::SimError;
 
 /// Progress of a sweep, for a progress bar.
@@ -45,7 +45,7 @@ impl Default for Options<'_> {
 }
 
 /// Opens a renderer for a worker (called at most once per worker, and only if a trial renders).
-pub type RendererFactory<'a> = &'a (dyn Fn() -> Result<Renderer, String> + Sync);
+pub type RendererFactory<'a> = &'a (dyn Fn() -> Result<Renderer, RenderError> + Sync);
 
 /// What a call of [`execute`] did.
 #[derive(Debug, Clone)]
@@ -128,27 +128,39 @@ pub fn load_records(dir: &Path) -> Result<BTreeMap<usize, TrialRecord>, SweepErr
     Ok(out)
 }
 
-/// Whether a trial record is the one the sweep plans under its id: Err(what differs).
-fn plan_agrees(sweep: &Sweep, id: usize, record: &TrialRecord) -> Result<(), String> {
+/// How a trial record differs from the trial the sweep plans under its id.
+#[derive(Debug, thiserror::Error)]
+enum Disagreement {
+    #[error("trial {id} is beyond the sweep's {total} trials")]
+    Beyond { id: usize, total: usize },
+    #[error(
+        "cell {}, repeat {}, seed {} where the plan has cell {}, repeat {}, seed {}",
+        found.0, found.1, found.2, planned.0, planned.1, planned.2
+    )]
+    Place { found: (usize, usize, u64), planned: (usize, usize, u64) },
+    #[error("its parameter values {found:?} are not the plan's {planned:?}")]
+    Values { found: Vec<super::spec::Value>, planned: Vec<super::spec::Value> },
+}
+
+/// Whether a trial record is the one the sweep plans under its id.
+fn plan_agrees(sweep: &Sweep, id: usize, record: &TrialRecord) -> Result<(), Disagreement> {
     if id >= sweep.total_trials() {
-        return Err(format!("trial {id} is beyond the sweep's {} trials", sweep.total_trials()));
+        return Err(Disagreement::Beyond { id, total: sweep.total_trials() });
     }
     let plan = sweep.trial(id);
-    if (record.cell, record.repeat, record.seed) != (plan.cell, plan.repeat, plan.seed) {
-        return Err(format!(
-            "cell {}, repeat {}, seed {} where the plan has cell {}, repeat {}, seed {}",
-            record.cell, record.repeat, record.seed, plan.cell, plan.repeat, plan.seed
-        ));
+    let (found, planned) = ((record.cell, record.repeat, record.seed), (plan.cell, plan.repeat, plan.seed));
+    if found != planned {
+        return Err(Disagreement::Place { found, planned });
     }
     if record.values != plan.values {
-        return Err(format!("its parameter values {:?} are not the plan's {:?}", record.values, plan.values));
+        return Err(Disagreement::Values { found: record.values.clone(), planned: plan.values });
     }
     Ok(())
 }
 
 /// A trial's record before it runs (status "ok", not yet successful), and its scenario (an
 /// error when its values make none).
-fn new_record(sweep: &Sweep, id: usize) -> (TrialRecord, Result<Scenario, String>) {
+fn new_record(sweep: &Sweep, id: usize) -> (TrialRecord, Result<Scenario, ScenarioError>) {
     let plan = sweep.trial(id);
     let base = sweep.base_scenario();
     let record = TrialRecord {
@@ -164,7 +176,7 @@ fn new_record(sweep: &Sweep, id: usize) -> (TrialRecord, Result<Scenario, String
         summary: None,
         wall_time_s: 0.0,
     };
-    (record, plan.scenario.map_err(|e| e.to_string()))
+    (record, plan.scenario)
 }
 
 /// Fills a trial's record from its run. A broken renderer is not an outcome of the trial: the
@@ -186,7 +198,7 @@ fn finish_record(
             };
             record.summary = Some(m);
         }
-        Err(SimError::Render(e)) => return Err(SweepError::Render(e.to_string())),
+        Err(SimError::Render(e)) => return Err(SweepError::Render(e)),
         Err(e) => record.status = format!("invalid: {e}"),
     }
     Ok(())
@@ -205,7 +217,7 @@ fn run_trial(
         Err(e) => record.status = format!("invalid: {e}"),
         Ok(sc) => {
             if sc.vision.source == SourceKind::Pixels && renderer.is_none() {
-                *renderer = Some(factory().map_err(SweepError::Render)?);
+                *renderer = Some(factory()?);
             }
             let r = if sc.vision.source == SourceKind::Pixels { renderer.as_mut() } else { None };
             let result = jobs::simulate(sc, r, SimulateOptions { keep_every: 0, ..SimulateOptions::default() });
@@ -240,7 +252,7 @@ fn run_batched(
             match scenario {
                 Ok(sc) if sc.vision.source == SourceKind::Pixels => {
                     if batch.is_none() {
-                        batch = Some(jobs::Batch::new(factory().map_err(SweepError::Render)?));
+                        batch = Some(jobs::Batch::new(factory()?));
                     }
                     let b = batch.as_mut().expect("made above");
                     match b.add(id, &sc) {

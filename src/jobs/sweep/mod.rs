@@ -8,7 +8,7 @@ pub mod spec;
 mod trial;
 
 pub use exec::{execute, merge_shards, Options, Outcome, Progress, RendererFactory};
-pub use spec::{Shard, Sweep, SweepError, Value};
+pub use spec::{BadShard, Shard, Sweep, SweepError, Value};
 pub use trial::TrialRecord;
 
 use std::path::{Path, PathBuf};

@@ -504,7 +504,7 @@ pub fn write(
             (_, Shape::Vector(_)) => format!("{} (length)", p.key),
             _ => p.key.clone(),
         };
-        let plot_err = |e: Box<dyn std::error::Error>| SweepError::Io {
+        let plot_err = |e: crate::record::plots::PlotError| SweepError::Io {
             path: plot_dir.clone(),
             message: format!("cannot draw: {e}"),
         };

@@ -14,6 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::render::RenderError;
 use crate::scenario::{self, Scenario, ScenarioError};
 
 /// The built-in sweeps, by name (assets/sweeps, built into the binary).
@@ -34,14 +35,15 @@ pub const MAX_TRIALS: usize = 10_000_000;
 pub enum SweepError {
     #[error("no built-in sweep '{name}' and no such file; built-ins: {available}")]
     Unknown { name: String, available: String },
+    /// `key` is the sweep file's key the problem is about, where it is about one.
     #[error("sweep {source_name}: {message}")]
-    Invalid { source_name: String, message: String },
+    Invalid { source_name: String, key: Option<String>, message: String },
     #[error("sweep {source_name}: base scenario: {source}")]
     Scenario { source_name: String, source: ScenarioError },
     #[error("{path}: {message}")]
     Io { path: PathBuf, message: String },
     #[error("the renderer: {0}")]
-    Render(String),
+    Render(#[from] RenderError),
     /// The output folder is locked by another run, or cannot be claimed.
     #[error(transparent)]
     Folder(#[from] crate::jobs::staging::StagingError),
@@ -167,7 +169,7 @@ pub const CONTROLLER: &str = "controller";
 pub const TARGET_SPEED: &str = "target_speed";
 
 /// A trial, planned: which cell, which repeat, its seed and its parameter values.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct TrialPlan {
     pub id: usize,
     pub cell: usize,
@@ -176,7 +178,7 @@ pub struct TrialPlan {
     /// Concrete values, one per parameter of the sweep (vectors resolved to components).
     pub values: Vec<Value>,
     /// The scenario the trial runs, or why these values make no valid scenario.
-    pub scenario: Result<Scenario, String>,
+    pub scenario: Result<Scenario, ScenarioError>,
 }
 
 /// A parsed, checked sweep.
@@ -224,6 +226,20 @@ fn component(key: &str) -> Option<(&str, usize)> {
     Some((list, rest.trim().parse().ok()?))
 }
 
+/// What is wrong with one key of a sweep file: the message names the key, and the key finds
+/// the line that sets it.
+#[derive(Debug)]
+struct Problem {
+    key: String,
+    message: String,
+}
+
+impl Problem {
+    fn new(key: &str, message: String) -> Problem {
+        Problem { key: key.to_string(), message }
+    }
+}
+
 /// A key's value in a scenario's table: a component of a list for `key[i]`.
 fn lookup_value(root: &toml::Value, key: &str) -> Option<toml::Value> {
     match component(key) {
@@ -232,13 +248,13 @@ fn lookup_value(root: &toml::Value, key: &str) -> Option<toml::Value> {
     }
 }
 
-fn shape_of(resolved: &toml::Value, key: &str) -> Result<Shape, String> {
+fn shape_of(resolved: &toml::Value, key: &str) -> Result<Shape, Problem> {
     match key {
         CONTROLLER => return Ok(Shape::Text),
         TARGET_SPEED => return Ok(Shape::Scalar { integer: false }),
         _ => {}
     }
-    let v = lookup_value(resolved, key).ok_or_else(|| match component(key) {
+    let v = lookup_value(resolved, key).ok_or_else(|| Problem::new(key, match component(key) {
         Some((list, i)) => {
             format!("'{key}': the base scenario's {list} is not a list with a component {i} (components count from 0)")
         }
@@ -246,9 +262,12 @@ fn shape_of(resolved: &toml::Value, key: &str) -> Result<Shape, String> {
             "'{key}' is not a key of the base scenario (a dotted key of a scenario, e.g. camera.noise_sigma, \
              one component of a list, e.g. task.start_rotation_deg[2], or '{CONTROLLER}' or '{TARGET_SPEED}')"
         ),
-    })?;
+    }))?;
     if component(key).is_some() && !(v.is_float() || v.is_integer()) {
-        return Err(format!("'{key}' is {v}, not a number: a component swept alone must be a number"));
+        return Err(Problem::new(
+            key,
+            format!("'{key}' is {v}, not a number: a component swept alone must be a number"),
+        ));
     }
     Ok(match &v {
         toml::Value::Integer(_) => Shape::Scalar { integer: true },
@@ -258,7 +277,12 @@ fn shape_of(resolved: &toml::Value, key: &str) -> Result<Shape, String> {
         toml::Value::Array(a) if !a.is_empty() && a.iter().all(|x| x.is_float() || x.is_integer()) => {
             Shape::Vector(a.len())
         }
-        _ => return Err(format!("'{key}' is a table or a list that cannot be swept; sweep one of its numbers")),
+        _ => {
+            return Err(Problem::new(
+                key,
+                format!("'{key}' is a table or a list that cannot be swept; sweep one of its numbers"),
+            ))
+        }
     })
 }
 
@@ -267,8 +291,8 @@ fn number(v: &toml::Value) -> Option<f64> {
 }
 
 /// A grid (or choice) value of a parameter of this shape.
-fn value_of(key: &str, shape: Shape, v: &toml::Value) -> Result<Value, String> {
-    let bad = |what: &str| format!("{key}: {v} is not {what}");
+fn value_of(key: &str, shape: Shape, v: &toml::Value) -> Result<Value, Problem> {
+    let bad = |what: &str| Problem::new(key, format!("{key}: {v} is not {what}"));
     match shape {
         Shape::Scalar { integer } => {
             let x = number(v).filter(|x| x.is_finite()).ok_or_else(|| bad("a number"))?;
@@ -294,56 +318,63 @@ fn value_of(key: &str, shape: Shape, v: &toml::Value) -> Result<Value, String> {
 }
 
 /// A distribution, and whether it is added to the base value.
-fn draw_of(key: &str, shape: Shape, v: &toml::Value) -> Result<(Draw, bool), String> {
-    let usage = format!(
-        "{key}: write a distribution as {{ uniform = [low, high] }}, {{ normal = [mean, sd] }}, \
+fn draw_of(key: &str, shape: Shape, v: &toml::Value) -> Result<(Draw, bool), Problem> {
+    let usage = || {
+        Problem::new(
+            key,
+            format!(
+                "{key}: write a distribution as {{ uniform = [low, high] }}, {{ normal = [mean, sd] }}, \
          {{ log_uniform = [low, high] }}, {{ choice = [a, b, …] }}, or a perturbation of the base \
          scenario's value as {{ add_uniform = [low, high] }} or {{ add_normal = [mean, sd] }}"
-    );
-    let t = v.as_table().filter(|t| t.len() == 1).ok_or_else(|| usage.clone())?;
+            ),
+        )
+    };
+    let t = v.as_table().filter(|t| t.len() == 1).ok_or_else(usage)?;
     let (kind, args) = t.iter().next().expect("one entry");
     let (kind, relative) = match kind.strip_prefix("add_") {
         Some(k @ ("uniform" | "normal")) => (k, true),
-        Some(_) => return Err(usage),
+        Some(_) => return Err(usage()),
         None => (kind.as_str(), false),
     };
-    let pair = || -> Result<(f64, f64), String> {
+    let bad = |message: String| Problem::new(key, message);
+    let pair = || -> Result<(f64, f64), Problem> {
         match args.as_array().map(|a| a.iter().map(number).collect::<Option<Vec<f64>>>()) {
             Some(Some(a)) if a.len() == 2 && a.iter().all(|x| x.is_finite()) => Ok((a[0], a[1])),
-            _ => Err(format!("{key}: {kind} takes two numbers, e.g. {kind} = [0, 1]")),
+            _ => Err(bad(format!("{key}: {kind} takes two numbers, e.g. {kind} = [0, 1]"))),
         }
     };
     let numeric = matches!(shape, Shape::Scalar { .. } | Shape::Vector(_));
     let draw = match kind {
         "uniform" | "normal" | "log_uniform" if !numeric => {
-            return Err(format!("{key} is not a number: draw it with {{ choice = [...] }}"))
+            return Err(bad(format!("{key} is not a number: draw it with {{ choice = [...] }}")))
         }
         "uniform" => {
             let (a, b) = pair()?;
             if !(b >= a) {
-                return Err(format!("{key}: uniform = [{a}, {b}] needs low ≤ high"));
+                return Err(bad(format!("{key}: uniform = [{a}, {b}] needs low ≤ high")));
             }
             Draw::Uniform(a, b)
         }
         "normal" => {
             let (mean, sd) = pair()?;
             if !(sd >= 0.0) {
-                return Err(format!("{key}: normal = [{mean}, {sd}] needs sd ≥ 0"));
+                return Err(bad(format!("{key}: normal = [{mean}, {sd}] needs sd ≥ 0")));
             }
             Draw::Normal { mean, sd }
         }
         "log_uniform" => {
             let (a, b) = pair()?;
             if !(a > 0.0 && b >= a) {
-                return Err(format!("{key}: log_uniform = [{a}, {b}] needs 0 < low ≤ high"));
+                return Err(bad(format!("{key}: log_uniform = [{a}, {b}] needs 0 < low ≤ high")));
             }
             Draw::LogUniform(a, b)
         }
         "choice" => {
-            let a = args.as_array().filter(|a| !a.is_empty()).ok_or_else(|| format!("{key}: choice takes a list"))?;
+            let a =
+                args.as_array().filter(|a| !a.is_empty()).ok_or_else(|| bad(format!("{key}: choice takes a list")))?;
             Draw::Choice(a.iter().map(|x| value_of(key, shape, x)).collect::<Result<_, _>>()?)
         }
-        _ => return Err(usage),
+        _ => return Err(usage()),
     };
     Ok((draw, relative))
 }
@@ -381,14 +412,9 @@ fn sample(rng: &mut ChaCha8Rng, draw: &Draw) -> f64 {
     }
 }
 
-/// The line of a sweep file that sets the key an error message begins with (`trials = 0: …`,
-/// `camera.noise_sigma: …`): a top-level key, or a parameter under `[grid]` or `[random]`.
-fn sweep_key_line(text: &str, message: &str) -> Option<usize> {
-    let end = message.find([':', '=']).unwrap_or(message.len());
-    let key = message[..end].trim();
-    if key.is_empty() {
-        return None;
-    }
+/// The line of a sweep file that sets `key`: a top-level key, or a parameter under `[grid]` or
+/// `[random]`.
+fn sweep_key_line(text: &str, key: &str) -> Option<usize> {
     let doc = toml_edit::ImDocument::parse(text).ok()?;
     let root = doc.as_item();
     let item = [root.get(key), root.get("grid").and_then(|g| g.get(key)), root.get("random").and_then(|r| r.get(key))]
@@ -435,10 +461,13 @@ impl Sweep {
         base_text: Option<&str>,
     ) -> Result<Sweep, SweepError> {
         Sweep::parse_unlocated(text, source_name, folder, base_text).map_err(|e| match e {
-            SweepError::Invalid { source_name, message } => match sweep_key_line(text, &message) {
-                Some(line) => SweepError::Invalid { source_name: format!("{source_name}, line {line}"), message },
-                None => SweepError::Invalid { source_name, message },
-            },
+            SweepError::Invalid { source_name, key: Some(key), message } => {
+                let source_name = match sweep_key_line(text, &key) {
+                    Some(line) => format!("{source_name}, line {line}"),
+                    None => source_name,
+                };
+                SweepError::Invalid { source_name, key: Some(key), message }
+            }
             other => other,
         })
     }
@@ -449,17 +478,27 @@ impl Sweep {
         folder: Option<&Path>,
         base_text: Option<&str>,
     ) -> Result<Sweep, SweepError> {
-        let invalid = |message: String| SweepError::Invalid { source_name: source_name.to_string(), message };
+        let invalid =
+            |message: String| SweepError::Invalid { source_name: source_name.to_string(), key: None, message };
+        let at = |key: &str, message: String| SweepError::Invalid {
+            source_name: source_name.to_string(),
+            key: Some(key.to_string()),
+            message,
+        };
+        let problem = |p: Problem| at(&p.key, p.message);
         let file: SweepFile = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
         if file.trials == 0 {
-            return Err(invalid("trials = 0: each cell needs at least one trial".into()));
+            return Err(at("trials", "trials = 0: each cell needs at least one trial".into()));
         }
         if let Some(problem) = crate::folder_name_problem(&file.name) {
-            return Err(invalid(format!(
-                "name = {:?}: {problem}: the name names the output folder (out/sweep-<name>-NNN), so it takes \
+            return Err(at(
+                "name",
+                format!(
+                    "name = {:?}: {problem}: the name names the output folder (out/sweep-<name>-NNN), so it takes \
                  letters, digits, '-', '_' and '.' only",
-                file.name
-            )));
+                    file.name
+                ),
+            ));
         }
         // The base scenario: a built-in, or a file next to the sweep file.
         let base_name = match folder {
@@ -482,7 +521,7 @@ impl Sweep {
             scenario_err(ScenarioError::Parse { source_name: base_source.clone(), message: e.to_string() })
         })?;
         for o in &file.set {
-            let (k, v) = o.split_once('=').ok_or_else(|| invalid(format!("set: '{o}' is not KEY=VALUE")))?;
+            let (k, v) = o.split_once('=').ok_or_else(|| at("set", format!("set: '{o}' is not KEY=VALUE")))?;
             scenario::parse::set_key(&mut base, k.trim(), v.trim()).map_err(scenario_err)?;
         }
         let base_scenario = Scenario::from_table(&base, &base_source).map_err(scenario_err)?;
@@ -491,23 +530,23 @@ impl Sweep {
 
         let mut params = Vec::new();
         for (key, v) in &file.grid {
-            let shape = shape_of(&resolved, key).map_err(&invalid)?;
+            let shape = shape_of(&resolved, key).map_err(problem)?;
             let values = v
                 .as_array()
                 .filter(|a| !a.is_empty())
-                .ok_or_else(|| invalid(format!("grid.{key}: give a non-empty list of values")))?
+                .ok_or_else(|| at(key, format!("grid.{key}: give a non-empty list of values")))?
                 .iter()
                 .map(|x| value_of(key, shape, x))
                 .collect::<Result<Vec<_>, _>>()
-                .map_err(&invalid)?;
+                .map_err(problem)?;
             params.push(Param { key: key.clone(), shape, source: Source::Grid(values) });
         }
         for (key, v) in &file.random {
             if file.grid.contains_key(key) {
-                return Err(invalid(format!("{key} is both in [grid] and in [random]: pick one")));
+                return Err(at(key, format!("{key} is both in [grid] and in [random]: pick one")));
             }
-            let shape = shape_of(&resolved, key).map_err(&invalid)?;
-            let (draw, relative) = draw_of(key, shape, v).map_err(&invalid)?;
+            let shape = shape_of(&resolved, key).map_err(problem)?;
+            let (draw, relative) = draw_of(key, shape, v).map_err(problem)?;
             let source = if relative {
                 let base = match key.as_str() {
                     TARGET_SPEED => Value::Number(base_scenario.cube.motion.peak_speed()),
@@ -515,7 +554,7 @@ impl Sweep {
                     _ => lookup_value(&resolved, key)
                         .map(|v| value_of(key, shape, &v))
                         .expect("shape_of found it")
-                        .map_err(&invalid)?,
+                        .map_err(problem)?,
                 };
                 Source::Perturb { draw, base }
             } else {
@@ -654,7 +693,7 @@ impl Sweep {
         TrialPlan { id, cell, repeat, seed, values, scenario }
     }
 
-    fn scenario_for(&self, seed: u64, assigned: &[(&Param, Value)]) -> Result<Scenario, String> {
+    fn scenario_for(&self, seed: u64, assigned: &[(&Param, Value)]) -> Result<Scenario, ScenarioError> {
         let mut table = self.base.clone();
         let mut speed = None;
         for (p, v) in assigned {
@@ -667,7 +706,6 @@ impl Sweep {
                     };
                     let set = |t: &mut toml::Table, k: &str, v: &str| {
                         scenario::parse::set_value(t, k, toml::Value::String(v.trim().to_string()))
-                            .map_err(|e| e.to_string())
                     };
                     set(&mut table, "controller.kind", kind)?;
                     if let Some(p) = predictor {
@@ -680,22 +718,32 @@ impl Sweep {
                     let current = lookup(&toml::Value::Table(table.clone()), list)
                         .or_else(|| lookup(&self.resolved, list))
                         .cloned();
-                    let mut items =
-                        current.and_then(|v| v.as_array().cloned()).ok_or(format!("{list} is not a list"))?;
-                    *items.get_mut(i).ok_or(format!("{list} has no component {i}"))? = to_toml(v, p.shape);
-                    scenario::parse::set_value(&mut table, list, toml::Value::Array(items))
-                        .map_err(|e| e.to_string())?;
+                    let invalid = |message: String| ScenarioError::Invalid {
+                        source_name: self.base_source.clone(),
+                        key: key.to_string(),
+                        value: v.to_string(),
+                        message,
+                    };
+                    let mut items = current
+                        .and_then(|v| v.as_array().cloned())
+                        .ok_or_else(|| invalid(format!("{list} is not a list")))?;
+                    *items.get_mut(i).ok_or_else(|| invalid(format!("{list} has no component {i}")))? =
+                        to_toml(v, p.shape);
+                    scenario::parse::set_value(&mut table, list, toml::Value::Array(items))?;
                 }
-                (key, v) => {
-                    scenario::parse::set_value(&mut table, key, to_toml(v, p.shape)).map_err(|e| e.to_string())?
-                }
+                (key, v) => scenario::parse::set_value(&mut table, key, to_toml(v, p.shape))?,
             }
         }
-        scenario::parse::set_value(&mut table, "seed", toml::Value::Integer(seed as i64)).map_err(|e| e.to_string())?;
-        let mut sc = Scenario::from_table(&table, &self.base_source).map_err(|e| e.to_string())?;
+        scenario::parse::set_value(&mut table, "seed", toml::Value::Integer(seed as i64))?;
+        let mut sc = Scenario::from_table(&table, &self.base_source)?;
         if let Some(v) = speed {
-            sc.cube.motion = sc.cube.motion.with_peak_speed(v).ok_or("target_speed: the cube is static")?;
-            sc.validate(&self.base_source).map_err(|e| e.to_string())?;
+            sc.cube.motion = sc.cube.motion.with_peak_speed(v).ok_or_else(|| ScenarioError::Invalid {
+                source_name: self.base_source.clone(),
+                key: TARGET_SPEED.to_string(),
+                value: v.to_string(),
+                message: "the cube is static".to_string(),
+            })?;
+            sc.validate(&self.base_source)?;
         }
         Ok(sc)
     }
@@ -719,11 +767,16 @@ impl Default for Shard {
     }
 }
 
+/// A shard written otherwise than K/N with 0 ≤ K < N.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("shard {0}: expected K/N with 0 ≤ K < N, e.g. 0/4")]
+pub struct BadShard(pub String);
+
 impl std::str::FromStr for Shard {
-    type Err = String;
+    type Err = BadShard;
     /// "K/N", 0 ≤ K < N (a Slurm array index or a Kubernetes completion index, as they are).
-    fn from_str(s: &str) -> Result<Shard, String> {
-        let usage = || format!("shard {s}: expected K/N with 0 ≤ K < N, e.g. 0/4");
+    fn from_str(s: &str) -> Result<Shard, BadShard> {
+        let usage = || BadShard(s.to_string());
         let (k, n) = s.split_once('/').ok_or_else(usage)?;
         let (index, count): (usize, usize) =
             (k.trim().parse().map_err(|_| usage())?, n.trim().parse().map_err(|_| usage())?);
