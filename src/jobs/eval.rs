@@ -239,23 +239,17 @@ pub fn evaluate_all(pairs: &[(PathBuf, PathBuf)]) -> Result<(Report, Vec<Scored>
     Ok((summarize(inputs, &scored), scored))
 }
 
-fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>), EvalError> {
-    let meta_path = dataset.join("dataset.json");
-    let meta: serde_json::Value =
-        serde_json::from_str(&crate::read_text(&meta_path, "dataset.json", 1 << 20).map_err(|e| {
-            read_err(
-                &meta_path,
-                format!(
-                    "{} (is {} a dataset, the folder of a run that wrote its frames?)",
-                    crate::io_message(&e),
-                    dataset.display()
-                ),
-            )
-        })?)
-        .map_err(|e| read_err(&meta_path, e))?;
-    let n_frames = meta["frames"].as_u64().ok_or_else(|| read_err(&meta_path, "has no 'frames' count"))? as usize;
-    let noise_sigma = meta["noise_sigma"].as_f64().unwrap_or(f64::NAN);
-    // The frames: phase, poses of the cameras and the target.
+/// A frame of a dataset as scoring needs it.
+struct FrameInfo {
+    phase: String,
+    eyes: [Point3<f64>; 2],
+    /// The face's corners (world) and its normal.
+    corners: [Point3<f64>; POINTS],
+    normal: Vector3<f64>,
+}
+
+/// The frames of a dataset (frames.csv): phase, the cameras' centres and the target's face.
+fn read_frames(dataset: &Path) -> Result<BTreeMap<usize, FrameInfo>, EvalError> {
     let frames = Table::read(&dataset.join("frames.csv"), 1 << 30)?;
     let col = |t: &Table, n: &str| t.column(n);
     let (f_frame, f_phase, f_size) = (col(&frames, "frame")?, col(&frames, "phase")?, col(&frames, "target_size_m")?);
@@ -264,13 +258,6 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
     };
     let (left_cols, right_cols, target_cols) =
         (pose_cols(&frames, "left")?, pose_cols(&frames, "right")?, pose_cols(&frames, "target")?);
-    struct FrameInfo {
-        phase: String,
-        eyes: [Point3<f64>; 2],
-        /// The face's corners (world) and its normal.
-        corners: [Point3<f64>; POINTS],
-        normal: Vector3<f64>,
-    }
     let mut info: BTreeMap<usize, FrameInfo> = BTreeMap::new();
     for (line, row) in &frames.rows {
         let k = frames.number(row, *line, f_frame)? as usize;
@@ -287,7 +274,19 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
         let phase = frames.cell(row, *line, f_phase)?.to_string();
         info.insert(k, FrameInfo { phase, eyes: [l, r], corners, normal: target_q * Vector3::z() });
     }
-    // The exact corners.
+    Ok(info)
+}
+
+/// A corner of one camera in one frame: (frame, camera, corner).
+type Key = (usize, usize, usize);
+/// The exact corners: (u, v, depth, visibility) by key.
+type Truth = BTreeMap<Key, (f64, f64, f64, String)>;
+/// The detected corners: (u, v) by key.
+type Found = BTreeMap<Key, (f64, f64)>;
+
+/// The exact corners of a dataset (corners.csv): (u, v, depth, visibility) by key.
+fn read_truth(dataset: &Path) -> Result<Truth, EvalError> {
+    let col = |t: &Table, n: &str| t.column(n);
     let corners = Table::read(&dataset.join("corners.csv"), 1 << 30)?;
     let (c_frame, c_cam, c_corner, c_u, c_v, c_depth, c_vis) = (
         col(&corners, "frame")?,
@@ -298,8 +297,7 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
         col(&corners, "depth_m")?,
         col(&corners, "visibility")?,
     );
-    type Key = (usize, usize, usize);
-    let mut truth: BTreeMap<Key, (f64, f64, f64, String)> = BTreeMap::new();
+    let mut truth = Truth::new();
     for (line, row) in &corners.rows {
         let cam = camera_index(corners.cell(row, *line, c_cam)?).ok_or_else(|| EvalError::Line {
             path: corners.path.clone(),
@@ -318,11 +316,17 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
             ),
         );
     }
-    // The detections.
+    Ok(truth)
+}
+
+/// The detections (a detections CSV): (u, v) by key, and the frames named, each checked against
+/// the dataset's `n_frames`.
+fn read_detections(detections: &Path, n_frames: usize) -> Result<(Found, BTreeSet<usize>), EvalError> {
+    let col = |t: &Table, n: &str| t.column(n);
     let det = Table::read(detections, 1 << 30)?;
     let (d_frame, d_cam, d_corner, d_u, d_v) =
         (col(&det, "frame")?, col(&det, "camera")?, col(&det, "corner")?, col(&det, "u")?, col(&det, "v")?);
-    let mut found: BTreeMap<Key, (f64, f64)> = BTreeMap::new();
+    let mut found = Found::new();
     let mut scored_frames = BTreeSet::new();
     for (line, row) in &det.rows {
         let bad = |message: String| EvalError::Line { path: det.path.clone(), line: *line, message };
@@ -352,6 +356,28 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
             )));
         }
     }
+    Ok((found, scored_frames))
+}
+
+fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>), EvalError> {
+    let meta_path = dataset.join("dataset.json");
+    let meta: serde_json::Value =
+        serde_json::from_str(&crate::read_text(&meta_path, "dataset.json", 1 << 20).map_err(|e| {
+            read_err(
+                &meta_path,
+                format!(
+                    "{} (is {} a dataset, the folder of a run that wrote its frames?)",
+                    crate::io_message(&e),
+                    dataset.display()
+                ),
+            )
+        })?)
+        .map_err(|e| read_err(&meta_path, e))?;
+    let n_frames = meta["frames"].as_u64().ok_or_else(|| read_err(&meta_path, "has no 'frames' count"))? as usize;
+    let noise_sigma = meta["noise_sigma"].as_f64().unwrap_or(f64::NAN);
+    let info = read_frames(dataset)?;
+    let truth = read_truth(dataset)?;
+    let (found, scored_frames) = read_detections(detections, n_frames)?;
     // Score every corner of both cameras of every frame named.
     let mut scored = Vec::new();
     for &frame in &scored_frames {

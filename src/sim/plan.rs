@@ -301,6 +301,8 @@ fn rig_from_tcp_of(c: &Chain) -> Result<Isometry3<f64>, SimError> {
 /// An assembly's seat: the quarter turn over it with the most joint room, its goal image taught
 /// at the pre-place pose, the taught place location; refused when the fixture is in view at
 /// the start (two marked faces would leave the vision stage to guess which one to servo on).
+// The pieces of the plan being made (it does not exist yet): one argument each.
+#[allow(clippy::too_many_arguments)]
 fn plan_seat(
     sc: &Scenario,
     f: &FixtureSection,

@@ -53,7 +53,7 @@ enum Features {
     /// The run's own feature source, on the step's rendered frame.
     Measured,
     /// Features measured by the caller (see [`Simulator::step_given`]).
-    Given(StereoMeasurement),
+    Given(Box<StereoMeasurement>),
 }
 
 /// What commands a step's twist.
@@ -313,7 +313,7 @@ impl<'r> Simulator<'r> {
         measurement: StereoMeasurement,
         frames: Option<FrameSink>,
     ) -> Result<Option<StepRecord>, SimError> {
-        self.advance(frames, Features::Given(measurement), Command::Task)
+        self.advance(frames, Features::Given(Box::new(measurement)), Command::Task)
     }
 
     /// One control period with the rig's twist given (rig frame, m/s and rad/s) instead of the
@@ -330,7 +330,7 @@ impl<'r> Simulator<'r> {
             return Err(SimError::Invalid(format!("the commanded twist {:?} must be finite", twist.as_slice())));
         }
         let features = match given {
-            Some(m) => Features::Given(m),
+            Some(m) => Features::Given(Box::new(m)),
             None => Features::Measured,
         };
         self.advance(frames, features, Command::Twist(twist))
@@ -375,7 +375,7 @@ impl<'r> Simulator<'r> {
         };
         let mut frame = if renders { self.render(&world_from_model_rig, frames.is_some(), asked)? } else { None };
         match features {
-            Features::Given(m) if measures => measurement = m,
+            Features::Given(m) if measures => measurement = *m,
             Features::Given(_) => {}
             Features::Measured if measures => {
                 let source = &mut self.task.servo_mut().source;

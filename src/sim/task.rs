@@ -547,8 +547,6 @@ impl Task {
         (Command::motion(cartesian_twist(cx, &target, ff), self.phase()), next)
     }
 
-    /// A closing motion that starts now, from where the vision says the face is.
-
     /// Enters `next`: what a phase change records and judges (the grasp, the placement).
     fn enter(&mut self, cx: &Context, next: State) {
         let t = cx.t;

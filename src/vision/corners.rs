@@ -236,6 +236,87 @@ fn fit_line(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, Vector2<f64>, f64)
     fit_weighted_line(&weighted)
 }
 
+/// One scan line's edge across the window `levels` (2·win + 1 pixels from the inside out,
+/// centred on pixel `centre` of the line, the outside toward `out_dir`), between the face's
+/// level `inside` and the level `outside` beyond it, under `noise`: the edge's position on the
+/// line and its weight in the side's fit.
+fn edge_on_line(
+    levels: &[f64],
+    inside: f64,
+    outside: f64,
+    noise: f64,
+    win: i32,
+    out_dir: i32,
+    centre: i32,
+) -> (f64, f64) {
+    let range = inside - outside;
+    // A pixel clearly darker than the outside level holds a third, darker surface (a
+    // side face seen nearly edge-on, narrower than the window): the face's edge then
+    // borders that surface, not the surroundings. Its darkest pixel is the level of
+    // the surface beside the edge; the pixels from the inside up to it hold face and
+    // that surface, those beyond it none of the face.
+    let dip = outside - (3.0 * noise + 2.0) * range.signum();
+    let darkest = (0..levels.len()).min_by(|&a, &b| levels[a].total_cmp(&levels[b])).expect("a window");
+    let (coverage, beside): (f64, f64) = if range > 0.0 && levels[darkest] < dip {
+        let beside = levels[darkest];
+        (levels[..darkest].iter().map(|l| (l - beside) / (inside - beside)).sum(), beside)
+    } else {
+        (levels.iter().map(|l| (l - outside) / range).sum(), outside)
+    };
+    // Inside toward −out_dir: the edge lies `coverage` pixels from the window's inner end.
+    let edge =
+        if out_dir > 0 { (centre - win) as f64 - 0.5 + coverage } else { (centre + win) as f64 + 0.5 - coverage };
+    // In the narrow passes the edge lies in the line's pixel, so the pixel before it
+    // must be at the face's level and the one beyond it at the level beside the face.
+    // Where the one beyond is not, a third surface (a side face seen nearly edge-on,
+    // or a step of the table's texture) borders the face on this line, and the
+    // two-level model the coverage assumes does not hold; where either is far off
+    // under noise, its noise (which carries no position) dominates the line's sum.
+    // Such lines weigh less in the fit, by how far those pixels are off against the
+    // noise.
+    let weight = if win == 1 {
+        let beyond = (levels[2] - beside) / (noise + 2.0);
+        let before = (levels[0] - inside) / (noise + 2.0);
+        1.0 / (1.0 + beyond * beyond + before * before)
+    } else {
+        1.0
+    };
+    (edge, weight)
+}
+
+/// The RMS distance of `points` from the line (c, dir): every point's, whatever its weight (a
+/// weight lets a line with a third surface in its window pull less, never hides a ragged edge).
+fn residual_rms(points: &[(Vector2<f64>, f64)], c: Vector2<f64>, dir: Vector2<f64>) -> f64 {
+    let normal = Vector2::new(-dir.y, dir.x);
+    (points.iter().map(|(p, _)| (p - c).dot(&normal).powi(2)).sum::<f64>() / points.len() as f64).sqrt()
+}
+
+/// Robust refits of the line (c, dir) through `points`: points beyond 3.5 robust standard
+/// deviations (MAD) dropped, twice (noise spikes, the mark or a stray occluder inside the window).
+fn robust_refit(
+    points: &mut Vec<(Vector2<f64>, f64)>,
+    mut c: Vector2<f64>,
+    mut dir: Vector2<f64>,
+) -> (Vector2<f64>, Vector2<f64>) {
+    for _ in 0..2 {
+        let normal = Vector2::new(-dir.y, dir.x);
+        let mut residuals: Vec<f64> = points.iter().map(|(p, _)| (p - c).dot(&normal).abs()).collect();
+        let mid = residuals.len() / 2;
+        let mad = *residuals.select_nth_unstable_by(mid, f64::total_cmp).1 * 1.4826;
+        let limit = (3.5 * mad).max(0.05);
+        let before = points.len();
+        points.retain(|(p, _)| (p - c).dot(&normal).abs() <= limit);
+        if points.len() == before || points.len() < 3 {
+            break;
+        }
+        match fit_weighted_line(points) {
+            Some(fit) => (c, dir, _) = fit,
+            None => break,
+        }
+    }
+    (c, dir)
+}
+
 /// Weighted total-least-squares line through (point, weight) pairs: (weighted centroid, unit
 /// direction, weighted RMS residual). None for fewer than three points or no weight.
 fn fit_weighted_line(points: &[(Vector2<f64>, f64)]) -> Option<(Vector2<f64>, Vector2<f64>, f64)> {
@@ -637,46 +718,13 @@ impl CornerDetector {
                 if range.abs() < 1.0 {
                     continue;
                 }
-                // A pixel clearly darker than the outside level holds a third, darker surface (a
-                // side face seen nearly edge-on, narrower than the window): the face's edge then
-                // borders that surface, not the surroundings. Its darkest pixel is the level of
-                // the surface beside the edge; the pixels from the inside up to it hold face and
-                // that surface, those beyond it none of the face.
-                let dip = outside - (3.0 * noise + 2.0) * range.signum();
                 let mut buffer = [0.0f64; 16];
                 let levels = &mut buffer[..(2 * win + 1) as usize];
                 for (j, l) in levels.iter_mut().enumerate() {
                     *l = sample((j as i32 - win) * out_dir);
                 }
                 let levels = &*levels;
-                let darkest = (0..levels.len()).min_by(|&a, &b| levels[a].total_cmp(&levels[b])).expect("a window");
-                let (coverage, beside): (f64, f64) = if range > 0.0 && levels[darkest] < dip {
-                    let beside = levels[darkest];
-                    (levels[..darkest].iter().map(|l| (l - beside) / (inside - beside)).sum(), beside)
-                } else {
-                    (levels.iter().map(|l| (l - outside) / range).sum(), outside)
-                };
-                // Inside toward −out_dir: the edge lies `coverage` pixels from the window's inner end.
-                let edge = if out_dir > 0 {
-                    (centre - win) as f64 - 0.5 + coverage
-                } else {
-                    (centre + win) as f64 + 0.5 - coverage
-                };
-                // In the narrow passes the edge lies in the line's pixel, so the pixel before it
-                // must be at the face's level and the one beyond it at the level beside the face.
-                // Where the one beyond is not, a third surface (a side face seen nearly edge-on,
-                // or a step of the table's texture) borders the face on this line, and the
-                // two-level model the coverage assumes does not hold; where either is far off
-                // under noise, its noise (which carries no position) dominates the line's sum.
-                // Such lines weigh less in the fit, by how far those pixels are off against the
-                // noise.
-                let weight = if win == 1 {
-                    let beyond = (levels[2] - beside) / (noise + 2.0);
-                    let before = (levels[0] - inside) / (noise + 2.0);
-                    1.0 / (1.0 + beyond * beyond + before * before)
-                } else {
-                    1.0
-                };
+                let (edge, weight) = edge_on_line(levels, inside, outside, noise, win, out_dir, centre);
                 outside_sum += outside;
                 self.edge_points.push((
                     if along_rows { Vector2::new(edge, s as f64) } else { Vector2::new(s as f64, edge) },
@@ -690,32 +738,8 @@ impl CornerDetector {
                     min_px: self.config.min_area_px,
                 });
             };
-            // The residual is every point's, whatever its weight: a weight lets a line with a
-            // third surface in its window pull less, never hides a ragged edge.
-            let residual_rms = |points: &[(Vector2<f64>, f64)], c: Vector2<f64>, dir: Vector2<f64>| {
-                let normal = Vector2::new(-dir.y, dir.x);
-                (points.iter().map(|(p, _)| (p - c).dot(&normal).powi(2)).sum::<f64>() / points.len() as f64).sqrt()
-            };
             let all_rms = residual_rms(&self.edge_points, c, dir);
-            // Robust refits: drop points beyond 3.5 robust standard deviations (MAD), twice
-            // (noise spikes, the mark or a stray occluder inside the window).
-            for _ in 0..2 {
-                let normal = Vector2::new(-dir.y, dir.x);
-                let mut residuals: Vec<f64> =
-                    self.edge_points.iter().map(|(p, _)| (p - c).dot(&normal).abs()).collect();
-                let mid = residuals.len() / 2;
-                let mad = *residuals.select_nth_unstable_by(mid, f64::total_cmp).1 * 1.4826;
-                let limit = (3.5 * mad).max(0.05);
-                let before = self.edge_points.len();
-                self.edge_points.retain(|(p, _)| (p - c).dot(&normal).abs() <= limit);
-                if self.edge_points.len() == before || self.edge_points.len() < 3 {
-                    break;
-                }
-                match fit_weighted_line(&self.edge_points) {
-                    Some(fit) => (c, dir, _) = fit,
-                    None => break,
-                }
-            }
+            (c, dir) = robust_refit(&mut self.edge_points, c, dir);
             let rms = residual_rms(&self.edge_points, c, dir);
             // A side that keeps points on fewer than half its scan lines is no straight edge (a
             // ragged or broken outline), whatever line the rest fits. (Scan lines count, not

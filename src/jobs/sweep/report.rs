@@ -154,6 +154,21 @@ pub fn quantile(values: &[f64], q: f64) -> Option<f64> {
     Some(v[lo] + (v[hi] - v[lo]) * (h - lo as f64))
 }
 
+/// The median and the 10th and 90th percentiles of a value over a group of trials (None where
+/// no trial has one).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    pub median: Option<f64>,
+    pub p10: Option<f64>,
+    pub p90: Option<f64>,
+}
+
+impl Spread {
+    pub fn of(values: &[f64]) -> Spread {
+        Spread { median: quantile(values, 0.5), p10: quantile(values, 0.1), p90: quantile(values, 0.9) }
+    }
+}
+
 /// Aggregates of a group of trials.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stats {
@@ -167,9 +182,8 @@ pub struct Stats {
     pub converged_interval: Option<(f64, f64)>,
     /// Trials per outcome kind, in the order of [`OUTCOME_KINDS`].
     pub outcomes: [usize; 8],
-    pub convergence_time_median_s: Option<f64>,
-    pub convergence_time_p90_s: Option<f64>,
-    pub convergence_time_p10_s: Option<f64>,
+    /// The convergence time's median and 10th and 90th percentiles, s.
+    pub convergence_time_s: Spread,
     pub tracking_error_median_px: Option<f64>,
     pub tracking_error_p90_px: Option<f64>,
     pub grasp_position_error_median_mm: Option<f64>,
@@ -179,10 +193,8 @@ pub struct Stats {
     /// The median and the largest max retreat of the cell's trials, m.
     pub max_retreat_median_m: Option<f64>,
     pub max_retreat_max_m: Option<f64>,
-    /// The median path length of the rig over the servo phase, and its 10th and 90th percentiles.
-    pub path_length_median_m: Option<f64>,
-    pub path_length_p10_m: Option<f64>,
-    pub path_length_p90_m: Option<f64>,
+    /// The rig's path length over the servo phase: median, 10th and 90th percentiles, m.
+    pub path_length_m: Spread,
     /// The median over the trials of each one's largest joint velocity (the largest of them all
     /// is `max_joint_velocity_deg_s`).
     pub max_joint_velocity_median_deg_s: Option<f64>,
@@ -215,9 +227,7 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
         converged_rate: rate(converged),
         converged_interval: wilson(converged, n),
         outcomes,
-        convergence_time_median_s: quantile(&conv, 0.5),
-        convergence_time_p90_s: quantile(&conv, 0.9),
-        convergence_time_p10_s: quantile(&conv, 0.1),
+        convergence_time_s: Spread::of(&conv),
         tracking_error_median_px: quantile(&track, 0.5),
         tracking_error_p90_px: quantile(&track, 0.9),
         grasp_position_error_median_mm: quantile(&of(&|m| m.result.grasp_position_error_mm), 0.5),
@@ -226,9 +236,7 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
         max_joint_velocity_deg_s: of(&|m| m.metrics.max_joint_velocity_deg_s).into_iter().reduce(f64::max),
         max_retreat_median_m: quantile(&of(&|m| m.metrics.max_retreat_m), 0.5),
         max_retreat_max_m: of(&|m| m.metrics.max_retreat_m).into_iter().reduce(f64::max),
-        path_length_median_m: quantile(&of(&|m| m.metrics.path_length_m), 0.5),
-        path_length_p10_m: quantile(&of(&|m| m.metrics.path_length_m), 0.1),
-        path_length_p90_m: quantile(&of(&|m| m.metrics.path_length_m), 0.9),
+        path_length_m: Spread::of(&of(&|m| m.metrics.path_length_m)),
         max_joint_velocity_median_deg_s: quantile(&of(&|m| m.metrics.max_joint_velocity_deg_s), 0.5),
     }
 }
@@ -269,8 +277,8 @@ pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Strin
             st.converged_rate,
             st.converged_interval.map(|i| i.0),
             st.converged_interval.map(|i| i.1),
-            st.convergence_time_median_s,
-            st.convergence_time_p90_s,
+            st.convergence_time_s.median,
+            st.convergence_time_s.p90,
             st.tracking_error_median_px,
             st.tracking_error_p90_px,
             st.grasp_position_error_median_mm,
@@ -279,7 +287,7 @@ pub fn cells_csv(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Strin
             st.max_joint_velocity_deg_s,
             st.max_retreat_median_m,
             st.max_retreat_max_m,
-            st.path_length_median_m,
+            st.path_length_m.median,
         ] {
             f.push(opt(v));
         }
@@ -323,8 +331,8 @@ pub fn cells_table(sweep: &Sweep, records: &BTreeMap<usize, TrialRecord>) -> Str
             "{label:<w$} {:>8} {:>13} {:>14} {:>10}\n",
             show(st.success_rate),
             ci,
-            show(st.convergence_time_median_s),
-            show(st.convergence_time_p90_s)
+            show(st.convergence_time_s.median),
+            show(st.convergence_time_s.p90)
         ));
     }
     s
@@ -438,7 +446,7 @@ pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialReco
         };
         path.push((
             label.clone(),
-            band(&|s| s.path_length_median_m, &|s| s.path_length_p10_m, &|s| s.path_length_p90_m),
+            band(&|s| s.path_length_m.median, &|s| s.path_length_m.p10, &|s| s.path_length_m.p90),
         ));
         joint_velocity.push((
             label.clone(),
@@ -454,13 +462,13 @@ pub fn curves(sweep: &Sweep, p_index: usize, records: &BTreeMap<usize, TrialReco
             label,
             pts.iter()
                 .filter_map(|(x, s)| {
-                    let y = s.convergence_time_median_s?;
+                    let y = s.convergence_time_s.median?;
                     // The 10th to the 90th percentile of the convergence time.
                     Some(XyPoint {
                         x: *x,
                         y,
-                        lo: s.convergence_time_p10_s.unwrap_or(y),
-                        hi: s.convergence_time_p90_s.unwrap_or(y),
+                        lo: s.convergence_time_s.p10.unwrap_or(y),
+                        hi: s.convergence_time_s.p90.unwrap_or(y),
                     })
                 })
                 .collect(),

@@ -425,6 +425,61 @@ fn sweep_key_line(text: &str, key: &str) -> Option<usize> {
     Some(text.get(..start)?.matches('\n').count() + 1)
 }
 
+/// The swept parameters of a sweep file, grid ones first (in key order), then random ones.
+fn parse_params(file: &SweepFile, resolved: &toml::Value, base_scenario: &Scenario) -> Result<Vec<Param>, Problem> {
+    let mut params = Vec::new();
+    for (key, v) in &file.grid {
+        let shape = shape_of(resolved, key)?;
+        let values = v
+            .as_array()
+            .filter(|a| !a.is_empty())
+            .ok_or_else(|| Problem::new(key, format!("grid.{key}: give a non-empty list of values")))?
+            .iter()
+            .map(|x| value_of(key, shape, x))
+            .collect::<Result<Vec<_>, _>>()?;
+        params.push(Param { key: key.clone(), shape, source: Source::Grid(values) });
+    }
+    for (key, v) in &file.random {
+        if file.grid.contains_key(key) {
+            return Err(Problem::new(key, format!("{key} is both in [grid] and in [random]: pick one")));
+        }
+        let shape = shape_of(resolved, key)?;
+        let (draw, relative) = draw_of(key, shape, v)?;
+        let source = if relative {
+            let base = match key.as_str() {
+                TARGET_SPEED => Value::Number(base_scenario.cube.motion.peak_speed()),
+                CONTROLLER => unreachable!("not numeric"),
+                _ => lookup_value(resolved, key).map(|v| value_of(key, shape, &v)).expect("shape_of found it")?,
+            };
+            Source::Perturb { draw, base }
+        } else {
+            Source::Random(draw)
+        };
+        params.push(Param { key: key.clone(), shape, source });
+    }
+    Ok(params)
+}
+
+/// The cells of a sweep: the cartesian product of its grid axes, the last axis fastest.
+fn grid_cells(params: &[Param]) -> Vec<Vec<Value>> {
+    let mut cells: Vec<Vec<Value>> = vec![vec![]];
+    for p in params {
+        if let Source::Grid(values) = &p.source {
+            cells = cells
+                .into_iter()
+                .flat_map(|c| {
+                    values.iter().map(move |v| {
+                        let mut c = c.clone();
+                        c.push(v.clone());
+                        c
+                    })
+                })
+                .collect();
+        }
+    }
+    cells
+}
+
 impl Sweep {
     /// A built-in sweep by name, or a sweep file by path.
     pub fn load(name_or_path: &str) -> Result<Sweep, SweepError> {
@@ -528,62 +583,14 @@ impl Sweep {
         let resolved = toml::Value::try_from(&base_scenario).map_err(|e| invalid(e.to_string()))?;
         let base_resolved = toml::to_string(&resolved).map_err(|e| invalid(e.to_string()))?;
 
-        let mut params = Vec::new();
-        for (key, v) in &file.grid {
-            let shape = shape_of(&resolved, key).map_err(problem)?;
-            let values = v
-                .as_array()
-                .filter(|a| !a.is_empty())
-                .ok_or_else(|| at(key, format!("grid.{key}: give a non-empty list of values")))?
-                .iter()
-                .map(|x| value_of(key, shape, x))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(problem)?;
-            params.push(Param { key: key.clone(), shape, source: Source::Grid(values) });
-        }
-        for (key, v) in &file.random {
-            if file.grid.contains_key(key) {
-                return Err(at(key, format!("{key} is both in [grid] and in [random]: pick one")));
-            }
-            let shape = shape_of(&resolved, key).map_err(problem)?;
-            let (draw, relative) = draw_of(key, shape, v).map_err(problem)?;
-            let source = if relative {
-                let base = match key.as_str() {
-                    TARGET_SPEED => Value::Number(base_scenario.cube.motion.peak_speed()),
-                    CONTROLLER => unreachable!("not numeric"),
-                    _ => lookup_value(&resolved, key)
-                        .map(|v| value_of(key, shape, &v))
-                        .expect("shape_of found it")
-                        .map_err(problem)?,
-                };
-                Source::Perturb { draw, base }
-            } else {
-                Source::Random(draw)
-            };
-            params.push(Param { key: key.clone(), shape, source });
-        }
+        let params = parse_params(&file, &resolved, &base_scenario).map_err(problem)?;
         if params.iter().any(|p| p.key == TARGET_SPEED) && base_scenario.cube.motion.peak_speed() == 0.0 {
             return Err(invalid(format!(
                 "{TARGET_SPEED} scales the cube's motion, but the base scenario's cube is static: \
                  give it a motion (cube.motion) first"
             )));
         }
-        // The cells: the cartesian product of the grid axes, the last axis fastest.
-        let mut cells: Vec<Vec<Value>> = vec![vec![]];
-        for p in &params {
-            if let Source::Grid(values) = &p.source {
-                cells = cells
-                    .into_iter()
-                    .flat_map(|c| {
-                        values.iter().map(move |v| {
-                            let mut c = c.clone();
-                            c.push(v.clone());
-                            c
-                        })
-                    })
-                    .collect();
-            }
-        }
+        let cells = grid_cells(&params);
         let total = cells.len().checked_mul(file.trials).filter(|&n| n <= MAX_TRIALS);
         if total.is_none() {
             return Err(invalid(format!(
