@@ -1,4 +1,7 @@
 #![doc = include_str!("../README.md")]
+// A panic in the library is a bug: each `unwrap`/`expect` left says, in an `expect` attribute
+// beside it, why it cannot fail.
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used))]
 
 pub mod camera;
 pub mod jobs;

@@ -183,6 +183,7 @@ impl TriMesh {
     }
 
     /// An axis-aligned box of edge lengths `size`, centred on the origin: 12 triangles.
+    #[expect(clippy::expect_used, reason = "a unit box has eight distinct corners and twelve non-degenerate triangles")]
     pub fn cuboid(size: Vector3<f64>) -> TriMesh {
         let h = (size / 2.0).cast::<f32>();
         let positions = (0..8)
@@ -215,6 +216,7 @@ impl TriMesh {
     /// The mesh mirrored in the planes whose axes `flip` names (x, y, z): positions and normals
     /// negated there, and, for an odd number of flips, each triangle's winding reversed so that
     /// it stays counter-clockwise from outside. A new mesh (its own id).
+    #[expect(clippy::expect_used, reason = "a unit box has eight distinct corners and twelve non-degenerate triangles")]
     pub fn mirrored(&self, flip: [bool; 3]) -> TriMesh {
         let sign = flip.map(|f| if f { -1.0f32 } else { 1.0 });
         let apply = |v: &[f32; 3]| [v[0] * sign[0], v[1] * sign[1], v[2] * sign[2]];
@@ -354,6 +356,7 @@ impl Bvh {
             }
             nodes[n].lower = lower;
             nodes[n].upper = upper;
+            #[expect(clippy::unwrap_used, reason = "max_by over 0..3 always has an element")]
             let axis = (0..3).max_by(|&a, &b| (cupper[a] - clower[a]).total_cmp(&(cupper[b] - clower[b]))).unwrap();
             if hi - lo <= LEAF || !(cupper[axis] > clower[axis]) {
                 nodes[n].start = lo as u32;

@@ -76,6 +76,10 @@ impl Remap {
         let mut taps = Vec::with_capacity((camera.width * camera.height) as usize);
         for j in 0..camera.height {
             for i in 0..camera.width {
+                #[expect(
+                    clippy::expect_used,
+                    reason = "the ideal pinhole has no distortion to invert: every pixel has a ray"
+                )]
                 let n = pinhole.normalized_from_pixel(Point2::new(i as f64, j as f64)).expect("pinhole");
                 let p = camera.pixel_from_normalized(Vector2::new(n.x, n.y));
                 taps.push([p.x as f32, p.y as f32]);

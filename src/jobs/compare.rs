@@ -89,8 +89,7 @@ pub fn csv(rows: &[Summary]) -> String {
 /// Writes compare.csv and compare.json into `dir`.
 pub fn write(dir: &Path, rows: &[Summary]) -> std::io::Result<()> {
     write_atomic(&dir.join("compare.csv"), csv(rows).as_bytes())?;
-    let json = serde_json::to_string_pretty(rows).expect("serializes");
-    write_atomic(&dir.join("compare.json"), json.as_bytes())
+    crate::record::write_json(&dir.join("compare.json"), &rows)
 }
 
 /// The configurations of the comparison: the paper's four (Table 1), the switched law and the

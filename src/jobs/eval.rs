@@ -528,8 +528,7 @@ impl Thresholds {
 /// (error against distance and viewing angle) into `dir`, which must exist.
 pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<()> {
     use std::io::Write;
-    let json = serde_json::to_string_pretty(report).expect("serializes");
-    crate::record::write_atomic(&dir.join("eval.json"), json.as_bytes())?;
+    crate::record::write_json(&dir.join("eval.json"), report)?;
     let num = |v: f64| if v.is_finite() { format!("{v}") } else { "nan".to_string() };
     let mut csv =
         String::from("frame,camera,corner,phase,visibility,u,v,u_true,v_true,error_px,depth_m,view_angle_deg\n");

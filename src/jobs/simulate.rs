@@ -263,8 +263,7 @@ pub fn write_outputs(dir: &Path, finished: &Finished) -> std::io::Result<()> {
 
 /// Writes summary.json into `dir`.
 pub fn write_summary(dir: &Path, summary: &Summary) -> std::io::Result<()> {
-    let json = serde_json::to_string_pretty(summary).expect("summary serializes");
-    crate::record::write_atomic(&dir.join("summary.json"), json.as_bytes())
+    crate::record::write_json(&dir.join("summary.json"), summary)
 }
 
 /// Writes the figures of a run into `dir/plots`.

@@ -203,7 +203,7 @@ impl DatasetWriter {
                     .map(|&z| if z > 0.0 { (z as f64 / DEPTH_UNIT_M).round().clamp(1.0, 65535.0) as u16 } else { 0 })
                     .collect();
                 let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(camera.width, camera.height, counts)
-                    .expect("sized");
+                    .ok_or_else(|| std::io::Error::other("the depth image does not have the camera's size"))?;
                 img.save(self.root.join("frames").join(format!("depth_{name}_{k:05}.png")))
                     .map_err(|e| std::io::Error::other(e.to_string()))?;
             }
@@ -258,6 +258,6 @@ impl DatasetWriter {
                 "log.csv, summary.json": "the run's log and summary (see the README)",
             },
         });
-        std::fs::write(self.root.join("dataset.json"), serde_json::to_string_pretty(&json).expect("serializes"))
+        super::write_json(&self.root.join("dataset.json"), &json)
     }
 }

@@ -21,3 +21,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     }
     std::fs::rename(&tmp, path)
 }
+
+/// Writes `value` as pretty-printed JSON to `path` (see [`write_atomic`]); a value that JSON
+/// cannot hold (a map with keys other than strings) is an error of kind `InvalidData`.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result<()> {
+    let json =
+        serde_json::to_string_pretty(value).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))?;
+    write_atomic(path, json.as_bytes())
+}

@@ -96,6 +96,7 @@ fn time_plot(
         let mut segments = vec![Vec::new()];
         for (&ti, &v) in t.iter().zip(values) {
             match (v.is_finite(), segments.last().is_none_or(Vec::is_empty)) {
+                #[expect(clippy::expect_used, reason = "a segment is pushed before any point is added to the last one")]
                 (true, _) => segments.last_mut().expect("one").push((ti, v)),
                 (false, false) => segments.push(Vec::new()),
                 (false, true) => {}

@@ -197,6 +197,7 @@ fn upward_face(
     size: &nalgebra::Vector3<f64>,
 ) -> Option<(usize, nalgebra::Vector3<f64>, nalgebra::Point3<f64>)> {
     use nalgebra::{Point3, Vector3};
+    #[expect(clippy::expect_used, reason = "six candidate faces: max_by always has one")]
     let (axis, sign) = (0..3)
         .flat_map(|a| [(a, 1.0), (a, -1.0)])
         .max_by(|x, y| {

@@ -147,16 +147,20 @@ impl Chain {
                 if path.len() > joints.len() {
                     return Err(structure(format!("link '{}' lies on a loop of joints", link.name)));
                 }
-                cur = index_of(&joints[j].parent).expect("checked above");
+                #[expect(clippy::expect_used, reason = "every parent link was checked to exist above")]
+                let parent = index_of(&joints[j].parent).expect("checked above");
+                cur = parent;
             }
             path.reverse();
             nodes.push(LinkNode { name: link.name.clone(), path, visuals: link.visuals.clone() });
         }
         // The movable joints must all lie on the path to the deepest movable joint.
         let movable_all: Vec<usize> = (0..joints.len()).filter(|&j| joints[j].kind != JointKind::Fixed).collect();
+        #[expect(clippy::unwrap_used, reason = "every joint child is a link checked to exist above")]
         let tip = movable_all.iter().copied().max_by_key(|&j| nodes[index_of(&joints[j].child).unwrap()].path.len());
         let mut movable = Vec::new();
         if let Some(tip) = tip {
+            #[expect(clippy::unwrap_used, reason = "every joint child is a link checked to exist above")]
             let tip_path = &nodes[index_of(&joints[tip].child).unwrap()].path;
             movable = tip_path.iter().copied().filter(|&j| joints[j].kind != JointKind::Fixed).collect();
             if let Some(&off) = movable_all.iter().find(|j| !movable.contains(j)) {
@@ -185,6 +189,7 @@ impl Chain {
     }
 
     /// The name of the root link.
+    #[expect(clippy::expect_used, reason = "a chain is built only from a tree with one root")]
     pub fn root(&self) -> &str {
         &self.links.iter().find(|l| l.path.is_empty()).expect("one root").name
     }

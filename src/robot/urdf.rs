@@ -295,6 +295,7 @@ fn joint(j: &urdf_rs::Joint, source: &str, acceleration: f64) -> Result<JointSpe
 }
 
 /// The PRBT with its gripper and stereo rig, from the URDF built into the binary.
+#[expect(clippy::expect_used, reason = "the built-in PRBT description is valid (tests parse it)")]
 pub fn prbt() -> Chain {
     parse(super::PRBT_URDF, "built-in assets/prbt.urdf", super::PRBT_ACCELERATION_LIMIT)
         .expect("the built-in PRBT URDF is valid (tested)")

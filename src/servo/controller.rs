@@ -848,7 +848,7 @@ impl Ibvs {
         for &c in self.cameras() {
             let goal = self.goal.image(c);
             let present: Vec<usize> = (0..POINTS).filter(|&i| used.s[c][i].is_some()).collect();
-            let cur: Vec<Vector2<f64>> = present.iter().map(|&i| used.s[c][i].expect("present")).collect();
+            let cur: Vec<Vector2<f64>> = present.iter().filter_map(|&i| used.s[c][i]).collect();
             let des: Vec<Vector2<f64>> = present.iter().map(|&i| goal[i]).collect();
             let n = cur.len().max(1) as f64;
             let theta_c = image_thetas[c];

@@ -123,6 +123,7 @@ pub fn damped_inverse(jac: &Matrix6xX<f64>, twist: &Vector6<f64>, cfg: &JointCon
     let sigma_min = svd.singular_values.min();
     let eps = cfg.singular_threshold;
     let mu2 = if sigma_min >= eps { 0.0 } else { (1.0 - (sigma_min / eps).powi(2)) * cfg.max_damping.powi(2) };
+    #[expect(clippy::unwrap_used, reason = "the SVD was computed with both U and Vᵀ")]
     let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
     let t = DVector::from_iterator(6, twist.iter().copied());
     let ut = u.transpose() * t;

@@ -178,6 +178,7 @@ fn joint_rates(
     dt: f64,
     j: &JointConfig,
 ) -> (Matrix6xX<f64>, DVector<f64>) {
+    #[expect(clippy::expect_used, reason = "a plan is made only for a chain with a rig link")]
     let jac = chain.jacobian_local(q, "rig").expect("rig exists");
     let (dq_des, _) = joints::damped_inverse(&jac, applied, j);
     let (rates, _) = joints::limit(q, &dq_des, dq, &chain.limits(), dt, j);

@@ -398,6 +398,7 @@ fn foresee(now: &PixelRect, last: Option<&PixelRect>, width: u32, height: u32) -
 }
 
 /// An RGBA pinhole image through the lens remap, channel by channel.
+#[expect(clippy::expect_used, reason = "the buffer is made width × height × 4 bytes above")]
 fn remap_rgba(remap: &Remap, src: &[u8], width: u32, height: u32) -> RgbaImage {
     let n = (width * height) as usize;
     let mut out = vec![0u8; 4 * n];

@@ -348,6 +348,7 @@ fn plan_seat(
 /// `robot.start_q`. The rotation turns about the offset rig's origin, or, with
 /// `task.start_pivot = "target"`, about `pivot` (the target's centre in the pre-grasp rig frame)
 /// carried along by the offset.
+#[expect(clippy::expect_used, reason = "the loop tries at least one start seed, and each failure sets first_error")]
 fn start(
     sc: &Scenario,
     chain: Option<&Chain>,

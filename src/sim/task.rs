@@ -394,6 +394,10 @@ impl Task {
     }
 
     /// The assembly, in the phases only an assembly enters (see [`ASSEMBLY`]).
+    #[expect(
+        clippy::expect_used,
+        reason = "the place phases are entered only from the lift of a task with an assembly"
+    )]
     fn assembly(&self) -> &Assembly {
         self.assembly.as_ref().expect(ASSEMBLY)
     }
@@ -457,6 +461,10 @@ impl Task {
             State::Transfer { k0 } => transfer(cx, k0, &self.assembly().seat),
             State::Place { calm } => {
                 let events = &mut self.outcome.events;
+                #[expect(
+                    clippy::expect_used,
+                    reason = "the place phases are entered only from the lift of a task with an assembly"
+                )]
                 let a = self.assembly.as_mut().expect(ASSEMBLY);
                 let (command, _) = a.servo.servo(cx, m, events);
                 let calm = calm_frames(calm, cx.err_px, sc.task.converged_px, a.servo.lost);
@@ -469,6 +477,10 @@ impl Task {
                 (command, Some(next))
             }
             State::Insert(closing) => {
+                #[expect(
+                    clippy::expect_used,
+                    reason = "the place phases are entered only from the lift of a task with an assembly"
+                )]
                 let a = self.assembly.as_mut().expect(ASSEMBLY);
                 let face = a.servo.face(&closing, a.seat.fixture.size_m);
                 a.servo.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, Some(face));
@@ -620,10 +632,12 @@ impl Task {
             // stays as the grasp left it.
             let mut tcp_from_cube = world_from_tcp.inverse() * world_from_cube;
             tcp_from_cube.translation.vector.x = 0.0;
-            tcp_from_cube.rotation = (0..4)
+            #[expect(clippy::expect_used, reason = "min_by over the four quarter turns always has one")]
+            let squared = (0..4)
                 .map(|k| cube_from_tcp(0.0, k as f64 * std::f64::consts::FRAC_PI_2).inverse().rotation)
                 .min_by(|a, b| a.angle_to(&tcp_from_cube.rotation).total_cmp(&b.angle_to(&tcp_from_cube.rotation)))
                 .expect("four");
+            tcp_from_cube.rotation = squared;
             self.tcp_from_cube = Some(tcp_from_cube);
             o.events.push((t, Event::Grasped { position_error_mm: mm, orientation_error_deg: deg }));
         } else {
@@ -638,6 +652,10 @@ impl Task {
     /// error, the seat's flat top any tilt) and the placement is judged against the truth.
     fn release(&mut self, cx: &Context) {
         let t = cx.t;
+        #[expect(
+            clippy::expect_used,
+            reason = "the release is entered only from the insertion of a task with an assembly"
+        )]
         let seat_plan = &self.assembly.as_ref().expect(ASSEMBLY).seat;
         let f = &seat_plan.fixture;
         let seat = f.world_from_fixture(t) * seat_plan.fixture_from_seat;

@@ -48,6 +48,7 @@ pub fn table_object(table: &Table) -> SceneObject {
 pub fn push_arm(scene: &mut Scene, chain: &Chain, q: &[f64], world_from_base: &Isometry3<f64>) {
     let names: Vec<String> = chain.link_names().map(str::to_string).collect();
     for (index, name) in names.iter().enumerate() {
+        #[expect(clippy::expect_used, reason = "the name is one of the chain’s own links")]
         let visuals = chain.visuals(name).expect("own link");
         if visuals.is_empty() {
             continue;

@@ -19,6 +19,7 @@ pub struct Contour {
 const DIRS: [(i32, i32); 8] = [(-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0), (1, 1), (0, 1), (-1, 1)];
 const EAST: usize = 4;
 
+#[expect(clippy::expect_used, reason = "border following steps only between 8-neighbours")]
 fn dir_index(d: (i32, i32)) -> usize {
     DIRS.iter().position(|&x| x == d).expect("a neighbour")
 }
@@ -83,6 +84,10 @@ pub fn find_contours_with_threshold(image: &GrayImage, threshold: u8) -> Vec<Con
                             points.push(Point::new(pos3.0 as i32, pos3.1 as i32));
                             // Counter-clockwise from the previous border pixel.
                             let s = dir_index(delta(pos2, pos3));
+                            #[expect(
+                                clippy::expect_used,
+                                reason = "the previous border pixel is set, so the search finds it"
+                            )]
                             let (k4, pos4) = (0..8)
                                 .rev()
                                 .find_map(|i| set(&values, pos3, DIRS[(s + i) % 8]).map(|p| (i, p)))

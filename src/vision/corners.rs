@@ -134,6 +134,7 @@ pub struct CornerDetector {
 /// A 3 × 3 box filter (edges clamped), rounded to the nearest level: the coarse stage's image.
 /// It divides pixel noise by 3, so that heavy noise neither breaks the thresholded outline into
 /// speckle nor moves its corners; the sub-pixel stage reads the unfiltered pixels.
+#[expect(clippy::expect_used, reason = "the buffer is made width × height bytes above")]
 pub fn box3(img: &GrayImage) -> GrayImage {
     let (w, h) = (img.width() as usize, img.height() as usize);
     let src = img.as_raw();
@@ -256,6 +257,7 @@ fn edge_on_line(
     // the surface beside the edge; the pixels from the inside up to it hold face and
     // that surface, those beyond it none of the face.
     let dip = outside - (3.0 * noise + 2.0) * range.signum();
+    #[expect(clippy::expect_used, reason = "the window has 2·win + 1 ≥ 3 pixels")]
     let darkest = (0..levels.len()).min_by(|&a, &b| levels[a].total_cmp(&levels[b])).expect("a window");
     let (coverage, beside): (f64, f64) = if range > 0.0 && levels[darkest] < dip {
         let beside = levels[darkest];
@@ -356,6 +358,7 @@ impl CornerDetector {
     /// whole image when the face is not found there.
     pub fn track(&mut self, img: &GrayImage, predicted: &[Point2<f64>; 4]) -> Result<Quad, DetectionFailure> {
         let (w, h) = (img.width(), img.height());
+        #[expect(clippy::expect_used, reason = "a search over the whole image returns a result, found or not")]
         let r = self.attempt(img, PixelRect::full(w, h), w, h, Some(predicted)).expect("the whole image suffices");
         self.note(&r);
         r
@@ -403,6 +406,7 @@ impl CornerDetector {
             if !rect.contains(&window) {
                 return None;
             }
+            #[expect(clippy::expect_used, reason = "the crop is the window’s width × height bytes")]
             let roi =
                 GrayImage::from_raw(window.width, window.height, window.crop_from(img.as_raw(), &rect)).expect("sized");
             if let Ok(q) = self.find(std::borrow::Cow::Owned(roi), window.x, window.y, false) {
@@ -431,6 +435,7 @@ impl CornerDetector {
         let w = w.min(img.width() - x0);
         let h = h.min(img.height() - y0);
         let rect = PixelRect::new(x0, y0, w, h);
+        #[expect(clippy::expect_used, reason = "the crop is the window’s width × height bytes")]
         let roi = GrayImage::from_raw(w, h, rect.crop_from(img.as_raw(), &PixelRect::full(img.width(), img.height())))
             .expect("sized");
         let r = self.find(std::borrow::Cow::Owned(roi), x0, y0, false);
@@ -440,6 +445,7 @@ impl CornerDetector {
 
     /// Searches `roi`, the window of the image whose top-left pixel is (`x0`, `y0`) (the whole
     /// image when `full`), and returns the corners in the image's pixels.
+    #[expect(clippy::expect_used, reason = "the loop tries at least one candidate and each failure sets first_failure")]
     fn find(
         &mut self,
         roi: std::borrow::Cow<GrayImage>,
@@ -513,6 +519,7 @@ impl CornerDetector {
         let tolerance = (cfg.polygon_tolerance * perimeter).max(1.5);
         while coarse.len() > 3 {
             let n = coarse.len();
+            #[expect(clippy::expect_used, reason = "the polygon has more than three vertices here")]
             let flattest = (0..n)
                 .map(|i| {
                     let (a, b, c) = (coarse[(i + n - 1) % n], coarse[i], coarse[(i + 1) % n]);
@@ -576,6 +583,7 @@ impl CornerDetector {
             plausible(&corners)?;
             result = Some(refined);
         }
+        #[expect(clippy::expect_used, reason = "the loop runs at least once and sets result")]
         let (_, edge_rms, face_level, contrast) = result.expect("refined");
         if contrast < cfg.min_contrast || edge_rms > cfg.max_edge_rms {
             return Err(DetectionFailure::TooNoisy { contrast, edge_rms });

@@ -150,6 +150,7 @@ impl CameraVision {
     fn detect(&mut self, img: &GrayImage) -> Result<[Point2<f64>; 4], DetectionFailure> {
         let (w, h) = (img.width(), img.height());
         let window = ImageWindow { image: img, rect: PixelRect::full(w, h) };
+        #[expect(clippy::expect_used, reason = "a search over the whole image returns a result, found or not")]
         let result = self.attempt(window, w, h).expect("the whole image suffices");
         self.commit(result)
     }
@@ -255,6 +256,7 @@ impl IdealSource {
         }
         Ok(IdealSource {
             rng: ChaCha8Rng::seed_from_u64(seed),
+            #[expect(clippy::expect_used, reason = "σ > 0 here, which Normal::new accepts")]
             noise: (sigma_px > 0.0).then(|| Normal::new(0.0, sigma_px).expect("σ > 0")),
         })
     }

@@ -254,6 +254,7 @@ fn run_batched(
                     if batch.is_none() {
                         batch = Some(jobs::Batch::new(factory()?));
                     }
+                    #[expect(clippy::expect_used, reason = "the batch is made just above when there was none")]
                     let b = batch.as_mut().expect("made above");
                     match b.add(id, &sc) {
                         Ok(()) => {
@@ -286,6 +287,7 @@ fn run_batched(
             continue;
         };
         for (id, result) in b.step() {
+            #[expect(clippy::expect_used, reason = "every trial of the batch was put in `waiting` when it was added")]
             let (mut record, sc, started) = waiting.remove(&id).expect("a trial of the batch");
             finish_record(&mut record, &sc, result)?;
             record.wall_time_s = started.elapsed().as_secs_f64();
@@ -327,8 +329,7 @@ pub fn execute(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFa
                         invalid.fetch_add(1, Ordering::Relaxed);
                     }
                     let path = trial_path(dir, record.trial);
-                    let json = serde_json::to_string_pretty(&record).expect("records serialize");
-                    write_atomic(&path, json.as_bytes())
+                    crate::record::write_json(&path, &record)
                         .map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))?;
                     let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
                     if let Some(p) = options.progress {
@@ -350,12 +351,12 @@ pub fn execute(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFa
                 };
                 if let Err(e) = result {
                     stop.store(true, Ordering::Relaxed);
-                    first_error.lock().expect("no panics hold it").get_or_insert(e);
+                    first_error.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).get_or_insert(e);
                 }
             });
         }
     });
-    if let Some(e) = first_error.into_inner().expect("no panics hold it") {
+    if let Some(e) = first_error.into_inner().unwrap_or_else(|poisoned| poisoned.into_inner()) {
         return Err(e);
     }
     let records = load_records(dir)?;
@@ -450,8 +451,7 @@ pub fn merge_shards(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError>
     let records: BTreeMap<usize, TrialRecord> = all.into_iter().map(|(id, (r, _))| (id, r)).collect();
     for (id, record) in &records {
         let path = trial_path(out, *id);
-        let json = serde_json::to_string_pretty(record).expect("records serialize");
-        write_atomic(&path, json.as_bytes()).map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))?;
+        crate::record::write_json(&path, record).map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))?;
     }
     report::write(&sweep, out, &records, true)?;
     let invalid = records.values().filter(|r| r.status != "ok").count();

@@ -215,7 +215,9 @@ pub fn stats<'a>(records: impl IntoIterator<Item = &'a TrialRecord>) -> Stats {
             Some(s) => outcome_kind(&s.outcome),
             None => "invalid",
         };
-        outcomes[OUTCOME_KINDS.iter().position(|k| *k == kind).expect("a known kind")] += 1;
+        #[expect(clippy::expect_used, reason = "outcome_kind returns one of OUTCOME_KINDS")]
+        let k = OUTCOME_KINDS.iter().position(|k| *k == kind).expect("a known kind");
+        outcomes[k] += 1;
     }
     let track = of(&|m| m.metrics.max_tracking_error_px);
     Stats {

@@ -330,6 +330,7 @@ fn draw_of(key: &str, shape: Shape, v: &toml::Value) -> Result<(Draw, bool), Pro
         )
     };
     let t = v.as_table().filter(|t| t.len() == 1).ok_or_else(usage)?;
+    #[expect(clippy::expect_used, reason = "the table was checked to hold exactly one entry")]
     let (kind, args) = t.iter().next().expect("one entry");
     let (kind, relative) = match kind.strip_prefix("add_") {
         Some(k @ ("uniform" | "normal")) => (k, true),
@@ -449,6 +450,7 @@ fn parse_params(file: &SweepFile, resolved: &toml::Value, base_scenario: &Scenar
             let base = match key.as_str() {
                 TARGET_SPEED => Value::Number(base_scenario.cube.motion.peak_speed()),
                 CONTROLLER => unreachable!("not numeric"),
+                #[expect(clippy::expect_used, reason = "shape_of found the key in the same table just above")]
                 _ => lookup_value(resolved, key).map(|v| value_of(key, shape, &v)).expect("shape_of found it")?,
             };
             Source::Perturb { draw, base }
@@ -670,10 +672,12 @@ impl Sweep {
         for p in &self.params {
             let mut rng = ChaCha8Rng::seed_from_u64(mix(streams ^ fnv(&p.key)));
             let v = match (&p.source, p.shape) {
+                #[expect(clippy::expect_used, reason = "a cell holds one value per grid parameter, in order")]
                 (Source::Grid(_), Shape::Vector(n)) => match grid.next().expect("one value per grid parameter") {
                     Value::Number(len) => Value::Vector(direction(&mut rng, n).into_iter().map(|d| d * len).collect()),
                     v => v.clone(),
                 },
+                #[expect(clippy::expect_used, reason = "a cell holds one value per grid parameter, in order")]
                 (Source::Grid(_), _) => grid.next().expect("one value per grid parameter").clone(),
                 (Source::Random(Draw::Choice(c)), _) => c[rng.gen_range(0..c.len())].clone(),
                 (Source::Random(d), Shape::Vector(n)) => Value::Vector((0..n).map(|_| sample(&mut rng, d)).collect()),
@@ -721,6 +725,7 @@ impl Sweep {
                 }
                 (TARGET_SPEED, Value::Number(x)) => speed = Some(*x),
                 (key, v @ Value::Number(_)) if component(key).is_some() => {
+                    #[expect(clippy::expect_used, reason = "this arm is taken only when component(key) is Some")]
                     let (list, i) = component(key).expect("a component");
                     let current = lookup(&toml::Value::Table(table.clone()), list)
                         .or_else(|| lookup(&self.resolved, list))

@@ -584,6 +584,7 @@ impl Renderer {
         pass.set_scissor_rect((x + rect.x as i32) as u32, (y + rect.y as i32) as u32, rect.width, rect.height);
         pass.set_bind_group(0, &view.bind_group, &[]);
         let key = (view.config.format, view.config.samples);
+        #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
         let [backdrop_first, backdrop_after] =
             &self.pipes.backdrop_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
         let (buffer, count) = match frame.cover {
@@ -595,6 +596,7 @@ impl Renderer {
             pass.set_vertex_buffer(0, buffer.slice(..));
             pass.draw(0..count, 0..1);
         }
+        #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
         let pipelines = &self.pipes.pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
         let culled = &pipelines[0];
         pass.set_pipeline(culled);
@@ -630,6 +632,7 @@ impl Renderer {
             pass.draw(0..count, 0..1);
         }
         if frame.overlay_ok && !self.uploaded.targets.is_empty() {
+            #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
             let [interior_pipeline, rim_pipeline] =
                 &self.pipes.overlay_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
             pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
@@ -713,6 +716,7 @@ impl Renderer {
 
     /// The last collected frame of a gray view as an image (the window alone, when it rendered
     /// one).
+    #[expect(clippy::expect_used, reason = "the pixels read back are width × height gray bytes")]
     pub fn gray_image(&self, view: ViewId) -> image::GrayImage {
         let v = &self.outputs.views[view.0];
         assert_eq!(v.config.format, PixelFormat::Gray, "gray_image of an RGBA view");
@@ -721,6 +725,7 @@ impl Renderer {
 
     /// The last collected frame of an RGBA view as an image (the window alone, when it
     /// rendered one).
+    #[expect(clippy::expect_used, reason = "the pixels read back are width × height RGBA bytes")]
     pub fn rgba_image(&self, view: ViewId) -> image::RgbaImage {
         let v = &self.outputs.views[view.0];
         assert_eq!(v.config.format, PixelFormat::Rgba, "rgba_image of a gray view");
