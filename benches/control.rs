@@ -1,7 +1,8 @@
 //! One control step: 4 points, stereo, switched controller, with the predictor; and the joint
 //! mapping (DLS + limits) that follows it.
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+use std::hint::black_box;
 use stereo_servo::camera::{Intrinsics, StereoRig};
 use stereo_servo::robot::urdf;
 use stereo_servo::servo::{joints, Controller, ControllerConfig, Goal, Ibvs, JointConfig, Observation};

@@ -1,5 +1,6 @@
 //! FK + Jacobian of the PRBT's rig frame, per call.
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
 use stereo_servo::robot::urdf;
 
 fn bench(c: &mut Criterion) {

@@ -1,6 +1,7 @@
 //! Corner extraction at 640 × 480: full detection and tracking mode, on a rendered view.
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use std::hint::black_box;
 use stereo_servo::camera::Intrinsics;
 use stereo_servo::render::{self, PixelFormat, RenderConfig, Renderer, Scene};
 use stereo_servo::sim::world::{cube_object, look_at, table_object, Table};

@@ -52,7 +52,7 @@ struct Camera {
 }
 
 fn camera_info(path: &Path) -> Camera {
-    let y: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let y: serde_yaml_ng::Value = serde_yaml_ng::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let data =
         |k: &str| -> Vec<f64> { y[k]["data"].as_sequence().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
     assert_eq!(y["distortion_model"].as_str(), Some("plumb_bob"));

@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use serde_yaml::Value;
+use serde_yaml_ng::Value;
 
 use super::error::CameraError;
 use super::intrinsics::{Distortion, Intrinsics};
@@ -28,7 +28,7 @@ pub fn parse(text: &str, source: &str) -> Result<Intrinsics, CameraError> {
         .map(|l| l.replace("!!opencv-matrix", ""))
         .collect::<Vec<_>>()
         .join("\n");
-    let doc: Value = serde_yaml::from_str(&cleaned).map_err(|e| err(format!("not valid YAML: {e}")))?;
+    let doc: Value = serde_yaml_ng::from_str(&cleaned).map_err(|e| err(format!("not valid YAML: {e}")))?;
     let field = |key: &str| {
         doc.get(key).ok_or_else(|| {
             err(format!(
