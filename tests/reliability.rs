@@ -378,7 +378,8 @@ fn inputs_out_of_proportion_are_refused() {
     let deep = dir.join("deep.toml");
     std::fs::write(&deep, format!("seed = {}{}\n", "[".repeat(100_000), "]".repeat(100_000))).unwrap();
     let e = Scenario::load(deep.to_str().unwrap(), &[]).unwrap_err().to_string();
-    assert!(e.contains("recursion limit"), "{}", &e[..e.len().min(300)]);
+    // toml's own words: "recursion limit" (0.8), "max recursion depth" (0.9).
+    assert!(e.contains("recursion limit") || e.contains("max recursion depth"), "{}", &e[e.len().saturating_sub(300)..]);
     // A robot description of 300 links in a chain (its paths from the root cost links × depth).
     let mut urdf = String::from("<robot name=\"long\"><link name=\"l0\"/>");
     for k in 1..300 {

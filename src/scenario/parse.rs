@@ -245,7 +245,7 @@ impl Scenario {
 
 /// The line (from 1) of `text` that sets `key` (`a.b`, `a.b[2]`, `a[1].c`), when it is there.
 fn key_line(text: &str, key: &str) -> Option<usize> {
-    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let doc = toml_edit::Document::parse(text).ok()?;
     let mut item = doc.as_item();
     for part in key.split('.') {
         let (name, indices) = match part.find('[') {

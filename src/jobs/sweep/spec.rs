@@ -416,7 +416,7 @@ fn sample(rng: &mut ChaCha8Rng, draw: &Draw) -> f64 {
 /// The line of a sweep file that sets `key`: a top-level key, or a parameter under `[grid]` or
 /// `[random]`.
 fn sweep_key_line(text: &str, key: &str) -> Option<usize> {
-    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let doc = toml_edit::Document::parse(text).ok()?;
     let root = doc.as_item();
     let item = [root.get(key), root.get("grid").and_then(|g| g.get(key)), root.get("random").and_then(|r| r.get(key))]
         .into_iter()
