@@ -548,8 +548,8 @@ mod tests {
         let m = TriMesh::new(positions, None, triangles).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         for _ in 0..300 {
-            let o = Point3::new(rng.gen_range(-0.1..1.1), rng.gen_range(-0.1..1.1), 0.5);
-            let d = Vector3::new(rng.gen_range(-0.3..0.3), rng.gen_range(-0.3..0.3), -1.0);
+            let o = Point3::new(rng.random_range(-0.1..1.1), rng.random_range(-0.1..1.1), 0.5);
+            let d = Vector3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), -1.0);
             let brute = m
                 .triangles()
                 .iter()

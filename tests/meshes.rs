@@ -553,11 +553,11 @@ fn damaged_mesh_files_give_errors_not_crashes() {
         for k in 0..60 {
             let mut b = bytes.clone();
             if k % 2 == 0 {
-                b.truncate(rng.gen_range(0..bytes.len()));
+                b.truncate(rng.random_range(0..bytes.len()));
             } else {
-                for _ in 0..rng.gen_range(1..20) {
-                    let i = rng.gen_range(0..b.len());
-                    b[i] = rng.gen();
+                for _ in 0..rng.random_range(1..20) {
+                    let i = rng.random_range(0..b.len());
+                    b[i] = rng.random();
                 }
             }
             let file = format!("d{k}-{name}");

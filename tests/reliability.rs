@@ -194,8 +194,12 @@ fn random_overrides_end_in_a_clear_error_or_stay_within_the_limits() {
         let mut set = vec!["vision.source=\"ideal\"".to_string(), "duration_s=1.0".to_string()];
         let mut named = Vec::new();
         for _ in 0..3 {
-            let (key, lo, hi) = KEYS[rng.gen_range(0..KEYS.len())];
-            let v = if rng.gen_bool(0.25) { hostile[rng.gen_range(0..hostile.len())] } else { rng.gen_range(lo..=hi) };
+            let (key, lo, hi) = KEYS[rng.random_range(0..KEYS.len())];
+            let v = if rng.random_bool(0.25) {
+                hostile[rng.random_range(0..hostile.len())]
+            } else {
+                rng.random_range(lo..=hi)
+            };
             let text = if key == "latency_frames" && v.is_finite() && (0.0..1e6).contains(&v) {
                 format!("{}", v.round() as i64)
             } else if v.is_nan() {
@@ -379,7 +383,11 @@ fn inputs_out_of_proportion_are_refused() {
     std::fs::write(&deep, format!("seed = {}{}\n", "[".repeat(100_000), "]".repeat(100_000))).unwrap();
     let e = Scenario::load(deep.to_str().unwrap(), &[]).unwrap_err().to_string();
     // toml's own words: "recursion limit" (0.8), "max recursion depth" (0.9).
-    assert!(e.contains("recursion limit") || e.contains("max recursion depth"), "{}", &e[e.len().saturating_sub(300)..]);
+    assert!(
+        e.contains("recursion limit") || e.contains("max recursion depth"),
+        "{}",
+        &e[e.len().saturating_sub(300)..]
+    );
     // A robot description of 300 links in a chain (its paths from the root cost links × depth).
     let mut urdf = String::from("<robot name=\"long\"><link name=\"l0\"/>");
     for k in 1..300 {

@@ -10,17 +10,17 @@ use stereo_servo::sim::world::look_at;
 pub fn oblique_view(rng: &mut rand_chacha::ChaCha8Rng) -> (Isometry3<f64>, Point3<f64>, Isometry3<f64>) {
     let cube = Isometry3::from_parts(
         Translation3::new(0.45, 0.0, 0.025),
-        UnitQuaternion::from_euler_angles(0.0, 0.0, rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI)),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, rng.random_range(-std::f64::consts::PI..std::f64::consts::PI)),
     );
     let top = cube * Point3::new(0.0, 0.0, 0.025);
     let (d, tilt, az): (f64, f64, f64) = (
-        rng.gen_range(0.2..0.8),
-        rng.gen_range(0.17..0.87),
-        rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI),
+        rng.random_range(0.2..0.8),
+        rng.random_range(0.17..0.87),
+        rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
     );
     let eye = top + Vector3::new(tilt.sin() * az.cos(), tilt.sin() * az.sin(), tilt.cos()) * d;
-    let aim = top + Vector3::new(rng.gen_range(-0.3..0.3) * d, rng.gen_range(-0.2..0.2) * d, 0.0);
-    let up = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), 0.0);
+    let aim = top + Vector3::new(rng.random_range(-0.3..0.3) * d, rng.random_range(-0.2..0.2) * d, 0.0);
+    let up = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.0);
     (cube, eye, look_at(&eye, &aim, &up))
 }
 

@@ -274,9 +274,10 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let mut s = Scene::default();
         for k in 0..40 {
-            let at = Vector3::new(rng.gen_range(-0.6..0.6), rng.gen_range(-0.5..0.5), rng.gen_range(-0.3..1.5));
-            let rot = nalgebra::UnitQuaternion::from_euler_angles(rng.gen(), rng.gen(), rng.gen());
-            let size = rng.gen_range(0.02..0.3);
+            let at =
+                Vector3::new(rng.random_range(-0.6..0.6), rng.random_range(-0.5..0.5), rng.random_range(-0.3..1.5));
+            let rot = nalgebra::UnitQuaternion::from_euler_angles(rng.random(), rng.random(), rng.random());
+            let size = rng.random_range(0.02..0.3);
             let shape = match k % 3 {
                 0 => Shape::Box { size: Vector3::new(size, 0.5 * size, 1.5 * size) },
                 1 => Shape::Sphere { radius: 0.5 * size },

@@ -422,16 +422,16 @@ mod geometry_tests {
         for trial in 0..60 {
             // A cube 0.12–0.8 m in front of the camera, anywhere in view, turned anyhow; every
             // fifth one nearly edge-on to a face (slivers and acute corners).
-            let z = rng.gen_range(0.12..0.8);
-            let centre = Vector3::new(rng.gen_range(-0.25..0.25) * z, rng.gen_range(-0.2..0.2) * z, z);
+            let z = rng.random_range(0.12..0.8);
+            let centre = Vector3::new(rng.random_range(-0.25..0.25) * z, rng.random_range(-0.2..0.2) * z, z);
             let rotation = if trial % 5 == 0 {
-                UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2 + rng.gen_range(-0.03..0.03), 0.0, 0.0)
-                    * UnitQuaternion::from_euler_angles(0.0, 0.0, rng.gen_range(0.0..6.3))
+                UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2 + rng.random_range(-0.03..0.03), 0.0, 0.0)
+                    * UnitQuaternion::from_euler_angles(0.0, 0.0, rng.random_range(0.0..6.3))
             } else {
                 UnitQuaternion::from_euler_angles(
-                    rng.gen_range(-3.0..3.0),
-                    rng.gen_range(-1.5..1.5),
-                    rng.gen_range(-3.0..3.0),
+                    rng.random_range(-3.0..3.0),
+                    rng.random_range(-1.5..1.5),
+                    rng.random_range(-3.0..3.0),
                 )
             };
             let camera_from_cube = Isometry3::from_parts(Translation3::from(centre), rotation);

@@ -144,14 +144,14 @@ mod tests {
     fn the_borders_are_imageprocs_on_noise_blobs_rings_and_edges() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         for k in 0..300 {
-            let (w, h) = (rng.gen_range(1..60u32), rng.gen_range(1..60u32));
+            let (w, h) = (rng.random_range(1..60u32), rng.random_range(1..60u32));
             let img = match k % 3 {
                 // Speckle: many small regions, holes, single pixels, pixels on the borders.
-                0 => GrayImage::from_fn(w, h, |_, _| image::Luma([rng.gen_range(0..=255u8)])),
+                0 => GrayImage::from_fn(w, h, |_, _| image::Luma([rng.random_range(0..=255u8)])),
                 // Discs and rings (holes inside outer borders inside holes).
                 1 => {
-                    let (cx, cy) = (rng.gen_range(0.0..w as f64), rng.gen_range(0.0..h as f64));
-                    let r = rng.gen_range(2.0..30.0);
+                    let (cx, cy) = (rng.random_range(0.0..w as f64), rng.random_range(0.0..h as f64));
+                    let r = rng.random_range(2.0..30.0);
                     GrayImage::from_fn(w, h, |x, y| {
                         let d = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt() / r;
                         image::Luma([if (d as u32) % 2 == 0 { 200 } else { 10 }])

@@ -9,7 +9,7 @@ pub fn rng(seed: u64) -> ChaCha8Rng {
 }
 
 pub fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
-    rng.gen_range(lo..hi)
+    rng.random_range(lo..hi)
 }
 
 pub fn data(name: &str) -> std::path::PathBuf {

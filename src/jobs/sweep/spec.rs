@@ -406,9 +406,9 @@ fn direction(rng: &mut ChaCha8Rng, n: usize) -> Vec<f64> {
 
 fn sample(rng: &mut ChaCha8Rng, draw: &Draw) -> f64 {
     match *draw {
-        Draw::Uniform(a, b) => a + (b - a) * rng.gen::<f64>(),
+        Draw::Uniform(a, b) => a + (b - a) * rng.random::<f64>(),
         Draw::Normal { mean, sd } => mean + sd * rng.sample::<f64, _>(rand_distr::StandardNormal),
-        Draw::LogUniform(a, b) => (a.ln() + (b.ln() - a.ln()) * rng.gen::<f64>()).exp(),
+        Draw::LogUniform(a, b) => (a.ln() + (b.ln() - a.ln()) * rng.random::<f64>()).exp(),
         Draw::Choice(_) => unreachable!("choices are drawn by index"),
     }
 }
@@ -679,7 +679,7 @@ impl Sweep {
                 },
                 #[expect(clippy::expect_used, reason = "a cell holds one value per grid parameter, in order")]
                 (Source::Grid(_), _) => grid.next().expect("one value per grid parameter").clone(),
-                (Source::Random(Draw::Choice(c)), _) => c[rng.gen_range(0..c.len())].clone(),
+                (Source::Random(Draw::Choice(c)), _) => c[rng.random_range(0..c.len())].clone(),
                 (Source::Random(d), Shape::Vector(n)) => Value::Vector((0..n).map(|_| sample(&mut rng, d)).collect()),
                 (Source::Random(d), Shape::Scalar { integer }) => {
                     let x = sample(&mut rng, d);
