@@ -150,7 +150,7 @@ fn main() {
     if let Err(e) = run_cli() {
         let text = error_text(&e);
         eprintln!("error: {text}");
-        if let Some(hint) = cli_hint(&text) {
+        if let Some(hint) = cli_hint(&e) {
             eprintln!("hint: {hint}");
         }
         std::process::exit(1);
@@ -509,19 +509,19 @@ fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
 /// (a parser quoting a huge line of its input) are cut.
 /// How to fix an error in the command line's own terms, where the library's words name none of its
 /// flags (an output folder, an override, the workers).
-fn cli_hint(text: &str) -> Option<&'static str> {
-    let hints = [
-        ("exists and is not empty", "pass --out DIR for another folder, or --force to replace this one's results"),
-        ("other than a sweep's results", "pass --out DIR for another folder (--force replaces only a sweep's results)"),
-        ("output folder", "--out DIR names the output folder"),
-        ("the disk is full", "--out DIR writes to another disk"),
-        ("larger than its file system allows", "--out DIR writes to another disk"),
-        ("expected KEY=VALUE", "each --set takes KEY=VALUE"),
-        ("(override)", "the value comes from a --set"),
-        ("after the overrides", "the document after the --set values"),
-        ("no workers", "--jobs N takes N ≥ 1"),
-    ];
-    hints.iter().find(|(words, _)| text.contains(words)).map(|(_, hint)| *hint)
+fn cli_hint(e: &anyhow::Error) -> Option<&'static str> {
+    use stereo_servo::jobs::Remedy;
+    let remedy = e.chain().find_map(stereo_servo::jobs::remedy)?;
+    Some(match remedy {
+        Remedy::OtherFolderOrReplace => "pass --out DIR for another folder, or --force to replace this one's results",
+        Remedy::OtherFolderSweepOnly => "pass --out DIR for another folder (--force replaces only a sweep's results)",
+        Remedy::NameFolder => "--out DIR names the output folder",
+        Remedy::OtherDisk => "--out DIR writes to another disk",
+        Remedy::OverrideSyntax => "each --set takes KEY=VALUE",
+        Remedy::FromOverride => "the value comes from a --set",
+        Remedy::Workers => "--jobs N takes N ≥ 1",
+        _ => return None,
+    })
 }
 
 fn error_text(e: &anyhow::Error) -> String {

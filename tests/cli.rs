@@ -173,7 +173,7 @@ fn sweep_and_merge_never_delete_what_is_not_theirs() {
         let o = run(&[&os("merge"), &os("s0"), &os("all/s1"), &os("--out"), &os(out), &os("--force")]);
         assert!(!o.status.success(), "{out}");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("the same or one holds the other"), "{out}: {err}");
+        assert!(err.contains("is, holds or lies in"), "{out}: {err}");
     }
     assert!(root.join("s0/trials.csv").exists() && root.join("all/s1/trials.csv").exists(), "the shards are intact");
     let o = run(&[&os("merge"), &os("s0"), &os("all/s1"), &os("--out"), &os("merged")]);

@@ -526,3 +526,39 @@ fn force_never_deletes_a_users_files() {
     assert!(e.contains("which this job reads"), "{e}");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The CLI's and Python's hints come from the error's type, not its words: each remedy is found
+/// through the chain of sources.
+#[test]
+fn a_remedy_is_read_from_the_error_types() {
+    use stereo_servo::jobs::sweep::SweepError;
+    use stereo_servo::jobs::{remedy, JobError, Kept, Remedy};
+    assert_eq!(remedy(&JobError::NoWorkers), Some(Remedy::Workers));
+    assert_eq!(remedy(&JobError::NotSweepResults("x".into())), Some(Remedy::OtherFolderSweepOnly));
+    let full = || std::io::Error::from(std::io::ErrorKind::StorageFull);
+    let io = JobError::Io { what: "cannot write", path: "x".into(), source: full() };
+    assert_eq!(remedy(&io), Some(Remedy::OtherDisk));
+    // Two levels down: a sweep that stopped on a trial it could not write.
+    let stopped = JobError::SweepStopped {
+        source: Box::new(SweepError::Write { path: "t.json".into(), what: "cannot write", source: full() }),
+        dir: "out".into(),
+        kept: Kept::Finished,
+    };
+    assert_eq!(remedy(&stopped), Some(Remedy::OtherDisk));
+    assert!(stopped.to_string().contains("the disk is full") && stopped.to_string().contains("run it again"));
+    let bad = stereo_servo::Scenario::load("grasp-moving", &["camera.fx".to_string()]).unwrap_err();
+    assert_eq!(remedy(&bad), Some(Remedy::OverrideSyntax));
+    let bad = stereo_servo::Scenario::load("grasp-moving", &["camera.fx=-1".to_string()]).unwrap_err();
+    assert_eq!(remedy(&bad), Some(Remedy::FromOverride), "{bad}");
+    let permission =
+        JobError::Io { what: "cannot write", path: "x".into(), source: std::io::ErrorKind::PermissionDenied.into() };
+    assert_eq!(remedy(&permission), None);
+    // Through a transparent wrapper, whose source() skips the error it wraps.
+    let root = std::env::temp_dir().join(format!("stereo-servo-remedy-{}", std::process::id()));
+    std::fs::create_dir_all(&root).unwrap();
+    std::fs::write(root.join("mine.txt"), "a user's file").unwrap();
+    let staged = stereo_servo::jobs::staging::StagedDir::begin(&root, false, &[]).map(|_| ()).unwrap_err();
+    let wrapped = JobError::from(staged);
+    assert_eq!(remedy(&wrapped), Some(Remedy::OtherFolderOrReplace), "{wrapped}");
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -33,17 +33,23 @@ create_exception!(_core, ScenarioError, Error, "A scenario or sweep that cannot 
 /// An error of the library, with how to fix it in this package's terms where its words name an
 /// output folder.
 fn err(e: impl std::fmt::Display) -> PyErr {
-    let text = e.to_string();
-    let hint = if text.contains("exists and is not empty") {
-        " (out= names another folder; force=True replaces this one's results)"
-    } else if text.contains("other than a sweep's results") {
-        " (out= names another folder; force=True replaces only a sweep's results)"
-    } else if text.contains("no workers") {
-        " (jobs= takes at least 1)"
-    } else {
-        ""
+    Error::new_err(e.to_string())
+}
+
+/// A job's error, with how to fix it in this package's terms where the library knows a remedy.
+fn job_text(e: &jobs::JobError) -> String {
+    use jobs::Remedy;
+    let hint = match jobs::remedy(e) {
+        Some(Remedy::OtherFolderOrReplace) => " (out= names another folder; force=True replaces this one's results)",
+        Some(Remedy::OtherFolderSweepOnly) => {
+            " (out= names another folder; force=True replaces only a sweep's results)"
+        }
+        Some(Remedy::NameFolder) => " (out= names the output folder)",
+        Some(Remedy::OtherDisk) => " (out= can name a folder on another disk)",
+        Some(Remedy::Workers) => " (jobs= takes at least 1)",
+        _ => "",
     };
-    Error::new_err(format!("{text}{hint}"))
+    format!("{e}{hint}")
 }
 
 fn scenario_err(e: impl std::fmt::Display) -> PyErr {
@@ -423,7 +429,7 @@ fn run<'py>(
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
         let mut warn = |w: &jobs::Warning| warnings.push(w.to_string());
         let hooks = jobs::Hooks { warn: Some(&mut warn), ..Default::default() };
-        jobs::run(&sc, renderer.as_mut(), out.as_deref(), force, outputs, hooks).map_err(|e| e.to_string())
+        jobs::run(&sc, renderer.as_mut(), out.as_deref(), force, outputs, hooks).map_err(|e| job_text(&e))
     });
     for w in warnings {
         py.import("warnings")?.call_method1("warn", (w,))?;
@@ -461,7 +467,7 @@ fn compare<'py>(
     let sc = scenario.inner.clone();
     let result = py.detach(|| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels)?;
-        jobs::compare(&sc, renderer.as_mut(), out.as_deref(), force, jobs::Hooks::default()).map_err(|e| e.to_string())
+        jobs::compare(&sc, renderer.as_mut(), out.as_deref(), force, jobs::Hooks::default()).map_err(|e| job_text(&e))
     });
     let (dir, rows) = result.map_err(err)?;
     Ok((dir, json(py, &rows)?))
@@ -486,7 +492,7 @@ fn run_sweep<'py>(
     let result = py.detach(|| {
         let factory = || Ok(Renderer::new(render::open(&render::AdapterChoice::from_env())?));
         let options = sweep::Options { jobs, batch: batch.max(1), shard, progress: None };
-        jobs::sweep(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| e.to_string())
+        jobs::sweep(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| job_text(&e))
     });
     let run = result.map_err(err)?;
     let o = &run.outcome;

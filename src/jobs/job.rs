@@ -18,17 +18,107 @@ pub enum JobError {
     Sim(#[from] SimError),
     #[error(transparent)]
     Sweep(#[from] SweepError),
-    #[error("{what} {path}: {message}")]
-    Io { what: &'static str, path: PathBuf, message: String },
+    #[error("{what} {path}: {}", crate::io_message(source))]
+    Io { what: &'static str, path: PathBuf, source: std::io::Error },
     #[error("cannot draw the plots: {0}")]
     Plots(crate::record::plots::PlotError),
-    #[error("{0}")]
-    Invalid(String),
+    #[error("no workers: a sweep needs at least one")]
+    NoWorkers,
+    #[error("nothing to merge: name the shards' folders")]
+    NothingToMerge,
+    /// A sweep or merge is to replace a folder that holds something else.
+    #[error(
+        "output folder {} exists and holds something other than a sweep's results: choose another output \
+         folder (forcing replaces only a sweep's folder)",
+        .0.display()
+    )]
+    NotSweepResults(PathBuf),
+    /// A sweep stopped on an error; what it leaves in `dir`.
+    #[error("{source}\nthe sweep stopped; {}", match kept {
+        Kept::Earlier => format!("the earlier results in {} are kept as they were", dir.display()),
+        Kept::Finished => format!("finished trials are kept: run it again into {} to resume", dir.display()),
+    })]
+    SweepStopped { source: Box<SweepError>, dir: PathBuf, kept: Kept },
+}
+
+/// What a stopped sweep leaves in its folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kept {
+    /// A forced sweep: the results the folder held before, untouched.
+    Earlier,
+    /// The trials finished so far, to resume from.
+    Finished,
+}
+
+/// What a user can do about an error, for a front end to say in its own terms (the CLI names
+/// its flags, Python its keyword arguments). See [`remedy`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Remedy {
+    /// Name another output folder, or let the job replace this one's results.
+    OtherFolderOrReplace,
+    /// Name another output folder: replacing is allowed only for a sweep's results.
+    OtherFolderSweepOnly,
+    /// Name an output folder.
+    NameFolder,
+    /// Write to another disk.
+    OtherDisk,
+    /// An override is written KEY=VALUE.
+    OverrideSyntax,
+    /// The bad value comes from an override.
+    FromOverride,
+    /// A sweep needs one worker or more.
+    Workers,
+}
+
+/// The remedy of `error`, or of the first error in its chain of sources that has one.
+pub fn remedy(error: &(dyn std::error::Error + 'static)) -> Option<Remedy> {
+    use std::io::ErrorKind::{FileTooLarge, QuotaExceeded, StorageFull};
+    let mut next = Some(error);
+    while let Some(e) = next {
+        let found = if let Some(e) = e.downcast_ref::<StagingError>() {
+            Some(match e {
+                StagingError::NotEmpty(_) => Remedy::OtherFolderOrReplace,
+                StagingError::Io { error, .. }
+                    if matches!(error.kind(), StorageFull | QuotaExceeded | FileTooLarge) =>
+                {
+                    Remedy::OtherDisk
+                }
+                _ => Remedy::NameFolder,
+            })
+        } else if let Some(e) = e.downcast_ref::<JobError>() {
+            match e {
+                JobError::NoWorkers => Some(Remedy::Workers),
+                JobError::NotSweepResults(_) => Some(Remedy::OtherFolderSweepOnly),
+                // A transparent wrapper's source() is its inner error's source: step in here.
+                JobError::Folder(inner) => remedy(inner),
+                JobError::Sweep(inner) => remedy(inner),
+                _ => None,
+            }
+        } else if let Some(SweepError::Folder(inner)) = e.downcast_ref::<SweepError>() {
+            remedy(inner)
+        } else if let Some(e) = e.downcast_ref::<crate::scenario::ScenarioError>() {
+            match e {
+                crate::scenario::ScenarioError::BadOverride(_) => Some(Remedy::OverrideSyntax),
+                e if e.from_override() => Some(Remedy::FromOverride),
+                _ => None,
+            }
+        } else if let Some(e) = e.downcast_ref::<std::io::Error>() {
+            matches!(e.kind(), StorageFull | QuotaExceeded | FileTooLarge).then_some(Remedy::OtherDisk)
+        } else {
+            None
+        };
+        if found.is_some() {
+            return found;
+        }
+        next = e.source();
+    }
+    None
 }
 
 pub(crate) fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> JobError {
     let path = path.to_path_buf();
-    move |e| JobError::Io { what, path, message: crate::io_message(&e) }
+    move |source| JobError::Io { what, path, source }
 }
 
 /// Called after each step of a run with (label, step, total steps).

@@ -11,7 +11,7 @@ use super::sweep::{self, SweepRun};
 /// written whole. `out` may not be, hold or lie in an input; a non-empty `out` is replaced only
 /// with `force`, and only if it holds a sweep's results.
 pub fn merge(dirs: &[PathBuf], out: Option<&Path>, force: bool) -> Result<SweepRun, JobError> {
-    let first = dirs.first().ok_or_else(|| JobError::Invalid("nothing to merge: name the shards' folders".into()))?;
+    let first = dirs.first().ok_or(JobError::NothingToMerge)?;
     let spec = sweep::exec::load_dir(first)?;
     let out = match out {
         Some(d) => d.to_path_buf(),
@@ -20,22 +20,14 @@ pub fn merge(dirs: &[PathBuf], out: Option<&Path>, force: bool) -> Result<SweepR
     // However the paths are spelled (./, .., links): the output is none of the inputs, holds none
     // and lies in none.
     if let Some(d) = dirs.iter().find(|d| overlaps(d, &out)) {
-        return Err(JobError::Invalid(format!(
-            "the output folder {} and the folder to merge {} are the same or one holds the other: choose a new folder",
-            out.display(),
-            d.display()
-        )));
+        return Err(StagingError::HoldsInput { dir: out, input: d.clone() }.into());
     }
     if !is_empty_dir(&out)? {
         if !force {
             return Err(StagingError::NotEmpty(out).into());
         }
         if !sweep::exec::is_sweep_dir(&out) {
-            return Err(JobError::Invalid(format!(
-                "output folder {} holds something other than a sweep's results: choose another output folder \
-                 (forcing replaces only a sweep's folder)",
-                out.display()
-            )));
+            return Err(JobError::NotSweepResults(out));
         }
     }
     // Written beside the output and put in its place once complete: a merge that fails or is

@@ -22,5 +22,5 @@ pub use sweep::{sweep, SweepRun};
 
 mod job;
 
-pub use job::{is_empty_dir, numbered_dir, Hooks, JobError, Outputs, ProgressHook, Warning};
+pub use job::{is_empty_dir, numbered_dir, remedy, Hooks, JobError, Kept, Outputs, ProgressHook, Remedy, Warning};
 pub use staging::overlaps;

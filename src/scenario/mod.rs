@@ -50,6 +50,23 @@ pub enum ScenarioError {
     BadOverride(String),
 }
 
+impl ScenarioError {
+    /// Whether the problem is in a value an override set (its source names the override, or
+    /// the document the overrides made).
+    pub fn from_override(&self) -> bool {
+        match self {
+            ScenarioError::Invalid { source_name, .. } => source_name.ends_with(OVERRIDE_SOURCE),
+            ScenarioError::Parse { message, .. } => message.starts_with(AFTER_OVERRIDES),
+            _ => false,
+        }
+    }
+}
+
+/// What the source of an error found in an override's value ends with.
+pub(crate) const OVERRIDE_SOURCE: &str = " (override)";
+/// What a parse error of the document the overrides made begins with.
+pub(crate) const AFTER_OVERRIDES: &str = "after the overrides";
+
 /// The camera pair and its sensor model. The intrinsics here are the true ones; `calibration`
 /// says what the controller believes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

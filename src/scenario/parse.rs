@@ -201,7 +201,7 @@ impl Scenario {
                     key == k || key.starts_with(&format!("{k}.")) || key.starts_with(&format!("{k}["))
                 });
                 let source_name = if by_override {
-                    format!("{source_name} (override)")
+                    format!("{source_name}{}", super::OVERRIDE_SOURCE)
                 } else {
                     match key_line(text, &key) {
                         Some(line) => format!("{source_name}, line {line}"),
@@ -232,7 +232,7 @@ impl Scenario {
         let scenario: Scenario = if overrides.is_empty() {
             toml::from_str(text).map_err(|e| parse_err(e.to_string()))?
         } else {
-            toml::from_str(&merged).map_err(|e| parse_err(format!("after the overrides: {e}")))?
+            toml::from_str(&merged).map_err(|e| parse_err(format!("{}: {e}", super::AFTER_OVERRIDES)))?
         };
         scenario.check_as_written(&table, source_name)?;
         let mut scenario = scenario;

@@ -82,8 +82,11 @@ pub fn is_sweep_dir(dir: &Path) -> bool {
 
 /// Makes `dir` a folder of this sweep, or checks that it already is one.
 fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
-    std::fs::create_dir_all(dir.join(TRIALS_DIR))
-        .map_err(|e| io_err(dir, "cannot create the sweep folder", crate::io_message(&e)))?;
+    std::fs::create_dir_all(dir.join(TRIALS_DIR)).map_err(|e| SweepError::Write {
+        path: dir.to_path_buf(),
+        what: "cannot create the sweep folder",
+        source: e,
+    })?;
     let (spec, base) = (dir.join(SWEEP_FILE), dir.join(BASE_FILE));
     if spec.exists() {
         let same = |p: &Path, text: &str| std::fs::read_to_string(p).map(|t| t == text).unwrap_or(false);
@@ -97,9 +100,16 @@ fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
         }
         return Ok(());
     }
-    write_atomic(&spec, sweep.text.as_bytes()).map_err(|e| io_err(&spec, "cannot write", crate::io_message(&e)))?;
-    write_atomic(&base, sweep.base_resolved.as_bytes())
-        .map_err(|e| io_err(&base, "cannot write", crate::io_message(&e)))?;
+    write_atomic(&spec, sweep.text.as_bytes()).map_err(|e| SweepError::Write {
+        path: spec.to_path_buf(),
+        what: "cannot write",
+        source: e,
+    })?;
+    write_atomic(&base, sweep.base_resolved.as_bytes()).map_err(|e| SweepError::Write {
+        path: base.to_path_buf(),
+        what: "cannot write",
+        source: e,
+    })?;
     Ok(())
 }
 
@@ -329,8 +339,11 @@ pub fn execute(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFa
                         invalid.fetch_add(1, Ordering::Relaxed);
                     }
                     let path = trial_path(dir, record.trial);
-                    crate::record::write_json(&path, &record)
-                        .map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))?;
+                    crate::record::write_json(&path, &record).map_err(|e| SweepError::Write {
+                        path: path.to_path_buf(),
+                        what: "cannot write",
+                        source: e,
+                    })?;
                     let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
                     if let Some(p) = options.progress {
                         p(Progress { done: n, total: planned.len() });
@@ -451,7 +464,11 @@ pub fn merge_shards(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError>
     let records: BTreeMap<usize, TrialRecord> = all.into_iter().map(|(id, (r, _))| (id, r)).collect();
     for (id, record) in &records {
         let path = trial_path(out, *id);
-        crate::record::write_json(&path, record).map_err(|e| io_err(&path, "cannot write", crate::io_message(&e)))?;
+        crate::record::write_json(&path, record).map_err(|e| SweepError::Write {
+            path: path.to_path_buf(),
+            what: "cannot write",
+            source: e,
+        })?;
     }
     report::write(&sweep, out, &records, true)?;
     let invalid = records.values().filter(|r| r.status != "ok").count();

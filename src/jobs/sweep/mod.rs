@@ -13,9 +13,9 @@ pub use trial::TrialRecord;
 
 use std::path::{Path, PathBuf};
 
-use super::job::{is_empty_dir, numbered_dir, JobError};
+use super::job::{is_empty_dir, numbered_dir, JobError, Kept};
 use super::staging::overlaps;
-use super::staging::StagedDir;
+use super::staging::{StagedDir, StagingError};
 
 /// What [`sweep()`] and [`merge`](super::merge) did.
 #[derive(Debug, Clone)]
@@ -38,7 +38,7 @@ pub fn sweep(
     factory: RendererFactory,
 ) -> Result<SweepRun, JobError> {
     if options.jobs == 0 {
-        return Err(JobError::Invalid("no workers: a sweep needs at least one".into()));
+        return Err(JobError::NoWorkers);
     }
     let dir = match out {
         Some(d) => d.to_path_buf(),
@@ -46,19 +46,11 @@ pub fn sweep(
     };
     if !is_empty_dir(&dir)? && !exec::is_sweep_dir(&dir) {
         // --force replaces a sweep's results, never a folder of something else.
-        return Err(JobError::Invalid(format!(
-            "output folder {} exists and holds something other than a sweep's results: choose another output folder \
-             (forcing replaces only a sweep's folder)",
-            dir.display()
-        )));
+        return Err(JobError::NotSweepResults(dir));
     }
     if let (true, Some(p)) = (force, spec_path) {
         if p.is_file() && overlaps(p, &dir) {
-            return Err(JobError::Invalid(format!(
-                "the sweep file {} lies inside the output folder {}: choose another output folder",
-                p.display(),
-                dir.display()
-            )));
+            return Err(StagingError::HoldsInput { dir, input: p.to_path_buf() }.into());
         }
     }
     let inputs: Vec<PathBuf> = spec_path.filter(|p| p.is_file()).map(Path::to_path_buf).into_iter().collect();
@@ -67,16 +59,10 @@ pub fn sweep(
     // killed leaves them as they were). Without it, a folder of the same sweep resumes.
     let staged = if force && !is_empty_dir(&dir)? { Some(StagedDir::begin(&dir, true, &inputs)?) } else { None };
     let work = staged.as_ref().map_or(dir.clone(), |s| s.path().to_path_buf());
-    let outcome = exec::execute(spec, &work, options, factory).map_err(|e| {
-        JobError::Invalid(match &staged {
-            Some(_) => {
-                format!("{e}\nthe sweep stopped; the earlier results in {} are kept as they were", dir.display())
-            }
-            None => format!(
-                "{e}\nthe sweep stopped; finished trials are kept: run it again into {} to resume",
-                dir.display()
-            ),
-        })
+    let outcome = exec::execute(spec, &work, options, factory).map_err(|source| JobError::SweepStopped {
+        source: Box::new(source),
+        dir: dir.clone(),
+        kept: if staged.is_some() { Kept::Earlier } else { Kept::Finished },
     })?;
     let dir = match staged {
         Some(s) => s.commit()?,

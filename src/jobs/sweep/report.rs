@@ -490,10 +490,7 @@ pub fn write(
     records: &BTreeMap<usize, TrialRecord>,
     complete: bool,
 ) -> Result<(), SweepError> {
-    let io = |p: &Path, e: std::io::Error| SweepError::Io {
-        path: p.to_path_buf(),
-        message: format!("cannot write: {}", crate::io_message(&e)),
-    };
+    let io = |p: &Path, e: std::io::Error| SweepError::Write { path: p.to_path_buf(), what: "cannot write", source: e };
     let p = dir.join("trials.csv");
     write_atomic(&p, trials_csv(sweep, records).as_bytes()).map_err(|e| io(&p, e))?;
     if !complete {

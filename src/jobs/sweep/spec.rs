@@ -42,6 +42,9 @@ pub enum SweepError {
     Scenario { source_name: String, source: ScenarioError },
     #[error("{path}: {message}")]
     Io { path: PathBuf, message: String },
+    /// A file of the sweep's folder could not be written or created.
+    #[error("{path}: {what}: {}", crate::io_message(source))]
+    Write { path: PathBuf, what: &'static str, source: std::io::Error },
     #[error("the renderer: {0}")]
     Render(#[from] RenderError),
     /// The output folder is locked by another run, or cannot be claimed.
