@@ -8,11 +8,10 @@
 use crate::setting::InvalidSetting;
 use std::collections::VecDeque;
 
-use std::f64::consts::{FRAC_PI_2, TAU};
-
-use nalgebra::{DMatrix, DVector, Point3, Rotation2, Vector2, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Point3, Vector2, Vector3, Vector6};
 
 use super::interaction::{point, rig_to_camera};
+use super::laws::{Law, LawInput, Stacked, Used};
 use super::predictor::{FeatureFilter, PredictorConfig};
 use crate::camera::StereoRig;
 
@@ -512,44 +511,29 @@ pub struct Ibvs {
     filters: [[FeatureFilter; POINTS]; 2],
     /// The twists this controller commanded, most recent last (latency_frames + 1 of them).
     history: VecDeque<Vector6<f64>>,
-    stage: Option<Stage>,
+    /// The law and its memory (the stage, a turn in progress).
+    law: Law,
     depth: [f64; POINTS],
     /// Online inverse-depth estimator (mono): per point, Σ weighted (a·b) and Σ weighted (a·a).
     depth_num: [f64; POINTS],
     depth_den: [f64; POINTS],
     previous: Option<[Vector2<f64>; POINTS]>,
-    /// The rotation stage turns the long way round after the short way was found blocked (a
-    /// wrist joint at its limit): frames blocked so far, and the sign of ω_z it is locked to.
-    blocked_frames: usize,
-    turn_lock: Option<f64>,
-    /// The turn rate the rotation stage of `switched` commanded last (rad/s, image frame).
-    turn_rate: f64,
-}
-
-/// Per-image features the law uses this step, and their target-velocity estimates.
-struct Used {
-    s: [[Option<Vector2<f64>>; POINTS]; 2],
-    ff: [[Vector2<f64>; POINTS]; 2],
-    lost: bool,
 }
 
 impl Ibvs {
     pub fn new(config: ControllerConfig, rig: StereoRig, goal: Goal) -> Result<Self, InvalidSetting> {
         config.validate()?;
         Ok(Ibvs {
+            law: Law::new(config.kind),
             config,
             rig,
             goal,
             filters: Default::default(),
             history: VecDeque::new(),
-            stage: None,
             depth: goal.depth,
             depth_num: [0.0; POINTS],
             depth_den: [0.0; POINTS],
             previous: None,
-            blocked_frames: 0,
-            turn_lock: None,
-            turn_rate: 0.0,
         })
     }
 
@@ -565,7 +549,7 @@ impl Ibvs {
     pub fn set_goal(&mut self, goal: Goal) {
         self.goal = goal;
         self.depth = goal.depth;
-        self.stage = None;
+        self.law.new_goal();
     }
 
     /// The twist computed `age` steps ago (1 = the previous step); zero before the start.
@@ -720,162 +704,60 @@ impl Ibvs {
         self.previous = current.map(|c| [c[0], c[1], c[2], c[3]]);
     }
 
-    fn select_stage(&mut self, theta: f64, error_px: f64) -> Stage {
-        let s = self.config.switching;
-        let th = theta.abs().to_degrees();
-        let next = match self.stage {
-            None | Some(Stage::Lost) => {
-                if th > s.rotation_enter_deg {
-                    Stage::Rotation
-                } else if error_px > s.hybrid_enter_px {
-                    Stage::Translation
-                } else {
-                    Stage::Hybrid
-                }
-            }
-            Some(Stage::Rotation) => {
-                if th >= s.rotation_exit_deg {
-                    Stage::Rotation
-                } else if error_px > s.hybrid_exit_px {
-                    Stage::Translation
-                } else {
-                    Stage::Hybrid
-                }
-            }
-            Some(Stage::Translation) if th > s.rotation_enter_deg => Stage::Rotation,
-            Some(Stage::Translation) if error_px < s.hybrid_enter_px => Stage::Hybrid,
-            Some(Stage::Translation) => Stage::Translation,
-            Some(Stage::Hybrid) if th > s.rotation_enter_deg => Stage::Rotation,
-            Some(Stage::Hybrid) if error_px > s.hybrid_exit_px => Stage::Translation,
-            Some(Stage::Hybrid) => Stage::Hybrid,
-        };
-        self.stage = Some(next);
-        next
-    }
-
-    /// The centre of the target's points in the rig frame, from the features in use and depths.
-    fn target_centre(&self, used: &Used) -> Vector3<f64> {
-        let (mut sum, mut n) = (Vector3::zeros(), 0.0);
-        for &c in self.cameras() {
-            let offset = self.rig.camera_offset(c);
-            for i in 0..POINTS {
-                if let Some(s) = used.s[c][i] {
-                    let z = self.depth[i];
-                    sum += Vector3::new(s.x * z, s.y * z, z) + offset;
-                    n += 1.0;
-                }
-            }
-        }
-        sum / n
-    }
-
-    /// The two-stage rule of `switched`: rotation while |θ| is large, with hysteresis.
-    fn select_turn_stage(&mut self, theta: f64) -> Stage {
-        let s = self.config.switching;
-        let th = theta.abs().to_degrees();
-        let next = match self.stage {
-            Some(Stage::Rotation) if th >= s.rotation_exit_deg => Stage::Rotation,
-            _ if th > s.rotation_enter_deg => Stage::Rotation,
-            _ => Stage::Hybrid,
-        };
-        self.stage = Some(next);
-        next
-    }
-
-    /// The angle the rotation stage turns through: θ, or the long way round (θ ∓ 2π) when the
-    /// body reports no room for the short way and room for the long one
-    /// ([`Observation::turn_room`]), or once the short way was found blocked (the rig does not
-    /// follow the commanded turn: a wrist joint at its limit) for 0.3 s, well past the arm's
-    /// acceleration ramp. The way, once chosen, holds until the hybrid stage.
-    fn turn_angle(&mut self, obs: &Observation, theta: f64, dt: f64) -> f64 {
-        // The rig turns by θ (ω_z has its sign). Where the body says the short way is out of
-        // the wrist's range and the long way is not, take the long way from the start.
-        if let (None, Some([up, down])) = (self.turn_lock, obs.turn_room) {
-            let (short, long) = if theta > 0.0 { (up, down) } else { (down, up) };
-            let margin = 0.05;
-            if theta.abs() + margin > short && TAU - theta.abs() + margin <= long {
-                self.turn_lock = Some(-theta.signum());
-            }
-        }
-        // Blocked: the rig turns at under a tenth of the rate asked (as far as the rig's angular
-        // speed limit lets it be asked).
-        let last = self.applied(1)[5];
-        let commanded = last.signum() * last.abs().min(self.config.switching.turn_rate_limit);
-        let blocked =
-            commanded.abs() > 0.1 && obs.rig_twist.is_some_and(|t| t[5] * commanded < 0.1 * commanded * commanded);
-        self.blocked_frames = if blocked { self.blocked_frames + 1 } else { 0 };
-        if self.turn_lock.is_none() && self.blocked_frames as f64 * dt >= 0.3 && theta.abs() > FRAC_PI_2 {
-            self.turn_lock = Some(-commanded.signum());
-        }
-        match self.turn_lock {
-            Some(sign) if theta * sign < 0.0 => theta - TAU * theta.signum(),
-            _ => theta,
-        }
-    }
-
-    /// The rotation stage of `switched` (see [`SwitchConfig`]): the twist whose image velocity
-    /// best matches the quadrilateral turning about its centroid at ω(turn) while the error left
-    /// once the turn is taken out shrinks at the hybrid gain, the target's motion fed forward.
-    /// Returns the twist and the condition number of the stacked interaction matrix.
-    fn turn_law(
-        &mut self,
-        used: &Used,
-        j: &DMatrix<f64>,
-        ff: &DVector<f64>,
-        turn: f64,
-        image_thetas: &[f64; 2],
-        dt: f64,
-    ) -> Option<(Vector6<f64>, f64)> {
-        let sw = self.config.switching;
+    /// e = s − s*, the feed-forward and the interaction matrices stacked over the features in
+    /// use, with the largest error and the images' rotations.
+    fn stack(&self, used: &Used) -> Stacked {
+        let cams = self.cameras();
         let fx = self.rig.left.fx;
-        let profile = turn.signum()
-            * (sw.rotation_gain * turn.abs()).min((2.0 * sw.turn_accel * turn.abs()).sqrt()).min(sw.turn_rate_limit);
-        // The turn speeds up at `turn_accel` at most (the profile itself brakes at it): a rate
-        // the arm can follow keeps the turn on the centroid.
-        let step = sw.turn_accel * dt;
-        let rate = if profile.abs() > self.turn_rate.abs() || profile * self.turn_rate < 0.0 {
-            profile.clamp(self.turn_rate - step, self.turn_rate + step)
-        } else {
-            profile
-        };
-        self.turn_rate = rate;
-        // Per image, the quadrilateral is its centroid c and its shape turned by θ. Turned back
-        // about c, each point q_i = c + R(−θ)(s_i − c) should reach s*_i along q̇_i = −λ(q_i − s*_i)
-        // while θ̇ = −ω: differentiating s_i = c + R(θ)(q_i − c) gives, with d_i = s_i − c,
-        // ṡ_i = −λ(c − c*) − ω·(−d_y, d_x) − λ(d_i − R(θ)(s*_i − c*)).
-        let mut parts: Vec<(Vector2<f64>, Vector2<f64>, Vector2<f64>)> = Vec::new();
-        let mut untwisted_px: f64 = 0.0;
-        for &c in self.cameras() {
+        // Stack e = s − s* and the interaction matrices over the features in use.
+        let rows: usize = cams.iter().map(|&c| used.s[c].iter().filter(|s| s.is_some()).count() * 2).sum();
+        let mut e = DVector::zeros(rows);
+        let mut ff = DVector::zeros(rows);
+        let mut j = DMatrix::zeros(rows, 6);
+        let mut error_px: f64 = 0.0;
+        // The images' rotations, averaged on the circle: near a half turn one image may read
+        // +179° and the other −179°, whose mean is 180°, not 0°.
+        let (mut theta_sin, mut theta_cos) = (0.0, 0.0);
+        // Each image's own rotation (the rotation stage turns each image back by it).
+        let mut image_thetas = [0.0; 2];
+        let mut row = 0;
+        for &c in cams {
+            let w = rig_to_camera(&self.rig.camera_offset(c));
             let goal = self.goal.image(c);
-            let present: Vec<usize> = (0..POINTS).filter(|&i| used.s[c][i].is_some()).collect();
-            let cur: Vec<Vector2<f64>> = present.iter().filter_map(|&i| used.s[c][i]).collect();
-            let des: Vec<Vector2<f64>> = present.iter().map(|&i| goal[i]).collect();
-            let n = cur.len().max(1) as f64;
-            let theta_c = image_thetas[c];
-            let (centre, centre_goal) = (cur.iter().sum::<Vector2<f64>>() / n, des.iter().sum::<Vector2<f64>>() / n);
-            let (back, forth) = (Rotation2::new(-theta_c), Rotation2::new(theta_c));
-            for (s, sd) in cur.iter().zip(&des) {
-                let d = s - centre;
-                let shape = d - forth * (sd - centre_goal);
-                untwisted_px = untwisted_px.max((centre - centre_goal + back * shape).norm() * fx);
-                parts.push((centre - centre_goal, d, shape));
+            let (mut des, mut cur) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
+            for i in 0..POINTS {
+                let Some(s) = used.s[c][i] else { continue };
+                let sd = goal[i];
+                let l_cur = point(s.x, s.y, self.depth[i]) * w;
+                let l_des = point(sd.x, sd.y, self.goal.depth[i]) * w;
+                let l = match self.config.interaction {
+                    InteractionChoice::Current => l_cur,
+                    InteractionChoice::Desired => l_des,
+                    InteractionChoice::Mean => (l_cur + l_des) * 0.5,
+                };
+                j.fixed_view_mut::<2, 6>(row, 0).copy_from(&l);
+                e.fixed_rows_mut::<2>(row).copy_from(&(s - sd));
+                ff.fixed_rows_mut::<2>(row).copy_from(&used.ff[c][i]);
+                error_px = error_px.max((s - sd).norm() * fx);
+                des.push(sd);
+                cur.push(s);
+                row += 2;
+            }
+            // The rotation of an image needs two of its points.
+            if cur.len() >= 2 {
+                let theta = image_rotation(&des, &cur);
+                image_thetas[c] = theta;
+                theta_sin += theta.sin();
+                theta_cos += theta.cos();
             }
         }
-        let lambda = sw.hybrid_gain.at(untwisted_px);
-        let mut wanted = DVector::zeros(j.nrows());
-        for (row, (offset, d, shape)) in parts.iter().enumerate() {
-            let v = -(offset + shape) * lambda - rate * Vector2::new(-d.y, d.x);
-            wanted.fixed_rows_mut::<2>(2 * row).copy_from(&v);
-        }
-        let (pinv, cond) = pinv_cond(j)?;
-        let t = pinv * (wanted - ff);
-        Some((Vector6::from_iterator(t.iter().copied()), cond))
+        let theta = half_turn_positive(theta_sin.atan2(theta_cos));
+        Stacked { e, ff, j, error_px, theta, image_thetas }
     }
 
     fn lost_output(&mut self) -> ControlOutput {
         self.remember(Vector6::zeros());
-        self.turn_rate = 0.0;
-        self.stage = Some(Stage::Lost);
+        self.law.lost();
         ControlOutput {
             twist: Vector6::zeros(),
             stage: Stage::Lost,
@@ -920,102 +802,21 @@ impl Controller for Ibvs {
         }
         self.update_depths(obs, &used, dt);
         let cams = self.cameras();
-        let fx = self.rig.left.fx;
-
-        // Stack e = s − s* and the interaction matrices over the features in use.
-        let rows: usize = cams.iter().map(|&c| used.s[c].iter().filter(|s| s.is_some()).count() * 2).sum();
-        let mut e = DVector::zeros(rows);
-        let mut ff = DVector::zeros(rows);
-        let mut j = DMatrix::zeros(rows, 6);
-        let mut error_px: f64 = 0.0;
-        // The images' rotations, averaged on the circle: near a half turn one image may read
-        // +179° and the other −179°, whose mean is 180°, not 0°.
-        let (mut theta_sin, mut theta_cos) = (0.0, 0.0);
-        // Each image's own rotation (the rotation stage turns each image back by it).
-        let mut image_thetas = [0.0; 2];
-        let mut row = 0;
-        for &c in cams {
-            let w = rig_to_camera(&self.rig.camera_offset(c));
-            let goal = self.goal.image(c);
-            let (mut des, mut cur) = (Vec::with_capacity(POINTS), Vec::with_capacity(POINTS));
-            for i in 0..POINTS {
-                let Some(s) = used.s[c][i] else { continue };
-                let sd = goal[i];
-                let l_cur = point(s.x, s.y, self.depth[i]) * w;
-                let l_des = point(sd.x, sd.y, self.goal.depth[i]) * w;
-                let l = match self.config.interaction {
-                    InteractionChoice::Current => l_cur,
-                    InteractionChoice::Desired => l_des,
-                    InteractionChoice::Mean => (l_cur + l_des) * 0.5,
-                };
-                j.fixed_view_mut::<2, 6>(row, 0).copy_from(&l);
-                e.fixed_rows_mut::<2>(row).copy_from(&(s - sd));
-                ff.fixed_rows_mut::<2>(row).copy_from(&used.ff[c][i]);
-                error_px = error_px.max((s - sd).norm() * fx);
-                des.push(sd);
-                cur.push(s);
-                row += 2;
-            }
-            // The rotation of an image needs two of its points.
-            if cur.len() >= 2 {
-                let theta = image_rotation(&des, &cur);
-                image_thetas[c] = theta;
-                theta_sin += theta.sin();
-                theta_cos += theta.cos();
-            }
-        }
-        let theta = half_turn_positive(theta_sin.atan2(theta_cos));
-        let sw = self.config.switching;
-        // A law that cannot be computed (a non-finite feature, depth or matrix) stops the arm.
-        let turning = self.config.kind == ControllerKind::Switched && self.select_turn_stage(theta) == Stage::Rotation;
-        let (twist, cond, stage) = match self.config.kind {
-            ControllerKind::SwitchedStrict => {
-                let jv = j.columns(0, 3).into_owned();
-                let Some((jv_pinv, jv_cond)) = pinv_cond(&jv) else { return self.lost_output() };
-                let correctable = &jv * (&jv_pinv * &e);
-                let e_t = (0..rows / 2)
-                    .map(|k| Vector2::new(correctable[2 * k], correctable[2 * k + 1]).norm() * fx)
-                    .fold(0.0, f64::max);
-                match self.select_stage(theta, e_t) {
-                    Stage::Rotation => {
-                        // Turn about the line through the target's centre parallel to the optical
-                        // axis: the quadrilateral turns about its centroid and stays in view.
-                        // ω_z = λ·θ reduces θ (the image turns by −ω_z); v = p_c × ω.
-                        let turn = self.turn_angle(obs, theta, dt);
-                        let omega = Vector3::new(0.0, 0.0, sw.rotation_gain * turn);
-                        let v = self.target_centre(&used).cross(&omega);
-                        (Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z), f64::NAN, Stage::Rotation)
-                    }
-                    Stage::Translation => {
-                        let v = -jv_pinv * (e.scale(sw.translation_gain) + &ff);
-                        (Vector6::new(v[0], v[1], v[2], 0.0, 0.0, 0.0), jv_cond, Stage::Translation)
-                    }
-                    stage => {
-                        self.turn_lock = None;
-                        let Some((t, cond)) = full_law(&j, &e, &ff, self.config.gain.at(error_px)) else {
-                            return self.lost_output();
-                        };
-                        (t, cond, stage)
-                    }
-                }
-            }
-            ControllerKind::Switched if turning => {
-                let turn = self.turn_angle(obs, theta, dt);
-                let Some((t, cond)) = self.turn_law(&used, &j, &ff, turn, &image_thetas, dt) else {
-                    return self.lost_output();
-                };
-                (t, cond, Stage::Rotation)
-            }
-            kind => {
-                self.turn_lock = None;
-                self.turn_rate = 0.0;
-                let gain = if kind == ControllerKind::Switched { sw.hybrid_gain } else { self.config.gain };
-                let Some((t, cond)) = full_law(&j, &e, &ff, gain.at(error_px)) else {
-                    return self.lost_output();
-                };
-                (t, cond, Stage::Hybrid)
-            }
+        let stack = self.stack(&used);
+        let input = LawInput {
+            stack: &stack,
+            used: &used,
+            obs,
+            dt,
+            config: &self.config,
+            rig: &self.rig,
+            goal: &self.goal,
+            depth: &self.depth,
+            cameras: cams,
+            last_twist: self.applied(1),
         };
+        // A law that cannot be computed (a non-finite feature, depth or matrix) stops the arm.
+        let Some((twist, cond, stage)) = self.law.command(&input) else { return self.lost_output() };
         if !twist.iter().all(|v| v.is_finite()) {
             return self.lost_output();
         }
@@ -1026,37 +827,16 @@ impl Controller for Ibvs {
                 *d = f64::NAN;
             }
         }
-        ControlOutput { twist, stage, cond, depth, error_px, image_rotation: theta }
+        ControlOutput { twist, stage, cond, depth, error_px: stack.error_px, image_rotation: stack.theta }
     }
 
     fn reset(&mut self) {
         self.filters = Default::default();
         self.history.clear();
-        self.stage = None;
+        self.law = Law::new(self.config.kind);
         self.depth = self.goal.depth;
         self.depth_num = [0.0; POINTS];
         self.depth_den = [0.0; POINTS];
         self.previous = None;
-        self.blocked_frames = 0;
-        self.turn_lock = None;
-        self.turn_rate = 0.0;
     }
-}
-
-/// twist = −L⁺·(λ·e + ∂ê/∂t), and the condition number of L (None: L is not finite).
-fn full_law(j: &DMatrix<f64>, e: &DVector<f64>, ff: &DVector<f64>, lambda: f64) -> Option<(Vector6<f64>, f64)> {
-    let (pinv, cond) = pinv_cond(j)?;
-    let t = -pinv * (e.scale(lambda) + ff);
-    Some((Vector6::from_iterator(t.iter().copied()), cond))
-}
-
-/// Pseudo-inverse and condition number (σ_max/σ_min) of a matrix; None for a matrix that is not
-/// finite or whose SVD does not converge.
-fn pinv_cond(m: &DMatrix<f64>) -> Option<(DMatrix<f64>, f64)> {
-    let svd = super::joints::bounded_svd(m.clone())?;
-    let s = &svd.singular_values;
-    let (max, min) = (s.max(), s.min());
-    let tol = max * 1e-10;
-    let pinv = svd.pseudo_inverse(tol).unwrap_or_else(|_| DMatrix::zeros(m.ncols(), m.nrows()));
-    Some((pinv, if min > 0.0 { max / min } else { f64::INFINITY }))
 }

@@ -8,6 +8,7 @@
 pub mod controller;
 pub mod interaction;
 pub mod joints;
+mod laws;
 pub mod lie;
 pub mod predictor;
 pub mod track;
