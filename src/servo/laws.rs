@@ -8,7 +8,8 @@ use std::f64::consts::{FRAC_PI_2, TAU};
 
 use nalgebra::{DMatrix, DVector, Rotation2, Vector2, Vector3, Vector6};
 
-use super::controller::{ControllerConfig, ControllerKind, Goal, Observation, Stage, SwitchConfig, POINTS};
+use super::config::{ControllerConfig, ControllerKind, SwitchConfig};
+use super::observation::{Goal, Observation, Stage, POINTS};
 use crate::camera::StereoRig;
 
 /// Per-image features the law uses this step, and their target-velocity estimates.
@@ -208,7 +209,7 @@ impl TwoStage {
         let mut parts: Vec<(Vector2<f64>, Vector2<f64>, Vector2<f64>)> = Vec::new();
         let mut untwisted_px: f64 = 0.0;
         for &c in input.cameras {
-            let goal = if c == 0 { &input.goal.left } else { &input.goal.right };
+            let goal = input.goal.image(c);
             let present: Vec<usize> = (0..POINTS).filter(|&i| input.used.s[c][i].is_some()).collect();
             let cur: Vec<Vector2<f64>> = present.iter().filter_map(|&i| input.used.s[c][i]).collect();
             let des: Vec<Vector2<f64>> = present.iter().map(|&i| goal[i]).collect();

@@ -5,11 +5,13 @@
 //! Pure math with no I/O: it never sees pixels or a renderer, only normalized features, and it
 //! never sees a robot description beyond a Jacobian and joint limits.
 
+pub mod config;
 pub mod controller;
 pub mod interaction;
 pub mod joints;
 mod laws;
 pub mod lie;
+pub mod observation;
 pub mod predictor;
 pub mod track;
 
