@@ -8,10 +8,12 @@ pub mod calib;
 mod error;
 mod intrinsics;
 pub mod remap;
+pub mod shutter;
 mod stereo;
 mod window;
 
 pub use error::CameraError;
 pub use intrinsics::{Distortion, Intrinsics};
+pub use shutter::{Shutter, SubFrames, Timing};
 pub use stereo::{EpipolarBound, StereoRig, Triangulated};
 pub use window::PixelRect;

@@ -45,6 +45,15 @@ impl StereoRig {
         Isometry3::from_parts(Translation3::from(self.camera_offset(1)), Default::default())
     }
 
+    /// Camera `index`'s optical frame in the rig frame (0 left, 1 right).
+    pub fn rig_from(&self, index: usize) -> Isometry3<f64> {
+        if index == 0 {
+            self.rig_from_left()
+        } else {
+            self.rig_from_right()
+        }
+    }
+
     pub fn camera(&self, index: usize) -> &Intrinsics {
         if index == 0 {
             &self.left

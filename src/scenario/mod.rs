@@ -94,6 +94,39 @@ pub struct CameraSection {
     /// `height`, `fx`, `fy`, `cx`, `cy` and `distortion`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibration_file: Option<String>,
+    /// Each row's exposure time, s: 0 (the default) takes every image at an instant; longer
+    /// exposures blur what moves (sub-frames averaged in linear light). With `readout_s` it
+    /// must fit inside the frame period.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub exposure_s: f64,
+    /// "global" (the default: every row exposed together) or "rolling" (row r starts
+    /// r · readout_s / height after the first).
+    #[serde(skip_serializing_if = "is_global")]
+    pub shutter: crate::camera::Shutter,
+    /// A rolling shutter's readout: the time from the first row's exposure start to the last
+    /// one's plus a line time, s. Counts only for a rolling shutter.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub readout_s: f64,
+    /// The most sub-frames one frame renders (their number follows the fastest image motion:
+    /// 0.5 px between two for a global frame, 0.25 px within the rows that share one for a
+    /// rolling one); the summary counts the frames this bound cut.
+    #[serde(skip_serializing_if = "is_default_subframes")]
+    pub max_subframes: usize,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_global(s: &crate::camera::Shutter) -> bool {
+    *s == crate::camera::Shutter::Global
+}
+
+/// The default bound on a frame's sub-frames.
+pub const MAX_SUBFRAMES: usize = 64;
+
+fn is_default_subframes(n: &usize) -> bool {
+    *n == MAX_SUBFRAMES
 }
 
 impl Default for CameraSection {
@@ -112,6 +145,10 @@ impl Default for CameraSection {
             frame_rate_hz: 50.0,
             distortion: crate::camera::Distortion::default(),
             calibration_file: None,
+            exposure_s: 0.0,
+            shutter: crate::camera::Shutter::Global,
+            readout_s: 0.0,
+            max_subframes: MAX_SUBFRAMES,
         }
     }
 }
@@ -127,6 +164,11 @@ impl CameraSection {
             cy: self.cy,
             distortion: self.distortion,
         }
+    }
+
+    /// When the rows of a frame are exposed.
+    pub fn timing(&self) -> crate::camera::Timing {
+        crate::camera::Timing::new(self.shutter, self.exposure_s, self.readout_s, self.height)
     }
 }
 
@@ -429,6 +471,11 @@ pub struct VisionSection {
     /// on top.
     pub row_tolerance_px: f64,
     pub detector: DetectorConfig,
+    /// Take every measurement as seen at the step's time, ignoring when its rows were exposed
+    /// (the middle of each row's exposure): what a loop that does not know its camera's timing
+    /// does. False (the default) stamps each corner with its row's time.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub ignore_capture_time: bool,
 }
 
 impl Default for VisionSection {
@@ -438,6 +485,7 @@ impl Default for VisionSection {
             ideal_noise_px: 0.0,
             row_tolerance_px: 1.5,
             detector: DetectorConfig::default(),
+            ignore_capture_time: false,
         }
     }
 }

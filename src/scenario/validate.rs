@@ -117,6 +117,41 @@ impl Scenario {
         if c.samples != 1 && c.samples != 4 {
             return Err(ck.bad("camera.samples", c.samples.to_string(), "allowed values: 1, 4"));
         }
+        self.validate_timing(ck)
+    }
+
+    /// The exposure and the readout, which must fit inside the frame period.
+    fn validate_timing(&self, ck: &Check) -> Result<(), ScenarioError> {
+        let c = &self.camera;
+        if !(c.exposure_s >= 0.0 && c.exposure_s.is_finite()) {
+            return Err(ck.bad("camera.exposure_s", c.exposure_s.to_string(), "must be ≥ 0 s (0: an instant)"));
+        }
+        if !(c.readout_s >= 0.0 && c.readout_s.is_finite()) {
+            return Err(ck.bad("camera.readout_s", c.readout_s.to_string(), "must be ≥ 0 s"));
+        }
+        if !(1..=1024).contains(&c.max_subframes) {
+            return Err(ck.bad("camera.max_subframes", c.max_subframes.to_string(), "must lie in 1..=1024"));
+        }
+        let timing = c.timing();
+        let period = 1.0 / c.frame_rate_hz;
+        let taken = timing.exposure + timing.readout;
+        if taken > period * (1.0 + 1e-9) {
+            let (key, value) = if timing.readout > 0.0 {
+                ("camera.exposure_s", format!("{} (with camera.readout_s = {})", c.exposure_s, c.readout_s))
+            } else {
+                ("camera.exposure_s", c.exposure_s.to_string())
+            };
+            return Err(ck.bad(
+                key,
+                value,
+                &format!(
+                    "the exposure{} takes {taken} s, longer than the frame period 1 / camera.frame_rate_hz = {period} s: \
+                     shorten it, or lower camera.frame_rate_hz (and dt) to ≤ {}",
+                    if timing.readout > 0.0 { " and the readout" } else { "" },
+                    1.0 / taken
+                ),
+            ));
+        }
         Ok(())
     }
 

@@ -169,6 +169,12 @@ impl Ibvs {
                         // Cover the capture-to-command latency: where the feature will be when
                         // this command starts to act.
                         let mut p = f.position();
+                        // From when the feature was seen to now, the rig moving at the twist of
+                        // the last period.
+                        let age = obs.age[c][i];
+                        if age > 0.0 && meas[i].is_some() {
+                            p += age * (target_velocity(f, p) + camera_velocity(p, &since_last));
+                        }
                         for twist in &ahead {
                             p += dt * (target_velocity(f, p) + camera_velocity(p, twist));
                         }

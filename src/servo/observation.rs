@@ -22,6 +22,10 @@ pub struct Observation {
     /// The target's velocity (m/s, rig frame) while this step's command acts, when the caller
     /// models the target's world motion; the `world` predictor feeds it forward.
     pub target_velocity: Option<Vector3<f64>>,
+    /// How long before this step each feature was seen (left, right; s): the middle of its
+    /// row's exposure. The predictor carries a feature over its age; 0 (the default) takes it
+    /// as seen now.
+    pub age: [[f64; POINTS]; 2],
     /// How far the rig can turn about its optical axis before a joint reaches its limit (the
     /// wrist's range), positive and negative turn (rad, both ≥ 0), when the body knows. The
     /// rotation stage then takes the long way round at once where the short way is blocked.

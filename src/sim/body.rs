@@ -36,9 +36,20 @@ pub struct Moved {
     pub world_from_flange: Option<Isometry3<f64>>,
 }
 
+/// Where the body was at the start of the last control period, and how it moved over it (the
+/// rates, or the twist, held over the period): its path between two steps, which an exposure
+/// sees.
+#[derive(Debug, Clone)]
+enum Past {
+    Arm { q: Vec<f64>, rates: DVector<f64> },
+    Free { world_from_rig: Isometry3<f64>, twist: Vector6<f64> },
+}
+
 /// The arm or the free rig, with its command latency queue.
 pub struct Body {
     kind: Kind,
+    /// The last period's path (None before the first advance: the body was at rest).
+    past: Option<Past>,
     /// Commands decided but not yet acting (`latency_frames` of them).
     pending: VecDeque<Vector6<f64>>,
     /// The rig's twist over the last control period (what the encoders report).
@@ -63,6 +74,7 @@ impl Body {
         };
         Body {
             kind,
+            past: None,
             pending: (0..sc.latency_frames).map(|_| Vector6::zeros()).collect(),
             executed: Vector6::zeros(),
             dt: sc.dt,
@@ -148,15 +160,38 @@ impl Body {
                 // What the rig actually does, as the encoders report it.
                 let executed = &jac * &rates;
                 self.executed = Vector6::from_iterator(executed.iter().copied());
+                self.past = Some(Past::Arm { q: q.clone(), rates: rates.clone() });
                 integrate(q, &rates, dt);
                 *dq = rates;
             }
             Kind::Free(flyer) => {
+                self.past = Some(Past::Free { world_from_rig: flyer.world_from_frame, twist: applied });
                 flyer.step(&applied, dt);
                 self.executed = applied;
             }
         }
         moved
+    }
+
+    /// Where the body was `back` seconds before now (0 ≤ back ≤ the control period), on the
+    /// path of the last period: the joints moving at the rates held over it (the free rig at its
+    /// twist). Before the first advance the body rested where it is.
+    pub fn posture_before(&self, back: f64) -> Posture {
+        let back = back.clamp(0.0, self.dt);
+        match (&self.kind, &self.past) {
+            (Kind::Arm { chain, rig_link, .. }, Some(Past::Arm { q, rates })) => {
+                let mut q = q.clone();
+                integrate(&mut q, rates, self.dt - back);
+                let world_from_model_rig = chain.forward_index(&q, *rig_link);
+                Posture { q, world_from_model_rig }
+            }
+            (Kind::Free(_), Some(Past::Free { world_from_rig, twist })) => Posture {
+                q: Vec::new(),
+                world_from_model_rig: world_from_rig * exp_twist(twist, self.dt - back),
+            },
+            (Kind::Arm { q, .. }, _) => Posture { q: q.clone(), world_from_model_rig: self.world_from_model_rig() },
+            (Kind::Free(flyer), _) => Posture { q: Vec::new(), world_from_model_rig: flyer.world_from_frame },
+        }
     }
 
     /// Appends the arm's shapes to a scene: at `posture` (a peeked one), or where it is now.

@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::error::SimError;
 use super::plan::{sight, CornerPixels};
-use crate::camera::{remap::Remap, Intrinsics, PixelRect, StereoRig};
+use crate::camera::{remap::Remap, Intrinsics, PixelRect, StereoRig, SubFrames, Timing};
 use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, Submission, ViewId};
 use crate::scenario::Scenario;
 use crate::servo::POINTS;
@@ -39,15 +39,56 @@ pub struct Frame {
     pub color: Option<(RgbaImage, RgbaImage)>,
 }
 
-/// The exact projections of a face's corners: what the vision is measured against.
+/// The exact projections of a face's corners: what the vision is measured against, each where
+/// it was when its camera saw it (the middle of the exposure of the row it lies on; the step's
+/// time for an instantaneous camera).
 #[derive(Debug, Clone)]
 pub struct Exact {
     /// Pixels inside each image (None outside it or behind the camera).
     pub truth: Truth,
     /// The same as log.csv writes them (NaN where missing).
     pub px: CornerPixels,
-    /// Depths in the true rig frame.
+    /// Depths in the true rig frame (at the time the left camera saw the corner).
     pub depth: [f64; POINTS],
+    /// When and from where each camera (left, right) saw each corner.
+    pub seen: [[Seen; POINTS]; 2],
+}
+
+impl Exact {
+    fn set(&mut self, cam: usize, i: usize, px: nalgebra::Point2<f64>) {
+        if cam == 0 {
+            self.truth.left[i] = Some(px);
+        } else {
+            self.truth.right[i] = Some(px);
+        }
+        self.px[i][2 * cam] = px.x;
+        self.px[i][2 * cam + 1] = px.y;
+    }
+}
+
+/// When a camera saw a corner, the camera's optical frame then and the face's object then.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Seen {
+    pub t: f64,
+    pub world_from_camera: Isometry3<f64>,
+    pub world_from_target: Isometry3<f64>,
+}
+
+/// The true rig and the face's object at an instant.
+pub type PosesAt<'a> = &'a dyn Fn(f64) -> (Isometry3<f64>, Isometry3<f64>);
+
+/// How the frames of a timed camera (an exposure or a rolling shutter) were made.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SubFrameStats {
+    /// Frames made of sub-frames, the sub-frames rendered for them, and the most one took.
+    pub frames: u64,
+    pub subframes: u64,
+    pub most: u64,
+    /// Frames whose sub-frames the bound (`camera.max_subframes`) cut: their blur is coarser
+    /// than 0.5 px (0.25 px within a rolling shutter's band).
+    pub cut: u64,
+    /// The fastest image motion a frame was split for, px/s.
+    pub fastest_px_s: f64,
 }
 
 /// The renderer a run draws with: lent by its caller (one renderer serves run after run),
@@ -115,6 +156,7 @@ pub struct Capture<'r> {
     /// The areas asked for in the last frame, to foresee the next frame's.
     last_asked: Option<[PixelRect; 2]>,
     pub stats: CaptureStats,
+    pub timed: SubFrameStats,
 }
 
 /// A frame submitted ahead: its scene, views and windows (None: whole images).
@@ -137,6 +179,13 @@ pub struct CaptureStats {
     pub foreseen: u64,
     /// Pixels rendered per camera, summed over the frames.
     pub pixels: u64,
+}
+
+/// A frame made of sub-frames: when each row was exposed, and the scene and the modelled rig at
+/// each sub-frame's instant.
+pub struct TimedFrame<'a> {
+    pub subframes: &'a SubFrames,
+    pub instants: Vec<(Scene, Isometry3<f64>)>,
 }
 
 /// Pixels added on every side of a foreseen area of interest, beyond the motion foreseen.
@@ -187,6 +236,7 @@ impl<'r> Capture<'r> {
             areas_of_interest: true,
             last_asked: None,
             stats: CaptureStats::default(),
+            timed: SubFrameStats::default(),
         })
     }
 
@@ -246,25 +296,103 @@ impl<'r> Capture<'r> {
         world_from_model_rig * self.model_rig_from_true_rig
     }
 
-    /// The exact projections of the top face (edge `size`) of the object at `world_from_object`.
-    pub fn exact(&self, world_from_true_rig: &Isometry3<f64>, world_from_object: &Isometry3<f64>, size: f64) -> Exact {
+    /// The exact projections at time `t` of the top face (edge `size`) of the object at
+    /// `world_from_object`, the true rig at `world_from_true_rig`: every corner seen at `t`.
+    pub fn exact(
+        &self,
+        t: f64,
+        world_from_true_rig: &Isometry3<f64>,
+        world_from_object: &Isometry3<f64>,
+        size: f64,
+    ) -> Exact {
         let rig_from_object = world_from_true_rig.inverse() * world_from_object;
-        let mut out = Exact { truth: Truth::default(), px: [[f64::NAN; 4]; POINTS], depth: [0.0; POINTS] };
+        let cameras = [world_from_true_rig * self.true_rig.rig_from_left(), world_from_true_rig * self.true_rig.rig_from_right()];
+        let seen = cameras.map(|world_from_camera| {
+            [Seen { t, world_from_camera, world_from_target: *world_from_object }; POINTS]
+        });
+        let mut out = Exact { truth: Truth::default(), px: [[f64::NAN; 4]; POINTS], depth: [0.0; POINTS], seen };
         for (i, s) in sight(&self.true_rig, &rig_from_object, &super::world::face_corners(size)).iter().enumerate() {
             out.depth[i] = s.depth;
             for cam in 0..2 {
                 if let Some(px) = s.in_view(&self.true_rig, cam, 0.0) {
-                    if cam == 0 {
-                        out.truth.left[i] = Some(px);
-                    } else {
-                        out.truth.right[i] = Some(px);
-                    }
-                    out.px[i][2 * cam] = px.x;
-                    out.px[i][2 * cam + 1] = px.y;
+                    out.set(cam, i, px);
                 }
             }
         }
         out
+    }
+
+    /// The exact projections of a timed camera's frame read out at `t_end`: each corner where it
+    /// was at the middle of the exposure of the row it lies on (`poses_at`: the true rig and
+    /// the face's object at an instant). The row and the time are found together: from the
+    /// middle row, a few fixed-point steps (a row's time moves by the line time per row, so
+    /// each step shrinks the time's error by the image motion's share of a row per line time).
+    pub fn exact_timed(&self, timing: &Timing, t_end: f64, poses_at: PosesAt, size: f64) -> Exact {
+        let corners = super::world::face_corners(size);
+        let (rig0, object0) = poses_at(timing.seen_at(0.5 * timing.height as f64, t_end));
+        let mut out = self.exact(t_end, &rig0, &object0, size);
+        out.truth = Truth::default();
+        out.px = [[f64::NAN; 4]; POINTS];
+        for cam in 0..2 {
+            for (i, corner) in corners.iter().enumerate() {
+                let mut row = 0.5 * timing.height as f64;
+                let mut seen = None;
+                for _ in 0..6 {
+                    let t = timing.seen_at(row, t_end);
+                    let (world_from_true_rig, world_from_target) = poses_at(t);
+                    let rig_from_object = world_from_true_rig.inverse() * world_from_target;
+                    let s = sight(&self.true_rig, &rig_from_object, &[*corner; POINTS])[0];
+                    let world_from_camera = world_from_true_rig * self.true_rig.rig_from(cam);
+                    seen = Some((s, Seen { t, world_from_camera, world_from_target }));
+                    match s.px[cam] {
+                        Some(px) if px.y.is_finite() => row = px.y,
+                        _ => break,
+                    }
+                }
+                let Some((s, at)) = seen else { continue };
+                out.seen[cam][i] = at;
+                if cam == 0 {
+                    out.depth[i] = s.depth;
+                }
+                if let Some(px) = s.in_view(&self.true_rig, cam, 0.0) {
+                    out.set(cam, i, px);
+                }
+            }
+        }
+        out
+    }
+
+    /// The fastest image motion of the cube's corners (top and bottom) over `times`, with the
+    /// true rig and the cube at each (`poses_at`), px/s: what a frame's sub-frames are split by.
+    pub fn image_speed(&self, times: &[f64], poses_at: PosesAt, size: f64) -> f64 {
+        let top = super::world::face_corners(size);
+        let mut bottom = top;
+        for c in bottom.iter_mut() {
+            c.z -= size;
+        }
+        let project = |t: f64| {
+            let (rig, object) = poses_at(t);
+            let rig_from_object = rig.inverse() * object;
+            let (a, b) = (sight(&self.true_rig, &rig_from_object, &top), sight(&self.true_rig, &rig_from_object, &bottom));
+            a.iter().chain(b.iter()).flat_map(|s| s.px).collect::<Vec<_>>()
+        };
+        let mut fastest: f64 = 0.0;
+        let mut last: Option<(f64, Vec<Option<nalgebra::Point2<f64>>>)> = None;
+        for &t in times {
+            let now = project(t);
+            if let Some((t0, before)) = &last {
+                let dt = t - t0;
+                if dt > 0.0 {
+                    for (a, b) in before.iter().zip(&now) {
+                        if let (Some(a), Some(b)) = (a, b) {
+                            fastest = fastest.max((b - a).norm() / dt);
+                        }
+                    }
+                }
+            }
+            last = Some((t, now));
+        }
+        fastest
     }
 
     /// Renders frame `frame_index` (the control step: it keys the sensor noise) of `scene` with
@@ -375,6 +503,146 @@ impl<'r> Capture<'r> {
             (eye(l), eye(rr))
         });
         Ok(Some(Frame { left, right, windows: rendered, external, color }))
+    }
+}
+
+impl Capture<'_> {
+    /// Renders frame `frame_index` of a timed camera from its sub-frames: each row of each
+    /// image is the mean, in linear light (the gray levels are linear: an R8 target without a
+    /// transfer curve), of the sub-frames over its row's exposure, each sub-frame rendering only
+    /// the rows it has a weight in (within the areas `asked`, as [`Capture::frame`] chooses
+    /// them). The lens remap applies to each sub-frame, the sensor noise to the mean; colour
+    /// eyes are averaged the same way, and the overview is the last sub-frame's.
+    pub fn frame_timed(
+        &mut self,
+        frame_index: u64,
+        timed: TimedFrame,
+        with_external: bool,
+        asked: [Option<PixelRect>; 2],
+    ) -> Result<Option<Frame>, SimError> {
+        let (Some(mut guard), Some(v)) = (self.renderer.as_mut().map(|r| r.get()), &self.views) else {
+            return Ok(None);
+        };
+        let r: &mut Renderer = &mut guard;
+        if let Some(stale) = self.speculative.take() {
+            r.collect(stale.submission)?;
+        }
+        let (width, height) = (self.true_rig.left.width, self.true_rig.left.height);
+        let windows = match asked {
+            [Some(l), Some(rr)]
+                if self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external =>
+            {
+                Some([l, rr])
+            }
+            _ => None,
+        };
+        let rects = windows.unwrap_or([PixelRect::full(width, height); 2]);
+        let sub = timed.subframes;
+        // The eyes (gray left, right; then colour left, right), each with its channels and the
+        // sensor rectangle it holds.
+        let mut eyes: Vec<(ViewId, usize, PixelRect)> = vec![(v.left, 1, rects[0]), (v.right, 1, rects[1])];
+        if let Some((l, rr)) = v.color {
+            eyes.extend([(l, 4, rects[0]), (rr, 4, rects[1])]);
+        }
+        let mut sums: Vec<Vec<f32>> = eyes.iter().map(|(_, ch, rect)| vec![0.0; ch * rect.area() as usize]).collect();
+        let mut row_weight = vec![0f32; height as usize];
+        let mut pinhole = Vec::new();
+        for (j, (scene, world_from_rig)) in timed.instants.iter().enumerate() {
+            let (first, end) = sub.rows(j);
+            if first >= end {
+                continue;
+            }
+            for (row, w) in row_weight.iter_mut().enumerate().take(end as usize).skip(first as usize) {
+                *w = sub.weight(j, row as u32) as f32;
+            }
+            let list = view_list(v, &self.true_rig, &(world_from_rig * self.model_rig_from_true_rig), false);
+            // Only the rows this sub-frame weighs in, within each eye's rectangle (a lens
+            // remap needs the whole pinhole image).
+            let bands: Vec<Option<PixelRect>> = eyes
+                .iter()
+                .map(|(_, _, rect)| {
+                    let (y0, y1) = (first.max(rect.y), end.min(rect.bottom()));
+                    (y0 < y1).then(|| PixelRect::new(rect.x, y0, rect.width, y1 - y0))
+                })
+                .collect();
+            if self.lens.is_none() && bands.iter().all(Option::is_none) {
+                continue;
+            }
+            let submission = if self.lens.is_some() {
+                r.submit(scene, &list)
+            } else {
+                // An eye with no row in this sub-frame renders a one-pixel window, unread.
+                let w: Vec<Option<PixelRect>> =
+                    bands.iter().map(|b| Some(b.unwrap_or(PixelRect::new(0, 0, 1, 1)))).collect();
+                r.submit_windows(scene, &list, &w)?
+            };
+            r.collect(submission)?;
+            for (k, ((id, ch, rect), sum)) in eyes.iter().zip(sums.iter_mut()).enumerate() {
+                let Some(band) = (if self.lens.is_some() { Some(*rect) } else { bands[k] }) else { continue };
+                // The sub-frame's pixels of this eye, as (sensor rectangle, bytes).
+                let (got, bytes): (PixelRect, &[u8]) = match &self.lens {
+                    Some((_, remap)) => {
+                        pinhole.resize(ch * (width * height) as usize, 0);
+                        if *ch == 1 {
+                            remap.apply(r.pixels(*id), &mut pinhole);
+                        } else {
+                            pinhole.copy_from_slice(remap_rgba(remap, r.pixels(*id), width, height).as_raw());
+                        }
+                        (PixelRect::full(width, height), &pinhole[..])
+                    }
+                    None => (r.pixels_window(*id), r.pixels(*id)),
+                };
+                let (y0, y1) = (band.y.max(first), band.bottom().min(end));
+                for y in y0..y1 {
+                    let w = row_weight[y as usize];
+                    let src = ((y - got.y) * got.width + (rect.x - got.x)) as usize * ch;
+                    let dst = ((y - rect.y) * rect.width) as usize * ch;
+                    let n = rect.width as usize * ch;
+                    for (a, &b) in sum[dst..dst + n].iter_mut().zip(&bytes[src..src + n]) {
+                        *a += w * f32::from(b);
+                    }
+                }
+            }
+        }
+        let to_bytes = |sum: &[f32]| sum.iter().map(|&a| (a + 0.5).floor().clamp(0.0, 255.0) as u8).collect::<Vec<u8>>();
+        let gray = |k: usize| -> Result<GrayImage, SimError> {
+            let rect = eyes[k].2;
+            GrayImage::from_raw(rect.width, rect.height, to_bytes(&sums[k]))
+                .ok_or_else(|| SimError::Invalid("a sub-frame sum does not have its image's size".into()))
+        };
+        let (mut left, mut right) = (gray(0)?, gray(1)?);
+        for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
+            let (w, rect) = (img.width() as usize, rects[k]);
+            self.noise.apply_window(img, w, (rect.x as usize, rect.y as usize), width as usize, frame_index, k as u32);
+        }
+        let color = if eyes.len() == 4 {
+            let rgba = |k: usize| {
+                RgbaImage::from_raw(width, height, to_bytes(&sums[k]))
+                    .ok_or_else(|| SimError::Invalid("a sub-frame sum does not have its image's size".into()))
+            };
+            Some((rgba(2)?, rgba(3)?))
+        } else {
+            None
+        };
+        let external = match (v.external, with_external, timed.instants.last()) {
+            (Some(e), true, Some((scene, world_from_rig))) => {
+                let mut list = view_list(v, &self.true_rig, &(world_from_rig * self.model_rig_from_true_rig), true);
+                list.retain(|(id, _)| *id == e);
+                r.render(scene, &list)?;
+                Some(r.rgba_image(e))
+            }
+            _ => None,
+        };
+        let n = sub.len() as u64;
+        self.stats.frames += 1;
+        self.stats.windowed += windows.is_some() as u64;
+        self.stats.pixels += rects[0].area();
+        self.timed.frames += 1;
+        self.timed.subframes += n;
+        self.timed.most = self.timed.most.max(n);
+        self.timed.cut += sub.cut as u64;
+        self.last_asked = windows;
+        Ok(Some(Frame { left, right, windows, external, color }))
     }
 }
 

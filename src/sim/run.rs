@@ -7,10 +7,10 @@
 use nalgebra::{Isometry3, Vector3, Vector6};
 
 use super::body::{Body, Posture};
-use super::capture::{Capture, CaptureStats, Exact, Frame, RendererRef};
+use super::capture::{Capture, CaptureStats, Exact, Frame, RendererRef, SubFrameStats, TimedFrame};
 pub use super::error::SimError;
 use super::plan::{CornerPixels, Plan};
-use super::task::{Context, Task};
+use super::task::{Context, SeenAt, Task};
 pub use super::task::{Phase, RunOutcome};
 use super::world::{cube_object, face_corners, table_object, Table};
 use crate::render::{Renderer, Scene};
@@ -227,7 +227,18 @@ impl<'r> Simulator<'r> {
             (Some(f), Some(w), true) => ("seat", w, f.size_m),
             _ => ("cube", world_from_cube, sc.cube.size_m),
         };
-        let exact = self.capture.exact(&world_from_true_rig, &world_from_target, target_size);
+        let timing = sc.camera.timing();
+        let exact = if timing.is_instant() {
+            self.capture.exact(t, &world_from_true_rig, &world_from_target, target_size)
+        } else {
+            let on_seat = target == "seat";
+            let poses_at = |at: f64| {
+                let (rig, cube) = self.poses_before(t - at);
+                let target = if on_seat { sc.world_from_fixture(at).unwrap_or(cube) } else { cube };
+                (rig, target)
+            };
+            self.capture.exact_timed(&timing, t, &poses_at, target_size)
+        };
         let rig = &self.plan.true_rig;
         Snapshot {
             step: self.step,
@@ -242,6 +253,81 @@ impl<'r> Simulator<'r> {
             world_from_cameras: [world_from_true_rig * rig.rig_from_left(), world_from_true_rig * rig.rig_from_right()],
             exact,
         }
+    }
+
+    /// The true rig and the cube `back` seconds before the next step (on the body's path over
+    /// the last period).
+    fn poses_before(&self, back: f64) -> (Isometry3<f64>, Isometry3<f64>) {
+        let sc = &self.scenario;
+        let t = self.step as f64 * sc.dt - back;
+        let model = self.body.posture_before(back).world_from_model_rig;
+        let cube = self.task.world_from_cube(sc, &self.plan, t, &model);
+        (self.capture.world_from_true_rig(&model), cube)
+    }
+
+    /// How the timed frames so far were made (sub-frames, the bound's cuts); all zero for an
+    /// instantaneous camera.
+    pub fn subframe_stats(&self) -> SubFrameStats {
+        self.capture.timed
+    }
+
+    /// Renders the next step's frame from sub-frames through its exposure (see
+    /// [`Capture::frame_timed`]): as many as the fastest image motion of the cube's corners
+    /// over the frame's span asks for.
+    fn render_timed(
+        &mut self,
+        with_external: bool,
+        asked: [Option<crate::camera::PixelRect>; 2],
+    ) -> Result<Option<Frame>, SimError> {
+        let sc = &self.scenario;
+        let t = self.step as f64 * sc.dt;
+        let timing = sc.camera.timing();
+        let (a, b) = timing.span(t);
+        let times: Vec<f64> = (0..=8).map(|k| a + (b - a) * k as f64 / 8.0).collect();
+        let poses_at = |at: f64| self.poses_before(t - at);
+        let speed = self.capture.image_speed(&times, &poses_at, sc.cube.size_m);
+        let subframes = timing.subframes(t, speed, sc.camera.max_subframes);
+        let instants = (0..subframes.len())
+            .map(|j| {
+                let at = subframes.time(j);
+                let posture = self.body.posture_before(t - at);
+                let cube = self.task.world_from_cube(sc, &self.plan, at, &posture.world_from_model_rig);
+                (scene(sc, &self.table, at, &cube, &self.body, Some(&posture)), posture.world_from_model_rig)
+            })
+            .collect();
+        self.capture.timed.fastest_px_s = self.capture.timed.fastest_px_s.max(speed);
+        let timed = TimedFrame { subframes: &subframes, instants };
+        self.capture.frame_timed(self.step as u64, timed, with_external, asked)
+    }
+
+    /// When this step's measurement was seen: each measured corner at the middle of its row's
+    /// exposure (by the row it was measured on), unless the camera is instantaneous or the
+    /// scenario ignores capture times.
+    fn seen_at(&self, t: f64, measured: &CornerPixels, world_from_model_rig: &Isometry3<f64>) -> SeenAt {
+        let sc = &self.scenario;
+        let timing = sc.camera.timing();
+        let mut seen = SeenAt { age: [[0.0; POINTS]; 2], t, world_from_model_rig: *world_from_model_rig };
+        if timing.is_instant() || sc.vision.ignore_capture_time {
+            return seen;
+        }
+        let (mut sum, mut n) = (0.0, 0.0);
+        for (i, row) in measured.iter().enumerate() {
+            for cam in 0..2 {
+                let v = row[2 * cam + 1];
+                if v.is_finite() {
+                    let age = t - timing.seen_at(v, t);
+                    seen.age[cam][i] = age;
+                    sum += age;
+                    n += 1.0;
+                }
+            }
+        }
+        if n > 0.0 {
+            let age = sum / n;
+            seen.t = t - age;
+            seen.world_from_model_rig = self.body.posture_before(age).world_from_model_rig;
+        }
+        seen
     }
 
     /// The scene the next step renders (the table, the cube, the fixture, the occluders in
@@ -289,6 +375,9 @@ impl<'r> Simulator<'r> {
             {
                 return Ok(Some(f));
             }
+        }
+        if !self.scenario.camera.timing().is_instant() {
+            return self.render_timed(with_external, asked);
         }
         let sc = &self.scenario;
         let t = self.step as f64 * sc.dt;
@@ -412,6 +501,7 @@ impl<'r> Simulator<'r> {
         let (sc, plan) = (&self.scenario, &self.plan);
         let measured = measured_row(&measurement);
         let err_px = feature_error(&measured, &self.task.goal_px());
+        let seen = self.seen_at(t, &measured, &world_from_model_rig);
         // Task: the command of the phase, and the next phase.
         let cx = Context {
             sc,
@@ -425,6 +515,7 @@ impl<'r> Simulator<'r> {
             depth_true: exact.depth,
             err_px,
             can_grasp: self.body.can_grasp(),
+            seen,
         };
         let (stage, depth, cond, twist, saturate) = match command {
             // A twist from outside (a learned controller): the task's phases do not advance.

@@ -242,7 +242,7 @@ impl VisualServo {
         } else if was_lost && !now_lost {
             events.push((cx.t, Event::Found { face: what }));
         }
-        self.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, None);
+        self.track.observe(&cx.plan.model_rig, cx.seen.t, m, &cx.seen.world_from_model_rig, None);
         let command = Command { twist: out.twist, stage: out.stage.as_str(), cond: out.cond, depth: out.depth };
         (command, now_lost && !was_lost)
     }
@@ -304,6 +304,19 @@ pub struct Context<'a> {
     pub err_px: f64,
     /// Whether the body has a gripper (a free rig only servos).
     pub can_grasp: bool,
+    /// When the measurement was seen, as the loop knows it from the camera's timing.
+    pub seen: SeenAt,
+}
+
+/// When a step's measurement was seen: each measured corner's age (the step's time less the
+/// middle of its row's exposure; 0 for an instantaneous camera, or with
+/// `vision.ignore_capture_time`), and the face's time and the modelled rig then (the world
+/// track's sample: the mean over the measured corners).
+#[derive(Debug, Clone, Copy)]
+pub struct SeenAt {
+    pub age: [[f64; POINTS]; 2],
+    pub t: f64,
+    pub world_from_model_rig: Isometry3<f64>,
 }
 
 /// Measured pixels to the controller's normalized coordinates (through its camera model).
@@ -313,6 +326,7 @@ fn observation(cx: &Context, m: &StereoMeasurement, track: &CubeTrack) -> Observ
         rig_twist: Some(cx.executed),
         turn_room: cx.turn_room,
         target_velocity: target_velocity(cx, track),
+        age: cx.seen.age,
         ..Default::default()
     };
     for i in 0..POINTS {
@@ -452,7 +466,7 @@ impl Task {
                 // While the cube's face is in view, keep refining its track (on part of the
                 // face too: its orientation is known from the converged servo).
                 let face = self.cube.face(&closing, sc.cube.size_m);
-                self.cube.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, Some(face));
+                self.cube.track.observe(&cx.plan.model_rig, cx.seen.t, m, &cx.seen.world_from_model_rig, Some(face));
                 let (twist, done) = closing_twist(cx, &self.cube, &closing, sc.cube.size_m / 2.0);
                 let next = done.then_some(State::Lift(Rise { k0: cx.step, start: cx.world_from_model_rig }));
                 (Command::motion(twist, Phase::Approach), next)
@@ -483,7 +497,7 @@ impl Task {
                 )]
                 let a = self.assembly.as_mut().expect(ASSEMBLY);
                 let face = a.servo.face(&closing, a.seat.fixture.size_m);
-                a.servo.track.observe(&cx.plan.model_rig, cx.t, m, &cx.world_from_model_rig, Some(face));
+                a.servo.track.observe(&cx.plan.model_rig, cx.seen.t, m, &cx.seen.world_from_model_rig, Some(face));
                 let (twist, done) = closing_twist(cx, &a.servo, &closing, -sc.cube.size_m / 2.0);
                 let next = done.then_some(State::Retreat(Rise { k0: cx.step, start: cx.world_from_model_rig }));
                 (Command::motion(twist, Phase::Insert), next)
