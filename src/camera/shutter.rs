@@ -86,18 +86,19 @@ impl Timing {
 
     /// The sub-frames that make a frame read out at `t_end`, for an image in which nothing
     /// moves faster than `speed_px_s`: a global frame is split so that nothing moves more than
-    /// 0.5 px between two sub-frames, a rolling one so that nothing moves more than 0.25 px
-    /// within the rows that share a sub-frame; at most `max` of them (and `cut` says when the
-    /// bound decided).
-    pub fn subframes(&self, t_end: f64, speed_px_s: f64, max: usize) -> SubFrames {
+    /// `step_px` (0.5 px by default) between two sub-frames, a rolling one so that nothing moves
+    /// more than half of it within the rows that share a sub-frame; at most `max` of them (and
+    /// `cut` says when the bound decided).
+    pub fn subframes(&self, t_end: f64, speed_px_s: f64, step_px: f64, max: usize) -> SubFrames {
         let (a, b) = self.span(t_end);
-        let (step_px, length) = if self.readout > 0.0 { (0.25, b - a) } else { (0.5, self.exposure) };
+        let (step_px, length) = if self.readout > 0.0 { (0.5 * step_px, b - a) } else { (step_px, self.exposure) };
         let wanted = (speed_px_s.max(0.0) * length / step_px).ceil();
         let wanted = if wanted.is_finite() { wanted.max(1.0) } else { f64::INFINITY };
         let max = max.max(1);
         let n = if wanted > max as f64 { max } else { wanted as usize };
         let width = (b - a) / n as f64;
-        let intervals = (0..n).map(|j| (a + j as f64 * width, if j + 1 == n { b } else { a + (j + 1) as f64 * width })).collect();
+        let intervals =
+            (0..n).map(|j| (a + j as f64 * width, if j + 1 == n { b } else { a + (j + 1) as f64 * width })).collect();
         SubFrames { timing: *self, t_end, intervals, cut: wanted > max as f64 }
     }
 }
@@ -170,7 +171,7 @@ mod tests {
             [(Shutter::Global, 0.008, 0.02), (Shutter::Rolling, 0.008, 0.02), (Shutter::Rolling, 0.0, 0.02)]
         {
             let t = Timing::new(shutter, exposure, readout, 480);
-            let sf = t.subframes(1.0, 400.0, 64);
+            let sf = t.subframes(1.0, 400.0, 0.5, 64);
             assert!(sf.len() > 1 && !sf.cut, "{}", sf.len());
             for row in [0, 1, 100, 239, 479] {
                 let sum: f64 = (0..sf.len()).map(|j| sf.weight(j, row)).sum();
@@ -193,8 +194,8 @@ mod tests {
         let g = Timing::new(Shutter::Global, 0.01, 0.02, 400);
         assert_eq!(g.readout, 0.0);
         // 100 px/s over 10 ms: 1 px, two sub-frames of 0.5 px.
-        assert_eq!(g.subframes(1.0, 100.0, 64).len(), 2);
-        let cut = g.subframes(1.0, 1e6, 16);
+        assert_eq!(g.subframes(1.0, 100.0, 0.5, 64).len(), 2);
+        let cut = g.subframes(1.0, 1e6, 0.5, 16);
         assert_eq!((cut.len(), cut.cut), (16, true));
         assert!(Timing::new(Shutter::Global, 0.0, 0.02, 400).is_instant());
         assert!(!Timing::new(Shutter::Rolling, 0.0, 0.02, 400).is_instant());

@@ -276,6 +276,30 @@ pub struct Summary {
     /// plus the calibration's largest epipolar error (`calibration.epipolar_error_px`), pixels.
     pub row_tolerance_px: f64,
     pub events: Vec<Event>,
+    /// The camera's timing and how its frames were made, for a camera with an exposure or a
+    /// rolling shutter (absent for an instantaneous one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exposure: Option<ExposureSummary>,
+}
+
+/// summary.json's `exposure`: the camera's timing, and the sub-frames its frames took.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExposureSummary {
+    pub shutter: String,
+    pub exposure_s: f64,
+    /// The rolling shutter's readout (0 for a global one).
+    pub readout_s: f64,
+    /// Whether the loop stamped each measurement with its rows' time ("used") or took it as
+    /// seen at the step ("ignored": `vision.ignore_capture_time`).
+    pub capture_time: String,
+    /// Frames rendered from sub-frames, the mean and the most sub-frames a frame took, the
+    /// frames whose number `camera.max_subframes` cut, and the fastest image motion of the
+    /// cube's corners a frame was split for (px/s).
+    pub frames: u64,
+    pub subframes_mean: f64,
+    pub subframes_max: u64,
+    pub frames_cut: u64,
+    pub fastest_px_s: f64,
 }
 
 impl Summary {
@@ -301,8 +325,30 @@ impl Summary {
             noise_sigma: c.noise_sigma,
             row_tolerance_px: outcome.row_tolerance_px,
             events: outcome.events.iter().map(|(t, e)| Event { t: *t, what: e.to_string() }).collect(),
+            exposure: exposure_summary(scenario, outcome),
         }
     }
+}
+
+/// The `exposure` object of a timed camera's run.
+fn exposure_summary(scenario: &Scenario, outcome: &RunOutcome) -> Option<ExposureSummary> {
+    let c = &scenario.camera;
+    let timing = c.timing();
+    if timing.is_instant() {
+        return None;
+    }
+    let made = outcome.subframes.unwrap_or_default();
+    Some(ExposureSummary {
+        shutter: c.shutter.as_str().to_string(),
+        exposure_s: timing.exposure,
+        readout_s: timing.readout,
+        capture_time: if scenario.vision.ignore_capture_time { "ignored" } else { "used" }.to_string(),
+        frames: made.frames,
+        subframes_mean: if made.frames > 0 { made.subframes as f64 / made.frames as f64 } else { 0.0 },
+        subframes_max: made.most,
+        frames_cut: made.cut,
+        fastest_px_s: made.fastest_px_s,
+    })
 }
 
 /// A metric's value in one summary.

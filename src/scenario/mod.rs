@@ -112,6 +112,18 @@ pub struct CameraSection {
     /// rolling one); the summary counts the frames this bound cut.
     #[serde(skip_serializing_if = "is_default_subframes")]
     pub max_subframes: usize,
+    /// How far the fastest corner of the cube may move between two sub-frames of a global
+    /// frame, px (0.5 by default); a rolling frame's bands hold half of it. Smaller renders
+    /// more sub-frames, closer to the continuous integral.
+    #[serde(skip_serializing_if = "is_default_step")]
+    pub subframe_step_px: f64,
+}
+
+/// The default motion between two sub-frames, px.
+pub const SUBFRAME_STEP_PX: f64 = 0.5;
+
+fn is_default_step(v: &f64) -> bool {
+    *v == SUBFRAME_STEP_PX
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -149,6 +161,7 @@ impl Default for CameraSection {
             shutter: crate::camera::Shutter::Global,
             readout_s: 0.0,
             max_subframes: MAX_SUBFRAMES,
+            subframe_step_px: SUBFRAME_STEP_PX,
         }
     }
 }

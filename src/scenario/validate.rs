@@ -129,28 +129,30 @@ impl Scenario {
         if !(c.readout_s >= 0.0 && c.readout_s.is_finite()) {
             return Err(ck.bad("camera.readout_s", c.readout_s.to_string(), "must be ≥ 0 s"));
         }
+        if !(c.subframe_step_px > 0.0 && c.subframe_step_px.is_finite()) {
+            return Err(ck.bad("camera.subframe_step_px", c.subframe_step_px.to_string(), "must be positive (px)"));
+        }
         if !(1..=1024).contains(&c.max_subframes) {
             return Err(ck.bad("camera.max_subframes", c.max_subframes.to_string(), "must lie in 1..=1024"));
         }
-        let timing = c.timing();
+        // Each row's exposure ends before its next frame's begins, and a frame is read out
+        // before the next one's readout starts: each fits inside the frame period.
         let period = 1.0 / c.frame_rate_hz;
-        let taken = timing.exposure + timing.readout;
-        if taken > period * (1.0 + 1e-9) {
-            let (key, value) = if timing.readout > 0.0 {
-                ("camera.exposure_s", format!("{} (with camera.readout_s = {})", c.exposure_s, c.readout_s))
-            } else {
-                ("camera.exposure_s", c.exposure_s.to_string())
-            };
-            return Err(ck.bad(
-                key,
-                value,
-                &format!(
-                    "the exposure{} takes {taken} s, longer than the frame period 1 / camera.frame_rate_hz = {period} s: \
-                     shorten it, or lower camera.frame_rate_hz (and dt) to ≤ {}",
-                    if timing.readout > 0.0 { " and the readout" } else { "" },
-                    1.0 / taken
-                ),
-            ));
+        let timing = c.timing();
+        for (key, value, what) in
+            [("camera.exposure_s", timing.exposure, "exposure"), ("camera.readout_s", timing.readout, "readout")]
+        {
+            if value > period * (1.0 + 1e-9) {
+                return Err(ck.bad(
+                    key,
+                    value.to_string(),
+                    &format!(
+                        "the {what} is longer than the frame period 1 / camera.frame_rate_hz = {period} s: shorten it \
+                         to ≤ {period} s, or lower camera.frame_rate_hz (and make dt ≥ 1 / camera.frame_rate_hz) to ≤ {}",
+                        1.0 / value
+                    ),
+                ));
+            }
         }
         Ok(())
     }

@@ -48,8 +48,9 @@ enum Past {
 /// The arm or the free rig, with its command latency queue.
 pub struct Body {
     kind: Kind,
-    /// The last period's path (None before the first advance: the body was at rest).
-    past: Option<Past>,
+    /// The last two periods' paths, the latest last (fewer before two advances: the body
+    /// rested before its first). A frame's exposure and readout reach back two periods at most.
+    past: VecDeque<Past>,
     /// Commands decided but not yet acting (`latency_frames` of them).
     pending: VecDeque<Vector6<f64>>,
     /// The rig's twist over the last control period (what the encoders report).
@@ -74,7 +75,7 @@ impl Body {
         };
         Body {
             kind,
-            past: None,
+            past: VecDeque::new(),
             pending: (0..sc.latency_frames).map(|_| Vector6::zeros()).collect(),
             executed: Vector6::zeros(),
             dt: sc.dt,
@@ -151,6 +152,7 @@ impl Body {
         let applied = self.pending.pop_front().unwrap_or_default();
         let mut moved = Moved { q: [f64::NAN; 6], dq: [f64::NAN; 6], world_from_flange: None };
         let (dt, limits) = (self.dt, self.joints);
+        let past;
         match &mut self.kind {
             Kind::Arm { chain, flange_link, q, dq, .. } => {
                 let (jac, rates) = joint_rates(chain, q, dq, &applied, dt, &limits);
@@ -160,38 +162,53 @@ impl Body {
                 // What the rig actually does, as the encoders report it.
                 let executed = &jac * &rates;
                 self.executed = Vector6::from_iterator(executed.iter().copied());
-                self.past = Some(Past::Arm { q: q.clone(), rates: rates.clone() });
+                past = Some(Past::Arm { q: q.clone(), rates: rates.clone() });
                 integrate(q, &rates, dt);
                 *dq = rates;
             }
             Kind::Free(flyer) => {
-                self.past = Some(Past::Free { world_from_rig: flyer.world_from_frame, twist: applied });
+                past = Some(Past::Free { world_from_rig: flyer.world_from_frame, twist: applied });
                 flyer.step(&applied, dt);
                 self.executed = applied;
             }
         }
+        if let Some(p) = past {
+            self.remember(p);
+        }
         moved
     }
 
-    /// Where the body was `back` seconds before now (0 ≤ back ≤ the control period), on the
-    /// path of the last period: the joints moving at the rates held over it (the free rig at its
-    /// twist). Before the first advance the body rested where it is.
+    /// Where the body was `back` seconds before now (0 ≤ back ≤ two control periods), on the
+    /// paths of the last periods: the joints moving at the rates held over each (the free rig
+    /// at its twist). Before the first advance the body rested where it started.
     pub fn posture_before(&self, back: f64) -> Posture {
-        let back = back.clamp(0.0, self.dt);
-        match (&self.kind, &self.past) {
+        let back = back.clamp(0.0, 2.0 * self.dt);
+        let (past, back) = match self.past.len() {
+            0 => (None, 0.0),
+            n if back <= self.dt => (self.past.get(n - 1), back),
+            1 => (self.past.front(), self.dt),
+            _ => (self.past.front(), back - self.dt),
+        };
+        match (&self.kind, past) {
             (Kind::Arm { chain, rig_link, .. }, Some(Past::Arm { q, rates })) => {
                 let mut q = q.clone();
                 integrate(&mut q, rates, self.dt - back);
                 let world_from_model_rig = chain.forward_index(&q, *rig_link);
                 Posture { q, world_from_model_rig }
             }
-            (Kind::Free(_), Some(Past::Free { world_from_rig, twist })) => Posture {
-                q: Vec::new(),
-                world_from_model_rig: world_from_rig * exp_twist(twist, self.dt - back),
-            },
+            (Kind::Free(_), Some(Past::Free { world_from_rig, twist })) => {
+                Posture { q: Vec::new(), world_from_model_rig: world_from_rig * exp_twist(twist, self.dt - back) }
+            }
             (Kind::Arm { q, .. }, _) => Posture { q: q.clone(), world_from_model_rig: self.world_from_model_rig() },
             (Kind::Free(flyer), _) => Posture { q: Vec::new(), world_from_model_rig: flyer.world_from_frame },
         }
+    }
+
+    fn remember(&mut self, past: Past) {
+        if self.past.len() == 2 {
+            self.past.pop_front();
+        }
+        self.past.push_back(past);
     }
 
     /// Appends the arm's shapes to a scene: at `posture` (a peeked one), or where it is now.

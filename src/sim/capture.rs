@@ -306,10 +306,10 @@ impl<'r> Capture<'r> {
         size: f64,
     ) -> Exact {
         let rig_from_object = world_from_true_rig.inverse() * world_from_object;
-        let cameras = [world_from_true_rig * self.true_rig.rig_from_left(), world_from_true_rig * self.true_rig.rig_from_right()];
-        let seen = cameras.map(|world_from_camera| {
-            [Seen { t, world_from_camera, world_from_target: *world_from_object }; POINTS]
-        });
+        let cameras =
+            [world_from_true_rig * self.true_rig.rig_from_left(), world_from_true_rig * self.true_rig.rig_from_right()];
+        let seen = cameras
+            .map(|world_from_camera| [Seen { t, world_from_camera, world_from_target: *world_from_object }; POINTS]);
         let mut out = Exact { truth: Truth::default(), px: [[f64::NAN; 4]; POINTS], depth: [0.0; POINTS], seen };
         for (i, s) in sight(&self.true_rig, &rig_from_object, &super::world::face_corners(size)).iter().enumerate() {
             out.depth[i] = s.depth;
@@ -363,7 +363,8 @@ impl<'r> Capture<'r> {
     }
 
     /// The fastest image motion of the cube's corners (top and bottom) over `times`, with the
-    /// true rig and the cube at each (`poses_at`), px/s: what a frame's sub-frames are split by.
+    /// true rig and the cube at each (`poses_at`), px/s, between two instants at which a corner
+    /// is in the image: what a frame's sub-frames are split by.
     pub fn image_speed(&self, times: &[f64], poses_at: PosesAt, size: f64) -> f64 {
         let top = super::world::face_corners(size);
         let mut bottom = top;
@@ -373,8 +374,12 @@ impl<'r> Capture<'r> {
         let project = |t: f64| {
             let (rig, object) = poses_at(t);
             let rig_from_object = rig.inverse() * object;
-            let (a, b) = (sight(&self.true_rig, &rig_from_object, &top), sight(&self.true_rig, &rig_from_object, &bottom));
-            a.iter().chain(b.iter()).flat_map(|s| s.px).collect::<Vec<_>>()
+            let (a, b) =
+                (sight(&self.true_rig, &rig_from_object, &top), sight(&self.true_rig, &rig_from_object, &bottom));
+            a.iter()
+                .chain(b.iter())
+                .flat_map(|s| [s.in_view(&self.true_rig, 0, 0.0), s.in_view(&self.true_rig, 1, 0.0)])
+                .collect::<Vec<_>>()
         };
         let mut fastest: f64 = 0.0;
         let mut last: Option<(f64, Vec<Option<nalgebra::Point2<f64>>>)> = None;
@@ -604,7 +609,8 @@ impl Capture<'_> {
                 }
             }
         }
-        let to_bytes = |sum: &[f32]| sum.iter().map(|&a| (a + 0.5).floor().clamp(0.0, 255.0) as u8).collect::<Vec<u8>>();
+        let to_bytes =
+            |sum: &[f32]| sum.iter().map(|&a| (a + 0.5).floor().clamp(0.0, 255.0) as u8).collect::<Vec<u8>>();
         let gray = |k: usize| -> Result<GrayImage, SimError> {
             let rect = eyes[k].2;
             GrayImage::from_raw(rect.width, rect.height, to_bytes(&sums[k]))

@@ -286,7 +286,7 @@ impl<'r> Simulator<'r> {
         let times: Vec<f64> = (0..=8).map(|k| a + (b - a) * k as f64 / 8.0).collect();
         let poses_at = |at: f64| self.poses_before(t - at);
         let speed = self.capture.image_speed(&times, &poses_at, sc.cube.size_m);
-        let subframes = timing.subframes(t, speed, sc.camera.max_subframes);
+        let subframes = timing.subframes(t, speed, sc.camera.subframe_step_px, sc.camera.max_subframes);
         let instants = (0..subframes.len())
             .map(|j| {
                 let at = subframes.time(j);
@@ -297,7 +297,9 @@ impl<'r> Simulator<'r> {
             .collect();
         self.capture.timed.fastest_px_s = self.capture.timed.fastest_px_s.max(speed);
         let timed = TimedFrame { subframes: &subframes, instants };
-        self.capture.frame_timed(self.step as u64, timed, with_external, asked)
+        let frame = self.capture.frame_timed(self.step as u64, timed, with_external, asked)?;
+        self.task.outcome.subframes = Some(self.capture.timed);
+        Ok(frame)
     }
 
     /// When this step's measurement was seen: each measured corner at the middle of its row's

@@ -101,6 +101,8 @@ pub struct RunOutcome {
     /// The largest row gap stereo matching accepts anywhere (the detector's share plus the
     /// calibration's epipolar error), pixels.
     pub row_tolerance_px: f64,
+    /// How a timed camera's frames were made (None for an instantaneous one).
+    pub subframes: Option<super::capture::SubFrameStats>,
 }
 
 /// The phases with their data.
