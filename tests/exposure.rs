@@ -175,3 +175,62 @@ fn a_timing_that_does_not_fit_is_an_error() {
     let e = Scenario::load("grasp-moving", &["camera.exposure_s=0.03".to_string()]).unwrap_err().to_string();
     assert!(e.contains("longer than the frame period"), "{e}");
 }
+
+/// A dataset of a rolling, exposed camera says when each frame was exposed and which time each
+/// corner refers to: the middle of its row's exposure, by the documented rule; log.csv's exact
+/// columns are the same corners.
+#[test]
+fn a_dataset_says_which_time_its_truth_refers_to() {
+    if common::gpu::renderer().is_none() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("stereo-servo-exposure-dataset-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (e, readout) = (0.01, 0.02);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_stereo-servo"))
+        .args(["run", "grasp-moving", "--frames", "--out", dir.to_str().unwrap()])
+        .args(["--set", "duration_s=0.3", "--set", "camera.shutter=\"rolling\""])
+        .args(["--set", &format!("camera.exposure_s={e}"), "--set", &format!("camera.readout_s={readout}")])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |name: &str| -> Vec<std::collections::BTreeMap<String, String>> {
+        let text = std::fs::read_to_string(dir.join(name)).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+        lines.map(|l| header.iter().cloned().zip(l.split(',').map(String::from)).collect()).collect()
+    };
+    let f = |row: &std::collections::BTreeMap<String, String>, k: &str| -> f64 { row[k].parse().unwrap() };
+    let (frames, corners, log) = (read("frames.csv"), read("corners.csv"), read("log.csv"));
+    let height = 480.0;
+    for fr in &frames {
+        let t = f(fr, "t");
+        assert!((f(fr, "exposure_end_s") - t).abs() < 1e-12);
+        assert!((f(fr, "exposure_start_s") - (t - e - readout * (height - 1.0) / height)).abs() < 1e-12);
+        assert_eq!(f(fr, "readout_s"), readout);
+    }
+    let mut checked = 0;
+    for c in &corners {
+        let k: usize = c["frame"].parse().unwrap();
+        let v = f(c, "v");
+        if c["visibility"] != "visible" {
+            continue;
+        }
+        let t = f(&frames[k], "t");
+        let row_start = f(&frames[k], "exposure_start_s") + v * readout / height;
+        assert!((f(c, "t_s") - (row_start + e / 2.0)).abs() < 1e-6, "{c:?}");
+        // log.csv's exact columns: the same corner.
+        let i: usize = c["corner"].parse().unwrap();
+        let side = if c["camera"] == "left" { "l" } else { "r" };
+        assert_eq!(f(&log[k], "t"), t);
+        assert!((f(&log[k], &format!("u{side}{i}_true")) - f(c, "u")).abs() < 1e-9);
+        checked += 1;
+    }
+    assert!(checked >= 8 * frames.len() - 8, "{checked} corners checked");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["exposure"]["shutter"], "rolling");
+    assert_eq!(summary["exposure"]["capture_time"], "used");
+    assert!(summary["exposure"]["subframes_mean"].as_f64().unwrap() > 1.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}

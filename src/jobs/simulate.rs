@@ -85,7 +85,7 @@ pub fn simulate(
     // With frames, the run's folder becomes a dataset (the frames' folder is `<run>/frames`).
     let mut dataset = match options.frames.as_ref().and_then(|f| f.parent()) {
         Some(root) => Some(
-            DatasetWriter::begin(root, &sim.plan().true_rig, &sim.plan().model_rig, true)
+            DatasetWriter::begin(root, &sim.plan().true_rig, &sim.plan().model_rig, scenario.camera.timing(), true)
                 .map_err(cannot_write("the dataset"))?,
         ),
         None => None,

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3};
 
-use crate::camera::{calib, Intrinsics, StereoRig};
+use crate::camera::{calib, Intrinsics, StereoRig, Timing};
 use crate::render::depth::RayScene;
 use crate::render::Scene;
 use crate::scenario::Scenario;
@@ -55,14 +55,17 @@ pub struct CornerTruth {
     pub visibility: Visibility,
 }
 
-/// The corners of the face the cameras work on, per camera (0 left, 1 right), per corner.
+/// The corners of the face the cameras work on, per camera (0 left, 1 right), per corner: each
+/// where that camera saw it (the middle of the exposure of its row; the step's time for an
+/// instantaneous camera).
 pub fn corner_truth(snap: &Snapshot, rig: &StereoRig, rays: &RayScene) -> [[CornerTruth; POINTS]; 2] {
     std::array::from_fn(|cam| {
-        let world_from_camera = snap.world_from_cameras[cam];
         let camera = rig.camera(cam);
-        let eye = Point3::from(world_from_camera.translation.vector);
         std::array::from_fn(|i| {
-            let world = snap.world_from_target * face_corners(snap.target_size)[i];
+            let seen = &snap.exact.seen[cam][i];
+            let world_from_camera = seen.world_from_camera;
+            let eye = Point3::from(world_from_camera.translation.vector);
+            let world = seen.world_from_target * face_corners(snap.target_size)[i];
             let p = world_from_camera.inverse() * world;
             match camera.project(&p) {
                 None => CornerTruth { u: f64::NAN, v: f64::NAN, depth: p.z, visibility: Visibility::Behind },
@@ -111,6 +114,8 @@ pub struct DatasetWriter {
     corners_csv: BufWriter<std::fs::File>,
     detections_csv: BufWriter<std::fs::File>,
     rig: StereoRig,
+    /// When each frame's rows are exposed.
+    timing: Timing,
     frames: usize,
     depth: bool,
 }
@@ -122,7 +127,13 @@ fn create(path: &Path) -> std::io::Result<BufWriter<std::fs::File>> {
 impl DatasetWriter {
     /// Starts a dataset in `root` (the run's folder; the images go to `root/frames`): writes the
     /// cameras' calibration files and the tables' headers. `depth` writes the depth images.
-    pub fn begin(root: &Path, rig: &StereoRig, believed: &StereoRig, depth: bool) -> std::io::Result<Self> {
+    pub fn begin(
+        root: &Path,
+        rig: &StereoRig,
+        believed: &StereoRig,
+        timing: Timing,
+        depth: bool,
+    ) -> std::io::Result<Self> {
         let info = root.join("camera_info");
         std::fs::create_dir_all(&info)?;
         std::fs::create_dir_all(root.join("frames"))?;
@@ -137,7 +148,7 @@ impl DatasetWriter {
         let mut frames_csv = create(&root.join("frames.csv"))?;
         writeln!(
             frames_csv,
-            "frame,t,phase,target,target_size_m,{},{},{},{},{}",
+            "frame,t,phase,target,target_size_m,{},{},{},{},{},exposure_start_s,exposure_end_s,readout_s",
             pose_names("rig"),
             pose_names("left"),
             pose_names("right"),
@@ -145,7 +156,7 @@ impl DatasetWriter {
             pose_names("cube")
         )?;
         let mut corners_csv = create(&root.join("corners.csv"))?;
-        writeln!(corners_csv, "frame,camera,corner,u,v,depth_m,visibility")?;
+        writeln!(corners_csv, "frame,camera,corner,u,v,depth_m,visibility,t_s")?;
         let mut detections_csv = create(&root.join("detections.csv"))?;
         writeln!(detections_csv, "frame,camera,corner,u,v")?;
         Ok(DatasetWriter {
@@ -154,6 +165,7 @@ impl DatasetWriter {
             corners_csv,
             detections_csv,
             rig: *rig,
+            timing,
             frames: 0,
             depth,
         })
@@ -162,9 +174,10 @@ impl DatasetWriter {
     /// Adds frame `k`: `snap` and `scene` taken before the step ran, `record` what it recorded.
     pub fn frame(&mut self, k: usize, snap: &Snapshot, scene: &Scene, record: &StepRecord) -> std::io::Result<()> {
         let rays = RayScene::new(scene);
+        let (start, end) = self.timing.span(snap.t);
         writeln!(
             self.frames_csv,
-            "{k},{},{},{},{},{},{},{},{},{}",
+            "{k},{},{},{},{},{},{},{},{},{},{start},{end},{}",
             snap.t,
             snap.phase.as_str(),
             snap.target,
@@ -173,18 +186,20 @@ impl DatasetWriter {
             pose_cells(&snap.world_from_cameras[0]),
             pose_cells(&snap.world_from_cameras[1]),
             pose_cells(&snap.world_from_target),
-            pose_cells(&snap.world_from_cube)
+            pose_cells(&snap.world_from_cube),
+            self.timing.readout
         )?;
         let truth = corner_truth(snap, &self.rig, &rays);
         for (cam, name) in ["left", "right"].iter().enumerate() {
             for (i, c) in truth[cam].iter().enumerate() {
                 writeln!(
                     self.corners_csv,
-                    "{k},{name},{i},{},{},{},{}",
+                    "{k},{name},{i},{},{},{},{},{}",
                     num(c.u),
                     num(c.v),
                     num(c.depth),
-                    c.visibility.as_str()
+                    c.visibility.as_str(),
+                    snap.exact.seen[cam][i].t
                 )?;
             }
             // The built-in detector's corners, in the format `eval` reads, for the frames it
@@ -225,6 +240,9 @@ impl DatasetWriter {
             "dt_s": sc.dt,
             "image_size": [sc.camera.width, sc.camera.height],
             "noise_sigma": sc.camera.noise_sigma,
+            "shutter": sc.camera.shutter.as_str(),
+            "exposure_s": sc.camera.exposure_s,
+            "readout_s": self.timing.readout,
             "renderer": renderer,
             "units": "SI: metres, seconds; pixels for u, v",
             "conventions": {
@@ -252,8 +270,8 @@ impl DatasetWriter {
                 "frames/depth_left_NNNNN.png, frames/depth_right_NNNNN.png": format!("16-bit gray depth images: Z of the first surface through each pixel's centre in that camera's optical frame, in units of {DEPTH_UNIT_M} m (0: no surface; 65535: 6.5535 m or farther); ray cast on the scene's exact shapes"),
                 "camera_info/left.yaml, camera_info/right.yaml": "the true cameras (ROS camera_info: image size, K, plumb_bob distortion)",
                 "camera_info/left_believed.yaml, camera_info/right_believed.yaml": "the cameras as the controller believes them (its calibration, errors included)",
-                "frames.csv": "one row per frame: frame, t (s), phase, target (cube | seat), target_size_m (the edge of the target's face: its corners are (±s/2, ±s/2, s/2) in the target's frame, numbered as corners_in_target_frame_m), then the poses world_from_rig (rig_*), world_from_left (left_*, the left camera's optical frame), world_from_right (right_*), world_from_target (target_*: the frame of the object whose face's corners corners.csv lists) and world_from_cube (cube_*)",
-                "corners.csv": "one row per frame, camera and corner: the exact pixel (u, v; nan behind the camera), depth_m (Z in that camera's frame) and visibility: visible | occluded (in the image, hidden by a surface) | outside (in front of the camera, out of the image) | behind",
+                "frames.csv": "one row per frame: frame, t (s: the step's time, when the frame is read out), phase, target (cube | seat), target_size_m (the edge of the target's face: its corners are (±s/2, ±s/2, s/2) in the target's frame, numbered as corners_in_target_frame_m), then the poses at t world_from_rig (rig_*), world_from_left (left_*, the left camera's optical frame), world_from_right (right_*), world_from_target (target_*: the frame of the object whose face's corners corners.csv lists) and world_from_cube (cube_*); then the frame's exposure: exposure_start_s (the first row's exposure starts), exposure_end_s (the last row's ends: t) and readout_s (row r starts r · readout_s / height after row 0; 0 for a global shutter)",
+                "corners.csv": "one row per frame, camera and corner: the exact pixel (u, v; nan behind the camera), depth_m (Z in that camera's frame) and visibility: visible | occluded (in the image, hidden by a surface) | outside (in front of the camera, out of the image) | behind; t_s: the time they refer to, the middle of the exposure of the row the corner lies on (t for an instantaneous camera)",
                 "detections.csv": "the built-in detector's corners (frame, camera, corner, u, v; nan: not found) for the frames it measured: the format `stereo-servo eval` reads",
                 "log.csv, summary.json": "the run's log and summary (see the README)",
             },
