@@ -1,7 +1,8 @@
 //! One closed-loop step on track-circle: both views rendered, vision, control, joints; no frame
 //! writing. Rendering only the areas of interest (the default) against whole frames in the
 //! same run; the world-track predictor (the default) against the paper's RLS; and the same step
-//! on ideal features (no rendering) for the control-only cost.
+//! on ideal features (no rendering) for the control-only cost; and the camera in time: an
+//! instantaneous camera against an 8 ms exposure, global and rolling.
 //!
 //! Lavapipe's rasterizer threads are set as the CLI sets them (`LP_NUM_THREADS`: the cores
 //! beyond two per simulation; none on a two-core machine), unless set already.
@@ -24,6 +25,24 @@ fn bench(c: &mut Criterion) {
             &format!("closed-loop step (rendered stereo, {frames}, vision, switched + {predictor})"),
             |b| b.iter(|| sim.step(None).unwrap().expect("running")),
         );
+    }
+    // The camera in time: the same step with an instantaneous camera, an 8 ms global exposure
+    // and an 8 ms rolling exposure (20 ms readout), in one run.
+    for (label, timing) in [
+        ("instant", &[][..]),
+        ("8 ms global exposure", &["camera.exposure_s=0.008"][..]),
+        (
+            "8 ms rolling exposure, 20 ms readout",
+            &["camera.exposure_s=0.008", "camera.shutter=\"rolling\"", "camera.readout_s=0.02"][..],
+        ),
+    ] {
+        let mut set = vec!["duration_s=30000.0".to_string()];
+        set.extend(timing.iter().map(|s| s.to_string()));
+        let scenario = Scenario::load("track-circle", &set).unwrap();
+        let mut sim = Simulator::new(scenario, Some(&mut renderer), false).unwrap();
+        c.bench_function(&format!("closed-loop step (camera in time: {label})"), |b| {
+            b.iter(|| sim.step(None).unwrap().expect("running"))
+        });
     }
     let ideal =
         Scenario::load("track-circle", &["duration_s=30000.0".into(), "vision.source=\"ideal\"".into()]).unwrap();

@@ -6,7 +6,7 @@ use stereo_servo::scenario::Scenario;
 use stereo_servo::sim::event::{Event, Face};
 use stereo_servo::sim::plan::{cube_from_tcp, sight, Plan};
 use stereo_servo::sim::run::{feature_error, Phase, SimError};
-use stereo_servo::sim::task::{Context, Profile, Task};
+use stereo_servo::sim::task::{Context, Profile, SeenAt, Task};
 use stereo_servo::vision::StereoMeasurement;
 
 fn scenario(name: &str, set: &[&str]) -> Scenario {
@@ -65,6 +65,7 @@ fn step(
         depth_true: [0.3; 4],
         err_px,
         can_grasp: plan.chain.is_some(),
+        seen: SeenAt::now(t, world_from_rig),
     };
     task.control(&cx, m);
     task.phase()

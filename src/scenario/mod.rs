@@ -97,49 +97,28 @@ pub struct CameraSection {
     /// Each row's exposure time, s: 0 (the default) takes every image at an instant; longer
     /// exposures blur what moves (sub-frames averaged in linear light). With `readout_s` it
     /// must fit inside the frame period.
-    #[serde(skip_serializing_if = "is_zero")]
     pub exposure_s: f64,
     /// "global" (the default: every row exposed together) or "rolling" (row r starts
     /// r · readout_s / height after the first).
-    #[serde(skip_serializing_if = "is_global")]
     pub shutter: crate::camera::Shutter,
     /// A rolling shutter's readout: the time from the first row's exposure start to the last
     /// one's plus a line time, s. Counts only for a rolling shutter.
-    #[serde(skip_serializing_if = "is_zero")]
     pub readout_s: f64,
     /// The most sub-frames one frame renders (their number follows the fastest image motion:
     /// 0.5 px between two for a global frame, 0.25 px within the rows that share one for a
     /// rolling one); the summary counts the frames this bound cut.
-    #[serde(skip_serializing_if = "is_default_subframes")]
     pub max_subframes: usize,
     /// How far the fastest corner of the cube may move between two sub-frames of a global
     /// frame, px (0.5 by default); a rolling frame's bands hold half of it. Smaller renders
     /// more sub-frames, closer to the continuous integral.
-    #[serde(skip_serializing_if = "is_default_step")]
     pub subframe_step_px: f64,
 }
 
 /// The default motion between two sub-frames, px.
 pub const SUBFRAME_STEP_PX: f64 = 0.5;
 
-fn is_default_step(v: &f64) -> bool {
-    *v == SUBFRAME_STEP_PX
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
-}
-
-fn is_global(s: &crate::camera::Shutter) -> bool {
-    *s == crate::camera::Shutter::Global
-}
-
 /// The default bound on a frame's sub-frames.
 pub const MAX_SUBFRAMES: usize = 64;
-
-fn is_default_subframes(n: &usize) -> bool {
-    *n == MAX_SUBFRAMES
-}
 
 impl Default for CameraSection {
     fn default() -> Self {
@@ -487,7 +466,6 @@ pub struct VisionSection {
     /// Take every measurement as seen at the step's time, ignoring when its rows were exposed
     /// (the middle of each row's exposure): what a loop that does not know its camera's timing
     /// does. False (the default) stamps each corner with its row's time.
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub ignore_capture_time: bool,
 }
 

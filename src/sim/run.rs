@@ -308,7 +308,7 @@ impl<'r> Simulator<'r> {
     fn seen_at(&self, t: f64, measured: &CornerPixels, world_from_model_rig: &Isometry3<f64>) -> SeenAt {
         let sc = &self.scenario;
         let timing = sc.camera.timing();
-        let mut seen = SeenAt { age: [[0.0; POINTS]; 2], t, world_from_model_rig: *world_from_model_rig };
+        let mut seen = SeenAt::now(t, *world_from_model_rig);
         if timing.is_instant() || sc.vision.ignore_capture_time {
             return seen;
         }

@@ -321,6 +321,13 @@ pub struct SeenAt {
     pub world_from_model_rig: Isometry3<f64>,
 }
 
+impl SeenAt {
+    /// Seen at the step itself (an instantaneous camera), with the rig at `world_from_model_rig`.
+    pub fn now(t: f64, world_from_model_rig: Isometry3<f64>) -> SeenAt {
+        SeenAt { age: [[0.0; POINTS]; 2], t, world_from_model_rig }
+    }
+}
+
 /// Measured pixels to the controller's normalized coordinates (through its camera model).
 fn observation(cx: &Context, m: &StereoMeasurement, track: &CubeTrack) -> Observation {
     let mut obs = Observation {

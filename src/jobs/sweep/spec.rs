@@ -24,6 +24,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("phase", include_str!("../../../assets/sweeps/phase.toml")),
     ("poses", include_str!("../../../assets/sweeps/poses.toml")),
     ("robots", include_str!("../../../assets/sweeps/robots.toml")),
+    ("exposure", include_str!("../../../assets/sweeps/exposure.toml")),
 ];
 
 /// The most trials one sweep may plan.
