@@ -82,29 +82,36 @@ impl Law {
         }
     }
 
+    /// A switched law's memory (none for the classic law).
+    fn memory(&mut self) -> Option<&mut Memory> {
+        match self {
+            Law::Classic => None,
+            Law::TwoStage(law) => Some(&mut law.0),
+            Law::ThreeStage(law) => Some(&mut law.0),
+        }
+    }
+
     /// A new goal: the stage is chosen afresh (a turn's way and rate are kept).
     pub fn new_goal(&mut self) {
-        match self {
-            Law::Classic => {}
-            Law::TwoStage(law) => law.stage = None,
-            Law::ThreeStage(law) => law.stage = None,
+        if let Some(m) = self.memory() {
+            m.stage = None;
         }
     }
 
     /// The target was lost: the arm stops, and a turn starts again from rest.
     pub fn lost(&mut self) {
-        match self {
-            Law::Classic => {}
-            Law::TwoStage(law) => {
-                law.stage = Some(Stage::Lost);
-                law.turning.rate = 0.0;
-            }
-            Law::ThreeStage(law) => {
-                law.stage = Some(Stage::Lost);
-                law.turning.rate = 0.0;
-            }
+        if let Some(m) = self.memory() {
+            m.stage = Some(Stage::Lost);
+            m.turning.rate = 0.0;
         }
     }
+}
+
+/// What a switched law remembers from step to step: its stage and the turn in progress.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Memory {
+    stage: Option<Stage>,
+    turning: Turning,
 }
 
 /// A turn about the optical axis in progress: which way it goes, whether it was found blocked,
@@ -157,28 +164,25 @@ impl Turning {
 /// `switched`: a turn about the target's centre while |θ| is large (with hysteresis), then the
 /// hybrid law at its own gain.
 #[derive(Debug, Clone, Copy, Default)]
-pub(super) struct TwoStage {
-    stage: Option<Stage>,
-    turning: Turning,
-}
+pub(super) struct TwoStage(Memory);
 
 impl TwoStage {
     fn command(&mut self, input: &LawInput) -> Option<Command> {
         let (s, sw) = (input.stack, input.config.switching);
         let th = s.theta.abs().to_degrees();
-        let next = match self.stage {
+        let next = match self.0.stage {
             Some(Stage::Rotation) if th >= sw.rotation_exit_deg => Stage::Rotation,
             _ if th > sw.rotation_enter_deg => Stage::Rotation,
             _ => Stage::Hybrid,
         };
-        self.stage = Some(next);
+        self.0.stage = Some(next);
         if next == Stage::Rotation {
-            let turn = self.turning.angle(input, s.theta);
+            let turn = self.0.turning.angle(input, s.theta);
             let (t, cond) = self.turn_law(input, turn)?;
             return Some((t, cond, Stage::Rotation));
         }
-        self.turning.lock = None;
-        self.turning.rate = 0.0;
+        self.0.turning.lock = None;
+        self.0.turning.rate = 0.0;
         let (t, cond) = full_law(&s.j, &s.e, &s.ff, sw.hybrid_gain.at(s.error_px))?;
         Some((t, cond, Stage::Hybrid))
     }
@@ -195,13 +199,13 @@ impl TwoStage {
         // The turn speeds up at `turn_accel` at most (the profile itself brakes at it): a rate
         // the arm can follow keeps the turn on the centroid.
         let step = sw.turn_accel * input.dt;
-        let last = self.turning.rate;
+        let last = self.0.turning.rate;
         let rate = if profile.abs() > last.abs() || profile * last < 0.0 {
             profile.clamp(last - step, last + step)
         } else {
             profile
         };
-        self.turning.rate = rate;
+        self.0.turning.rate = rate;
         // Per image, the quadrilateral is its centroid c and its shape turned by θ. Turned back
         // about c, each point q_i = c + R(−θ)(s_i − c) should reach s*_i along q̇_i = −λ(q_i − s*_i)
         // while θ̇ = −ω: differentiating s_i = c + R(θ)(q_i − c) gives, with d_i = s_i − c,
@@ -240,10 +244,7 @@ impl TwoStage {
 /// the error the translation can correct is large, the hybrid law near the goal (each with
 /// hysteresis).
 #[derive(Debug, Clone, Copy, Default)]
-pub(super) struct ThreeStage {
-    stage: Option<Stage>,
-    turning: Turning,
-}
+pub(super) struct ThreeStage(Memory);
 
 impl ThreeStage {
     fn command(&mut self, input: &LawInput) -> Option<Command> {
@@ -260,7 +261,7 @@ impl ThreeStage {
                 // Turn about the line through the target's centre parallel to the optical
                 // axis: the quadrilateral turns about its centroid and stays in view.
                 // ω_z = λ·θ reduces θ (the image turns by −ω_z); v = p_c × ω.
-                let turn = self.turning.angle(input, s.theta);
+                let turn = self.0.turning.angle(input, s.theta);
                 let omega = Vector3::new(0.0, 0.0, sw.rotation_gain * turn);
                 let v = target_centre(input).cross(&omega);
                 Some((Vector6::new(v.x, v.y, v.z, omega.x, omega.y, omega.z), f64::NAN, Stage::Rotation))
@@ -270,7 +271,7 @@ impl ThreeStage {
                 Some((Vector6::new(v[0], v[1], v[2], 0.0, 0.0, 0.0), jv_cond, Stage::Translation))
             }
             stage => {
-                self.turning.lock = None;
+                self.0.turning.lock = None;
                 let (t, cond) = full_law(&s.j, &s.e, &s.ff, input.config.gain.at(s.error_px))?;
                 Some((t, cond, stage))
             }
@@ -280,7 +281,7 @@ impl ThreeStage {
     /// The three-stage rule with its hysteresis.
     fn select(&mut self, s: &SwitchConfig, theta: f64, error_px: f64) -> Stage {
         let th = theta.abs().to_degrees();
-        let next = match self.stage {
+        let next = match self.0.stage {
             None | Some(Stage::Lost) => {
                 if th > s.rotation_enter_deg {
                     Stage::Rotation
@@ -306,7 +307,7 @@ impl ThreeStage {
             Some(Stage::Hybrid) if error_px > s.hybrid_exit_px => Stage::Translation,
             Some(Stage::Hybrid) => Stage::Hybrid,
         };
-        self.stage = Some(next);
+        self.0.stage = Some(next);
         next
     }
 }

@@ -186,6 +186,8 @@ pub struct CaptureStats {
 pub struct TimedFrame<'a> {
     pub subframes: &'a SubFrames,
     pub instants: Vec<(Scene, Isometry3<f64>)>,
+    /// The fastest image motion the sub-frames were counted for, px/s.
+    pub speed_px_s: f64,
 }
 
 /// Pixels added on every side of a foreseen area of interest, beyond the motion foreseen.
@@ -420,14 +422,8 @@ impl<'r> Capture<'r> {
             return Ok(None);
         };
         let r: &mut Renderer = &mut guard;
-        let windows = match asked {
-            [Some(l), Some(rr)]
-                if self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external =>
-            {
-                Some([l, rr])
-            }
-            _ => None,
-        };
+        let windows =
+            alone(asked, self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external);
         let list = view_list(v, &self.true_rig, &(world_from_rig * self.model_rig_from_true_rig), with_external);
         let next = next.map(|(s, rig)| {
             let l = view_list(v, &self.true_rig, &(rig * self.model_rig_from_true_rig), with_external);
@@ -489,10 +485,7 @@ impl<'r> Capture<'r> {
         };
         let full_width = self.true_rig.left.width as usize;
         let rects = rendered.unwrap_or([PixelRect::full(left.width(), left.height()); 2]);
-        for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
-            let (w, rect) = (img.width() as usize, rects[k]);
-            self.noise.apply_window(img, w, (rect.x as usize, rect.y as usize), full_width, frame_index, k as u32);
-        }
+        add_noise(&self.noise, [&mut left, &mut right], &rects, full_width, frame_index);
         self.stats.frames += 1;
         self.stats.windowed += rendered.is_some() as u64;
         self.stats.pixels += rects[0].area();
@@ -533,14 +526,8 @@ impl Capture<'_> {
             r.collect(stale.submission)?;
         }
         let (width, height) = (self.true_rig.left.width, self.true_rig.left.height);
-        let windows = match asked {
-            [Some(l), Some(rr)]
-                if self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external =>
-            {
-                Some([l, rr])
-            }
-            _ => None,
-        };
+        let windows =
+            alone(asked, self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external);
         let rects = windows.unwrap_or([PixelRect::full(width, height); 2]);
         let sub = timed.subframes;
         // The eyes (gray left, right; then colour left, right), each with its channels and the
@@ -617,10 +604,7 @@ impl Capture<'_> {
                 .ok_or_else(|| SimError::Invalid("a sub-frame sum does not have its image's size".into()))
         };
         let (mut left, mut right) = (gray(0)?, gray(1)?);
-        for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
-            let (w, rect) = (img.width() as usize, rects[k]);
-            self.noise.apply_window(img, w, (rect.x as usize, rect.y as usize), width as usize, frame_index, k as u32);
-        }
+        add_noise(&self.noise, [&mut left, &mut right], &rects, width as usize, frame_index);
         let color = if eyes.len() == 4 {
             let rgba = |k: usize| {
                 RgbaImage::from_raw(width, height, to_bytes(&sums[k]))
@@ -647,8 +631,26 @@ impl Capture<'_> {
         self.timed.subframes += n;
         self.timed.most = self.timed.most.max(n);
         self.timed.cut += sub.cut as u64;
+        self.timed.fastest_px_s = self.timed.fastest_px_s.max(timed.speed_px_s);
         self.last_asked = windows;
         Ok(Some(Frame { left, right, windows, external, color }))
+    }
+}
+
+/// The areas of interest to render alone: both asked for, and nothing else needing the whole
+/// images (`may`: areas of interest on, and no lens remap, colour or overview).
+fn alone(asked: [Option<PixelRect>; 2], may: bool) -> Option<[PixelRect; 2]> {
+    match asked {
+        [Some(l), Some(r)] if may => Some([l, r]),
+        _ => None,
+    }
+}
+
+/// The sensor noise on both eyes' images, each the part `rects` of an image `full_width` wide.
+fn add_noise(noise: &PixelNoise, eyes: [&mut GrayImage; 2], rects: &[PixelRect; 2], full_width: usize, frame: u64) {
+    for (k, img) in eyes.into_iter().enumerate() {
+        let (w, rect) = (img.width() as usize, rects[k]);
+        noise.apply_window(img, w, (rect.x as usize, rect.y as usize), full_width, frame, k as u32);
     }
 }
 

@@ -256,7 +256,7 @@ impl<'r> Simulator<'r> {
     }
 
     /// The true rig and the cube `back` seconds before the next step (on the body's path over
-    /// the last period).
+    /// the last two periods).
     fn poses_before(&self, back: f64) -> (Isometry3<f64>, Isometry3<f64>) {
         let sc = &self.scenario;
         let t = self.step as f64 * sc.dt - back;
@@ -295,8 +295,7 @@ impl<'r> Simulator<'r> {
                 (scene(sc, &self.table, at, &cube, &self.body, Some(&posture)), posture.world_from_model_rig)
             })
             .collect();
-        self.capture.timed.fastest_px_s = self.capture.timed.fastest_px_s.max(speed);
-        let timed = TimedFrame { subframes: &subframes, instants };
+        let timed = TimedFrame { subframes: &subframes, instants, speed_px_s: speed };
         let frame = self.capture.frame_timed(self.step as u64, timed, with_external, asked)?;
         self.task.outcome.subframes = Some(self.capture.timed);
         Ok(frame)
