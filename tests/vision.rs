@@ -404,11 +404,7 @@ fn the_pipeline_finds_the_same_corners_in_its_areas_of_interest_as_in_whole_imag
         let expect = whole.measure(Some(&l1), Some(&r1), &truth);
         let [(lw, lr), (rw, rr)] = images(&mut r, poses[1], asked);
         assert_eq!((lr, rr), (asked[0].unwrap(), asked[1].unwrap()));
-        match windowed.measure_windows(
-            ImageWindow { image: &lw, rect: lr },
-            ImageWindow { image: &rw, rect: rr },
-            &truth,
-        ) {
+        match windowed.measure_windows(ImageWindow::new(&lw, lr), ImageWindow::new(&rw, rr), &truth) {
             Some(m) => {
                 for (a, b) in m.left.iter().chain(&m.right).zip(expect.left.iter().chain(&expect.right)) {
                     let (a, b) = (a.unwrap(), b.unwrap());

@@ -5,9 +5,12 @@
 //! Pure math; the only I/O-adjacent piece is [`calib`], which parses calibration text handed to it.
 
 pub mod calib;
+pub mod counter;
 mod error;
 mod intrinsics;
+pub mod lens;
 pub mod remap;
+pub mod sensor;
 pub mod shutter;
 mod stereo;
 mod window;

@@ -112,4 +112,24 @@ impl Remap {
             *out = (v + 0.5).clamp(0.0, 255.0) as u8;
         }
     }
+
+    /// [`Remap::apply`] on levels in linear light: the same bilinear taps, nothing rounded or
+    /// clamped.
+    pub fn apply_levels(&self, src: &[f32], dst: &mut [f32]) {
+        let (w, h) = (self.src_width as i32, self.src_height as i32);
+        let at = |x: i32, y: i32| src[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+        for (out, &[x, y]) in dst.iter_mut().zip(&self.taps) {
+            if !x.is_finite() {
+                *out = 0.0;
+                continue;
+            }
+            let (xf, yf) = (x.floor(), y.floor());
+            let (ax, ay) = (x - xf, y - yf);
+            let (xi, yi) = (xf as i32, yf as i32);
+            *out = at(xi, yi) * (1.0 - ax) * (1.0 - ay)
+                + at(xi + 1, yi) * ax * (1.0 - ay)
+                + at(xi, yi + 1) * (1.0 - ax) * ay
+                + at(xi + 1, yi + 1) * ax * ay;
+        }
+    }
 }

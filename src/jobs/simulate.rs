@@ -113,14 +113,24 @@ pub fn simulate(
             let dir = options.frames.clone();
             // The eyes are copied only for the steps the animation keeps.
             let keep = video.as_ref().is_some_and(|v| v.wants(metrics.steps(), sim.phase().as_str()));
-            let mut sink = |k: usize, l: &image::GrayImage, r: &image::GrayImage, e: Option<&image::RgbaImage>| {
+            let mut sink = |k: usize, f: &crate::sim::capture::Frame| {
+                let (l, r, e) = (&f.left, &f.right, f.external.as_ref());
                 if keep {
                     kept = Some((l.clone(), r.clone(), e.cloned()));
                 }
                 let Some(dir) = &dir else { return };
                 let save = || -> Result<(), image::ImageError> {
-                    l.save(dir.join(format!("left_{k:05}.png")))?;
-                    r.save(dir.join(format!("right_{k:05}.png")))?;
+                    // A sensor deeper than 8 bits: the frames hold its digital numbers (16-bit PNG).
+                    match &f.deep {
+                        Some(d) => {
+                            d.left.save(dir.join(format!("left_{k:05}.png")))?;
+                            d.right.save(dir.join(format!("right_{k:05}.png")))?;
+                        }
+                        None => {
+                            l.save(dir.join(format!("left_{k:05}.png")))?;
+                            r.save(dir.join(format!("right_{k:05}.png")))?;
+                        }
+                    }
                     if let Some(e) = e {
                         e.save(dir.join(format!("external_{k:05}.png")))?;
                     }

@@ -9,6 +9,11 @@ pub enum PixelFormat {
     Gray,
     /// 8-bit RGBA, for image sequences and figures.
     Rgba,
+    /// Gray in linear light as 16-bit floats (11 bits of mantissa: a relative step of 2⁻¹¹
+    /// at any level), what a physical sensor model reads: the same values as `Gray`, neither
+    /// rounded to 1/255 nor clamped. [`crate::render::Renderer::pixels`] holds them as
+    /// little-endian f16 pairs; [`crate::render::Renderer::linear_levels`] decodes them.
+    GrayLinear,
 }
 
 impl PixelFormat {
@@ -16,12 +21,27 @@ impl PixelFormat {
         match self {
             PixelFormat::Gray => wgpu::TextureFormat::R8Unorm,
             PixelFormat::Rgba => wgpu::TextureFormat::Rgba8Unorm,
+            PixelFormat::GrayLinear => wgpu::TextureFormat::R16Float,
         }
+    }
+
+    /// Bytes per pixel of the read-back pixels.
+    pub fn bytes_per_pixel(self) -> usize {
+        match self {
+            PixelFormat::Gray => 1,
+            PixelFormat::Rgba => 4,
+            PixelFormat::GrayLinear => 2,
+        }
+    }
+
+    /// A one-channel (gray) format.
+    pub fn is_gray(self) -> bool {
+        matches!(self, PixelFormat::Gray | PixelFormat::GrayLinear)
     }
 
     pub fn channels(self) -> usize {
         match self {
-            PixelFormat::Gray => 1,
+            PixelFormat::Gray | PixelFormat::GrayLinear => 1,
             PixelFormat::Rgba => 4,
         }
     }

@@ -112,6 +112,77 @@ pub struct CameraSection {
     /// frame, px (0.5 by default); a rolling frame's bands hold half of it. Smaller renders
     /// more sub-frames, closer to the continuous integral.
     pub subframe_step_px: f64,
+    /// A camera's settings at once: "ideal" (the default: today's 8-bit instantaneous camera),
+    /// "machine-vision" (a 12-bit global-shutter industrial CMOS, see assets/presets/). The
+    /// preset's keys are defaults: any key the scenario sets wins.
+    pub preset: CameraPreset,
+    /// The sensor model: "gaussian" (the default: 8-bit gray levels plus `noise_sigma`) or
+    /// "emva" (photons, electrons, digital numbers: see camera::sensor).
+    pub sensor: crate::camera::sensor::SensorConfig,
+    /// The lens's f-number: the light it lets through (∝ 1/N²) and its depth of field.
+    pub f_number: f64,
+    /// The pixels' pitch, µm: their light-gathering area and the focal length in metres.
+    pub pixel_pitch_um: f64,
+    /// The lens's fall-off of light towards the corners: "none" (the default), "cos4", or
+    /// { polynomial = [a1, a2, a3] } in r² = tan²θ.
+    pub vignetting: crate::camera::lens::Vignetting,
+    /// Automatic exposure for an EMVA sensor: none (the default) keeps `exposure_s`.
+    pub auto_exposure: Option<AutoExposure>,
+}
+
+/// A camera's settings at once (`camera.preset`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CameraPreset {
+    /// Today's camera: instantaneous, 8-bit, Gaussian noise only.
+    #[default]
+    Ideal,
+    /// A global-shutter industrial CMOS, 12 bit (assets/presets/machine-vision.toml).
+    MachineVision,
+}
+
+impl CameraPreset {
+    /// The preset's keys under `[camera]`, as TOML (none for "ideal").
+    pub fn keys(&self) -> Option<&'static str> {
+        match self {
+            CameraPreset::Ideal => None,
+            CameraPreset::MachineVision => Some(include_str!("../../assets/presets/machine-vision.toml")),
+        }
+    }
+}
+
+/// A camera's automatic exposure: after each frame, the exposure for the next one is scaled so
+/// that the brightest part of the image (its 99th percentile) reads `target_dn`, within
+/// `[min_exposure_s, max_exposure_s]` and by at most a factor of 2 a frame, as a camera's
+/// control loop does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AutoExposure {
+    pub target_dn: f64,
+    pub max_exposure_s: f64,
+    #[serde(default = "AutoExposure::default_min")]
+    pub min_exposure_s: f64,
+}
+
+impl AutoExposure {
+    fn default_min() -> f64 {
+        1e-5
+    }
+}
+
+/// The light of the scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneSection {
+    /// The illuminance on a surface facing the light, lux: a white face there reflects it all
+    /// (the renderer's gray level 1). Counts for an EMVA sensor (which needs photons).
+    pub illuminance_lux: f64,
+}
+
+impl Default for SceneSection {
+    fn default() -> Self {
+        SceneSection { illuminance_lux: 1000.0 }
+    }
 }
 
 /// The default motion between two sub-frames, px.
@@ -141,6 +212,12 @@ impl Default for CameraSection {
             readout_s: 0.0,
             max_subframes: MAX_SUBFRAMES,
             subframe_step_px: SUBFRAME_STEP_PX,
+            preset: CameraPreset::Ideal,
+            sensor: crate::camera::sensor::SensorConfig::default(),
+            f_number: 4.0,
+            pixel_pitch_um: 5.86,
+            vignetting: crate::camera::lens::Vignetting::None,
+            auto_exposure: None,
         }
     }
 }
@@ -494,6 +571,7 @@ pub struct Scenario {
     /// Frames between capture and the command acting on the arm.
     pub latency_frames: usize,
     pub camera: CameraSection,
+    pub scene: SceneSection,
     pub calibration: CalibrationSection,
     pub cube: CubeSection,
     pub task: TaskSection,
@@ -562,6 +640,7 @@ impl Default for Scenario {
             dt: 0.02,
             latency_frames: 1,
             camera: CameraSection::default(),
+            scene: SceneSection::default(),
             calibration: CalibrationSection::default(),
             cube: CubeSection::default(),
             task: TaskSection::default(),

@@ -22,6 +22,35 @@ fn refuse_moved_keys(table: &toml::Table, source_name: &str) -> Result<(), Scena
     Ok(())
 }
 
+/// Puts the keys of `camera.preset` under `[camera]` where the scenario does not set them
+/// (tables merged key by key). Whether there was a preset with keys.
+fn apply_preset(table: &mut toml::Table, source_name: &str) -> Result<bool, ScenarioError> {
+    let Some(camera) = table.get_mut("camera").and_then(|c| c.as_table_mut()) else { return Ok(false) };
+    let Some(name) = camera.get("preset") else { return Ok(false) };
+    let preset: super::CameraPreset = name.clone().try_into().map_err(|_| ScenarioError::Invalid {
+        source_name: source_name.to_string(),
+        key: "camera.preset".into(),
+        value: name.to_string(),
+        message: "must be \"ideal\" (the default) or \"machine-vision\"".into(),
+    })?;
+    let Some(text) = preset.keys() else { return Ok(false) };
+    let keys: toml::Table = toml::from_str(text)
+        .map_err(|e| ScenarioError::Parse { source_name: format!("camera.preset {name}"), message: e.to_string() })?;
+    fn under(into: &mut toml::Table, from: toml::Table) {
+        for (k, v) in from {
+            match (into.get_mut(&k), v) {
+                (Some(toml::Value::Table(mine)), toml::Value::Table(theirs)) => under(mine, theirs),
+                (Some(_), _) => {}
+                (None, v) => {
+                    into.insert(k, v);
+                }
+            }
+        }
+    }
+    under(camera, keys);
+    Ok(true)
+}
+
 /// Sets `key` (dotted path) in a TOML table to `value` (parsed as TOML, else taken as a string).
 pub fn set_key(root: &mut toml::Table, key: &str, value: &str) -> Result<(), ScenarioError> {
     let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
@@ -227,9 +256,10 @@ impl Scenario {
             set_key(&mut table, k.trim(), v.trim())?;
         }
         refuse_moved_keys(&table, source_name)?;
+        let preset = apply_preset(&mut table, source_name)?;
         // Re-serialize so that errors point at lines of the (overridden) document.
         let merged = toml::to_string(&table).map_err(|e| parse_err(e.to_string()))?;
-        let scenario: Scenario = if overrides.is_empty() {
+        let scenario: Scenario = if overrides.is_empty() && !preset {
             toml::from_str(text).map_err(|e| parse_err(e.to_string()))?
         } else {
             toml::from_str(&merged).map_err(|e| parse_err(format!("{}: {e}", super::AFTER_OVERRIDES)))?

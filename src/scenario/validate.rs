@@ -117,7 +117,79 @@ impl Scenario {
         if c.samples != 1 && c.samples != 4 {
             return Err(ck.bad("camera.samples", c.samples.to_string(), "allowed values: 1, 4"));
         }
-        self.validate_timing(ck)
+        self.validate_timing(ck)?;
+        self.validate_sensor(ck)
+    }
+
+    /// The sensor, the lens's light and the scene's light level.
+    fn validate_sensor(&self, ck: &Check) -> Result<(), ScenarioError> {
+        use crate::camera::sensor::SensorModel;
+        let c = &self.camera;
+        if !(c.f_number >= 0.5 && c.f_number <= 64.0) {
+            return Err(ck.bad("camera.f_number", c.f_number.to_string(), "must lie in [0.5, 64]"));
+        }
+        if !(c.pixel_pitch_um >= 0.5 && c.pixel_pitch_um <= 50.0) {
+            return Err(ck.bad("camera.pixel_pitch_um", c.pixel_pitch_um.to_string(), "must lie in [0.5, 50] µm"));
+        }
+        ck.positive("scene.illuminance_lux", self.scene.illuminance_lux)?;
+        c.vignetting.validate(&c.intrinsics()).map_err(|e| ck.bad(&e.key, e.value, &e.message))?;
+        let invalid = |e: crate::setting::InvalidSetting| {
+            let e = e.within("camera.sensor");
+            ck.bad(&e.key, e.value, &e.message)
+        };
+        match c.sensor.model {
+            SensorModel::Gaussian => {
+                if let Some(a) = &c.auto_exposure {
+                    return Err(ck.bad(
+                        "camera.auto_exposure",
+                        format!("{a:?}"),
+                        "adjusts an EMVA sensor's exposure to its digital numbers: set camera.sensor.model = \"emva\" \
+                         (or camera.preset = \"machine-vision\"), or leave auto_exposure out",
+                    ));
+                }
+            }
+            SensorModel::Emva => {
+                c.sensor.validate().map_err(invalid)?;
+                if c.noise_sigma != 0.0 {
+                    return Err(ck.bad(
+                        "camera.noise_sigma",
+                        c.noise_sigma.to_string(),
+                        "is the Gaussian model's noise; an EMVA sensor's noise follows from [camera.sensor] \
+                         (dark_noise_e, the shot noise of its light): leave noise_sigma at 0",
+                    ));
+                }
+                if c.exposure_s <= 0.0 {
+                    return Err(ck.bad(
+                        "camera.exposure_s",
+                        c.exposure_s.to_string(),
+                        "an EMVA sensor gathers light over its exposure: set camera.exposure_s > 0 (e.g. 0.004), \
+                         the first exposure when camera.auto_exposure is on",
+                    ));
+                }
+                if let Some(a) = &c.auto_exposure {
+                    let period = 1.0 / c.frame_rate_hz;
+                    let max = c.sensor.max_dn() as f64;
+                    if !(a.target_dn > c.sensor.black_level_dn && a.target_dn < max) {
+                        return Err(ck.bad(
+                            "camera.auto_exposure.target_dn",
+                            a.target_dn.to_string(),
+                            &format!("must lie between the black level {} and {max} DN", c.sensor.black_level_dn),
+                        ));
+                    }
+                    if !(a.min_exposure_s > 0.0 && a.min_exposure_s <= a.max_exposure_s && a.max_exposure_s <= period) {
+                        return Err(ck.bad(
+                            "camera.auto_exposure.max_exposure_s",
+                            a.max_exposure_s.to_string(),
+                            &format!(
+                                "must satisfy 0 < min_exposure_s ({}) ≤ max_exposure_s ≤ the frame period {period} s",
+                                a.min_exposure_s
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The exposure and the readout, which must fit inside the frame period.

@@ -6,11 +6,13 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::error::SimError;
 use super::plan::{sight, CornerPixels};
+use crate::camera::lens::Vignetting;
+use crate::camera::sensor::{Sensor, SensorModel};
 use crate::camera::{remap::Remap, Intrinsics, PixelRect, StereoRig, SubFrames, Timing};
 use crate::render::{sensor::PixelNoise, PixelFormat, RenderConfig, Renderer, Scene, Submission, ViewId};
 use crate::scenario::Scenario;
 use crate::servo::POINTS;
-use crate::vision::Truth;
+use crate::vision::{Gray16Image, Truth};
 
 struct Views {
     left: ViewId,
@@ -37,6 +39,31 @@ pub struct Frame {
     /// The eyes in colour (RGBA, the lens applied, no sensor noise), once
     /// [`Capture::enable_color`] was called.
     pub color: Option<(RgbaImage, RgbaImage)>,
+    /// An EMVA sensor of more than 8 bits: its digital numbers (the windows `windows`, like
+    /// `left` and `right`, which then hold them scaled to 0..255).
+    pub deep: Option<DeepFrame>,
+}
+
+/// The digital numbers of a sensor deeper than 8 bits, both eyes.
+#[derive(Debug, Clone)]
+pub struct DeepFrame {
+    pub left: Gray16Image,
+    pub right: Gray16Image,
+    pub bits: u32,
+}
+
+impl DeepFrame {
+    /// One eye's digital numbers (0 left, 1 right).
+    pub fn eye(&self, k: usize) -> crate::vision::Deep<'_> {
+        crate::vision::Deep { image: if k == 0 { &self.left } else { &self.right }, bits: self.bits }
+    }
+}
+
+/// How light becomes gray levels: the lens's fall-off and, for an EMVA sensor, the sensor and
+/// the photons per second a white face fully lit sends to a pixel on the axis.
+struct Light {
+    vignetting: Vignetting,
+    sensor: Option<(Sensor, f64)>,
 }
 
 /// The exact projections of a face's corners: what the vision is measured against, each where
@@ -144,6 +171,7 @@ pub struct Capture<'r> {
     /// With a distorted lens: the pinhole camera the views render with, and the remap to the lens.
     lens: Option<(Intrinsics, Remap)>,
     noise: PixelNoise,
+    light: Light,
     true_rig: StereoRig,
     /// The true cameras in the modelled rig frame (the hand–eye error).
     model_rig_from_true_rig: Isometry3<f64>,
@@ -188,6 +216,8 @@ pub struct TimedFrame<'a> {
     pub instants: Vec<(Scene, Isometry3<f64>)>,
     /// The fastest image motion the sub-frames were counted for, px/s.
     pub speed_px_s: f64,
+    /// Each row's exposure, s (what an EMVA sensor integrates its light over).
+    pub exposure_s: f64,
 }
 
 /// Pixels added on every side of a foreseen area of interest, beyond the motion foreseen.
@@ -213,7 +243,12 @@ impl<'r> Capture<'r> {
                     Some((pinhole, _)) => *pinhole,
                     None => true_cam,
                 };
-                let cfg = RenderConfig::new(render_cam, PixelFormat::Gray, sc.camera.samples);
+                // An EMVA sensor reads light unrounded (linear 16-bit floats).
+                let format = match sc.camera.sensor.model {
+                    SensorModel::Gaussian => PixelFormat::Gray,
+                    SensorModel::Emva => PixelFormat::GrayLinear,
+                };
+                let cfg = RenderConfig::new(render_cam, format, sc.camera.samples);
                 let [left, right] = r.add_stereo_views(cfg)?;
                 let external = if external_view {
                     Some(r.add_view(RenderConfig::new(Intrinsics::default(), PixelFormat::Rgba, 4))?)
@@ -226,11 +261,23 @@ impl<'r> Capture<'r> {
             _ => None,
         };
         let noise = PixelNoise::new(sc.camera.noise_sigma, sc.seed ^ 0x5eed)?;
+        let c = &sc.camera;
+        let sensor = match c.sensor.model {
+            SensorModel::Gaussian => None,
+            SensorModel::Emva => {
+                let s = Sensor::new(c.sensor.clone(), sc.seed ^ 0xe3a1_1288)
+                    .map_err(|e| SimError::Invalid(e.within("camera.sensor").to_string()))?;
+                let rate = crate::camera::lens::photons_per_s(sc.scene.illuminance_lux, c.f_number, c.pixel_pitch_um);
+                Some((s, rate))
+            }
+        };
+        let light = Light { vignetting: c.vignetting.clone(), sensor };
         Ok(Capture {
             renderer,
             views,
             lens,
             noise,
+            light,
             true_rig,
             model_rig_from_true_rig,
             speculative: None,
@@ -485,6 +532,11 @@ impl<'r> Capture<'r> {
         };
         let full_width = self.true_rig.left.width as usize;
         let rects = rendered.unwrap_or([PixelRect::full(left.width(), left.height()); 2]);
+        if !self.light.vignetting.is_none() {
+            for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
+                vignette_bytes(&self.light.vignetting, self.true_rig.camera(k), img, &rects[k]);
+            }
+        }
         add_noise(&self.noise, [&mut left, &mut right], &rects, full_width, frame_index);
         self.stats.frames += 1;
         self.stats.windowed += rendered.is_some() as u64;
@@ -500,7 +552,7 @@ impl<'r> Capture<'r> {
             };
             (eye(l), eye(rr))
         });
-        Ok(Some(Frame { left, right, windows: rendered, external, color }))
+        Ok(Some(Frame { left, right, windows: rendered, external, color, deep: None }))
     }
 }
 
@@ -538,7 +590,8 @@ impl Capture<'_> {
         }
         let mut sums: Vec<Vec<f32>> = eyes.iter().map(|(_, ch, rect)| vec![0.0; ch * rect.area() as usize]).collect();
         let mut row_weight = vec![0f32; height as usize];
-        let mut pinhole = Vec::new();
+        let (mut pinhole, mut pinhole_levels) = (Vec::new(), Vec::new());
+        let mut levels: Vec<f32>;
         for (j, (scene, world_from_rig)) in timed.instants.iter().enumerate() {
             let (first, end) = sub.rows(j);
             if first >= end {
@@ -571,18 +624,29 @@ impl Capture<'_> {
             r.collect(submission)?;
             for (k, ((id, ch, rect), sum)) in eyes.iter().zip(sums.iter_mut()).enumerate() {
                 let Some(band) = (if self.lens.is_some() { Some(*rect) } else { bands[k] }) else { continue };
-                // The sub-frame's pixels of this eye, as (sensor rectangle, bytes).
-                let (got, bytes): (PixelRect, &[u8]) = match &self.lens {
-                    Some((_, remap)) => {
+                let linear = r.view_config(*id).format == PixelFormat::GrayLinear;
+                // The sub-frame's pixels of this eye, as (sensor rectangle, samples): bytes, or
+                // levels in linear light on the 0..255 scale.
+                let (got, samples) = match (&self.lens, linear) {
+                    (Some((_, remap)), true) => {
+                        pinhole_levels.resize((width * height) as usize, 0.0);
+                        remap.apply_levels(&r.linear_levels(*id), &mut pinhole_levels);
+                        (PixelRect::full(width, height), Samples::Levels(&pinhole_levels[..]))
+                    }
+                    (Some((_, remap)), false) => {
                         pinhole.resize(ch * (width * height) as usize, 0);
                         if *ch == 1 {
                             remap.apply(r.pixels(*id), &mut pinhole);
                         } else {
                             pinhole.copy_from_slice(remap_rgba(remap, r.pixels(*id), width, height).as_raw());
                         }
-                        (PixelRect::full(width, height), &pinhole[..])
+                        (PixelRect::full(width, height), Samples::Bytes(&pinhole[..]))
                     }
-                    None => (r.pixels_window(*id), r.pixels(*id)),
+                    (None, true) => {
+                        levels = r.linear_levels(*id);
+                        (r.pixels_window(*id), Samples::Levels(&levels[..]))
+                    }
+                    (None, false) => (r.pixels_window(*id), Samples::Bytes(r.pixels(*id))),
                 };
                 let (y0, y1) = (band.y.max(first), band.bottom().min(end));
                 for y in y0..y1 {
@@ -590,21 +654,89 @@ impl Capture<'_> {
                     let src = ((y - got.y) * got.width + (rect.x - got.x)) as usize * ch;
                     let dst = ((y - rect.y) * rect.width) as usize * ch;
                     let n = rect.width as usize * ch;
-                    for (a, &b) in sum[dst..dst + n].iter_mut().zip(&bytes[src..src + n]) {
-                        *a += w * f32::from(b);
+                    let out = &mut sum[dst..dst + n];
+                    match samples {
+                        Samples::Bytes(b) => {
+                            for (a, &b) in out.iter_mut().zip(&b[src..src + n]) {
+                                *a += w * f32::from(b);
+                            }
+                        }
+                        Samples::Levels(l) => {
+                            for (a, &l) in out.iter_mut().zip(&l[src..src + n]) {
+                                *a += w * l;
+                            }
+                        }
                     }
                 }
             }
         }
         let to_bytes =
             |sum: &[f32]| sum.iter().map(|&a| (a + 0.5).floor().clamp(0.0, 255.0) as u8).collect::<Vec<u8>>();
-        let gray = |k: usize| -> Result<GrayImage, SimError> {
+        let gray = |k: usize, bytes: Vec<u8>| -> Result<GrayImage, SimError> {
             let rect = eyes[k].2;
-            GrayImage::from_raw(rect.width, rect.height, to_bytes(&sums[k]))
+            GrayImage::from_raw(rect.width, rect.height, bytes)
                 .ok_or_else(|| SimError::Invalid("a sub-frame sum does not have its image's size".into()))
         };
-        let (mut left, mut right) = (gray(0)?, gray(1)?);
-        add_noise(&self.noise, [&mut left, &mut right], &rects, width as usize, frame_index);
+        let (left, right, deep) = match &self.light.sensor {
+            Some((sensor, rate)) => {
+                // Photons per pixel over the exposure: the mean level (a white face fully lit is
+                // 255) times the flux of white, the lens's fall-off at the pixel.
+                let bits = sensor.config().bits;
+                let max = f64::from(sensor.config().max_dn());
+                let mut dn: Vec<Vec<u16>> = Vec::with_capacity(2);
+                for (k, sum) in sums.iter().take(2).enumerate() {
+                    let rect = eyes[k].2;
+                    let cam = self.true_rig.camera(k);
+                    let scale = (rate * timed.exposure_s / 255.0) as f32;
+                    let mut photons: Vec<f32> = sum.iter().map(|&a| a * scale).collect();
+                    if !self.light.vignetting.is_none() {
+                        for (i, p) in photons.iter_mut().enumerate() {
+                            let (x, y) = (rect.x + i as u32 % rect.width, rect.y + i as u32 / rect.width);
+                            *p *= self.light.vignetting.at(cam, f64::from(x), f64::from(y)) as f32;
+                        }
+                    }
+                    let mut out = vec![0u16; photons.len()];
+                    let origin = (rect.x as usize, rect.y as usize);
+                    sensor.expose(
+                        &photons,
+                        rect.width as usize,
+                        origin,
+                        width as usize,
+                        timed.exposure_s,
+                        frame_index,
+                        k as u32,
+                        &mut out,
+                    );
+                    dn.push(out);
+                }
+                let eight =
+                    |d: &[u16]| d.iter().map(|&v| (f64::from(v) * 255.0 / max + 0.5) as u8).collect::<Vec<u8>>();
+                let (l, rr) = (gray(0, eight(&dn[0]))?, gray(1, eight(&dn[1]))?);
+                let deep = if bits > 8 {
+                    let image = |k: usize, d: Vec<u16>| {
+                        let rect = eyes[k].2;
+                        Gray16Image::from_raw(rect.width, rect.height, d)
+                            .ok_or_else(|| SimError::Invalid("a sensor image does not have its image's size".into()))
+                    };
+                    let mut dn = dn.into_iter();
+                    let (a, b) = (dn.next().unwrap_or_default(), dn.next().unwrap_or_default());
+                    Some(DeepFrame { left: image(0, a)?, right: image(1, b)?, bits })
+                } else {
+                    None
+                };
+                (l, rr, deep)
+            }
+            None => {
+                let (mut left, mut right) = (gray(0, to_bytes(&sums[0]))?, gray(1, to_bytes(&sums[1]))?);
+                if !self.light.vignetting.is_none() {
+                    for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
+                        vignette_bytes(&self.light.vignetting, self.true_rig.camera(k), img, &rects[k]);
+                    }
+                }
+                add_noise(&self.noise, [&mut left, &mut right], &rects, width as usize, frame_index);
+                (left, right, None)
+            }
+        };
         let color = if eyes.len() == 4 {
             let rgba = |k: usize| {
                 RgbaImage::from_raw(width, height, to_bytes(&sums[k]))
@@ -633,7 +765,7 @@ impl Capture<'_> {
         self.timed.cut += sub.cut as u64;
         self.timed.fastest_px_s = self.timed.fastest_px_s.max(timed.speed_px_s);
         self.last_asked = windows;
-        Ok(Some(Frame { left, right, windows, external, color }))
+        Ok(Some(Frame { left, right, windows, external, color, deep }))
     }
 }
 
@@ -643,6 +775,23 @@ fn alone(asked: [Option<PixelRect>; 2], may: bool) -> Option<[PixelRect; 2]> {
     match asked {
         [Some(l), Some(r)] if may => Some([l, r]),
         _ => None,
+    }
+}
+
+/// A sub-frame's pixels of one eye: 8-bit bytes, or levels in linear light (0..255 scale).
+#[derive(Clone, Copy)]
+enum Samples<'a> {
+    Bytes(&'a [u8]),
+    Levels(&'a [f32]),
+}
+
+/// The lens's fall-off on an 8-bit image holding the part `rect` of camera `cam`'s image
+/// (each level scaled, rounded half up).
+fn vignette_bytes(v: &Vignetting, cam: &Intrinsics, img: &mut GrayImage, rect: &PixelRect) {
+    let w = img.width();
+    for (i, p) in img.iter_mut().enumerate() {
+        let (x, y) = (rect.x + i as u32 % w, rect.y + i as u32 / w);
+        *p = (f64::from(*p) * v.at(cam, f64::from(x), f64::from(y)) + 0.5).floor().clamp(0.0, 255.0) as u8;
     }
 }
 

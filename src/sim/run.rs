@@ -46,7 +46,8 @@ pub struct StepRecord {
 }
 
 /// The frames a run renders, if asked: (step, left, right, external).
-pub type FrameSink<'a> = &'a mut dyn FnMut(usize, &image::GrayImage, &image::GrayImage, Option<&image::RgbaImage>);
+/// What receives each step's frame (its step and its images), when frames are written.
+pub type FrameSink<'a> = &'a mut dyn FnMut(usize, &Frame);
 
 /// Where a step's features come from.
 enum Features {
@@ -295,7 +296,7 @@ impl<'r> Simulator<'r> {
                 (scene(sc, &self.table, at, &cube, &self.body, Some(&posture)), posture.world_from_model_rig)
             })
             .collect();
-        let timed = TimedFrame { subframes: &subframes, instants, speed_px_s: speed };
+        let timed = TimedFrame { subframes: &subframes, instants, speed_px_s: speed, exposure_s: timing.exposure };
         let frame = self.capture.frame_timed(self.step as u64, timed, with_external, asked)?;
         self.task.outcome.subframes = Some(self.capture.timed);
         Ok(frame)
@@ -470,9 +471,9 @@ impl<'r> Simulator<'r> {
             Features::Measured if measures => {
                 let source = &mut self.task.servo_mut().source;
                 let from_windows = match &frame {
-                    Some(Frame { left, right, windows: Some([wl, wr]), .. }) => source.measure_windows(
-                        ImageWindow { image: left, rect: *wl },
-                        ImageWindow { image: right, rect: *wr },
+                    Some(Frame { left, right, windows: Some([wl, wr]), deep, .. }) => source.measure_windows(
+                        ImageWindow { image: left, rect: *wl, deep: deep.as_ref().map(|d| d.eye(0)) },
+                        ImageWindow { image: right, rect: *wr, deep: deep.as_ref().map(|d| d.eye(1)) },
                         &exact.truth,
                     ),
                     _ => None,
@@ -487,6 +488,12 @@ impl<'r> Simulator<'r> {
                         }
                         let source = &mut self.task.servo_mut().source;
                         match &frame {
+                            Some(f @ Frame { deep: Some(d), .. }) => source.measure_deep(
+                                Some(&f.left),
+                                Some(&f.right),
+                                [Some(d.eye(0)), Some(d.eye(1))],
+                                &exact.truth,
+                            ),
                             Some(f) => source.measure(Some(&f.left), Some(&f.right), &exact.truth),
                             None => source.measure(None, None, &exact.truth),
                         }
@@ -496,7 +503,7 @@ impl<'r> Simulator<'r> {
             Features::Measured => {}
         }
         if let (Some(sink), Some(f)) = (frames, &frame) {
-            sink(self.step, &f.left, &f.right, f.external.as_ref());
+            sink(self.step, f);
         }
         self.held = None;
         let (sc, plan) = (&self.scenario, &self.plan);

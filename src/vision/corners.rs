@@ -211,12 +211,68 @@ fn auto_threshold(pixels: &[u8], area: f64, contrast: f64) -> Result<u8, u8> {
     Ok(((median + bright) / 2) as u8)
 }
 
+/// An image the sub-pixel stage reads: levels on the scale of 8-bit gray (0..255), from
+/// 8-bit pixels or from a deeper sensor's.
+pub trait Levels {
+    fn width(&self) -> u32;
+    fn height(&self) -> u32;
+    /// The level of pixel (x, y), inside the image.
+    fn level(&self, x: u32, y: u32) -> f64;
+}
+
+impl Levels for GrayImage {
+    fn width(&self) -> u32 {
+        self.width()
+    }
+    fn height(&self) -> u32 {
+        self.height()
+    }
+    #[inline]
+    fn level(&self, x: u32, y: u32) -> f64 {
+        self.as_raw()[(y * self.width() + x) as usize] as f64
+    }
+}
+
+/// Levels of a deeper image on the 8-bit scale (a 12-bit sensor's DN · 255 / 4095): what the
+/// sub-pixel stage reads from a sensor of more than 8 bits, unrounded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LevelImage {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<f32>,
+}
+
+impl LevelImage {
+    /// The window `rect` of this image, which holds the part `held` of the camera's image.
+    pub fn crop(&self, rect: &PixelRect, held: &PixelRect) -> LevelImage {
+        let mut data = Vec::with_capacity(rect.area() as usize);
+        for y in rect.y..rect.bottom() {
+            let start = ((y - held.y) * held.width + (rect.x - held.x)) as usize;
+            data.extend_from_slice(&self.data[start..start + rect.width as usize]);
+        }
+        LevelImage { width: rect.width, height: rect.height, data }
+    }
+}
+
+impl Levels for LevelImage {
+    fn width(&self) -> u32 {
+        self.width
+    }
+    fn height(&self) -> u32 {
+        self.height
+    }
+    #[inline]
+    fn level(&self, x: u32, y: u32) -> f64 {
+        self.data[(y * self.width + x) as usize] as f64
+    }
+}
+
 /// Bilinear-free pixel access with clamping at the border.
 #[inline]
-fn px(img: &GrayImage, x: i32, y: i32) -> f64 {
+fn px<L: Levels + ?Sized>(img: &L, x: i32, y: i32) -> f64 {
     let x = x.clamp(0, img.width() as i32 - 1) as u32;
     let y = y.clamp(0, img.height() as i32 - 1) as u32;
-    img.as_raw()[(y * img.width() + x) as usize] as f64
+    img.level(x, y)
 }
 
 fn intersect(a: (Vector2<f64>, Vector2<f64>), b: (Vector2<f64>, Vector2<f64>)) -> Option<Vector2<f64>> {
@@ -349,7 +405,7 @@ impl CornerDetector {
 
     /// Detects the face in the whole image.
     pub fn detect(&mut self, img: &GrayImage) -> Result<Quad, DetectionFailure> {
-        let r = self.find(std::borrow::Cow::Borrowed(img), 0, 0, true);
+        let r = self.find(std::borrow::Cow::Borrowed(img), None, 0, 0, true);
         self.note(&r);
         r
     }
@@ -359,7 +415,8 @@ impl CornerDetector {
     pub fn track(&mut self, img: &GrayImage, predicted: &[Point2<f64>; 4]) -> Result<Quad, DetectionFailure> {
         let (w, h) = (img.width(), img.height());
         #[expect(clippy::expect_used, reason = "a search over the whole image returns a result, found or not")]
-        let r = self.attempt(img, PixelRect::full(w, h), w, h, Some(predicted)).expect("the whole image suffices");
+        let r =
+            self.attempt(img, None, PixelRect::full(w, h), w, h, Some(predicted)).expect("the whole image suffices");
         self.note(&r);
         r
     }
@@ -393,10 +450,12 @@ impl CornerDetector {
     /// (without) finds in a `width × height` image of which `img` holds the window `rect`,
     /// without changing the detector: None when that needs pixels outside the window (the
     /// tracking window is not inside it, or the face was not found there and the whole image
-    /// must be searched).
+    /// must be searched). `fine`: the same window's levels from a sensor deeper than 8 bits,
+    /// which the sub-pixel stage then reads (the coarse stage reads `img`, their 8-bit scaling).
     pub(crate) fn attempt(
         &mut self,
         img: &GrayImage,
+        fine: Option<&LevelImage>,
         rect: PixelRect,
         width: u32,
         height: u32,
@@ -409,11 +468,13 @@ impl CornerDetector {
             #[expect(clippy::expect_used, reason = "the crop is the window’s width × height bytes")]
             let roi =
                 GrayImage::from_raw(window.width, window.height, window.crop_from(img.as_raw(), &rect)).expect("sized");
-            if let Ok(q) = self.find(std::borrow::Cow::Owned(roi), window.x, window.y, false) {
+            let fine = fine.map(|f| f.crop(&window, &rect));
+            if let Ok(q) = self.find(std::borrow::Cow::Owned(roi), fine, window.x, window.y, false) {
                 return Some(Ok(q));
             }
         }
-        (rect == PixelRect::full(width, height)).then(|| self.find(std::borrow::Cow::Borrowed(img), 0, 0, true))
+        (rect == PixelRect::full(width, height))
+            .then(|| self.find(std::borrow::Cow::Borrowed(img), fine.cloned(), 0, 0, true))
     }
 
     /// Keeps what tracking needs from a result: the threshold halfway between the face found
@@ -438,7 +499,7 @@ impl CornerDetector {
         #[expect(clippy::expect_used, reason = "the crop is the window’s width × height bytes")]
         let roi = GrayImage::from_raw(w, h, rect.crop_from(img.as_raw(), &PixelRect::full(img.width(), img.height())))
             .expect("sized");
-        let r = self.find(std::borrow::Cow::Owned(roi), x0, y0, false);
+        let r = self.find(std::borrow::Cow::Owned(roi), None, x0, y0, false);
         self.note(&r);
         r
     }
@@ -449,6 +510,7 @@ impl CornerDetector {
     fn find(
         &mut self,
         roi: std::borrow::Cow<GrayImage>,
+        fine: Option<LevelImage>,
         x0: u32,
         y0: u32,
         full: bool,
@@ -485,7 +547,11 @@ impl CornerDetector {
             if area < cfg.min_area_px {
                 break;
             }
-            match self.candidate(&roi, &contours[i].points) {
+            let found = match &fine {
+                Some(f) => self.candidate(f, &contours[i].points),
+                None => self.candidate(&*roi, &contours[i].points),
+            };
+            match found {
                 Ok(mut q) => {
                     let offset = Vector2::new(x0 as f64, y0 as f64);
                     q.corners = q.corners.map(|c| c + offset);
@@ -501,7 +567,7 @@ impl CornerDetector {
 
     /// Checks one outline and refines it into the face's corners, in the coordinates of `img`
     /// (the window searched).
-    fn candidate(&mut self, img: &GrayImage, points: &[Point<i32>]) -> Result<Quad, DetectionFailure> {
+    fn candidate<L: Levels + ?Sized>(&mut self, img: &L, points: &[Point<i32>]) -> Result<Quad, DetectionFailure> {
         let cfg = self.config;
         let (iw, ih) = (img.width() as i32, img.height() as i32);
         if points.iter().any(|p| p.x <= 0 || p.y <= 0 || p.x >= iw - 1 || p.y >= ih - 1) {
@@ -630,7 +696,7 @@ impl CornerDetector {
     /// 0.55 of the way out from its centre), and their robust spread from the deviations below
     /// the median (1.4826 · their median). Only the lower half: the face is the brightest
     /// surface, and heavy noise clips its upper half at 255, which would shrink the spread.
-    fn face_level(img: &GrayImage, corners: &[Vector2<f64>; 4]) -> (f64, f64) {
+    fn face_level<L: Levels + ?Sized>(img: &L, corners: &[Vector2<f64>; 4]) -> (f64, f64) {
         let c = corners.iter().sum::<Vector2<f64>>() / 4.0;
         let mut samples = Vec::with_capacity(64);
         for scale in [0.3, 0.55] {
@@ -653,9 +719,9 @@ impl CornerDetector {
 
     /// One refinement pass: sub-pixel edge points on each side, a line fit, the intersections.
     #[allow(clippy::type_complexity)]
-    fn refine(
+    fn refine<L: Levels + ?Sized>(
         &mut self,
-        img: &GrayImage,
+        img: &L,
         corners: &[Vector2<f64>; 4],
         win: i32,
     ) -> Result<([Vector2<f64>; 4], f64, f64, f64), DetectionFailure> {
@@ -776,9 +842,9 @@ impl CornerDetector {
     /// pixels, keeps the test at heavy noise: one corner's square must be darker than the other
     /// three by a clear margin, both against the face's contrast and against the noise of the
     /// means; two dark squares (an occluder over the face) or none (the mark hidden) fail.
-    fn mark_corner(
+    fn mark_corner<L: Levels + ?Sized>(
         &self,
-        img: &GrayImage,
+        img: &L,
         corners: &[Vector2<f64>; 4],
         face: f64,
         noise: f64,

@@ -1,14 +1,18 @@
 //! Vision: the cube's top-face corners from gray pixels at sub-pixel accuracy, corner 0 told
 //! apart by the face's mark, left–right matching on the rectified rig, and depth from disparity.
 //!
-//! Pure image processing on `image::GrayImage` buffers: no rendering, no control. Every failure
-//! is a typed outcome with its reason; the detector never invents a corner.
+//! Pure image processing on `image::GrayImage` buffers (and, from a sensor deeper than 8 bits,
+//! its 16-bit digital numbers beside them): no rendering, no control. Every failure is a typed
+//! outcome with its reason; the detector never invents a corner.
 
 mod contours;
 pub mod corners;
 pub mod source;
 pub mod stereo;
 
-pub use corners::{CornerDetector, DetectionFailure, DetectorConfig, Quad};
-pub use source::{FeatureSource, IdealSource, ImageWindow, PixelPipeline, StereoMeasurement, Truth};
+pub use corners::{CornerDetector, DetectionFailure, DetectorConfig, LevelImage, Levels, Quad};
+pub use source::{Deep, FeatureSource, IdealSource, ImageWindow, PixelPipeline, StereoMeasurement, Truth};
+
+/// A 16-bit gray image: a sensor's digital numbers beyond 8 bits.
+pub type Gray16Image = image::ImageBuffer<image::Luma<u16>, Vec<u16>>;
 pub use stereo::{match_stereo, MatchFailure, RowTolerance, StereoMatch};

@@ -9,8 +9,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::corners::{CornerDetector, DetectionFailure, DetectorConfig, Quad};
+use super::corners::{CornerDetector, DetectionFailure, DetectorConfig, LevelImage, Quad};
 use super::stereo::{match_stereo, MatchFailure, RowTolerance};
+use super::Gray16Image;
 use crate::camera::remap::Remap;
 use crate::camera::{Intrinsics, PixelRect, StereoRig};
 
@@ -67,6 +68,21 @@ pub trait FeatureSource {
     /// Measures the corners in one stereo frame.
     fn measure(&mut self, left: Option<&GrayImage>, right: Option<&GrayImage>, truth: &Truth) -> StereoMeasurement;
 
+    /// Measures the corners in a stereo frame of a sensor deeper than 8 bits: `left` and
+    /// `right` its images scaled to 8 bits (DN · 255 / (2^bits − 1), rounded), `deep` its
+    /// digital numbers. The default measures the 8-bit images; the pixel pipeline reads the
+    /// digital numbers in its sub-pixel stage.
+    fn measure_deep(
+        &mut self,
+        left: Option<&GrayImage>,
+        right: Option<&GrayImage>,
+        deep: [Option<Deep>; 2],
+        truth: &Truth,
+    ) -> StereoMeasurement {
+        let _ = deep;
+        self.measure(left, right, truth)
+    }
+
     /// The part of each image (left, right) that the next [`FeatureSource::measure`] will
     /// read, where the source knows it before the frame exists (a tracker searching around
     /// its last corners); None for the whole image (the default). A simulator then renders
@@ -86,11 +102,40 @@ pub trait FeatureSource {
     }
 }
 
-/// A window of a camera's image: `image` holds the pixels of `rect` of it.
+/// A window of a camera's image: `image` holds the pixels of `rect` of it (and `deep`, from a
+/// sensor deeper than 8 bits, its digital numbers there; `image` then holds them scaled to 8
+/// bits).
 #[derive(Debug, Clone, Copy)]
 pub struct ImageWindow<'a> {
     pub image: &'a GrayImage,
     pub rect: PixelRect,
+    pub deep: Option<Deep<'a>>,
+}
+
+impl<'a> ImageWindow<'a> {
+    /// An 8-bit window.
+    pub fn new(image: &'a GrayImage, rect: PixelRect) -> Self {
+        ImageWindow { image, rect, deep: None }
+    }
+}
+
+/// A sensor's digital numbers, `bits` deep, as 16-bit samples.
+#[derive(Debug, Clone, Copy)]
+pub struct Deep<'a> {
+    pub image: &'a Gray16Image,
+    pub bits: u32,
+}
+
+impl Deep<'_> {
+    /// The levels on the 8-bit scale (DN · 255 / (2^bits − 1)), unrounded.
+    pub fn levels(&self) -> LevelImage {
+        let scale = 255.0 / ((1u32 << self.bits) - 1) as f32;
+        LevelImage {
+            width: self.image.width(),
+            height: self.image.height(),
+            data: self.image.as_raw().iter().map(|&v| f32::from(v) * scale).collect(),
+        }
+    }
 }
 
 /// The pixel pipeline: corner detection in each image (tracking around the last corners, full
@@ -120,15 +165,24 @@ impl CameraVision {
         if window.image.dimensions() != (window.rect.width, window.rect.height) || !full.contains(&window.rect) {
             return None;
         }
+        if window.deep.is_some_and(|d| d.image.dimensions() != window.image.dimensions()) {
+            return None;
+        }
+        let mut fine = window.deep.map(|d| d.levels());
         let (img, rect) = match &mut self.rectify {
             Some(_) if window.rect != full => return None,
             Some((remap, out)) => {
                 remap.apply(window.image.as_raw(), out);
+                if let Some(f) = &mut fine {
+                    let mut rectified = vec![0.0; f.data.len()];
+                    remap.apply_levels(&f.data, &mut rectified);
+                    f.data = rectified;
+                }
                 (&*out, full)
             }
             None => (window.image, window.rect),
         };
-        self.detector.attempt(img, rect, width, height, self.previous.as_ref())
+        self.detector.attempt(img, fine.as_ref(), rect, width, height, self.previous.as_ref())
     }
 
     /// Keeps a result for the next frame's tracking and returns its corners in the raw image.
@@ -146,10 +200,10 @@ impl CameraVision {
         })
     }
 
-    /// Detects in a whole image.
-    fn detect(&mut self, img: &GrayImage) -> Result<[Point2<f64>; 4], DetectionFailure> {
+    /// Detects in a whole image (with its digital numbers, from a deeper sensor).
+    fn detect(&mut self, img: &GrayImage, deep: Option<Deep>) -> Result<[Point2<f64>; 4], DetectionFailure> {
         let (w, h) = (img.width(), img.height());
-        let window = ImageWindow { image: img, rect: PixelRect::full(w, h) };
+        let window = ImageWindow { image: img, rect: PixelRect::full(w, h), deep };
         #[expect(clippy::expect_used, reason = "a search over the whole image returns a result, found or not")]
         let result = self.attempt(window, w, h).expect("the whole image suffices");
         self.commit(result)
@@ -192,8 +246,21 @@ impl FeatureSource for PixelPipeline {
         // (Searching the two images on two threads is slower in the simulator, whose next frame
         // renders on the renderer's threads meanwhile.)
         let [cam_left, cam_right] = &mut self.cameras;
-        let l = left.map(|img| cam_left.detect(img));
-        let r = right.map(|img| cam_right.detect(img));
+        let l = left.map(|img| cam_left.detect(img, None));
+        let r = right.map(|img| cam_right.detect(img, None));
+        self.finish(l, r)
+    }
+
+    fn measure_deep(
+        &mut self,
+        left: Option<&GrayImage>,
+        right: Option<&GrayImage>,
+        deep: [Option<Deep>; 2],
+        _truth: &Truth,
+    ) -> StereoMeasurement {
+        let [cam_left, cam_right] = &mut self.cameras;
+        let l = left.map(|img| cam_left.detect(img, deep[0]));
+        let r = right.map(|img| cam_right.detect(img, deep[1]));
         self.finish(l, r)
     }
 

@@ -182,7 +182,7 @@ impl Renderer {
             });
             let cover_capacity = 1024;
             let cover = upload::backdrop_buffer(device, cover_capacity);
-            let row = (config.camera.width * config.format.channels() as u32) as usize;
+            let row = (config.camera.width * config.format.bytes_per_pixel() as u32) as usize;
             self.outputs.views.push(View {
                 config,
                 surface,
@@ -295,7 +295,9 @@ impl Renderer {
                 let light = scene.ambient + (1.0 - scene.ambient) * n.dot(&scene.light_toward.normalize()).max(0.0);
                 let rgb = albedo.map(|a| a as f64 * light);
                 frame.clear = match c.format {
-                    PixelFormat::Gray => [0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]; 3],
+                    PixelFormat::Gray | PixelFormat::GrayLinear => {
+                        [0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]; 3]
+                    }
                     PixelFormat::Rgba => rgb,
                 };
                 let view = &mut self.outputs.views[id.0];
@@ -670,7 +672,7 @@ impl Renderer {
                         continue;
                     }
                     let view = &mut self.outputs.views[id.0];
-                    let channels = view.config.format.channels();
+                    let channels = view.config.format.bytes_per_pixel();
                     let (x, y) = ((p.offset.0 + p.rect.x as i32) as usize, (p.offset.1 + p.rect.y as i32) as usize);
                     let row = p.rect.width as usize * channels;
                     view.pixels.resize(row * p.rect.height as usize, 0);
@@ -721,6 +723,15 @@ impl Renderer {
         let v = &self.outputs.views[view.0];
         assert_eq!(v.config.format, PixelFormat::Gray, "gray_image of an RGBA view");
         image::GrayImage::from_raw(v.pixels_rect.width, v.pixels_rect.height, v.pixels.clone()).expect("sized")
+    }
+
+    /// The last collected frame of a linear gray view ([`PixelFormat::GrayLinear`]) decoded,
+    /// on the scale of 8-bit gray (a white face lit fully is 255), rows top to bottom (the window
+    /// alone, when it rendered one).
+    pub fn linear_levels(&self, view: ViewId) -> Vec<f32> {
+        let v = &self.outputs.views[view.0];
+        assert_eq!(v.config.format, PixelFormat::GrayLinear, "linear_levels of a view that is not linear gray");
+        v.pixels.chunks_exact(2).map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32() * 255.0).collect()
     }
 
     /// The last collected frame of an RGBA view as an image (the window alone, when it

@@ -126,7 +126,7 @@ pub(super) fn render_pipeline(device: &wgpu::Device, spec: &PipelineSpec) -> wgp
         fragment: Some(wgpu::FragmentState {
             module: spec.module,
             entry_point: Some(match spec.format {
-                PixelFormat::Gray => spec.fragment[0],
+                PixelFormat::Gray | PixelFormat::GrayLinear => spec.fragment[0],
                 PixelFormat::Rgba => spec.fragment[1],
             }),
             compilation_options: Default::default(),

@@ -149,7 +149,7 @@ impl Surface {
         });
         let depth = texture("depth", DEPTH_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT);
         let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let padded_row = (width * format.channels() as u32).div_ceil(align) * align;
+        let padded_row = (width * format.bytes_per_pixel() as u32).div_ceil(align) * align;
         let readback = [0, 1].map(|_| Readback {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("readback"),

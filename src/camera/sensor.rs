@@ -1,0 +1,298 @@
+//! The sensor as EMVA 1288 describes a camera: photons → electrons (quantum efficiency η, shot
+//! noise, the pixels' response non-uniformity PRNU), dark current, the dark signal's
+//! non-uniformity DSNU, read noise σ_d, the full well, then the system gain K, a black level and
+//! quantization to `bits`. Pure math, counter-based like the Gaussian noise: a pixel's value is a
+//! function of (seed, frame, camera, pixel), so that a window of an image has the values the whole
+//! image has there; the fixed patterns are keyed by (seed, camera, pixel) alone, the same in every
+//! frame.
+//!
+//! The model, per pixel i of camera c in frame f with μ_p photons over the exposure t:
+//!
+//! ```text
+//! n  ~ Poisson(η · μ_p · (1 + PRNU · a_i) + dark_current · t)    photo- and dark electrons
+//! e  = min(n, full_well) + DSNU · b_i + σ_d · z                  a_i, b_i, z standard normal
+//! DN = clamp(round(black_level + K · e), 0, 2^bits − 1)
+//! ```
+//!
+//! so that, as EMVA 1288's linear model states, the temporal variance of a pixel is
+//! σ²_y = K²σ_d² + σ²_q + K(μ_y − μ_y.dark) below saturation (σ²_q = 1/12 DN², plus the
+//! dark current's shot noise K²·dark_current·t in the dark), its spatial variance over the image
+//! K²DSNU² in the dark and K²(DSNU² + PRNU²·(η μ_p)²) in the light.
+
+use serde::{Deserialize, Serialize};
+
+use super::counter::{mix64, normal_quantile, GOLDEN};
+use crate::setting::InvalidSetting;
+
+/// Which sensor model turns light into gray levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorModel {
+    /// Today's: the renderer's 8-bit gray levels plus `camera.noise_sigma` Gaussian noise.
+    #[default]
+    Gaussian,
+    /// Photons, electrons and digital numbers (see the module's documentation).
+    Emva,
+}
+
+impl SensorModel {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            SensorModel::Gaussian => "gaussian",
+            SensorModel::Emva => "emva",
+        }
+    }
+}
+
+/// A sensor's EMVA 1288 figures (`[camera.sensor]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    pub model: SensorModel,
+    /// η: electrons per photon (at the light's wavelength, 555 nm).
+    pub quantum_efficiency: f64,
+    /// Saturation: the electrons a pixel holds at most.
+    pub full_well_e: f64,
+    /// σ_d: the temporal dark noise (read noise), electrons.
+    pub dark_noise_e: f64,
+    /// Dark current, electrons per second (Poisson, like the photo-electrons).
+    pub dark_current_e_s: f64,
+    /// K: the system gain, digital numbers per electron.
+    pub gain_dn_per_e: f64,
+    /// Bits per sample: 8, 10 or 12.
+    pub bits: u32,
+    /// The offset every pixel reads with no light, DN.
+    pub black_level_dn: f64,
+    /// Photo-response non-uniformity: the spatial σ of the pixels' gains, relative.
+    pub prnu: f64,
+    /// Dark-signal non-uniformity: the spatial σ of the pixels' dark offsets, electrons.
+    pub dsnu_e: f64,
+}
+
+impl Default for SensorConfig {
+    /// The Gaussian model; the EMVA figures are those of the `machine-vision` preset.
+    fn default() -> Self {
+        SensorConfig {
+            model: SensorModel::Gaussian,
+            quantum_efficiency: 0.70,
+            full_well_e: 32_000.0,
+            dark_noise_e: 7.0,
+            dark_current_e_s: 10.0,
+            gain_dn_per_e: 0.125,
+            bits: 12,
+            black_level_dn: 16.0,
+            prnu: 0.005,
+            dsnu_e: 3.0,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// The largest digital number.
+    pub fn max_dn(&self) -> u32 {
+        (1u32 << self.bits) - 1
+    }
+
+    /// Checks the figures of an EMVA sensor (keys relative to `camera.sensor`).
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let positive = |key: &str, v: f64, what: &str| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(InvalidSetting::new(key, v, format!("must be positive ({what})")))
+            }
+        };
+        let at_least_zero = |key: &str, v: f64, what: &str| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(InvalidSetting::new(key, v, format!("must be ≥ 0 ({what})")))
+            }
+        };
+        if !(self.quantum_efficiency > 0.0 && self.quantum_efficiency <= 1.0) {
+            return Err(InvalidSetting::new(
+                "quantum_efficiency",
+                self.quantum_efficiency,
+                "must lie in (0, 1] (electrons per photon)",
+            ));
+        }
+        positive("full_well_e", self.full_well_e, "electrons")?;
+        positive("gain_dn_per_e", self.gain_dn_per_e, "DN per electron")?;
+        at_least_zero("dark_noise_e", self.dark_noise_e, "electrons")?;
+        at_least_zero("dark_current_e_s", self.dark_current_e_s, "electrons per second")?;
+        at_least_zero("dsnu_e", self.dsnu_e, "electrons")?;
+        if !(self.prnu >= 0.0 && self.prnu < 0.25) {
+            return Err(InvalidSetting::new("prnu", self.prnu, "must lie in [0, 0.25) (relative σ of the gains)"));
+        }
+        if ![8, 10, 12].contains(&self.bits) {
+            return Err(InvalidSetting::new("bits", self.bits, "must be 8, 10 or 12"));
+        }
+        let max = self.max_dn() as f64;
+        if !(self.black_level_dn >= 0.0 && self.black_level_dn < max / 2.0) {
+            return Err(InvalidSetting::new(
+                "black_level_dn",
+                self.black_level_dn,
+                format!("must lie in [0, {}) DN (half the {}-bit range)", max / 2.0, self.bits),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// An EMVA sensor ready to expose: its figures, its seed and the normal quantiles it samples.
+pub struct Sensor {
+    config: SensorConfig,
+    seed: u64,
+    /// Φ⁻¹((k + ½) / 65 536): a standard normal sample from 16 random bits.
+    normal: Box<[f32; 65_536]>,
+}
+
+/// Above this mean, a Poisson count is drawn as its normal approximation (rounded): its
+/// variance is then μ + 1/12 and its skewness 1/√μ < 0.13 is left out.
+const POISSON_NORMAL_ABOVE: f64 = 64.0;
+
+impl Sensor {
+    /// An EMVA sensor; its figures are checked (errors name keys relative to `camera.sensor`).
+    pub fn new(config: SensorConfig, seed: u64) -> Result<Self, InvalidSetting> {
+        config.validate()?;
+        let mut normal = Box::new([0f32; 65_536]);
+        for (k, v) in normal.iter_mut().enumerate() {
+            *v = normal_quantile((k as f64 + 0.5) / 65_536.0) as f32;
+        }
+        Ok(Sensor { config, seed, normal })
+    }
+
+    pub fn config(&self) -> &SensorConfig {
+        &self.config
+    }
+
+    /// Exposes a window `window_width` pixels wide whose top-left pixel is `origin` (column,
+    /// row) of an image `full_width` wide: `photons` the mean photons each pixel receives over
+    /// the exposure of `exposure_s` seconds; `out` the digital numbers. A window gets exactly the
+    /// values the whole image has there.
+    #[expect(clippy::too_many_arguments, reason = "the window's geometry, its light, its time and its key")]
+    pub fn expose(
+        &self,
+        photons: &[f32],
+        window_width: usize,
+        origin: (usize, usize),
+        full_width: usize,
+        exposure_s: f64,
+        frame: u64,
+        camera: u32,
+        out: &mut [u16],
+    ) {
+        if window_width == 0 {
+            return;
+        }
+        let c = &self.config;
+        let fixed = mix64(self.seed ^ mix64(u64::from(camera) ^ 0xbb67_ae85_84ca_a73b));
+        let temporal =
+            mix64(self.seed ^ mix64(frame.wrapping_mul(2).wrapping_add(u64::from(camera)) ^ 0x3c6e_f372_fe94_f82b));
+        let dark = c.dark_current_e_s * exposure_s;
+        let max = c.max_dn() as f64;
+        for (row, (line, outs)) in photons.chunks(window_width).zip(out.chunks_mut(window_width)).enumerate() {
+            let start = ((origin.1 + row) * full_width + origin.0) as u64;
+            for (k, (&p, o)) in line.iter().zip(outs.iter_mut()).enumerate() {
+                let i = start + k as u64;
+                let f = mix64(fixed.wrapping_add(i.wrapping_mul(GOLDEN)));
+                let w = mix64(temporal.wrapping_add(i.wrapping_mul(GOLDEN)));
+                let a = f64::from(self.normal[(f & 0xffff) as usize]);
+                let b = f64::from(self.normal[((f >> 16) & 0xffff) as usize]);
+                let mean = c.quantum_efficiency * f64::from(p).max(0.0) * (1.0 + c.prnu * a).max(0.0) + dark;
+                let n = self.poisson(mean, w);
+                let z = f64::from(self.normal[((w >> 16) & 0xffff) as usize]);
+                let e = n.min(c.full_well_e) + c.dsnu_e * b + c.dark_noise_e * z;
+                *o = (c.black_level_dn + c.gain_dn_per_e * e + 0.5).floor().clamp(0.0, max) as u16;
+            }
+        }
+    }
+
+    /// A Poisson count of mean `mean` from the random word `w` (its low 16 bits for the normal
+    /// approximation, its high 32 bits for inversion below [`POISSON_NORMAL_ABOVE`]).
+    fn poisson(&self, mean: f64, w: u64) -> f64 {
+        if mean > POISSON_NORMAL_ABOVE {
+            return (mean + mean.sqrt() * f64::from(self.normal[(w & 0xffff) as usize]) + 0.5).floor().max(0.0);
+        }
+        // Inversion: the smallest k whose cumulative probability reaches u.
+        let u = ((w >> 32) as f64 + 0.5) / 4_294_967_296.0;
+        let (mut k, mut p) = (0u32, (-mean).exp());
+        let mut cumulative = p;
+        while u > cumulative && k < 1000 {
+            k += 1;
+            p *= mean / f64::from(k);
+            cumulative += p;
+        }
+        f64::from(k)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sensor(edit: impl FnOnce(&mut SensorConfig)) -> Sensor {
+        let mut c = SensorConfig { model: SensorModel::Emva, ..Default::default() };
+        edit(&mut c);
+        Sensor::new(c, 9).unwrap()
+    }
+
+    fn stats(v: &[u16]) -> (f64, f64) {
+        let n = v.len() as f64;
+        let m = v.iter().map(|&x| x as f64).sum::<f64>() / n;
+        (m, v.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / (n - 1.0))
+    }
+
+    #[test]
+    fn counts_are_poisson_at_every_mean() {
+        // No read noise, no patterns, unit gain, no black level: the DN is the count.
+        let s = sensor(|c| {
+            (c.dark_noise_e, c.dark_current_e_s, c.prnu, c.dsnu_e) = (0.0, 0.0, 0.0, 0.0);
+            (c.gain_dn_per_e, c.black_level_dn, c.quantum_efficiency, c.full_well_e) = (1.0, 0.0, 1.0, 1e9);
+            c.bits = 12;
+        });
+        for mean in [0.5, 3.0, 20.0, 63.0, 65.0, 400.0] {
+            let photons = vec![mean as f32; 200_000];
+            let mut out = vec![0u16; photons.len()];
+            s.expose(&photons, 500, (0, 0), 500, 0.01, 1, 0, &mut out);
+            let (m, v) = stats(&out);
+            // The normal approximation adds 1/12 of rounding to the variance.
+            let want = if mean > POISSON_NORMAL_ABOVE { mean + 1.0 / 12.0 } else { mean };
+            assert!((m - mean).abs() < 4.0 * (mean / 2e5).sqrt() + 1e-3, "mean {mean}: {m}");
+            assert!((v / want - 1.0).abs() < 0.015, "mean {mean}: variance {v}");
+        }
+    }
+
+    #[test]
+    fn a_window_has_the_whole_images_values_and_patterns_stay_from_frame_to_frame() {
+        let s = sensor(|c| c.prnu = 0.05);
+        let (w, h) = (64usize, 48usize);
+        let photons: Vec<f32> = (0..w * h).map(|i| (i % 700) as f32 * 40.0).collect();
+        let mut full = vec![0u16; w * h];
+        s.expose(&photons, w, (0, 0), w, 0.01, 3, 1, &mut full);
+        let (x0, y0, ww, wh) = (5usize, 7usize, 13usize, 9usize);
+        let win: Vec<f32> = (0..ww * wh).map(|k| photons[(y0 + k / ww) * w + x0 + k % ww]).collect();
+        let mut out = vec![0u16; ww * wh];
+        s.expose(&win, ww, (x0, y0), w, 0.01, 3, 1, &mut out);
+        for k in 0..ww * wh {
+            assert_eq!(out[k], full[(y0 + k / ww) * w + x0 + k % ww]);
+        }
+        // Frame to frame the noise changes; averaged over frames the fixed pattern remains.
+        let mut other = vec![0u16; w * h];
+        s.expose(&photons, w, (0, 0), w, 0.01, 4, 1, &mut other);
+        assert_ne!(full, other);
+    }
+
+    #[test]
+    fn saturation_and_the_range_clip() {
+        let s = sensor(|c| c.bits = 10);
+        let photons = vec![1e7f32; 100];
+        let mut out = vec![0u16; 100];
+        s.expose(&photons, 10, (0, 0), 10, 0.01, 0, 0, &mut out);
+        // 32 000 e⁻ · 0.125 + 16 = 4016 DN > 1023: the ADC's range clips.
+        assert!(out.iter().all(|&v| v == 1023));
+        assert!(Sensor::new(SensorConfig { bits: 11, ..Default::default() }, 0).is_err());
+        assert!(Sensor::new(SensorConfig { quantum_efficiency: 1.5, ..Default::default() }, 0).is_err());
+        assert!(Sensor::new(SensorConfig { black_level_dn: 3000.0, ..Default::default() }, 0).is_err());
+    }
+}
