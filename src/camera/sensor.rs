@@ -10,7 +10,7 @@
 //!
 //! ```text
 //! n  ~ Poisson(η · μ_p · (1 + PRNU · a_i) + dark_current · t)    photo- and dark electrons
-//! e  = min(n, full_well) + DSNU · b_i + σ_d · z                  a_i, b_i, z standard normal
+//! e  = min(n, W) + DSNU · b_i + σ_d · z                          a_i, b_i, z standard normal
 //! DN = clamp(round(black_level + K · e), 0, 2^bits − 1)
 //! ```
 //!
@@ -18,10 +18,16 @@
 //! σ²_y = K²σ_d² + σ²_q + K(μ_y − μ_y.dark) below saturation (σ²_q = 1/12 DN², plus the
 //! dark current's shot noise K²·dark_current·t in the dark), its spatial variance over the image
 //! K²DSNU² in the dark and K²(DSNU² + PRNU²·(η μ_p)²) in the light.
+//!
+//! `full_well_e` is the saturation capacity as EMVA 1288 measures it: the mean signal at which
+//! the photon-transfer curve's variance peaks. A pixel's charge clips at a well W a little
+//! deeper, where the shot noise and the PRNU's spread put that peak at `full_well_e` (W is found
+//! from the clipped normal's variance: [`well_depth`]). When the ADC's range ends first
+//! (black_level + K·W > 2^bits − 1), it clips instead, and sets a lower saturation.
 
 use serde::{Deserialize, Serialize};
 
-use super::counter::{mix64, normal_quantile, GOLDEN};
+use super::counter::{erfc, mix64, normal_quantile, GOLDEN};
 use crate::setting::InvalidSetting;
 
 /// Which sensor model turns light into gray levels.
@@ -51,7 +57,8 @@ pub struct SensorConfig {
     pub model: SensorModel,
     /// η: electrons per photon (at the light's wavelength, 555 nm).
     pub quantum_efficiency: f64,
-    /// Saturation: the electrons a pixel holds at most.
+    /// The saturation capacity, electrons: the mean signal at which EMVA 1288's photon-transfer
+    /// curve peaks (the pixel's well is a little deeper: see the module's documentation).
     pub full_well_e: f64,
     /// σ_d: the temporal dark noise (read noise), electrons.
     pub dark_noise_e: f64,
@@ -78,7 +85,7 @@ impl Default for SensorConfig {
             full_well_e: 32_000.0,
             dark_noise_e: 7.0,
             dark_current_e_s: 10.0,
-            gain_dn_per_e: 0.125,
+            gain_dn_per_e: 0.12,
             bits: 12,
             black_level_dn: 16.0,
             prnu: 0.005,
@@ -143,6 +150,8 @@ impl SensorConfig {
 pub struct Sensor {
     config: SensorConfig,
     seed: u64,
+    /// The well W each pixel's charge clips at, electrons.
+    well: f64,
     /// Φ⁻¹((k + ½) / 65 536): a standard normal sample from 16 random bits.
     normal: Box<[f32; 65_536]>,
 }
@@ -159,7 +168,13 @@ impl Sensor {
         for (k, v) in normal.iter_mut().enumerate() {
             *v = normal_quantile((k as f64 + 0.5) / 65_536.0) as f32;
         }
-        Ok(Sensor { config, seed, normal })
+        let well = well_depth(config.full_well_e, config.prnu);
+        Ok(Sensor { config, seed, well, normal })
+    }
+
+    /// The well each pixel's charge clips at, electrons (deeper than the saturation capacity).
+    pub fn well(&self) -> f64 {
+        self.well
     }
 
     pub fn config(&self) -> &SensorConfig {
@@ -202,7 +217,7 @@ impl Sensor {
                 let mean = c.quantum_efficiency * f64::from(p).max(0.0) * (1.0 + c.prnu * a).max(0.0) + dark;
                 let n = self.poisson(mean, w);
                 let z = f64::from(self.normal[((w >> 16) & 0xffff) as usize]);
-                let e = n.min(c.full_well_e) + c.dsnu_e * b + c.dark_noise_e * z;
+                let e = n.min(self.well) + c.dsnu_e * b + c.dark_noise_e * z;
                 *o = (c.black_level_dn + c.gain_dn_per_e * e + 0.5).floor().clamp(0.0, max) as u16;
             }
         }
@@ -225,6 +240,78 @@ impl Sensor {
         }
         f64::from(k)
     }
+}
+
+/// The mean and the variance of min(X, w) for X normal of mean `mu` and variance `var`.
+fn clipped_normal(mu: f64, var: f64, w: f64) -> (f64, f64) {
+    let sd = var.sqrt();
+    let d = (w - mu) / sd;
+    let phi = (-0.5 * d * d).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let below = 1.0 - 0.5 * erfc(d / std::f64::consts::SQRT_2);
+    let mean = mu * below - sd * phi + w * (1.0 - below);
+    let square = (mu * mu + var) * below - sd * (mu + w) * phi + w * w * (1.0 - below);
+    (mean, (square - mean * mean).max(0.0))
+}
+
+/// The photon-transfer curve near a well `w`: the mean signal over pixels whose means spread by
+/// `prnu` (Gauss–Hermite quadrature over the spread), shot noise of variance equal to the mean,
+/// at mean photo-electrons `mu`: (mean of the clipped signal, mean of the pixels' variances).
+fn transfer_near_well(mu: f64, prnu: f64, w: f64) -> (f64, f64) {
+    // 20-point Gauss–Hermite (probabilists') nodes and weights, by symmetry.
+    const NODES: [(f64, f64); 10] = [
+        (0.245_340_708_300_901, 0.462_243_669_600_610),
+        (0.737_473_728_545_394, 0.286_675_505_362_834),
+        (1.234_076_215_395_323, 0.109_017_206_020_023),
+        (1.738_537_712_116_586, 0.024_810_520_887_464),
+        (2.254_974_002_089_276, 0.003_243_773_342_238),
+        (2.788_806_058_428_131, 0.000_228_338_636_017),
+        (3.347_854_567_383_216, 0.000_007_802_556_479),
+        (3.944_764_040_115_625, 0.000_000_108_606_937),
+        (4.603_682_449_550_744, 0.000_000_000_439_934),
+        (5.387_480_890_011_233, 0.000_000_000_000_223),
+    ];
+    let (mut mean, mut var, mut total) = (0.0, 0.0, 0.0);
+    for (x, wt) in NODES {
+        for a in [x, -x] {
+            // The physicists' nodes x give the standard normal's at √2·x.
+            let m = mu * (1.0 + prnu * a * std::f64::consts::SQRT_2).max(0.0);
+            let (cm, cv) = clipped_normal(m, m.max(1.0), w);
+            mean += wt * cm;
+            var += wt * cv;
+            total += wt;
+        }
+    }
+    (mean / total, var / total)
+}
+
+/// The saturation capacity a well `w` gives: the mean signal at the photon-transfer curve's
+/// peak (golden-section search over the mean photo-electrons).
+fn saturation_of_well(w: f64, prnu: f64) -> f64 {
+    let (mut a, mut b) = (0.5 * w, 1.2 * w);
+    let g = 0.618_033_988_749_895;
+    for _ in 0..80 {
+        let (c, d) = (b - g * (b - a), a + g * (b - a));
+        if transfer_near_well(c, prnu, w).1 > transfer_near_well(d, prnu, w).1 {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    transfer_near_well(0.5 * (a + b), prnu, w).0
+}
+
+/// The well whose photon-transfer curve peaks at the saturation capacity `saturation` (e⁻),
+/// with the pixels' gains spread by `prnu`.
+pub fn well_depth(saturation: f64, prnu: f64) -> f64 {
+    let mut w = saturation;
+    for _ in 0..30 {
+        let got = saturation_of_well(w, prnu);
+        w += saturation - got;
+        if (saturation - got).abs() < 1e-6 * saturation {
+            break;
+        }
+    }
+    w
 }
 
 #[cfg(test)]
@@ -281,6 +368,18 @@ mod tests {
         let mut other = vec![0u16; w * h];
         s.expose(&photons, w, (0, 0), w, 0.01, 4, 1, &mut other);
         assert_ne!(full, other);
+    }
+
+    #[test]
+    fn the_well_puts_the_transfer_curves_peak_at_the_saturation_capacity() {
+        for (sat, prnu) in [(32_000.0, 0.005), (11_000.0, 0.02), (2_000.0, 0.0)] {
+            let w = well_depth(sat, prnu);
+            assert!(w > sat && w < 1.1 * sat, "well {w} for {sat}");
+            assert!((saturation_of_well(w, prnu) / sat - 1.0).abs() < 1e-5);
+            // The clipped normal far below the well is the normal.
+            let (m, v) = clipped_normal(100.0, 100.0, 1e6);
+            assert!((m - 100.0).abs() < 1e-9 && (v - 100.0).abs() < 1e-6);
+        }
     }
 
     #[test]

@@ -1,0 +1,245 @@
+//! The sensor measured as EMVA 1288 measures a camera, with code of the test's own: the
+//! photon-transfer method on a uniform patch of the simulator's images (the cube's white face,
+//! lit evenly, filling a square of pixels), two frames per light level from dark to past
+//! saturation; the spatial non-uniformities from the mean of many frames; vignetting on a flat
+//! field against cos⁴; the detector on 12-bit images.
+
+mod common;
+
+use nalgebra::Vector6;
+use stereo_servo::render::Renderer;
+use stereo_servo::scenario::Scenario;
+use stereo_servo::sim::run::Simulator;
+
+/// The free rig straight above the static cube, at rest.
+const BASE: [&str; 10] = [
+    "camera.fx=1200",
+    "camera.fy=1200",
+    "camera.cy=32",
+    "camera.baseline_m=0.02",
+    "latency_frames=0",
+    "duration_s=2",
+    "cube.yaw_deg=0",
+    "task.start_rotation_deg=[0,0,0]",
+    "task.start_offset=[0,0,0]",
+    "vision.source=\"pixels\"",
+];
+
+/// A sensor's figures, as the scenario keys set them.
+#[derive(Clone, Copy, Debug)]
+struct Figures {
+    gain: f64,
+    dark_noise: f64,
+    full_well: f64,
+    prnu: f64,
+    dsnu: f64,
+    dark_current: f64,
+    black: f64,
+    bits: u32,
+}
+
+impl Figures {
+    fn keys(&self) -> Vec<String> {
+        vec![
+            "camera.sensor.model=\"emva\"".into(),
+            format!("camera.sensor.gain_dn_per_e={}", self.gain),
+            format!("camera.sensor.dark_noise_e={}", self.dark_noise),
+            format!("camera.sensor.full_well_e={}", self.full_well),
+            format!("camera.sensor.prnu={}", self.prnu),
+            format!("camera.sensor.dsnu_e={}", self.dsnu),
+            format!("camera.sensor.dark_current_e_s={}", self.dark_current),
+            format!("camera.sensor.black_level_dn={}", self.black),
+            format!("camera.sensor.bits={}", self.bits),
+        ]
+    }
+}
+
+/// `frames` consecutive left images (digital numbers) of the rig at rest under `illuminance_lux`
+/// with exposure `exposure_s`: the patch's values, one Vec per frame, and the patch's side.
+fn patch_frames(
+    figures: &Figures,
+    extra: &[String],
+    seed: u64,
+    illuminance_lux: f64,
+    exposure_s: f64,
+    frames: usize,
+    renderer: &mut Renderer,
+) -> Vec<Vec<f64>> {
+    let mut overrides: Vec<String> = BASE.iter().map(|s| s.to_string()).collect();
+    overrides.extend(figures.keys());
+    overrides.extend(extra.iter().cloned());
+    overrides.push(format!("scene.illuminance_lux={illuminance_lux}"));
+    overrides.push(format!("seed={seed}"));
+    overrides.push(format!("camera.exposure_s={exposure_s}"));
+    let sc = Scenario::load("free-camera", &overrides).expect("the scenario loads");
+    let mut sim = Simulator::new(sc, Some(renderer), false).expect("the run starts");
+    let mut out = Vec::new();
+    for _ in 0..frames {
+        sim.step_commanded(Vector6::zeros(), None, None).expect("a step");
+        let px = sim.snapshot().exact.px;
+        let frame = sim.frame_now(false).expect("a frame").expect("rendered");
+        let deep = frame.deep.as_ref().map(|d| d.left.clone());
+        // A square of 44 % of the face's side clear of its edges and of its mark (the dark square
+        // a quarter of the diagonal in from corner 0): centred 65 % of the way from corner 0 to
+        // corner 2, in the left image.
+        let at = |u: f64, v: f64, k: usize| {
+            px[0][k] * (1.0 - u) * (1.0 - v) + px[1][k] * u * (1.0 - v) + px[2][k] * u * v + px[3][k] * (1.0 - u) * v
+        };
+        let (cu, cv) = (at(0.65, 0.65, 0), at(0.65, 0.65, 1));
+        let side = (px[0][0] - px[1][0]).hypot(px[0][1] - px[1][1]);
+        let half = (side * 0.22) as i64;
+        assert!(half >= 40, "the face is {side:.0} px wide");
+        let mut values = Vec::new();
+        for y in (cv as i64 - half)..(cv as i64 + half) {
+            for x in (cu as i64 - half)..(cu as i64 + half) {
+                let v = match &deep {
+                    Some(d) => d.get_pixel(x as u32, y as u32)[0] as f64,
+                    None => frame.left.get_pixel(x as u32, y as u32)[0] as f64,
+                };
+                values.push(v);
+            }
+        }
+        out.push(values);
+    }
+    out
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// EMVA 1288's temporal statistics from two frames A and B of a uniform patch: the mean, and
+/// the variance from their difference (σ²_y = Σ(A − B)² / 2N − (μ_A − μ_B)² / 2).
+fn temporal(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let n = a.len() as f64;
+    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / (2.0 * n);
+    ((mean(a) + mean(b)) / 2.0, d - (mean(a) - mean(b)).powi(2) / 2.0)
+}
+
+/// The spatial variance of the mean of `frames` (L of them) of a patch, less the temporal
+/// variance's share σ²_y / L (EMVA 1288's s²_y).
+fn spatial(frames: &[Vec<f64>], temporal_var: f64) -> f64 {
+    let l = frames.len() as f64;
+    let n = frames[0].len();
+    let avg: Vec<f64> = (0..n).map(|i| frames.iter().map(|f| f[i]).sum::<f64>() / l).collect();
+    let m = mean(&avg);
+    avg.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n as f64 - 1.0) - temporal_var / l
+}
+
+/// What EMVA 1288's photon-transfer method finds: K, σ_d (e⁻), the saturation capacity (e⁻),
+/// PRNU (relative), DSNU (e⁻); and the curve (μ_y − μ_dark, σ²_y − σ²_dark) per level.
+struct Measured {
+    gain: f64,
+    dark_noise: f64,
+    saturation: f64,
+    prnu: f64,
+    dsnu: f64,
+    curve: Vec<(f64, f64)>,
+}
+
+fn photon_transfer(figures: &Figures, extra: &[String], renderer: &mut Renderer) -> Measured {
+    let exposure = 0.01;
+    let dark_lux = 1e-12;
+    // Dark: the temporal noise from two frames, the DSNU from the mean of 16.
+    // Each level's frames have noise of their own (as a camera's successive frames do): a
+    // seed per level (the fixed patterns are then drawn anew too, from the same figures).
+    let dark = patch_frames(figures, extra, 1, dark_lux, exposure, 16, renderer);
+    let (mu_dark, var_dark) = temporal(&dark[0], &dark[1]);
+    // Where the face saturates: electrons per lux from one bright level.
+    let probe_lux = 100.0;
+    let probe = patch_frames(figures, extra, 2, probe_lux, exposure, 1, renderer);
+    let dn_per_lux = (mean(&probe[0]) - mu_dark) / probe_lux;
+    let sat_lux = figures.full_well * figures.gain / dn_per_lux;
+    // 24 levels up to 94 % of saturation, 40 more from there to 114 % (0.5 % apart).
+    let levels: Vec<f64> = (1..=24)
+        .map(|k| sat_lux * 0.94 * k as f64 / 24.0)
+        .chain((1..=40).map(|k| sat_lux * (0.94 + 0.005 * k as f64)))
+        .collect();
+    let mut points = Vec::new();
+    for (k, &lux) in levels.iter().enumerate() {
+        let f = patch_frames(figures, extra, 100 + k as u64, lux, exposure, 2, renderer);
+        let (mu, var) = temporal(&f[0], &f[1]);
+        points.push((mu - mu_dark, var - var_dark, var));
+    }
+    // Saturation: the level of the largest variance.
+    let top = points.iter().enumerate().max_by(|a, b| a.1 .2.total_cmp(&b.1 .2)).map(|(i, _)| i).unwrap();
+    let mu_sat = points[top].0;
+    // K: the slope through the origin of σ²_y − σ²_dark against μ_y − μ_dark up to 70 % of
+    // saturation (EMVA 1288's fit range).
+    let fit: Vec<&(f64, f64, f64)> = points.iter().filter(|p| p.0 <= 0.7 * mu_sat).collect();
+    let gain = fit.iter().map(|p| p.0 * p.1).sum::<f64>() / fit.iter().map(|p| p.0 * p.0).sum::<f64>();
+    let dark_noise = (var_dark - 1.0 / 12.0).sqrt() / gain;
+    // PRNU from 16 frames at about half of saturation, DSNU from the dark ones.
+    let half = patch_frames(figures, extra, 3, sat_lux * 0.5, exposure, 16, renderer);
+    let (mu_half, var_half) = temporal(&half[0], &half[1]);
+    let s2_dark = spatial(&dark, var_dark);
+    let s2_half = spatial(&half, var_half);
+    Measured {
+        gain,
+        dark_noise,
+        saturation: mu_sat / gain,
+        prnu: (s2_half - s2_dark).sqrt() / (mu_half - mu_dark),
+        dsnu: s2_dark.sqrt() / gain,
+        curve: points.iter().map(|p| (p.0, p.1)).collect(),
+    }
+}
+
+fn check(figures: Figures, extra: &[String], name: &str) {
+    let Some(mut renderer) = common::gpu::renderer() else { return };
+    let m = photon_transfer(&figures, extra, &mut renderer);
+    let dark_noise = (figures.dark_noise.powi(2) + figures.dark_current * 0.01).sqrt();
+    eprintln!(
+        "{name}: K {:.5} (set {}), σ_d {:.3} e⁻ (set {} e⁻, with the dark current's shot noise {dark_noise:.3}), \
+         saturation {:.0} e⁻ (full well {}), PRNU {:.5} (set {}), DSNU {:.3} e⁻ (set {})",
+        m.gain, figures.gain, m.dark_noise, figures.dark_noise, m.saturation, figures.full_well, m.prnu, figures.prnu,
+        m.dsnu, figures.dsnu
+    );
+    if let Ok(path) = std::env::var("STEREO_SERVO_PTC_CSV") {
+        let rows: String = m.curve.iter().map(|(mu, var)| format!("{mu},{var}\n")).collect();
+        std::fs::write(format!("{path}-{name}.csv"), format!("mean_dn,variance_dn2\n{rows}")).unwrap();
+    }
+    assert!((m.gain / figures.gain - 1.0).abs() <= 0.02, "{name}: K {} vs {}", m.gain, figures.gain);
+    assert!((m.dark_noise / dark_noise - 1.0).abs() <= 0.05, "{name}: σ_d {} vs {dark_noise}", m.dark_noise);
+    assert!(
+        (m.saturation / figures.full_well - 1.0).abs() <= 0.02,
+        "{name}: saturation {} vs {}",
+        m.saturation,
+        figures.full_well
+    );
+    assert!((m.prnu / figures.prnu - 1.0).abs() <= 0.10, "{name}: PRNU {} vs {}", m.prnu, figures.prnu);
+    assert!((m.dsnu / figures.dsnu - 1.0).abs() <= 0.10, "{name}: DSNU {} vs {}", m.dsnu, figures.dsnu);
+}
+
+#[test]
+fn the_photon_transfer_method_finds_the_machine_vision_presets_figures() {
+    // The preset's figures (assets/presets/machine-vision.toml), read from the preset itself.
+    let sc = Scenario::load("free-camera", &["camera.preset=\"machine-vision\"".into()]).unwrap();
+    let s = &sc.camera.sensor;
+    let figures = Figures {
+        gain: s.gain_dn_per_e,
+        dark_noise: s.dark_noise_e,
+        full_well: s.full_well_e,
+        prnu: s.prnu,
+        dsnu: s.dsnu_e,
+        dark_current: s.dark_current_e_s,
+        black: s.black_level_dn,
+        bits: s.bits,
+    };
+    check(figures, &["camera.preset=\"machine-vision\"".into()], "machine-vision");
+}
+
+#[test]
+fn the_photon_transfer_method_finds_other_figures() {
+    let figures = Figures {
+        gain: 0.3,
+        dark_noise: 9.0,
+        full_well: 11_000.0,
+        prnu: 0.02,
+        dsnu: 5.0,
+        dark_current: 40.0,
+        black: 60.0,
+        bits: 12,
+    };
+    check(figures, &[], "other");
+}
+
