@@ -243,3 +243,115 @@ fn the_photon_transfer_method_finds_other_figures() {
     check(figures, &[], "other");
 }
 
+
+/// The left image's digital numbers with the free rig turned to look away from the table, at
+/// the scene's background alone: a flat field. Only shot noise (no read noise, no patterns).
+fn flat_field(vignetting: &str, renderer: &mut Renderer) -> stereo_servo::vision::Gray16Image {
+    let mut overrides: Vec<String> = BASE.iter().map(|s| s.to_string()).collect();
+    let clean = Figures {
+        gain: 0.1,
+        dark_noise: 0.0,
+        full_well: 40_000.0,
+        prnu: 0.0,
+        dsnu: 0.0,
+        dark_current: 0.0,
+        black: 0.0,
+        bits: 12,
+    };
+    overrides.extend(clean.keys());
+    overrides.extend([
+        "camera.fx=600".into(),
+        "camera.fy=600".into(),
+        "camera.cy=240".into(),
+        "camera.exposure_s=0.01".into(),
+        "scene.illuminance_lux=6000".into(),
+        "duration_s=5".into(),
+        format!("camera.vignetting={vignetting}"),
+    ]);
+    let sc = Scenario::load("free-camera", &overrides).expect("the scenario loads");
+    let mut sim = Simulator::new(sc, Some(renderer), false).expect("the run starts");
+    // Half a turn about the cameras' x axis: they look up, away from the table.
+    let steps = 100;
+    let rate = std::f64::consts::PI / (steps as f64 * 0.02);
+    for _ in 0..steps {
+        sim.step_commanded(Vector6::new(0.0, 0.0, 0.0, rate, 0.0, 0.0), None, None).expect("a step");
+    }
+    for _ in 0..3 {
+        sim.step_commanded(Vector6::zeros(), None, None).expect("a step");
+    }
+    let frame = sim.frame_now(false).expect("a frame").expect("rendered");
+    frame.deep.as_ref().expect("12-bit frames").left.clone()
+}
+
+#[test]
+fn vignetting_darkens_a_flat_field_as_its_formula_says() {
+    let Some(mut renderer) = common::gpu::renderer() else { return };
+    let flat = flat_field("\"none\"", &mut renderer);
+    let (w, h) = flat.dimensions();
+    let values: Vec<f64> = flat.pixels().map(|p| p[0] as f64).collect();
+    let m = mean(&values);
+    let sd = (values.iter().map(|v| (v - m).powi(2)).sum::<f64>() / values.len() as f64).sqrt();
+    // A flat field: shot noise alone (σ = √(K·μ) DN).
+    assert!(m > 1000.0 && sd < 1.2 * (0.1 * m).sqrt(), "mean {m} DN, σ {sd} DN: not a flat field");
+    let (fx, cx, cy) = (600.0, 319.5, 239.5);
+    for (name, key, formula) in [
+        ("cos4", "\"cos4\"", Box::new(|r2: f64| 1.0 / (1.0 + r2).powi(2)) as Box<dyn Fn(f64) -> f64>),
+        (
+            "polynomial",
+            "{ polynomial = [-0.35, 0.08, -0.01] }",
+            Box::new(|r2: f64| 1.0 - 0.35 * r2 + 0.08 * r2 * r2 - 0.01 * r2 * r2 * r2),
+        ),
+    ] {
+        let dark = flat_field(key, &mut renderer);
+        // 16 × 16 blocks: their mean against the formula's mean over the block, each relative
+        // to the flat field's (its shot noise averages to 0.03 %).
+        let mut worst: f64 = 0.0;
+        for by in 0..h / 16 {
+            for bx in 0..w / 16 {
+                let (mut a, mut b, mut f) = (0.0, 0.0, 0.0);
+                for y in by * 16..by * 16 + 16 {
+                    for x in bx * 16..bx * 16 + 16 {
+                        a += dark.get_pixel(x, y)[0] as f64;
+                        b += flat.get_pixel(x, y)[0] as f64;
+                        let r2 = ((x as f64 - cx) / fx).powi(2) + ((y as f64 - cy) / fx).powi(2);
+                        f += formula(r2);
+                    }
+                }
+                worst = worst.max((a / b / (f / 256.0) - 1.0).abs());
+            }
+        }
+        eprintln!("{name}: the largest block's error against the formula {:.3} %", 100.0 * worst);
+        assert!(worst <= 0.005, "{name}: {worst}");
+    }
+}
+
+/// The detector on a 12-bit sensor's images: every corner found, within a few hundredths of a
+/// pixel of the truth, the sub-pixel stage reading the digital numbers.
+#[test]
+fn the_detector_works_on_12_bit_images() {
+    let Some(mut renderer) = common::gpu::renderer() else { return };
+    let overrides = ["camera.preset=\"machine-vision\"".to_string(), "duration_s=1.5".into()];
+    let sc = Scenario::load("grasp-static", &overrides).expect("the scenario loads");
+    let mut sim = Simulator::new(sc, Some(&mut renderer), false).expect("the run starts");
+    let frame = sim.frame_now(false).expect("a frame").expect("rendered");
+    let deep = frame.deep.as_ref().expect("the frames carry 12-bit digital numbers");
+    assert_eq!(deep.bits, 12);
+    assert!(deep.left.pixels().any(|p| p[0] > 255), "the digital numbers go past 8 bits");
+    let (mut sq, mut n, mut missing) = (0.0, 0, 0);
+    while let Some(record) = sim.step(None).expect("a step") {
+        for (m, t) in record.measured.iter().zip(&record.truth) {
+            if m[0].is_nan() {
+                missing += 1;
+                continue;
+            }
+            for k in 0..4 {
+                sq += (m[k] - t[k]).powi(2);
+                n += 1;
+            }
+        }
+    }
+    let rms = (sq / n as f64).sqrt();
+    eprintln!("12 bit: {n} coordinates, RMS {rms:.4} px from the truth, {missing} corners missed");
+    assert!(missing == 0 && n > 200, "{missing} corners missed");
+    assert!(rms < 0.05, "RMS {rms} px");
+}
