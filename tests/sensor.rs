@@ -191,8 +191,16 @@ fn check(figures: Figures, extra: &[String], name: &str) {
     eprintln!(
         "{name}: K {:.5} (set {}), σ_d {:.3} e⁻ (set {} e⁻, with the dark current's shot noise {dark_noise:.3}), \
          saturation {:.0} e⁻ (full well {}), PRNU {:.5} (set {}), DSNU {:.3} e⁻ (set {})",
-        m.gain, figures.gain, m.dark_noise, figures.dark_noise, m.saturation, figures.full_well, m.prnu, figures.prnu,
-        m.dsnu, figures.dsnu
+        m.gain,
+        figures.gain,
+        m.dark_noise,
+        figures.dark_noise,
+        m.saturation,
+        figures.full_well,
+        m.prnu,
+        figures.prnu,
+        m.dsnu,
+        figures.dsnu
     );
     if let Ok(path) = std::env::var("STEREO_SERVO_PTC_CSV") {
         let rows: String = m.curve.iter().map(|(mu, var)| format!("{mu},{var}\n")).collect();
@@ -242,7 +250,6 @@ fn the_photon_transfer_method_finds_other_figures() {
     };
     check(figures, &[], "other");
 }
-
 
 /// The left image's digital numbers with the free rig turned to look away from the table, at
 /// the scene's background alone: a flat field. Only shot noise (no read noise, no patterns).

@@ -174,7 +174,7 @@ impl DatasetWriter {
     /// Adds frame `k`: `snap` and `scene` taken before the step ran, `record` what it recorded.
     pub fn frame(&mut self, k: usize, snap: &Snapshot, scene: &Scene, record: &StepRecord) -> std::io::Result<()> {
         let rays = RayScene::new(scene);
-        let (start, end) = self.timing.span(snap.t);
+        let (start, end) = snap.timing.span(snap.t);
         writeln!(
             self.frames_csv,
             "{k},{},{},{},{},{},{},{},{},{},{start},{end},{}",
@@ -187,7 +187,7 @@ impl DatasetWriter {
             pose_cells(&snap.world_from_cameras[1]),
             pose_cells(&snap.world_from_target),
             pose_cells(&snap.world_from_cube),
-            self.timing.readout
+            snap.timing.readout
         )?;
         let truth = corner_truth(snap, &self.rig, &rays);
         for (cam, name) in ["left", "right"].iter().enumerate() {

@@ -280,6 +280,9 @@ pub struct Summary {
     /// rolling shutter (absent for an instantaneous one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub exposure: Option<ExposureSummary>,
+    /// The sensor, for an EMVA sensor model (absent for the Gaussian one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<SensorSummary>,
 }
 
 /// summary.json's `exposure`: the camera's timing, and the sub-frames its frames took.
@@ -300,6 +303,21 @@ pub struct ExposureSummary {
     pub subframes_max: u64,
     pub frames_cut: u64,
     pub fastest_px_s: f64,
+    /// The exposures the frames took (they differ with `camera.auto_exposure`), s.
+    pub exposure_min_s: f64,
+    pub exposure_mean_s: f64,
+    pub exposure_max_s: f64,
+}
+
+/// The sensor of a run with an EMVA sensor model (absent for the Gaussian one).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorSummary {
+    pub model: String,
+    pub bits: u32,
+    pub illuminance_lux: f64,
+    pub f_number: f64,
+    /// Whether auto exposure chose the exposures.
+    pub auto_exposure: bool,
 }
 
 impl Summary {
@@ -326,6 +344,13 @@ impl Summary {
             row_tolerance_px: outcome.row_tolerance_px,
             events: outcome.events.iter().map(|(t, e)| Event { t: *t, what: e.to_string() }).collect(),
             exposure: exposure_summary(scenario, outcome),
+            sensor: (c.sensor.model == crate::camera::sensor::SensorModel::Emva).then(|| SensorSummary {
+                model: c.sensor.model.as_str().to_string(),
+                bits: c.sensor.bits,
+                illuminance_lux: scenario.scene.illuminance_lux,
+                f_number: c.f_number,
+                auto_exposure: c.auto_exposure.is_some(),
+            }),
         }
     }
 }
@@ -348,6 +373,9 @@ fn exposure_summary(scenario: &Scenario, outcome: &RunOutcome) -> Option<Exposur
         subframes_max: made.most,
         frames_cut: made.cut,
         fastest_px_s: made.fastest_px_s,
+        exposure_min_s: if made.frames > 0 { made.exposure_min_s } else { timing.exposure },
+        exposure_mean_s: if made.frames > 0 { made.exposure_sum_s / made.frames as f64 } else { timing.exposure },
+        exposure_max_s: if made.frames > 0 { made.exposure_max_s } else { timing.exposure },
     })
 }
 

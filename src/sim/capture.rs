@@ -52,6 +52,48 @@ pub struct DeepFrame {
     pub bits: u32,
 }
 
+impl Frame {
+    /// What auto exposure meters in the left image, DN: the mean over the inner 60 % of the face
+    /// whose corners `left` the detector found (the image's held part must contain it), else,
+    /// with the whole image held, its 99th percentile; None otherwise.
+    pub fn metered_dn(&self, left: &[Option<nalgebra::Point2<f64>>; 4]) -> Option<f64> {
+        let (w, h) = self.left.dimensions();
+        let rect = self.windows.map(|r| r[0]).unwrap_or(PixelRect::full(w, h));
+        let value = |x: u32, y: u32| -> f64 {
+            match &self.deep {
+                Some(d) => f64::from(d.left.get_pixel(x, y)[0]),
+                None => f64::from(self.left.get_pixel(x, y)[0]),
+            }
+        };
+        if let [Some(a), Some(b), Some(c), Some(d)] = left {
+            let (mut sum, mut n) = (0.0, 0.0);
+            for i in 0..16 {
+                for j in 0..16 {
+                    let (u, v) = (0.2 + 0.6 * (i as f64 + 0.5) / 16.0, 0.2 + 0.6 * (j as f64 + 0.5) / 16.0);
+                    let p = a.coords * ((1.0 - u) * (1.0 - v))
+                        + b.coords * (u * (1.0 - v))
+                        + c.coords * (u * v)
+                        + d.coords * ((1.0 - u) * v);
+                    let (x, y) = (p.x.round() - f64::from(rect.x), p.y.round() - f64::from(rect.y));
+                    if x < 0.0 || y < 0.0 || x >= f64::from(w) || y >= f64::from(h) {
+                        return None;
+                    }
+                    sum += value(x as u32, y as u32);
+                    n += 1.0;
+                }
+            }
+            return Some(sum / n);
+        }
+        if self.windows.is_some() {
+            return None;
+        }
+        let mut all: Vec<f64> = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| value(x, y)).collect();
+        let k = ((all.len() as f64 * 0.99) as usize).min(all.len().saturating_sub(1));
+        let (_, p99, _) = all.select_nth_unstable_by(k, f64::total_cmp);
+        Some(*p99)
+    }
+}
+
 impl DeepFrame {
     /// One eye's digital numbers (0 left, 1 right).
     pub fn eye(&self, k: usize) -> crate::vision::Deep<'_> {
@@ -116,6 +158,10 @@ pub struct SubFrameStats {
     pub cut: u64,
     /// The fastest image motion a frame was split for, px/s.
     pub fastest_px_s: f64,
+    /// The exposures of the frames: the shortest, their sum and the longest, s.
+    pub exposure_min_s: f64,
+    pub exposure_sum_s: f64,
+    pub exposure_max_s: f64,
 }
 
 /// The renderer a run draws with: lent by its caller (one renderer serves run after run),
@@ -764,6 +810,11 @@ impl Capture<'_> {
         self.timed.most = self.timed.most.max(n);
         self.timed.cut += sub.cut as u64;
         self.timed.fastest_px_s = self.timed.fastest_px_s.max(timed.speed_px_s);
+        let first = self.timed.frames == 1;
+        self.timed.exposure_min_s =
+            if first { timed.exposure_s } else { self.timed.exposure_min_s.min(timed.exposure_s) };
+        self.timed.exposure_max_s = self.timed.exposure_max_s.max(timed.exposure_s);
+        self.timed.exposure_sum_s += timed.exposure_s;
         self.last_asked = windows;
         Ok(Some(Frame { left, right, windows, external, color, deep }))
     }

@@ -13,6 +13,7 @@ use super::plan::{CornerPixels, Plan};
 use super::task::{Context, SeenAt, Task};
 pub use super::task::{Phase, RunOutcome};
 use super::world::{cube_object, face_corners, table_object, Table};
+use crate::camera::Timing;
 use crate::render::{Renderer, Scene};
 use crate::scenario::{Scenario, SourceKind};
 use crate::servo::{joints, POINTS};
@@ -76,6 +77,8 @@ pub struct Simulator<'r> {
     step: usize,
     /// The frame [`Simulator::frame_now`] captured for a step, used by that step.
     held: Option<(usize, Frame)>,
+    /// The exposure of the next frame, s: `camera.exposure_s`, or what auto exposure chose.
+    exposure_s: f64,
 }
 
 impl Simulator<'static> {
@@ -117,6 +120,8 @@ pub struct Snapshot {
     pub world_from_cameras: [Isometry3<f64>; 2],
     /// Exact pixels (NaN outside an image or behind a camera) and depths in the true rig frame.
     pub exact: Exact,
+    /// When the rows of this step's frame are exposed.
+    pub timing: Timing,
 }
 
 impl<'r> Simulator<'r> {
@@ -138,7 +143,8 @@ impl<'r> Simulator<'r> {
             Capture::new(&scenario, plan.true_rig, plan.model_rig_from_true_rig, renderer, images, external_view)?;
         let mut task = task;
         task.outcome.renderer = capture.renderer_name();
-        Ok(Simulator { scenario, plan, body, capture, task, table: Table::default(), step: 0, held: None })
+        let exposure_s = scenario.camera.exposure_s;
+        Ok(Simulator { scenario, plan, body, capture, task, table: Table::default(), step: 0, held: None, exposure_s })
     }
 
     pub fn phase(&self) -> Phase {
@@ -228,7 +234,7 @@ impl<'r> Simulator<'r> {
             (Some(f), Some(w), true) => ("seat", w, f.size_m),
             _ => ("cube", world_from_cube, sc.cube.size_m),
         };
-        let timing = sc.camera.timing();
+        let timing = self.timing();
         let exact = if timing.is_instant() {
             self.capture.exact(t, &world_from_true_rig, &world_from_target, target_size)
         } else {
@@ -253,7 +259,15 @@ impl<'r> Simulator<'r> {
             target_size,
             world_from_cameras: [world_from_true_rig * rig.rig_from_left(), world_from_true_rig * rig.rig_from_right()],
             exact,
+            timing,
         }
+    }
+
+    /// When the rows of the next frame are exposed: the scenario's shutter and readout, and the
+    /// exposure auto exposure chose (or `camera.exposure_s`).
+    pub fn timing(&self) -> Timing {
+        let c = &self.scenario.camera;
+        Timing::new(c.shutter, self.exposure_s, c.readout_s, c.height)
     }
 
     /// The true rig and the cube `back` seconds before the next step (on the body's path over
@@ -282,7 +296,7 @@ impl<'r> Simulator<'r> {
     ) -> Result<Option<Frame>, SimError> {
         let sc = &self.scenario;
         let t = self.step as f64 * sc.dt;
-        let timing = sc.camera.timing();
+        let timing = self.timing();
         let (a, b) = timing.span(t);
         let times: Vec<f64> = (0..=8).map(|k| a + (b - a) * k as f64 / 8.0).collect();
         let poses_at = |at: f64| self.poses_before(t - at);
@@ -307,7 +321,7 @@ impl<'r> Simulator<'r> {
     /// scenario ignores capture times.
     fn seen_at(&self, t: f64, measured: &CornerPixels, world_from_model_rig: &Isometry3<f64>) -> SeenAt {
         let sc = &self.scenario;
-        let timing = sc.camera.timing();
+        let timing = self.timing();
         let mut seen = SeenAt::now(t, *world_from_model_rig);
         if timing.is_instant() || sc.vision.ignore_capture_time {
             return seen;
@@ -378,7 +392,7 @@ impl<'r> Simulator<'r> {
                 return Ok(Some(f));
             }
         }
-        if !self.scenario.camera.timing().is_instant() {
+        if !self.timing().is_instant() {
             return self.render_timed(with_external, asked);
         }
         let sc = &self.scenario;
@@ -510,6 +524,10 @@ impl<'r> Simulator<'r> {
         let measured = measured_row(&measurement);
         let err_px = feature_error(&measured, &self.task.goal_px());
         let seen = self.seen_at(t, &measured, &world_from_model_rig);
+        // Auto exposure: the next frame's exposure from this one's digital numbers.
+        if let (Some(ae), Some(f)) = (&sc.camera.auto_exposure, &frame) {
+            self.exposure_s = auto_exposure(ae, &sc.camera.sensor, self.exposure_s, f, &measurement.left);
+        }
         // Task: the command of the phase, and the next phase.
         let cx = Context {
             sc,
@@ -654,6 +672,23 @@ fn measured_row(m: &StereoMeasurement) -> CornerPixels {
 /// The feature error of a frame: the largest distance in pixels between a measured feature
 /// and its goal, over the corners and both images; NaN when no feature was measured (a corner
 /// missing in one image, or in both, leaves the others to judge).
+/// The exposure after a frame taken with `exposure_s`: scaled so that the face the detector
+/// found in the left image (the mean of its inner part) reads `target_dn` above the black
+/// level, or without a face the brightest percent of the image; by at most a factor of 2 a frame,
+/// within the auto exposure's bounds.
+fn auto_exposure(
+    ae: &crate::scenario::AutoExposure,
+    sensor: &crate::camera::sensor::SensorConfig,
+    exposure_s: f64,
+    frame: &Frame,
+    left: &[Option<nalgebra::Point2<f64>>; 4],
+) -> f64 {
+    let Some(metered) = frame.metered_dn(left) else { return exposure_s };
+    let black = sensor.black_level_dn;
+    let ratio = ((ae.target_dn - black) / (metered - black).max(1.0)).clamp(0.5, 2.0);
+    (exposure_s * ratio).clamp(ae.min_exposure_s, ae.max_exposure_s)
+}
+
 pub fn feature_error(measured: &CornerPixels, goal_px: &CornerPixels) -> f64 {
     let mut err_px = f64::NAN;
     for i in 0..POINTS {
