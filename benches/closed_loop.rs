@@ -2,7 +2,9 @@
 //! writing. Rendering only the areas of interest (the default) against whole frames in the
 //! same run; the world-track predictor (the default) against the paper's RLS; and the same step
 //! on ideal features (no rendering) for the control-only cost; and the camera in time: an
-//! instantaneous camera against an 8 ms exposure, global and rolling.
+//! instantaneous camera against an 8 ms exposure, global and rolling; and the sensor: the ideal
+//! camera, a 4 ms global exposure of 8-bit gray levels, and the machine-vision preset's 12-bit
+//! EMVA sensor with the same exposure (the sensor's cost is the last two's difference).
 //!
 //! Lavapipe's rasterizer threads are set as the CLI sets them (`LP_NUM_THREADS`: the cores
 //! beyond two per simulation; none on a two-core machine), unless set already.
@@ -41,6 +43,21 @@ fn bench(c: &mut Criterion) {
         let scenario = Scenario::load("track-circle", &set).unwrap();
         let mut sim = Simulator::new(scenario, Some(&mut renderer), false).unwrap();
         c.bench_function(&format!("closed-loop step (camera in time: {label})"), |b| {
+            b.iter(|| sim.step(None).unwrap().expect("running"))
+        });
+    }
+    // The sensor: the same step with the ideal camera, the Gaussian 8-bit sensor over the
+    // preset's 4 ms exposure, and the preset's EMVA sensor, in one run.
+    for (label, camera) in [
+        ("ideal camera", &[][..]),
+        ("4 ms exposure, 8-bit Gaussian sensor", &["camera.exposure_s=0.004"][..]),
+        ("4 ms exposure, 12-bit EMVA sensor (machine-vision preset)", &["camera.preset=\"machine-vision\""][..]),
+    ] {
+        let mut set = vec!["duration_s=30000.0".to_string()];
+        set.extend(camera.iter().map(|s| s.to_string()));
+        let scenario = Scenario::load("track-circle", &set).unwrap();
+        let mut sim = Simulator::new(scenario, Some(&mut renderer), false).unwrap();
+        c.bench_function(&format!("closed-loop step (sensor: {label})"), |b| {
             b.iter(|| sim.step(None).unwrap().expect("running"))
         });
     }

@@ -292,10 +292,12 @@ impl Simulator {
         self.start(renderer)
     }
 
-    /// The frame the next step sees: (width, height, left, right, external, color) with the
-    /// gray images as bytes (row-major, one byte a pixel), the overview as (width, height, RGBA
-    /// bytes) or None, and with `rgb` the eyes in colour as (left RGBA, right RGBA) bytes or
-    /// None. None when nothing renders (ideal features) or the run is over.
+    /// The frame the next step sees: (width, height, left, right, external, color, deep) with
+    /// the gray images as bytes (row-major, one byte a pixel), the overview as (width, height,
+    /// RGBA bytes) or None, with `rgb` the eyes in colour as (left RGBA, right RGBA) bytes or
+    /// None, and from a sensor deeper than 8 bits its digital numbers as (bits, left, right),
+    /// each little-endian u16 bytes (else None). None when nothing renders (ideal features) or
+    /// the run is over.
     #[pyo3(signature = (external=false, rgb=false))]
     fn render<'py>(&mut self, py: Python<'py>, external: bool, rgb: bool) -> PyResult<Option<Bound<'py, PyTuple>>> {
         if external && !self.external_view {
@@ -309,7 +311,11 @@ impl Simulator {
         let bytes = |b: &[u8]| PyBytes::new(py, b);
         let ext = f.external.as_ref().filter(|_| external).map(|e| (e.width(), e.height(), bytes(e.as_raw())));
         let color = f.color.as_ref().filter(|_| rgb).map(|(l, r)| (bytes(l.as_raw()), bytes(r.as_raw())));
-        let t = (f.left.width(), f.left.height(), bytes(f.left.as_raw()), bytes(f.right.as_raw()), ext, color);
+        let le = |img: &stereo_servo::vision::Gray16Image| {
+            PyBytes::new(py, &img.as_raw().iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())
+        };
+        let deep = f.deep.as_ref().map(|d| (d.bits, le(&d.left), le(&d.right)));
+        let t = (f.left.width(), f.left.height(), bytes(f.left.as_raw()), bytes(f.right.as_raw()), ext, color, deep);
         Ok(Some(t.into_pyobject(py)?))
     }
 

@@ -170,7 +170,8 @@ class Simulator:
 
     def render(self, external: bool = False, rgb: bool = False):
         """The stereo pair the next step sees, noise included: ``(left, right)`` as read-only
-        ``uint8`` arrays of shape (height, width), the next step's own frame (rendered once).
+        ``uint8`` arrays of shape (height, width) (``uint16`` digital numbers from a sensor deeper
+        than 8 bits, ``camera.sensor.bits``), the next step's own frame (rendered once).
         ``external=True`` adds the overview camera's RGB image (480, 640, 3) (the simulator must
         be made with ``external_view=True``); ``rgb=True`` adds both eyes in colour, (height,
         width, 3) each (the lens applied, without the sensor's noise). None when nothing is
@@ -178,9 +179,13 @@ class Simulator:
         got = self._core.render(external, rgb)
         if got is None:
             return None
-        w, h, left, right, ext, color = got
+        w, h, left, right, ext, color, deep = got
         # numpy views of the bytes objects: shared, not copied.
-        out = (np.frombuffer(left, np.uint8).reshape(h, w), np.frombuffer(right, np.uint8).reshape(h, w))
+        if deep is not None:
+            _, dl, dr = deep
+            out = (np.frombuffer(dl, "<u2").reshape(h, w), np.frombuffer(dr, "<u2").reshape(h, w))
+        else:
+            out = (np.frombuffer(left, np.uint8).reshape(h, w), np.frombuffer(right, np.uint8).reshape(h, w))
         if external:
             ew, eh, rgba = ext
             out += (np.frombuffer(rgba, np.uint8).reshape(eh, ew, 4)[:, :, :3],)

@@ -31,7 +31,15 @@ class Simulator:
     def render(
         self, external: bool = False, rgb: bool = False
     ) -> Optional[
-        Tuple[int, int, bytes, bytes, Optional[Tuple[int, int, bytes]], Optional[Tuple[bytes, bytes]]]
+        Tuple[
+            int,
+            int,
+            bytes,
+            bytes,
+            Optional[Tuple[int, int, bytes]],
+            Optional[Tuple[bytes, bytes]],
+            Optional[Tuple[int, bytes, bytes]],
+        ]
     ]: ...
     def truth(self) -> Dict[str, Any]: ...
     def step(

@@ -65,6 +65,22 @@ def test_images_equal_the_clis_frames(cli, tmp_path):
     assert k == 5
 
 
+def test_a_12_bit_sensor_renders_its_digital_numbers_as_the_clis_16_bit_frames(cli, tmp_path):
+    sets = ["camera.preset=machine-vision", "duration_s=0.06"]
+    cli("run", "grasp-moving", "--frames", "--out", tmp_path / "cli", *sum((["--set", s] for s in sets), []))
+    sim = ss.Simulator(ss.Scenario.load("grasp-moving", camera__preset="machine-vision", duration_s=0.06))
+    k = 0
+    while not sim.done:
+        left, right = sim.render()
+        assert left.dtype == np.uint16 and left.shape == (480, 640) and left.max() > 255 and left.max() <= 4095
+        for name, img in (("left", left), ("right", right)):
+            want = cv2.imread(str(tmp_path / "cli" / "frames" / f"{name}_{k:05d}.png"), cv2.IMREAD_UNCHANGED)
+            assert want.dtype == np.uint16 and np.array_equal(img, want), f"{name} image of step {k}"
+        sim.step()
+        k += 1
+    assert k == 3
+
+
 def test_color_images_are_the_gray_ones_in_colour():
     sim = ss.Simulator(ss.Scenario.load("grasp-moving", camera__noise_sigma=0))
     left, right, left_rgb, right_rgb = sim.render(rgb=True)

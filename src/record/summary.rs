@@ -349,7 +349,7 @@ impl Summary {
                 bits: c.sensor.bits,
                 illuminance_lux: scenario.scene.illuminance_lux,
                 f_number: c.f_number,
-                auto_exposure: c.auto_exposure.is_some(),
+                auto_exposure: c.auto_exposure().is_some(),
             }),
         }
     }

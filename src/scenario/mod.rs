@@ -152,9 +152,10 @@ impl CameraPreset {
 }
 
 /// A camera's automatic exposure: after each frame, the exposure for the next one is scaled so
-/// that the brightest part of the image (its 99th percentile) reads `target_dn`, within
-/// `[min_exposure_s, max_exposure_s]` and by at most a factor of 2 a frame, as a camera's
-/// control loop does.
+/// that the face the detector found (the mean of its inner part; without a face, the image's
+/// 99th percentile) reads `target_dn`, within `[min_exposure_s, max_exposure_s]` and by at most
+/// a factor of 2 a frame, as a camera's control loop does. `enabled = false` keeps
+/// `camera.exposure_s` (a sweep's switch).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AutoExposure {
@@ -162,11 +163,16 @@ pub struct AutoExposure {
     pub max_exposure_s: f64,
     #[serde(default = "AutoExposure::default_min")]
     pub min_exposure_s: f64,
+    #[serde(default = "AutoExposure::default_enabled")]
+    pub enabled: bool,
 }
 
 impl AutoExposure {
     fn default_min() -> f64 {
         1e-5
+    }
+    fn default_enabled() -> bool {
+        true
     }
 }
 
@@ -233,6 +239,11 @@ impl CameraSection {
             cy: self.cy,
             distortion: self.distortion,
         }
+    }
+
+    /// The auto exposure, when it is on.
+    pub fn auto_exposure(&self) -> Option<&AutoExposure> {
+        self.auto_exposure.as_ref().filter(|a| a.enabled)
     }
 
     /// When the rows of a frame are exposed.

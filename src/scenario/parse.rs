@@ -113,9 +113,11 @@ impl Scenario {
     pub fn from_table(table: &toml::Table, source_name: &str) -> Result<Scenario, ScenarioError> {
         let parse_err = |message: String| ScenarioError::Parse { source_name: source_name.to_string(), message };
         refuse_moved_keys(table, source_name)?;
-        let merged = toml::to_string(table).map_err(|e| parse_err(e.to_string()))?;
+        let mut table = table.clone();
+        apply_preset(&mut table, source_name)?;
+        let merged = toml::to_string(&table).map_err(|e| parse_err(e.to_string()))?;
         let scenario: Scenario = toml::from_str(&merged).map_err(|e| parse_err(e.to_string()))?;
-        scenario.check_as_written(table, source_name)?;
+        scenario.check_as_written(&table, source_name)?;
         let mut scenario = scenario;
         scenario.read_calibration_files(None, source_name)?;
         scenario.place_robot_files(None);

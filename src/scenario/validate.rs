@@ -139,7 +139,7 @@ impl Scenario {
         };
         match c.sensor.model {
             SensorModel::Gaussian => {
-                if let Some(a) = &c.auto_exposure {
+                if let Some(a) = c.auto_exposure() {
                     return Err(ck.bad(
                         "camera.auto_exposure",
                         format!("{a:?}"),
@@ -166,7 +166,7 @@ impl Scenario {
                          the first exposure when camera.auto_exposure is on",
                     ));
                 }
-                if let Some(a) = &c.auto_exposure {
+                if let Some(a) = c.auto_exposure() {
                     let period = 1.0 / c.frame_rate_hz;
                     let max = c.sensor.max_dn() as f64;
                     if !(a.target_dn > c.sensor.black_level_dn && a.target_dn < max) {

@@ -525,7 +525,7 @@ impl<'r> Simulator<'r> {
         let err_px = feature_error(&measured, &self.task.goal_px());
         let seen = self.seen_at(t, &measured, &world_from_model_rig);
         // Auto exposure: the next frame's exposure from this one's digital numbers.
-        if let (Some(ae), Some(f)) = (&sc.camera.auto_exposure, &frame) {
+        if let (Some(ae), Some(f)) = (sc.camera.auto_exposure(), &frame) {
             self.exposure_s = auto_exposure(ae, &sc.camera.sensor, self.exposure_s, f, &measurement.left);
         }
         // Task: the command of the phase, and the next phase.

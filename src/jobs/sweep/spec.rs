@@ -25,6 +25,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("poses", include_str!("../../../assets/sweeps/poses.toml")),
     ("robots", include_str!("../../../assets/sweeps/robots.toml")),
     ("exposure", include_str!("../../../assets/sweeps/exposure.toml")),
+    ("sensor", include_str!("../../../assets/sweeps/sensor.toml")),
 ];
 
 /// The most trials one sweep may plan.
