@@ -362,3 +362,139 @@ fn the_detector_works_on_12_bit_images() {
     assert!(missing == 0 && n > 200, "{missing} corners missed");
     assert!(rms < 0.05, "RMS {rms} px");
 }
+
+/// The left image (8-bit) and the snapshot of the rig straight above the cube, 1200 px focal
+/// length (the table's checker lines then cross the image), with `extra` keys.
+fn above(extra: &[&str], renderer: &mut Renderer) -> (stereo_servo::sim::run::Snapshot, image::GrayImage) {
+    let mut overrides: Vec<String> = BASE.iter().map(|s| s.to_string()).collect();
+    overrides.extend(extra.iter().map(|s| s.to_string()));
+    let sc = Scenario::load("free-camera", &overrides).expect("the scenario loads");
+    let mut sim = Simulator::new(sc, Some(renderer), false).expect("the run starts");
+    sim.step_commanded(Vector6::zeros(), None, None).expect("a step");
+    let snap = sim.snapshot();
+    let image = sim.frame_now(false).expect("a frame").expect("rendered").left.clone();
+    (snap, image)
+}
+
+/// The variance (px²) of a row's line spread (the absolute differences along the row) over
+/// `x0..=x1`, and whether both ends of the window are flat in `img`.
+fn spread(img: &image::GrayImage, row: u32, x0: u32, x1: u32) -> (f64, bool) {
+    let v: Vec<f64> = (x0..=x1).map(|x| img.get_pixel(x, row)[0] as f64).collect();
+    let d: Vec<(f64, f64)> = v.windows(2).enumerate().map(|(k, w)| (k as f64 + 0.5, (w[1] - w[0]).abs())).collect();
+    let mass: f64 = d.iter().map(|p| p.1).sum();
+    let mean = d.iter().map(|p| p.0 * p.1).sum::<f64>() / mass;
+    let var = d.iter().map(|p| (p.0 - mean).powi(2) * p.1).sum::<f64>() / mass;
+    let flat = |a: &[f64]| a.windows(2).all(|w| (w[1] - w[0]).abs() <= 1.0);
+    (var, flat(&v[..3]) && flat(&v[v.len() - 3..]))
+}
+
+#[test]
+fn defocus_blurs_an_edge_by_the_thin_lens_circle_of_confusion() {
+    let Some(mut renderer) = common::gpu::renderer() else { return };
+    let (snap, sharp) = above(&[], &mut renderer);
+    // The table's depth along the optical axis, from the camera's pose: the rig looks straight
+    // down, so every table pixel has the same (checked).
+    let camera = snap.world_from_cameras[0];
+    let table_z = snap.world_from_cube.translation.z - 0.025;
+    let axis = camera.rotation * nalgebra::Vector3::z();
+    assert!(axis.z < -0.9999, "the camera looks straight down: {axis:?}");
+    let depth = (camera.translation.z - table_z) / -axis.z;
+    for (focus, f_number) in [(1.0, 1.4), (0.15, 2.0), (0.6, 1.4)] {
+        // The thin lens (f = fx · pitch, aperture f/N): c = A · f/(s − f) · |z − s|/z.
+        let (pitch, fx) = (5.86e-6, 1200.0);
+        let f = fx * pitch;
+        let coc_m = f / f_number * f / (focus - f) * (depth - focus).abs() / depth;
+        let radius = 0.5 * coc_m / pitch;
+        let keys = [format!("camera.focus_distance_m={focus}"), format!("camera.f_number={f_number}")];
+        let keys: Vec<&str> = keys.iter().map(|s| s.as_str()).collect();
+        let (_, blurred) = above(&keys, &mut renderer);
+        // The table's vertical checker edges on rows clear of the cube and of the horizontal
+        // lines: the line spread's variance grows by R²/4 for a disc of radius R.
+        let half = (radius + 8.0).ceil() as u32;
+        let (mut added, mut n) = (0.0, 0);
+        for row in 60..120u32 {
+            for x in half..sharp.width() - half - 1 {
+                let step = (sharp.get_pixel(x + 1, row)[0] as i32 - sharp.get_pixel(x, row)[0] as i32).abs();
+                let left_flat = (x - 3..x).all(|k| sharp.get_pixel(k, row)[0] == sharp.get_pixel(x - 3, row)[0]);
+                if step < 10 || !left_flat {
+                    continue;
+                }
+                let (vs, ok_s) = spread(&sharp, row, x - half, x + half);
+                let (vb, ok_b) = spread(&blurred, row, x - half, x + half);
+                if ok_s && ok_b {
+                    added += vb - vs;
+                    n += 1;
+                }
+            }
+        }
+        assert!(n >= 60, "{n} edge profiles");
+        let measured = 2.0 * (added / n as f64).sqrt();
+        eprintln!(
+            "focus {focus} m, f/{f_number}, table at {depth:.4} m: blur radius {measured:.3} px, thin lens {radius:.3} px \
+             ({n} profiles)"
+        );
+        assert!((measured - radius).abs() <= 0.3, "radius {measured} px against {radius} px");
+    }
+}
+
+#[test]
+fn jpeg_compression_leaves_its_8_by_8_blocks_in_the_image_the_vision_sees() {
+    let Some(mut renderer) = common::gpu::renderer() else { return };
+    let noise = "camera.noise_sigma=3";
+    let (_, raw) = above(&[noise], &mut renderer);
+    let (_, jpeg) = above(&[noise, "camera.jpeg_quality=10"], &mut renderer);
+    // Blockiness: the mean step across the columns where 8 × 8 blocks meet, against the mean
+    // step between columns inside the blocks.
+    let blockiness = |img: &image::GrayImage| {
+        let (mut edge, mut inner, mut ne, mut ni) = (0.0, 0.0, 0, 0);
+        for y in 0..img.height() {
+            for x in 0..img.width() - 1 {
+                let d = (img.get_pixel(x + 1, y)[0] as f64 - img.get_pixel(x, y)[0] as f64).abs();
+                if x % 8 == 7 {
+                    edge += d;
+                    ne += 1;
+                } else {
+                    inner += d;
+                    ni += 1;
+                }
+            }
+        }
+        (edge / ne as f64) / (inner / ni as f64)
+    };
+    let (b_raw, b_jpeg) = (blockiness(&raw), blockiness(&jpeg));
+    let mean_diff =
+        raw.pixels().zip(jpeg.pixels()).map(|(a, b)| (a[0] as f64 - b[0] as f64).abs()).sum::<f64>() / raw.len() as f64;
+    eprintln!("blockiness {b_raw:.3} raw, {b_jpeg:.3} at quality 10; mean difference {mean_diff:.2} gray levels");
+    assert!((b_raw - 1.0).abs() < 0.05 && b_jpeg > 1.3, "blockiness {b_raw} → {b_jpeg}");
+    assert!(mean_diff > 0.5 && mean_diff < 8.0, "{mean_diff}");
+}
+
+#[test]
+fn presets_are_defaults_a_scenario_overrides_and_bad_sensor_keys_are_errors() {
+    let mv = Scenario::load("grasp-moving", &["camera.preset=\"machine-vision\"".into()]).unwrap();
+    assert_eq!(mv.camera.sensor.bits, 12);
+    assert_eq!(mv.camera.exposure_s, 0.004);
+    let mine =
+        Scenario::load("grasp-moving", &["camera.preset=\"machine-vision\"".into(), "camera.exposure_s=0.002".into()])
+            .unwrap();
+    assert_eq!((mine.camera.exposure_s, mine.camera.sensor.bits), (0.002, 12));
+    let rc = Scenario::load("grasp-moving", &["camera.preset=\"rolling-cmos\"".into()]).unwrap();
+    assert_eq!((rc.camera.sensor.bits, rc.camera.jpeg_quality), (8, Some(85)));
+    assert_eq!(rc.camera.shutter, stereo_servo::camera::Shutter::Rolling);
+    let ideal = Scenario::load("grasp-moving", &["camera.preset=\"ideal\"".into()]).unwrap();
+    assert_eq!(ideal.camera.sensor, Scenario::load("grasp-moving", &[]).unwrap().camera.sensor);
+    for (keys, says) in [
+        (vec!["camera.preset=\"cinema\""], "camera.preset"),
+        (vec!["camera.sensor.model=\"emva\""], "camera.exposure_s"),
+        (vec!["camera.preset=\"machine-vision\"", "camera.sensor.bits=11"], "camera.sensor.bits"),
+        (vec!["camera.preset=\"machine-vision\"", "camera.noise_sigma=2"], "camera.noise_sigma"),
+        (vec!["camera.preset=\"machine-vision\"", "camera.jpeg_quality=80"], "camera.jpeg_quality"),
+        (vec!["camera.auto_exposure={ target_dn = 100, max_exposure_s = 0.01 }"], "camera.auto_exposure"),
+        (vec!["camera.vignetting={ polynomial = [-9.0, 0.0, 0.0] }"], "camera.vignetting"),
+        (vec!["camera.focus_distance_m=0.001"], "camera.focus_distance_m"),
+    ] {
+        let keys: Vec<String> = keys.iter().map(|s| s.to_string()).collect();
+        let e = Scenario::load("grasp-moving", &keys).expect_err("an error").to_string();
+        assert!(e.contains(says), "{keys:?}: {e}");
+    }
+}

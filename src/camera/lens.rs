@@ -112,3 +112,60 @@ mod tests {
         assert!((c - 7.575_757e-6 / 5e-6).abs() < 1e-4, "{c}");
     }
 }
+
+/// The largest defocus blur radius rendered, px (a wider circle of confusion is cut to it).
+pub const MAX_DEFOCUS_RADIUS_PX: f32 = 24.0;
+
+/// Defocus of a `width × height` image of levels in linear light: each pixel becomes the mean
+/// over the disc of its own circle of confusion (`radius_px` of its depth, metres; 0 depth:
+/// nothing there, in focus), the disc's rim weighted by the part of each pixel inside it (a
+/// gather, exact for a surface of one depth, as a plane's local patch is). Radii are cut to
+/// [`MAX_DEFOCUS_RADIUS_PX`].
+pub fn defocus(levels: &[f32], depth: &[f32], width: usize, height: usize, radius_px: impl Fn(f32) -> f32) -> Vec<f32> {
+    let mut out = levels.to_vec();
+    for y in 0..height {
+        for x in 0..width {
+            let z = depth[y * width + x];
+            if z <= 0.0 {
+                continue;
+            }
+            let r = radius_px(z).min(MAX_DEFOCUS_RADIUS_PX);
+            if r < 0.5 {
+                continue;
+            }
+            let reach = (r + 0.5).ceil() as i64;
+            let (mut sum, mut weight) = (0.0f32, 0.0f32);
+            for dy in -reach..=reach {
+                let yy = (y as i64 + dy).clamp(0, height as i64 - 1) as usize;
+                for dx in -reach..=reach {
+                    let d = ((dx * dx + dy * dy) as f32).sqrt();
+                    let w = (r + 0.5 - d).clamp(0.0, 1.0);
+                    if w > 0.0 {
+                        let xx = (x as i64 + dx).clamp(0, width as i64 - 1) as usize;
+                        sum += w * levels[yy * width + xx];
+                        weight += w;
+                    }
+                }
+            }
+            out[y * width + x] = sum / weight;
+        }
+    }
+    out
+}
+
+/// How the lens is focused (`camera.focus_distance_m`): the circle of confusion's radius at a
+/// depth, px.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Focus {
+    pub distance_m: f64,
+    pub fx: f64,
+    pub f_number: f64,
+    pub pixel_pitch_um: f64,
+}
+
+impl Focus {
+    /// The blur radius (half the circle of confusion's diameter) at depth `z` m, px.
+    pub fn radius_px(&self, z: f64) -> f64 {
+        0.5 * circle_of_confusion_px(z, self.distance_m, self.fx, self.f_number, self.pixel_pitch_um)
+    }
+}

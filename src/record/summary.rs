@@ -309,15 +309,21 @@ pub struct ExposureSummary {
     pub exposure_max_s: f64,
 }
 
-/// The sensor of a run with an EMVA sensor model (absent for the Gaussian one).
+/// The sensor and the lens of a run whose camera is not the ideal one (an EMVA sensor,
+/// vignetting, defocus or JPEG).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SensorSummary {
+    /// "gaussian" or "emva", and its bits (8 for the Gaussian one).
     pub model: String,
     pub bits: u32,
     pub illuminance_lux: f64,
     pub f_number: f64,
     /// Whether auto exposure chose the exposures.
     pub auto_exposure: bool,
+    /// "none", "cos4" or "polynomial".
+    pub vignetting: String,
+    pub focus_distance_m: Option<f64>,
+    pub jpeg_quality: Option<u8>,
 }
 
 impl Summary {
@@ -344,15 +350,34 @@ impl Summary {
             row_tolerance_px: outcome.row_tolerance_px,
             events: outcome.events.iter().map(|(t, e)| Event { t: *t, what: e.to_string() }).collect(),
             exposure: exposure_summary(scenario, outcome),
-            sensor: (c.sensor.model == crate::camera::sensor::SensorModel::Emva).then(|| SensorSummary {
-                model: c.sensor.model.as_str().to_string(),
-                bits: c.sensor.bits,
-                illuminance_lux: scenario.scene.illuminance_lux,
-                f_number: c.f_number,
-                auto_exposure: c.auto_exposure().is_some(),
-            }),
+            sensor: sensor_summary(scenario),
         }
     }
+}
+
+/// The `sensor` object of a run whose camera is not the ideal one.
+fn sensor_summary(scenario: &Scenario) -> Option<SensorSummary> {
+    use crate::camera::lens::Vignetting;
+    let c = &scenario.camera;
+    let emva = c.sensor.model == crate::camera::sensor::SensorModel::Emva;
+    if !emva && c.vignetting.is_none() && c.focus_distance_m.is_none() && c.jpeg_quality.is_none() {
+        return None;
+    }
+    Some(SensorSummary {
+        model: c.sensor.model.as_str().to_string(),
+        bits: if emva { c.sensor.bits } else { 8 },
+        illuminance_lux: scenario.scene.illuminance_lux,
+        f_number: c.f_number,
+        auto_exposure: c.auto_exposure().is_some(),
+        vignetting: match c.vignetting {
+            Vignetting::None => "none",
+            Vignetting::Cos4 => "cos4",
+            Vignetting::Polynomial(_) => "polynomial",
+        }
+        .to_string(),
+        focus_distance_m: c.focus_distance_m,
+        jpeg_quality: c.jpeg_quality,
+    })
 }
 
 /// The `exposure` object of a timed camera's run.

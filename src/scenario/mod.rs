@@ -113,7 +113,8 @@ pub struct CameraSection {
     /// more sub-frames, closer to the continuous integral.
     pub subframe_step_px: f64,
     /// A camera's settings at once: "ideal" (the default: today's 8-bit instantaneous camera),
-    /// "machine-vision" (a 12-bit global-shutter industrial CMOS, see assets/presets/). The
+    /// "machine-vision" (a 12-bit global-shutter industrial CMOS), "rolling-cmos" (an 8-bit
+    /// rolling-shutter CMOS with JPEG; see assets/presets/). The
     /// preset's keys are defaults: any key the scenario sets wins.
     pub preset: CameraPreset,
     /// The sensor model: "gaussian" (the default: 8-bit gray levels plus `noise_sigma`) or
@@ -128,6 +129,15 @@ pub struct CameraSection {
     pub vignetting: crate::camera::lens::Vignetting,
     /// Automatic exposure for an EMVA sensor: none (the default) keeps `exposure_s`.
     pub auto_exposure: Option<AutoExposure>,
+    /// Where the lens is focused, m along the optical axis: a thin lens of focal length
+    /// fx · pixel_pitch_um and aperture f / f_number blurs other depths by its circle of
+    /// confusion. None (the default): everything sharp (a pinhole).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub focus_distance_m: Option<f64>,
+    /// JPEG compression of the images the vision stage sees, quality 1–100 (8-bit images
+    /// only); none by default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jpeg_quality: Option<u8>,
 }
 
 /// A camera's settings at once (`camera.preset`).
@@ -139,6 +149,8 @@ pub enum CameraPreset {
     Ideal,
     /// A global-shutter industrial CMOS, 12 bit (assets/presets/machine-vision.toml).
     MachineVision,
+    /// An 8-bit rolling-shutter CMOS with JPEG (assets/presets/rolling-cmos.toml).
+    RollingCmos,
 }
 
 impl CameraPreset {
@@ -147,6 +159,7 @@ impl CameraPreset {
         match self {
             CameraPreset::Ideal => None,
             CameraPreset::MachineVision => Some(include_str!("../../assets/presets/machine-vision.toml")),
+            CameraPreset::RollingCmos => Some(include_str!("../../assets/presets/rolling-cmos.toml")),
         }
     }
 }
@@ -224,6 +237,8 @@ impl Default for CameraSection {
             pixel_pitch_um: 5.86,
             vignetting: crate::camera::lens::Vignetting::None,
             auto_exposure: None,
+            focus_distance_m: None,
+            jpeg_quality: None,
         }
     }
 }
@@ -239,6 +254,16 @@ impl CameraSection {
             cy: self.cy,
             distortion: self.distortion,
         }
+    }
+
+    /// The lens's focus, when it has one.
+    pub fn focus(&self) -> Option<crate::camera::lens::Focus> {
+        self.focus_distance_m.map(|distance_m| crate::camera::lens::Focus {
+            distance_m,
+            fx: self.fx,
+            f_number: self.f_number,
+            pixel_pitch_um: self.pixel_pitch_um,
+        })
     }
 
     /// The auto exposure, when it is on.

@@ -31,7 +31,7 @@ fn apply_preset(table: &mut toml::Table, source_name: &str) -> Result<bool, Scen
         source_name: source_name.to_string(),
         key: "camera.preset".into(),
         value: name.to_string(),
-        message: "must be \"ideal\" (the default) or \"machine-vision\"".into(),
+        message: "must be \"ideal\" (the default), \"machine-vision\" or \"rolling-cmos\"".into(),
     })?;
     let Some(text) = preset.keys() else { return Ok(false) };
     let keys: toml::Table = toml::from_str(text)

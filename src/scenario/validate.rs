@@ -133,6 +133,34 @@ impl Scenario {
         }
         ck.positive("scene.illuminance_lux", self.scene.illuminance_lux)?;
         c.vignetting.validate(&c.intrinsics()).map_err(|e| ck.bad(&e.key, e.value, &e.message))?;
+        if let Some(d) = c.focus_distance_m {
+            let f = c.fx * c.pixel_pitch_um * 1e-6;
+            if !(d.is_finite() && d > 2.0 * f) {
+                return Err(ck.bad(
+                    "camera.focus_distance_m",
+                    d.to_string(),
+                    &format!(
+                        "must be a distance beyond twice the focal length ({:.4} m = fx · pixel_pitch_um)",
+                        2.0 * f
+                    ),
+                ));
+            }
+        }
+        if let Some(q) = c.jpeg_quality {
+            if !(1..=100).contains(&q) {
+                return Err(ck.bad("camera.jpeg_quality", q.to_string(), "must lie in 1..=100"));
+            }
+            if c.sensor.model == SensorModel::Emva && c.sensor.bits > 8 {
+                return Err(ck.bad(
+                    "camera.jpeg_quality",
+                    q.to_string(),
+                    &format!(
+                        "JPEG holds 8-bit images: set camera.sensor.bits = 8 (it is {}) or leave jpeg_quality out",
+                        c.sensor.bits
+                    ),
+                ));
+            }
+        }
         let invalid = |e: crate::setting::InvalidSetting| {
             let e = e.within("camera.sensor");
             ck.bad(&e.key, e.value, &e.message)

@@ -106,6 +106,39 @@ impl DeepFrame {
 struct Light {
     vignetting: Vignetting,
     sensor: Option<(Sensor, f64)>,
+    /// The lens's focus (defocus blur from the depth truth), and JPEG compression.
+    focus: Option<crate::camera::lens::Focus>,
+    jpeg_quality: Option<u8>,
+}
+
+impl Light {
+    /// Whether a frame needs the whole images (a blur reaches past any window, and JPEG's
+    /// blocks are the whole image's).
+    fn whole(&self) -> bool {
+        self.focus.is_some() || self.jpeg_quality.is_some()
+    }
+
+    /// Defocus of eye `k`'s levels (a whole image of camera `cam` seen from `world_from_camera`
+    /// in `scene`), from the exact depth of each pixel.
+    fn defocus(&self, levels: &[f32], scene: &Scene, cam: &Intrinsics, world_from_camera: &Isometry3<f64>) -> Vec<f32> {
+        let Some(focus) = self.focus else { return levels.to_vec() };
+        let depth = crate::render::depth::RayScene::new(scene).depth_image(cam, world_from_camera);
+        crate::camera::lens::defocus(levels, &depth, cam.width as usize, cam.height as usize, |z| {
+            focus.radius_px(f64::from(z)) as f32
+        })
+    }
+
+    /// The image after JPEG compression at the configured quality (itself without one).
+    fn jpeg(&self, img: GrayImage) -> Result<GrayImage, SimError> {
+        let Some(quality) = self.jpeg_quality else { return Ok(img) };
+        let mut bytes = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality)
+            .encode_image(&img)
+            .map_err(|e| SimError::Invalid(format!("JPEG compression: {e}")))?;
+        let decoded = image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg)
+            .map_err(|e| SimError::Invalid(format!("JPEG decompression: {e}")))?;
+        Ok(decoded.to_luma8())
+    }
 }
 
 /// The exact projections of a face's corners: what the vision is measured against, each where
@@ -317,7 +350,7 @@ impl<'r> Capture<'r> {
                 Some((s, rate))
             }
         };
-        let light = Light { vignetting: c.vignetting.clone(), sensor };
+        let light = Light { vignetting: c.vignetting.clone(), sensor, focus: c.focus(), jpeg_quality: c.jpeg_quality };
         Ok(Capture {
             renderer,
             views,
@@ -515,8 +548,10 @@ impl<'r> Capture<'r> {
             return Ok(None);
         };
         let r: &mut Renderer = &mut guard;
-        let windows =
-            alone(asked, self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external);
+        let windows = alone(
+            asked,
+            self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external && !self.light.whole(),
+        );
         let list = view_list(v, &self.true_rig, &(world_from_rig * self.model_rig_from_true_rig), with_external);
         let next = next.map(|(s, rig)| {
             let l = view_list(v, &self.true_rig, &(rig * self.model_rig_from_true_rig), with_external);
@@ -578,12 +613,22 @@ impl<'r> Capture<'r> {
         };
         let full_width = self.true_rig.left.width as usize;
         let rects = rendered.unwrap_or([PixelRect::full(left.width(), left.height()); 2]);
+        if self.light.focus.is_some() {
+            for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
+                let levels: Vec<f32> = img.iter().map(|&p| f32::from(p)).collect();
+                let blurred = self.light.defocus(&levels, &scene, self.true_rig.camera(k), &list[k].1);
+                for (p, b) in img.iter_mut().zip(blurred) {
+                    *p = (b + 0.5).floor().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
         if !self.light.vignetting.is_none() {
             for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
                 vignette_bytes(&self.light.vignetting, self.true_rig.camera(k), img, &rects[k]);
             }
         }
         add_noise(&self.noise, [&mut left, &mut right], &rects, full_width, frame_index);
+        let (left, right) = (self.light.jpeg(left)?, self.light.jpeg(right)?);
         self.stats.frames += 1;
         self.stats.windowed += rendered.is_some() as u64;
         self.stats.pixels += rects[0].area();
@@ -624,8 +669,10 @@ impl Capture<'_> {
             r.collect(stale.submission)?;
         }
         let (width, height) = (self.true_rig.left.width, self.true_rig.left.height);
-        let windows =
-            alone(asked, self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external);
+        let windows = alone(
+            asked,
+            self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external && !self.light.whole(),
+        );
         let rects = windows.unwrap_or([PixelRect::full(width, height); 2]);
         let sub = timed.subframes;
         // The eyes (gray left, right; then colour left, right), each with its channels and the
@@ -723,6 +770,14 @@ impl Capture<'_> {
             GrayImage::from_raw(rect.width, rect.height, bytes)
                 .ok_or_else(|| SimError::Invalid("a sub-frame sum does not have its image's size".into()))
         };
+        // Defocus, from the depth at the middle sub-frame.
+        if self.light.focus.is_some() {
+            let (scene, world_from_rig) = &timed.instants[timed.instants.len() / 2];
+            let list = view_list(v, &self.true_rig, &(world_from_rig * self.model_rig_from_true_rig), false);
+            for k in 0..2 {
+                sums[k] = self.light.defocus(&sums[k], scene, self.true_rig.camera(k), &list[k].1);
+            }
+        }
         let (left, right, deep) = match &self.light.sensor {
             Some((sensor, rate)) => {
                 // Photons per pixel over the exposure: the mean level (a white face fully lit is
@@ -783,6 +838,7 @@ impl Capture<'_> {
                 (left, right, None)
             }
         };
+        let (left, right) = (self.light.jpeg(left)?, self.light.jpeg(right)?);
         let color = if eyes.len() == 4 {
             let rgba = |k: usize| {
                 RgbaImage::from_raw(width, height, to_bytes(&sums[k]))
