@@ -189,5 +189,25 @@ fn mesh_bench(c: &mut Criterion) {
     let _ = std::fs::remove_dir_all(dir.parent().unwrap());
 }
 
-criterion_group!(benches, bench, mesh_bench);
+/// The sensor models on one 150 × 150 area of interest (what a tracking frame reads per eye):
+/// the Gaussian noise on 8-bit levels, and the EMVA sensor on photons, per pixel.
+fn sensor_bench(c: &mut Criterion) {
+    use stereo_servo::camera::sensor::{Sensor, SensorConfig, SensorModel};
+    use stereo_servo::render::sensor::PixelNoise;
+    let (w, h) = (150usize, 150usize);
+    let noise = PixelNoise::new(2.0, 1).unwrap();
+    let mut gray = vec![128u8; w * h];
+    c.bench_function("sensor: Gaussian noise, 150x150 window", |b| {
+        b.iter(|| noise.apply_window(&mut gray, w, (200, 100), 640, 7, 0))
+    });
+    let mut sensor = Sensor::new(SensorConfig { model: SensorModel::Emva, ..Default::default() }, 1).unwrap();
+    sensor.prepare(640, 480);
+    let photons: Vec<f32> = (0..w * h).map(|i| 2000.0 + (i % 300) as f32 * 50.0).collect();
+    let mut out = vec![0u16; w * h];
+    c.bench_function("sensor: EMVA, 150x150 window", |b| {
+        b.iter(|| sensor.expose(&photons, w, (200, 100), 640, 0.004, 7, 0, &mut out))
+    });
+}
+
+criterion_group!(benches, bench, mesh_bench, sensor_bench);
 criterion_main!(benches);

@@ -202,9 +202,31 @@ fn check(figures: Figures, extra: &[String], name: &str) {
         m.dsnu,
         figures.dsnu
     );
-    if let Ok(path) = std::env::var("STEREO_SERVO_PTC_CSV") {
+    // STEREO_SERVO_PTC_OUT=folder: the photon-transfer curve as CSV and as a plot.
+    if let Ok(dir) = std::env::var("STEREO_SERVO_PTC_OUT") {
+        let dir = std::path::Path::new(&dir);
+        std::fs::create_dir_all(dir).unwrap();
         let rows: String = m.curve.iter().map(|(mu, var)| format!("{mu},{var}\n")).collect();
-        std::fs::write(format!("{path}-{name}.csv"), format!("mean_dn,variance_dn2\n{rows}")).unwrap();
+        let csv = "mean_minus_dark_dn,variance_minus_dark_dn2\n".to_string() + &rows;
+        std::fs::write(dir.join(format!("ptc-{name}.csv")), csv).unwrap();
+        use stereo_servo::record::plots::{xy_plot, XyPoint};
+        let curve: Vec<XyPoint> = m.curve.iter().map(|&(mu, var)| XyPoint::new(mu, var)).collect();
+        let top = m.curve.iter().map(|p| p.0).fold(0.0, f64::max);
+        let fit: Vec<XyPoint> = [0.0, 0.7 * top].iter().map(|&x| XyPoint::new(x, m.gain * x)).collect();
+        let series = vec![
+            (format!("{name}: σ²_y − σ²_dark"), curve),
+            (format!("K = {:.4} DN/e⁻ (fit to 70 % of saturation)", m.gain), fit),
+        ];
+        let title = format!("Photon transfer ({name}): saturation {:.0} e⁻", m.saturation);
+        xy_plot(
+            &dir.join(format!("ptc-{name}.png")),
+            &title,
+            "μ_y − μ_dark (DN)",
+            "σ²_y − σ²_dark (DN²)",
+            &series,
+            None,
+        )
+        .unwrap();
     }
     assert!((m.gain / figures.gain - 1.0).abs() <= 0.02, "{name}: K {} vs {}", m.gain, figures.gain);
     assert!((m.dark_noise / dark_noise - 1.0).abs() <= 0.05, "{name}: σ_d {} vs {dark_noise}", m.dark_noise);

@@ -11,7 +11,7 @@
 //! ```text
 //! n  ~ Poisson(η · μ_p · (1 + PRNU · a_i) + dark_current · t)    photo- and dark electrons
 //! e  = min(n, W) + DSNU · b_i + σ_d · z                          a_i, b_i, z standard normal
-//! DN = clamp(round(black_level + K · e), 0, 2^bits − 1)
+//! DN = round(clamp(black_level + K · e, 0, 2^bits − 1))
 //! ```
 //!
 //! so that, as EMVA 1288's linear model states, the temporal variance of a pixel is
@@ -124,6 +124,9 @@ impl SensorConfig {
             ));
         }
         positive("full_well_e", self.full_well_e, "electrons")?;
+        if self.full_well_e > 1e6 {
+            return Err(InvalidSetting::new("full_well_e", self.full_well_e, "must be at most 1e6 electrons"));
+        }
         positive("gain_dn_per_e", self.gain_dn_per_e, "DN per electron")?;
         at_least_zero("dark_noise_e", self.dark_noise_e, "electrons")?;
         at_least_zero("dark_current_e_s", self.dark_current_e_s, "electrons per second")?;
@@ -152,24 +155,69 @@ pub struct Sensor {
     seed: u64,
     /// The well W each pixel's charge clips at, electrons.
     well: f64,
-    /// Φ⁻¹((k + ½) / 65 536): a standard normal sample from 16 random bits.
-    normal: Box<[f32; 65_536]>,
+    /// Φ⁻¹((k + ½) / 65 536), scaled to unit variance: a standard normal sample from 16
+    /// random bits (its tails cut at ±4.3 σ).
+    normal: Box<[f32; NORMALS]>,
+    /// The fixed patterns' normal samples (a, b) of each pixel of each camera, drawn once for
+    /// images `patterns.0` pixels wide ([`Sensor::prepare`]): the values `expose` would draw.
+    patterns: Option<(usize, [Vec<[f32; 2]>; 2])>,
 }
+
+/// The normal quantiles a sensor samples from.
+const NORMALS: usize = 65_536;
 
 /// Above this mean, a Poisson count is drawn as its normal approximation (rounded): its
 /// variance is then μ + 1/12 and its skewness 1/√μ < 0.13 is left out.
-const POISSON_NORMAL_ABOVE: f64 = 64.0;
+const POISSON_NORMAL_ABOVE: f32 = 64.0;
+
+/// An exact Poisson count of a small mean, by inversion of the uniform in the high 32 bits of
+/// the random word `w`: the smallest k whose cumulative probability reaches it.
+fn poisson_inverted(mean: f32, w: u64) -> f32 {
+    let mean = f64::from(mean);
+    let u = ((w >> 32) as f64 + 0.5) / 4_294_967_296.0;
+    let (mut k, mut p) = (0u32, (-mean).exp());
+    let mut cumulative = p;
+    while u > cumulative && k < 1000 {
+        k += 1;
+        p *= mean / f64::from(k);
+        cumulative += p;
+    }
+    k as f32
+}
 
 impl Sensor {
     /// An EMVA sensor; its figures are checked (errors name keys relative to `camera.sensor`).
     pub fn new(config: SensorConfig, seed: u64) -> Result<Self, InvalidSetting> {
         config.validate()?;
-        let mut normal = Box::new([0f32; 65_536]);
-        for (k, v) in normal.iter_mut().enumerate() {
-            *v = normal_quantile((k as f64 + 0.5) / 65_536.0) as f32;
+        let quantiles: Vec<f64> = (0..NORMALS).map(|k| normal_quantile((k as f64 + 0.5) / NORMALS as f64)).collect();
+        let sd = (quantiles.iter().map(|z| z * z).sum::<f64>() / NORMALS as f64).sqrt();
+        let mut normal = Box::new([0f32; NORMALS]);
+        for (v, z) in normal.iter_mut().zip(&quantiles) {
+            *v = (z / sd) as f32;
         }
         let well = well_depth(config.full_well_e, config.prnu);
-        Ok(Sensor { config, seed, well, normal })
+        Ok(Sensor { config, seed, well, normal, patterns: None })
+    }
+
+    /// Draws the fixed patterns of both cameras' `width × height` images once, so that each
+    /// exposure reads them instead of drawing them (the same values).
+    pub fn prepare(&mut self, width: usize, height: usize) {
+        let patterns = [0u32, 1].map(|camera| {
+            let fixed = self.fixed_stream(camera);
+            (0..(width * height) as u64).map(|i| self.pattern(fixed, i)).collect()
+        });
+        self.patterns = Some((width, patterns));
+    }
+
+    /// The key of camera `camera`'s fixed patterns.
+    fn fixed_stream(&self, camera: u32) -> u64 {
+        mix64(self.seed ^ mix64(u64::from(camera) ^ 0xbb67_ae85_84ca_a73b))
+    }
+
+    /// Pixel i's fixed-pattern normals (a: its gain's, b: its dark offset's).
+    fn pattern(&self, fixed: u64, i: u64) -> [f32; 2] {
+        let f = mix64(fixed.wrapping_add(i.wrapping_mul(GOLDEN)));
+        [self.normal[(f & 0xffff) as usize], self.normal[((f >> 16) & 0xffff) as usize]]
     }
 
     /// The well each pixel's charge clips at, electrons (deeper than the saturation capacity).
@@ -201,44 +249,58 @@ impl Sensor {
             return;
         }
         let c = &self.config;
-        let fixed = mix64(self.seed ^ mix64(u64::from(camera) ^ 0xbb67_ae85_84ca_a73b));
+        let fixed = self.fixed_stream(camera);
+        let cached = self.patterns.as_ref().filter(|(w, _)| *w == full_width).map(|(_, p)| &p[camera as usize & 1]);
         let temporal =
             mix64(self.seed ^ mix64(frame.wrapping_mul(2).wrapping_add(u64::from(camera)) ^ 0x3c6e_f372_fe94_f82b));
-        let dark = c.dark_current_e_s * exposure_s;
-        let max = c.max_dn() as f64;
-        for (row, (line, outs)) in photons.chunks(window_width).zip(out.chunks_mut(window_width)).enumerate() {
+        let dark = (c.dark_current_e_s * exposure_s) as f32;
+        let max = c.max_dn() as f32;
+        let (qe, prnu, well) = (c.quantum_efficiency as f32, c.prnu as f32, self.well as f32);
+        let (dsnu, read, gain, black) =
+            (c.dsnu_e as f32, c.dark_noise_e as f32, c.gain_dn_per_e as f32, c.black_level_dn as f32);
+        let n = window_width;
+        // Per row, three passes: the random numbers (one word a pixel: 16 bits for the shot
+        // noise's normal, 16 for the read noise's, 32 for an inversion's uniform), then the
+        // arithmetic in straight f32 lanes (vectorized), then the few pixels whose mean is small
+        // enough for an exact Poisson count.
+        let (mut shot, mut noise, mut words) = (vec![0f32; n], vec![0f32; n], vec![0u64; n]);
+        let (mut mean, mut offset) = (vec![0f32; n], vec![0f32; n]);
+        for (row, (line, outs)) in photons.chunks(n).zip(out.chunks_mut(n)).enumerate() {
             let start = ((origin.1 + row) * full_width + origin.0) as u64;
-            for (k, (&p, o)) in line.iter().zip(outs.iter_mut()).enumerate() {
+            let m = line.len();
+            let patterns = cached.and_then(|p| p.get(start as usize..start as usize + m));
+            for k in 0..m {
                 let i = start + k as u64;
-                let f = mix64(fixed.wrapping_add(i.wrapping_mul(GOLDEN)));
+                let [a, b] = match patterns {
+                    Some(p) => p[k],
+                    None => self.pattern(fixed, i),
+                };
                 let w = mix64(temporal.wrapping_add(i.wrapping_mul(GOLDEN)));
-                let a = f64::from(self.normal[(f & 0xffff) as usize]);
-                let b = f64::from(self.normal[((f >> 16) & 0xffff) as usize]);
-                let mean = c.quantum_efficiency * f64::from(p).max(0.0) * (1.0 + c.prnu * a).max(0.0) + dark;
-                let n = self.poisson(mean, w);
-                let z = f64::from(self.normal[((w >> 16) & 0xffff) as usize]);
-                let e = n.min(self.well) + c.dsnu_e * b + c.dark_noise_e * z;
-                *o = (c.black_level_dn + c.gain_dn_per_e * e + 0.5).floor().clamp(0.0, max) as u16;
+                words[k] = w;
+                shot[k] = self.normal[(w & 0xffff) as usize];
+                noise[k] = self.normal[((w >> 16) & 0xffff) as usize];
+                mean[k] = qe * line[k].max(0.0) * (1.0 + prnu * a).max(0.0) + dark;
+                offset[k] = dsnu * b;
+            }
+            // Rounding to the nearest integer (ties to even) by adding and taking away 2²³, which
+            // leaves no fraction in an f32 below 2²³; the digital number is then the integer in
+            // the mantissa's bits. (Straight lanes of adds, mins and bit masks: vectorized.)
+            const ROUND: f32 = 8_388_608.0;
+            let dn = |count: f32, offset: f32, noise: f32| {
+                let e = count.min(well) + offset + read * noise;
+                let v = (black + gain * e).max(0.0).min(max);
+                ((v + ROUND).to_bits() & 0x7f_ffff) as u16
+            };
+            for k in 0..m {
+                let v = (mean[k] + mean[k].sqrt() * shot[k]).clamp(0.0, 4_194_304.0);
+                outs[k] = dn((v + ROUND) - ROUND, offset[k], noise[k]);
+            }
+            for k in 0..m {
+                if mean[k] <= POISSON_NORMAL_ABOVE {
+                    outs[k] = dn(poisson_inverted(mean[k], words[k]), offset[k], noise[k]);
+                }
             }
         }
-    }
-
-    /// A Poisson count of mean `mean` from the random word `w` (its low 16 bits for the normal
-    /// approximation, its high 32 bits for inversion below [`POISSON_NORMAL_ABOVE`]).
-    fn poisson(&self, mean: f64, w: u64) -> f64 {
-        if mean > POISSON_NORMAL_ABOVE {
-            return (mean + mean.sqrt() * f64::from(self.normal[(w & 0xffff) as usize]) + 0.5).floor().max(0.0);
-        }
-        // Inversion: the smallest k whose cumulative probability reaches u.
-        let u = ((w >> 32) as f64 + 0.5) / 4_294_967_296.0;
-        let (mut k, mut p) = (0u32, (-mean).exp());
-        let mut cumulative = p;
-        while u > cumulative && k < 1000 {
-            k += 1;
-            p *= mean / f64::from(k);
-            cumulative += p;
-        }
-        f64::from(k)
     }
 }
 
@@ -335,7 +397,7 @@ mod tests {
         // No read noise, no patterns, unit gain, no black level: the DN is the count.
         let s = sensor(|c| {
             (c.dark_noise_e, c.dark_current_e_s, c.prnu, c.dsnu_e) = (0.0, 0.0, 0.0, 0.0);
-            (c.gain_dn_per_e, c.black_level_dn, c.quantum_efficiency, c.full_well_e) = (1.0, 0.0, 1.0, 1e9);
+            (c.gain_dn_per_e, c.black_level_dn, c.quantum_efficiency, c.full_well_e) = (1.0, 0.0, 1.0, 1e6);
             c.bits = 12;
         });
         for mean in [0.5, 3.0, 20.0, 63.0, 65.0, 400.0] {
@@ -344,7 +406,7 @@ mod tests {
             s.expose(&photons, 500, (0, 0), 500, 0.01, 1, 0, &mut out);
             let (m, v) = stats(&out);
             // The normal approximation adds 1/12 of rounding to the variance.
-            let want = if mean > POISSON_NORMAL_ABOVE { mean + 1.0 / 12.0 } else { mean };
+            let want = if mean > f64::from(POISSON_NORMAL_ABOVE) { mean + 1.0 / 12.0 } else { mean };
             assert!((m - mean).abs() < 4.0 * (mean / 2e5).sqrt() + 1e-3, "mean {mean}: {m}");
             assert!((v / want - 1.0).abs() < 0.015, "mean {mean}: variance {v}");
         }
@@ -380,6 +442,19 @@ mod tests {
             let (m, v) = clipped_normal(100.0, 100.0, 1e6);
             assert!((m - 100.0).abs() < 1e-9 && (v - 100.0).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn prepared_patterns_give_the_same_values() {
+        let mut s = sensor(|c| (c.prnu, c.dsnu_e) = (0.03, 4.0));
+        let (w, h) = (40usize, 30usize);
+        let photons: Vec<f32> = (0..w * h).map(|i| (i % 97) as f32 * 55.0).collect();
+        let mut before = vec![0u16; w * h];
+        s.expose(&photons, w, (0, 0), w, 0.01, 2, 1, &mut before);
+        s.prepare(w, h);
+        let mut after = vec![0u16; w * h];
+        s.expose(&photons, w, (0, 0), w, 0.01, 2, 1, &mut after);
+        assert_eq!(before, after);
     }
 
     #[test]

@@ -344,8 +344,9 @@ impl<'r> Capture<'r> {
         let sensor = match c.sensor.model {
             SensorModel::Gaussian => None,
             SensorModel::Emva => {
-                let s = Sensor::new(c.sensor.clone(), sc.seed ^ 0xe3a1_1288)
+                let mut s = Sensor::new(c.sensor.clone(), sc.seed ^ 0xe3a1_1288)
                     .map_err(|e| SimError::Invalid(e.within("camera.sensor").to_string()))?;
+                s.prepare(c.width as usize, c.height as usize);
                 let rate = crate::camera::lens::photons_per_s(sc.scene.illuminance_lux, c.f_number, c.pixel_pitch_um);
                 Some((s, rate))
             }
