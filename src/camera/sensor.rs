@@ -156,12 +156,31 @@ pub struct Sensor {
     /// The well W each pixel's charge clips at, electrons.
     well: f64,
     /// Φ⁻¹((k + ½) / 65 536), scaled to unit variance: a standard normal sample from 16
-    /// random bits (its tails cut at ±4.3 σ).
+    /// random bits (its tails cut at ±4.3 σ): the fixed patterns', and the shot noise's near
+    /// the well, where the tails decide when a pixel saturates.
     normal: Box<[f32; NORMALS]>,
+    /// Φ⁻¹((k + ½) / 4096), scaled to unit variance (tails cut at ±3.5 σ): the read noise's and
+    /// the shot noise's elsewhere. 16 KiB, where the fine table's 256 KiB would be read from
+    /// memory anew in every frame (the renderer runs in between).
+    coarse: Box<[f32; COARSE_NORMALS]>,
     /// The fixed patterns' normal samples (a, b) of each pixel of each camera, drawn once for
     /// images `patterns.0` pixels wide ([`Sensor::prepare`]): the values `expose` would draw.
     patterns: Option<(usize, [Vec<[f32; 2]>; 2])>,
 }
+
+/// Fills `table` with the standard normal's quantiles at (k + ½) / len, scaled to unit
+/// variance.
+fn unit_quantiles(table: &mut [f32]) {
+    let n = table.len() as f64;
+    let quantiles: Vec<f64> = (0..table.len()).map(|k| normal_quantile((k as f64 + 0.5) / n)).collect();
+    let sd = (quantiles.iter().map(|z| z * z).sum::<f64>() / n).sqrt();
+    for (v, z) in table.iter_mut().zip(&quantiles) {
+        *v = (z / sd) as f32;
+    }
+}
+
+/// The coarse normal quantiles' count.
+const COARSE_NORMALS: usize = 4096;
 
 /// The normal quantiles a sensor samples from.
 const NORMALS: usize = 65_536;
@@ -189,14 +208,12 @@ impl Sensor {
     /// An EMVA sensor; its figures are checked (errors name keys relative to `camera.sensor`).
     pub fn new(config: SensorConfig, seed: u64) -> Result<Self, InvalidSetting> {
         config.validate()?;
-        let quantiles: Vec<f64> = (0..NORMALS).map(|k| normal_quantile((k as f64 + 0.5) / NORMALS as f64)).collect();
-        let sd = (quantiles.iter().map(|z| z * z).sum::<f64>() / NORMALS as f64).sqrt();
         let mut normal = Box::new([0f32; NORMALS]);
-        for (v, z) in normal.iter_mut().zip(&quantiles) {
-            *v = (z / sd) as f32;
-        }
+        unit_quantiles(&mut normal[..]);
+        let mut coarse = Box::new([0f32; COARSE_NORMALS]);
+        unit_quantiles(&mut coarse[..]);
         let well = well_depth(config.full_well_e, config.prnu);
-        Ok(Sensor { config, seed, well, normal, patterns: None })
+        Ok(Sensor { config, seed, well, normal, coarse, patterns: None })
     }
 
     /// Draws the fixed patterns of both cameras' `width × height` images once, so that each
@@ -259,8 +276,11 @@ impl Sensor {
         let (dsnu, read, gain, black) =
             (c.dsnu_e as f32, c.dark_noise_e as f32, c.gain_dn_per_e as f32, c.black_level_dn as f32);
         let n = window_width;
+        // Where the shot noise's tails decide whether a pixel saturates: within 20 σ of the well.
+        let near_well = well - 20.0 * well.sqrt();
         // Per row, three passes: the random numbers (one word a pixel: 16 bits for the shot
-        // noise's normal, 16 for the read noise's, 32 for an inversion's uniform), then the
+        // noise's normal, 12 of the next 16 for the read noise's, 32 for an inversion's
+        // uniform), then the
         // arithmetic in straight f32 lanes (vectorized), then the few pixels whose mean is small
         // enough for an exact Poisson count.
         let (mut shot, mut noise, mut words) = (vec![0f32; n], vec![0f32; n], vec![0u64; n]);
@@ -277,9 +297,13 @@ impl Sensor {
                 };
                 let w = mix64(temporal.wrapping_add(i.wrapping_mul(GOLDEN)));
                 words[k] = w;
-                shot[k] = self.normal[(w & 0xffff) as usize];
-                noise[k] = self.normal[((w >> 16) & 0xffff) as usize];
                 mean[k] = qe * line[k].max(0.0) * (1.0 + prnu * a).max(0.0) + dark;
+                shot[k] = if mean[k] > near_well {
+                    self.normal[(w & 0xffff) as usize]
+                } else {
+                    self.coarse[(w & 0xfff) as usize]
+                };
+                noise[k] = self.coarse[((w >> 16) & 0xfff) as usize];
                 offset[k] = dsnu * b;
             }
             // Rounding to the nearest integer (ties to even) by adding and taking away 2²³, which
