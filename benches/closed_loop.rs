@@ -3,8 +3,9 @@
 //! same run; the world-track predictor (the default) against the paper's RLS; and the same step
 //! on ideal features (no rendering) for the control-only cost; and the camera in time: an
 //! instantaneous camera against an 8 ms exposure, global and rolling; and the sensor: the ideal
-//! camera, a 4 ms global exposure of 8-bit gray levels, and the machine-vision preset's 12-bit
-//! EMVA sensor with the same exposure (the sensor's cost is the last two's difference).
+//! camera, a 4 ms global exposure of 8-bit gray levels (noise-free, and with σ = 1 gray level of
+//! noise, about the EMVA sensor's on the face), and the machine-vision preset's 12-bit EMVA
+//! sensor with the same exposure (the sensor's cost is its difference from those).
 //!
 //! Lavapipe's rasterizer threads are set as the CLI sets them (`LP_NUM_THREADS`: the cores
 //! beyond two per simulation; none on a two-core machine), unless set already.
@@ -51,6 +52,9 @@ fn bench(c: &mut Criterion) {
     for (label, camera) in [
         ("ideal camera", &[][..]),
         ("4 ms exposure, 8-bit Gaussian sensor", &["camera.exposure_s=0.004"][..]),
+        // The EMVA sensor's noise is about one gray level on the face: the detector works
+        // as hard on its images as on these.
+        ("4 ms exposure, 8-bit Gaussian sensor, σ = 1", &["camera.exposure_s=0.004", "camera.noise_sigma=1"][..]),
         ("4 ms exposure, 12-bit EMVA sensor (machine-vision preset)", &["camera.preset=\"machine-vision\""][..]),
     ] {
         let mut set = vec!["duration_s=30000.0".to_string()];

@@ -107,9 +107,12 @@ mod tests {
     #[test]
     fn the_circle_of_confusion_vanishes_at_focus_and_grows_away_from_it() {
         assert_eq!(circle_of_confusion_px(0.3, 0.3, 600.0, 2.0, 5.0), 0.0);
-        // f = 3 mm, A = 1.5 mm, s = 0.3 m, z = 0.15 m: 1.5e-3 · 3e-3/0.297 · 0.5 = 7.58 µm.
+        // f = 3 mm, A = 1.5 mm, s = 0.3 m, z = 0.15 m: 1.5e-3 · 3e-3/0.297 · (0.15/0.15) = 15.15 µm.
         let c = circle_of_confusion_px(0.15, 0.3, 600.0, 2.0, 5.0);
-        assert!((c - 7.575_757e-6 / 5e-6).abs() < 1e-4, "{c}");
+        assert!((c - 1.515_151_5e-5 / 5e-6).abs() < 1e-6, "{c}");
+        // Twice as far as the focus: |z − s|/z = 1/2.
+        let far = circle_of_confusion_px(0.6, 0.3, 600.0, 2.0, 5.0);
+        assert!((far - c / 2.0).abs() < 1e-9, "{far}");
     }
 }
 

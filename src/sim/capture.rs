@@ -811,8 +811,8 @@ impl Capture<'_> {
                     );
                     dn.push(out);
                 }
-                let eight =
-                    |d: &[u16]| d.iter().map(|&v| (f64::from(v) * 255.0 / max + 0.5) as u8).collect::<Vec<u8>>();
+                let to_eight = (255.0 / max) as f32;
+                let eight = |d: &[u16]| d.iter().map(|&v| (f32::from(v) * to_eight + 0.5) as u8).collect::<Vec<u8>>();
                 let (l, rr) = (gray(0, eight(&dn[0]))?, gray(1, eight(&dn[1]))?);
                 let deep = if bits > 8 {
                     let image = |k: usize, d: Vec<u16>| {

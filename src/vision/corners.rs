@@ -211,6 +211,9 @@ fn auto_threshold(pixels: &[u8], area: f64, contrast: f64) -> Result<u8, u8> {
     Ok(((median + bright) / 2) as u8)
 }
 
+/// A 16-bit gray image: a sensor's digital numbers beyond 8 bits.
+pub type Gray16Image = image::ImageBuffer<image::Luma<u16>, Vec<u16>>;
+
 /// An image the sub-pixel stage reads: levels on the scale of 8-bit gray (0..255), from
 /// 8-bit pixels or from a deeper sensor's.
 pub trait Levels {
@@ -450,12 +453,13 @@ impl CornerDetector {
     /// (without) finds in a `width × height` image of which `img` holds the window `rect`,
     /// without changing the detector: None when that needs pixels outside the window (the
     /// tracking window is not inside it, or the face was not found there and the whole image
-    /// must be searched). `fine`: the same window's levels from a sensor deeper than 8 bits,
-    /// which the sub-pixel stage then reads (the coarse stage reads `img`, their 8-bit scaling).
+    /// must be searched). `fine`: the levels of a part of the image (in the image's pixels,
+    /// inside `rect`) from a sensor deeper than 8 bits, which the sub-pixel stage then reads (the
+    /// coarse stage reads `img`, their 8-bit scaling); only the part searched is converted.
     pub(crate) fn attempt(
         &mut self,
         img: &GrayImage,
-        fine: Option<&LevelImage>,
+        fine: Option<&dyn Fn(&PixelRect) -> LevelImage>,
         rect: PixelRect,
         width: u32,
         height: u32,
@@ -468,13 +472,13 @@ impl CornerDetector {
             #[expect(clippy::expect_used, reason = "the crop is the window’s width × height bytes")]
             let roi =
                 GrayImage::from_raw(window.width, window.height, window.crop_from(img.as_raw(), &rect)).expect("sized");
-            let fine = fine.map(|f| f.crop(&window, &rect));
-            if let Ok(q) = self.find(std::borrow::Cow::Owned(roi), fine, window.x, window.y, false) {
+            let levels = fine.map(|f| f(&window));
+            if let Ok(q) = self.find(std::borrow::Cow::Owned(roi), levels, window.x, window.y, false) {
                 return Some(Ok(q));
             }
         }
         (rect == PixelRect::full(width, height))
-            .then(|| self.find(std::borrow::Cow::Borrowed(img), fine.cloned(), 0, 0, true))
+            .then(|| self.find(std::borrow::Cow::Borrowed(img), fine.map(|f| f(&rect)), 0, 0, true))
     }
 
     /// Keeps what tracking needs from a result: the threshold halfway between the face found

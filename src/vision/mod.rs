@@ -10,9 +10,6 @@ pub mod corners;
 pub mod source;
 pub mod stereo;
 
-pub use corners::{CornerDetector, DetectionFailure, DetectorConfig, LevelImage, Levels, Quad};
+pub use corners::{CornerDetector, DetectionFailure, DetectorConfig, Gray16Image, LevelImage, Levels, Quad};
 pub use source::{Deep, FeatureSource, IdealSource, ImageWindow, PixelPipeline, StereoMeasurement, Truth};
-
-/// A 16-bit gray image: a sensor's digital numbers beyond 8 bits.
-pub type Gray16Image = image::ImageBuffer<image::Luma<u16>, Vec<u16>>;
 pub use stereo::{match_stereo, MatchFailure, RowTolerance, StereoMatch};

@@ -9,9 +9,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::corners::{CornerDetector, DetectionFailure, DetectorConfig, LevelImage, Quad};
+use super::corners::{CornerDetector, DetectionFailure, DetectorConfig, Gray16Image, LevelImage, Quad};
 use super::stereo::{match_stereo, MatchFailure, RowTolerance};
-use super::Gray16Image;
 use crate::camera::remap::Remap;
 use crate::camera::{Intrinsics, PixelRect, StereoRig};
 
@@ -129,12 +128,20 @@ pub struct Deep<'a> {
 impl Deep<'_> {
     /// The levels on the 8-bit scale (DN · 255 / (2^bits − 1)), unrounded.
     pub fn levels(&self) -> LevelImage {
+        let (w, h) = self.image.dimensions();
+        self.levels_in(&PixelRect::full(w, h), &PixelRect::full(w, h))
+    }
+
+    /// The levels of the part `part` of the camera's image, this image holding the part `held`.
+    pub fn levels_in(&self, part: &PixelRect, held: &PixelRect) -> LevelImage {
         let scale = 255.0 / ((1u32 << self.bits) - 1) as f32;
-        LevelImage {
-            width: self.image.width(),
-            height: self.image.height(),
-            data: self.image.as_raw().iter().map(|&v| f32::from(v) * scale).collect(),
+        let raw = self.image.as_raw();
+        let mut data = Vec::with_capacity(part.area() as usize);
+        for y in part.y..part.bottom() {
+            let start = ((y - held.y) * held.width + (part.x - held.x)) as usize;
+            data.extend(raw[start..start + part.width as usize].iter().map(|&v| f32::from(v) * scale));
         }
+        LevelImage { width: part.width, height: part.height, data }
     }
 }
 
@@ -168,21 +175,31 @@ impl CameraVision {
         if window.deep.is_some_and(|d| d.image.dimensions() != window.image.dimensions()) {
             return None;
         }
-        let mut fine = window.deep.map(|d| d.levels());
+        // A deeper sensor's levels: of the part searched (converted when asked for), or, with a
+        // lens to rectify, of the whole rectified image.
+        let mut rectified: Option<LevelImage> = None;
         let (img, rect) = match &mut self.rectify {
             Some(_) if window.rect != full => return None,
             Some((remap, out)) => {
                 remap.apply(window.image.as_raw(), out);
-                if let Some(f) = &mut fine {
-                    let mut rectified = vec![0.0; f.data.len()];
-                    remap.apply_levels(&f.data, &mut rectified);
-                    f.data = rectified;
-                }
+                rectified = window.deep.map(|d| {
+                    let raw = d.levels_in(&full, &full);
+                    let mut data = vec![0.0; raw.data.len()];
+                    remap.apply_levels(&raw.data, &mut data);
+                    LevelImage { data, ..raw }
+                });
                 (&*out, full)
             }
             None => (window.image, window.rect),
         };
-        self.detector.attempt(img, fine.as_ref(), rect, width, height, self.previous.as_ref())
+        let held = window.rect;
+        let levels_of = |part: &PixelRect| match (&rectified, window.deep) {
+            (Some(r), _) => r.crop(part, &full),
+            (None, Some(d)) => d.levels_in(part, &held),
+            (None, None) => LevelImage { width: 0, height: 0, data: Vec::new() },
+        };
+        let fine: Option<&dyn Fn(&PixelRect) -> LevelImage> = window.deep.map(|_| &levels_of as _);
+        self.detector.attempt(img, fine, rect, width, height, self.previous.as_ref())
     }
 
     /// Keeps a result for the next frame's tracking and returns its corners in the raw image.
