@@ -95,11 +95,24 @@ impl Remap {
 
     /// Resamples `src` (rows of `source_size().0` bytes) into `dst`; pixels that see nothing are 0.
     pub fn apply(&self, src: &[u8], dst: &mut [u8]) {
+        self.resample(src, dst, |v| v as f32, |v| (v + 0.5).clamp(0.0, 255.0) as u8, 0);
+    }
+
+    /// The bilinear taps of every output pixel over `src`, each sample read through `read` and
+    /// the result written through `write` (`none` where the pixel sees nothing).
+    fn resample<S: Copy, D: Copy>(
+        &self,
+        src: &[S],
+        dst: &mut [D],
+        read: impl Fn(S) -> f32,
+        write: impl Fn(f32) -> D,
+        none: D,
+    ) {
         let (w, h) = (self.src_width as i32, self.src_height as i32);
-        let at = |x: i32, y: i32| src[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize] as f32;
+        let at = |x: i32, y: i32| read(src[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize]);
         for (out, &[x, y]) in dst.iter_mut().zip(&self.taps) {
             if !x.is_finite() {
-                *out = 0;
+                *out = none;
                 continue;
             }
             let (xf, yf) = (x.floor(), y.floor());
@@ -109,27 +122,13 @@ impl Remap {
                 + at(xi + 1, yi) * ax * (1.0 - ay)
                 + at(xi, yi + 1) * (1.0 - ax) * ay
                 + at(xi + 1, yi + 1) * ax * ay;
-            *out = (v + 0.5).clamp(0.0, 255.0) as u8;
+            *out = write(v);
         }
     }
 
     /// [`Remap::apply`] on levels in linear light: the same bilinear taps, nothing rounded or
     /// clamped.
     pub fn apply_levels(&self, src: &[f32], dst: &mut [f32]) {
-        let (w, h) = (self.src_width as i32, self.src_height as i32);
-        let at = |x: i32, y: i32| src[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
-        for (out, &[x, y]) in dst.iter_mut().zip(&self.taps) {
-            if !x.is_finite() {
-                *out = 0.0;
-                continue;
-            }
-            let (xf, yf) = (x.floor(), y.floor());
-            let (ax, ay) = (x - xf, y - yf);
-            let (xi, yi) = (xf as i32, yf as i32);
-            *out = at(xi, yi) * (1.0 - ax) * (1.0 - ay)
-                + at(xi + 1, yi) * ax * (1.0 - ay)
-                + at(xi, yi + 1) * (1.0 - ax) * ay
-                + at(xi + 1, yi + 1) * ax * ay;
-        }
+        self.resample(src, dst, |v| v, |v| v, 0.0);
     }
 }

@@ -118,11 +118,17 @@ impl Light {
         self.focus.is_some() || self.jpeg_quality.is_some()
     }
 
-    /// Defocus of eye `k`'s levels (a whole image of camera `cam` seen from `world_from_camera`
-    /// in `scene`), from the exact depth of each pixel.
-    fn defocus(&self, levels: &[f32], scene: &Scene, cam: &Intrinsics, world_from_camera: &Isometry3<f64>) -> Vec<f32> {
+    /// Defocus of one eye's levels (a whole image of camera `cam` seen from `world_from_camera`
+    /// in the scene `rays` casts), from the exact depth of each pixel.
+    fn defocus(
+        &self,
+        levels: &[f32],
+        rays: &crate::render::depth::RayScene,
+        cam: &Intrinsics,
+        world_from_camera: &Isometry3<f64>,
+    ) -> Vec<f32> {
         let Some(focus) = self.focus else { return levels.to_vec() };
-        let depth = crate::render::depth::RayScene::new(scene).depth_image(cam, world_from_camera);
+        let depth = rays.depth_image(cam, world_from_camera);
         crate::camera::lens::defocus(levels, &depth, cam.width as usize, cam.height as usize, |z| {
             focus.radius_px(f64::from(z)) as f32
         })
@@ -549,10 +555,8 @@ impl<'r> Capture<'r> {
             return Ok(None);
         };
         let r: &mut Renderer = &mut guard;
-        let windows = alone(
-            asked,
-            self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external && !self.light.whole(),
-        );
+        let windows =
+            alone(asked, self.areas_of_interest && !needs_whole(self.lens.is_some(), v, with_external, &self.light));
         let list = view_list(v, &self.true_rig, &(world_from_rig * self.model_rig_from_true_rig), with_external);
         let next = next.map(|(s, rig)| {
             let l = view_list(v, &self.true_rig, &(rig * self.model_rig_from_true_rig), with_external);
@@ -612,23 +616,18 @@ impl<'r> Capture<'r> {
             }
             None => (r.gray_image(v.left), r.gray_image(v.right)),
         };
-        let full_width = self.true_rig.left.width as usize;
         let rects = rendered.unwrap_or([PixelRect::full(left.width(), left.height()); 2]);
         if self.light.focus.is_some() {
+            let rays = crate::render::depth::RayScene::new(&scene);
             for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
                 let levels: Vec<f32> = img.iter().map(|&p| f32::from(p)).collect();
-                let blurred = self.light.defocus(&levels, &scene, self.true_rig.camera(k), &list[k].1);
+                let blurred = self.light.defocus(&levels, &rays, self.true_rig.camera(k), &list[k].1);
                 for (p, b) in img.iter_mut().zip(blurred) {
                     *p = (b + 0.5).floor().clamp(0.0, 255.0) as u8;
                 }
             }
         }
-        if !self.light.vignetting.is_none() {
-            for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
-                vignette_bytes(&self.light.vignetting, self.true_rig.camera(k), img, &rects[k]);
-            }
-        }
-        add_noise(&self.noise, [&mut left, &mut right], &rects, full_width, frame_index);
+        vignette_and_noise(&self.light, &self.noise, &self.true_rig, [&mut left, &mut right], &rects, frame_index);
         let (left, right) = (self.light.jpeg(left)?, self.light.jpeg(right)?);
         self.stats.frames += 1;
         self.stats.windowed += rendered.is_some() as u64;
@@ -670,10 +669,8 @@ impl Capture<'_> {
             r.collect(stale.submission)?;
         }
         let (width, height) = (self.true_rig.left.width, self.true_rig.left.height);
-        let windows = alone(
-            asked,
-            self.areas_of_interest && self.lens.is_none() && v.color.is_none() && !with_external && !self.light.whole(),
-        );
+        let windows =
+            alone(asked, self.areas_of_interest && !needs_whole(self.lens.is_some(), v, with_external, &self.light));
         let rects = windows.unwrap_or([PixelRect::full(width, height); 2]);
         let sub = timed.subframes;
         // The eyes (gray left, right; then colour left, right), each with its channels and the
@@ -775,8 +772,9 @@ impl Capture<'_> {
         if self.light.focus.is_some() {
             let (scene, world_from_rig) = &timed.instants[timed.instants.len() / 2];
             let list = view_list(v, &self.true_rig, &(world_from_rig * self.model_rig_from_true_rig), false);
+            let rays = crate::render::depth::RayScene::new(scene);
             for k in 0..2 {
-                sums[k] = self.light.defocus(&sums[k], scene, self.true_rig.camera(k), &list[k].1);
+                sums[k] = self.light.defocus(&sums[k], &rays, self.true_rig.camera(k), &list[k].1);
             }
         }
         let (left, right, deep) = match &self.light.sensor {
@@ -830,12 +828,14 @@ impl Capture<'_> {
             }
             None => {
                 let (mut left, mut right) = (gray(0, to_bytes(&sums[0]))?, gray(1, to_bytes(&sums[1]))?);
-                if !self.light.vignetting.is_none() {
-                    for (k, img) in [&mut left, &mut right].into_iter().enumerate() {
-                        vignette_bytes(&self.light.vignetting, self.true_rig.camera(k), img, &rects[k]);
-                    }
-                }
-                add_noise(&self.noise, [&mut left, &mut right], &rects, width as usize, frame_index);
+                vignette_and_noise(
+                    &self.light,
+                    &self.noise,
+                    &self.true_rig,
+                    [&mut left, &mut right],
+                    &rects,
+                    frame_index,
+                );
                 (left, right, None)
             }
         };
@@ -878,12 +878,37 @@ impl Capture<'_> {
 }
 
 /// The areas of interest to render alone: both asked for, and nothing else needing the whole
-/// images (`may`: areas of interest on, and no lens remap, colour or overview).
+/// images (`may`: areas of interest on, and nothing of [`needs_whole`]).
 fn alone(asked: [Option<PixelRect>; 2], may: bool) -> Option<[PixelRect; 2]> {
     match asked {
         [Some(l), Some(r)] if may => Some([l, r]),
         _ => None,
     }
+}
+
+/// Whether a frame needs the whole images: a lens remap, colour eyes, the overview, defocus or
+/// JPEG.
+fn needs_whole(lens: bool, v: &Views, with_external: bool, light: &Light) -> bool {
+    lens || v.color.is_some() || with_external || light.whole()
+}
+
+/// The lens's fall-off, then the Gaussian sensor noise, on both eyes' 8-bit images (each the
+/// part `rects` of its camera's image).
+fn vignette_and_noise(
+    light: &Light,
+    noise: &PixelNoise,
+    rig: &StereoRig,
+    eyes: [&mut GrayImage; 2],
+    rects: &[PixelRect; 2],
+    frame: u64,
+) {
+    let [left, right] = eyes;
+    if !light.vignetting.is_none() {
+        for (k, img) in [&mut *left, &mut *right].into_iter().enumerate() {
+            vignette_bytes(&light.vignetting, rig.camera(k), img, &rects[k]);
+        }
+    }
+    add_noise(noise, [left, right], rects, rig.left.width as usize, frame);
 }
 
 /// A sub-frame's pixels of one eye: 8-bit bytes, or levels in linear light (0..255 scale).
