@@ -8,6 +8,8 @@ struct View {
     light: vec4<f32>,
     // xy: the view's image size, pixels.
     image: vec4<f32>,
+    // The tagged target's code (bits 0–17, 18–35), its black square's fraction of the face.
+    tag: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> view: View;
@@ -31,7 +33,7 @@ struct VertexOut {
     @location(0) color: vec3<f32>,
     // The target's top face: object x, y (for the mark); the table: world x, y (for the checker).
     @location(1) uv: vec2<f32>,
-    // 0 plain, 1 target top face (unlit, with the mark), 2 checker.
+    // 0 plain, 1 target top face (unlit, with the mark), 2 checker, 3 tagged target top face.
     @location(2) @interpolate(flat) pattern: u32,
 };
 
@@ -76,12 +78,12 @@ fn transform(in: VertexIn) -> VertexOut {
     var out: VertexOut;
     out.pattern = 0u;
     out.uv = world.xy;
-    if (material == 1u) {
+    if (material == 1u || material == 3u) {
         albedo = target_albedo(in.normal);
         if (in.normal.z > 0.5) {
             // The top face is uniformly lit so that its brightness does not depend on the pose.
             light = 1.0;
-            out.pattern = 1u;
+            out.pattern = material;
             out.uv = in.position.xy;
         }
     } else if (material == 2u) {
@@ -96,6 +98,19 @@ fn shade(in: VertexOut) -> vec3<f32> {
     if (in.pattern == 1u) {
         let mark = abs(in.uv.x + 0.25) < 0.08 && abs(in.uv.y + 0.25) < 0.08;
         return select(in.color, vec3<f32>(0.08, 0.08, 0.08), mark);
+    }
+    if (in.pattern == 3u) {
+        // The tag (src/vision/tags.rs's layout), one sample per pixel: only where the analytic
+        // overlay cannot draw the target (within 1.5 near planes of the camera).
+        let f = view.tag.z;
+        let u = i32(floor((in.uv.y / f + 0.5) * 8.0));
+        let v = i32(floor((in.uv.x / f + 0.5) * 8.0));
+        let inside = u >= 0 && v >= 0 && u <= 7 && v <= 7;
+        let data = u >= 1 && v >= 1 && u <= 6 && v <= 6;
+        let b = max(35 - (6 * (v - 1) + (u - 1)), 0);
+        let word = u32(select(view.tag.x, view.tag.y, b >= 18));
+        let white = select(true, data && ((word >> u32(b % 18)) & 1u) == 1u, inside);
+        return select(vec3<f32>(0.08, 0.08, 0.08), in.color, white);
     }
     if (in.pattern == 2u) {
         // Table: a 5 cm checker in world x, y.

@@ -34,6 +34,11 @@ struct Target {
     // Edge k of polygon p as lines[4p + k] = (nx, ny, c, 0): n·x + c is the distance (pixels) of
     // framebuffer point x inside the edge.
     lines: array<vec4<f32>, 16>,
+    // A tag on polygon 0 (src/render/overlay.rs: TagGpu): the homography rows from the
+    // framebuffer to its cells, its code's bits (0–31, 32–35, present), its ink's colour.
+    tag_h: array<vec4<f32>, 3>,
+    tag_bits: vec4<u32>,
+    tag_ink: vec4<f32>,
 };
 
 // One target as one view sees it. Each target is drawn with its own slot of the view's uniform
@@ -119,12 +124,75 @@ fn coverage(p: u32, x: vec2<f32>) -> f32 {
     return c;
 }
 
+// Whether tag cell (column u, row v) is white: outside the black square the face's white, its
+// border black, its data cells the code's (bit 35 − (6 (v − 1) + u − 1), 1 = white: the layout
+// of src/vision/tags.rs).
+fn tag_white(u: i32, v: i32) -> f32 {
+    let inside = u >= 0 && v >= 0 && u <= 7 && v <= 7;
+    let data = u >= 1 && v >= 1 && u <= 6 && v <= 6;
+    let b = u32(max(35 - (6 * (v - 1) + (u - 1)), 0));
+    let word = select(overlay.cube.tag_bits.x, overlay.cube.tag_bits.y, b >= 32u);
+    let bit = f32((word >> (b & 31u)) & 1u);
+    return select(1.0, select(0.0, bit, data), inside);
+}
+
+// The fraction of the pixel centred at x on the side u < line of the tag's grid line u = line,
+// given u at the centre and its gradient (pixels⁻¹): the half-plane's box filter.
+fn below(line: f32, u: f32, g: vec2<f32>) -> f32 {
+    let len = max(length(g), 1e-6);
+    return half_plane((line - u) / len, g / len);
+}
+
+// The tag's colour over the pixel centred at x (framebuffer): its cells box-filtered over the
+// pixel, the cells of the 3 × 3 around the centre's each weighted by the product of its column's
+// and its row's share (exact along a grid line, the product's approximation where two cross;
+// normalized, for cells smaller than a pixel and a half).
+fn tag_color(x: vec2<f32>, face: vec3<f32>) -> vec3<f32> {
+    let t = overlay.cube;
+    let p = vec3<f32>(x, 1.0);
+    let a = dot(t.tag_h[0].xyz, p);
+    let b = dot(t.tag_h[1].xyz, p);
+    let c = dot(t.tag_h[2].xyz, p);
+    let u = a / c;
+    let v = b / c;
+    let gu = (t.tag_h[0].xy * c - a * t.tag_h[2].xy) / (c * c);
+    let gv = (t.tag_h[1].xy * c - b * t.tag_h[2].xy) / (c * c);
+    let iu = floor(u);
+    let iv = floor(v);
+    let cu = array<f32, 3>(
+        below(iu, u, gu) - below(iu - 1.0, u, gu),
+        below(iu + 1.0, u, gu) - below(iu, u, gu),
+        below(iu + 2.0, u, gu) - below(iu + 1.0, u, gu),
+    );
+    let cv = array<f32, 3>(
+        below(iv, v, gv) - below(iv - 1.0, v, gv),
+        below(iv + 1.0, v, gv) - below(iv, v, gv),
+        below(iv + 2.0, v, gv) - below(iv + 1.0, v, gv),
+    );
+    var white = 0.0;
+    var total = 0.0;
+    for (var j = 0; j < 3; j = j + 1) {
+        for (var k = 0; k < 3; k = k + 1) {
+            let w = cu[j] * cv[k];
+            white = white + w * tag_white(i32(iu) + j - 1, i32(iv) + k - 1);
+            total = total + w;
+        }
+    }
+    let share = white / max(total, 1e-6);
+    return mix(t.tag_ink.rgb, face, share);
+}
+
 struct Shaded {
     color: vec4<f32>,
     depth: f32,
 };
 
 fn shade(in: Out) -> Shaded {
+    return shade_with(in, false);
+}
+
+// `tagged`: polygon 0 shows the tag (tag_color) rather than its flat colour.
+fn shade_with(in: Out, tagged: bool) -> Shaded {
     let x = in.clip.xy - overlay.origin.xy;
     let mark = coverage(3u, x) * overlay.cube.colors[3].w;
     var rgb = mark * overlay.cube.colors[3].rgb;
@@ -141,7 +209,11 @@ fn shade(in: Out) -> Shaded {
         }
         // The mark lies inside face 0: that part of face 0 shows the mark's colour.
         let own = select(a, max(a - mark, 0.0), f == 0u);
-        rgb = rgb + own * color.rgb;
+        var face = color.rgb;
+        if (tagged && f == 0u) {
+            face = tag_color(x, color.rgb);
+        }
+        rgb = rgb + own * face;
     }
     if (alpha <= 0.0) {
         discard;
@@ -180,4 +252,51 @@ fn fs_overlay_gray(in: Out) -> FragOut {
     let s = shade(in);
     let y = dot(s.color.rgb, vec3<f32>(0.299, 0.587, 0.114));
     return FragOut(vec4<f32>(y, y, y, s.color.a), s.depth);
+}
+
+// A tagged target: its top face (polygon 0) shows the tag, the rest as above.
+@fragment
+fn fs_overlay_tag(in: Out) -> FragOut {
+    let s = shade_with(in, true);
+    return FragOut(s.color, s.depth);
+}
+
+@fragment
+fn fs_overlay_tag_gray(in: Out) -> FragOut {
+    let s = shade_with(in, true);
+    let y = dot(s.color.rgb, vec3<f32>(0.299, 0.587, 0.114));
+    return FragOut(vec4<f32>(y, y, y, s.color.a), s.depth);
+}
+
+struct TaggedInteriorOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) @interpolate(flat) color: vec3<f32>,
+    @location(1) @interpolate(flat) polygon: u32,
+};
+
+@vertex
+fn vs_interior_tag(in: VertexIn) -> TaggedInteriorOut {
+    var out: TaggedInteriorOut;
+    out.clip = on_pixel_grid(in.position, overlay.size);
+    out.color = overlay.cube.colors[in.ids.y].rgb;
+    out.polygon = in.ids.y;
+    return out;
+}
+
+fn interior_tag(in: TaggedInteriorOut) -> vec3<f32> {
+    if (in.polygon == 0u) {
+        return tag_color(in.clip.xy - overlay.origin.xy, in.color);
+    }
+    return in.color;
+}
+
+@fragment
+fn fs_interior_tag(in: TaggedInteriorOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(interior_tag(in), 1.0);
+}
+
+@fragment
+fn fs_interior_tag_gray(in: TaggedInteriorOut) -> @location(0) vec4<f32> {
+    let y = dot(interior_tag(in), vec3<f32>(0.299, 0.587, 0.114));
+    return vec4<f32>(y, y, y, 1.0);
 }

@@ -15,7 +15,8 @@ use crate::render::Scene;
 use crate::scenario::Scenario;
 use crate::servo::POINTS;
 use crate::sim::run::{Snapshot, StepRecord};
-use crate::sim::world::face_corners;
+use crate::sim::world::square_corners;
+use crate::vision::tags::FEATURE_OF_TAG_CORNER;
 
 /// The unit of the depth PNGs: one count is 0.1 mm (65 535 counts: 6.55 m and beyond).
 pub const DEPTH_UNIT_M: f64 = 1e-4;
@@ -65,7 +66,7 @@ pub fn corner_truth(snap: &Snapshot, rig: &StereoRig, rays: &RayScene) -> [[Corn
             let seen = &snap.exact.seen[cam][i];
             let world_from_camera = seen.world_from_camera;
             let eye = Point3::from(world_from_camera.translation.vector);
-            let world = seen.world_from_target * face_corners(snap.target_size)[i];
+            let world = seen.world_from_target * square_corners(snap.target_size, snap.target_fraction)[i];
             let p = world_from_camera.inverse() * world;
             match camera.project(&p) {
                 None => CornerTruth { u: f64::NAN, v: f64::NAN, depth: p.z, visibility: Visibility::Behind },
@@ -254,7 +255,7 @@ impl DatasetWriter {
                                (X, Y, Z) in the camera frame → (x, y) = (X/Z, Y/Z) → distorted → u = fx·x_d + cx, v = fy·y_d + cy",
             },
             "target": {
-                "corners_in_target_frame_m": face_corners(sc.cube.size_m).iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+                "corners_in_target_frame_m": sc.cube.feature_corners().iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
                 "cube_size_m": sc.cube.size_m,
                 "fixture_size_m": sc.fixture.as_ref().map(|f| f.size_m),
                 "note": "the face the cameras work on: the cube's top face (target = cube), or in an assembly's place phases the fixture's seat (target = seat; corners scaled to fixture_size_m)",
@@ -276,6 +277,24 @@ impl DatasetWriter {
                 "log.csv, summary.json": "the run's log and summary (see the README)",
             },
         });
+        let mut json = json;
+        if let (Some(tag), Some(spec)) = (sc.cube.tag(), &sc.cube.tag) {
+            // The tag's outer corners as OpenCV's cv2.aruco numbers them, and which feature each is.
+            let features = sc.cube.feature_corners();
+            let opencv: Vec<[f64; 3]> =
+                FEATURE_OF_TAG_CORNER.iter().map(|&k| [features[k].x, features[k].y, features[k].z]).collect();
+            json["target"]["tag"] = serde_json::json!({
+                "family": spec.family,
+                "id": tag.id,
+                "size_fraction": tag.fraction,
+                "corners_in_target_frame_m": opencv,
+                "corner_of_each": FEATURE_OF_TAG_CORNER,
+                "note": "an AprilTag centred on the cube's top face, its black square size_fraction of the face's side: \
+                         its corners are the features (target.corners_in_target_frame_m, corners.csv); corners_in_target_frame_m: its outer corners as OpenCV (cv2.aruco) numbers them (top-left, \
+                         top-right, bottom-right, bottom-left of the printed tag); corner_of_each: the corner (of \
+                         target.corners_in_target_frame_m, corners.csv) each is",
+            });
+        }
         super::write_json(&self.root.join("dataset.json"), &json)
     }
 }

@@ -5,6 +5,7 @@ use nalgebra::{Isometry3, Point3, Vector2, Vector3};
 
 use super::scene::{Scene, TARGET_ALBEDO, TARGET_MARK_ALBEDO, TARGET_MARK_CENTRE, TARGET_MARK_HALF};
 use crate::camera::Intrinsics;
+use crate::vision::tags::{Tag, TAG_CELLS};
 
 pub const MAX_TARGETS: usize = 4;
 
@@ -16,6 +17,21 @@ pub struct TargetGpu {
     pub depth: [f32; 4],
     pub planes: [[f32; 4]; 3],
     pub lines: [[f32; 4]; 16],
+    /// A tag on the top face (`TagGpu::present` 0 without): see shaders/target.wgsl.
+    pub tag: TagGpu,
+}
+
+/// A tag on polygon 0 (the top face), for shaders/target.wgsl's `tag_color`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct TagGpu {
+    /// Rows of the homography from the view's framebuffer (x, y, 1) to the tag's cell
+    /// coordinates (u, v, 1) (`vision::tags`), up to scale.
+    pub homography: [[f32; 4]; 3],
+    /// The code's bits 0–31, 32–35, and 1 when a tag is present.
+    pub bits: [u32; 4],
+    /// The black ink's colour (rgb), as the face is lit.
+    pub ink: [f32; 4],
 }
 
 #[repr(C)]
@@ -241,13 +257,16 @@ fn ccw(mut poly: [Vector2<f64>; 4]) -> [Vector2<f64>; 4] {
     poly
 }
 
-/// Projects one target cube. None when any vertex lies within 1.5× the near plane or behind it
-/// (the renderer then draws the cube as ordinary geometry).
+/// Projects one target cube, with a tag on its top face instead of the mark when `tag` is
+/// given. None when any vertex lies within 1.5× the near plane or behind it (the renderer then
+/// draws the cube as ordinary geometry).
+#[expect(clippy::too_many_arguments, reason = "the view's camera and clip planes, the cube and its scene")]
 pub fn project_target(
     cam: &Intrinsics,
     camera_from_world: &Isometry3<f64>,
     world_from_cube: &Isometry3<f64>,
     size: f64,
+    tag: Option<&Tag>,
     scene: &Scene,
     near: f64,
     far: f64,
@@ -293,7 +312,9 @@ pub fn project_target(
         out.planes[slot] = plane.map(|v| v as f32);
         polygons[slot] = Some(Polygon { pts: poly, plane });
         slot += 1;
-        if k == 0 {
+        if let (0, Some(tag)) = (k, tag) {
+            out.tag = tag_gpu(cam, &camera_from_cube, size, tag);
+        } else if k == 0 {
             let (c, h) = (TARGET_MARK_CENTRE, TARGET_MARK_HALF);
             let mark = [(c - h, c - h), (c + h, c - h), (c + h, c + h), (c - h, c + h)]
                 .map(|(a, b)| framebuffer(cam, &(camera_from_cube * Point3::new(a * size, b * size, 0.5 * size))));
@@ -306,6 +327,28 @@ pub fn project_target(
     let depth = far / (far - near) - far * near / ((far - near) * zmin);
     out.depth = [depth as f32, 0.0, 0.0, 0.0];
     Some(ProjectedTarget { gpu: out, polygons })
+}
+
+/// The tag's homography from the framebuffer to its cells: the inverse of the map from cell
+/// coordinates (u, v) through the cube's frame (`Tag::cell_coords`) and the pinhole.
+fn tag_gpu(cam: &Intrinsics, camera_from_cube: &Isometry3<f64>, size: f64, tag: &Tag) -> TagGpu {
+    let n = TAG_CELLS as f64;
+    let step = size * tag.fraction / n;
+    let r = camera_from_cube.rotation;
+    let along_u = r * nalgebra::Vector3::new(0.0, step, 0.0);
+    let along_v = r * nalgebra::Vector3::new(step, 0.0, 0.0);
+    let origin = camera_from_cube * Point3::new(-0.5 * size * tag.fraction, -0.5 * size * tag.fraction, 0.5 * size);
+    let k = nalgebra::Matrix3::new(cam.fx, 0.0, cam.cx + 0.5, 0.0, cam.fy, cam.cy + 0.5, 0.0, 0.0, 1.0);
+    let g = k * nalgebra::Matrix3::from_columns(&[along_u, along_v, origin.coords]);
+    // h · g = I: a pixel (x, y, 1) = g · (u, v, 1) / Z maps to (u, v, 1) / Z, well scaled in f32.
+    let h = g.try_inverse().unwrap_or_else(nalgebra::Matrix3::zeros);
+    let row = |i: usize| [h[(i, 0)] as f32, h[(i, 1)] as f32, h[(i, 2)] as f32, 0.0];
+    let ink = TARGET_MARK_ALBEDO;
+    TagGpu {
+        homography: [row(0), row(1), row(2)],
+        bits: [tag.code as u32, (tag.code >> 32) as u32, 1, 0],
+        ink: [ink[0] as f32, ink[1] as f32, ink[2] as f32, 0.0],
+    }
 }
 
 fn write_poly(t: &mut TargetGpu, index: usize, poly: &[Vector2<f64>; 4], rgb: [f64; 3]) {
@@ -341,6 +384,7 @@ mod tests {
             &world_from_camera.inverse(),
             &Isometry3::identity(),
             0.05,
+            None,
             &Scene::default(),
             0.01,
             20.0,
@@ -435,9 +479,16 @@ mod geometry_tests {
                 )
             };
             let camera_from_cube = Isometry3::from_parts(Translation3::from(centre), rotation);
-            let Some(t) =
-                project_target(&cam, &Isometry3::identity(), &camera_from_cube, 0.05, &Scene::default(), 0.01, 20.0)
-            else {
+            let Some(t) = project_target(
+                &cam,
+                &Isometry3::identity(),
+                &camera_from_cube,
+                0.05,
+                None,
+                &Scene::default(),
+                0.01,
+                20.0,
+            ) else {
                 continue;
             };
             let (mut interior, mut rim) = (Vec::new(), Vec::new());

@@ -16,13 +16,16 @@ pub enum Shape {
 }
 
 /// How a surface is coloured.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Material {
     /// The object's colour, lit.
     Plain,
     /// The target cube: faces shaded apart, a uniformly bright top face (+z) with a
     /// dark square mark near corner 0. Only for `Shape::Box`.
     TargetCube,
+    /// The target cube with a tag on its top face instead of the mark (`vision::tags::Tag`:
+    /// centred, its top-left corner toward the face's corner 0), printed in the mark's ink.
+    TaggedCube(crate::vision::tags::Tag),
     /// A 5 cm checker over the object's colour (the table).
     Checker,
 }

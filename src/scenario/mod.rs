@@ -29,6 +29,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("fault-leave-view", include_str!("../../assets/scenarios/fault-leave-view.toml")),
     ("assemble", include_str!("../../assets/scenarios/assemble.toml")),
     ("grasp-moving-ur", include_str!("../../assets/scenarios/grasp-moving-ur.toml")),
+    ("grasp-tag", include_str!("../../assets/scenarios/grasp-tag.toml")),
 ];
 
 /// The scenario `cargo run --release` runs.
@@ -345,11 +346,62 @@ pub struct CubeSection {
     pub position: [f64; 2],
     pub yaw_deg: f64,
     pub motion: Motion,
+    /// A fiducial tag on the top face instead of the mark: the features are then its black
+    /// square's four corners. None (the default): the mark.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tag: Option<TagSection>,
 }
 
 impl Default for CubeSection {
     fn default() -> Self {
-        CubeSection { size_m: 0.05, position: [0.5, 0.0], yaw_deg: 0.0, motion: Motion::Static }
+        CubeSection { size_m: 0.05, position: [0.5, 0.0], yaw_deg: 0.0, motion: Motion::Static, tag: None }
+    }
+}
+
+/// `cube.tag = { family = "36h11", id = N, size_fraction = 0.8 }`: an AprilTag centred on the
+/// cube's top face, its black square `size_fraction` of the face's side, its top-left corner
+/// toward the face's corner 0.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TagSection {
+    #[serde(default = "TagSection::default_family")]
+    pub family: String,
+    pub id: u32,
+    #[serde(default = "TagSection::default_fraction")]
+    pub size_fraction: f64,
+}
+
+impl TagSection {
+    fn default_family() -> String {
+        "36h11".to_string()
+    }
+    fn default_fraction() -> f64 {
+        0.8
+    }
+
+    /// The tag to draw and to look for (None for a family or id the validation refuses).
+    pub fn tag(&self) -> Option<crate::vision::tags::Tag> {
+        let code = crate::vision::tags::family(&self.family)?.code(self.id)?;
+        Some(crate::vision::tags::Tag { id: self.id, code, fraction: self.size_fraction })
+    }
+}
+
+impl CubeSection {
+    /// The tag on the top face, if any.
+    pub fn tag(&self) -> Option<crate::vision::tags::Tag> {
+        self.tag.as_ref().and_then(TagSection::tag)
+    }
+
+    /// The side of the square whose corners are the features, as a fraction of the face's: the
+    /// tag's black square, or the whole face.
+    pub fn feature_fraction(&self) -> f64 {
+        self.tag.as_ref().map_or(1.0, |t| t.size_fraction)
+    }
+
+    /// The features in the cube's frame: the corners of the top face, or of its tag's black
+    /// square, numbered as the face's.
+    pub fn feature_corners(&self) -> [nalgebra::Point3<f64>; 4] {
+        crate::sim::world::square_corners(self.size_m, self.feature_fraction())
     }
 }
 

@@ -302,6 +302,37 @@ impl Scenario {
     fn validate_cube(&self, ck: &Check) -> Result<(), ScenarioError> {
         ck.positive("cube.size_m", self.cube.size_m)?;
         self.cube.motion.validate().map_err(|e| ck.setting(e))?;
+        if let Some(t) = &self.cube.tag {
+            let Some(family) = crate::vision::tags::family(&t.family) else {
+                return Err(ck.bad(
+                    "cube.tag.family",
+                    format!("{:?}", t.family),
+                    "is not a tag family this build knows: use \"36h11\" (AprilTag 36h11)",
+                ));
+            };
+            if family.code(t.id).is_none() {
+                return Err(ck.bad(
+                    "cube.tag.id",
+                    t.id.to_string(),
+                    &format!("is not an id of the {} family: use 0 to {}", family.name, family.codes.len() - 1),
+                ));
+            }
+            if !(t.size_fraction >= 0.3 && t.size_fraction <= 0.9) {
+                return Err(ck.bad(
+                    "cube.tag.size_fraction",
+                    t.size_fraction.to_string(),
+                    "must lie in [0.3, 0.9]: the tag's black square as a fraction of the face, leaving \
+                     a white border around it for the detector to find the face by",
+                ));
+            }
+            if self.fixture.is_some() {
+                return Err(ck.bad(
+                    "cube.tag",
+                    format!("id {}", t.id),
+                    "cannot be combined with a [fixture] yet (its seat is found by its mark): leave one out",
+                ));
+            }
+        }
         Ok(())
     }
 

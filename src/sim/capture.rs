@@ -431,14 +431,14 @@ impl<'r> Capture<'r> {
         world_from_model_rig * self.model_rig_from_true_rig
     }
 
-    /// The exact projections at time `t` of the top face (edge `size`) of the object at
-    /// `world_from_object`, the true rig at `world_from_true_rig`: every corner seen at `t`.
+    /// The exact projections at time `t` of the features (`corners`, in its frame) of the object
+    /// at `world_from_object`, the true rig at `world_from_true_rig`: every corner seen at `t`.
     pub fn exact(
         &self,
         t: f64,
         world_from_true_rig: &Isometry3<f64>,
         world_from_object: &Isometry3<f64>,
-        size: f64,
+        corners: &[Point3<f64>; POINTS],
     ) -> Exact {
         let rig_from_object = world_from_true_rig.inverse() * world_from_object;
         let cameras =
@@ -446,7 +446,7 @@ impl<'r> Capture<'r> {
         let seen = cameras
             .map(|world_from_camera| [Seen { t, world_from_camera, world_from_target: *world_from_object }; POINTS]);
         let mut out = Exact { truth: Truth::default(), px: [[f64::NAN; 4]; POINTS], depth: [0.0; POINTS], seen };
-        for (i, s) in sight(&self.true_rig, &rig_from_object, &super::world::face_corners(size)).iter().enumerate() {
+        for (i, s) in sight(&self.true_rig, &rig_from_object, corners).iter().enumerate() {
             out.depth[i] = s.depth;
             for cam in 0..2 {
                 if let Some(px) = s.in_view(&self.true_rig, cam, 0.0) {
@@ -462,10 +462,15 @@ impl<'r> Capture<'r> {
     /// the face's object at an instant). The row and the time are found together: from the
     /// middle row, a few fixed-point steps (a row's time moves by the line time per row, so
     /// each step shrinks the time's error by the image motion's share of a row per line time).
-    pub fn exact_timed(&self, timing: &Timing, t_end: f64, poses_at: PosesAt, size: f64) -> Exact {
-        let corners = super::world::face_corners(size);
+    pub fn exact_timed(
+        &self,
+        timing: &Timing,
+        t_end: f64,
+        poses_at: PosesAt,
+        corners: &[Point3<f64>; POINTS],
+    ) -> Exact {
         let (rig0, object0) = poses_at(timing.seen_at(0.5 * timing.height as f64, t_end));
-        let mut out = self.exact(t_end, &rig0, &object0, size);
+        let mut out = self.exact(t_end, &rig0, &object0, corners);
         out.truth = Truth::default();
         out.px = [[f64::NAN; 4]; POINTS];
         for cam in 0..2 {

@@ -12,7 +12,7 @@ pub use super::error::SimError;
 use super::plan::{CornerPixels, Plan};
 use super::task::{Context, SeenAt, Task};
 pub use super::task::{Phase, RunOutcome};
-use super::world::{cube_object, face_corners, table_object, Table};
+use super::world::{cube_object, face_corners, square_corners, table_object, target_object, Table};
 use crate::camera::Timing;
 use crate::render::{Renderer, Scene};
 use crate::scenario::{Scenario, SourceKind};
@@ -112,10 +112,13 @@ pub struct Snapshot {
     pub world_from_cube: Isometry3<f64>,
     pub world_from_fixture: Option<Isometry3<f64>>,
     /// The face the cameras work on: "cube" (its top face) or "seat" (the fixture's), its
-    /// object's pose and edge (its corners are `world::face_corners(size)` in that frame).
+    /// object's pose and edge, and the side of the square whose corners are the features as a
+    /// fraction of the face's (a tag's black square, else 1): the features are
+    /// `world::square_corners(target_size, target_fraction)` in that frame.
     pub target: &'static str,
     pub world_from_target: Isometry3<f64>,
     pub target_size: f64,
+    pub target_fraction: f64,
     /// The true cameras' optical frames (left, right).
     pub world_from_cameras: [Isometry3<f64>; 2],
     /// Exact pixels (NaN outside an image or behind a camera) and depths in the true rig frame.
@@ -230,13 +233,15 @@ impl<'r> Simulator<'r> {
         let world_from_true_rig = self.capture.world_from_true_rig(&world_from_model_rig);
         let world_from_fixture = sc.world_from_fixture(t);
         // Truth: the exact projections of the face the cameras work on (the cube, or the seat).
-        let (target, world_from_target, target_size) = match (&sc.fixture, world_from_fixture, phase.on_seat()) {
-            (Some(f), Some(w), true) => ("seat", w, f.size_m),
-            _ => ("cube", world_from_cube, sc.cube.size_m),
-        };
+        let (target, world_from_target, target_size, target_fraction) =
+            match (&sc.fixture, world_from_fixture, phase.on_seat()) {
+                (Some(f), Some(w), true) => ("seat", w, f.size_m, 1.0),
+                _ => ("cube", world_from_cube, sc.cube.size_m, sc.cube.feature_fraction()),
+            };
+        let corners = square_corners(target_size, target_fraction);
         let timing = self.timing();
         let exact = if timing.is_instant() {
-            self.capture.exact(t, &world_from_true_rig, &world_from_target, target_size)
+            self.capture.exact(t, &world_from_true_rig, &world_from_target, &corners)
         } else {
             let on_seat = target == "seat";
             let poses_at = |at: f64| {
@@ -244,7 +249,7 @@ impl<'r> Simulator<'r> {
                 let target = if on_seat { sc.world_from_fixture(at).unwrap_or(cube) } else { cube };
                 (rig, target)
             };
-            self.capture.exact_timed(&timing, t, &poses_at, target_size)
+            self.capture.exact_timed(&timing, t, &poses_at, &corners)
         };
         let rig = &self.plan.true_rig;
         Snapshot {
@@ -257,6 +262,7 @@ impl<'r> Simulator<'r> {
             target,
             world_from_target,
             target_size,
+            target_fraction,
             world_from_cameras: [world_from_true_rig * rig.rig_from_left(), world_from_true_rig * rig.rig_from_right()],
             exact,
             timing,
@@ -634,7 +640,7 @@ fn scene(
 ) -> Scene {
     let mut scene = Scene::default();
     scene.objects.push(table_object(table));
-    scene.objects.push(cube_object(*world_from_cube, sc.cube.size_m));
+    scene.objects.push(target_object(*world_from_cube, sc.cube.size_m, sc.cube.tag()));
     if let (Some(f), Some(pose)) = (&sc.fixture, sc.world_from_fixture(t)) {
         scene.objects.push(cube_object(pose, f.size_m));
     }

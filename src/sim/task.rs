@@ -214,9 +214,10 @@ impl VisualServo {
         controller_cfg.switching.turn_rate_limit = sc.robot.joints.max_angular_speed;
         let controller = Ibvs::new(controller_cfg, plan.model_rig, target.goal)?;
         let source: Box<dyn FeatureSource> = match sc.vision.source {
-            SourceKind::Pixels => {
-                Box::new(PixelPipeline::new(plan.model_rig, sc.vision.detector, plan.row_tolerance.clone()))
-            }
+            SourceKind::Pixels => Box::new(
+                PixelPipeline::new(plan.model_rig, sc.vision.detector, plan.row_tolerance.clone())
+                    .with_tag(sc.cube.tag()),
+            ),
             SourceKind::Ideal => Box::new(IdealSource::new(sc.vision.ideal_noise_px, seed)?),
         };
         Ok(VisualServo {

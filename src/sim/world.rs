@@ -5,11 +5,18 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::render::{Material, Scene, SceneObject, Shape};
 use crate::robot::{Chain, Geometry};
+use crate::vision::tags::Tag;
 
 /// Corners of the cube's top face in the cube frame, numbered as the README's "Frames and conventions" numbers them.
 pub fn face_corners(size: f64) -> [Point3<f64>; 4] {
-    let h = size / 2.0;
-    [Point3::new(-h, -h, h), Point3::new(h, -h, h), Point3::new(h, h, h), Point3::new(-h, h, h)]
+    square_corners(size, 1.0)
+}
+
+/// Corners of a square centred on the top face of a cube of side `size`, `fraction` of the
+/// face's side (a tag's black square), numbered as the face's corners.
+pub fn square_corners(size: f64, fraction: f64) -> [Point3<f64>; 4] {
+    let (h, s) = (size / 2.0, size * fraction / 2.0);
+    [Point3::new(-s, -s, h), Point3::new(s, -s, h), Point3::new(s, s, h), Point3::new(-s, s, h)]
 }
 
 /// The table: a slab whose top is z = `height` in world.
@@ -27,11 +34,16 @@ impl Default for Table {
 
 /// The target cube as the scene draws it.
 pub fn cube_object(world_from_cube: Isometry3<f64>, size: f64) -> SceneObject {
+    target_object(world_from_cube, size, None)
+}
+
+/// The target cube with a tag on its top face instead of the mark, when `tag` is given.
+pub fn target_object(world_from_cube: Isometry3<f64>, size: f64, tag: Option<Tag>) -> SceneObject {
     SceneObject {
         world_from_object: world_from_cube,
         shape: Shape::Box { size: Vector3::repeat(size) },
         rgba: [1.0; 4],
-        material: Material::TargetCube,
+        material: tag.map_or(Material::TargetCube, Material::TaggedCube),
     }
 }
 

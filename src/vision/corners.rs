@@ -16,6 +16,7 @@ use imageproc::geometry::approximate_polygon_dp;
 use imageproc::point::Point;
 use nalgebra::{Point2, Vector2};
 
+use super::tags::{self, Tag, DATA_CELLS, TAG_CELLS};
 use crate::camera::PixelRect;
 
 /// The target's mark, which tells corner 0 apart: a dark square on the top face, centred at
@@ -50,6 +51,10 @@ pub enum DetectionFailure {
     Occluded { vertices: usize },
     #[error("the face's mark was not found, so corner 0 cannot be told apart")]
     MarkNotFound,
+    #[error("the face's tag was not found or its bits match no code (within the family's correction): hidden in part, blurred, or too small to read")]
+    TagNotRead,
+    #[error("the face shows tag {found}, not tag {expected}")]
+    WrongTag { found: u32, expected: u32 },
     #[error("too noisy: contrast {contrast:.1} gray levels, edge residual {edge_rms:.2} px")]
     TooNoisy { contrast: f64, edge_rms: f64 },
     #[error("the edge fit moved a corner {moved_px:.1} px from the outline (or out of the image): not a clean quadrilateral")]
@@ -125,10 +130,32 @@ impl DetectorConfig {
 #[derive(Debug, Clone, Default)]
 pub struct CornerDetector {
     pub config: DetectorConfig,
+    /// The tag on the face, when the face has one instead of the mark: the corners found are
+    /// then its black square's, numbered by its code (`vision::tags`).
+    pub tag: Option<Tag>,
     edge_points: Vec<(Vector2<f64>, f64)>,
     /// The threshold halfway between the last face found and its surroundings: tracking mode's
     /// threshold (a window's own histogram depends on how much of it the face fills).
     tracked_threshold: Option<u8>,
+}
+
+/// Where the levels of a tag's black square are sampled: halfway across its border cells, as a
+/// fraction of the way out from its centre.
+const TAG_BORDER_RING: f64 = 1.0 - 1.0 / TAG_CELLS as f64;
+
+/// The projective map of the unit square onto the quadrilateral `q` ((0, 0) → q0, (1, 0) → q1,
+/// (1, 1) → q2, (0, 1) → q3): a plane's image under a pinhole (Heckbert's square-to-quad).
+fn square_to_quad(q: &[Vector2<f64>; 4]) -> impl Fn(f64, f64) -> Vector2<f64> {
+    let (d1, d2, d3) = (q[1] - q[2], q[3] - q[2], q[0] - q[1] + q[2] - q[3]);
+    let den = d1.x * d2.y - d2.x * d1.y;
+    let (g, h) = if den.abs() > 0.0 {
+        ((d3.x * d2.y - d2.x * d3.y) / den, (d1.x * d3.y - d3.x * d1.y) / den)
+    } else {
+        (0.0, 0.0)
+    };
+    let (a, b) = (q[1] - q[0] + q[1] * g, q[3] - q[0] + q[3] * h);
+    let c = q[0];
+    move |u, v| (a * u + b * v + c) / (g * u + h * v + 1.0)
 }
 
 /// A 3 × 3 box filter (edges clamped), rounded to the nearest level: the coarse stage's image.
@@ -403,7 +430,25 @@ fn fit_weighted_line(points: &[(Vector2<f64>, f64)]) -> Option<(Vector2<f64>, Ve
 
 impl CornerDetector {
     pub fn new(config: DetectorConfig) -> Self {
-        CornerDetector { config, edge_points: Vec::new(), tracked_threshold: None }
+        CornerDetector { config, tag: None, edge_points: Vec::new(), tracked_threshold: None }
+    }
+
+    /// A detector of the tag `tag` (None: of the mark).
+    pub fn with_tag(mut self, tag: Option<Tag>) -> Self {
+        self.tag = tag;
+        self
+    }
+
+    /// The rings (fractions of the way out from the centre) on which the face's level is
+    /// sampled: inside the mark's face, or on the white border around a tag.
+    fn face_rings(&self) -> &'static [f64] {
+        match self.tag {
+            None => &[0.3, 0.55],
+            // Halfway across the white border (the black square reaches `fraction` of the way).
+            Some(t) if t.fraction <= 0.5 => &[0.75],
+            Some(t) if t.fraction <= 0.7 => &[0.85],
+            Some(_) => &[0.9],
+        }
     }
 
     /// Detects the face in the whole image.
@@ -429,6 +474,16 @@ impl CornerDetector {
     /// quadrilateral's longer diagonal, clipped to the image. None when tracking would search
     /// the whole image (the prediction spans it, or leaves less than 9 × 9 pixels of it).
     pub fn track_window(&self, predicted: &[Point2<f64>; 4], width: u32, height: u32) -> Option<PixelRect> {
+        // A tag's corners lie inside the face the search first finds: widen them to the face's.
+        let grown;
+        let predicted = match self.tag {
+            Some(t) => {
+                let c = predicted.iter().map(|p| p.coords).sum::<Vector2<f64>>() / 4.0;
+                grown = predicted.map(|p| Point2::from(c + (p.coords - c) / t.fraction));
+                &grown
+            }
+            None => predicted,
+        };
         let m = self.config.track_margin_px
             + 0.1 * (predicted[0] - predicted[2]).norm().max((predicted[1] - predicted[3]).norm());
         let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
@@ -648,7 +703,7 @@ impl CornerDetector {
         // window holds its edge): the fewer outside pixels a window holds, the less texture
         // beside the face biases it.
         for win in [self.config.edge_window.clamp(2, 7), 1, 1] {
-            let refined = self.refine(img, &corners, win)?;
+            let refined = self.refine(img, &corners, win, self.face_rings())?;
             corners = [refined.0[0], refined.0[1], refined.0[2], refined.0[3]];
             plausible(&corners)?;
             result = Some(refined);
@@ -658,7 +713,11 @@ impl CornerDetector {
         if contrast < cfg.min_contrast || edge_rms > cfg.max_edge_rms {
             return Err(DetectionFailure::TooNoisy { contrast, edge_rms });
         }
-        let noise = Self::face_level(img, &corners).1;
+        if let Some(tag) = self.tag {
+            let corners = self.tag_corners(img, &corners, face_level, &tag)?;
+            return Ok(Quad { corners, edge_rms, face_level, contrast });
+        }
+        let noise = Self::face_level(img, &corners, self.face_rings()).1;
         let zero = self.mark_corner(img, &corners, face_level, noise)?;
         let c = |k: usize| {
             let p = corners[(zero + k) % 4];
@@ -700,14 +759,15 @@ impl CornerDetector {
     /// 0.55 of the way out from its centre), and their robust spread from the deviations below
     /// the median (1.4826 · their median). Only the lower half: the face is the brightest
     /// surface, and heavy noise clips its upper half at 255, which would shrink the spread.
-    fn face_level<L: Levels + ?Sized>(img: &L, corners: &[Vector2<f64>; 4]) -> (f64, f64) {
+    fn face_level<L: Levels + ?Sized>(img: &L, corners: &[Vector2<f64>; 4], rings: &[f64]) -> (f64, f64) {
         let c = corners.iter().sum::<Vector2<f64>>() / 4.0;
         let mut samples = Vec::with_capacity(64);
-        for scale in [0.3, 0.55] {
+        let per_side = 16 / rings.len();
+        for &scale in rings {
             for k in 0..4 {
-                for t in 0..8 {
+                for t in 0..per_side {
                     let (a, b) = (corners[k], corners[(k + 1) % 4]);
-                    let p = c + ((a + (b - a) * ((t as f64 + 0.5) / 8.0)) - c) * scale;
+                    let p = c + ((a + (b - a) * ((t as f64 + 0.5) / per_side as f64)) - c) * scale;
                     samples.push(px(img, p.x.round() as i32, p.y.round() as i32));
                 }
             }
@@ -728,8 +788,9 @@ impl CornerDetector {
         img: &L,
         corners: &[Vector2<f64>; 4],
         win: i32,
+        rings: &[f64],
     ) -> Result<([Vector2<f64>; 4], f64, f64, f64), DetectionFailure> {
-        let (inside, noise) = Self::face_level(img, corners);
+        let (inside, noise) = Self::face_level(img, corners, rings);
         let mut lines = Vec::with_capacity(4);
         let (mut rms_max, mut contrast_sum) = (0.0f64, 0.0);
         for k in 0..4 {
@@ -838,6 +899,87 @@ impl CornerDetector {
             out[k] = intersect(lines[(k + 3) % 4], lines[k]).ok_or(DetectionFailure::Occluded { vertices: 4 })?;
         }
         Ok((out, rms_max, inside, contrast_sum / 4.0))
+    }
+
+    /// The tag's corners inside the face `face` (ordered as the face's outline, white at level
+    /// `white`), numbered by its code: its black square predicted from the face (the face's
+    /// homography), refined edge by edge as the face is (the black border's level inside, the
+    /// white border's outside), its 6 × 6 data cells read through the square's homography
+    /// (each the mean over its inner half, against the level halfway between black and white),
+    /// decoded in its four turns; the printed tag's top-left corner is corner 0, then the
+    /// face's order.
+    fn tag_corners<L: Levels + ?Sized>(
+        &mut self,
+        img: &L,
+        face: &[Vector2<f64>; 4],
+        white: f64,
+        tag: &Tag,
+    ) -> Result<[Point2<f64>; 4], DetectionFailure> {
+        let cfg = self.config;
+        let (lo, hi) = (0.5 - 0.5 * tag.fraction, 0.5 + 0.5 * tag.fraction);
+        let to_face = square_to_quad(face);
+        let predicted = [(lo, lo), (hi, lo), (hi, hi), (lo, hi)].map(|(u, v)| to_face(u, v));
+        let side = (0..4).map(|k| (predicted[k] - predicted[(k + 1) % 4]).norm()).fold(f64::INFINITY, f64::min);
+        let cell = side / TAG_CELLS as f64;
+        if cell < 2.0 {
+            return Err(DetectionFailure::TagNotRead);
+        }
+        let (iw, ih) = (img.width() as f64, img.height() as f64);
+        let near = |corners: &[Vector2<f64>; 4]| {
+            let moved = (0..4).map(|k| (corners[k] - predicted[k]).norm()).fold(0.0, f64::max);
+            let inside = corners.iter().all(|c| c.x >= 0.0 && c.y >= 0.0 && c.x <= iw && c.y <= ih);
+            if inside && moved <= (0.25 * side).max(3.0) {
+                Ok(())
+            } else {
+                Err(DetectionFailure::BadFit { moved_px: moved })
+            }
+        };
+        // The windows stay inside the black border (a cell wide) and the white border beyond.
+        let mut corners = predicted;
+        let mut found = None;
+        let widest = (cell / 2.0).floor().clamp(1.0, self.config.edge_window.clamp(2, 7) as f64) as i32;
+        for win in [widest, 1, 1] {
+            let refined = self.refine(img, &corners, win, &[TAG_BORDER_RING])?;
+            corners = refined.0;
+            near(&corners)?;
+            found = Some(refined);
+        }
+        #[expect(clippy::expect_used, reason = "the loop runs at least once and sets found")]
+        let (_, edge_rms, black, contrast) = found.expect("refined");
+        if -contrast < cfg.min_contrast || edge_rms > cfg.max_edge_rms {
+            return Err(DetectionFailure::TooNoisy { contrast: -contrast, edge_rms });
+        }
+        // Rows from corner 0 toward corner 1, columns toward corner 3: the tag as the camera sees
+        // it (the corners turn counter-clockwise on screen).
+        let to_tag = square_to_quad(&corners);
+        let k = ((cell / 2.0).ceil() as usize).clamp(1, 4);
+        let threshold = 0.5 * (black + white);
+        let n = TAG_CELLS as f64;
+        let mut bits = 0u64;
+        for r in 0..DATA_CELLS {
+            for c in 0..DATA_CELLS {
+                let mut sum = 0.0;
+                for i in 0..k {
+                    for j in 0..k {
+                        let (a, b) = ((i as f64 + 0.5) / k as f64 - 0.5, (j as f64 + 0.5) / k as f64 - 0.5);
+                        let p = to_tag((r as f64 + 1.5 + 0.5 * a) / n, (c as f64 + 1.5 + 0.5 * b) / n);
+                        sum += px(img, p.x.round() as i32, p.y.round() as i32);
+                    }
+                }
+                if sum / (k * k) as f64 > threshold {
+                    bits |= 1 << (35 - (DATA_CELLS * r + c));
+                }
+            }
+        }
+        let family = tags::tag36h11();
+        let decoded = family.decode(bits).ok_or(DetectionFailure::TagNotRead)?;
+        if decoded.id != tag.id {
+            return Err(DetectionFailure::WrongTag { found: decoded.id, expected: tag.id });
+        }
+        // The read grid's corners (top-left, top-right, bottom-right, bottom-left) are the
+        // square's 0, 3, 2, 1.
+        let zero = [0, 3, 2, 1][decoded.turns as usize];
+        Ok(std::array::from_fn(|k| Point2::from(corners[(zero + k) % 4])))
     }
 
     /// The corner whose mark is there: the mean level of the inner part of each corner's mark

@@ -9,6 +9,7 @@ mod contours;
 pub mod corners;
 pub mod source;
 pub mod stereo;
+pub mod tags;
 
 pub use corners::{CornerDetector, DetectionFailure, DetectorConfig, Gray16Image, LevelImage, Levels, Quad};
 pub use source::{Deep, FeatureSource, IdealSource, ImageWindow, PixelPipeline, StereoMeasurement, Truth};

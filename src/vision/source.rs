@@ -252,6 +252,14 @@ impl PixelPipeline {
         });
         PixelPipeline { rig, cameras, row_tolerance }
     }
+
+    /// The pipeline for a face with the tag `tag` instead of the mark (None: the mark).
+    pub fn with_tag(mut self, tag: Option<crate::vision::tags::Tag>) -> Self {
+        for c in &mut self.cameras {
+            c.detector.tag = tag;
+        }
+        self
+    }
 }
 
 impl FeatureSource for PixelPipeline {

@@ -31,6 +31,9 @@ struct ViewUniform {
     clip_from_world: [[f32; 4]; 4],
     light: [f32; 4],
     image: [f32; 4],
+    /// The tagged target's code (bits 0–17, 18–35) and fraction, for the boxes drawn where the
+    /// overlay cannot draw the target (shaders/scene.wgsl, material 3).
+    tag: [f32; 4],
 }
 
 /// A frame submitted to the GPU, to be read back with [`Renderer::collect`].
@@ -220,6 +223,12 @@ impl Renderer {
             clip_from_world: to_cols(&clip),
             light: [light.x as f32, light.y as f32, light.z as f32, scene.ambient as f32],
             image: [c.camera.width as f32, c.camera.height as f32, view.origin_x as f32, 0.0],
+            tag: self
+                .uploaded
+                .targets
+                .iter()
+                .find_map(|t| t.2)
+                .map_or([0.0; 4], |t| [(t.code & 0x3ffff) as f32, (t.code >> 18) as f32, t.fraction as f32, 1.0]),
         };
         self.gpu.queue.write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
         // The target cubes with analytic coverage, unless one is too close to the near plane
@@ -232,8 +241,17 @@ impl Renderer {
         self.uploaded.visible_meshes(&clip, &mut frame.meshes);
         let (vertices, rim) = (&mut self.uploaded.overlay_vertices, &mut self.uploaded.rim_scratch);
         vertices.clear();
-        for (i, (world_from_cube, size)) in self.uploaded.targets.iter().enumerate().take(MAX_TARGETS) {
-            match project_target(&c.camera, &camera_from_world, world_from_cube, *size, scene, c.near, c.far) {
+        for (i, (world_from_cube, size, tag)) in self.uploaded.targets.iter().enumerate().take(MAX_TARGETS) {
+            match project_target(
+                &c.camera,
+                &camera_from_world,
+                world_from_cube,
+                *size,
+                tag.as_ref(),
+                scene,
+                c.near,
+                c.far,
+            ) {
                 Some(t) => {
                     overlay[i].target = t.gpu;
                     rim.clear();
@@ -241,7 +259,13 @@ impl Renderer {
                     t.push_geometry(i as u32, &c.camera, c.near, c.far, vertices, rim);
                     let middle = vertices.len() as u32;
                     vertices.extend_from_slice(rim);
-                    frame.draws.push((t.gpu.depth[0], i as u32, start..middle, middle..vertices.len() as u32));
+                    frame.draws.push((
+                        t.gpu.depth[0],
+                        i as u32,
+                        start..middle,
+                        middle..vertices.len() as u32,
+                        tag.is_some(),
+                    ));
                 }
                 None => frame.overlay_ok = false,
             }
@@ -635,11 +659,12 @@ impl Renderer {
         }
         if frame.overlay_ok && !self.uploaded.targets.is_empty() {
             #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
-            let [interior_pipeline, rim_pipeline] =
+            let pipelines =
                 &self.pipes.overlay_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
             pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
-            for (_, slot, interior, rim) in &frame.draws {
+            for (_, slot, interior, rim, tagged) in &frame.draws {
                 let offset = (*slot as u64 * self.pipes.overlay_stride) as u32;
+                let [interior_pipeline, rim_pipeline] = [0, 1].map(|k| &pipelines[k + 2 * usize::from(*tagged)]);
                 pass.set_bind_group(0, &view.overlay_bind_group, &[offset]);
                 pass.set_pipeline(interior_pipeline);
                 pass.draw(interior.clone(), 0..1);

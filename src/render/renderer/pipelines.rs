@@ -36,8 +36,9 @@ pub(super) struct Pipelines {
     pub(super) overlay_stride: u64,
     pub(super) overlay_shader: wgpu::ShaderModule,
     pub(super) overlay_pipeline_layout: wgpu::PipelineLayout,
-    /// Pipelines keyed by (format, samples): the targets' interiors, then their rims.
-    pub(super) overlay_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
+    /// Pipelines keyed by (format, samples): the targets' interiors, then their rims; then the
+    /// same for targets with a tag on their top face.
+    pub(super) overlay_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 4])>,
 }
 
 pub(super) const SHADER: &str =
@@ -368,13 +369,11 @@ impl Pipelines {
             )
         };
         let interior = make("target interior", "vs_interior", ["fs_interior_gray", "fs_interior"], None, false);
-        let rim = make(
-            "target rim",
-            "vs_overlay",
-            ["fs_overlay_gray", "fs_overlay"],
-            Some(wgpu::BlendState { color: premultiplied_over, alpha: premultiplied_over }),
-            true,
-        );
-        self.overlay_pipelines.push(((format, samples), [interior, rim]));
+        let over = Some(wgpu::BlendState { color: premultiplied_over, alpha: premultiplied_over });
+        let rim = make("target rim", "vs_overlay", ["fs_overlay_gray", "fs_overlay"], over, true);
+        let tag_interior =
+            make("tagged target interior", "vs_interior_tag", ["fs_interior_tag_gray", "fs_interior_tag"], None, false);
+        let tag_rim = make("tagged target rim", "vs_overlay", ["fs_overlay_tag_gray", "fs_overlay_tag"], over, true);
+        self.overlay_pipelines.push(((format, samples), [interior, rim, tag_interior, tag_rim]));
     }
 }

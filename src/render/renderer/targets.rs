@@ -66,14 +66,17 @@ pub(super) struct Placement {
 /// instances.
 pub(super) type MeshDraw = (usize, Option<usize>, std::ops::Range<u32>);
 
+/// One target cube's overlay draw: its depth, its uniform slot, the vertex ranges of its
+/// interior and of its rim, whether it has a tag.
+pub(super) type TargetDraw = (f32, u32, std::ops::Range<u32>, std::ops::Range<u32>, bool);
+
 /// How one view draws the current frame, decided before its surface's pass.
 #[derive(Default)]
 pub(super) struct ViewFrame {
     /// The target cubes drawn with analytic coverage (else as boxes).
     pub(super) overlay_ok: bool,
-    /// Per target cube, far to near: its depth, its uniform slot, the vertex ranges of its
-    /// interior and of its rim.
-    pub(super) draws: Vec<(f32, u32, std::ops::Range<u32>, std::ops::Range<u32>)>,
+    /// Per target cube, far to near.
+    pub(super) draws: Vec<TargetDraw>,
     /// Everything lies above the table's top: the table is drawn first, without depth.
     pub(super) clear_of_table: bool,
     /// The table fills the view: the dark squares' vertex count in `cover`.

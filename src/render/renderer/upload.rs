@@ -79,7 +79,7 @@ pub(super) struct Uploaded {
     pub(super) overlay_vertices: Vec<OverlayVertex>,
     pub(super) rim_scratch: Vec<OverlayVertex>,
     /// Target cubes of the current scene: (world_from_cube, edge length).
-    pub(super) targets: Vec<(Isometry3<f64>, f64)>,
+    pub(super) targets: Vec<(Isometry3<f64>, f64, Option<crate::vision::tags::Tag>)>,
     pub(super) meshes: [GpuMesh; 3],
     /// Triangle meshes uploaded so far.
     pub(super) meshes_on_device: DeviceStore<TriMesh, GpuMesh>,
@@ -184,7 +184,8 @@ impl Uploaded {
         self.targets.clear();
         self.bounds.clear();
         let is_box = |o: &SceneObject| matches!(o.shape, Shape::Box { .. });
-        let is_target = |o: &SceneObject| o.material == Material::TargetCube && is_box(o);
+        let is_target =
+            |o: &SceneObject| matches!(o.material, Material::TargetCube | Material::TaggedCube(_)) && is_box(o);
         let is_backdrop = |o: &SceneObject| o.material == Material::Checker && is_box(o);
         // The backdrop (checker boxes: the table), rebuilt when it changes.
         if !scene.objects.iter().filter(|o| is_backdrop(o)).eq(self.backdrop_objects.iter()) {
@@ -221,7 +222,11 @@ impl Uploaded {
                     Shape::Mesh { .. } => unreachable!("meshes are drawn after the simple shapes"),
                 };
                 if k == 3 {
-                    self.targets.push((o.world_from_object, scale.x));
+                    let tag = match o.material {
+                        Material::TaggedCube(tag) => Some(tag),
+                        _ => None,
+                    };
+                    self.targets.push((o.world_from_object, scale.x, tag));
                 }
                 // The unit meshes span ±½ (box) or ±1 (cylinder radius, sphere) times the scale.
                 let half = match o.shape {
@@ -293,15 +298,17 @@ impl Uploaded {
             self.bounds.push(o.world_from_object * Point3::new(c(1, 0), c(2, 1), c(4, 2)));
         }
         let model = o.world_from_object.to_homogeneous() * Matrix4::new_nonuniform_scaling(&scale);
-        let material = match o.material {
-            Material::Plain => 0.0,
-            Material::TargetCube => 1.0,
-            Material::Checker => 2.0,
+        let (material, color) = match o.material {
+            Material::Plain => (0.0, o.rgba),
+            Material::TargetCube => (1.0, o.rgba),
+            Material::Checker => (2.0, o.rgba),
+            // (Its tag is the view's: `ViewUniform::tag`.)
+            Material::TaggedCube(_) => (3.0, o.rgba),
         };
         self.instance_data.push(Instance {
             model: to_cols(&model),
             scale_material: [scale.x as f32, scale.y as f32, scale.z as f32, material],
-            color: o.rgba,
+            color,
         });
     }
 
