@@ -209,5 +209,104 @@ fn sensor_bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench, mesh_bench, sensor_bench);
+/// The scene's own lights: the eye-in-hand pair of `scene()` with three shadowed lights
+/// (directional, point, spot) and 10 distractors on the table, against the plain scene (today's
+/// single unshadowed light), in one run: whole pairs and the areas of interest the tracker
+/// renders; and each half of the cost (three lights without shadows, the plain scene with the
+/// distractors).
+fn lights_bench(c: &mut Criterion) {
+    use stereo_servo::render::{Light, LightKind, SceneObject, Shape};
+    let gpu = render::open(&render::AdapterChoice::from_env()).expect("an adapter");
+    let mut r = Renderer::new(gpu);
+    let (plain, rig) = scene();
+    let off = |x: f64| rig * Isometry3::translation(x, 0.0, 0.0);
+    let cam = Intrinsics::default();
+    let [l, rr] = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let views = [(l, off(-0.05)), (rr, off(0.05))];
+    let mut cluttered = plain.clone();
+    let cube = cube_pose(&plain);
+    for k in 0..10 {
+        let a = k as f64 * 0.63;
+        let d = 0.12 + 0.025 * k as f64;
+        let at = cube * Isometry3::translation(d * a.cos(), d * a.sin(), -0.025);
+        let shape = if k % 2 == 0 {
+            Shape::Box { size: Vector3::new(0.03, 0.04, 0.02 + 0.004 * k as f64) }
+        } else {
+            Shape::Cylinder { radius: 0.015, length: 0.03 }
+        };
+        let lift = match shape {
+            Shape::Box { size } => size.z / 2.0,
+            _ => 0.015,
+        };
+        cluttered.objects.push(SceneObject {
+            world_from_object: Isometry3::translation(at.translation.x, at.translation.y, lift),
+            shape,
+            rgba: [0.3 + 0.05 * k as f32, 0.4, 0.5 - 0.03 * k as f32, 1.0],
+            material: Material::Plain,
+        });
+    }
+    let lights = |shadows: bool| {
+        vec![
+            Light {
+                kind: LightKind::Directional { toward: Vector3::new(0.3, -0.4, 1.0) },
+                color: [1.0; 3],
+                intensity: 0.4,
+                shadows,
+            },
+            Light {
+                kind: LightKind::Point { position: Point3::new(0.2, 0.5, 1.2) },
+                color: [1.0; 3],
+                intensity: 0.3,
+                shadows,
+            },
+            Light {
+                kind: LightKind::Spot {
+                    position: Point3::new(0.7, -0.3, 1.0),
+                    axis: Vector3::new(-0.2, 0.3, -1.0),
+                    inner_deg: 25.0,
+                    outer_deg: 35.0,
+                },
+                color: [1.0; 3],
+                intensity: 0.3,
+                shadows,
+            },
+        ]
+    };
+    let mut lit = cluttered.clone();
+    lit.lights = lights(true);
+    lit.ambient = 0.2;
+    let mut unshadowed = lit.clone();
+    unshadowed.lights = lights(false);
+    let windows: Vec<Option<PixelRect>> = views
+        .iter()
+        .map(|(_, pose)| {
+            let corners = face_corners(0.05).map(|p| cam.project(&(pose.inverse() * cube * p)).expect("in front"));
+            let (x0, x1) = corners.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.x), b.max(p.x)));
+            let (y0, y1) = corners.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.y), b.max(p.y)));
+            Some(
+                PixelRect::covering(x0 - 20.0, y0 - 20.0, x1 + 20.0, y1 + 20.0, cam.width, cam.height)
+                    .expect("in view"),
+            )
+        })
+        .collect();
+    let mut group = c.benchmark_group("lights");
+    group.sample_size(20);
+    for (name, s) in [
+        ("plain", &plain),
+        ("plain + 10 distractors", &cluttered),
+        ("3 lights, no shadows + 10 distractors", &unshadowed),
+        ("3 shadowed lights + 10 distractors", &lit),
+    ] {
+        group.bench_function(BenchmarkId::new("whole pair 640x480", name), |b| b.iter(|| r.render(s, &views).unwrap()));
+        group.bench_function(BenchmarkId::new("areas of interest", name), |b| {
+            b.iter(|| {
+                let sub = r.submit_windows(s, &views, &windows).unwrap();
+                r.collect(sub).unwrap()
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench, mesh_bench, sensor_bench, lights_bench);
 criterion_main!(benches);

@@ -301,7 +301,8 @@ pub fn project_target(
         }
         let poly = ccw(corners.map(|c| framebuffer(cam, &(camera_from_cube * Point3::from(c * size)))));
         let albedo = TARGET_ALBEDO[k];
-        let shade = if k == 0 {
+        // (With the scene's own lights the shader lights each polygon per pixel: albedos here.)
+        let shade = if k == 0 || !scene.lights.is_empty() {
             1.0
         } else {
             let n_world = world_from_cube.rotation * n;

@@ -2,6 +2,7 @@ use std::sync::Arc;
 
 use nalgebra::{Isometry3, Vector3};
 
+use super::light::{Finish, Light};
 use crate::mesh::{Texture, TriMesh};
 
 /// A shape in its object frame: a simple one centred on the origin (cylinders along z), or a
@@ -48,6 +49,22 @@ pub struct Scene {
     pub light_toward: Vector3<f64>,
     /// Fraction of ambient light in 0..1.
     pub ambient: f64,
+    /// The scene's own lights. None (the default): the single light `light_toward`, without
+    /// shadows, the target's top face lit alike from every pose. With lights, every surface is
+    /// lit per pixel by them (shadows, highlights), plus `ambient` of white light.
+    pub lights: Vec<Light>,
+    /// The finish of each kind of material (with lights only).
+    pub finishes: Finishes,
+    /// The shadow maps' size, texels each way.
+    pub shadow_map_px: u32,
+}
+
+/// The finish of each kind of material: the arm and other plain objects, the target, the table.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Finishes {
+    pub plain: Finish,
+    pub target: Finish,
+    pub table: Finish,
 }
 
 impl Default for Scene {
@@ -57,6 +74,9 @@ impl Default for Scene {
             background: [0.12, 0.13, 0.15],
             light_toward: Vector3::new(0.3, -0.4, 1.0),
             ambient: 0.45,
+            lights: Vec::new(),
+            finishes: Finishes::default(),
+            shadow_map_px: 1024,
         }
     }
 }

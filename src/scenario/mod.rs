@@ -197,11 +197,150 @@ pub struct SceneSection {
     /// The illuminance on a surface facing the light, lux: a white face there reflects it all
     /// (the renderer's gray level 1). Counts for an EMVA sensor (which needs photons).
     pub illuminance_lux: f64,
+    /// The scene's own lights (`[[scene.lights]]`). None (the default): one directional light
+    /// without shadows, the cube's top face lit alike from every pose.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lights: Vec<LightSection>,
+    /// The ambient light (a fraction of white) with `lights`; the single default light's
+    /// ambient share without. None: 0.45.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ambient: Option<f64>,
+    /// The materials' specular finish (with `lights`).
+    #[serde(skip_serializing_if = "MaterialsSection::is_default")]
+    pub materials: MaterialsSection,
+    /// The shadow maps' size, texels each way (each shadowed light has one per view).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shadow_map_px: Option<u32>,
 }
 
 impl Default for SceneSection {
     fn default() -> Self {
-        SceneSection { illuminance_lux: 1000.0 }
+        SceneSection {
+            illuminance_lux: 1000.0,
+            lights: Vec::new(),
+            ambient: None,
+            materials: MaterialsSection::default(),
+            shadow_map_px: None,
+        }
+    }
+}
+
+/// The ambient light's default share.
+pub const AMBIENT: f64 = 0.45;
+/// The shadow maps' default size.
+pub const SHADOW_MAP_PX: u32 = 1024;
+
+/// One light: `kind = "directional"` (`direction`: toward the light), `"point"` (`position`) or
+/// `"spot"` (`position`, `direction`: its axis, away from the light; `cone_deg`: the outer
+/// half-angle, `inner_deg` the inner one), with `color` (linear RGB), `intensity` (the light on
+/// a surface facing it, a white one reflecting level `intensity`; point and spot lights at 1 m,
+/// falling off as 1/d²) and `shadows`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightSection {
+    pub kind: LightKindName,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f64; 3]>,
+    #[serde(default = "LightSection::white")]
+    pub color: [f64; 3],
+    #[serde(default = "LightSection::one")]
+    pub intensity: f64,
+    #[serde(default = "LightSection::cone")]
+    pub cone_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inner_deg: Option<f64>,
+    #[serde(default)]
+    pub shadows: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LightKindName {
+    Directional,
+    Point,
+    Spot,
+}
+
+impl LightSection {
+    fn white() -> [f64; 3] {
+        [1.0; 3]
+    }
+    fn one() -> f64 {
+        1.0
+    }
+    fn cone() -> f64 {
+        30.0
+    }
+
+    /// The renderer's light (after validation: the keys its kind needs are there).
+    pub fn light(&self) -> crate::render::Light {
+        use crate::render::LightKind;
+        let v = |a: Option<[f64; 3]>, d: [f64; 3]| {
+            let [x, y, z] = a.unwrap_or(d);
+            nalgebra::Vector3::new(x, y, z)
+        };
+        let kind = match self.kind {
+            LightKindName::Directional => LightKind::Directional { toward: v(self.direction, [0.0, 0.0, 1.0]) },
+            LightKindName::Point => LightKind::Point { position: v(self.position, [0.0; 3]).into() },
+            LightKindName::Spot => LightKind::Spot {
+                position: v(self.position, [0.0; 3]).into(),
+                axis: v(self.direction, [0.0, 0.0, -1.0]),
+                inner_deg: self.inner_deg.unwrap_or(0.8 * self.cone_deg),
+                outer_deg: self.cone_deg,
+            },
+        };
+        crate::render::Light { kind, color: self.color, intensity: self.intensity, shadows: self.shadows }
+    }
+}
+
+/// `[scene.materials]`: a Blinn–Phong finish per kind of surface.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MaterialsSection {
+    pub table: FinishSection,
+    pub cube: FinishSection,
+    pub arm: FinishSection,
+}
+
+impl MaterialsSection {
+    fn is_default(&self) -> bool {
+        *self == MaterialsSection::default()
+    }
+}
+
+/// `{ specular = k_s, shininess = α }`: the term k_s · max(n·h, 0)^α on top of the albedo's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FinishSection {
+    pub specular: f64,
+    pub shininess: f64,
+}
+
+impl Default for FinishSection {
+    fn default() -> Self {
+        FinishSection { specular: 0.0, shininess: 32.0 }
+    }
+}
+
+impl FinishSection {
+    pub fn finish(&self) -> crate::render::Finish {
+        crate::render::Finish { specular: self.specular, shininess: self.shininess }
+    }
+}
+
+impl SceneSection {
+    /// Sets a renderer scene's light from this section.
+    pub fn light(&self, scene: &mut crate::render::Scene) {
+        scene.lights = self.lights.iter().map(LightSection::light).collect();
+        scene.ambient = self.ambient.unwrap_or(AMBIENT);
+        scene.finishes = crate::render::Finishes {
+            plain: self.materials.arm.finish(),
+            target: self.materials.cube.finish(),
+            table: self.materials.table.finish(),
+        };
+        scene.shadow_map_px = self.shadow_map_px.unwrap_or(SHADOW_MAP_PX);
     }
 }
 

@@ -48,6 +48,7 @@ impl Scenario {
         self.validate_camera(&ck)?;
         self.validate_calibration(&ck)?;
         self.validate_cube(&ck)?;
+        self.validate_lights(&ck)?;
         self.validate_task(&ck)?;
         self.validate_vision(&ck)?;
         self.validate_robot(&ck)?;
@@ -294,6 +295,99 @@ impl Scenario {
                 format!("{:?}", e.mount_rotation_deg),
                 "each angle must lie within ±45°",
             ));
+        }
+        Ok(())
+    }
+
+    /// `[[scene.lights]]`, `scene.ambient`, `[scene.materials]`, `scene.shadow_map_px`.
+    fn validate_lights(&self, ck: &Check) -> Result<(), ScenarioError> {
+        use crate::render::light::{MAX_LIGHTS, MAX_SHADOWED};
+        use crate::scenario::LightKindName;
+        let sc = &self.scene;
+        if sc.lights.len() > MAX_LIGHTS {
+            return Err(ck.bad(
+                "scene.lights",
+                format!("{} lights", sc.lights.len()),
+                &format!("at most {MAX_LIGHTS} lights: merge some"),
+            ));
+        }
+        let shadowed = sc.lights.iter().filter(|l| l.shadows).count();
+        if shadowed > MAX_SHADOWED {
+            return Err(ck.bad(
+                "scene.lights",
+                format!("{shadowed} with shadows = true"),
+                &format!("at most {MAX_SHADOWED} lights cast shadows: set shadows = false on the others"),
+            ));
+        }
+        let finite3 = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+        for (i, l) in sc.lights.iter().enumerate() {
+            let key = |k: &str| format!("scene.lights[{i}].{k}");
+            let need = |name: &str, v: &Option<[f64; 3]>, what: &str| match v {
+                Some(v) if finite3(v) && (name != "direction" || v.iter().any(|x| *x != 0.0)) => Ok(()),
+                Some(v) => Err(ck.bad(&key(name), format!("{v:?}"), &format!("must be {what}"))),
+                None => {
+                    Err(ck.bad(&key(name), "missing".into(), &format!("a {:?} light needs its {name}: {what}", l.kind)))
+                }
+            };
+            match l.kind {
+                LightKindName::Directional => {
+                    need("direction", &l.direction, "the direction toward the light, [x, y, z] (world, not zero)")?
+                }
+                LightKindName::Point => need("position", &l.position, "where the light is, [x, y, z] (world, m)")?,
+                LightKindName::Spot => {
+                    need("position", &l.position, "where the light is, [x, y, z] (world, m)")?;
+                    need("direction", &l.direction, "the spot's axis, away from the light, [x, y, z] (not zero)")?;
+                    if !(l.cone_deg > 0.0 && l.cone_deg < 90.0) {
+                        return Err(ck.bad(
+                            &key("cone_deg"),
+                            l.cone_deg.to_string(),
+                            "must lie in (0, 90): the cone's outer half-angle, degrees",
+                        ));
+                    }
+                    if let Some(inner) = l.inner_deg {
+                        if !(inner >= 0.0 && inner < l.cone_deg) {
+                            return Err(ck.bad(
+                                &key("inner_deg"),
+                                inner.to_string(),
+                                "must lie in [0, cone_deg): where the spot's light starts to fall off",
+                            ));
+                        }
+                    }
+                }
+            }
+            if !(finite3(&l.color) && l.color.iter().all(|c| *c >= 0.0)) {
+                return Err(ck.bad(&key("color"), format!("{:?}", l.color), "must be linear RGB, each at least 0"));
+            }
+            if !(l.intensity.is_finite() && l.intensity >= 0.0) {
+                return Err(ck.bad(&key("intensity"), l.intensity.to_string(), "must be at least 0"));
+            }
+        }
+        if let Some(a) = sc.ambient {
+            if !(a.is_finite() && (0.0..=1.0).contains(&a)) {
+                return Err(ck.bad("scene.ambient", a.to_string(), "must lie in [0, 1]: a fraction of white light"));
+            }
+        }
+        if let Some(px) = sc.shadow_map_px {
+            if !(256..=8192).contains(&px) {
+                return Err(ck.bad("scene.shadow_map_px", px.to_string(), "must lie in [256, 8192] texels"));
+            }
+        }
+        let m = &sc.materials;
+        for (name, f) in [("table", m.table), ("cube", m.cube), ("arm", m.arm)] {
+            if !(f.specular.is_finite() && f.specular >= 0.0) {
+                return Err(ck.bad(
+                    &format!("scene.materials.{name}.specular"),
+                    f.specular.to_string(),
+                    "must be at least 0",
+                ));
+            }
+            if !(f.shininess.is_finite() && f.shininess >= 1.0) {
+                return Err(ck.bad(
+                    &format!("scene.materials.{name}.shininess"),
+                    f.shininess.to_string(),
+                    "must be at least 1 (the Blinn–Phong exponent)",
+                ));
+            }
         }
         Ok(())
     }

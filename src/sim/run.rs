@@ -639,6 +639,7 @@ fn scene(
     posture: Option<&Posture>,
 ) -> Scene {
     let mut scene = Scene::default();
+    sc.scene.light(&mut scene);
     scene.objects.push(table_object(table));
     scene.objects.push(target_object(*world_from_cube, sc.cube.size_m, sc.cube.tag()));
     if let (Some(f), Some(pose)) = (&sc.fixture, sc.world_from_fixture(t)) {

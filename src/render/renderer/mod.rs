@@ -3,6 +3,7 @@
 //! into the surfaces (`targets.rs`) with the pipelines (`pipelines.rs`), submit or batch
 //! (`queue.rs`), read back.
 
+mod lit;
 mod pipelines;
 mod queue;
 mod targets;
@@ -206,6 +207,7 @@ impl Renderer {
                 pixels: vec![0; row * config.camera.height as usize],
                 pixels_rect: PixelRect::full(config.camera.width, config.camera.height),
                 released: false,
+                lit: None,
             });
             ids.push(ViewId(self.outputs.views.len() - 1));
         }
@@ -300,10 +302,15 @@ impl Renderer {
             }
             _ => false,
         };
-        // The table filling the view: clear to its light squares, draw the dark ones in sight.
+        // The table filling the view: clear to its light squares, draw the dark ones in sight
+        // (not under the scene's own lights: the table's light varies).
         frame.clear = scene.background;
         frame.cover = None;
-        if let (true, [table]) = (frame.clear_of_table, self.uploaded.backdrop_objects.as_slice()) {
+        frame.lit = !scene.lights.is_empty();
+        if frame.lit {
+            self.light_view(id, world_from_camera, scene);
+        }
+        if let (true, false, [table]) = (frame.clear_of_table, frame.lit, self.uploaded.backdrop_objects.as_slice()) {
             let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
             let albedo = [table.rgba[0], table.rgba[1], table.rgba[2]];
             self.uploaded.cover_scratch.clear();
@@ -334,6 +341,31 @@ impl Renderer {
             }
         }
         self.outputs.views[id.0].frame = frame;
+    }
+
+    /// Makes (the first time) and writes the lighting of a view of a scene with its own lights.
+    fn light_view(&mut self, id: ViewId, world_from_camera: &Isometry3<f64>, scene: &Scene) {
+        let device = &self.gpu.device;
+        let pipes = &mut self.pipes;
+        let lit = pipes.lit.get_or_insert_with(|| {
+            lit::LitPipelines::new(
+                device,
+                &self.gpu.queue,
+                &pipes.layout,
+                &pipes.overlay_layout,
+                &pipes.texture_layout,
+                &pipes.sampler,
+            )
+        });
+        let view = &mut self.outputs.views[id.0];
+        lit.prepare(device, (view.config.format, view.config.samples, lit::light_key(scene)));
+        let size = scene.shadow_map_px.clamp(64, device.limits().max_texture_dimension_2d);
+        if view.lit.as_ref().is_none_or(|l| l.size() != size) {
+            view.lit = Some(lit::ViewLighting::new(device, lit, size));
+        }
+        #[expect(clippy::expect_used, reason = "made just above")]
+        let lighting = view.lit.as_mut().expect("made");
+        lighting.write(&self.gpu.queue, lit, scene, &self.uploaded, &view.config.camera, world_from_camera);
     }
 
     /// Renders `scene` from each (view, world_from_camera) pair in one submission and starts the
@@ -524,6 +556,13 @@ impl Renderer {
             views.iter().map(|(id, _)| *id).filter(|id| self.outputs.views[id.0].placement.surface == surface_index),
         );
         let [r, g, b] = self.outputs.views[members[0].0].frame.clear;
+        // The shadow maps of the views lit by the scene's lights, before the pass that reads them.
+        for id in &members {
+            let view = &self.outputs.views[id.0];
+            if let (true, Some(lighting), Some(lit)) = (view.frame.lit, &view.lit, &self.pipes.lit) {
+                lit::record_shadows(encoder, lit, lighting, &self.uploaded);
+            }
+        }
         let surface = &self.outputs.surfaces[surface_index];
         let (target, resolve) = match &surface.msaa_view {
             Some(msaa) => (msaa, Some(&surface.color_view)),
@@ -602,6 +641,9 @@ impl Renderer {
     fn draw_view(&self, pass: &mut wgpu::RenderPass<'_>, id: ViewId) {
         let view = &self.outputs.views[id.0];
         let frame = &view.frame;
+        if let (true, Some(lighting), Some(lit)) = (frame.lit, &view.lit, &self.pipes.lit) {
+            return self.draw_view_lit(pass, view, lit, lighting);
+        }
         let (w, h) = (view.config.camera.width, view.config.camera.height);
         let Placement { offset: (x, y), rect, .. } = view.placement;
         // The whole camera's viewport, placed so that the window lands in the surface; the
@@ -669,6 +711,78 @@ impl Renderer {
                 pass.set_pipeline(interior_pipeline);
                 pass.draw(interior.clone(), 0..1);
                 pass.set_pipeline(rim_pipeline);
+                pass.draw(rim.clone(), 0..1);
+            }
+        }
+    }
+
+    /// [`Renderer::draw_view`] for a scene with its own lights: the same draws in the same
+    /// order with the lit pipelines, the whole backdrop (its light varies), the lighting and
+    /// shadow maps bound as group 2 (group 1: a texture, blank for untextured draws).
+    fn draw_view_lit(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        view: &targets::View,
+        lit: &lit::LitPipelines,
+        lighting: &lit::ViewLighting,
+    ) {
+        let frame = &view.frame;
+        let (w, h) = (view.config.camera.width, view.config.camera.height);
+        let Placement { offset: (x, y), rect, .. } = view.placement;
+        pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
+        pass.set_scissor_rect((x + rect.x as i32) as u32, (y + rect.y as i32) as u32, rect.width, rect.height);
+        pass.set_bind_group(0, &view.bind_group, &[]);
+        pass.set_bind_group(1, &lit.blank_texture, &[]);
+        pass.set_bind_group(2, &lighting.bind_group, &[]);
+        let set = lit.set((view.config.format, view.config.samples, lighting.key));
+        let [backdrop_first, backdrop_after] = &set.backdrop;
+        let (buffer, count) = (&self.uploaded.backdrop, self.uploaded.backdrop_count);
+        if frame.clear_of_table && count > 0 {
+            pass.set_pipeline(backdrop_first);
+            pass.set_vertex_buffer(0, buffer.slice(..));
+            pass.draw(0..count, 0..1);
+        }
+        pass.set_pipeline(&set.scene[0]);
+        pass.set_vertex_buffer(1, self.uploaded.instances.slice(..));
+        for k in 0..4 {
+            if self.uploaded.ranges[k].is_empty() || (k == 3 && frame.overlay_ok) {
+                continue;
+            }
+            let mesh = &self.uploaded.meshes[if k == 3 { 0 } else { k }];
+            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..mesh.count, 0, self.uploaded.ranges[k].clone());
+        }
+        let mut chosen = (true, false);
+        for (entry, texture, instances) in &frame.meshes {
+            let (source, mesh) = self.uploaded.meshes_on_device.get(*entry);
+            let wanted = (source.is_closed(), texture.is_some());
+            if wanted != chosen {
+                chosen = wanted;
+                pass.set_pipeline(&set.scene[usize::from(!chosen.0) + 2 * usize::from(chosen.1)]);
+            }
+            match texture {
+                Some(t) => pass.set_bind_group(1, self.uploaded.textures.get(*t).1, &[]),
+                None => pass.set_bind_group(1, &lit.blank_texture, &[]),
+            }
+            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..mesh.count, 0, instances.clone());
+        }
+        if !frame.clear_of_table && count > 0 {
+            pass.set_pipeline(backdrop_after);
+            pass.set_vertex_buffer(0, buffer.slice(..));
+            pass.draw(0..count, 0..1);
+        }
+        if frame.overlay_ok && !self.uploaded.targets.is_empty() {
+            pass.set_bind_group(1, &lit.blank_texture, &[]);
+            pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
+            for (_, slot, interior, rim, tagged) in &frame.draws {
+                let offset = (*slot as u64 * self.pipes.overlay_stride) as u32;
+                pass.set_bind_group(0, &view.overlay_bind_group, &[offset]);
+                pass.set_pipeline(&set.overlay[2 * usize::from(*tagged)]);
+                pass.draw(interior.clone(), 0..1);
+                pass.set_pipeline(&set.overlay[1 + 2 * usize::from(*tagged)]);
                 pass.draw(rim.clone(), 0..1);
             }
         }

@@ -39,6 +39,8 @@ pub(super) struct Pipelines {
     /// Pipelines keyed by (format, samples): the targets' interiors, then their rims; then the
     /// same for targets with a tag on their top face.
     pub(super) overlay_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 4])>,
+    /// The lit pipelines, made the first time a scene with its own lights is drawn.
+    pub(super) lit: Option<super::lit::LitPipelines>,
 }
 
 pub(super) const SHADER: &str =
@@ -103,6 +105,8 @@ pub(super) struct PipelineSpec<'a> {
     pub(super) format: PixelFormat,
     pub(super) samples: u32,
     pub(super) blend: Option<wgpu::BlendState>,
+    /// Values of the shaders' pipeline-overridable constants.
+    pub(super) constants: &'a [(&'a str, f64)],
 }
 
 pub(super) fn render_pipeline(device: &wgpu::Device, spec: &PipelineSpec) -> wgpu::RenderPipeline {
@@ -112,7 +116,7 @@ pub(super) fn render_pipeline(device: &wgpu::Device, spec: &PipelineSpec) -> wgp
         vertex: wgpu::VertexState {
             module: spec.module,
             entry_point: Some(spec.vertex),
-            compilation_options: Default::default(),
+            compilation_options: wgpu::PipelineCompilationOptions { constants: spec.constants, ..Default::default() },
             buffers: spec.buffers,
         },
         primitive: wgpu::PrimitiveState { cull_mode: spec.cull, front_face: FRONT_FACE, ..Default::default() },
@@ -130,7 +134,7 @@ pub(super) fn render_pipeline(device: &wgpu::Device, spec: &PipelineSpec) -> wgp
                 PixelFormat::Gray | PixelFormat::GrayLinear => spec.fragment[0],
                 PixelFormat::Rgba => spec.fragment[1],
             }),
-            compilation_options: Default::default(),
+            compilation_options: wgpu::PipelineCompilationOptions { constants: spec.constants, ..Default::default() },
             targets: &[Some(wgpu::ColorTargetState {
                 format: spec.format.texture(),
                 blend: spec.blend,
@@ -199,6 +203,7 @@ impl Pipelines {
             overlay_shader,
             overlay_pipeline_layout,
             overlay_pipelines: Vec::new(),
+            lit: None,
         }
     }
 
@@ -254,6 +259,7 @@ impl Pipelines {
                 format,
                 samples,
                 blend: None,
+                constants: &[],
             },
         )
     }
@@ -313,6 +319,7 @@ impl Pipelines {
                     format,
                     samples,
                     blend: None,
+                    constants: &[],
                 },
             )
         };
@@ -365,6 +372,7 @@ impl Pipelines {
                     format,
                     samples,
                     blend,
+                    constants: &[],
                 },
             )
         };

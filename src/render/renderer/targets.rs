@@ -86,6 +86,8 @@ pub(super) struct ViewFrame {
     /// The mesh draws of the frame that can show in this view, those wholly outside the
     /// view's frustum left out.
     pub(super) meshes: Vec<MeshDraw>,
+    /// Lit by the scene's own lights (`View::lit`).
+    pub(super) lit: bool,
 }
 
 pub(super) struct View {
@@ -111,6 +113,8 @@ pub(super) struct View {
     pub(super) pixels_rect: PixelRect,
     /// Given back by its user (see [`Renderer::release_view`]); `add_view` reuses it.
     pub(super) released: bool,
+    /// Its lighting and shadow maps, made the first time it draws a scene with its own lights.
+    pub(super) lit: Option<super::lit::ViewLighting>,
 }
 
 /// The views, and the surfaces they render into.
