@@ -105,7 +105,7 @@ fn vs_lit_world(in: WorldIn) -> LitWorldOut {
 }
 
 fn lit_world(in: LitWorldOut) -> vec3<f32> {
-    return lit_color(in.albedo, in.world, in.normal, lighting.finishes[2]);
+    return lit_color(in.albedo * table_pattern(in.world.xy), in.world, in.normal, lighting.finishes[2]);
 }
 
 @fragment

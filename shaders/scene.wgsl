@@ -10,6 +10,9 @@ struct View {
     image: vec4<f32>,
     // The tagged target's code (bits 0–17, 18–35), its black square's fraction of the face.
     tag: vec4<f32>,
+    // The table's texture (0 the checker, 1 wood, 2 noise, 3 speckle: src/render/scene.rs
+    // TableTexture) and its scale, m.
+    table: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> view: View;
@@ -201,5 +204,75 @@ fn fs_flat(in: FlatOut) -> @location(0) vec4<f32> {
 @fragment
 fn fs_flat_gray(in: FlatOut) -> @location(0) vec4<f32> {
     let y = dot(in.color, vec3<f32>(0.299, 0.587, 0.114));
+    return vec4<f32>(y, y, y, 1.0);
+}
+
+// The table's procedural textures: a factor on its albedo at world (x, y).
+fn hash2(c: vec2<f32>) -> f32 {
+    // An integer hash of the lattice cell (exact for |cells| < 2^23), to [0, 1).
+    var h = u32(i32(c.x) * 73856093) ^ u32(i32(c.y) * 19349663);
+    h = (h ^ (h >> 16u)) * 0x7feb352du;
+    h = (h ^ (h >> 15u)) * 0x846ca68bu;
+    h = h ^ (h >> 16u);
+    return f32(h >> 8u) / 16777216.0;
+}
+
+fn value_noise(p: vec2<f32>) -> f32 {
+    let c = floor(p);
+    let f = p - c;
+    let s = f * f * (3.0 - 2.0 * f);
+    let a = hash2(c);
+    let b = hash2(c + vec2<f32>(1.0, 0.0));
+    let d = hash2(c + vec2<f32>(0.0, 1.0));
+    let e = hash2(c + vec2<f32>(1.0, 1.0));
+    return mix(mix(a, b, s.x), mix(d, e, s.x), s.y);
+}
+
+fn table_pattern(xy: vec2<f32>) -> f32 {
+    let kind = u32(view.table.x + 0.5);
+    let scale = max(view.table.y, 1e-4);
+    let p = xy / scale;
+    if (kind == 1u) {
+        // Wood: rings about a centre far off the table, bent by noise, stretched along x.
+        let q = vec2<f32>(p.x * 0.12, p.y) + vec2<f32>(0.0, 0.8 * value_noise(p * vec2<f32>(0.3, 2.0)));
+        let ring = fract(length(q - vec2<f32>(-40.0, -13.0)));
+        return 0.7 + 0.35 * smoothstep(0.0, 0.5, ring) * (1.0 - smoothstep(0.6, 1.0, ring));
+    }
+    if (kind == 2u) {
+        return 0.6 + 0.5 * (0.65 * value_noise(p) + 0.35 * value_noise(p * 3.7 + vec2<f32>(17.0, 5.0)));
+    }
+    if (kind == 3u) {
+        let h = hash2(floor(p * 10.0));
+        return select(0.92 + 0.16 * fract(h * 7.0), 0.35, h < 0.2);
+    }
+    return 1.0;
+}
+
+struct WorldTexturedOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) @interpolate(flat) color: vec3<f32>,
+    @location(1) world: vec2<f32>,
+};
+
+// vs_world's, with the world position for the pattern (an entry point cannot call another).
+@vertex
+fn vs_world_textured(in: WorldIn) -> WorldTexturedOut {
+    let ambient = view.light.w;
+    let light = ambient + (1.0 - ambient) * max(dot(normalize(in.normal), normalize(view.light.xyz)), 0.0);
+    var out: WorldTexturedOut;
+    out.clip = on_pixel_grid(view.clip_from_world * vec4<f32>(in.position, 1.0), view.image);
+    out.color = in.albedo * light;
+    out.world = in.position.xy;
+    return out;
+}
+
+@fragment
+fn fs_world_textured(in: WorldTexturedOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(in.color * table_pattern(in.world), 1.0);
+}
+
+@fragment
+fn fs_world_textured_gray(in: WorldTexturedOut) -> @location(0) vec4<f32> {
+    let y = dot(in.color * table_pattern(in.world), vec3<f32>(0.299, 0.587, 0.114));
     return vec4<f32>(y, y, y, 1.0);
 }

@@ -166,7 +166,7 @@ fn without_lights_nothing_changes_and_bad_lights_are_refused_with_the_key() {
     )
     .unwrap();
     let mut scene = Scene::default();
-    lit.scene.light(&mut scene);
+    lit.scene.apply(&mut scene);
     assert_eq!(scene.lights.len(), 1);
     assert!(
         matches!(scene.lights[0].kind, LightKind::Spot { outer_deg, inner_deg, .. } if outer_deg == 20.0 && inner_deg == 16.0)
@@ -185,4 +185,49 @@ fn without_lights_nothing_changes_and_bad_lights_are_refused_with_the_key() {
         let e = Scenario::parse(text, "t", &[]).unwrap_err().to_string();
         assert!(e.contains(key), "{text}: {e}");
     }
+}
+
+#[test]
+fn the_built_in_lightings_parse_and_a_wrong_name_is_refused() {
+    use stereo_servo::scenario::{Scenario, LIGHTING};
+    for (name, _, _, ambient) in LIGHTING {
+        let sc = Scenario::parse(&format!("[scene]\nlighting = \"{name}\"\n"), "t", &[]).unwrap();
+        let mut scene = Scene::default();
+        sc.scene.apply(&mut scene);
+        assert!(!scene.lights.is_empty() && scene.lights.iter().all(|l| l.shadows), "{name}");
+        assert_eq!(scene.ambient, ambient);
+    }
+    let e = Scenario::parse("[scene]\nlighting = \"studio\"\n", "t", &[]).unwrap_err().to_string();
+    assert!(e.contains("scene.lighting") && e.contains("three"), "{e}");
+    let both = "[scene]\nlighting = \"one\"\n[[scene.lights]]\nkind = \"point\"\nposition = [0, 0, 1]\n";
+    assert!(Scenario::parse(both, "t", &[]).unwrap_err().to_string().contains("keep one"));
+}
+
+#[test]
+fn a_textured_table_varies_where_the_checker_is_flat() {
+    use stereo_servo::render::TableTexture;
+    use stereo_servo::sim::world::{table_object, Table};
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let pose = looking_down(Point3::new(0.52, 0.01, 0.3));
+    let mut spread = Vec::new();
+    for texture in [TableTexture::Checker, TableTexture::Wood, TableTexture::Noise, TableTexture::Speckle] {
+        let mut scene = Scene::default();
+        scene.objects.push(table_object(&Table::default()));
+        scene.table_texture = texture;
+        r.render(&scene, &[(view, pose)]).unwrap();
+        let img = r.gray_image(view);
+        // Within one checker square (the image's central 20 × 20 px: under 1 cm at 0.3 m).
+        let px: Vec<f64> = (230..250)
+            .flat_map(|v| (310..330).map(move |u| (u, v)))
+            .map(|(u, v)| img.get_pixel(u, v)[0] as f64)
+            .collect();
+        let mean = px.iter().sum::<f64>() / px.len() as f64;
+        let sd = (px.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / px.len() as f64).sqrt();
+        spread.push((texture, sd));
+    }
+    eprintln!("table texture spread within 1 cm: {spread:?}");
+    assert_eq!(spread[0].1, 0.0, "the checker is flat within a square");
+    assert!(spread[2].1 > 0.5 && spread[3].1 > 5.0, "{spread:?}");
 }

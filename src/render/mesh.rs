@@ -128,6 +128,34 @@ pub struct WorldVertex {
     pub albedo: [f32; 3],
 }
 
+/// A box as flat triangles of one albedo (a textured table: its pattern is the shader's).
+pub fn plain_box(
+    world_from_box: &nalgebra::Isometry3<f64>,
+    size: &nalgebra::Vector3<f64>,
+    albedo: [f32; 3],
+) -> Vec<WorldVertex> {
+    use nalgebra::{Point3, Vector3};
+    let unit = unit_box();
+    unit.indices
+        .iter()
+        .map(|&i| {
+            let v = &unit.vertices[i as usize];
+            let p = world_from_box
+                * Point3::new(
+                    v.position[0] as f64 * size.x,
+                    v.position[1] as f64 * size.y,
+                    v.position[2] as f64 * size.z,
+                );
+            let n = world_from_box.rotation * Vector3::new(v.normal[0] as f64, v.normal[1] as f64, v.normal[2] as f64);
+            WorldVertex {
+                position: [p.x as f32, p.y as f32, p.z as f32],
+                normal: [n.x as f32, n.y as f32, n.z as f32],
+                albedo,
+            }
+        })
+        .collect()
+}
+
 /// Edge of a checker square, world metres, and the darker squares' share of the albedo.
 pub const CHECKER_CELL: f64 = 0.05;
 pub const CHECKER_DARK: f64 = 0.8;

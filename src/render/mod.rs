@@ -22,4 +22,4 @@ pub use device::{open, share_cores_with_lavapipe, AdapterChoice, Gpu};
 pub use error::RenderError;
 pub use light::{Finish, Light, LightKind};
 pub use renderer::{Renderer, Submission, ViewId};
-pub use scene::{Finishes, Material, Scene, SceneObject, Shape};
+pub use scene::{Finishes, Material, Scene, SceneObject, Shape, TableTexture};

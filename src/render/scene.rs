@@ -57,6 +57,37 @@ pub struct Scene {
     pub finishes: Finishes,
     /// The shadow maps' size, texels each way.
     pub shadow_map_px: u32,
+    /// The table's surface: the 5 cm checker (the default) or a procedural texture over its
+    /// colour, `texture_scale_m` its feature size.
+    pub table_texture: TableTexture,
+    pub texture_scale_m: f64,
+}
+
+/// A table's surface pattern (shaders/scene.wgsl: `table_pattern`), multiplying its albedo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TableTexture {
+    /// The 5 cm checker, its odd squares at 80 %.
+    #[default]
+    Checker,
+    /// Wood: growth rings (about `scale` apart) bent by noise, between 70 % and 105 %.
+    Wood,
+    /// Smooth value noise of two octaves, `scale` across, between 60 % and 110 %.
+    Noise,
+    /// Speckle: a fifth of the cells (`scale` / 10 across) dark (35 %), the rest within ±8 %.
+    Speckle,
+}
+
+impl TableTexture {
+    /// Its number in the shaders (0: the checker).
+    pub fn code(self) -> f32 {
+        match self {
+            TableTexture::Checker => 0.0,
+            TableTexture::Wood => 1.0,
+            TableTexture::Noise => 2.0,
+            TableTexture::Speckle => 3.0,
+        }
+    }
 }
 
 /// The finish of each kind of material: the arm and other plain objects, the target, the table.
@@ -77,6 +108,8 @@ impl Default for Scene {
             lights: Vec::new(),
             finishes: Finishes::default(),
             shadow_map_px: 1024,
+            table_texture: TableTexture::Checker,
+            texture_scale_m: 0.05,
         }
     }
 }

@@ -201,8 +201,12 @@ pub struct SceneSection {
     /// without shadows, the cube's top face lit alike from every pose.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub lights: Vec<LightSection>,
+    /// A built-in set of lights instead of `lights` (see `LIGHTING`): "one", "three",
+    /// "dim-spot" (a sweep can grid over it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lighting: Option<String>,
     /// The ambient light (a fraction of white) with `lights`; the single default light's
-    /// ambient share without. None: 0.45.
+    /// ambient share without. None: 0.45 (or the `lighting` preset's).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ambient: Option<f64>,
     /// The materials' specular finish (with `lights`).
@@ -211,6 +215,15 @@ pub struct SceneSection {
     /// The shadow maps' size, texels each way (each shadowed light has one per view).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shadow_map_px: Option<u32>,
+    /// Distractor objects on the table (`[scene.clutter]`): none by default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clutter: Option<ClutterSection>,
+    /// The table's surface: "checker" (the default, 5 cm squares), "wood", "noise" or
+    /// "speckle" (procedural, over the table's colour), their features `texture_scale_m` across.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub table_texture: Option<crate::render::TableTexture>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub texture_scale_m: Option<f64>,
 }
 
 impl Default for SceneSection {
@@ -218,15 +231,79 @@ impl Default for SceneSection {
         SceneSection {
             illuminance_lux: 1000.0,
             lights: Vec::new(),
+            lighting: None,
             ambient: None,
             materials: MaterialsSection::default(),
             shadow_map_px: None,
+            clutter: None,
+            table_texture: None,
+            texture_scale_m: None,
         }
+    }
+}
+
+/// `[scene.clutter]`: `count` distractors (boxes, cylinders, spheres) placed at random from the
+/// scenario's seed (and `seed`) on the table within `radius_m` of the cube's start, each
+/// `size_m` across (its largest extent, uniform in the range), in random colours and yaws, never
+/// on the cube's path nor between the cameras and the cube's face at the goal view (at any time
+/// of its motion); `motion_m` > 0 slides each back and forth along a random direction by that
+/// amplitude (at 0.05 to 0.2 Hz), the checks holding over the whole slide.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClutterSection {
+    pub count: usize,
+    pub seed: u64,
+    pub radius_m: f64,
+    pub size_m: [f64; 2],
+    pub motion_m: f64,
+    /// Clearance kept from the cube's path and between distractors, m.
+    pub clearance_m: f64,
+}
+
+impl Default for ClutterSection {
+    fn default() -> Self {
+        ClutterSection { count: 10, seed: 0, radius_m: 0.3, size_m: [0.02, 0.06], motion_m: 0.0, clearance_m: 0.02 }
     }
 }
 
 /// The ambient light's default share.
 pub const AMBIENT: f64 = 0.45;
+
+/// The built-in lightings (`scene.lighting`): name, what it is, its lights as TOML, its ambient.
+pub const LIGHTING: [(&str, &str, &str, f64); 3] = [
+    (
+        "one",
+        "today's light (toward (0.3, -0.4, 1)) casting shadows, lit per pixel, 45 % ambient",
+        "[[lights]]\nkind = \"directional\"\ndirection = [0.3, -0.4, 1.0]\nintensity = 0.55\nshadows = true\n",
+        0.45,
+    ),
+    (
+        "three",
+        "a key light, a point light and a spot, all casting shadows, 20 % ambient",
+        "[[lights]]\nkind = \"directional\"\ndirection = [0.3, -0.4, 1.0]\nintensity = 0.3\nshadows = true\n\
+         [[lights]]\nkind = \"point\"\nposition = [0.2, 0.5, 1.2]\nintensity = 0.3\nshadows = true\n\
+         [[lights]]\nkind = \"spot\"\nposition = [0.7, -0.3, 1.0]\ndirection = [-0.2, 0.3, -1.0]\ncone_deg = 35\nintensity = 0.3\nshadows = true\n",
+        0.2,
+    ),
+    (
+        "dim-spot",
+        "a dim cell: one spot high to the side (1.5 m from the cube's start, aimed at it), 20° cone, casting shadows, 5 % ambient",
+        "[[lights]]\nkind = \"spot\"\nposition = [0.9, 0.5, 1.4]\ndirection = [-0.4, -0.5, -1.375]\ncone_deg = 20\nintensity = 0.6\nshadows = true\n",
+        0.05,
+    ),
+];
+
+/// The lights and ambient share of a built-in lighting.
+pub fn lighting(name: &str) -> Option<(Vec<LightSection>, f64)> {
+    #[derive(Deserialize)]
+    struct Lights {
+        lights: Vec<LightSection>,
+    }
+    let (_, _, text, ambient) = LIGHTING.iter().find(|l| l.0 == name)?;
+    #[expect(clippy::expect_used, reason = "the presets are the crate's own, parsed by a unit test")]
+    let parsed: Lights = toml::from_str(text).expect("a built-in lighting");
+    Some((parsed.lights, *ambient))
+}
 /// The shadow maps' default size.
 pub const SHADOW_MAP_PX: u32 = 1024;
 
@@ -331,10 +408,16 @@ impl FinishSection {
 }
 
 impl SceneSection {
-    /// Sets a renderer scene's light from this section.
-    pub fn light(&self, scene: &mut crate::render::Scene) {
-        scene.lights = self.lights.iter().map(LightSection::light).collect();
-        scene.ambient = self.ambient.unwrap_or(AMBIENT);
+    /// Sets a renderer scene's light and the table's texture from this section.
+    pub fn apply(&self, scene: &mut crate::render::Scene) {
+        scene.table_texture = self.table_texture.unwrap_or_default();
+        scene.texture_scale_m = self.texture_scale_m.unwrap_or(0.05);
+        let (lights, ambient) = match self.lighting.as_deref().and_then(lighting) {
+            Some((lights, ambient)) => (lights, ambient),
+            None => (self.lights.clone(), AMBIENT),
+        };
+        scene.lights = lights.iter().map(LightSection::light).collect();
+        scene.ambient = self.ambient.unwrap_or(ambient);
         scene.finishes = crate::render::Finishes {
             plain: self.materials.arm.finish(),
             target: self.materials.cube.finish(),

@@ -304,6 +304,23 @@ impl Scenario {
         use crate::render::light::{MAX_LIGHTS, MAX_SHADOWED};
         use crate::scenario::LightKindName;
         let sc = &self.scene;
+        if let Some(name) = &sc.lighting {
+            if crate::scenario::lighting(name).is_none() {
+                let names: Vec<&str> = crate::scenario::LIGHTING.iter().map(|l| l.0).collect();
+                return Err(ck.bad(
+                    "scene.lighting",
+                    format!("{name:?}"),
+                    &format!("is not a built-in lighting: use one of {}", names.join(", ")),
+                ));
+            }
+            if !sc.lights.is_empty() {
+                return Err(ck.bad(
+                    "scene.lighting",
+                    format!("{name:?}"),
+                    "and [[scene.lights]] both give the lights: keep one",
+                ));
+            }
+        }
         if sc.lights.len() > MAX_LIGHTS {
             return Err(ck.bad(
                 "scene.lights",
@@ -370,6 +387,33 @@ impl Scenario {
         if let Some(px) = sc.shadow_map_px {
             if !(256..=8192).contains(&px) {
                 return Err(ck.bad("scene.shadow_map_px", px.to_string(), "must lie in [256, 8192] texels"));
+            }
+        }
+        if let Some(t) = sc.texture_scale_m {
+            if !(t.is_finite() && (0.001..=1.0).contains(&t)) {
+                return Err(ck.bad("scene.texture_scale_m", t.to_string(), "must lie in [0.001, 1] m"));
+            }
+        }
+        if let Some(c) = &sc.clutter {
+            if c.count > 200 {
+                return Err(ck.bad("scene.clutter.count", c.count.to_string(), "at most 200 distractors"));
+            }
+            if !(c.radius_m.is_finite() && c.radius_m > 0.05 && c.radius_m <= 1.0) {
+                return Err(ck.bad("scene.clutter.radius_m", c.radius_m.to_string(), "must lie in (0.05, 1] m"));
+            }
+            let [lo, hi] = c.size_m;
+            if !(lo.is_finite() && hi.is_finite() && lo > 0.002 && lo <= hi && hi <= 0.3) {
+                return Err(ck.bad(
+                    "scene.clutter.size_m",
+                    format!("{:?}", c.size_m),
+                    "must be [smallest, largest] with 0.002 < smallest ≤ largest ≤ 0.3 m",
+                ));
+            }
+            if !(c.motion_m.is_finite() && (0.0..=0.5).contains(&c.motion_m)) {
+                return Err(ck.bad("scene.clutter.motion_m", c.motion_m.to_string(), "must lie in [0, 0.5] m"));
+            }
+            if !(c.clearance_m.is_finite() && (0.0..=0.2).contains(&c.clearance_m)) {
+                return Err(ck.bad("scene.clutter.clearance_m", c.clearance_m.to_string(), "must lie in [0, 0.2] m"));
             }
         }
         let m = &sc.materials;

@@ -6,6 +6,7 @@
 pub mod body;
 pub mod capture;
 mod closing;
+pub mod clutter;
 mod error;
 pub mod event;
 pub mod plan;

@@ -67,6 +67,8 @@ pub struct Plan {
     /// What reading the robot description let pass (a mesh left out under
     /// `robot.allow_missing_meshes`), for the user to see.
     pub warnings: Vec<crate::robot::Warning>,
+    /// The distractors on the table (`scene.clutter`).
+    pub clutter: Vec<super::clutter::Distractor>,
 }
 
 /// Where each corner of a face lies in the cameras: its depth in the rig frame and its exact
@@ -158,6 +160,11 @@ impl Plan {
         let rig_from_cube_goal = model_rig_from_true_rig.inverse() * cube_from_rig_goal.inverse();
         let (goal_px, goal) = teach(&true_rig, &model_rig, &rig_from_cube_goal, &corners, "the cube")?;
         let cube = ServoTarget { turn: grasp_turn, object_from_rig_goal: cube_from_rig_goal, goal_px, goal };
+        let clutter = match &sc.scene.clutter {
+            Some(c) if c.count > 0 => super::clutter::place(sc, c, &true_rig, &cube_from_rig_goal)
+                .map_err(|e| SimError::Invalid(format!("scene.clutter: {e}")))?,
+            _ => Vec::new(),
+        };
 
         let pivot = cube_from_rig_goal.inverse() * Point3::origin();
         let (start_q, world_from_rig0) =
@@ -212,6 +219,7 @@ impl Plan {
             cube,
             seat,
             warnings,
+            clutter,
         })
     }
 }

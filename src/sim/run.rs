@@ -313,7 +313,10 @@ impl<'r> Simulator<'r> {
                 let at = subframes.time(j);
                 let posture = self.body.posture_before(t - at);
                 let cube = self.task.world_from_cube(sc, &self.plan, at, &posture.world_from_model_rig);
-                (scene(sc, &self.table, at, &cube, &self.body, Some(&posture)), posture.world_from_model_rig)
+                (
+                    scene(sc, &self.plan.clutter, &self.table, at, &cube, &self.body, Some(&posture)),
+                    posture.world_from_model_rig,
+                )
             })
             .collect();
         let timed = TimedFrame { subframes: &subframes, instants, speed_px_s: speed, exposure_s: timing.exposure };
@@ -358,7 +361,7 @@ impl<'r> Simulator<'r> {
         let sc = &self.scenario;
         let t = self.step as f64 * sc.dt;
         let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, &self.body.world_from_model_rig());
-        scene(sc, &self.table, t, &world_from_cube, &self.body, None)
+        scene(sc, &self.plan.clutter, &self.table, t, &world_from_cube, &self.body, None)
     }
 
     /// The frame the next step sees (noise included; the overview too when `with_external` and
@@ -404,7 +407,7 @@ impl<'r> Simulator<'r> {
         let sc = &self.scenario;
         let t = self.step as f64 * sc.dt;
         let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, world_from_rig);
-        let scene = scene(sc, &self.table, t, &world_from_cube, &self.body, None);
+        let scene = scene(sc, &self.plan.clutter, &self.table, t, &world_from_cube, &self.body, None);
         let next = if self.capture.renders_ahead() { self.next_frame() } else { None };
         self.capture.frame(self.step as u64, scene, world_from_rig, next, with_external, asked)
     }
@@ -623,7 +626,15 @@ impl<'r> Simulator<'r> {
         let t_next = (self.step + 1) as f64 * self.scenario.dt;
         let world_from_cube =
             self.task.world_from_cube(&self.scenario, &self.plan, t_next, &posture.world_from_model_rig);
-        let scene = scene(&self.scenario, &self.table, t_next, &world_from_cube, &self.body, Some(&posture));
+        let scene = scene(
+            &self.scenario,
+            &self.plan.clutter,
+            &self.table,
+            t_next,
+            &world_from_cube,
+            &self.body,
+            Some(&posture),
+        );
         Some((scene, posture.world_from_model_rig))
     }
 }
@@ -632,6 +643,7 @@ impl<'r> Simulator<'r> {
 /// (at `posture`, or where it is).
 fn scene(
     sc: &Scenario,
+    clutter: &[super::clutter::Distractor],
     table: &Table,
     t: f64,
     world_from_cube: &Isometry3<f64>,
@@ -639,9 +651,10 @@ fn scene(
     posture: Option<&Posture>,
 ) -> Scene {
     let mut scene = Scene::default();
-    sc.scene.light(&mut scene);
+    sc.scene.apply(&mut scene);
     scene.objects.push(table_object(table));
     scene.objects.push(target_object(*world_from_cube, sc.cube.size_m, sc.cube.tag()));
+    scene.objects.extend(clutter.iter().map(|d| d.object(t)));
     if let (Some(f), Some(pose)) = (&sc.fixture, sc.world_from_fixture(t)) {
         scene.objects.push(cube_object(pose, f.size_m));
     }

@@ -26,6 +26,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("robots", include_str!("../../../assets/sweeps/robots.toml")),
     ("exposure", include_str!("../../../assets/sweeps/exposure.toml")),
     ("sensor", include_str!("../../../assets/sweeps/sensor.toml")),
+    ("scene", include_str!("../../../assets/sweeps/scene.toml")),
 ];
 
 /// The most trials one sweep may plan.

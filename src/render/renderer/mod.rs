@@ -35,6 +35,8 @@ struct ViewUniform {
     /// The tagged target's code (bits 0–17, 18–35) and fraction, for the boxes drawn where the
     /// overlay cannot draw the target (shaders/scene.wgsl, material 3).
     tag: [f32; 4],
+    /// The table's texture (`TableTexture::code`) and its scale, m.
+    table: [f32; 4],
 }
 
 /// A frame submitted to the GPU, to be read back with [`Renderer::collect`].
@@ -231,6 +233,7 @@ impl Renderer {
                 .iter()
                 .find_map(|t| t.2)
                 .map_or([0.0; 4], |t| [(t.code & 0x3ffff) as f32, (t.code >> 18) as f32, t.fraction as f32, 1.0]),
+            table: [scene.table_texture.code(), scene.texture_scale_m as f32, 0.0, 0.0],
         };
         self.gpu.queue.write_buffer(&view.uniform, 0, bytemuck::bytes_of(&uniform));
         // The target cubes with analytic coverage, unless one is too close to the near plane
@@ -307,10 +310,13 @@ impl Renderer {
         frame.clear = scene.background;
         frame.cover = None;
         frame.lit = !scene.lights.is_empty();
+        frame.textured_table = scene.table_texture != crate::render::TableTexture::Checker;
         if frame.lit {
             self.light_view(id, world_from_camera, scene);
         }
-        if let (true, false, [table]) = (frame.clear_of_table, frame.lit, self.uploaded.backdrop_objects.as_slice()) {
+        if let (true, false, false, [table]) =
+            (frame.clear_of_table, frame.lit, frame.textured_table, self.uploaded.backdrop_objects.as_slice())
+        {
             let Shape::Box { size } = table.shape else { unreachable!("backdrop objects are boxes") };
             let albedo = [table.rgba[0], table.rgba[1], table.rgba[2]];
             self.uploaded.cover_scratch.clear();
@@ -653,8 +659,9 @@ impl Renderer {
         pass.set_bind_group(0, &view.bind_group, &[]);
         let key = (view.config.format, view.config.samples);
         #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
-        let [backdrop_first, backdrop_after] =
-            &self.pipes.backdrop_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+        let backdrop = &self.pipes.backdrop_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+        let textured = 2 * usize::from(frame.textured_table);
+        let (backdrop_first, backdrop_after) = (&backdrop[textured], &backdrop[1 + textured]);
         let (buffer, count) = match frame.cover {
             Some(count) => (&view.cover, count),
             None => (&self.uploaded.backdrop, self.uploaded.backdrop_count),

@@ -30,7 +30,7 @@ pub(super) struct Pipelines {
     pub(super) sampler: wgpu::Sampler,
     /// The backdrop's pipelines (checker objects, drawn flat), keyed by (format, samples): drawn
     /// first with no depth work, and drawn after the other geometry with depth.
-    pub(super) backdrop_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 2])>,
+    pub(super) backdrop_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 4])>,
     pub(super) overlay_layout: wgpu::BindGroupLayout,
     /// Bytes between the targets' slots in a view's overlay uniform buffer.
     pub(super) overlay_stride: u64,
@@ -222,18 +222,21 @@ impl Pipelines {
         if self.backdrop_pipelines.iter().any(|(k, _)| *k == (format, samples)) {
             return;
         }
-        let pipelines = [false, true].map(|after| self.backdrop_pipeline_variant(device, format, samples, after));
+        let pipelines = [(false, false), (true, false), (false, true), (true, true)]
+            .map(|(after, textured)| self.backdrop_pipeline_variant(device, format, samples, after, textured));
         self.backdrop_pipelines.push(((format, samples), pipelines));
     }
 
     /// `after`: drawn after the other geometry, testing and writing depth; else drawn first,
-    /// with neither (nothing lies behind it).
+    /// with neither (nothing lies behind it). `textured`: a table with a procedural texture
+    /// (`Scene::table_texture`), evaluated per pixel.
     pub(super) fn backdrop_pipeline_variant(
         &self,
         device: &wgpu::Device,
         format: PixelFormat,
         samples: u32,
         after: bool,
+        textured: bool,
     ) -> wgpu::RenderPipeline {
         let attrs = [
             wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
@@ -246,7 +249,7 @@ impl Pipelines {
                 label: "backdrop",
                 layout: &self.pipeline_layout,
                 module: &self.shader,
-                vertex: "vs_world",
+                vertex: if textured { "vs_world_textured" } else { "vs_world" },
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: std::mem::size_of::<WorldVertex>() as u64,
                     step_mode: wgpu::VertexStepMode::Vertex,
@@ -255,7 +258,11 @@ impl Pipelines {
                 cull: Some(wgpu::Face::Back),
                 depth_write: after,
                 depth_compare: if after { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always },
-                fragment: ["fs_flat_gray", "fs_flat"],
+                fragment: if textured {
+                    ["fs_world_textured_gray", "fs_world_textured"]
+                } else {
+                    ["fs_flat_gray", "fs_flat"]
+                },
                 format,
                 samples,
                 blend: None,

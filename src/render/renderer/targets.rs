@@ -88,6 +88,8 @@ pub(super) struct ViewFrame {
     pub(super) meshes: Vec<MeshDraw>,
     /// Lit by the scene's own lights (`View::lit`).
     pub(super) lit: bool,
+    /// The table has a procedural texture: drawn whole, its pattern per pixel.
+    pub(super) textured_table: bool,
 }
 
 pub(super) struct View {

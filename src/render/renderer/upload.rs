@@ -69,6 +69,8 @@ pub(super) struct Uploaded {
     /// The checker objects the backdrop mesh was built from, the mesh's buffer, its capacity
     /// and vertex count: rebuilt only when those objects change (the table never does).
     pub(super) backdrop_objects: Vec<SceneObject>,
+    /// The table texture the backdrop was built for.
+    pub(super) backdrop_texture: crate::render::TableTexture,
     pub(super) backdrop: wgpu::Buffer,
     pub(super) backdrop_capacity: usize,
     pub(super) backdrop_count: u32,
@@ -137,6 +139,7 @@ impl Uploaded {
         Uploaded {
             textures: DeviceStore::default(),
             backdrop_objects: Vec::new(),
+            backdrop_texture: crate::render::TableTexture::Checker,
             backdrop,
             backdrop_capacity: 1024,
             backdrop_count: 0,
@@ -188,12 +191,19 @@ impl Uploaded {
             |o: &SceneObject| matches!(o.material, Material::TargetCube | Material::TaggedCube(_)) && is_box(o);
         let is_backdrop = |o: &SceneObject| o.material == Material::Checker && is_box(o);
         // The backdrop (checker boxes: the table), rebuilt when it changes.
-        if !scene.objects.iter().filter(|o| is_backdrop(o)).eq(self.backdrop_objects.iter()) {
+        if !scene.objects.iter().filter(|o| is_backdrop(o)).eq(self.backdrop_objects.iter())
+            || scene.table_texture != self.backdrop_texture
+        {
             self.backdrop_objects = scene.objects.iter().filter(|o| is_backdrop(o)).cloned().collect();
+            self.backdrop_texture = scene.table_texture;
             let mut vertices = Vec::new();
             for o in &self.backdrop_objects {
                 let Shape::Box { size } = o.shape else { unreachable!("backdrop objects are boxes") };
-                vertices.extend(mesh::checker_box(&o.world_from_object, &size, [o.rgba[0], o.rgba[1], o.rgba[2]]));
+                let albedo = [o.rgba[0], o.rgba[1], o.rgba[2]];
+                vertices.extend(match scene.table_texture {
+                    crate::render::TableTexture::Checker => mesh::checker_box(&o.world_from_object, &size, albedo),
+                    _ => mesh::plain_box(&o.world_from_object, &size, albedo),
+                });
             }
             // A batch's earlier frames keep the buffer they were recorded with: the writes of a
             // batch all land before any of its frames renders.

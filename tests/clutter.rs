@@ -1,0 +1,98 @@
+//! Distractors on the table (`scene.clutter`): drawn from the seed, never over the cube's face at
+//! its goal view (checked by rendering that view with and without them), never on its path.
+
+mod common;
+
+use nalgebra::Point2;
+use stereo_servo::render::{PixelFormat, RenderConfig, Scene};
+use stereo_servo::scenario::Scenario;
+use stereo_servo::sim::plan::Plan;
+use stereo_servo::sim::world::{face_corners, table_object, target_object, Table};
+
+fn scenario(sets: &[&str]) -> Scenario {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scenario::load("grasp-moving", &sets).unwrap()
+}
+
+#[test]
+fn distractors_come_from_the_seed_and_keep_off_the_cubes_path() {
+    let a = Plan::new(&scenario(&["scene.clutter={count=10}"])).unwrap();
+    let b = Plan::new(&scenario(&["scene.clutter={count=10}"])).unwrap();
+    let c = Plan::new(&scenario(&["scene.clutter={count=10, seed=3}"])).unwrap();
+    assert_eq!(a.clutter.len(), 10);
+    assert_eq!(a.clutter, b.clutter, "the same seed, the same distractors");
+    assert_ne!(a.clutter, c.clutter, "scene.clutter.seed draws others");
+    let sc = scenario(&[]);
+    for d in &a.clutter {
+        for k in 0..=120 {
+            let t = k as f64 * 0.1;
+            let p = d.object(t).world_from_object.translation.vector;
+            let q = sc.world_from_cube(t).translation.vector;
+            assert!((p.xy() - q.xy()).norm() > 0.035 + 0.02, "a distractor on the cube's path at {t} s");
+        }
+    }
+    let e = Plan::new(&scenario(&["scene.clutter={count=200, radius_m=0.08}"])).err().unwrap().to_string();
+    assert!(e.contains("scene.clutter") && e.contains("of 200"), "{e}");
+}
+
+#[test]
+fn the_goal_view_of_the_face_is_never_covered() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    for (sets, label) in [
+        (&["scene.clutter={count=12, size_m=[0.03, 0.08]}"][..], "static"),
+        (&["scene.clutter={count=8, motion_m=0.06}"][..], "sliding"),
+    ] {
+        let sc = scenario(sets);
+        let plan = Plan::new(&sc).unwrap();
+        let cam = plan.true_rig.left;
+        let [left, right] = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+        let mut checked = 0;
+        for k in 0..12 {
+            let t = k as f64;
+            let cube = sc.world_from_cube(t);
+            let rig = cube * plan.cube.object_from_rig_goal * plan.model_rig_from_true_rig;
+            let eyes = [rig * plan.true_rig.rig_from_left(), rig * plan.true_rig.rig_from_right()];
+            let mut bare = Scene::default();
+            bare.objects.push(table_object(&Table::default()));
+            bare.objects.push(target_object(cube, sc.cube.size_m, None));
+            let mut cluttered = bare.clone();
+            cluttered.objects.extend(plan.clutter.iter().map(|d| d.object(t)));
+            let views = [(left, eyes[0]), (right, eyes[1])];
+            r.render(&bare, &views).unwrap();
+            let clean = [r.gray_image(left), r.gray_image(right)];
+            r.render(&cluttered, &views).unwrap();
+            let busy = [r.gray_image(left), r.gray_image(right)];
+            for eye in 0..2 {
+                let camera = plan.true_rig.camera(eye);
+                let corners: Vec<Point2<f64>> = face_corners(sc.cube.size_m)
+                    .iter()
+                    .map(|p| camera.project(&(eyes[eye].inverse() * cube * p)).unwrap())
+                    .collect();
+                let centre = corners.iter().map(|p| p.coords).sum::<nalgebra::Vector2<f64>>() / 4.0;
+                // Pixels well inside the face: the same with and without the distractors.
+                for v in 0..cam.height {
+                    for u in 0..cam.width {
+                        let p = nalgebra::Vector2::new(u as f64, v as f64);
+                        let inside = (0..4).all(|i| {
+                            let (a, b) = (corners[i].coords, corners[(i + 1) % 4].coords);
+                            let n = nalgebra::Vector2::new(b.y - a.y, a.x - b.x).normalize();
+                            let s = if n.dot(&(centre - a)) > 0.0 { 1.0 } else { -1.0 };
+                            s * n.dot(&(p - a)) > 2.0
+                        });
+                        if inside {
+                            assert_eq!(
+                                clean[eye].get_pixel(u, v),
+                                busy[eye].get_pixel(u, v),
+                                "{label}: t = {t} s, eye {eye}: ({u}, {v}) covered"
+                            );
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000, "{label}: {checked} face pixels compared");
+        r.release_view(left);
+        r.release_view(right);
+    }
+}
