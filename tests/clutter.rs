@@ -96,3 +96,31 @@ fn the_goal_view_of_the_face_is_never_covered() {
         r.release_view(right);
     }
 }
+
+#[test]
+fn randomize_draws_each_key_from_the_seed_and_says_what_it_drew() {
+    let text = "[randomize]\n\"scene.lighting\" = { choice = [\"one\", \"three\", \"dim-spot\"] }\n\
+                \"scene.clutter.count\" = { integer = [0, 12] }\n\"scene.ambient\" = { uniform = [0.1, 0.4] }\n";
+    let base = Scenario::parse(text, "t", &[]).unwrap();
+    let draw = |seed: u64| {
+        let mut s = base.clone();
+        s.seed = seed;
+        s.randomized().unwrap()
+    };
+    let (a, b) = (draw(7), draw(7));
+    assert_eq!(a.drawn, b.drawn, "the same seed, the same draws");
+    assert!(a.randomize.is_empty() && a.drawn.len() == 3);
+    let lightings: std::collections::BTreeSet<String> = (0..40).map(|s| draw(s).scene.lighting.unwrap()).collect();
+    assert_eq!(lightings.len(), 3, "every choice comes up: {lightings:?}");
+    for s in 0..40 {
+        let r = draw(s);
+        let count = r.scene.clutter.as_ref().unwrap().count;
+        let ambient = r.scene.ambient.unwrap();
+        assert!(count <= 12 && (0.1..0.4).contains(&ambient), "seed {s}: {count}, {ambient}");
+    }
+    // A drawn value is validated as if written: a lighting that does not exist is refused.
+    let bad = Scenario::parse("[randomize]\n\"scene.lighting\" = { choice = [\"studio\"] }\n", "t", &[]).unwrap();
+    assert!(bad.randomized().unwrap_err().to_string().contains("scene.lighting"));
+    let empty = Scenario::parse("[randomize]\n\"scene.ambient\" = { uniform = [0.5, 0.1] }\n", "t", &[]).unwrap();
+    assert!(empty.randomized().unwrap_err().to_string().contains("randomize.scene.ambient"));
+}

@@ -69,6 +69,9 @@ pub fn simulate(
     mut options: SimulateOptions,
 ) -> Result<Finished, SimError> {
     let started = Instant::now();
+    // Its `[randomize]` keys drawn from its seed: what the run, its records and its summary see.
+    let randomized = scenario.randomized().map_err(|e| SimError::Invalid(e.to_string()))?;
+    let scenario = &randomized;
     let images = options.frames.is_some() || options.video.is_some();
     let mut sim = Simulator::new(scenario.clone(), renderer, images)?;
     if let Some(w) = options.warn.as_mut() {
@@ -212,6 +215,7 @@ impl Batch {
 
     /// Adds a run of `scenario`, known by `id`; an error when it cannot start.
     pub fn add(&mut self, id: usize, scenario: &Scenario) -> Result<(), SimError> {
+        let scenario = &scenario.randomized().map_err(|e| SimError::Invalid(e.to_string()))?;
         let sim = Simulator::sharing(scenario.clone(), self.renderer.clone(), false)?;
         let metrics = summary::MetricsAccumulator::for_scenario(scenario);
         self.runs.push(BatchRun { id, scenario: scenario.clone(), sim, metrics, started: Instant::now() });

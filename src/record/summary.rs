@@ -283,6 +283,9 @@ pub struct Summary {
     /// The sensor, for an EMVA sensor model (absent for the Gaussian one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor: Option<SensorSummary>,
+    /// What the scenario's `[randomize]` drew for this run, key → value (absent without one).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub randomized: std::collections::BTreeMap<String, serde_json::Value>,
 }
 
 /// summary.json's `exposure`: the camera's timing, and the sub-frames its frames took.
@@ -351,6 +354,11 @@ impl Summary {
             events: outcome.events.iter().map(|(t, e)| Event { t: *t, what: e.to_string() }).collect(),
             exposure: exposure_summary(scenario, outcome),
             sensor: sensor_summary(scenario),
+            randomized: scenario
+                .drawn
+                .iter()
+                .map(|(k, v)| (k.clone(), serde_json::to_value(v).unwrap_or(serde_json::Value::Null)))
+                .collect(),
         }
     }
 }

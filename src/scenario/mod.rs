@@ -893,10 +893,84 @@ pub struct Scenario {
     pub faults: FaultsSection,
     /// The fixture of an assembly task (none by default).
     pub fixture: Option<FixtureSection>,
+    /// Keys drawn per run from the seed (`[randomize]`), each a scenario key as `--set` takes
+    /// it: `"scene.lighting" = { choice = ["one", "three"] }`, `"scene.ambient" = { uniform =
+    /// [0.1, 0.5] }`, `"scene.clutter.count" = { integer = [0, 15] }`. None by default.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub randomize: std::collections::BTreeMap<String, RandomDraw>,
+    /// What this run drew for them (`Scenario::randomized`): key and value.
+    #[serde(skip)]
+    pub drawn: Vec<(String, toml::Value)>,
     /// The files the scenario was read from and names, as found: its own file, the robot
     /// description and the calibration files. No job writes its output over any of them.
     #[serde(skip)]
     pub inputs: Vec<std::path::PathBuf>,
+}
+
+/// One key's draw in `[randomize]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum RandomDraw {
+    /// One of the values, each as likely.
+    Choice(Vec<toml::Value>),
+    /// A real number uniform in [a, b).
+    Uniform([f64; 2]),
+    /// A whole number uniform in [a, b].
+    Integer([i64; 2]),
+}
+
+impl Scenario {
+    /// The scenario with its `[randomize]` keys drawn from its seed (each key from its own
+    /// stream: adding a key leaves the others' draws alone), validated; `drawn` says what they
+    /// are. Itself when it randomizes nothing.
+    pub fn randomized(&self) -> Result<Scenario, ScenarioError> {
+        use rand::{Rng, SeedableRng};
+        if self.randomize.is_empty() {
+            return Ok(self.clone());
+        }
+        let invalid = |key: &str, value: String, message: String| ScenarioError::Invalid {
+            source_name: self.name.clone(),
+            key: format!("randomize.{key}"),
+            value,
+            message,
+        };
+        let mut table = match toml::Value::try_from(self) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => return Err(invalid("", String::new(), "the scenario cannot be written as TOML".into())),
+        };
+        table.remove("randomize");
+        let mut drawn = Vec::new();
+        for (key, draw) in &self.randomize {
+            let stream =
+                key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3));
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(crate::camera::counter::mix64(self.seed ^ stream));
+            let value = match draw {
+                RandomDraw::Choice(values) if !values.is_empty() => values[rng.random_range(0..values.len())].clone(),
+                RandomDraw::Uniform([a, b]) if a.is_finite() && b.is_finite() && a <= b => {
+                    toml::Value::Float(a + (b - a) * rng.random::<f64>())
+                }
+                RandomDraw::Integer([a, b]) if a <= b => toml::Value::Integer(rng.random_range(*a..=*b)),
+                other => {
+                    return Err(invalid(
+                        key,
+                        format!("{other:?}"),
+                        "must be { choice = [values] }, { uniform = [a, b] } with a ≤ b, or { integer = [a, b] } with a ≤ b".into(),
+                    ))
+                }
+            };
+            parse::set_value(&mut table, key, value.clone())
+                .map_err(|e| invalid(key, value.to_string(), e.to_string()))?;
+            drawn.push((key.clone(), value));
+        }
+        let mut out: Scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
+            invalid("", String::new(), format!("a drawn value does not fit its key: {}", e.message()))
+        })?;
+        out.inputs = self.inputs.clone();
+        out.calibration.believed = self.calibration.believed;
+        out.drawn = drawn;
+        out.validate(&self.name)?;
+        Ok(out)
+    }
 }
 
 /// A dark plate hovering over one corner of the cube's top face for a while (a finger, a tool).
@@ -960,6 +1034,8 @@ impl Default for Scenario {
             tracker: Default::default(),
             faults: FaultsSection::default(),
             fixture: None,
+            randomize: Default::default(),
+            drawn: Vec::new(),
             inputs: Vec::new(),
         }
     }

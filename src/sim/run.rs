@@ -138,6 +138,8 @@ impl<'r> Simulator<'r> {
         renderer: Option<RendererRef<'r>>,
         external_view: bool,
     ) -> Result<Self, SimError> {
+        // (`[randomize]` drawn here too, for those who make a simulator themselves.)
+        let scenario = scenario.randomized().map_err(|e| SimError::Invalid(e.to_string()))?;
         let plan = Plan::new(&scenario)?;
         let task = Task::new(&scenario, &plan)?;
         let body = Body::new(&plan, &scenario);
