@@ -103,7 +103,7 @@ fn a_tagged_scenario_records_the_tags_corners_and_refuses_what_it_cannot_draw() 
     let text = |tag: &str| format!("[cube]\ntag = {tag}\n");
     let ok = Scenario::parse(&text("{ id = 3 }"), "t", &[]).unwrap();
     assert_eq!(ok.cube.tag().map(|t| (t.id, t.fraction)), Some((3, 0.8)));
-    let corners = ok.cube.feature_corners();
+    let corners = stereo_servo::sim::world::feature_corners(&ok.cube);
     assert!((corners[2].x - 0.02).abs() < 1e-12 && (corners[2].z - 0.025).abs() < 1e-12);
     for (bad, key) in [
         ("{ id = 587 }", "cube.tag.id"),

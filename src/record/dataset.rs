@@ -255,7 +255,7 @@ impl DatasetWriter {
                                (X, Y, Z) in the camera frame → (x, y) = (X/Z, Y/Z) → distorted → u = fx·x_d + cx, v = fy·y_d + cy",
             },
             "target": {
-                "corners_in_target_frame_m": sc.cube.feature_corners().iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+                "corners_in_target_frame_m": crate::sim::world::feature_corners(&sc.cube).iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
                 "cube_size_m": sc.cube.size_m,
                 "fixture_size_m": sc.fixture.as_ref().map(|f| f.size_m),
                 "note": "the face the cameras work on: the cube's top face (target = cube), or in an assembly's place phases the fixture's seat (target = seat; corners scaled to fixture_size_m)",
@@ -280,7 +280,7 @@ impl DatasetWriter {
         let mut json = json;
         if let (Some(tag), Some(spec)) = (sc.cube.tag(), &sc.cube.tag) {
             // The tag's outer corners as OpenCV's cv2.aruco numbers them, and which feature each is.
-            let features = sc.cube.feature_corners();
+            let features = crate::sim::world::feature_corners(&sc.cube);
             let opencv: Vec<[f64; 3]> =
                 FEATURE_OF_TAG_CORNER.iter().map(|&k| [features[k].x, features[k].y, features[k].z]).collect();
             json["target"]["tag"] = serde_json::json!({

@@ -133,7 +133,7 @@ pub fn shadow_projection(
             Some((proj * view.to_homogeneous(), texel))
         }
         LightKind::Point { position } | LightKind::Spot { position, .. } => {
-            let axis = (centre - position).normalize();
+            let axis = (centre - position).try_normalize(1e-9)?;
             let view = Isometry3::look_at_rh(&position, &centre, &up_for(&axis));
             let mut tan: f64 = 0.0;
             let mut far: f64 = 0.0;
@@ -218,9 +218,15 @@ mod tests {
         ] {
             let (m, texel) = shadow_projection(&light, &receivers, &casters, 2048).unwrap();
             assert!(texel > 0.0 && texel < 1e-3, "{light:?}: texel {texel}");
-            for p in receivers.iter().chain(&casters) {
+            // Every receiver inside the map; every caster within its depth range (one beside
+            // the receivers' column casts nothing on them, and may lie outside the map).
+            for p in &receivers {
                 let c = clip(&m, p);
                 assert!(c.x.abs() <= 1.0 && c.y.abs() <= 1.0 && (0.0..=1.0).contains(&c.z), "{light:?}: {p} → {c}");
+            }
+            for p in &casters {
+                let c = clip(&m, p);
+                assert!((0.0..=1.0).contains(&c.z), "{light:?}: {p} → {c}");
             }
             // A caster lies nearer the light than the receiver it shades.
             let below = Point3::new(0.5, 0.0, 0.0);
@@ -229,7 +235,9 @@ mod tests {
             );
         }
         // A point light among its receivers casts no usable map.
-        let among = LightKind::Point { position: Point3::new(0.5, 0.0, 0.01) };
-        assert!(shadow_projection(&among, &receivers, &casters, 1024).is_none());
+        for at in [Point3::new(0.5, 0.0, 0.01), Point3::new(0.45, 0.05, 0.02)] {
+            let among = LightKind::Point { position: at };
+            assert!(shadow_projection(&among, &receivers, &casters, 1024).is_none(), "{at}");
+        }
     }
 }

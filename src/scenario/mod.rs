@@ -619,12 +619,6 @@ impl CubeSection {
     pub fn feature_fraction(&self) -> f64 {
         self.tag.as_ref().map_or(1.0, |t| t.size_fraction)
     }
-
-    /// The features in the cube's frame: the corners of the top face, or of its tag's black
-    /// square, numbered as the face's.
-    pub fn feature_corners(&self) -> [nalgebra::Point3<f64>; 4] {
-        crate::sim::world::square_corners(self.size_m, self.feature_fraction())
-    }
 }
 
 /// What the run does.

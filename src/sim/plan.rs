@@ -156,7 +156,7 @@ impl Plan {
         // The cameras sit where the mount really puts them (a hand–eye error moves them off the
         // robot description's `rig` frame, which is all the controller knows).
         let model_rig_from_true_rig = sc.calibration.model_rig_from_true_rig();
-        let corners = sc.cube.feature_corners();
+        let corners = crate::sim::world::feature_corners(&sc.cube);
         let rig_from_cube_goal = model_rig_from_true_rig.inverse() * cube_from_rig_goal.inverse();
         let (goal_px, goal) = teach(&true_rig, &model_rig, &rig_from_cube_goal, &corners, "the cube")?;
         let cube = ServoTarget { turn: grasp_turn, object_from_rig_goal: cube_from_rig_goal, goal_px, goal };

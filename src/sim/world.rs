@@ -19,6 +19,12 @@ pub fn square_corners(size: f64, fraction: f64) -> [Point3<f64>; 4] {
     [Point3::new(-s, -s, h), Point3::new(s, -s, h), Point3::new(s, s, h), Point3::new(-s, s, h)]
 }
 
+/// The cube's features in its frame: the corners of its top face, or of its tag's black square,
+/// numbered as the face's.
+pub fn feature_corners(cube: &crate::scenario::CubeSection) -> [Point3<f64>; 4] {
+    square_corners(cube.size_m, cube.feature_fraction())
+}
+
 /// The table: a slab whose top is z = `height` in world.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Table {

@@ -63,6 +63,10 @@ pub struct Renderer {
     outputs: Outputs,
     /// Submissions, and the batch being recorded.
     queue: Queue,
+    /// The lit pipelines, made the first time a scene with its own lights is drawn, and each
+    /// view's lighting and shadow maps (by view), made the first time it draws one.
+    lit: Option<lit::LitPipelines>,
+    view_lighting: Vec<Option<lit::ViewLighting>>,
 }
 
 impl Renderer {
@@ -77,7 +81,7 @@ impl Renderer {
             member_scratch: Vec::new(),
         };
         let queue = Queue { submissions: 0, on: false, open: None, flushed: 0, instance_base: 0, views: Vec::new() };
-        Renderer { gpu, pipes, uploaded, outputs, queue }
+        Renderer { gpu, pipes, uploaded, outputs, queue, lit: None, view_lighting: Vec::new() }
     }
 
     /// The adapter, as "name (backend)".
@@ -209,7 +213,6 @@ impl Renderer {
                 pixels: vec![0; row * config.camera.height as usize],
                 pixels_rect: PixelRect::full(config.camera.width, config.camera.height),
                 released: false,
-                lit: None,
             });
             ids.push(ViewId(self.outputs.views.len() - 1));
         }
@@ -310,7 +313,7 @@ impl Renderer {
         frame.clear = scene.background;
         frame.cover = None;
         frame.lit = !scene.lights.is_empty();
-        frame.textured_table = scene.table_texture != crate::render::TableTexture::Checker;
+        frame.textured_table = scene.table_texture != crate::render::scene::TableTexture::Checker;
         if frame.lit {
             self.light_view(id, world_from_camera, scene);
         }
@@ -352,8 +355,8 @@ impl Renderer {
     /// Makes (the first time) and writes the lighting of a view of a scene with its own lights.
     fn light_view(&mut self, id: ViewId, world_from_camera: &Isometry3<f64>, scene: &Scene) {
         let device = &self.gpu.device;
-        let pipes = &mut self.pipes;
-        let lit = pipes.lit.get_or_insert_with(|| {
+        let pipes = &self.pipes;
+        let lit = self.lit.get_or_insert_with(|| {
             lit::LitPipelines::new(
                 device,
                 &self.gpu.queue,
@@ -363,14 +366,18 @@ impl Renderer {
                 &pipes.sampler,
             )
         });
-        let view = &mut self.outputs.views[id.0];
+        let view = &self.outputs.views[id.0];
         lit.prepare(device, (view.config.format, view.config.samples, lit::light_key(scene)));
         let size = scene.shadow_map_px.clamp(64, device.limits().max_texture_dimension_2d);
-        if view.lit.as_ref().is_none_or(|l| l.size() != size) {
-            view.lit = Some(lit::ViewLighting::new(device, lit, size));
+        if self.view_lighting.len() <= id.0 {
+            self.view_lighting.resize_with(id.0 + 1, || None);
+        }
+        let slot = &mut self.view_lighting[id.0];
+        if slot.as_ref().is_none_or(|l| l.size() != size) {
+            *slot = Some(lit::ViewLighting::new(device, lit, size));
         }
         #[expect(clippy::expect_used, reason = "made just above")]
-        let lighting = view.lit.as_mut().expect("made");
+        let lighting = slot.as_mut().expect("made");
         lighting.write(&self.gpu.queue, lit, scene, &self.uploaded, &view.config.camera, world_from_camera);
     }
 
@@ -565,7 +572,7 @@ impl Renderer {
         // The shadow maps of the views lit by the scene's lights, before the pass that reads them.
         for id in &members {
             let view = &self.outputs.views[id.0];
-            if let (true, Some(lighting), Some(lit)) = (view.frame.lit, &view.lit, &self.pipes.lit) {
+            if let (true, Some(Some(lighting)), Some(lit)) = (view.frame.lit, self.view_lighting.get(id.0), &self.lit) {
                 lit::record_shadows(encoder, lit, lighting, &self.uploaded);
             }
         }
@@ -647,7 +654,7 @@ impl Renderer {
     fn draw_view(&self, pass: &mut wgpu::RenderPass<'_>, id: ViewId) {
         let view = &self.outputs.views[id.0];
         let frame = &view.frame;
-        if let (true, Some(lighting), Some(lit)) = (frame.lit, &view.lit, &self.pipes.lit) {
+        if let (true, Some(Some(lighting)), Some(lit)) = (frame.lit, self.view_lighting.get(id.0), &self.lit) {
             return self.draw_view_lit(pass, view, lit, lighting);
         }
         let (w, h) = (view.config.camera.width, view.config.camera.height);

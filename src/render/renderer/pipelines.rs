@@ -39,8 +39,6 @@ pub(super) struct Pipelines {
     /// Pipelines keyed by (format, samples): the targets' interiors, then their rims; then the
     /// same for targets with a tag on their top face.
     pub(super) overlay_pipelines: Vec<((PixelFormat, u32), [wgpu::RenderPipeline; 4])>,
-    /// The lit pipelines, made the first time a scene with its own lights is drawn.
-    pub(super) lit: Option<super::lit::LitPipelines>,
 }
 
 pub(super) const SHADER: &str =
@@ -203,7 +201,6 @@ impl Pipelines {
             overlay_shader,
             overlay_pipeline_layout,
             overlay_pipelines: Vec::new(),
-            lit: None,
         }
     }
 

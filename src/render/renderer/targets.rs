@@ -115,8 +115,6 @@ pub(super) struct View {
     pub(super) pixels_rect: PixelRect,
     /// Given back by its user (see [`Renderer::release_view`]); `add_view` reuses it.
     pub(super) released: bool,
-    /// Its lighting and shadow maps, made the first time it draws a scene with its own lights.
-    pub(super) lit: Option<super::lit::ViewLighting>,
 }
 
 /// The views, and the surfaces they render into.

@@ -70,7 +70,7 @@ pub(super) struct Uploaded {
     /// and vertex count: rebuilt only when those objects change (the table never does).
     pub(super) backdrop_objects: Vec<SceneObject>,
     /// The table texture the backdrop was built for.
-    pub(super) backdrop_texture: crate::render::TableTexture,
+    pub(super) backdrop_texture: crate::render::scene::TableTexture,
     pub(super) backdrop: wgpu::Buffer,
     pub(super) backdrop_capacity: usize,
     pub(super) backdrop_count: u32,
@@ -139,7 +139,7 @@ impl Uploaded {
         Uploaded {
             textures: DeviceStore::default(),
             backdrop_objects: Vec::new(),
-            backdrop_texture: crate::render::TableTexture::Checker,
+            backdrop_texture: crate::render::scene::TableTexture::Checker,
             backdrop,
             backdrop_capacity: 1024,
             backdrop_count: 0,
@@ -201,7 +201,9 @@ impl Uploaded {
                 let Shape::Box { size } = o.shape else { unreachable!("backdrop objects are boxes") };
                 let albedo = [o.rgba[0], o.rgba[1], o.rgba[2]];
                 vertices.extend(match scene.table_texture {
-                    crate::render::TableTexture::Checker => mesh::checker_box(&o.world_from_object, &size, albedo),
+                    crate::render::scene::TableTexture::Checker => {
+                        mesh::checker_box(&o.world_from_object, &size, albedo)
+                    }
                     _ => mesh::plain_box(&o.world_from_object, &size, albedo),
                 });
             }
