@@ -124,3 +124,45 @@ fn randomize_draws_each_key_from_the_seed_and_says_what_it_drew() {
     let empty = Scenario::parse("[randomize]\n\"scene.ambient\" = { uniform = [0.5, 0.1] }\n", "t", &[]).unwrap();
     assert!(empty.randomized().unwrap_err().to_string().contains("randomize.scene.ambient"));
 }
+
+#[test]
+fn a_table_image_is_drawn_on_the_table_and_a_bad_one_is_refused_with_its_key() {
+    use stereo_servo::sim::run::Simulator;
+    let dir = std::env::temp_dir().join(format!("stereo-servo-table-image-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // Stripes 16 px wide, black and white: tiled every 0.2 m, 1.25 cm each on the table.
+    let img = image::RgbaImage::from_fn(128, 128, |x, _| {
+        if (x / 16) % 2 == 0 {
+            image::Rgba([250, 250, 250, 255])
+        } else {
+            image::Rgba([10, 10, 10, 255])
+        }
+    });
+    img.save(dir.join("stripes.png")).unwrap();
+    let file = dir.join("scenario.toml");
+    std::fs::write(
+        &file,
+        "name = \"image\"\nduration_s = 0.1\n[scene]\ntable_image = \"stripes.png\"\ntexture_scale_m = 0.2\n",
+    )
+    .unwrap();
+    let sc = Scenario::load(file.to_str().unwrap(), &[]).unwrap();
+    assert!(sc.inputs.iter().any(|p| p.ends_with("stripes.png")), "the image is an input no job overwrites");
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let mut sim = Simulator::new(sc, Some(&mut r), false).unwrap();
+    let frame = sim.frame_now(false).unwrap().unwrap();
+    let left = &frame.left;
+    // A row across the view: the stripes, dark and light, where the checker would give two levels
+    // 20 % apart.
+    let row: Vec<u8> = (0..left.width()).map(|u| left.get_pixel(u, 100)[0]).collect();
+    let (lo, hi) = (row.iter().min().unwrap(), row.iter().max().unwrap());
+    let changes = row.windows(2).filter(|w| (w[0] as i32 - w[1] as i32).abs() > 40).count();
+    assert!(*hi as i32 - *lo as i32 > 120 && changes >= 6, "levels {lo}–{hi}, {changes} steps");
+    drop(sim);
+    std::fs::write(&file, "name = \"image\"\n[scene]\ntable_image = \"missing.png\"\n").unwrap();
+    let e = Simulator::new(Scenario::load(file.to_str().unwrap(), &[]).unwrap(), Some(&mut r), false)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("scene.table_image") && e.contains("missing.png"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

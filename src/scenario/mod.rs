@@ -224,6 +224,10 @@ pub struct SceneSection {
     pub table_texture: Option<crate::render::TableTexture>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub texture_scale_m: Option<f64>,
+    /// An image (PNG or JPEG, relative to the scenario file's folder) on the table's top instead
+    /// of its colour and texture, tiled every `texture_scale_m` (default 0.5 m) along world x and y.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub table_image: Option<String>,
 }
 
 impl Default for SceneSection {
@@ -238,6 +242,7 @@ impl Default for SceneSection {
             clutter: None,
             table_texture: None,
             texture_scale_m: None,
+            table_image: None,
         }
     }
 }

@@ -132,6 +132,9 @@ impl Scenario {
         if !self.robot.urdf.starts_with("builtin") {
             self.inputs.push(self.robot.urdf.clone().into());
         }
+        if let Some(image) = &self.scene.table_image {
+            self.inputs.push(image.into());
+        }
     }
 
     fn place_robot_paths(&mut self, folder: Option<&Path>) {
@@ -144,6 +147,7 @@ impl Scenario {
             self.robot.urdf = place(&self.robot.urdf);
         }
         self.robot.package_paths = self.robot.package_paths.iter().map(|p| place(p)).collect();
+        self.scene.table_image = self.scene.table_image.as_deref().map(place);
     }
 
     /// Reads `camera.calibration_file` and `calibration.camera_file`, relative to `folder` (the

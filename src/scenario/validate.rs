@@ -389,6 +389,15 @@ impl Scenario {
                 return Err(ck.bad("scene.shadow_map_px", px.to_string(), "must lie in [256, 8192] texels"));
             }
         }
+        if let (Some(image), Some(t)) = (&sc.table_image, sc.table_texture) {
+            if t != crate::render::TableTexture::Checker {
+                return Err(ck.bad(
+                    "scene.table_image",
+                    format!("{image:?}"),
+                    "and scene.table_texture both dress the table: keep one",
+                ));
+            }
+        }
         if let Some(t) = sc.texture_scale_m {
             if !(t.is_finite() && (0.001..=1.0).contains(&t)) {
                 return Err(ck.bad("scene.texture_scale_m", t.to_string(), "must lie in [0.001, 1] m"));

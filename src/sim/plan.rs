@@ -69,6 +69,8 @@ pub struct Plan {
     pub warnings: Vec<crate::robot::Warning>,
     /// The distractors on the table (`scene.clutter`).
     pub clutter: Vec<super::clutter::Distractor>,
+    /// The table when it carries an image (`scene.table_image`): a textured mesh, made once.
+    pub table_with_image: Option<crate::render::SceneObject>,
 }
 
 /// Where each corner of a face lies in the cameras: its depth in the rig frame and its exact
@@ -165,6 +167,22 @@ impl Plan {
                 .map_err(|e| SimError::Invalid(format!("scene.clutter: {e}")))?,
             _ => Vec::new(),
         };
+        let table_with_image = match &sc.scene.table_image {
+            Some(path) => {
+                let bad = |m: String| SimError::Invalid(format!("scene.table_image {path:?}: {m}"));
+                let img =
+                    image::open(path).map_err(|e| bad(format!("cannot read it as PNG or JPEG ({e})")))?.to_rgba8();
+                let (w, h) = img.dimensions();
+                let texture = crate::mesh::Texture::new(w, h, img.into_raw()).map_err(|e| bad(e.to_string()))?;
+                let tile = sc.scene.texture_scale_m.unwrap_or(0.5);
+                Some(super::world::table_with_image(
+                    &super::world::Table::default(),
+                    std::sync::Arc::new(texture),
+                    tile,
+                ))
+            }
+            None => None,
+        };
 
         let pivot = cube_from_rig_goal.inverse() * Point3::origin();
         let (start_q, world_from_rig0) =
@@ -220,6 +238,7 @@ impl Plan {
             seat,
             warnings,
             clutter,
+            table_with_image,
         })
     }
 }

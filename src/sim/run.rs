@@ -316,7 +316,7 @@ impl<'r> Simulator<'r> {
                 let posture = self.body.posture_before(t - at);
                 let cube = self.task.world_from_cube(sc, &self.plan, at, &posture.world_from_model_rig);
                 (
-                    scene(sc, &self.plan.clutter, &self.table, at, &cube, &self.body, Some(&posture)),
+                    scene(sc, &self.plan, &self.table, at, &cube, &self.body, Some(&posture)),
                     posture.world_from_model_rig,
                 )
             })
@@ -363,7 +363,7 @@ impl<'r> Simulator<'r> {
         let sc = &self.scenario;
         let t = self.step as f64 * sc.dt;
         let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, &self.body.world_from_model_rig());
-        scene(sc, &self.plan.clutter, &self.table, t, &world_from_cube, &self.body, None)
+        scene(sc, &self.plan, &self.table, t, &world_from_cube, &self.body, None)
     }
 
     /// The frame the next step sees (noise included; the overview too when `with_external` and
@@ -409,7 +409,7 @@ impl<'r> Simulator<'r> {
         let sc = &self.scenario;
         let t = self.step as f64 * sc.dt;
         let world_from_cube = self.task.world_from_cube(sc, &self.plan, t, world_from_rig);
-        let scene = scene(sc, &self.plan.clutter, &self.table, t, &world_from_cube, &self.body, None);
+        let scene = scene(sc, &self.plan, &self.table, t, &world_from_cube, &self.body, None);
         let next = if self.capture.renders_ahead() { self.next_frame() } else { None };
         self.capture.frame(self.step as u64, scene, world_from_rig, next, with_external, asked)
     }
@@ -628,15 +628,8 @@ impl<'r> Simulator<'r> {
         let t_next = (self.step + 1) as f64 * self.scenario.dt;
         let world_from_cube =
             self.task.world_from_cube(&self.scenario, &self.plan, t_next, &posture.world_from_model_rig);
-        let scene = scene(
-            &self.scenario,
-            &self.plan.clutter,
-            &self.table,
-            t_next,
-            &world_from_cube,
-            &self.body,
-            Some(&posture),
-        );
+        let scene =
+            scene(&self.scenario, &self.plan, &self.table, t_next, &world_from_cube, &self.body, Some(&posture));
         Some((scene, posture.world_from_model_rig))
     }
 }
@@ -645,7 +638,7 @@ impl<'r> Simulator<'r> {
 /// (at `posture`, or where it is).
 fn scene(
     sc: &Scenario,
-    clutter: &[super::clutter::Distractor],
+    plan: &Plan,
     table: &Table,
     t: f64,
     world_from_cube: &Isometry3<f64>,
@@ -654,9 +647,12 @@ fn scene(
 ) -> Scene {
     let mut scene = Scene::default();
     sc.scene.apply(&mut scene);
-    scene.objects.push(table_object(table));
+    match &plan.table_with_image {
+        Some(t) => scene.objects.push(t.clone()),
+        None => scene.objects.push(table_object(table)),
+    }
     scene.objects.push(target_object(*world_from_cube, sc.cube.size_m, sc.cube.tag()));
-    scene.objects.extend(clutter.iter().map(|d| d.object(t)));
+    scene.objects.extend(plan.clutter.iter().map(|d| d.object(t)));
     if let (Some(f), Some(pose)) = (&sc.fixture, sc.world_from_fixture(t)) {
         scene.objects.push(cube_object(pose, f.size_m));
     }
