@@ -231,3 +231,46 @@ fn a_textured_table_varies_where_the_checker_is_flat() {
     assert_eq!(spread[0].1, 0.0, "the checker is flat within a square");
     assert!(spread[2].1 > 0.5 && spread[3].1 > 5.0, "{spread:?}");
 }
+
+/// The corners' largest error under a shadow falling across part of the face, with the face's
+/// level read once (false) or on each scan line (true).
+fn shadowed_face_error(local_levels: bool) -> Option<f64> {
+    use stereo_servo::sim::world::{cube_object, face_corners};
+    use stereo_servo::vision::{CornerDetector, DetectorConfig};
+    let mut r = common::gpu::renderer()?;
+    let cam = Intrinsics::default();
+    let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let mut scene = Scene::default();
+    scene.objects.push(plain(Isometry3::translation(0.0, 0.0, -0.01), Vector3::new(2.0, 2.0, 0.02), 0.45));
+    let cube =
+        Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.025), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.2));
+    scene.objects.push(cube_object(cube, 0.05));
+    // A plate above the face's +x, +y quarter: its shadow covers that corner of the face.
+    scene.objects.push(plain(Isometry3::translation(0.03, 0.025, 0.12), Vector3::new(0.03, 0.03, 0.003), 0.3));
+    // A soft shadow (ambient 0.8 of the light), so that the shadowed part of the face still
+    // stands above the table and the outline keeps its four corners.
+    scene.lights = vec![Light {
+        kind: LightKind::Directional { toward: Vector3::new(0.2, 0.1, 1.0) },
+        color: [1.0; 3],
+        intensity: 0.2,
+        shadows: true,
+    }];
+    scene.ambient = 0.8;
+    let pose = looking_down(Point3::new(0.005, -0.01, 0.3));
+    r.render(&scene, &[(view, pose)]).unwrap();
+    let img = r.gray_image(view);
+    let truth = face_corners(0.05).map(|p| cam.project(&(pose.inverse() * cube * p)).unwrap());
+    let mut det = CornerDetector::new(DetectorConfig { local_levels, ..Default::default() });
+    let q = det.detect(&img).unwrap_or_else(|e| panic!("local_levels = {local_levels}: {e}"));
+    Some(q.corners.iter().zip(&truth).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max))
+}
+
+#[test]
+fn reading_the_faces_level_locally_halves_a_half_shadowed_faces_error() {
+    let (Some(once), Some(local)) = (shadowed_face_error(false), shadowed_face_error(true)) else { return };
+    eprintln!("half-shadowed face: largest corner error {once:.3} px (one level), {local:.3} px (local levels)");
+    // Measured 8.2 px and 2.8 px: the shadowed corner falls below the coarse stage's threshold
+    // and the outline's corner lands on the shadow's edge; reading the level per scan line lets
+    // the sub-pixel stage pull it most of the way back (what remains is the outline's).
+    assert!(once > 1.0 && local < 0.5 * once, "{once:.3} px, {local:.3} px");
+}

@@ -79,6 +79,10 @@ pub struct DetectorConfig {
     pub max_edge_rms: f64,
     /// Smallest contrast between the face and its surroundings, gray levels.
     pub min_contrast: f64,
+    /// Read the face's level on each scan line just inside the edge's window (over three
+    /// lines, as the outside's is read just beyond it) rather than once for the whole face: for
+    /// a face whose light varies, a shadow falling across it. Off by default.
+    pub local_levels: bool,
 }
 
 impl Default for DetectorConfig {
@@ -91,6 +95,7 @@ impl Default for DetectorConfig {
             track_margin_px: 12.0,
             max_edge_rms: 1.5,
             min_contrast: 25.0,
+            local_levels: false,
         }
     }
 }
@@ -834,12 +839,32 @@ impl CornerDetector {
                     px(img, s, o)
                 }
             };
+            // With `local_levels`, the face's level too from just inside the window, as the
+            // outside's is read just beyond it.
+            let within = |s: i32| {
+                let o = centre_of(s) - out_dir * (win + 1);
+                if along_rows {
+                    px(img, o, s)
+                } else {
+                    px(img, s, o)
+                }
+            };
+            let local = self.config.local_levels;
+            let (mut before_in, mut this_in) = if local { (within(first - 1), within(first)) } else { (0.0, 0.0) };
             // The level beyond the window on the previous, this and the next scan line, slid along.
             let (mut before_line, mut this_line) = (beyond(first - 1), beyond(first));
             for s in first..=last {
                 let next_line = beyond(s + 1);
                 let beyond3 = [before_line, this_line, next_line];
                 (before_line, this_line) = (this_line, next_line);
+                let inside = if local {
+                    let next_in = within(s + 1);
+                    let level = (before_in + this_in + next_in) / 3.0;
+                    (before_in, this_in) = (this_in, next_in);
+                    level
+                } else {
+                    inside
+                };
                 let centre = centre_of(s);
                 let sample = |o: i32| {
                     if along_rows {
