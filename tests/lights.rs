@@ -274,3 +274,43 @@ fn reading_the_faces_level_locally_halves_a_half_shadowed_faces_error() {
     // the sub-pixel stage pull it most of the way back (what remains is the outline's).
     assert!(once > 1.0 && local < 0.5 * once, "{once:.3} px, {local:.3} px");
 }
+
+#[test]
+fn under_the_scenes_lights_a_windows_pixels_are_the_whole_images() {
+    use stereo_servo::camera::PixelRect;
+    use stereo_servo::render::TableTexture;
+    use stereo_servo::sim::world::{cube_object, table_object, Table};
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let pair = r.add_stereo_views(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
+    let cube =
+        Isometry3::from_parts(Translation3::new(0.5, 0.0, 0.025), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3));
+    let mut scene = Scene::default();
+    scene.objects.push(table_object(&Table::default()));
+    scene.objects.push(cube_object(cube, 0.05));
+    scene.objects.push(plain(Isometry3::translation(0.56, 0.05, 0.1), Vector3::new(0.03, 0.02, 0.01), 0.4));
+    let sc = stereo_servo::scenario::Scenario::parse("[scene]\nlighting = \"three\"\n", "t", &[]).unwrap();
+    sc.scene.apply(&mut scene);
+    // (After `apply`, which sets the scenario's own texture: the checker.)
+    scene.table_texture = TableTexture::Wood;
+    let (mut compared, mut differ) = (0usize, 0usize);
+    for k in 0..6 {
+        let left = looking_down(Point3::new(0.47 + 0.01 * k as f64, -0.02, 0.3 + 0.02 * k as f64));
+        let list = [(pair[0], left), (pair[1], left * Isometry3::translation(0.1, 0.0, 0.0))];
+        r.render(&scene, &list).unwrap();
+        let full = [r.pixels(pair[0]).to_vec(), r.pixels(pair[1]).to_vec()];
+        let whole = PixelRect::full(cam.width, cam.height);
+        let windows =
+            [Some(PixelRect::new(200 + 10 * k, 150, 180, 160)), Some(PixelRect::new(120, 100 + 9 * k, 200, 150))];
+        let s = r.submit_windows(&scene, &list, &windows).unwrap();
+        r.collect(s).unwrap();
+        for eye in 0..2 {
+            let rect = windows[eye].unwrap();
+            let expect = rect.crop_from(&full[eye], &whole);
+            differ += expect.iter().zip(r.pixels(pair[eye])).filter(|(a, b)| a.abs_diff(**b) > 1).count();
+            compared += expect.len();
+        }
+    }
+    eprintln!("lit windows: {differ} of {compared} pixels differ by more than a level");
+    assert_eq!(differ, 0, "{differ} of {compared} pixels");
+}
