@@ -26,8 +26,6 @@ struct Light {
 };
 
 struct Lighting {
-    // x: the number of lights.
-    count: vec4<u32>,
     // rgb: the ambient light.
     ambient: vec4<f32>,
     // xyz: the eye (the camera's centre, world).

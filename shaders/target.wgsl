@@ -35,7 +35,7 @@ struct Target {
     // framebuffer point x inside the edge.
     lines: array<vec4<f32>, 16>,
     // A tag on polygon 0 (src/render/overlay.rs: TagGpu): the homography rows from the
-    // framebuffer to its cells, its code's bits (0–31, 32–35, present), its ink's colour.
+    // framebuffer to its cells, its code's bits (0–31, 32–35), its ink's colour.
     tag_h: array<vec4<f32>, 3>,
     tag_bits: vec4<u32>,
     tag_ink: vec4<f32>,

@@ -17,7 +17,7 @@ pub struct TargetGpu {
     pub depth: [f32; 4],
     pub planes: [[f32; 4]; 3],
     pub lines: [[f32; 4]; 16],
-    /// A tag on the top face (`TagGpu::present` 0 without): see shaders/target.wgsl.
+    /// A tag on the top face (zeros without): see shaders/target.wgsl.
     pub tag: TagGpu,
 }
 
@@ -28,7 +28,7 @@ pub struct TagGpu {
     /// Rows of the homography from the view's framebuffer (x, y, 1) to the tag's cell
     /// coordinates (u, v, 1) (`vision::tags`), up to scale.
     pub homography: [[f32; 4]; 3],
-    /// The code's bits 0–31, 32–35, and 1 when a tag is present.
+    /// The code's bits 0–31 and 32–35 (a tagged target draws with its own pipelines).
     pub bits: [u32; 4],
     /// The black ink's colour (rgb), as the face is lit.
     pub ink: [f32; 4],
@@ -347,7 +347,7 @@ fn tag_gpu(cam: &Intrinsics, camera_from_cube: &Isometry3<f64>, size: f64, tag: 
     let ink = TARGET_MARK_ALBEDO;
     TagGpu {
         homography: [row(0), row(1), row(2)],
-        bits: [tag.code as u32, (tag.code >> 32) as u32, 1, 0],
+        bits: [tag.code as u32, (tag.code >> 32) as u32, 0, 0],
         ink: [ink[0] as f32, ink[1] as f32, ink[2] as f32, 0.0],
     }
 }

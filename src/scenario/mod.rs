@@ -298,17 +298,28 @@ pub const LIGHTING: [(&str, &str, &str, f64); 3] = [
     ),
 ];
 
-/// The lights and ambient share of a built-in lighting.
-pub fn lighting(name: &str) -> Option<(Vec<LightSection>, f64)> {
+/// The lights and ambient share of a built-in lighting (each parsed once: a run's scene is
+/// built every frame).
+pub fn lighting(name: &str) -> Option<(&'static [LightSection], f64)> {
     #[derive(Deserialize)]
     struct Lights {
         lights: Vec<LightSection>,
     }
-    let (_, _, text, ambient) = LIGHTING.iter().find(|l| l.0 == name)?;
-    #[expect(clippy::expect_used, reason = "the presets are the crate's own, parsed by a unit test")]
-    let parsed: Lights = toml::from_str(text).expect("a built-in lighting");
-    Some((parsed.lights, *ambient))
+    static PARSED: std::sync::OnceLock<Vec<Vec<LightSection>>> = std::sync::OnceLock::new();
+    let parsed = PARSED.get_or_init(|| {
+        LIGHTING
+            .iter()
+            .map(|(_, _, text, _)| {
+                #[expect(clippy::expect_used, reason = "the presets are the crate's own, parsed by tests/lights.rs")]
+                let l: Lights = toml::from_str(text).expect("a built-in lighting");
+                l.lights
+            })
+            .collect()
+    });
+    let k = LIGHTING.iter().position(|l| l.0 == name)?;
+    Some((&parsed[k], LIGHTING[k].3))
 }
+
 /// The shadow maps' default size.
 pub const SHADOW_MAP_PX: u32 = 1024;
 
@@ -419,7 +430,7 @@ impl SceneSection {
         scene.texture_scale_m = self.texture_scale_m.unwrap_or(0.05);
         let (lights, ambient) = match self.lighting.as_deref().and_then(lighting) {
             Some((lights, ambient)) => (lights, ambient),
-            None => (self.lights.clone(), AMBIENT),
+            None => (self.lights.as_slice(), AMBIENT),
         };
         scene.lights = lights.iter().map(LightSection::light).collect();
         scene.ambient = self.ambient.unwrap_or(ambient);

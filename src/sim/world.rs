@@ -56,34 +56,20 @@ pub fn target_object(world_from_cube: Isometry3<f64>, size: f64, tag: Option<Tag
 /// The table as a textured mesh: `image` on its top (and sides), tiled every `tile_m` along world
 /// x and y (its rows downward along −y, as a photograph of it seen from above).
 pub fn table_with_image(table: &Table, image: std::sync::Arc<crate::mesh::Texture>, tile_m: f64) -> SceneObject {
-    let h = (table.size / 2.0).cast::<f32>();
-    let mut positions = Vec::new();
-    let mut uvs = Vec::new();
-    for i in 0..8u32 {
-        let p = [
-            if i & 1 == 0 { -h.x } else { h.x },
-            if i & 2 == 0 { -h.y } else { h.y },
-            if i & 4 == 0 { -h.z } else { h.z },
-        ];
-        uvs.push([((p[0] as f64 + table.centre.x) / tile_m) as f32, ((p[1] as f64 + table.centre.y) / tile_m) as f32]);
-        positions.push(p);
-    }
-    let triangles = vec![
-        [0, 2, 3],
-        [0, 3, 1],
-        [4, 5, 7],
-        [4, 7, 6],
-        [0, 1, 5],
-        [0, 5, 4],
-        [2, 6, 7],
-        [2, 7, 3],
-        [0, 4, 6],
-        [0, 6, 2],
-        [1, 3, 7],
-        [1, 7, 5],
-    ];
-    #[expect(clippy::expect_used, reason = "a box with non-zero edges is a mesh")]
-    let mesh = crate::mesh::TriMesh::textured(positions, None, Some(uvs), triangles).expect("a box");
+    let slab = crate::mesh::TriMesh::cuboid(table.size);
+    let uvs = slab
+        .positions()
+        .iter()
+        .map(|p| [((p[0] as f64 + table.centre.x) / tile_m) as f32, ((p[1] as f64 + table.centre.y) / tile_m) as f32])
+        .collect();
+    #[expect(clippy::expect_used, reason = "the cuboid's own vertices, one coordinate pair each")]
+    let mesh = crate::mesh::TriMesh::textured(
+        slab.positions().to_vec(),
+        Some(slab.normals().to_vec()),
+        Some(uvs),
+        slab.triangles().to_vec(),
+    )
+    .expect("a box");
     SceneObject {
         world_from_object: Isometry3::translation(table.centre.x, table.centre.y, table.centre.z),
         shape: Shape::Mesh { mesh: std::sync::Arc::new(mesh), scale: Vector3::repeat(1.0), texture: Some(image) },

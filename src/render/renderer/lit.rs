@@ -6,7 +6,10 @@
 
 use nalgebra::{Isometry3, Point3};
 
-use super::pipelines::{render_pipeline, shader_module, PipelineSpec, DEPTH_FORMAT, FRONT_FACE};
+use super::pipelines::{
+    render_pipeline, shader_module, PipelineSpec, DEPTH_FORMAT, FRONT_FACE, INSTANCE_ATTRIBUTES, MESH_ATTRIBUTES,
+    OVERLAY_ATTRIBUTES, PREMULTIPLIED_OVER, TEXTURED_ATTRIBUTES, WORLD_ATTRIBUTES,
+};
 use super::upload::{to_cols, Uploaded};
 use crate::camera::Intrinsics;
 use crate::render::config::PixelFormat;
@@ -29,7 +32,6 @@ struct LightGpu {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
 struct LightingGpu {
-    count: [u32; 4],
     ambient: [f32; 4],
     eye: [f32; 4],
     finishes: [[f32; 4]; 4],
@@ -149,14 +151,6 @@ impl LitPipelines {
         let overlay_layout = layout("lit target", overlay_view_layout);
         let (shadow_view_layout, shadow_layout) = super::pipelines::uniform_layouts(device, "shadow view", true);
         let shadow_module = shader_module(device, "shadow.wgsl", SHADOW_SHADER);
-        let f32x4 = |loc: u32, off: u64| wgpu::VertexAttribute {
-            format: wgpu::VertexFormat::Float32x4,
-            offset: off,
-            shader_location: loc,
-        };
-        let vertex_attrs =
-            [wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 }];
-        let instance_attrs = [f32x4(2, 0), f32x4(3, 16), f32x4(4, 32), f32x4(5, 48)];
         // Every caster from both sides (an open mesh, a face seen from behind), pushed back by
         // two depth steps and two per unit of slope against acne.
         let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -170,12 +164,12 @@ impl LitPipelines {
                     Some(wgpu::VertexBufferLayout {
                         array_stride: std::mem::size_of::<Vertex>() as u64,
                         step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &vertex_attrs,
+                        attributes: &MESH_ATTRIBUTES[..1],
                     }),
                     Some(wgpu::VertexBufferLayout {
                         array_stride: std::mem::size_of::<super::pipelines::Instance>() as u64,
                         step_mode: wgpu::VertexStepMode::Instance,
-                        attributes: &instance_attrs,
+                        attributes: &INSTANCE_ATTRIBUTES[..4],
                     }),
                 ],
             },
@@ -218,14 +212,8 @@ impl LitPipelines {
             &[255; 4],
         );
         let white_view = white.create_view(&Default::default());
-        let blank_texture = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("blank texture"),
-            layout: texture_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&white_view) },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(sampler) },
-            ],
-        });
+        let blank_texture =
+            super::pipelines::texture_bind_group(device, texture_layout, &white_view, sampler, "blank texture");
         let align = device.limits().min_uniform_buffer_offset_alignment as u64;
         LitPipelines {
             lighting_layout,
@@ -250,33 +238,18 @@ impl LitPipelines {
         let (format, samples, [count, kinds, shadows]) = key;
         let constants =
             [("light_count", count as f64), ("light_kinds", kinds as f64), ("light_shadows", shadows as f64)];
-        let f32x4 = |loc: u32, off: u64| wgpu::VertexAttribute {
-            format: wgpu::VertexFormat::Float32x4,
-            offset: off,
-            shader_location: loc,
-        };
-        let instance_attrs = [f32x4(2, 0), f32x4(3, 16), f32x4(4, 32), f32x4(5, 48), f32x4(6, 64), f32x4(7, 80)];
-        let vertex_attrs = [
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
-        ];
-        let textured_attrs = [
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x2, offset: 24, shader_location: 8 },
-        ];
         let instances = wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<super::pipelines::Instance>() as u64,
             step_mode: wgpu::VertexStepMode::Instance,
-            attributes: &instance_attrs,
+            attributes: &INSTANCE_ATTRIBUTES,
         };
         let mesh = |attributes| wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Vertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes,
         };
-        let plain_buffers = [Some(mesh(&vertex_attrs)), Some(instances.clone())];
-        let textured_buffers = [Some(mesh(&textured_attrs)), Some(instances)];
+        let plain_buffers = [Some(mesh(&MESH_ATTRIBUTES)), Some(instances.clone())];
+        let textured_buffers = [Some(mesh(&TEXTURED_ATTRIBUTES)), Some(instances)];
         let scene = |label, cull, textured: bool| {
             render_pipeline(
                 device,
@@ -308,15 +281,10 @@ impl LitPipelines {
             scene("lit textured", back, true),
             scene("lit textured, two-sided", None, true),
         ];
-        let world_attrs = [
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 24, shader_location: 2 },
-        ];
         let world_buffers = [Some(wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<WorldVertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &world_attrs,
+            attributes: &WORLD_ATTRIBUTES,
         })];
         let backdrop = [false, true].map(|after| {
             render_pipeline(
@@ -338,21 +306,12 @@ impl LitPipelines {
                 },
             )
         });
-        let overlay_attrs = [
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x4, offset: 0, shader_location: 0 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x4, offset: 16, shader_location: 1 },
-        ];
         let overlay_buffers = [Some(wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<OverlayVertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &overlay_attrs,
+            attributes: &OVERLAY_ATTRIBUTES,
         })];
-        let premultiplied_over = wgpu::BlendComponent {
-            src_factor: wgpu::BlendFactor::One,
-            dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
-            operation: wgpu::BlendOperation::Add,
-        };
-        let over = Some(wgpu::BlendState { color: premultiplied_over, alpha: premultiplied_over });
+        let over = Some(PREMULTIPLIED_OVER);
         let overlay = |label, vertex, fragment, blend, depth_write| {
             render_pipeline(
                 device,
@@ -498,7 +457,6 @@ impl ViewLighting {
         let z_top = uploaded.bounds.iter().map(|p| p.z).fold(0.0f64, f64::max).min(eye.z - 0.01).max(0.0);
         let receivers = view_footprint(camera, world_from_camera, z_top, 3.0);
         let mut out = LightingGpu {
-            count: [scene.lights.len().min(MAX_LIGHTS) as u32, 0, 0, 0],
             ambient: [scene.ambient as f32; 4],
             eye: [eye.x as f32, eye.y as f32, eye.z as f32, 1.0],
             world_from_camera: to_cols(&world_from_camera.to_homogeneous()),

@@ -654,9 +654,27 @@ impl Renderer {
     fn draw_view(&self, pass: &mut wgpu::RenderPass<'_>, id: ViewId) {
         let view = &self.outputs.views[id.0];
         let frame = &view.frame;
-        if let (true, Some(Some(lighting)), Some(lit)) = (frame.lit, self.view_lighting.get(id.0), &self.lit) {
-            return self.draw_view_lit(pass, view, lit, lighting);
-        }
+        let key = (view.config.format, view.config.samples);
+        // A scene with its own lights draws with the lit pipelines, its lighting and shadow maps
+        // bound as group 2 and a texture always bound as group 1 (blank for untextured draws);
+        // otherwise with the single light's.
+        let lit = match (frame.lit, self.view_lighting.get(id.0), &self.lit) {
+            (true, Some(Some(lighting)), Some(pipes)) => Some((pipes, lighting)),
+            _ => None,
+        };
+        let (backdrop, pipelines, overlay): ([&wgpu::RenderPipeline; 2], &[wgpu::RenderPipeline; 4], _) = match lit {
+            Some((pipes, lighting)) => {
+                let set = pipes.set((key.0, key.1, lighting.key));
+                ([&set.backdrop[0], &set.backdrop[1]], &set.scene, &set.overlay)
+            }
+            None => {
+                let backdrop = made(&self.pipes.backdrop_pipelines, key);
+                let textured = 2 * usize::from(frame.textured_table);
+                let chosen = [&backdrop[textured], &backdrop[1 + textured]];
+                (chosen, made(&self.pipes.pipelines, key), made(&self.pipes.overlay_pipelines, key))
+            }
+        };
+        let [backdrop_first, backdrop_after] = backdrop;
         let (w, h) = (view.config.camera.width, view.config.camera.height);
         let Placement { offset: (x, y), rect, .. } = view.placement;
         // The whole camera's viewport, placed so that the window lands in the surface; the
@@ -664,11 +682,11 @@ impl Renderer {
         pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
         pass.set_scissor_rect((x + rect.x as i32) as u32, (y + rect.y as i32) as u32, rect.width, rect.height);
         pass.set_bind_group(0, &view.bind_group, &[]);
-        let key = (view.config.format, view.config.samples);
-        #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
-        let backdrop = &self.pipes.backdrop_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
-        let textured = 2 * usize::from(frame.textured_table);
-        let (backdrop_first, backdrop_after) = (&backdrop[textured], &backdrop[1 + textured]);
+        if let Some((pipes, lighting)) = lit {
+            pass.set_bind_group(1, &pipes.blank_texture, &[]);
+            pass.set_bind_group(2, &lighting.bind_group, &[]);
+        }
+        // (Never a cover under the scene's own lights: prepare_view draws the table whole.)
         let (buffer, count) = match frame.cover {
             Some(count) => (&view.cover, count),
             None => (&self.uploaded.backdrop, self.uploaded.backdrop_count),
@@ -678,8 +696,6 @@ impl Renderer {
             pass.set_vertex_buffer(0, buffer.slice(..));
             pass.draw(0..count, 0..1);
         }
-        #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
-        let pipelines = &self.pipes.pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
         let culled = &pipelines[0];
         pass.set_pipeline(culled);
         pass.set_vertex_buffer(1, self.uploaded.instances.slice(..));
@@ -701,8 +717,10 @@ impl Renderer {
                 set = wanted;
                 pass.set_pipeline(&pipelines[usize::from(!set.0) + 2 * usize::from(set.1)]);
             }
-            if let Some(t) = texture {
-                pass.set_bind_group(1, self.uploaded.textures.get(*t).1, &[]);
+            match (texture, lit) {
+                (Some(t), _) => pass.set_bind_group(1, self.uploaded.textures.get(*t).1, &[]),
+                (None, Some((pipes, _))) => pass.set_bind_group(1, &pipes.blank_texture, &[]),
+                (None, None) => {}
             }
             pass.set_vertex_buffer(0, mesh.vertices.slice(..));
             pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -714,89 +732,17 @@ impl Renderer {
             pass.draw(0..count, 0..1);
         }
         if frame.overlay_ok && !self.uploaded.targets.is_empty() {
-            #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
-            let pipelines =
-                &self.pipes.overlay_pipelines.iter().find(|(k, _)| *k == key).expect("made with the view").1;
+            if let Some((pipes, _)) = lit {
+                pass.set_bind_group(1, &pipes.blank_texture, &[]);
+            }
             pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
             for (_, slot, interior, rim, tagged) in &frame.draws {
                 let offset = (*slot as u64 * self.pipes.overlay_stride) as u32;
-                let [interior_pipeline, rim_pipeline] = [0, 1].map(|k| &pipelines[k + 2 * usize::from(*tagged)]);
+                let [interior_pipeline, rim_pipeline] = [0, 1].map(|k| &overlay[k + 2 * usize::from(*tagged)]);
                 pass.set_bind_group(0, &view.overlay_bind_group, &[offset]);
                 pass.set_pipeline(interior_pipeline);
                 pass.draw(interior.clone(), 0..1);
                 pass.set_pipeline(rim_pipeline);
-                pass.draw(rim.clone(), 0..1);
-            }
-        }
-    }
-
-    /// [`Renderer::draw_view`] for a scene with its own lights: the same draws in the same
-    /// order with the lit pipelines, the whole backdrop (its light varies), the lighting and
-    /// shadow maps bound as group 2 (group 1: a texture, blank for untextured draws).
-    fn draw_view_lit(
-        &self,
-        pass: &mut wgpu::RenderPass<'_>,
-        view: &targets::View,
-        lit: &lit::LitPipelines,
-        lighting: &lit::ViewLighting,
-    ) {
-        let frame = &view.frame;
-        let (w, h) = (view.config.camera.width, view.config.camera.height);
-        let Placement { offset: (x, y), rect, .. } = view.placement;
-        pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
-        pass.set_scissor_rect((x + rect.x as i32) as u32, (y + rect.y as i32) as u32, rect.width, rect.height);
-        pass.set_bind_group(0, &view.bind_group, &[]);
-        pass.set_bind_group(1, &lit.blank_texture, &[]);
-        pass.set_bind_group(2, &lighting.bind_group, &[]);
-        let set = lit.set((view.config.format, view.config.samples, lighting.key));
-        let [backdrop_first, backdrop_after] = &set.backdrop;
-        let (buffer, count) = (&self.uploaded.backdrop, self.uploaded.backdrop_count);
-        if frame.clear_of_table && count > 0 {
-            pass.set_pipeline(backdrop_first);
-            pass.set_vertex_buffer(0, buffer.slice(..));
-            pass.draw(0..count, 0..1);
-        }
-        pass.set_pipeline(&set.scene[0]);
-        pass.set_vertex_buffer(1, self.uploaded.instances.slice(..));
-        for k in 0..4 {
-            if self.uploaded.ranges[k].is_empty() || (k == 3 && frame.overlay_ok) {
-                continue;
-            }
-            let mesh = &self.uploaded.meshes[if k == 3 { 0 } else { k }];
-            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..mesh.count, 0, self.uploaded.ranges[k].clone());
-        }
-        let mut chosen = (true, false);
-        for (entry, texture, instances) in &frame.meshes {
-            let (source, mesh) = self.uploaded.meshes_on_device.get(*entry);
-            let wanted = (source.is_closed(), texture.is_some());
-            if wanted != chosen {
-                chosen = wanted;
-                pass.set_pipeline(&set.scene[usize::from(!chosen.0) + 2 * usize::from(chosen.1)]);
-            }
-            match texture {
-                Some(t) => pass.set_bind_group(1, self.uploaded.textures.get(*t).1, &[]),
-                None => pass.set_bind_group(1, &lit.blank_texture, &[]),
-            }
-            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..mesh.count, 0, instances.clone());
-        }
-        if !frame.clear_of_table && count > 0 {
-            pass.set_pipeline(backdrop_after);
-            pass.set_vertex_buffer(0, buffer.slice(..));
-            pass.draw(0..count, 0..1);
-        }
-        if frame.overlay_ok && !self.uploaded.targets.is_empty() {
-            pass.set_bind_group(1, &lit.blank_texture, &[]);
-            pass.set_vertex_buffer(0, view.overlay_vertices.slice(..));
-            for (_, slot, interior, rim, tagged) in &frame.draws {
-                let offset = (*slot as u64 * self.pipes.overlay_stride) as u32;
-                pass.set_bind_group(0, &view.overlay_bind_group, &[offset]);
-                pass.set_pipeline(&set.overlay[2 * usize::from(*tagged)]);
-                pass.draw(interior.clone(), 0..1);
-                pass.set_pipeline(&set.overlay[1 + 2 * usize::from(*tagged)]);
                 pass.draw(rim.clone(), 0..1);
             }
         }
@@ -901,4 +847,13 @@ impl Renderer {
         let s = self.submit(scene, views);
         self.collect(s)
     }
+}
+
+/// The pipelines made for a view's (pixel format, samples).
+fn made(
+    list: &[((PixelFormat, u32), [wgpu::RenderPipeline; 4])],
+    key: (PixelFormat, u32),
+) -> &[wgpu::RenderPipeline; 4] {
+    #[expect(clippy::expect_used, reason = "add_views makes the pipelines of every view it registers")]
+    &list.iter().find(|(k, _)| *k == key).expect("made with the view").1
 }

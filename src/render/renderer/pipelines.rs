@@ -7,6 +7,30 @@ use crate::render::overlay::{OverlayGpu, OverlayVertex};
 
 pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
+/// The vertex layouts' attributes: a mesh's position and normal; with its texture coordinates;
+/// an instance's model matrix columns, scale and material, colour; a backdrop triangle's
+/// position, normal and albedo; an overlay vertex's clip position and ids.
+pub(super) const MESH_ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+pub(super) const TEXTURED_ATTRIBUTES: [wgpu::VertexAttribute; 3] =
+    wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 8 => Float32x2];
+pub(super) const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 6] = wgpu::vertex_attr_array![
+    2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4, 7 => Float32x4
+];
+pub(super) const WORLD_ATTRIBUTES: [wgpu::VertexAttribute; 3] =
+    wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3];
+pub(super) const OVERLAY_ATTRIBUTES: [wgpu::VertexAttribute; 2] =
+    wgpu::vertex_attr_array![0 => Float32x4, 1 => Uint32x4];
+
+/// Premultiplied "over": what the targets' rims blend with.
+pub(super) const PREMULTIPLIED_OVER: wgpu::BlendState = {
+    let over = wgpu::BlendComponent {
+        src_factor: wgpu::BlendFactor::One,
+        dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
+        operation: wgpu::BlendOperation::Add,
+    };
+    wgpu::BlendState { color: over, alpha: over }
+};
+
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub(super) struct Instance {
@@ -85,6 +109,24 @@ pub(super) fn uniform_layouts(
         immediate_size: 0,
     });
     (layout, pipeline_layout)
+}
+
+/// A texture's bind group (group 1 of the textured pipelines): its view and the sampler.
+pub(super) fn texture_bind_group(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    view: &wgpu::TextureView,
+    sampler: &wgpu::Sampler,
+    label: &str,
+) -> wgpu::BindGroup {
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(label),
+        layout,
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(view) },
+            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(sampler) },
+        ],
+    })
 }
 
 /// What sets the renderer's pipelines apart; the rest (depth format, front face, write mask)
@@ -235,11 +277,6 @@ impl Pipelines {
         after: bool,
         textured: bool,
     ) -> wgpu::RenderPipeline {
-        let attrs = [
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 24, shader_location: 2 },
-        ];
         render_pipeline(
             device,
             &PipelineSpec {
@@ -250,7 +287,7 @@ impl Pipelines {
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: std::mem::size_of::<WorldVertex>() as u64,
                     step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attrs,
+                    attributes: &WORLD_ATTRIBUTES,
                 })],
                 cull: Some(wgpu::Face::Back),
                 depth_write: after,
@@ -272,38 +309,23 @@ impl Pipelines {
         if self.pipelines.iter().any(|(k, _)| *k == (format, samples)) {
             return;
         }
-        let f32x4 = |loc: u32, off: u64| wgpu::VertexAttribute {
-            format: wgpu::VertexFormat::Float32x4,
-            offset: off,
-            shader_location: loc,
-        };
-        let vertex_attrs = [
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
-        ];
-        let instance_attrs = [f32x4(2, 0), f32x4(3, 16), f32x4(4, 32), f32x4(5, 48), f32x4(6, 64), f32x4(7, 80)];
         let buffers = [
             Some(wgpu::VertexBufferLayout {
                 array_stride: std::mem::size_of::<Vertex>() as u64,
                 step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &vertex_attrs,
+                attributes: &MESH_ATTRIBUTES,
             }),
             Some(wgpu::VertexBufferLayout {
                 array_stride: std::mem::size_of::<Instance>() as u64,
                 step_mode: wgpu::VertexStepMode::Instance,
-                attributes: &instance_attrs,
+                attributes: &INSTANCE_ATTRIBUTES,
             }),
-        ];
-        let textured_attrs = [
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 0, shader_location: 0 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x3, offset: 12, shader_location: 1 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x2, offset: 24, shader_location: 8 },
         ];
         let textured_buffers = [
             Some(wgpu::VertexBufferLayout {
                 array_stride: std::mem::size_of::<Vertex>() as u64,
                 step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &textured_attrs,
+                attributes: &TEXTURED_ATTRIBUTES,
             }),
             buffers[1].clone(),
         ];
@@ -343,22 +365,13 @@ impl Pipelines {
         if self.overlay_pipelines.iter().any(|(k, _)| *k == (format, samples)) {
             return;
         }
-        let premultiplied_over = wgpu::BlendComponent {
-            src_factor: wgpu::BlendFactor::One,
-            dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
-            operation: wgpu::BlendOperation::Add,
-        };
-        let attributes = [
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x4, offset: 0, shader_location: 0 },
-            wgpu::VertexAttribute { format: wgpu::VertexFormat::Uint32x4, offset: 16, shader_location: 1 },
-        ];
         // Interiors: flat colour, interpolated depth, no blending (the fast path); the depth
         // buffer is left to the rims. Rims: the coverage shader, blended, writing its depth so
         // that overlapping rims draw a pixel once.
         let buffers = [Some(wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<OverlayVertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &attributes,
+            attributes: &OVERLAY_ATTRIBUTES,
         })];
         let make = |label, vertex, fragment, blend, depth_write| {
             render_pipeline(
@@ -381,7 +394,7 @@ impl Pipelines {
             )
         };
         let interior = make("target interior", "vs_interior", ["fs_interior_gray", "fs_interior"], None, false);
-        let over = Some(wgpu::BlendState { color: premultiplied_over, alpha: premultiplied_over });
+        let over = Some(PREMULTIPLIED_OVER);
         let rim = make("target rim", "vs_overlay", ["fs_overlay_gray", "fs_overlay"], over, true);
         let tag_interior =
             make("tagged target interior", "vs_interior_tag", ["fs_interior_tag_gray", "fs_interior_tag"], None, false);

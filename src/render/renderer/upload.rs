@@ -369,14 +369,7 @@ impl Uploaded {
                 &data,
             );
             let view = image.create_view(&Default::default());
-            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("mesh texture"),
-                layout,
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(sampler) },
-                ],
-            })
+            super::pipelines::texture_bind_group(device, layout, &view, sampler, "mesh texture")
         })
     }
 }
