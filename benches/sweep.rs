@@ -22,7 +22,7 @@ fn bench(c: &mut Criterion) {
             group.bench_function(BenchmarkId::new(format!("{jobs} job(s)"), format!("batch {batch}")), |b| {
                 b.iter(|| {
                     let _ = std::fs::remove_dir_all(&dir);
-                    let options = sweep::Options { jobs, batch, shard, progress: None };
+                    let options = sweep::Options { jobs, batch, shard, progress: None, stop: None };
                     sweep::execute(&spec, &dir, &options, &factory).unwrap()
                 })
             });

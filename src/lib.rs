@@ -4,6 +4,7 @@
 #![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used))]
 
 pub mod camera;
+pub mod files;
 pub mod jobs;
 pub mod mesh;
 pub mod record;
@@ -19,21 +20,6 @@ pub use jobs::JobError;
 pub use scenario::{Scenario, ScenarioError};
 pub use setting::InvalidSetting;
 pub use sim::{Phase, SimError, Simulator, StepRecord};
-
-/// Reads a text file of at most `max_bytes` (a scenario, a sweep, a robot description, a
-/// calibration): a larger one is refused before it is read, with an error that says its size and
-/// the limit, so that no input makes the program read or parse out of proportion to what it
-/// describes.
-pub(crate) fn read_text(path: &std::path::Path, what: &str, max_bytes: u64) -> std::io::Result<String> {
-    let size = std::fs::metadata(path)?.len();
-    if size > max_bytes {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!("the file is {size} bytes; {what} is at most {max_bytes} bytes"),
-        ));
-    }
-    std::fs::read_to_string(path)
-}
 
 /// An I/O error as a user should read it: a full disk (or an exhausted quota, or a file over the
 /// file system's size limit) says so, and how to go on, instead of only the system's words.

@@ -273,7 +273,7 @@ fn run(common: &Common, outputs: jobs::Outputs) -> Result<()> {
         jobs::Warning::LargeFrames { .. } => eprintln!("warning: --frames: {w}"),
         _ => eprintln!("warning: {w}"),
     };
-    let hooks = jobs::Hooks { progress: Some(&mut tick), warn: Some(&mut warn) };
+    let hooks = jobs::Hooks { progress: Some(&mut tick), warn: Some(&mut warn), stop: None };
     let result = jobs::run(&scenario, renderer.as_mut(), common.out.as_deref(), common.force, outputs, hooks);
     progress.finish();
     let (folder, s, capture) = result?;
@@ -317,7 +317,7 @@ fn evaluate(inputs: &[PathBuf], out: Option<PathBuf>, force: bool, limits: eval:
             anyhow::bail!("{name} {v}: give a non-negative number");
         }
     }
-    if inputs.len() % 2 != 0 {
+    if !inputs.len().is_multiple_of(2) {
         anyhow::bail!(
             "eval takes pairs DATASET DETECTIONS.csv; {} path{} given: the last dataset has no detections file",
             inputs.len(),
@@ -387,7 +387,7 @@ fn compare(common: &Common) -> Result<()> {
             b.tick(k);
         }
     };
-    let hooks = jobs::Hooks { progress: Some(&mut tick), warn: None };
+    let hooks = jobs::Hooks { progress: Some(&mut tick), warn: None, stop: None };
     let result = jobs::compare(&base, renderer.as_mut(), common.out.as_deref(), common.force, hooks);
     if let Some((_, b)) = bar.take() {
         b.finish();
@@ -467,7 +467,7 @@ fn run_sweep(
     );
     let factory = renderer_factory();
     let (bar, tick) = sweep_progress(&spec.name);
-    let options = sweep::Options { jobs, batch, shard, progress: Some(&tick) };
+    let options = sweep::Options { jobs, batch, shard, progress: Some(&tick), stop: None };
     let result = jobs::sweep(&spec, Some(Path::new(name)), out.as_deref(), &options, force, &factory);
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -504,9 +504,6 @@ fn merge(dirs: &[PathBuf], out: Option<PathBuf>, force: bool) -> Result<()> {
     Ok(())
 }
 
-/// An error and its causes, each cause added only where the text so far does not already say it
-/// (library errors quote their source in their own message); lines longer than 300 characters
-/// (a parser quoting a huge line of its input) are cut.
 /// How to fix an error in the command line's own terms, where the library's words name none of its
 /// flags (an output folder, an override, the workers).
 fn cli_hint(e: &anyhow::Error) -> Option<&'static str> {
@@ -524,6 +521,10 @@ fn cli_hint(e: &anyhow::Error) -> Option<&'static str> {
     })
 }
 
+/// An error and its causes, each cause added only where the text so far does not already say it
+/// (library errors quote their source in their own message); lines longer than 300 characters
+/// (a parser quoting a huge line of its input) are cut in the middle: the
+/// start says what failed, the end says why (the causes come last).
 fn error_text(e: &anyhow::Error) -> String {
     let mut text = e.to_string();
     for cause in e.chain().skip(1) {
@@ -537,12 +538,32 @@ fn error_text(e: &anyhow::Error) -> String {
     }
     text.lines()
         .map(|l| {
-            if l.chars().count() > 300 {
-                format!("{}…", l.chars().take(300).collect::<String>())
+            let n = l.chars().count();
+            if n > 300 {
+                let head: String = l.chars().take(150).collect();
+                let tail: String = l.chars().skip(n - 150).collect();
+                format!("{head} … [{} characters cut] … {tail}", n - 300)
             } else {
                 l.to_string()
             }
         })
         .collect::<Vec<_>>()
         .join("\n")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_text;
+
+    #[test]
+    fn a_long_error_line_keeps_its_start_and_its_cause() {
+        let path = format!("/data/{}", "x".repeat(400));
+        let e = anyhow::Error::new(std::io::Error::from(std::io::ErrorKind::StorageFull))
+            .context(format!("cannot write {path}/summary.json"));
+        let text = error_text(&e);
+        assert!(text.starts_with("cannot write /data/xxx"), "{text}");
+        assert!(text.contains("the disk is full"), "the cause survives the cut: {text}");
+        assert!(text.contains("characters cut"), "{text}");
+        assert!(text.chars().count() < 400, "{}", text.chars().count());
+    }
 }

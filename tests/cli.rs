@@ -156,7 +156,9 @@ fn sweep_and_merge_never_delete_what_is_not_theirs() {
         let o = run(&[&os("sweep"), &os("tiny.toml"), &os("--out"), &os(out), &os("--force")]);
         assert!(!o.status.success(), "{out}");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("something other than a sweep"), "{out}: {err}");
+        // "." holds the sweep file itself: refused for that first.
+        let why = if out == "papers" { "something other than a sweep" } else { "is, holds or lies in" };
+        assert!(err.contains(why), "{out}: {err}");
         assert_eq!(std::fs::read_to_string(root.join("papers/thesis.tex")).unwrap(), "mine");
     }
     assert!(sweep_file.exists());

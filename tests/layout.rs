@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 /// The top-level modules, lowest first: each may use only those before it.
 const ORDER: &[&str] =
-    &["setting", "mesh", "camera", "robot", "vision", "servo", "render", "scenario", "sim", "record", "jobs"];
+    &["files", "setting", "mesh", "camera", "robot", "vision", "servo", "render", "scenario", "sim", "record", "jobs"];
 
 fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {

@@ -283,21 +283,23 @@ fn output_folders_are_replaced_whole_and_locked() {
     assert_eq!(std::fs::read_to_string(target.join("summary.json")).unwrap(), "new");
     assert!(!target.join("frames").exists());
     // A second run on the same folder, however the path is spelled, is refused while the first
-    // writes; the lock of a process that is gone is taken over.
+    // writes (the lock is the system's, held by an open file: it goes with its process, however
+    // that ends). A lock file that no live process holds, whatever it says, claims nothing.
     let first = StagedDir::begin(&target, true, &[]).unwrap();
     let lock = root.join(".run.lock");
-    std::fs::write(&lock, std::os::unix::process::parent_id().to_string()).unwrap();
     let spelled = root.join("..").join(root.file_name().unwrap()).join("run");
     let e = StagedDir::begin(&spelled, true, &[]).unwrap_err();
     assert!(matches!(e, StagingError::Locked { .. }) && e.to_string().contains("another run"), "{e}");
-    std::fs::write(&lock, "4194303").unwrap();
+    assert!(e.to_string().contains(&format!("process {}", std::process::id())), "{e}");
     drop(first);
-    std::fs::write(&lock, "4194303").unwrap();
-    let taken = StagedDir::begin(&target, true, &[]).expect("a stale lock is taken over");
+    assert!(!lock.exists(), "the lock goes with its run");
+    std::fs::write(&lock, std::os::unix::process::parent_id().to_string()).unwrap();
+    let taken = StagedDir::begin(&target, true, &[]).expect("a lock file no process holds claims nothing");
     drop(taken);
     assert!(!lock.exists());
     // A sweep folder and a merge's output take the same lock: a second sweep or merge writing
     // there while the first is alive is refused, and writes nothing.
+    use stereo_servo::jobs::staging::FolderLock;
     use stereo_servo::jobs::sweep::{self, Sweep};
     let spec = Sweep::parse(
         "name = \"locked\"\nscenario = \"grasp-static\"\nset = [\"vision.source=\\\"ideal\\\"\", \"duration_s=0.5\"]\ntrials = 1\n",
@@ -310,7 +312,7 @@ fn output_folders_are_replaced_whole_and_locked() {
     };
     let sweep_dir = root.join("sweep");
     let sweep_lock = root.join(".sweep.lock");
-    std::fs::write(&sweep_lock, std::os::unix::process::parent_id().to_string()).unwrap();
+    let held = FolderLock::take(&sweep_dir).unwrap();
     for dir in
         [sweep_dir.clone(), root.join(".").join("sweep"), root.join("..").join(root.file_name().unwrap()).join("sweep")]
     {
@@ -318,13 +320,14 @@ fn output_folders_are_replaced_whole_and_locked() {
         assert!(e.to_string().contains("being written by another run"), "{}: {e}", dir.display());
         assert!(!sweep_dir.exists(), "a refused sweep writes nothing");
     }
-    std::fs::remove_file(&sweep_lock).unwrap();
+    drop(held);
     sweep::execute(&spec, &sweep_dir, &sweep::Options::default(), &no_renderer).unwrap();
     assert!(!sweep_lock.exists(), "the lock goes with the sweep");
-    std::fs::write(root.join(".merged.lock"), std::os::unix::process::parent_id().to_string()).unwrap();
+    let held = FolderLock::take(&root.join("merged")).unwrap();
     let e = sweep::merge_shards(std::slice::from_ref(&sweep_dir), &root.join("merged")).unwrap_err();
     assert!(e.to_string().contains("being written by another run"), "{e}");
     assert!(!root.join("merged").exists());
+    drop(held);
     std::fs::remove_dir_all(&root).unwrap();
 }
 
@@ -458,6 +461,8 @@ fn names_from_files_never_make_paths_outside_the_output_folder() {
     // Whatever a caller builds in code, the default folder stays one component under out/.
     let dir = stereo_servo::jobs::numbered_dir("../../x/y").unwrap();
     assert_eq!(dir.parent(), Some(std::path::Path::new("out")), "{}", dir.display());
+    // Taken at once, created empty: removed here.
+    std::fs::remove_dir(&dir).unwrap();
 }
 
 /// `--force` replaces this program's results and nothing else: an output folder that is, holds

@@ -417,7 +417,7 @@ fn an_explicit_start_configuration_is_used_and_checked_against_the_limits() {
 #[test]
 fn a_feature_source_of_ones_own_closes_the_loop() {
     use stereo_servo::vision::{FeatureSource, PixelPipeline, RowTolerance, StereoMeasurement, Truth};
-    struct Counted(PixelPipeline, std::rc::Rc<std::cell::Cell<usize>>);
+    struct Counted(PixelPipeline, std::sync::Arc<std::sync::atomic::AtomicUsize>);
     impl FeatureSource for Counted {
         fn name(&self) -> &str {
             "counted"
@@ -429,7 +429,7 @@ fn a_feature_source_of_ones_own_closes_the_loop() {
             truth: &Truth,
         ) -> StereoMeasurement {
             assert!(left.is_some() && right.is_some(), "both images are handed over");
-            self.1.set(self.1.get() + 1);
+            self.1.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             self.0.measure(left, right, truth)
         }
     }
@@ -437,7 +437,7 @@ fn a_feature_source_of_ones_own_closes_the_loop() {
     let scenario = Scenario::load("grasp-static", &[]).unwrap();
     let model =
         stereo_servo::camera::StereoRig::new(scenario.controller_camera(), scenario.controller_baseline()).unwrap();
-    let calls = std::rc::Rc::new(std::cell::Cell::new(0));
+    let calls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let own =
         PixelPipeline::new(model, scenario.vision.detector, RowTolerance::constant(scenario.vision.row_tolerance_px));
     let mut sim = stereo_servo::sim::run::Simulator::new(scenario.clone(), Some(&mut r), false).unwrap();
@@ -449,7 +449,7 @@ fn a_feature_source_of_ones_own_closes_the_loop() {
             stereo_servo::sim::run::Phase::Servo | stereo_servo::sim::run::Phase::Approach
         ));
     }
-    assert_eq!(calls.get(), looking, "called once per step that looks");
+    assert_eq!(calls.load(std::sync::atomic::Ordering::Relaxed), looking, "called once per step that looks");
     assert!(sim.outcome().result.grasped, "{:?}", sim.outcome().events);
     // Without a renderer, a source that reads pixels is refused.
     let ideal = Scenario::load("grasp-static", &["vision.source=\"ideal\"".into()]).unwrap();

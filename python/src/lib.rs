@@ -52,6 +52,50 @@ fn job_text(e: &jobs::JobError) -> String {
     format!("{e}{hint}")
 }
 
+/// Runs `job` with the GIL released, in a thread of its own, while this thread watches for
+/// Ctrl-C every 20 ms (Python runs its signal handlers in the main thread only, so a job on this
+/// thread could not see them until it ends). On a signal the job is asked to stop (`stop()` turns
+/// true), ends at its next step or trial, and the signal's exception (KeyboardInterrupt) is
+/// raised. `warn` hands the job a warning to raise as a Python warning at once, not after the
+/// run; a warning that raises (a filter set to "error") stops the job the same way.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    job: impl FnOnce(&(dyn Fn() -> bool + Sync), &(dyn Fn(String) + Sync)) -> T + Send,
+) -> PyResult<T> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let stop = AtomicBool::new(false);
+    let raised: std::sync::Mutex<Option<PyErr>> = std::sync::Mutex::new(None);
+    let keep = |e: PyErr| {
+        raised.lock().unwrap_or_else(|p| p.into_inner()).get_or_insert(e);
+        stop.store(true, Ordering::Relaxed);
+    };
+    let asked = || stop.load(Ordering::Relaxed);
+    let warn = |w: String| {
+        let warned = Python::attach(|py| py.import("warnings")?.call_method1("warn", (w,)).map(|_| ()));
+        if let Err(e) = warned {
+            keep(e);
+        }
+    };
+    let outcome = py.detach(|| {
+        std::thread::scope(|scope| {
+            let handle = scope.spawn(|| job(&asked, &warn));
+            while !handle.is_finished() {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+                if !asked() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        keep(e);
+                    }
+                }
+            }
+            handle.join()
+        })
+    });
+    if let Some(e) = raised.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
+    }
+    outcome.map_err(|_| err("the job stopped on an internal error (a panic in stereo-servo): please report it"))
+}
+
 fn scenario_err(e: impl std::fmt::Display) -> PyErr {
     ScenarioError::new_err(e.to_string())
 }
@@ -196,9 +240,14 @@ fn needs_renderer(sc: &Sc, external_view: bool) -> bool {
     sc.vision.source == SourceKind::Pixels || external_view
 }
 
-/// One run of a scenario, stepped from Python.
-#[pyclass(module = "stereo_servo._core", unsendable)]
+/// One run of a scenario, stepped from Python: usable from any thread (one at a time; a second
+/// thread's call while one runs is an `Error`, not a crash).
+#[pyclass(module = "stereo_servo._core", frozen)]
 pub struct Simulator {
+    state: std::sync::Mutex<SimState>,
+}
+
+struct SimState {
     scenario: Sc,
     external_view: bool,
     sim: Option<Sim<'static>>,
@@ -208,6 +257,18 @@ pub struct Simulator {
 }
 
 impl Simulator {
+    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, SimState>> {
+        match self.state.try_lock() {
+            Ok(g) => Ok(g),
+            Err(std::sync::TryLockError::Poisoned(p)) => Ok(p.into_inner()),
+            Err(std::sync::TryLockError::WouldBlock) => Err(err(
+                "the simulator is in use by another thread: use one simulator per thread, or take turns with a lock",
+            )),
+        }
+    }
+}
+
+impl SimState {
     fn sim(&mut self) -> PyResult<&mut Sim<'static>> {
         self.sim.as_mut().ok_or_else(|| err("the simulator has no run: call reset()"))
     }
@@ -270,7 +331,7 @@ impl Simulator {
     fn new(scenario: &Scenario, external_view: bool) -> PyResult<Simulator> {
         let sc = scenario.inner.clone();
         let renderer = if needs_renderer(&sc, external_view) { Some(open_renderer()?) } else { None };
-        let mut s = Simulator {
+        let mut s = SimState {
             metrics: MetricsAccumulator::for_scenario(&sc),
             scenario: sc,
             external_view,
@@ -279,17 +340,19 @@ impl Simulator {
             adapter: String::new(),
         };
         s.start(renderer)?;
-        Ok(s)
+        Ok(Simulator { state: std::sync::Mutex::new(s) })
     }
 
     /// Starts the run again from its first step, with `seed` if given (the renderer is kept).
     #[pyo3(signature = (seed=None))]
-    fn reset(&mut self, seed: Option<u64>) -> PyResult<()> {
+    fn reset(&self, seed: Option<u64>) -> PyResult<()> {
+        let mut guard = self.lock()?;
+        let this = &mut *guard;
         if let Some(seed) = seed {
-            self.scenario.seed = seed;
+            this.scenario.seed = seed;
         }
-        let renderer = self.sim.take().and_then(|s| s.into_renderer());
-        self.start(renderer)
+        let renderer = this.sim.take().and_then(|s| s.into_renderer());
+        this.start(renderer)
     }
 
     /// The frame the next step sees: (width, height, left, right, external, color, deep) with
@@ -299,11 +362,13 @@ impl Simulator {
     /// each little-endian u16 bytes (else None). None when nothing renders (ideal features) or
     /// the run is over.
     #[pyo3(signature = (external=false, rgb=false))]
-    fn render<'py>(&mut self, py: Python<'py>, external: bool, rgb: bool) -> PyResult<Option<Bound<'py, PyTuple>>> {
-        if external && !self.external_view {
+    fn render<'py>(&self, py: Python<'py>, external: bool, rgb: bool) -> PyResult<Option<Bound<'py, PyTuple>>> {
+        let mut guard = self.lock()?;
+        let this = &mut *guard;
+        if external && !this.external_view {
             return Err(err("the overview needs Simulator(scenario, external_view=True)"));
         }
-        let sim = self.sim()?;
+        let sim = this.sim()?;
         if rgb && !sim.color_enabled() {
             sim.enable_color().map_err(err)?;
         }
@@ -322,8 +387,10 @@ impl Simulator {
     /// The state before the next step: time, phase, exact corner pixels ((ul, vl, ur, vr) per
     /// corner, NaN where out of view), their depths in the rig frame (m), the goal pixels, and
     /// the world-from-rig, world-from-cube (and fixture) poses as 4×4 matrices.
-    fn truth<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let sim = self.sim()?;
+    fn truth<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let mut guard = self.lock()?;
+        let this = &mut *guard;
+        let sim = this.sim()?;
         let s = sim.snapshot();
         let d = PyDict::new(py);
         d.set_item("step", s.step)?;
@@ -344,18 +411,20 @@ impl Simulator {
     /// controller's command.
     #[pyo3(signature = (features=None, twist=None))]
     fn step<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         features: Option<Vec<Vec<f64>>>,
         twist: Option<Vec<f64>>,
     ) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let mut guard = self.lock()?;
+        let this = &mut *guard;
         let given = features.map(measurement).transpose()?;
         let twist = match twist {
             Some(t) if t.len() == 6 => Some(Vector6::from_column_slice(&t)),
             Some(t) => return Err(err(format!("twist must hold 6 values (vx, vy, vz, wx, wy, wz), not {}", t.len()))),
             None => None,
         };
-        let sim = self.sim()?;
+        let sim = this.sim()?;
         let record = match (twist, given) {
             (Some(t), given) => sim.step_commanded(t, given, None),
             (None, Some(m)) => sim.step_given(m, None),
@@ -364,7 +433,7 @@ impl Simulator {
         .map_err(err)?;
         match record {
             Some(r) => {
-                self.metrics.push(&r);
+                this.metrics.push(&r);
                 Ok(Some(record_dict(py, &r)?))
             }
             None => Ok(None),
@@ -372,35 +441,43 @@ impl Simulator {
     }
 
     /// The run's summary so far (summary.json's keys), or at its end.
-    fn summary<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let wall = self.started.elapsed().as_secs_f64();
-        let sim = self.sim.as_ref().ok_or_else(|| err("the simulator has no run: call reset()"))?;
-        let summary = Summary::new(&self.scenario, sim.outcome(), &self.metrics.metrics(), self.metrics.steps(), wall);
+    fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let mut guard = self.lock()?;
+        let this = &mut *guard;
+        let wall = this.started.elapsed().as_secs_f64();
+        let sim = this.sim.as_ref().ok_or_else(|| err("the simulator has no run: call reset()"))?;
+        let summary = Summary::new(&this.scenario, sim.outcome(), &this.metrics.metrics(), this.metrics.steps(), wall);
         json(py, &summary)
     }
 
     /// The phase of the task ("servo", "approach", "grasp", …, "done").
     #[getter]
-    fn phase(&mut self) -> PyResult<String> {
-        Ok(self.sim()?.phase().as_str().to_string())
+    fn phase(&self) -> PyResult<String> {
+        let mut guard = self.lock()?;
+        let this = &mut *guard;
+        Ok(this.sim()?.phase().as_str().to_string())
     }
 
     /// Whether the run is over.
     #[getter]
-    fn done(&mut self) -> PyResult<bool> {
-        Ok(self.sim()?.done())
+    fn done(&self) -> PyResult<bool> {
+        let mut guard = self.lock()?;
+        let this = &mut *guard;
+        Ok(this.sim()?.done())
     }
 
     /// The number of control steps the scenario's duration holds.
     #[getter]
-    fn steps(&mut self) -> PyResult<usize> {
-        Ok(self.sim()?.steps())
+    fn steps(&self) -> PyResult<usize> {
+        let mut guard = self.lock()?;
+        let this = &mut *guard;
+        Ok(this.sim()?.steps())
     }
 
     /// The graphics adapter, or "none (ideal features)".
     #[getter]
-    fn renderer(&self) -> String {
-        self.adapter.clone()
+    fn renderer(&self) -> PyResult<String> {
+        Ok(self.lock()?.adapter.clone())
     }
 
     /// log.csv's column names, in order.
@@ -429,17 +506,14 @@ fn run<'py>(
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
     let outputs = jobs::Outputs { frames: frames || hold, video, hold, full_frames };
-    // What the run let pass with a warning (a mesh left out), raised as Python warnings.
-    let mut warnings = Vec::new();
-    let result = py.detach(|| -> Result<_, String> {
+    // What the run lets pass with a warning (a mesh left out) is a Python warning, raised as the
+    // CLI prints it: before the run.
+    let result = interruptible(py, |stop, warned| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels || frames || video || hold)?;
-        let mut warn = |w: &jobs::Warning| warnings.push(w.to_string());
-        let hooks = jobs::Hooks { warn: Some(&mut warn), ..Default::default() };
+        let mut warn = |w: &jobs::Warning| warned(w.to_string());
+        let hooks = jobs::Hooks { warn: Some(&mut warn), stop: Some(stop), ..Default::default() };
         jobs::run(&sc, renderer.as_mut(), out.as_deref(), force, outputs, hooks).map_err(|e| job_text(&e))
-    });
-    for w in warnings {
-        py.import("warnings")?.call_method1("warn", (w,))?;
-    }
+    })?;
     let (dir, summary, _) = result.map_err(err)?;
     Ok((dir, json(py, &summary)?))
 }
@@ -471,10 +545,11 @@ fn compare<'py>(
     force: bool,
 ) -> PyResult<(PathBuf, Bound<'py, PyAny>)> {
     let sc = scenario.inner.clone();
-    let result = py.detach(|| -> Result<_, String> {
+    let result = interruptible(py, |stop, _| -> Result<_, String> {
         let mut renderer = renderer_if(sc.vision.source == SourceKind::Pixels)?;
-        jobs::compare(&sc, renderer.as_mut(), out.as_deref(), force, jobs::Hooks::default()).map_err(|e| job_text(&e))
-    });
+        let hooks = jobs::Hooks { stop: Some(stop), ..Default::default() };
+        jobs::compare(&sc, renderer.as_mut(), out.as_deref(), force, hooks).map_err(|e| job_text(&e))
+    })?;
     let (dir, rows) = result.map_err(err)?;
     Ok((dir, json(py, &rows)?))
 }
@@ -495,11 +570,11 @@ fn run_sweep<'py>(
     let spec = sweep::Sweep::load(name_or_path).map_err(scenario_err)?;
     let shard: sweep::Shard = format!("{}/{}", shard.0, shard.1).parse().map_err(err)?;
     let path = std::path::Path::new(name_or_path).to_path_buf();
-    let result = py.detach(|| {
+    let result = interruptible(py, |stop, _| {
         let factory = || Ok(Renderer::new(render::open(&render::AdapterChoice::from_env())?));
-        let options = sweep::Options { jobs, batch: batch.max(1), shard, progress: None };
+        let options = sweep::Options { jobs, batch: batch.max(1), shard, progress: None, stop: Some(stop) };
         jobs::sweep(&spec, Some(&path), out.as_deref(), &options, force, &factory).map_err(|e| job_text(&e))
-    });
+    })?;
     let run = result.map_err(err)?;
     let o = &run.outcome;
     let d = PyDict::new(py);

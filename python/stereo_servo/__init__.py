@@ -75,10 +75,22 @@ def _toml(value: Any) -> str:
             return "inf" if v > 0 else "-inf"
         return repr(v)
     if isinstance(value, str):
-        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
+        # A TOML basic string: backslash, quote and every control character escaped (a new line
+        # is \n, never a raw line break, which TOML's basic strings cannot hold).
+        out = []
+        for ch in value:
+            if ch == "\\":
+                out.append("\\\\")
+            elif ch == '"':
+                out.append('\\"')
+            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+                out.append({"\n": "\\n", "\t": "\\t", "\r": "\\r"}.get(ch, f"\\u{ord(ch):04x}"))
+            else:
+                out.append(ch)
+        escaped = "".join(out)
         return f'"{escaped}"'
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
+        return "{" + ", ".join(f"{_toml(str(k))} = {_toml(v)}" for k, v in value.items()) + "}"
     if isinstance(value, (list, tuple, np.ndarray)):
         return "[" + ", ".join(_toml(v) for v in list(value)) + "]"
     raise TypeError(f"cannot write {value!r} ({type(value).__name__}) as a scenario value")

@@ -13,7 +13,7 @@ use super::intrinsics::{Distortion, Intrinsics};
 /// Reads a calibration file.
 pub fn load(path: &Path) -> Result<Intrinsics, CameraError> {
     let name = path.display().to_string();
-    let text = crate::read_text(path, "a calibration file", 1 << 20)
+    let text = crate::files::read_text(path, "a calibration file", 1 << 20)
         .map_err(|source| CameraError::Io { path: name.clone(), source })?;
     parse(&text, &name)
 }

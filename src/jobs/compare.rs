@@ -3,9 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use super::job::{io, numbered_dir, Hooks, JobError};
+use super::job::{io, Hooks, JobError};
 use super::simulate::{self, SimulateOptions};
-use super::staging::StagedDir;
+use super::staging::{Out, StagedDir};
 use crate::record::summary::{csv_field, metric_fields, metric_texts, Metric, Summary, METRICS};
 use crate::record::write_atomic;
 use crate::render::Renderer;
@@ -116,12 +116,8 @@ pub fn compare(
     force: bool,
     hooks: Hooks,
 ) -> Result<(PathBuf, Vec<Summary>), JobError> {
-    let Hooks { mut progress, .. } = hooks;
-    let target = match out {
-        Some(d) => d.to_path_buf(),
-        None => numbered_dir(&base.name)?,
-    };
-    let staged = StagedDir::begin(&target, force, &base.inputs)?;
+    let Hooks { mut progress, stop, .. } = hooks;
+    let staged = StagedDir::begin_out(Out::new(out, &base.name), force, &base.inputs)?;
     let dir = staged.path().to_path_buf();
     let mut rows = Vec::new();
     for (kind, predictor) in CONFIGURATIONS {
@@ -137,7 +133,7 @@ pub fn compare(
         let finished = simulate::simulate(
             &scenario,
             renderer.as_deref_mut(),
-            SimulateOptions { progress: Some(&mut tick), ..SimulateOptions::default() },
+            SimulateOptions { progress: Some(&mut tick), stop, ..SimulateOptions::default() },
         )?;
         let sub = dir.join(format!("{}-{}", kind.as_str(), predictor.as_str()));
         std::fs::create_dir_all(&sub).map_err(io("cannot create", &sub))?;

@@ -36,21 +36,52 @@ fn read_err(path: &Path, message: impl std::fmt::Display) -> EvalError {
     EvalError::Read { path: path.to_path_buf(), message: message.to_string() }
 }
 
-/// A CSV table: its header's columns by name, and its rows (with their line numbers).
+/// The most bytes of one table (frames.csv, corners.csv, a detections file): a dataset of
+/// 10⁶ frames. Read into memory once; scoring keeps some 100 bytes per corner of the frames
+/// scored, whatever the file.
+pub const MAX_TABLE_BYTES: u64 = 1 << 28;
+
+/// A CSV table: its header's columns by name, and its text, split into rows as they are read
+/// (no copy of a cell is kept).
 struct Table {
     path: PathBuf,
     columns: BTreeMap<String, usize>,
-    rows: Vec<(usize, Vec<String>)>,
+    text: String,
+    /// Where the rows start: after the header line.
+    body: usize,
+    /// The header's line number (1-based).
+    header_line: usize,
 }
 
 impl Table {
     fn read(path: &Path, max_bytes: u64) -> Result<Table, EvalError> {
-        let text = crate::read_text(path, "a table", max_bytes).map_err(|e| read_err(path, crate::io_message(&e)))?;
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-        let (_, header) = lines.next().ok_or_else(|| read_err(path, "is empty: a header line is needed"))?;
-        let columns = header.split(',').enumerate().map(|(i, c)| (c.trim().to_string(), i)).collect();
-        let rows = lines.map(|(i, l)| (i + 1, l.split(',').map(|c| c.trim().to_string()).collect())).collect();
-        Ok(Table { path: path.to_path_buf(), columns, rows })
+        let text =
+            crate::files::read_text(path, "a table", max_bytes).map_err(|e| read_err(path, crate::io_message(&e)))?;
+        let (mut offset, mut header) = (0, None);
+        for (i, line) in text.split_inclusive('\n').enumerate() {
+            offset += line.len();
+            if !line.trim().is_empty() {
+                header = Some((i + 1, line));
+                break;
+            }
+        }
+        let (header_line, header) = header.ok_or_else(|| read_err(path, "is empty: a header line is needed"))?;
+        let mut columns = BTreeMap::new();
+        for (i, c) in header.split(',').enumerate() {
+            if columns.insert(c.trim().to_string(), i).is_some() {
+                return Err(read_err(path, format!("its header names the column '{}' twice", c.trim())));
+            }
+        }
+        Ok(Table { path: path.to_path_buf(), columns, body: offset, header_line, text })
+    }
+
+    /// The rows after the header that are not blank: (line number, cells).
+    fn rows(&self) -> impl Iterator<Item = (usize, Vec<&str>)> {
+        self.text[self.body..]
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+            .map(|(i, l)| (self.header_line + 1 + i, l.split(',').map(str::trim).collect()))
     }
 
     fn column(&self, name: &str) -> Result<usize, EvalError> {
@@ -65,15 +96,15 @@ impl Table {
         })
     }
 
-    fn cell<'a>(&self, row: &'a [String], line: usize, col: usize) -> Result<&'a str, EvalError> {
-        row.get(col).map(String::as_str).ok_or_else(|| EvalError::Line {
+    fn cell<'a>(&self, row: &[&'a str], line: usize, col: usize) -> Result<&'a str, EvalError> {
+        row.get(col).copied().ok_or_else(|| EvalError::Line {
             path: self.path.clone(),
             line,
             message: format!("has {} values, fewer than the header's columns", row.len()),
         })
     }
 
-    fn number(&self, row: &[String], line: usize, col: usize) -> Result<f64, EvalError> {
+    fn number(&self, row: &[&str], line: usize, col: usize) -> Result<f64, EvalError> {
         let c = self.cell(row, line, col)?;
         if c.is_empty() || c.eq_ignore_ascii_case("nan") {
             return Ok(f64::NAN);
@@ -84,7 +115,26 @@ impl Table {
             message: format!("'{c}' is not a number"),
         })
     }
+
+    /// A whole number in `0..end` (a frame, a corner): anything else is an error that says so.
+    fn index(&self, row: &[&str], line: usize, col: usize, what: &str, end: usize) -> Result<usize, EvalError> {
+        let x = self.number(row, line, col)?;
+        if x >= 0.0 && x.fract() == 0.0 && x < end as f64 {
+            Ok(x as usize)
+        } else {
+            Err(EvalError::Line {
+                path: self.path.clone(),
+                line,
+                message: format!("{what} {} must be a whole number from 0 to {}", self.cell(row, line, col)?, end - 1),
+            })
+        }
+    }
 }
+
+/// The names of the phases a dataset's frames.csv may hold.
+const PHASES: &[&str] = &["servo", "approach", "lift", "transfer", "place", "insert", "retreat", "done"];
+/// The visibilities of a corner in corners.csv.
+const VISIBILITIES: &[&str] = &["visible", "occluded", "outside", "behind"];
 
 fn camera_index(name: &str) -> Option<usize> {
     match name {
@@ -102,8 +152,8 @@ pub struct Scored {
     pub frame: usize,
     pub camera: &'static str,
     pub corner: usize,
-    pub phase: String,
-    pub visibility: String,
+    pub phase: &'static str,
+    pub visibility: &'static str,
     pub u: f64,
     pub v: f64,
     pub u_true: f64,
@@ -146,10 +196,21 @@ impl ErrorStats {
         e.sort_by(f64::total_cmp);
         let n = e.len();
         let some = |v: f64| (n > 0).then_some(v);
-        let mean = |f: &dyn Fn(&Scored) -> f64| some(hits.iter().map(|s| f(s)).sum::<f64>() / n.max(1) as f64);
+        // Each term divided before it is summed, and the RMS scaled by the largest error: an error
+        // near f64::MAX (a detector's garbage) counts as the huge error it is, never as ∞ or NaN
+        // that the statistics would leave out.
+        let mean = |f: &dyn Fn(&Scored) -> f64| {
+            some(hits.iter().map(|s| f(s).clamp(-f64::MAX, f64::MAX) / n as f64).sum::<f64>())
+        };
+        let largest = e.last().copied().unwrap_or(0.0);
+        let rms = if largest > 0.0 {
+            largest * (e.iter().map(|x| (x / largest).powi(2)).sum::<f64>() / n as f64).sqrt()
+        } else {
+            0.0
+        };
         ErrorStats {
             count: n,
-            rms_px: some((e.iter().map(|x| x * x).sum::<f64>() / n.max(1) as f64).sqrt()),
+            rms_px: some(rms),
             median_px: (n > 0).then(|| quantile(&e, 0.5)),
             p95_px: (n > 0).then(|| quantile(&e, 0.95)),
             p99_px: (n > 0).then(|| quantile(&e, 0.99)),
@@ -241,7 +302,7 @@ pub fn evaluate_all(pairs: &[(PathBuf, PathBuf)]) -> Result<(Report, Vec<Scored>
 
 /// A frame of a dataset as scoring needs it.
 struct FrameInfo {
-    phase: String,
+    phase: &'static str,
     eyes: [Point3<f64>; 2],
     /// The face's corners (world) and its normal.
     corners: [Point3<f64>; POINTS],
@@ -249,8 +310,8 @@ struct FrameInfo {
 }
 
 /// The frames of a dataset (frames.csv): phase, the cameras' centres and the target's face.
-fn read_frames(dataset: &Path) -> Result<BTreeMap<usize, FrameInfo>, EvalError> {
-    let frames = Table::read(&dataset.join("frames.csv"), 1 << 30)?;
+fn read_frames(dataset: &Path, n_frames: usize) -> Result<BTreeMap<usize, FrameInfo>, EvalError> {
+    let frames = Table::read(&dataset.join("frames.csv"), MAX_TABLE_BYTES)?;
     let col = |t: &Table, n: &str| t.column(n);
     let (f_frame, f_phase, f_size) = (col(&frames, "frame")?, col(&frames, "phase")?, col(&frames, "target_size_m")?);
     let pose_cols = |t: &Table, p: &str| -> Result<Vec<usize>, EvalError> {
@@ -259,8 +320,9 @@ fn read_frames(dataset: &Path) -> Result<BTreeMap<usize, FrameInfo>, EvalError> 
     let (left_cols, right_cols, target_cols) =
         (pose_cols(&frames, "left")?, pose_cols(&frames, "right")?, pose_cols(&frames, "target")?);
     let mut info: BTreeMap<usize, FrameInfo> = BTreeMap::new();
-    for (line, row) in &frames.rows {
-        let k = frames.number(row, *line, f_frame)? as usize;
+    for (line, row) in frames.rows() {
+        let (line, row) = (&line, &row[..]);
+        let k = frames.index(row, *line, f_frame, "frame", n_frames)?;
         let pose = |cols: &[usize]| -> Result<(Point3<f64>, UnitQuaternion<f64>), EvalError> {
             let v: Vec<f64> = cols.iter().map(|&c| frames.number(row, *line, c)).collect::<Result<_, _>>()?;
             let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[3], v[4], v[5], v[6]));
@@ -271,8 +333,20 @@ fn read_frames(dataset: &Path) -> Result<BTreeMap<usize, FrameInfo>, EvalError> 
         let (target_p, target_q) = pose(&target_cols)?;
         let size = frames.number(row, *line, f_size)?;
         let corners = crate::sim::world::face_corners(size).map(|c| target_p + target_q * c.coords);
-        let phase = frames.cell(row, *line, f_phase)?.to_string();
-        info.insert(k, FrameInfo { phase, eyes: [l, r], corners, normal: target_q * Vector3::z() });
+        let phase = frames.cell(row, *line, f_phase)?;
+        let phase = PHASES.iter().copied().find(|p| *p == phase).ok_or_else(|| EvalError::Line {
+            path: frames.path.clone(),
+            line: *line,
+            message: format!("phase '{phase}' is none of {}", PHASES.join(", ")),
+        })?;
+        let this = FrameInfo { phase, eyes: [l, r], corners, normal: target_q * Vector3::z() };
+        if info.insert(k, this).is_some() {
+            return Err(EvalError::Line {
+                path: frames.path.clone(),
+                line: *line,
+                message: format!("frame {k} is given twice"),
+            });
+        }
     }
     Ok(info)
 }
@@ -280,14 +354,14 @@ fn read_frames(dataset: &Path) -> Result<BTreeMap<usize, FrameInfo>, EvalError> 
 /// A corner of one camera in one frame: (frame, camera, corner).
 type Key = (usize, usize, usize);
 /// The exact corners: (u, v, depth, visibility) by key.
-type Truth = BTreeMap<Key, (f64, f64, f64, String)>;
+type Truth = BTreeMap<Key, (f64, f64, f64, &'static str)>;
 /// The detected corners: (u, v) by key.
 type Found = BTreeMap<Key, (f64, f64)>;
 
 /// The exact corners of a dataset (corners.csv): (u, v, depth, visibility) by key.
-fn read_truth(dataset: &Path) -> Result<Truth, EvalError> {
+fn read_truth(dataset: &Path, n_frames: usize) -> Result<Truth, EvalError> {
     let col = |t: &Table, n: &str| t.column(n);
-    let corners = Table::read(&dataset.join("corners.csv"), 1 << 30)?;
+    let corners = Table::read(&dataset.join("corners.csv"), MAX_TABLE_BYTES)?;
     let (c_frame, c_cam, c_corner, c_u, c_v, c_depth, c_vis) = (
         col(&corners, "frame")?,
         col(&corners, "camera")?,
@@ -298,15 +372,23 @@ fn read_truth(dataset: &Path) -> Result<Truth, EvalError> {
         col(&corners, "visibility")?,
     );
     let mut truth = Truth::new();
-    for (line, row) in &corners.rows {
-        let cam = camera_index(corners.cell(row, *line, c_cam)?).ok_or_else(|| EvalError::Line {
-            path: corners.path.clone(),
-            line: *line,
-            message: "camera must be left or right".into(),
-        })?;
-        let key = (corners.number(row, *line, c_frame)? as usize, cam, corners.number(row, *line, c_corner)? as usize);
-        let vis = corners.cell(row, *line, c_vis)?.to_string();
-        truth.insert(
+    for (line, row) in corners.rows() {
+        let (line, row) = (&line, &row[..]);
+        let bad = |message: String| EvalError::Line { path: corners.path.clone(), line: *line, message };
+        let cam =
+            camera_index(corners.cell(row, *line, c_cam)?).ok_or_else(|| bad("camera must be left or right".into()))?;
+        let key = (
+            corners.index(row, *line, c_frame, "frame", n_frames)?,
+            cam,
+            corners.index(row, *line, c_corner, "corner", POINTS)?,
+        );
+        let vis = corners.cell(row, *line, c_vis)?;
+        let vis = VISIBILITIES
+            .iter()
+            .copied()
+            .find(|v| *v == vis)
+            .ok_or_else(|| bad(format!("visibility '{vis}' is none of {}", VISIBILITIES.join(", "))))?;
+        let old = truth.insert(
             key,
             (
                 corners.number(row, *line, c_u)?,
@@ -315,6 +397,14 @@ fn read_truth(dataset: &Path) -> Result<Truth, EvalError> {
                 vis,
             ),
         );
+        if old.is_some() {
+            return Err(bad(format!(
+                "frame {}, {} camera, corner {} is given twice",
+                key.0,
+                ["left", "right"][cam],
+                key.2
+            )));
+        }
     }
     Ok(truth)
 }
@@ -323,12 +413,13 @@ fn read_truth(dataset: &Path) -> Result<Truth, EvalError> {
 /// the dataset's `n_frames`.
 fn read_detections(detections: &Path, n_frames: usize) -> Result<(Found, BTreeSet<usize>), EvalError> {
     let col = |t: &Table, n: &str| t.column(n);
-    let det = Table::read(detections, 1 << 30)?;
+    let det = Table::read(detections, MAX_TABLE_BYTES)?;
     let (d_frame, d_cam, d_corner, d_u, d_v) =
         (col(&det, "frame")?, col(&det, "camera")?, col(&det, "corner")?, col(&det, "u")?, col(&det, "v")?);
     let mut found = Found::new();
     let mut scored_frames = BTreeSet::new();
-    for (line, row) in &det.rows {
+    for (line, row) in det.rows() {
+        let (line, row) = (&line, &row[..]);
         let bad = |message: String| EvalError::Line { path: det.path.clone(), line: *line, message };
         let frame = det.number(row, *line, d_frame)?;
         if !(frame >= 0.0 && frame.fract() == 0.0 && (frame as usize) < n_frames) {
@@ -362,7 +453,7 @@ fn read_detections(detections: &Path, n_frames: usize) -> Result<(Found, BTreeSe
 fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>), EvalError> {
     let meta_path = dataset.join("dataset.json");
     let meta: serde_json::Value =
-        serde_json::from_str(&crate::read_text(&meta_path, "dataset.json", 1 << 20).map_err(|e| {
+        serde_json::from_str(&crate::files::read_text(&meta_path, "dataset.json", 1 << 20).map_err(|e| {
             read_err(
                 &meta_path,
                 format!(
@@ -375,8 +466,8 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
         .map_err(|e| read_err(&meta_path, e))?;
     let n_frames = meta["frames"].as_u64().ok_or_else(|| read_err(&meta_path, "has no 'frames' count"))? as usize;
     let noise_sigma = meta["noise_sigma"].as_f64().unwrap_or(f64::NAN);
-    let info = read_frames(dataset)?;
-    let truth = read_truth(dataset)?;
+    let info = read_frames(dataset, n_frames)?;
+    let truth = read_truth(dataset, n_frames)?;
     let (found, scored_frames) = read_detections(detections, n_frames)?;
     // Score every corner of both cameras of every frame named.
     let mut scored = Vec::new();
@@ -385,7 +476,7 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
             info.get(&frame).ok_or_else(|| read_err(&dataset.join("frames.csv"), format!("has no frame {frame}")))?;
         for cam in 0..2 {
             for corner in 0..POINTS {
-                let (ut, vt, depth, vis) = truth.get(&(frame, cam, corner)).cloned().ok_or_else(|| {
+                let (ut, vt, depth, vis) = truth.get(&(frame, cam, corner)).copied().ok_or_else(|| {
                     read_err(
                         &dataset.join("corners.csv"),
                         format!("has no row for frame {frame}, camera {cam}, corner {corner}"),
@@ -394,7 +485,9 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
                 let (u, v) = found.get(&(frame, cam, corner)).copied().unwrap_or((f64::NAN, f64::NAN));
                 let detected = u.is_finite() && v.is_finite();
                 let in_image = vis == "visible" || vis == "occluded";
-                let error_px = if detected && in_image { (u - ut).hypot(v - vt) } else { f64::NAN };
+                // Finite however far off: a detection at 1e308 px is an error of f64::MAX, which
+                // every limit fails, not an overflow to ∞ that the statistics would leave out.
+                let error_px = if detected && in_image { (u - ut).hypot(v - vt).min(f64::MAX) } else { f64::NAN };
                 // The line of sight to the corner, against the face's normal.
                 let c = fi.corners[corner];
                 let sight = fi.eyes[cam] - c;
@@ -404,7 +497,7 @@ fn score(dataset: &Path, detections: &Path) -> Result<(f64, usize, Vec<Scored>),
                     frame,
                     camera: ["left", "right"][cam],
                     corner,
-                    phase: fi.phase.clone(),
+                    phase: fi.phase,
                     visibility: vis,
                     u,
                     v,
@@ -449,7 +542,7 @@ fn summarize(inputs: Vec<Input>, scored: &[Scored]) -> Report {
     }
     let mut per_phase = BTreeMap::new();
     for p in ["servo", "approach", "place", "other"] {
-        let stats = ErrorStats::of(scored.iter().filter(|s| phase_group(&s.phase) == p));
+        let stats = ErrorStats::of(scored.iter().filter(|s| phase_group(s.phase) == p));
         if stats.count > 0 {
             per_phase.insert(p.to_string(), stats);
         }
@@ -611,18 +704,14 @@ pub fn write(dir: &Path, report: &Report, scored: &[Scored]) -> std::io::Result<
 /// `out/eval-<first dataset>-NNN`), whole. An `out` that is, holds or lies in a dataset or a
 /// detections file is refused, and so is a non-empty one without `force`.
 pub fn eval(pairs: &[(PathBuf, PathBuf)], out: Option<&Path>, force: bool) -> Result<(PathBuf, Report), EvalError> {
-    let target = match out {
-        Some(d) => d.to_path_buf(),
-        None => {
-            let stem = pairs
-                .first()
-                .and_then(|(d, _)| d.canonicalize().ok())
-                .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
-            super::staging::numbered_dir(&format!("eval-{}", stem.unwrap_or_else(|| "dataset".into())))?
-        }
-    };
+    let stem = pairs
+        .first()
+        .and_then(|(d, _)| d.canonicalize().ok())
+        .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()));
+    let stem = format!("eval-{}", stem.unwrap_or_else(|| "dataset".into()));
     let inputs: Vec<PathBuf> = pairs.iter().flat_map(|(d, f)| [d.clone(), f.clone()]).collect();
-    let staged = super::staging::StagedDir::begin(&target, force, &inputs)?;
+    let staged = super::staging::StagedDir::begin_out(super::staging::Out::new(out, &stem), force, &inputs)?;
+    let target = staged.target().to_path_buf();
     let (report, scored) = evaluate_all(pairs)?;
     write(staged.path(), &report, &scored).map_err(|error| EvalError::Write { path: target.clone(), error })?;
     Ok((staged.commit()?, report))

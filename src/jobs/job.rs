@@ -132,6 +132,9 @@ pub struct Hooks<'a> {
     /// A warning a user should see before the job starts (e.g. the size of a frames run, a
     /// mesh left out).
     pub warn: Option<&'a mut dyn FnMut(&Warning)>,
+    /// Asked after each step: true stops the job there (a front end's Ctrl-C); what it was
+    /// writing is dropped, and an earlier result stays as it was.
+    pub stop: Option<&'a (dyn Fn() -> bool + Sync)>,
 }
 
 /// What a run writes beyond log.csv, summary.json and plots/.

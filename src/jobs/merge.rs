@@ -2,9 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use super::job::{is_empty_dir, numbered_dir, JobError};
-use super::staging::overlaps;
-use super::staging::{StagedDir, StagingError};
+use super::job::JobError;
+use super::staging::{check_against_inputs, Out, StagedDir};
 use super::sweep::{self, SweepRun};
 
 /// Merges the folders of a sweep's shards into `out` (default `out/sweep-<name>-merged-NNN`),
@@ -13,26 +12,14 @@ use super::sweep::{self, SweepRun};
 pub fn merge(dirs: &[PathBuf], out: Option<&Path>, force: bool) -> Result<SweepRun, JobError> {
     let first = dirs.first().ok_or(JobError::NothingToMerge)?;
     let spec = sweep::exec::load_dir(first)?;
-    let out = match out {
-        Some(d) => d.to_path_buf(),
-        None => numbered_dir(&format!("sweep-{}-merged", spec.name))?,
-    };
-    // However the paths are spelled (./, .., links): the output is none of the inputs, holds none
-    // and lies in none.
-    if let Some(d) = dirs.iter().find(|d| overlaps(d, &out)) {
-        return Err(StagingError::HoldsInput { dir: out, input: d.clone() }.into());
-    }
-    if !is_empty_dir(&out)? {
-        if !force {
-            return Err(StagingError::NotEmpty(out).into());
-        }
-        if !sweep::exec::is_sweep_dir(&out) {
-            return Err(JobError::NotSweepResults(out));
-        }
+    if let Some(out) = out {
+        check_against_inputs(out, dirs)?;
+        sweep::refuse_other_results(out, force)?;
     }
     // Written beside the output and put in its place once complete: a merge that fails or is
     // killed leaves an earlier result as it was.
-    let staged = StagedDir::begin(&out, force, dirs)?;
+    let stem = format!("sweep-{}-merged", spec.name);
+    let staged = StagedDir::begin_out(Out::new(out, &stem), force, dirs)?;
     let outcome = sweep::merge_shards(dirs, staged.path())?;
     Ok(SweepRun { dir: staged.commit()?, outcome })
 }

@@ -4,9 +4,9 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use super::job::{io, numbered_dir, Hooks, JobError, Outputs, Warning};
+use super::job::{io, Hooks, JobError, Outputs, Warning};
 use super::simulate::{self, SimulateOptions};
-use super::staging::StagedDir;
+use super::staging::{Out, StagedDir};
 use crate::record::summary::Summary;
 use crate::render::Renderer;
 use crate::scenario::Scenario;
@@ -27,12 +27,8 @@ pub fn run(
     hooks: Hooks,
 ) -> Result<(PathBuf, Summary, CaptureStats), JobError> {
     let frames = outputs.frames || outputs.hold;
-    let Hooks { mut progress, mut warn } = hooks;
-    let target = match out {
-        Some(d) => d.to_path_buf(),
-        None => numbered_dir(&scenario.name)?,
-    };
-    let staged = StagedDir::begin(&target, force, &scenario.inputs)?;
+    let Hooks { mut progress, mut warn, stop } = hooks;
+    let staged = StagedDir::begin_out(Out::new(out, &scenario.name), force, &scenario.inputs)?;
     let dir = staged.path().to_path_buf();
     let frames_dir = if frames {
         // Before the run: what frames will write, at most (the PNGs compress, typically 3 to 5
@@ -72,6 +68,7 @@ pub fn run(
         video: outputs.video.then(|| dir.clone()),
         full_frames: outputs.full_frames,
         warn: warn.as_mut().map(|w| &mut **w as &mut dyn FnMut(&Warning)),
+        stop,
     };
     let finished = simulate::simulate(scenario, renderer, options)?;
     let file = log.into_inner().map_err(|e| e.into_error()).and_then(|mut f| f.flush().and(f.sync_all()));

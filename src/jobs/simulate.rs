@@ -40,6 +40,9 @@ pub struct SimulateOptions<'a> {
     /// Called before the first step with each warning of the run's plan (a mesh left out
     /// under `robot.allow_missing_meshes`).
     pub warn: Option<&'a mut dyn FnMut(&super::job::Warning)>,
+    /// Asked after each step: true ends the run there with [`SimError::Stopped`] (a front end's
+    /// Ctrl-C).
+    pub stop: Option<&'a (dyn Fn() -> bool + Sync)>,
 }
 
 impl Default for SimulateOptions<'_> {
@@ -53,6 +56,7 @@ impl Default for SimulateOptions<'_> {
             video: None,
             full_frames: false,
             warn: None,
+            stop: None,
         }
     }
 }
@@ -81,7 +85,7 @@ pub fn simulate(
     let total = sim.steps();
     let mut records = Vec::with_capacity(total.checked_div(options.keep_every).map_or(0, |n| n + 1));
     let mut metrics = summary::MetricsAccumulator::for_scenario(scenario);
-    let mut frame_error: Option<image::ImageError> = None;
+    let mut frame_error: Option<std::io::Error> = None;
     if let Some(log) = options.log.as_mut() {
         writeln!(log, "{}", crate::record::log::csv_header()).map_err(cannot_write("log.csv"))?;
     }
@@ -122,20 +126,22 @@ pub fn simulate(
                     kept = Some((l.clone(), r.clone(), e.cloned()));
                 }
                 let Some(dir) = &dir else { return };
-                let save = || -> Result<(), image::ImageError> {
+                let save = || -> std::io::Result<()> {
+                    use crate::record::save_png;
+                    let name = |eye: &str| dir.join(format!("{eye}_{k:05}.png"));
                     // A sensor deeper than 8 bits: the frames hold its digital numbers (16-bit PNG).
                     match &f.deep {
                         Some(d) => {
-                            d.left.save(dir.join(format!("left_{k:05}.png")))?;
-                            d.right.save(dir.join(format!("right_{k:05}.png")))?;
+                            save_png(&name("left"), &d.left)?;
+                            save_png(&name("right"), &d.right)?;
                         }
                         None => {
-                            l.save(dir.join(format!("left_{k:05}.png")))?;
-                            r.save(dir.join(format!("right_{k:05}.png")))?;
+                            save_png(&name("left"), l)?;
+                            save_png(&name("right"), r)?;
                         }
                     }
                     if let Some(e) = e {
-                        e.save(dir.join(format!("external_{k:05}.png")))?;
+                        save_png(&name("external"), e)?;
                     }
                     Ok(())
                 };
@@ -159,11 +165,14 @@ pub fn simulate(
         if let Some(log) = options.log.as_mut() {
             writeln!(log, "{}", crate::record::log::csv_row(&record)).map_err(cannot_write("log.csv"))?;
         }
-        if options.keep_every > 0 && (k - 1) % options.keep_every == 0 {
+        if options.keep_every > 0 && (k - 1).is_multiple_of(options.keep_every) {
             records.push(record);
         }
         if let Some(p) = options.progress.as_mut() {
             p(k, total);
+        }
+        if options.stop.is_some_and(|stop| stop()) {
+            return Err(SimError::Stopped);
         }
         if let Some(e) = frame_error.take() {
             return Err(SimError::Frames(e));

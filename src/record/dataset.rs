@@ -4,7 +4,9 @@
 //! and `dataset.json`, which says what each file is, in which frame and unit. Nothing in it needs
 //! this program to be read: the README's "Datasets" section and `dataset.json` describe it all.
 
-use std::io::{BufWriter, Write};
+use std::io::Write;
+
+use super::NamedFile;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3};
@@ -111,9 +113,9 @@ fn num(v: f64) -> String {
 /// Writes a dataset into a run's folder as the run goes.
 pub struct DatasetWriter {
     root: PathBuf,
-    frames_csv: BufWriter<std::fs::File>,
-    corners_csv: BufWriter<std::fs::File>,
-    detections_csv: BufWriter<std::fs::File>,
+    frames_csv: NamedFile,
+    corners_csv: NamedFile,
+    detections_csv: NamedFile,
     rig: StereoRig,
     /// When each frame's rows are exposed.
     timing: Timing,
@@ -121,8 +123,8 @@ pub struct DatasetWriter {
     depth: bool,
 }
 
-fn create(path: &Path) -> std::io::Result<BufWriter<std::fs::File>> {
-    Ok(BufWriter::new(std::fs::File::create(path)?))
+fn create(path: &Path) -> std::io::Result<NamedFile> {
+    NamedFile::create(path)
 }
 
 impl DatasetWriter {
@@ -136,15 +138,16 @@ impl DatasetWriter {
         depth: bool,
     ) -> std::io::Result<Self> {
         let info = root.join("camera_info");
-        std::fs::create_dir_all(&info)?;
-        std::fs::create_dir_all(root.join("frames"))?;
+        std::fs::create_dir_all(&info).map_err(|e| super::with_path(&info, e))?;
+        std::fs::create_dir_all(root.join("frames")).map_err(|e| super::with_path(root, e))?;
         for (name, camera) in [
             ("left", &rig.left),
             ("right", &rig.right),
             ("left_believed", &believed.left),
             ("right_believed", &believed.right),
         ] {
-            std::fs::write(info.join(format!("{name}.yaml")), calib::to_camera_info(camera, name))?;
+            let path = info.join(format!("{name}.yaml"));
+            std::fs::write(&path, calib::to_camera_info(camera, name)).map_err(|e| super::with_path(&path, e))?;
         }
         let mut frames_csv = create(&root.join("frames.csv"))?;
         writeln!(
@@ -220,8 +223,7 @@ impl DatasetWriter {
                     .collect();
                 let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(camera.width, camera.height, counts)
                     .ok_or_else(|| std::io::Error::other("the depth image does not have the camera's size"))?;
-                img.save(self.root.join("frames").join(format!("depth_{name}_{k:05}.png")))
-                    .map_err(|e| std::io::Error::other(e.to_string()))?;
+                super::save_png(&self.root.join("frames").join(format!("depth_{name}_{k:05}.png")), &img)?;
             }
         }
         self.frames += 1;

@@ -48,7 +48,8 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 /// PNG through the image crate the project already uses (plotters' own encoder would pull in a
 /// second, older version of it).
 fn save(path: &Path, size: (u32, u32), rgb: Vec<u8>) -> PlotResult {
-    image::RgbImage::from_raw(size.0, size.1, rgb).ok_or("plot buffer size")?.save(path)?;
+    let image = image::RgbImage::from_raw(size.0, size.1, rgb).ok_or("plot buffer size")?;
+    super::save_png(path, &image).map_err(|e| crate::io_message(&e))?;
     Ok(())
 }
 

@@ -48,7 +48,7 @@ fn half_rgba(img: &RgbaImage) -> RgbImage {
 
 /// Writes the animation as the run goes, and the montage at its end.
 pub struct VideoWriter {
-    encoder: GifEncoder<std::io::BufWriter<std::fs::File>>,
+    encoder: GifEncoder<super::NamedFile>,
     every: usize,
     /// The montage's frames: the first, the first of each later phase, the last.
     stills: Vec<RgbImage>,
@@ -60,7 +60,7 @@ pub struct VideoWriter {
 impl VideoWriter {
     /// Starts `path` (a .gif) for a run of control period `dt`.
     pub fn begin(path: &Path, dt: f64) -> std::io::Result<Self> {
-        let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+        let file = super::NamedFile::create(path)?;
         let mut encoder = GifEncoder::new_with_speed(file, 20);
         encoder.set_repeat(Repeat::Infinite).map_err(std::io::Error::other)?;
         static ONCE: std::sync::Once = std::sync::Once::new();
@@ -79,7 +79,7 @@ impl VideoWriter {
 
     /// Whether step `k`, in `phase`, goes into the animation or the montage.
     pub fn wants(&self, k: usize, phase: &str) -> bool {
-        k % self.every == 0 || self.phase != Some(phase)
+        k.is_multiple_of(self.every) || self.phase != Some(phase)
     }
 
     /// Adds step `k` (kept if it falls on the animation's frame rate, or starts a phase).
@@ -100,7 +100,7 @@ impl VideoWriter {
             self.phase = Some(record.phase.as_str());
             self.stills.push(panel.clone());
         }
-        if k % self.every == 0 {
+        if k.is_multiple_of(self.every) {
             let rgba = image::DynamicImage::ImageRgb8(panel.clone()).into_rgba8();
             let delay = Delay::from_numer_denom_ms((1000.0 / FPS) as u32, 1);
             self.encoder.encode_frame(image::Frame::from_parts(rgba, 0, 0, delay)).map_err(std::io::Error::other)?;
@@ -125,7 +125,7 @@ impl VideoWriter {
             for (i, s) in self.stills.iter().enumerate() {
                 image::imageops::replace(&mut sheet, s, ((i as u32 % cols) * w) as i64, ((i as u32 / cols) * h) as i64);
             }
-            sheet.save(montage).map_err(|e| std::io::Error::other(e.to_string()))?;
+            super::save_png(montage, &sheet)?;
         }
         Ok(self.frames)
     }

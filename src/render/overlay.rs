@@ -230,7 +230,7 @@ impl ProjectedTarget {
 /// (outward normal, four corners counter-clockwise about the normal).
 fn unit_face(k: usize) -> (Vector3<f64>, [Vector3<f64>; 4]) {
     let axis = [2, 2, 0, 0, 1, 1][k];
-    let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = if k.is_multiple_of(2) { 1.0 } else { -1.0 };
     let mut n = Vector3::zeros();
     n[axis] = sign;
     let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);

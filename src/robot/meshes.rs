@@ -125,7 +125,9 @@ fn locate(filename: &str, files: Files, options: &MeshOptions) -> Result<PathBuf
                 Some(f) if p.is_relative() => f.join(p),
                 _ => p.to_path_buf(),
             };
-            if p.is_file() {
+            // Found whatever it is: a device or a FIFO at the path is reported as such when it
+            // is read, not as missing.
+            if p.exists() {
                 Ok(p)
             } else {
                 Err(MeshProblem::Missing(format!("{} does not exist", p.display())))
@@ -159,7 +161,7 @@ fn locate_package(
                 continue;
             }
             let p = folder.join(inner);
-            if p.is_file() {
+            if p.exists() && !p.is_dir() {
                 return Ok(p);
             }
             tried.push(p.display().to_string());
@@ -181,6 +183,15 @@ fn cache() -> &'static Mutex<HashMap<String, Cached>> {
     CACHE.get_or_init(|| Mutex::new(HashMap::new()))
 }
 
+/// The metadata of a file a description names: missing is [`MeshProblem::Missing`]; a device, a
+/// FIFO or a folder is [`MeshProblem::Bad`], and says what it is.
+fn regular(path: &Path) -> Result<std::fs::Metadata, MeshProblem> {
+    crate::files::regular_file(path, "a mesh or a texture").map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => MeshProblem::Missing(format!("{}: {e}", path.display())),
+        _ => MeshProblem::Bad(format!("{}: {e}", path.display())),
+    })
+}
+
 /// Reads an image file (PNG or JPEG) as a texture, once per process.
 fn read_texture(path: &Path, bytes: Option<&[u8]>, max_file_bytes: u64) -> Result<Arc<Texture>, MeshProblem> {
     let bad = |m: String| MeshProblem::Bad(format!("{}: {m}", path.display()));
@@ -189,7 +200,7 @@ fn read_texture(path: &Path, bytes: Option<&[u8]>, max_file_bytes: u64) -> Resul
     let key = match bytes {
         Some(b) => format!("builtin:{}:{}", path.display(), b.len()),
         None => {
-            let meta = std::fs::metadata(path).map_err(|e| MeshProblem::Missing(format!("{}: {e}", path.display())))?;
+            let meta = regular(path)?;
             if meta.len() > max_file_bytes {
                 return Err(MeshProblem::Bad(format!(
                     "{} is {} bytes, over the {max_file_bytes}-byte limit",
@@ -206,7 +217,7 @@ fn read_texture(path: &Path, bytes: Option<&[u8]>, max_file_bytes: u64) -> Resul
     }
     let data = match bytes {
         Some(b) => b.to_vec(),
-        None => std::fs::read(path).map_err(|e| bad(e.to_string()))?,
+        None => crate::files::read_bytes(path, "a texture", max_file_bytes).map_err(|e| bad(e.to_string()))?,
     };
     let mut reader =
         image::ImageReader::new(std::io::Cursor::new(data)).with_guessed_format().map_err(|e| bad(e.to_string()))?;
@@ -266,8 +277,7 @@ pub(crate) fn load(
             (format!("builtin:{}", path.display()), bytes.len() as u64, None)
         }
         Files::Disk { .. } => {
-            let meta =
-                std::fs::metadata(&path).map_err(|e| MeshProblem::Missing(format!("{}: {e}", path.display())))?;
+            let meta = regular(&path)?;
             let key = std::fs::canonicalize(&path).unwrap_or(path.clone()).display().to_string();
             (key, meta.len(), meta.modified().ok())
         }
@@ -362,14 +372,16 @@ fn read(path: &Path, files: Files, max_file_bytes: u64) -> Result<Vec<Part>, Mes
         None => {
             // An OBJ's material library is read beside it, within the same size limit.
             let reader = |p: &Path| -> std::io::Result<Vec<u8>> {
-                let len = std::fs::metadata(p)?.len();
-                if len > max_file_bytes {
-                    return Err(std::io::Error::new(
-                        std::io::ErrorKind::InvalidData,
-                        format!("{} is {len} bytes, over the {max_file_bytes}-byte limit", p.display()),
-                    ));
+                let bytes = crate::files::read_bytes(p, "a mesh file", max_file_bytes)
+                    .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", p.display())))?;
+                let xml =
+                    bytes.strip_prefix("\u{feff}".as_bytes()).unwrap_or(&bytes).trim_ascii_start().starts_with(b"<");
+                if let Some(problem) =
+                    xml.then(|| crate::files::xml_nesting_problem(&bytes, crate::files::MAX_XML_DEPTH)).flatten()
+                {
+                    return Err(std::io::Error::new(std::io::ErrorKind::InvalidData, problem));
                 }
-                std::fs::read(p)
+                Ok(bytes)
             };
             loader.load_with_reader(path, reader)
         }

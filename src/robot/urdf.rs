@@ -28,7 +28,7 @@ pub const MAX_LINKS: usize = 256;
 /// `options` says). `acceleration_limit` applies to every movable joint.
 pub fn load(path: &Path, acceleration_limit: f64, options: &MeshOptions) -> Result<Loaded, RobotError> {
     let name = path.display().to_string();
-    let text = crate::read_text(path, "a robot description", 16 << 20)
+    let text = crate::files::read_text(path, "a robot description", 16 << 20)
         .map_err(|source| RobotError::Io { path: name.clone(), source })?;
     let folder = path.parent();
     read(&text, &name, acceleration_limit, Files::Disk { urdf_folder: folder }, options)
@@ -47,6 +47,11 @@ fn read(
     files: Files,
     options: &MeshOptions,
 ) -> Result<Loaded, RobotError> {
+    // The parser recurses once per level of nesting: a document nested thousands deep would
+    // overflow the stack (and kill a Python interpreter or a sweep's worker with it).
+    if let Some(problem) = crate::files::xml_nesting_problem(text.as_bytes(), crate::files::MAX_XML_DEPTH) {
+        return Err(RobotError::Parse { path: source.to_string(), message: problem });
+    }
     let robot = urdf_rs::read_from_string(text)
         .map_err(|e| RobotError::Parse { path: source.to_string(), message: e.to_string() })?;
     // The chain's paths from the root cost links × depth: a description of a serial arm has tens
@@ -60,6 +65,20 @@ fn read(
                 robot.joints.len()
             ),
         });
+    }
+    // A name given twice makes the tree ambiguous (which 'l2' is a joint's child?): refused by
+    // name, before the tree is built and an error would name a symptom instead.
+    for (what, names) in [
+        ("link", robot.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>()),
+        ("joint", robot.joints.iter().map(|j| j.name.as_str()).collect()),
+    ] {
+        let mut seen = std::collections::HashSet::new();
+        if let Some(twice) = names.into_iter().find(|n| !seen.insert(*n)) {
+            return Err(RobotError::Structure {
+                path: source.to_string(),
+                message: format!("two {what}s are named '{twice}': every {what} needs a name of its own"),
+            });
+        }
     }
     let colors: HashMap<String, [f32; 4]> =
         robot.materials.iter().filter_map(|m| m.color.as_ref().map(|c| (m.name.clone(), rgba(&c.rgba.0)))).collect();

@@ -53,10 +53,20 @@ fn apply_preset(table: &mut toml::Table, source_name: &str) -> Result<bool, Scen
 
 /// Sets `key` (dotted path) in a TOML table to `value` (parsed as TOML, else taken as a string).
 pub fn set_key(root: &mut toml::Table, key: &str, value: &str) -> Result<(), ScenarioError> {
-    let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
-        .ok()
-        .and_then(|mut t| t.remove("v"))
-        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}")).map(|mut t| t.remove("v"));
+    let parsed: toml::Value = match parsed {
+        Ok(Some(v)) => v,
+        // A value written as a TOML string, list or table that does not parse is an error, never
+        // its own text kept as a string, quotes and all.
+        Err(e) if value.trim_start().starts_with(['"', '\'', '[', '{']) => {
+            let why = e.message().to_string();
+            return Err(ScenarioError::BadOverride(format!(
+                "{key}={value}: the value is not TOML ({why}); strings are written \"…\", with \\n for a new line"
+            )));
+        }
+        // A bare word (`controller.kind=stereo`) is a string.
+        _ => toml::Value::String(value.to_string()),
+    };
     set_value(root, key, parsed)
 }
 
@@ -101,7 +111,7 @@ impl Scenario {
                         available: BUILT_IN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
                     });
                 }
-                let text = crate::read_text(path, "a scenario file", 1 << 20)
+                let text = crate::files::read_text(path, "a scenario file", 1 << 20)
                     .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
                 (text, path.display().to_string())
             }

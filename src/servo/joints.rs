@@ -87,8 +87,18 @@ impl JointConfig {
 
 /// Scales a twist (v, ω) down, whole, so that |v| ≤ `max_linear` and |ω| ≤ `max_angular`.
 pub fn saturate_twist(twist: &Vector6<f64>, max_linear: f64, max_angular: f64) -> Vector6<f64> {
-    let v = twist.fixed_rows::<3>(0).norm();
-    let w = twist.fixed_rows::<3>(3).norm();
+    // The norm of a vector whose components are near f64::MAX, without its square overflowing
+    // to ∞ (which would scale the twist to zero: the rig would stand still, not move at its limit).
+    let norm = |x: nalgebra::VectorView3<f64, nalgebra::U1, nalgebra::U6>| {
+        let (plain, m) = (x.norm(), x.amax());
+        if plain.is_finite() || !m.is_finite() {
+            plain
+        } else {
+            m * (x / m).norm()
+        }
+    };
+    let v = norm(twist.fixed_rows::<3>(0));
+    let w = norm(twist.fixed_rows::<3>(3));
     let mut scale: f64 = 1.0;
     if v > max_linear {
         scale = scale.min(max_linear / v);

@@ -28,14 +28,10 @@ pub enum SimError {
     /// An output of the run (its log, a video) could not be written.
     #[error("cannot write {what}: {}", crate::io_message(source))]
     Write { what: &'static str, source: std::io::Error },
+    /// The caller asked the run to stop (Ctrl-C in Python) before its end.
+    #[error("stopped before its end, as asked (an interrupt): nothing was written")]
+    Stopped,
     /// A frame's images could not be written.
-    #[error("cannot write frames: {}", image_message(.0))]
-    Frames(#[source] image::ImageError),
-}
-
-fn image_message(e: &image::ImageError) -> String {
-    match e {
-        image::ImageError::IoError(e) => crate::io_message(e),
-        other => other.to_string(),
-    }
+    #[error("cannot write frames: {}", crate::io_message(.0))]
+    Frames(#[source] std::io::Error),
 }

@@ -170,8 +170,19 @@ impl Plan {
         let table_with_image = match &sc.scene.table_image {
             Some(path) => {
                 let bad = |m: String| SimError::Invalid(format!("scene.table_image {path:?}: {m}"));
-                let img =
-                    image::open(path).map_err(|e| bad(format!("cannot read it as PNG or JPEG ({e})")))?.to_rgba8();
+                let bytes = crate::files::read_bytes(std::path::Path::new(path), "a table image", 64 << 20)
+                    .map_err(|e| bad(format!("cannot read it ({})", crate::io_message(&e))))?;
+                let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+                    .with_guessed_format()
+                    .map_err(|e| bad(format!("cannot read it ({e})")))?;
+                let mut limits = image::Limits::default();
+                limits.max_image_width = Some(8192);
+                limits.max_image_height = Some(8192);
+                reader.limits(limits);
+                let img = reader
+                    .decode()
+                    .map_err(|e| bad(format!("cannot read it as PNG or JPEG, at most 8192 px a side ({e})")))?
+                    .to_rgba8();
                 let (w, h) = img.dimensions();
                 let texture = crate::mesh::Texture::new(w, h, img.into_raw()).map_err(|e| bad(e.to_string()))?;
                 let tile = sc.scene.texture_scale_m.unwrap_or(0.5);

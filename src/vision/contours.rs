@@ -154,7 +154,7 @@ mod tests {
                     let r = rng.random_range(2.0..30.0);
                     GrayImage::from_fn(w, h, |x, y| {
                         let d = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt() / r;
-                        image::Luma([if (d as u32) % 2 == 0 { 200 } else { 10 }])
+                        image::Luma([if (d as u32).is_multiple_of(2) { 200 } else { 10 }])
                     })
                 }
                 // Blocks touching the image's edges.

@@ -35,7 +35,8 @@ pub struct StereoMeasurement {
     pub rejected: [Option<MatchFailure>; 4],
 }
 
-/// A source of image features.
+/// A source of image features. It is `Send`, so that a run (and the simulator that owns the
+/// source) can move to another thread: a sweep's worker, a Python thread.
 ///
 /// ```
 /// use stereo_servo::vision::{FeatureSource, StereoMeasurement, Truth};
@@ -57,7 +58,7 @@ pub struct StereoMeasurement {
 /// let m = Centre.measure(None, None, &Truth::default());
 /// assert_eq!(m.left[0].unwrap().x, 319.5);
 /// ```
-pub trait FeatureSource {
+pub trait FeatureSource: Send {
     /// A short name for summaries.
     fn name(&self) -> &str;
     /// Whether the simulator must render images for this source (false skips rendering).

@@ -36,11 +36,14 @@ pub struct Options<'a> {
     pub batch: usize,
     pub shard: Shard,
     pub progress: Option<&'a (dyn Fn(Progress) + Sync)>,
+    /// Asked before each trial: true stops the sweep there (a front end's Ctrl-C); the trials
+    /// finished are kept, to resume from.
+    pub stop: Option<&'a (dyn Fn() -> bool + Sync)>,
 }
 
 impl Default for Options<'_> {
     fn default() -> Self {
-        Options { jobs: 1, batch: 1, shard: Shard::default(), progress: None }
+        Options { jobs: 1, batch: 1, shard: Shard::default(), progress: None, stop: None }
     }
 }
 
@@ -127,7 +130,8 @@ pub fn load_records(dir: &Path) -> Result<BTreeMap<usize, TrialRecord>, SweepErr
             continue;
         }
         let Some(id) = name.strip_suffix(".json").and_then(|n| n.parse::<usize>().ok()) else { continue };
-        let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, "cannot read", e))?;
+        let text = crate::files::read_text(&path, "a trial record", MAX_RECORD_BYTES)
+            .map_err(|e| io_err(&path, "cannot read (delete it to run the trial again)", e))?;
         let record: TrialRecord = serde_json::from_str(&text)
             .map_err(|e| io_err(&path, "is not a trial record (delete it to run the trial again)", e))?;
         if record.trial != id {
@@ -329,6 +333,9 @@ pub fn execute(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFa
         for _ in 0..workers {
             scope.spawn(|| {
                 let mut next_id = || {
+                    if options.stop.is_some_and(|asked| asked()) && !stop.swap(true, Ordering::Relaxed) {
+                        first_error.lock().unwrap_or_else(|p| p.into_inner()).get_or_insert(SweepError::Stopped);
+                    }
                     if stop.load(Ordering::Relaxed) {
                         return None;
                     }
@@ -385,11 +392,14 @@ pub fn execute(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFa
     })
 }
 
+/// A trial record is some kilobytes; past this, it is not one.
+const MAX_RECORD_BYTES: u64 = 1 << 20;
+
 /// Reads a sweep back from its folder (the stored sweep file, on its stored base scenario).
 pub fn load_dir(dir: &Path) -> Result<Sweep, SweepError> {
     let read = |name: &str| {
         let p = dir.join(name);
-        std::fs::read_to_string(&p).map_err(|e| {
+        crate::files::read_text(&p, "a sweep's stored file", 1 << 20).map_err(|e| {
             io_err(
                 &p,
                 "cannot read (is this a sweep's output folder? it holds sweep.toml, base-scenario.toml, trials/)",

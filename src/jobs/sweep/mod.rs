@@ -14,8 +14,21 @@ pub use trial::TrialRecord;
 use std::path::{Path, PathBuf};
 
 use super::job::{is_empty_dir, numbered_dir, JobError, Kept};
-use super::staging::overlaps;
-use super::staging::{StagedDir, StagingError};
+use super::staging::{check_against_inputs, StagedDir, StagingError};
+
+/// Refuses to write over `out` unless it is empty, or `force` is on and it holds a sweep's
+/// results.
+pub(crate) fn refuse_other_results(out: &Path, force: bool) -> Result<(), JobError> {
+    if !is_empty_dir(out)? {
+        if !force {
+            return Err(StagingError::NotEmpty(out.to_path_buf()).into());
+        }
+        if !exec::is_sweep_dir(out) {
+            return Err(JobError::NotSweepResults(out.to_path_buf()));
+        }
+    }
+    Ok(())
+}
 
 /// What [`sweep()`] and [`merge`](super::merge) did.
 #[derive(Debug, Clone)]
@@ -40,20 +53,26 @@ pub fn sweep(
     if options.jobs == 0 {
         return Err(JobError::NoWorkers);
     }
+    // Every file the sweep reads: the sweep file, the base scenario's, and what its cells name
+    // (robot descriptions, calibrations, images).
+    let inputs: Vec<PathBuf> = spec_path
+        .filter(|p| p.is_file())
+        .map(Path::to_path_buf)
+        .into_iter()
+        .chain(spec.inputs().iter().cloned())
+        .collect();
     let dir = match out {
-        Some(d) => d.to_path_buf(),
+        Some(d) => {
+            check_against_inputs(d, &inputs)?;
+            if !is_empty_dir(d)? && !exec::is_sweep_dir(d) {
+                // --force replaces a sweep's results, never a folder of something else.
+                return Err(JobError::NotSweepResults(d.to_path_buf()));
+            }
+            d.to_path_buf()
+        }
+        // Taken at once (created empty): two sweeps started together never share a number.
         None => numbered_dir(&format!("sweep-{}", spec.name))?,
     };
-    if !is_empty_dir(&dir)? && !exec::is_sweep_dir(&dir) {
-        // --force replaces a sweep's results, never a folder of something else.
-        return Err(JobError::NotSweepResults(dir));
-    }
-    if let (true, Some(p)) = (force, spec_path) {
-        if p.is_file() && overlaps(p, &dir) {
-            return Err(StagingError::HoldsInput { dir, input: p.to_path_buf() }.into());
-        }
-    }
-    let inputs: Vec<PathBuf> = spec_path.filter(|p| p.is_file()).map(Path::to_path_buf).into_iter().collect();
     // --force starts a sweep folder over: the new sweep runs in a hidden folder beside it and
     // replaces the earlier results as a whole once it has finished (a forced run that stops or is
     // killed leaves them as they were). Without it, a folder of the same sweep resumes.

@@ -50,6 +50,9 @@ pub enum SweepError {
     Write { path: PathBuf, what: &'static str, source: std::io::Error },
     #[error("the renderer: {0}")]
     Render(#[from] RenderError),
+    /// The caller asked the sweep to stop (Ctrl-C in Python).
+    #[error("stopped before its end, as asked (an interrupt)")]
+    Stopped,
     /// The output folder is locked by another run, or cannot be claimed.
     #[error(transparent)]
     Folder(#[from] crate::jobs::staging::StagingError),
@@ -206,6 +209,8 @@ pub struct Sweep {
     /// The sweep file's text and the resolved base scenario: what makes two runs the same sweep.
     pub text: String,
     pub base_resolved: String,
+    /// The files the sweep reads (the base scenario's file, and what it and every cell name).
+    inputs: Vec<PathBuf>,
 }
 
 /// SplitMix64: a seed from a seed (well mixed, portable).
@@ -383,6 +388,9 @@ fn draw_of(key: &str, shape: Shape, v: &toml::Value) -> Result<(Draw, bool), Pro
         }
         _ => return Err(usage()),
     };
+    if !reach(&draw).is_finite() {
+        return Err(bad(format!("{key}: {} {OVERFLOWS}", describe(&draw))));
+    }
     Ok((draw, relative))
 }
 
@@ -414,7 +422,15 @@ fn sample(rng: &mut ChaCha8Rng, draw: &Draw) -> f64 {
     match *draw {
         Draw::Uniform(a, b) => a + (b - a) * rng.random::<f64>(),
         Draw::Normal { mean, sd } => mean + sd * rng.sample::<f64, _>(rand_distr::StandardNormal),
-        Draw::LogUniform(a, b) => (a.ln() + (b.ln() - a.ln()) * rng.random::<f64>()).exp(),
+        Draw::LogUniform(a, b) => {
+            let x = (a.ln() + (b.ln() - a.ln()) * rng.random::<f64>()).exp();
+            // exp(ln b) may round past b = f64::MAX.
+            if x.is_finite() {
+                x
+            } else {
+                b
+            }
+        }
         Draw::Choice(_) => unreachable!("choices are drawn by index"),
     }
 }
@@ -459,13 +475,61 @@ fn parse_params(file: &SweepFile, resolved: &toml::Value, base_scenario: &Scenar
                 #[expect(clippy::expect_used, reason = "shape_of found the key in the same table just above")]
                 _ => lookup_value(resolved, key).map(|v| value_of(key, shape, &v)).expect("shape_of found it")?,
             };
+            let largest = match &base {
+                Value::Number(x) => x.abs(),
+                Value::Vector(v) => v.iter().fold(0.0f64, |m, x| m.max(x.abs())),
+                _ => 0.0,
+            };
+            if !(largest + reach(&draw)).is_finite() {
+                return Err(Problem::new(key, format!("{key}: {} {OVERFLOWS}", describe(&draw))));
+            }
             Source::Perturb { draw, base }
         } else {
             Source::Random(draw)
         };
         params.push(Param { key: key.clone(), shape, source });
     }
+    // Two keys for one value (`controller` and `controller.kind`, a list and one of its own
+    // components): one would silently undo the other.
+    let keys: Vec<&str> = params.iter().map(|p| p.key.as_str()).collect();
+    for a in &keys {
+        for b in &keys {
+            let inside = b.strip_prefix(a).is_some_and(|rest| rest.starts_with('.') || rest.starts_with('['));
+            if inside {
+                return Err(Problem::new(
+                    b,
+                    format!(
+                        "{b} is part of {a}, which the sweep also sets: set one of them (each trial would lose one)"
+                    ),
+                ));
+            }
+        }
+    }
     Ok(params)
+}
+
+/// Why a draw is refused when it could leave the floats.
+const OVERFLOWS: &str = "can draw numbers past ±1.8e308, the largest a float holds (or its value plus the base's \
+                         does): narrow it";
+
+/// The largest magnitude a draw can take (a normal's: 40 standard deviations from its mean,
+/// beyond any draw of the generator).
+fn reach(draw: &Draw) -> f64 {
+    match *draw {
+        Draw::Uniform(a, b) => a.abs().max(b.abs()) + (b - a),
+        Draw::Normal { mean, sd } => mean.abs() + 40.0 * sd,
+        Draw::LogUniform(_, b) => b,
+        Draw::Choice(_) => 0.0,
+    }
+}
+
+fn describe(draw: &Draw) -> String {
+    match *draw {
+        Draw::Uniform(a, b) => format!("uniform = [{a}, {b}]"),
+        Draw::Normal { mean, sd } => format!("normal = [{mean}, {sd}]"),
+        Draw::LogUniform(a, b) => format!("log_uniform = [{a}, {b}]"),
+        Draw::Choice(_) => "choice".into(),
+    }
 }
 
 /// The cells of a sweep: the cartesian product of its grid axes, the last axis fastest.
@@ -501,7 +565,7 @@ impl Sweep {
                 available: BUILT_IN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
             });
         }
-        let text = crate::read_text(path, "a sweep file", 1 << 20)
+        let text = crate::files::read_text(path, "a sweep file", 1 << 20)
             .map_err(|e| SweepError::Io { path: path.to_path_buf(), message: format!("cannot read: {e}") })?;
         Sweep::parse(&text, &path.display().to_string(), path.parent())
     }
@@ -576,6 +640,7 @@ impl Sweep {
             _ => file.scenario.clone(),
         };
         let scenario_err = |source| SweepError::Scenario { source_name: source_name.to_string(), source };
+        let base_text_given = base_text.is_some();
         let (base_text, base_source) = match base_text {
             Some(t) => (t.to_string(), format!("{source_name} (stored base scenario)")),
             None => Scenario::text(&base_name).map_err(scenario_err)?,
@@ -598,15 +663,23 @@ impl Sweep {
                  give it a motion (cube.motion) first"
             )));
         }
-        let cells = grid_cells(&params);
-        let total = cells.len().checked_mul(file.trials).filter(|&n| n <= MAX_TRIALS);
+        // Counted before the cells are built: a few grid lines can name more cells than memory holds.
+        let n_cells = params
+            .iter()
+            .filter_map(|p| match &p.source {
+                Source::Grid(values) => Some(values.len()),
+                _ => None,
+            })
+            .try_fold(1usize, |n, k| n.checked_mul(k));
+        let total = n_cells.and_then(|n| n.checked_mul(file.trials)).filter(|&n| n <= MAX_TRIALS);
         if total.is_none() {
+            let cells = n_cells.map_or("more than 1.8e19".to_string(), |n| n.to_string());
             return Err(invalid(format!(
-                "{} cells × {} trials is more than {MAX_TRIALS} trials: split the sweep",
-                cells.len(),
+                "{cells} cells × {} trials is more than {MAX_TRIALS} trials: split the sweep",
                 file.trials
             )));
         }
+        let cells = grid_cells(&params);
         let sweep = Sweep {
             name: file.name,
             description: file.description,
@@ -620,7 +693,14 @@ impl Sweep {
             resolved,
             text: text.to_string(),
             base_resolved,
+            inputs: Vec::new(),
         };
+        let mut sweep = sweep;
+        let base_file = Path::new(&base_name);
+        if !base_text_given && base_file.is_file() {
+            sweep.inputs.push(base_file.to_path_buf());
+        }
+        sweep.inputs.extend(sweep.base_scenario.inputs.iter().cloned());
         // Every cell's grid values must make a valid scenario (a random draw may still fall out
         // of range: such a trial is recorded as invalid, with why).
         for (cell, values) in sweep.cells.iter().enumerate() {
@@ -634,11 +714,22 @@ impl Sweep {
                     _ => (p, v.clone()),
                 })
                 .collect();
-            if let Err(e) = sweep.scenario_for(1, &assigned) {
-                return Err(invalid(format!("cell {cell} ({}): {e}", sweep.describe_cell(cell))));
+            match sweep.scenario_for(1, &assigned) {
+                Err(e) => return Err(invalid(format!("cell {cell} ({}): {e}", sweep.describe_cell(cell)))),
+                Ok(sc) => {
+                    let new: Vec<_> = sc.inputs.into_iter().filter(|i| !sweep.inputs.contains(i)).collect();
+                    sweep.inputs.extend(new);
+                }
             }
         }
         Ok(sweep)
+    }
+
+    /// The files the sweep reads besides its own file: the base scenario's file, and the robot
+    /// descriptions, calibrations and images it and its cells name. No output folder may be,
+    /// hold or lie in one of them.
+    pub fn inputs(&self) -> &[PathBuf] {
+        &self.inputs
     }
 
     pub fn total_trials(&self) -> usize {

@@ -1,0 +1,81 @@
+"""The package under a hostile user: Ctrl-C during a job, a warning that must come first, a
+simulator used from another thread, strings that need escaping, a robot description nested to
+overflow a parser's stack."""
+
+import _thread
+import threading
+import time
+import warnings
+
+import pytest
+
+import stereo_servo as ss
+
+
+def _long_ideal():
+    # A free rig with ideal features runs its whole duration: 10⁶ steps, far more than the test waits.
+    return ss.Scenario.load("free-camera", duration_s=20000, **{"vision.source": "ideal"})
+
+
+def test_ctrl_c_stops_a_run_at_once_and_leaves_nothing(tmp_path):
+    timer = threading.Timer(0.5, _thread.interrupt_main)
+    started = time.monotonic()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        ss.run(_long_ideal(), out=tmp_path / "stopped")
+    timer.cancel()
+    assert time.monotonic() - started < 10, "interrupted within a step, not at the end of the run"
+    assert not (tmp_path / "stopped").exists()
+    assert [p.name for p in tmp_path.iterdir()] == [], "no partial folder or lock left"
+
+
+def test_a_warning_arrives_before_the_run_not_after_it(tmp_path):
+    (tmp_path / "rig.urdf").write_text(
+        '<robot name="r"><link name="rig"><visual><geometry><mesh filename="gone.stl"/></geometry></visual></link>'
+        '<link name="tcp"/><joint name="t" type="fixed"><parent link="rig"/><child link="tcp"/>'
+        '<origin xyz="0 0 0.06"/></joint></robot>'
+    )
+    sc = _long_ideal().set("robot.urdf", str(tmp_path / "rig.urdf")).set("robot.allow_missing_meshes", True)
+    # Warnings as errors: the warning, raised as it is given, stops the job before its long run.
+    started = time.monotonic()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(UserWarning, match="gone.stl"):
+            ss.run(sc, out=tmp_path / "warned")
+    assert time.monotonic() - started < 10
+    assert not (tmp_path / "warned").exists()
+
+
+def test_a_simulator_works_from_another_thread():
+    sim = ss.Simulator(ss.Scenario.load("grasp-static", **{"vision.source": "ideal"}))
+    out = {}
+
+    def step():
+        try:
+            out["record"] = sim.step()
+        except BaseException as e:  # noqa: BLE001 - what arrives is the test's subject
+            out["error"] = e
+
+    t = threading.Thread(target=step)
+    t.start()
+    t.join()
+    assert "error" not in out, repr(out.get("error"))
+    assert out["record"]["t"] == pytest.approx(0.0) or out["record"]["t"] > 0
+    assert sim.step() is not None, "and back on this thread"
+
+
+def test_strings_with_new_lines_and_quotes_are_stored_as_written():
+    text = 'two\nlines, a "quote", a tab\tand a backslash \\'
+    sc = ss.Scenario.load("grasp-static").set("description", text)
+    assert sc.description == text
+    # A value written as a quoted TOML string that does not parse is an error, not its own text.
+    with pytest.raises(ss.ScenarioError, match="not TOML"):
+        ss._core.Scenario.load("grasp-static", ['description="unterminated'])
+
+
+def test_a_description_nested_to_overflow_the_stack_is_an_error(tmp_path):
+    deep = "<visual>" * 100_000 + "</visual>" * 100_000
+    (tmp_path / "deep.urdf").write_text(f'<robot name="r"><link name="rig">{deep}</link></robot>')
+    with pytest.raises(ss.Error, match="nested more than 100 deep"):
+        sc = ss.Scenario.load("free-camera", **{"robot.urdf": str(tmp_path / "deep.urdf"), "vision.source": "ideal"})
+        ss.Simulator(sc)
