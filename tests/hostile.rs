@@ -467,6 +467,16 @@ fn messages_name_the_file_and_the_fault() {
         let e = stereo_servo::jobs::eval::evaluate(&ds, &data.join("detect.csv")).unwrap_err().to_string();
         assert!(e.contains(why) && e.contains(file) && e.contains("line"), "{why}: {e}");
     }
+    // A loop of links is not "no such file"; "." is no folder a job can replace; a quoted value
+    // that is not TOML is not kept as its own text.
+    std::os::unix::fs::symlink(root.join("b.toml"), root.join("a.toml")).unwrap();
+    std::os::unix::fs::symlink(root.join("a.toml"), root.join("b.toml")).unwrap();
+    let e = Scenario::load(root.join("a.toml").to_str().unwrap(), &[]).unwrap_err().to_string();
+    assert!(e.contains("symbolic links") && !e.contains("no such file"), "{e}");
+    let e = StagedDir::begin(Path::new("."), true, &[]).unwrap_err().to_string();
+    assert!(e.contains("names no folder of its own"), "{e}");
+    let e = Scenario::load("grasp-static", &["description=\"unterminated".into()]).unwrap_err().to_string();
+    assert!(e.contains("not TOML"), "{e}");
     // Duplicate names in a robot description are named as such.
     let joint = |name: &str, parent: &str, child: &str| {
         format!(

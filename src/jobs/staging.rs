@@ -37,6 +37,11 @@ pub enum StagingError {
          user's files; choose another output folder"
     )]
     NoResultFile(PathBuf),
+    #[error(
+        "output folder {dir} names no folder of its own (it is '.', '..' or a root, which a job cannot replace): \
+         name a folder, e.g. {}", dir.join("results").display()
+    )]
+    NoFolderName { dir: PathBuf },
     #[error("every output folder name out/<name>-001 to -9999 is taken: name an output folder")]
     NoFreeName,
     #[error("{what} {path}: {}", crate::io_message(error))]
@@ -191,11 +196,10 @@ impl FolderLock {
         };
         std::fs::create_dir_all(&parent).map_err(io("cannot create output folder", &parent))?;
         let parent = parent.canonicalize().map_err(io("cannot resolve folder", &parent))?;
-        let name = target.file_name().filter(|n| *n != "." && *n != "..").ok_or_else(|| StagingError::Io {
-            what: "not a folder name",
-            path: target.to_path_buf(),
-            error: std::io::Error::from(std::io::ErrorKind::InvalidInput),
-        })?;
+        let name = target
+            .file_name()
+            .filter(|n| *n != "." && *n != "..")
+            .ok_or_else(|| StagingError::NoFolderName { dir: target.to_path_buf() })?;
         let mut target = parent.join(name);
         if let Ok(real) = target.canonicalize() {
             target = real;

@@ -49,6 +49,11 @@ pub enum ScenarioError {
     Invalid { source_name: String, key: String, value: String, message: String },
     #[error("override {0}: expected KEY=VALUE, e.g. camera.noise_sigma=5")]
     BadOverride(String),
+    /// An override whose value is written as TOML (quoted, a list, a table) but is not TOML.
+    #[error(
+        "override {key}={value}: the value is not TOML ({message}); a string is written \"…\", with \\n for a new line"
+    )]
+    NotToml { key: String, value: String, message: String },
 }
 
 impl ScenarioError {
@@ -58,6 +63,7 @@ impl ScenarioError {
         match self {
             ScenarioError::Invalid { source_name, .. } => source_name.ends_with(OVERRIDE_SOURCE),
             ScenarioError::Parse { message, .. } => message.starts_with(AFTER_OVERRIDES),
+            ScenarioError::NotToml { .. } => true,
             _ => false,
         }
     }

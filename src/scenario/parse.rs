@@ -59,10 +59,11 @@ pub fn set_key(root: &mut toml::Table, key: &str, value: &str) -> Result<(), Sce
         // A value written as a TOML string, list or table that does not parse is an error, never
         // its own text kept as a string, quotes and all.
         Err(e) if value.trim_start().starts_with(['"', '\'', '[', '{']) => {
-            let why = e.message().to_string();
-            return Err(ScenarioError::BadOverride(format!(
-                "{key}={value}: the value is not TOML ({why}); strings are written \"…\", with \\n for a new line"
-            )));
+            return Err(ScenarioError::NotToml {
+                key: key.to_string(),
+                value: value.to_string(),
+                message: e.message().to_string(),
+            });
         }
         // A bare word (`controller.kind=stereo`) is a string.
         _ => toml::Value::String(value.to_string()),
@@ -105,7 +106,8 @@ impl Scenario {
             Some((n, t)) => (t.to_string(), format!("built-in '{n}'")),
             None => {
                 let path = Path::new(name_or_path);
-                if !path.exists() {
+                // A link counts as there (a loop of links is an error of its own, not "no such file").
+                if std::fs::symlink_metadata(path).is_err() {
                     return Err(ScenarioError::Unknown {
                         name: name_or_path.to_string(),
                         available: BUILT_IN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
