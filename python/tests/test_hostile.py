@@ -79,3 +79,20 @@ def test_a_description_nested_to_overflow_the_stack_is_an_error(tmp_path):
     with pytest.raises(ss.Error, match="nested more than 100 deep"):
         sc = ss.Scenario.load("free-camera", **{"robot.urdf": str(tmp_path / "deep.urdf"), "vision.source": "ideal"})
         ss.Simulator(sc)
+
+
+def test_ctrl_c_stops_a_sweep_within_its_trial_and_keeps_what_finished(tmp_path):
+    (tmp_path / "long.toml").write_text(
+        'name = "long"\nscenario = "free-camera"\nset = ["vision.source=\\"ideal\\"", "duration_s=20000"]\ntrials = 3\n'
+    )
+    timer = threading.Timer(0.5, _thread.interrupt_main)
+    started = time.monotonic()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        ss.sweep(tmp_path / "long.toml", out=tmp_path / "sw")
+    timer.cancel()
+    assert time.monotonic() - started < 10, "stopped within the trial in flight"
+    # The sweep's folder stays, to resume: its trial in flight left no record.
+    assert (tmp_path / "sw" / "sweep.toml").exists()
+    assert list((tmp_path / "sw" / "trials").iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []

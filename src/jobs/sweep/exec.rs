@@ -213,6 +213,8 @@ fn finish_record(
             record.summary = Some(m);
         }
         Err(SimError::Render(e)) => return Err(SweepError::Render(e)),
+        // Stopped as asked: no record, so that a resumed sweep runs the trial again.
+        Err(SimError::Stopped) => return Err(SweepError::Stopped),
         Err(e) => record.status = format!("invalid: {e}"),
     }
     Ok(())
@@ -224,6 +226,7 @@ fn run_trial(
     id: usize,
     renderer: &mut Option<Renderer>,
     factory: RendererFactory,
+    stop: Option<&(dyn Fn() -> bool + Sync)>,
 ) -> Result<TrialRecord, SweepError> {
     let started = Instant::now();
     let (mut record, scenario) = new_record(sweep, id);
@@ -234,7 +237,7 @@ fn run_trial(
                 *renderer = Some(factory()?);
             }
             let r = if sc.vision.source == SourceKind::Pixels { renderer.as_mut() } else { None };
-            let result = jobs::simulate(sc, r, SimulateOptions { keep_every: 0, ..SimulateOptions::default() });
+            let result = jobs::simulate(sc, r, SimulateOptions { keep_every: 0, stop, ..SimulateOptions::default() });
             finish_record(&mut record, sc, result)?;
         }
     }
@@ -363,7 +366,7 @@ pub fn execute(sweep: &Sweep, dir: &Path, options: &Options, factory: RendererFa
                     let mut renderer = None;
                     let mut go = || -> Result<(), SweepError> {
                         while let Some(id) = next_id() {
-                            done(run_trial(sweep, id, &mut renderer, factory)?)?;
+                            done(run_trial(sweep, id, &mut renderer, factory, options.stop)?)?;
                         }
                         Ok(())
                     };
