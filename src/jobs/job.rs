@@ -97,6 +97,8 @@ pub fn remedy(error: &(dyn std::error::Error + 'static)) -> Option<Remedy> {
             }
         } else if let Some(SweepError::Folder(inner)) = e.downcast_ref::<SweepError>() {
             remedy(inner)
+        } else if let Some(SweepError::OtherSweep { .. }) = e.downcast_ref::<SweepError>() {
+            Some(Remedy::OtherFolderOrReplace)
         } else if let Some(e) = e.downcast_ref::<crate::scenario::ScenarioError>() {
             match e {
                 crate::scenario::ScenarioError::BadOverride(_) => Some(Remedy::OverrideSyntax),
@@ -167,7 +169,8 @@ pub enum Warning {
     /// What reading the robot description let pass (a mesh left out, a texture not drawn).
     Robot(crate::robot::Warning),
     /// A run whose frames will take more than [`super::FRAMES_WARNING_BYTES`] before
-    /// compression: `steps` steps of three images, up to `bytes`, into `folder`.
+    /// compression: `steps` steps of five images (two eyes, the overview, two depth images), up
+    /// to `bytes`, into `folder`.
     LargeFrames { steps: usize, bytes: f64, folder: PathBuf },
 }
 
@@ -177,7 +180,8 @@ impl std::fmt::Display for Warning {
             Warning::Robot(w) => w.fmt(f),
             Warning::LargeFrames { steps, bytes, folder } => write!(
                 f,
-                "the frames will take {steps} steps of three images, up to {:.1} GB before compression, in {}; \
+                "the frames will take {steps} steps of five images (left, right, the overview and two depth images), \
+                 up to {:.1} GB before compression, in {}; \
                  stop with Ctrl-C if that is not what you want (the earlier results, if any, stay as they are)",
                 bytes / 1e9,
                 folder.display()

@@ -32,9 +32,14 @@ pub fn run(
     let dir = staged.path().to_path_buf();
     let frames_dir = if frames {
         // Before the run: what frames will write, at most (the PNGs compress, typically 3 to 5
-        // times): two gray eye images and one RGBA overview per step.
+        // times): two gray eye images (16-bit from a deeper sensor), one RGBA overview and two
+        // 16-bit depth images per step.
         let steps = (scenario.duration_s / scenario.dt).round();
-        let per_step = 2.0 * (scenario.camera.width as f64 * scenario.camera.height as f64) + 640.0 * 480.0 * 4.0;
+        let pixels = scenario.camera.width as f64 * scenario.camera.height as f64;
+        let sensor = &scenario.camera.sensor;
+        let deep = sensor.model == crate::camera::sensor::SensorModel::Emva && sensor.bits > 8;
+        let eye_bytes = if deep { 2.0 } else { 1.0 };
+        let per_step = 2.0 * eye_bytes * pixels + 640.0 * 480.0 * 4.0 + 2.0 * 2.0 * pixels;
         let bytes = steps * per_step;
         if let (true, Some(w)) = (bytes > FRAMES_WARNING_BYTES, warn.as_mut()) {
             w(&Warning::LargeFrames { steps: steps as usize, bytes, folder: staged.target().to_path_buf() });

@@ -71,6 +71,8 @@ pub fn open(choice: &AdapterChoice) -> Result<Gpu, RenderError> {
         None => vec![wgpu::Backends::VULKAN, wgpu::Backends::GL],
     };
     let mut adapters = Vec::new();
+    // Every adapter of every backend tried, for the message when none matches the name.
+    let mut seen: Vec<String> = Vec::new();
     for &backends in &tries {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
             backends,
@@ -78,6 +80,7 @@ pub fn open(choice: &AdapterChoice) -> Result<Gpu, RenderError> {
             ..wgpu::InstanceDescriptor::new_without_display_handle()
         });
         adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        seen.extend(adapters.iter().map(|a| format!("{} ({:?})", a.get_info().name, a.get_info().backend)));
         if let Some(wanted) = &choice.name {
             let w = wanted.to_lowercase();
             if !adapters.iter().any(|a| a.get_info().name.to_lowercase().contains(&w)) && tries.len() > 1 {
@@ -93,8 +96,7 @@ pub fn open(choice: &AdapterChoice) -> Result<Gpu, RenderError> {
         return Err(RenderError::NoAdapter { tried: tried.join(", then ") });
     }
     if let Some(wanted) = &choice.name {
-        let available: Vec<String> =
-            adapters.iter().map(|a| format!("{} ({:?})", a.get_info().name, a.get_info().backend)).collect();
+        let available = seen;
         let w = wanted.to_lowercase();
         adapters.retain(|a| a.get_info().name.to_lowercase().contains(&w));
         if adapters.is_empty() {

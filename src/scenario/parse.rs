@@ -280,7 +280,13 @@ impl Scenario {
         let scenario: Scenario = if overrides.is_empty() && !preset {
             toml::from_str(text).map_err(|e| parse_err(e.to_string()))?
         } else {
-            toml::from_str(&merged).map_err(|e| parse_err(format!("{}: {e}", super::AFTER_OVERRIDES)))?
+            match toml::from_str(&merged) {
+                Ok(s) => s,
+                Err(e) => {
+                    return Err(blame_override(text, overrides, source_name)
+                        .unwrap_or_else(|| parse_err(format!("{}: {e}", super::AFTER_OVERRIDES))))
+                }
+            }
         };
         scenario.check_as_written(&table, source_name)?;
         let mut scenario = scenario;
@@ -289,6 +295,37 @@ impl Scenario {
         scenario.validate(source_name)?;
         Ok(scenario)
     }
+}
+
+/// The override that makes the scenario unreadable (an unknown key, a value of the wrong type),
+/// as an error about that override in its own words, not about a line of the merged document the
+/// user never saw: the first of `overrides` whose prefix does not parse (or the file itself, at
+/// its own line, when it does not parse without them).
+fn blame_override(text: &str, overrides: &[String], source_name: &str) -> Option<ScenarioError> {
+    let mut table: toml::Table = toml::from_str(text).ok()?;
+    // The file itself first: its own unknown key is reported at its own line.
+    let mut t = table.clone();
+    apply_preset(&mut t, source_name).ok()?;
+    if toml::from_str::<Scenario>(&toml::to_string(&t).ok()?).is_err() {
+        let e = toml::from_str::<Scenario>(text).err()?;
+        return Some(ScenarioError::Parse { source_name: source_name.to_string(), message: e.to_string() });
+    }
+    for o in overrides {
+        let (k, v) = o.split_once('=')?;
+        set_key(&mut table, k.trim(), v.trim()).ok()?;
+        let mut t = table.clone();
+        apply_preset(&mut t, source_name).ok()?;
+        let merged = toml::to_string(&t).ok()?;
+        if let Err(e) = toml::from_str::<Scenario>(&merged) {
+            return Some(ScenarioError::Invalid {
+                source_name: source_name.to_string(),
+                key: k.trim().to_string(),
+                value: v.trim().to_string(),
+                message: e.message().to_string(),
+            });
+        }
+    }
+    None
 }
 
 /// The line (from 1) of `text` that sets `key` (`a.b`, `a.b[2]`, `a[1].c`), when it is there.

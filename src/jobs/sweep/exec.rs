@@ -94,12 +94,7 @@ fn prepare(sweep: &Sweep, dir: &Path) -> Result<(), SweepError> {
     if spec.exists() {
         let same = |p: &Path, text: &str| std::fs::read_to_string(p).map(|t| t == text).unwrap_or(false);
         if !same(&spec, &sweep.text) || !same(&base, &sweep.base_resolved) {
-            return Err(io_err(
-                dir,
-                "holds another sweep",
-                "its sweep.toml or base-scenario.toml differs from this one; choose another output folder \
-                 (a folder resumes only the sweep that started it)",
-            ));
+            return Err(SweepError::OtherSweep { dir: dir.to_path_buf() });
         }
         return Ok(());
     }
@@ -460,18 +455,20 @@ pub fn merge_shards(dirs: &[PathBuf], out: &Path) -> Result<Outcome, SweepError>
     let missing: Vec<usize> = (0..sweep.total_trials()).filter(|id| !all.contains_key(id)).collect();
     if !missing.is_empty() {
         let first: Vec<String> = missing.iter().take(8).map(|i| i.to_string()).collect();
-        return Err(io_err(
-            out,
-            "cannot merge yet",
-            format!(
-                "{} of {} trials are in none of the folders (trials {}{}): finish the shards that hold them \
-                 (running a shard again into its own folder resumes it)",
+        // About the shards, in the folders' names the user gave (not the hidden folder the
+        // merge writes into).
+        let folders: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+        return Err(SweepError::Incomplete {
+            message: format!(
+                "cannot merge {} yet: {} of {} trials are in none of them (trials {}{}): finish the shards that \
+                 hold them (running a shard again into its own folder resumes it)",
+                folders.join(", "),
                 missing.len(),
                 sweep.total_trials(),
                 first.join(", "),
                 if missing.len() > 8 { ", …" } else { "" }
             ),
-        ));
+        });
     }
     prepare(&sweep, out)?;
     let records: BTreeMap<usize, TrialRecord> = all.into_iter().map(|(id, (r, _))| (id, r)).collect();

@@ -78,10 +78,14 @@ pub fn sweep(
     // killed leaves them as they were). Without it, a folder of the same sweep resumes.
     let staged = if force && !is_empty_dir(&dir)? { Some(StagedDir::begin(&dir, true, &inputs)?) } else { None };
     let work = staged.as_ref().map_or(dir.clone(), |s| s.path().to_path_buf());
-    let outcome = exec::execute(spec, &work, options, factory).map_err(|source| JobError::SweepStopped {
-        source: Box::new(source),
-        dir: dir.clone(),
-        kept: if staged.is_some() { Kept::Earlier } else { Kept::Finished },
+    let outcome = exec::execute(spec, &work, options, factory).map_err(|source| match source {
+        // Refused before any trial: nothing to keep or resume.
+        SweepError::OtherSweep { .. } | SweepError::Folder(_) => JobError::Sweep(source),
+        source => JobError::SweepStopped {
+            source: Box::new(source),
+            dir: dir.clone(),
+            kept: if staged.is_some() { Kept::Earlier } else { Kept::Finished },
+        },
     })?;
     let dir = match staged {
         Some(s) => s.commit()?,

@@ -50,6 +50,15 @@ pub enum SweepError {
     Write { path: PathBuf, what: &'static str, source: std::io::Error },
     #[error("the renderer: {0}")]
     Render(#[from] RenderError),
+    /// The output folder holds another sweep's results (a folder resumes only its own sweep).
+    #[error(
+        "{dir} holds another sweep (its sweep.toml or base-scenario.toml differs from this one): choose another \
+         output folder, or force this sweep to replace it"
+    )]
+    OtherSweep { dir: PathBuf },
+    /// Shards that do not hold every trial of their sweep.
+    #[error("{message}")]
+    Incomplete { message: String },
     /// The caller asked the sweep to stop (Ctrl-C in Python).
     #[error("stopped before its end, as asked (an interrupt)")]
     Stopped,
