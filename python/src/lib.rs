@@ -466,6 +466,18 @@ impl Simulator {
         Ok(this.sim()?.done())
     }
 
+    /// The control steps run so far (since the start or the last reset).
+    #[getter]
+    fn steps_taken(&self) -> PyResult<usize> {
+        Ok(self.lock()?.metrics.steps())
+    }
+
+    /// What reading the robot description let pass (a mesh left out), as `run` warns it.
+    fn warnings(&self) -> PyResult<Vec<String>> {
+        let mut guard = self.lock()?;
+        Ok(guard.sim()?.plan().warnings.iter().map(|w| w.to_string()).collect())
+    }
+
     /// The number of control steps the scenario's duration holds.
     #[getter]
     fn steps(&self) -> PyResult<usize> {
@@ -557,7 +569,8 @@ fn compare<'py>(
 /// Runs a sweep as `stereo-servo sweep` does (`batch`: `--batch`); returns (folder, {planned,
 /// ran, already_done, invalid, complete, wall_s}).
 #[pyfunction]
-#[pyo3(signature = (name_or_path, out=None, jobs=1, batch=1, shard=(0, 1), force=false))]
+#[pyo3(signature = (name_or_path, out=None, jobs=1, batch=1, shard=(0, 1), force=false),
+    text_signature = "(name_or_path, out=None, jobs=1, batch=1, shard=(0, 1), force=False)")]
 fn run_sweep<'py>(
     py: Python<'py>,
     name_or_path: &str,

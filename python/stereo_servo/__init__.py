@@ -20,21 +20,22 @@ rig frame (m/s, rad/s). Corners are numbered as in ``log.csv`` (0..3 around the 
 
 from __future__ import annotations
 
-import csv
-import math
-import os
+import csv as _csv
+import math as _math
+import os as _os
+import warnings as _warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
 
-import numpy as np
+import numpy as _np
 
 # Mesa's Vulkan and EGL drivers complain on stderr when XDG_RUNTIME_DIR is unset (as on a
 # headless server), though off-screen rendering never needs it; the command line does the same.
-if "XDG_RUNTIME_DIR" not in os.environ:
-    import tempfile
+if "XDG_RUNTIME_DIR" not in _os.environ:
+    import tempfile as _tempfile
 
-    os.environ["XDG_RUNTIME_DIR"] = tempfile.gettempdir()
+    _os.environ["XDG_RUNTIME_DIR"] = _tempfile.gettempdir()
 
 from . import _core
 from ._core import Error, ScenarioError
@@ -44,6 +45,7 @@ __all__ = [
     "ScenarioError",
     "Scenario",
     "Simulator",
+    "Frame",
     "RunResult",
     "CompareResult",
     "SweepResult",
@@ -61,17 +63,22 @@ __all__ = [
 __version__ = _core.__version__
 
 
+def __dir__() -> List[str]:
+    # The API, not the modules it is built with.
+    return sorted(__all__)
+
+
 def _toml(value: Any) -> str:
     """A Python value as a TOML value (numbers, booleans, strings, lists, tables)."""
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, (int, np.integer)):
+    if isinstance(value, (int, _np.integer)):
         return str(int(value))
-    if isinstance(value, (float, np.floating)):
+    if isinstance(value, (float, _np.floating)):
         v = float(value)
-        if math.isnan(v):
+        if _math.isnan(v):
             return "nan"
-        if math.isinf(v):
+        if _math.isinf(v):
             return "inf" if v > 0 else "-inf"
         return repr(v)
     if isinstance(value, str):
@@ -91,7 +98,7 @@ def _toml(value: Any) -> str:
         return f'"{escaped}"'
     if isinstance(value, dict):
         return "{" + ", ".join(f"{_toml(str(k))} = {_toml(v)}" for k, v in value.items()) + "}"
-    if isinstance(value, (list, tuple, np.ndarray)):
+    if isinstance(value, (list, tuple, _np.ndarray)):
         return "[" + ", ".join(_toml(v) for v in list(value)) + "]"
     raise TypeError(f"cannot write {value!r} ({type(value).__name__}) as a scenario value")
 
@@ -114,9 +121,9 @@ class Scenario:
         self._inner = inner
 
     @classmethod
-    def load(cls, name_or_path: Union[str, os.PathLike], **overrides: Any) -> "Scenario":
+    def load(cls, name_or_path: Union[str, _os.PathLike], **overrides: Any) -> "Scenario":
         sets = [f"{_key(k)}={_toml(v)}" for k, v in overrides.items()]
-        return cls(_core.Scenario.load(os.fspath(name_or_path), sets))
+        return cls(_core.Scenario.load(_os.fspath(name_or_path), sets))
 
     def set(self, key: str, value: Any) -> "Scenario":
         """Sets ``key`` (dotted, e.g. ``camera.noise_sigma``) to ``value``; returns the scenario."""
@@ -159,8 +166,34 @@ def sweeps() -> List[Tuple[str, str]]:
     return _core.sweeps()
 
 
-def _as_scenario(s: Union[Scenario, str, os.PathLike]) -> Scenario:
+def _as_scenario(s: Union[Scenario, str, _os.PathLike]) -> Scenario:
     return s if isinstance(s, Scenario) else Scenario.load(s)
+
+
+class Frame(tuple):
+    """What :meth:`Simulator.render` returns: the tuple ``(left, right)``, then the overview when
+    asked (``external=True``), then ``(left_rgb, right_rgb)`` when asked (``rgb=True``), so that
+    ``left, right = sim.render()`` unpacks it; each part is also an attribute (``.left``,
+    ``.right``, ``.overview``, ``.left_rgb``, ``.right_rgb``; None where not asked)."""
+
+    left: "_np.ndarray"
+    right: "_np.ndarray"
+    overview: Optional["_np.ndarray"]
+    left_rgb: Optional["_np.ndarray"]
+    right_rgb: Optional["_np.ndarray"]
+
+    def __new__(cls, left, right, overview=None, left_rgb=None, right_rgb=None):
+        parts = (left, right)
+        if overview is not None:
+            parts += (overview,)
+        if left_rgb is not None:
+            parts += (left_rgb, right_rgb)
+        self = super().__new__(cls, parts)
+        self.left, self.right, self.overview, self.left_rgb, self.right_rgb = left, right, overview, left_rgb, right_rgb
+        return self
+
+    def _asdict(self) -> Dict[str, Any]:
+        return {k: getattr(self, k) for k in ("left", "right", "overview", "left_rgb", "right_rgb")}
 
 
 class Simulator:
@@ -172,9 +205,12 @@ class Simulator:
     (``vision.source = "pixels"``, the default) or ``external_view`` is on.
     """
 
-    def __init__(self, scenario: Union[Scenario, str, os.PathLike], external_view: bool = False):
+    def __init__(self, scenario: Union[Scenario, str, _os.PathLike], external_view: bool = False):
         self.scenario = _as_scenario(scenario)
         self._core = _core.Simulator(self.scenario._inner, external_view)
+        # What reading the robot description let pass (a mesh left out), as ``run`` warns it.
+        for w in self._core.warnings():
+            _warnings.warn(w, UserWarning, stacklevel=2)
 
     def reset(self, seed: Optional[int] = None) -> None:
         """Starts the run over from its first step (with ``seed`` for the noise, if given)."""
@@ -195,15 +231,17 @@ class Simulator:
         # numpy views of the bytes objects: shared, not copied.
         if deep is not None:
             _, dl, dr = deep
-            out = (np.frombuffer(dl, "<u2").reshape(h, w), np.frombuffer(dr, "<u2").reshape(h, w))
+            eyes = (_np.frombuffer(dl, "<u2").reshape(h, w), _np.frombuffer(dr, "<u2").reshape(h, w))
         else:
-            out = (np.frombuffer(left, np.uint8).reshape(h, w), np.frombuffer(right, np.uint8).reshape(h, w))
+            eyes = (_np.frombuffer(left, _np.uint8).reshape(h, w), _np.frombuffer(right, _np.uint8).reshape(h, w))
+        overview = None
         if external:
             ew, eh, rgba = ext
-            out += (np.frombuffer(rgba, np.uint8).reshape(eh, ew, 4)[:, :, :3],)
+            overview = _np.frombuffer(rgba, _np.uint8).reshape(eh, ew, 4)[:, :, :3]
+        colour = (None, None)
         if rgb:
-            out += tuple(np.frombuffer(c, np.uint8).reshape(h, w, 4)[:, :, :3] for c in color)
-        return out
+            colour = tuple(_np.frombuffer(c, _np.uint8).reshape(h, w, 4)[:, :, :3] for c in color)
+        return Frame(*eyes, overview, *colour)
 
     def truth(self) -> Dict[str, Any]:
         """The state before the next step: ``t``, ``step``, ``phase``, ``pixels`` (4, 4) exact
@@ -212,9 +250,9 @@ class Simulator:
         ``world_from_fixture`` as 4x4 matrices (m)."""
         d = self._core.truth()
         for k in ("pixels", "depths", "goal_pixels", "world_from_rig", "world_from_cube"):
-            d[k] = np.asarray(d[k], dtype=float)
+            d[k] = _np.asarray(d[k], dtype=float)
         if d["world_from_fixture"] is not None:
-            d["world_from_fixture"] = np.asarray(d["world_from_fixture"], dtype=float)
+            d["world_from_fixture"] = _np.asarray(d["world_from_fixture"], dtype=float)
         return d
 
     def step(self, features=None, twist=None) -> Optional[Dict[str, Any]]:
@@ -227,13 +265,13 @@ class Simulator:
         command (held within the arm's limits; the task's phases then do not advance)."""
         f = None
         if features is not None:
-            a = np.asarray(features, dtype=float)
+            a = _np.asarray(features, dtype=float)
             if a.shape != (4, 4):
                 raise Error(f"features must have shape (4, 4): (ul, vl, ur, vr) per corner, not {a.shape}")
             f = a.tolist()
         t = None
         if twist is not None:
-            v = np.asarray(twist, dtype=float).ravel()
+            v = _np.asarray(twist, dtype=float).ravel()
             if v.shape != (6,):
                 raise Error(f"twist must hold 6 values (vx, vy, vz, wx, wy, wz), not {v.shape}")
             t = v.tolist()
@@ -251,24 +289,25 @@ class Simulator:
 
     phase = property(lambda self: self._core.phase, doc="The task's phase: servo, approach, grasp, …, done.")
     done = property(lambda self: self._core.done, doc="Whether the run is over.")
-    steps = property(lambda self: self._core.steps, doc="Control steps in the scenario's duration.")
+    steps = property(lambda self: self._core.steps_taken, doc="Control steps run so far (0 after a reset).")
+    max_steps = property(lambda self: self._core.steps, doc="Control steps the scenario's duration holds.")
     renderer = property(lambda self: self._core.renderer, doc="The graphics adapter in use.")
     columns = staticmethod(_core.Simulator.columns)
 
 
-def read_csv(path: Union[str, os.PathLike]) -> Dict[str, np.ndarray]:
+def read_csv(path: Union[str, _os.PathLike]) -> Dict[str, _np.ndarray]:
     """A CSV file the simulator wrote (log.csv, trials.csv, cells.csv) as columns: numbers as
     float arrays (``nan`` kept), other columns as arrays of strings."""
     with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+        rows = list(_csv.reader(f))
     header, body = rows[0], rows[1:]
-    out: Dict[str, np.ndarray] = {}
+    out: Dict[str, _np.ndarray] = {}
     for i, name in enumerate(header):
         col = [r[i] for r in body]
         try:
-            out[name] = np.array([float(x) for x in col], dtype=float)
+            out[name] = _np.array([float(x) for x in col], dtype=float)
         except ValueError:
-            out[name] = np.array(col, dtype=object)
+            out[name] = _np.array(col, dtype=object)
     return out
 
 
@@ -278,7 +317,7 @@ class RunResult:
 
     out: Path
     summary: Dict[str, Any]
-    log: Dict[str, np.ndarray] = field(repr=False)
+    log: Dict[str, _np.ndarray] = field(repr=False)
 
 
 @dataclass
@@ -295,8 +334,8 @@ class SweepResult:
     cells only once every trial is done), and the counts of the run."""
 
     out: Path
-    trials: Dict[str, np.ndarray] = field(repr=False)
-    cells: Optional[Dict[str, np.ndarray]] = field(repr=False)
+    trials: Dict[str, _np.ndarray] = field(repr=False)
+    cells: Optional[Dict[str, _np.ndarray]] = field(repr=False)
     planned: int = 0
     ran: int = 0
     already_done: int = 0
@@ -306,8 +345,8 @@ class SweepResult:
 
 
 def run(
-    scenario: Union[Scenario, str, os.PathLike],
-    out: Optional[Union[str, os.PathLike]] = None,
+    scenario: Union[Scenario, str, _os.PathLike],
+    out: Optional[Union[str, _os.PathLike]] = None,
     force: bool = False,
     frames: bool = False,
     video: bool = False,
@@ -316,25 +355,25 @@ def run(
     """Runs a scenario into ``out`` (default ``out/<scenario>-NNN``) as ``stereo-servo run``:
     with ``frames`` the run as a dataset, with ``video`` run.gif and montage.png, with
     ``full_frames`` every frame rendered whole (no areas of interest; the same results)."""
-    out = None if out is None else os.fspath(out)
+    out = None if out is None else _os.fspath(out)
     dir_, summary = _core.run(_as_scenario(scenario)._inner, out, force, frames, video, False, full_frames)
     dir_ = Path(dir_)
     return RunResult(dir_, summary, read_csv(dir_ / "log.csv"))
 
 
 def compare(
-    scenario: Union[Scenario, str, os.PathLike],
-    out: Optional[Union[str, os.PathLike]] = None,
+    scenario: Union[Scenario, str, _os.PathLike],
+    out: Optional[Union[str, _os.PathLike]] = None,
     force: bool = False,
 ) -> CompareResult:
     """Runs the controller comparison into ``out`` as ``stereo-servo compare``."""
-    dir_, rows = _core.compare(_as_scenario(scenario)._inner, None if out is None else os.fspath(out), force)
+    dir_, rows = _core.compare(_as_scenario(scenario)._inner, None if out is None else _os.fspath(out), force)
     return CompareResult(Path(dir_), rows)
 
 
 def sweep(
-    name_or_path: Union[str, os.PathLike],
-    out: Optional[Union[str, os.PathLike]] = None,
+    name_or_path: Union[str, _os.PathLike],
+    out: Optional[Union[str, _os.PathLike]] = None,
     jobs: int = 1,
     shard: Sequence[int] = (0, 1),
     force: bool = False,
@@ -343,33 +382,33 @@ def sweep(
     """Runs a sweep into ``out`` as ``stereo-servo sweep`` (a folder of the same sweep resumes);
     ``batch`` trials per worker in lock-step, their frames rendered together (the same results)."""
     k, n = shard
-    out = None if out is None else os.fspath(out)
-    dir_, o = _core.run_sweep(os.fspath(name_or_path), out, jobs, batch, (k, n), force)
+    out = None if out is None else _os.fspath(out)
+    dir_, o = _core.run_sweep(_os.fspath(name_or_path), out, jobs, batch, (k, n), force)
     dir_ = Path(dir_)
     cells = read_csv(dir_ / "cells.csv") if (dir_ / "cells.csv").exists() else None
     return SweepResult(dir_, read_csv(dir_ / "trials.csv"), cells, **o)
 
 
 def render(
-    scenario: Union[Scenario, str, os.PathLike],
-    out: Optional[Union[str, os.PathLike]] = None,
+    scenario: Union[Scenario, str, _os.PathLike],
+    out: Optional[Union[str, _os.PathLike]] = None,
     force: bool = False,
 ) -> RunResult:
     """Writes the scenario's frames as a dataset without closing the loop (the rig held where it
     starts, the cube on its scripted motion), as ``stereo-servo render``."""
-    out = None if out is None else os.fspath(out)
+    out = None if out is None else _os.fspath(out)
     dir_, summary = _core.run(_as_scenario(scenario)._inner, out, force, True, False, True)
     dir_ = Path(dir_)
     return RunResult(dir_, summary, read_csv(dir_ / "log.csv"))
 
 
 def evaluate(
-    dataset: Union[str, os.PathLike],
-    detections: Union[str, os.PathLike],
-    out: Optional[Union[str, os.PathLike]] = None,
+    dataset: Union[str, _os.PathLike],
+    detections: Union[str, _os.PathLike],
+    out: Optional[Union[str, _os.PathLike]] = None,
 ) -> Dict[str, Any]:
     """Scores a detections CSV (frame, camera, corner, u, v) against a dataset (a run written
     with ``frames=True``, or by :func:`render`) as ``stereo-servo eval``: returns eval.json's
     report (``errors``, ``per_camera``, ``per_phase``, ``detection_rate``, …) and, with ``out``,
     writes eval.json, eval.csv, bins.csv and the plots there."""
-    return _core.evaluate(os.fspath(dataset), os.fspath(detections), None if out is None else os.fspath(out))
+    return _core.evaluate(_os.fspath(dataset), _os.fspath(detections), None if out is None else _os.fspath(out))

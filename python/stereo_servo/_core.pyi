@@ -1,7 +1,21 @@
 """Type stubs of the extension module stereo_servo._core (the Rust simulator)."""
 
 from os import PathLike
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple, final
+
+__all__ = [
+    "Error",
+    "ScenarioError",
+    "Scenario",
+    "Simulator",
+    "scenarios",
+    "sweeps",
+    "run",
+    "compare",
+    "run_sweep",
+    "evaluate",
+    "__version__",
+]
 
 __version__: str
 
@@ -11,6 +25,7 @@ class Error(Exception):
 class ScenarioError(Error):
     """A scenario or sweep that cannot be read or is not valid."""
 
+@final
 class Scenario:
     @staticmethod
     def load(name_or_path: str, overrides: List[str] = ...) -> "Scenario": ...
@@ -25,8 +40,9 @@ class Scenario:
     image_size: Tuple[int, int]
     overrides: List[str]
 
+@final
 class Simulator:
-    def __init__(self, scenario: Scenario, external_view: bool = False) -> None: ...
+    def __new__(cls, scenario: Scenario, external_view: bool = False) -> "Simulator": ...
     def reset(self, seed: Optional[int] = None) -> None: ...
     def render(
         self, external: bool = False, rgb: bool = False
@@ -46,10 +62,17 @@ class Simulator:
         self, features: Optional[List[List[float]]] = None, twist: Optional[List[float]] = None
     ) -> Optional[Dict[str, Any]]: ...
     def summary(self) -> Dict[str, Any]: ...
-    phase: str
-    done: bool
-    steps: int
-    renderer: str
+    def warnings(self) -> List[str]: ...
+    @property
+    def phase(self) -> str: ...
+    @property
+    def done(self) -> bool: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def steps_taken(self) -> int: ...
+    @property
+    def renderer(self) -> str: ...
     @staticmethod
     def columns() -> List[str]: ...
 
@@ -62,9 +85,15 @@ def run(
     frames: bool = False,
     video: bool = False,
     hold: bool = False,
+    full_frames: bool = False,
 ) -> Tuple[str, Dict[str, Any]]: ...
 def compare(scenario: Scenario, out: Optional[str] = None, force: bool = False) -> Tuple[str, List[Dict[str, Any]]]: ...
 def run_sweep(
-    name_or_path: str, out: Optional[str] = None, jobs: int = 1, shard: Tuple[int, int] = (0, 1), force: bool = False
+    name_or_path: str,
+    out: Optional[str] = None,
+    jobs: int = 1,
+    batch: int = 1,
+    shard: Tuple[int, int] = (0, 1),
+    force: bool = False,
 ) -> Tuple[str, Dict[str, Any]]: ...
 def evaluate(dataset: str, detections: str, out: Optional[str] = None) -> Dict[str, Any]: ...

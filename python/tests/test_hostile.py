@@ -96,3 +96,54 @@ def test_ctrl_c_stops_a_sweep_within_its_trial_and_keeps_what_finished(tmp_path)
     assert (tmp_path / "sw" / "sweep.toml").exists()
     assert list((tmp_path / "sw" / "trials").iterdir()) == []
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_the_namespace_holds_the_api_only():
+    for name in ("np", "os", "csv", "math", "tempfile", "_np"):
+        assert name not in dir(ss), name
+    for name in ("np", "os", "csv", "tempfile"):
+        assert not hasattr(ss, name), name
+    assert dir(ss) == sorted(ss.__all__)
+    assert all(hasattr(ss, name) for name in ss.__all__)
+
+
+def test_the_stubs_match_the_extension_module():
+    import subprocess
+    import sys
+
+    pytest.importorskip("mypy")
+    out = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "stereo_servo._core"], capture_output=True, text=True, cwd="/"
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_steps_counts_the_steps_taken_and_a_frame_names_its_parts():
+    sim = ss.Simulator(ss.Scenario.load("grasp-static"), external_view=True)
+    assert sim.steps == 0 and sim.max_steps == round(sim.scenario.duration_s / sim.scenario.dt)
+    frame = sim.render(external=True, rgb=True)
+    left, right, overview, left_rgb, right_rgb = frame
+    assert frame.left is left and frame.right is right and frame.overview is overview
+    assert frame.left_rgb is left_rgb and frame.right_rgb is right_rgb
+    assert left.shape == (480, 640) and overview.shape == (480, 640, 3) and left_rgb.shape == (480, 640, 3)
+    plain = sim.render()
+    assert len(plain) == 2 and plain.overview is None and plain.left_rgb is None
+    for _ in range(3):
+        sim.step()
+    assert sim.steps == 3
+    sim.reset()
+    assert sim.steps == 0
+
+
+def test_a_simulator_warns_what_run_warns(tmp_path):
+    (tmp_path / "rig.urdf").write_text(
+        '<robot name="r"><link name="rig"><visual><geometry><mesh filename="gone.stl"/></geometry></visual></link>'
+        '<link name="tcp"/><joint name="t" type="fixed"><parent link="rig"/><child link="tcp"/>'
+        '<origin xyz="0 0 0.06"/></joint></robot>'
+    )
+    sc = ss.Scenario.load(
+        "free-camera",
+        **{"robot.urdf": str(tmp_path / "rig.urdf"), "robot.allow_missing_meshes": True, "vision.source": "ideal"},
+    )
+    with pytest.warns(UserWarning, match="gone.stl"):
+        ss.Simulator(sc)

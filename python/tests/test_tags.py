@@ -54,7 +54,7 @@ def test_opencv_finds_the_tag_where_the_truth_puts_it_and_the_loop_grasps_it():
     detector = cv2.aruco.ArucoDetector(_dictionary(), params)
     errors, against_ideal, seen = [], [], 0
     while not sim.done:
-        if sim.steps and len(errors) < 400 and int(sim.truth()["step"]) % 12 == 0:
+        if len(errors) < 400 and int(sim.truth()["step"]) % 12 == 0:
             truth = sim.truth()
             images = sim.render()
             for eye, img in enumerate(images):
