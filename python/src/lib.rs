@@ -140,6 +140,11 @@ impl Scenario {
         Ok(())
     }
 
+    /// A copy, to set keys on without changing this one.
+    fn copy(&self) -> Scenario {
+        self.clone()
+    }
+
     /// The value of a key (`camera.noise_sigma`, `task`), as Python values.
     fn get<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyAny>> {
         let table = toml::Value::try_from(&self.inner).map_err(err)?;
@@ -343,15 +348,24 @@ impl Simulator {
         Ok(Simulator { state: std::sync::Mutex::new(s) })
     }
 
-    /// Starts the run again from its first step, with `seed` if given (the renderer is kept).
-    #[pyo3(signature = (seed=None))]
-    fn reset(&self, seed: Option<u64>) -> PyResult<()> {
+    /// Starts the run again from its first step, with `seed` if given, and on `scenario` if
+    /// given (the renderer is kept; the scenario left as it was when the new one cannot start).
+    #[pyo3(signature = (seed=None, scenario=None))]
+    fn reset(&self, seed: Option<u64>, scenario: Option<&Scenario>) -> PyResult<()> {
         let mut guard = self.lock()?;
         let this = &mut *guard;
+        if let Some(sc) = scenario {
+            this.scenario = sc.inner.clone();
+        }
         if let Some(seed) = seed {
             this.scenario.seed = seed;
         }
         let renderer = this.sim.take().and_then(|s| s.into_renderer());
+        // A run that could not start took its renderer with it: open another when one is needed.
+        let renderer = match renderer {
+            None if needs_renderer(&this.scenario, this.external_view) => Some(open_renderer()?),
+            r => r,
+        };
         this.start(renderer)
     }
 

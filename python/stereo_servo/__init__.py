@@ -130,6 +130,10 @@ class Scenario:
         self._inner.set(key, _toml(value))
         return self
 
+    def copy(self) -> "Scenario":
+        """A copy, to set keys on without changing this one."""
+        return Scenario(self._inner.copy())
+
     def __getitem__(self, key: str) -> Any:
         return self._inner.get(key)
 
@@ -212,9 +216,15 @@ class Simulator:
         for w in self._core.warnings():
             _warnings.warn(w, UserWarning, stacklevel=2)
 
-    def reset(self, seed: Optional[int] = None) -> None:
-        """Starts the run over from its first step (with ``seed`` for the noise, if given)."""
-        self._core.reset(seed)
+    def reset(self, seed: Optional[int] = None, scenario: Optional[Scenario] = None) -> None:
+        """Starts the run over from its first step (with ``seed`` for the noise, if given), on
+        ``scenario`` if given (the renderer is kept: a new start without opening the device
+        again)."""
+        if scenario is not None:
+            self._core.reset(seed, scenario._inner)
+            self.scenario = scenario
+        else:
+            self._core.reset(seed)
 
     def render(self, external: bool = False, rgb: bool = False):
         """The stereo pair the next step sees, noise included: ``(left, right)`` as read-only

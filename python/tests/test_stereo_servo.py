@@ -178,7 +178,9 @@ def test_the_gymnasium_environment_passes_its_checker():
     env = StereoServoEnv(ss.Scenario.load("grasp-static", **{"vision.source": "ideal"}), max_steps=50)
     check_env(env, skip_render_check=True)
     obs, info = env.reset(seed=3)
-    assert obs.shape == (16,) and np.all(obs >= 0)
+    assert obs.shape == (32,) and np.all(obs >= 0)
+    # The second half is the goal the controller servos to.
+    assert np.allclose(obs[16:], np.asarray(env._sim.truth()["goal_pixels"]).ravel(), atol=1e-3)
     # A proportional law on the features' mean (a crude controller) lowers the error.
     first = info["err_px"]
     for _ in range(40):
@@ -190,6 +192,34 @@ def test_the_gymnasium_environment_passes_its_checker():
     assert images.render().shape == (480, 640, 3)
     obs, *_ = images.step(images.action_space.sample())
     assert images.observation_space.contains(obs)
+
+
+def test_the_gymnasium_start_is_drawn_from_the_seed_within_its_ranges():
+    pytest.importorskip("gymnasium")
+    from stereo_servo.gym import StereoServoEnv
+
+    sc = ss.Scenario.load("grasp-static", **{"vision.source": "ideal"})
+    env = StereoServoEnv(sc, max_steps=5)
+    base_offset = np.asarray(sc["task.start_offset"])
+    base_rotation = np.asarray(sc["task.start_rotation_deg"])
+    starts = []
+    for seed in range(100):
+        _, info = env.reset(seed=seed)
+        offset, rotation = info["start_offset"], info["start_rotation_deg"]
+        assert np.all(np.abs(offset - base_offset) <= env.start_offset_range + 1e-12), (seed, offset)
+        assert np.all(np.abs(rotation - base_rotation) <= env.start_rotation_range + 1e-12), (seed, rotation)
+        starts.append(tuple(np.round(np.concatenate([offset, rotation]), 12)))
+        # The run really starts there: the rig's start pose differs from seed to seed.
+    assert len(set(starts)) == 100
+    # The same seed, the same start; a fixed start on request.
+    _, a = env.reset(seed=7)
+    _, b = env.reset(seed=7)
+    assert np.array_equal(a["start_offset"], b["start_offset"])
+    _, fixed = env.reset(seed=7, options={"randomize_start": False})
+    assert np.array_equal(fixed["start_offset"], base_offset)
+    rig_a = env.reset(seed=1)[1]["start_offset"], env._sim.truth()["world_from_rig"].copy()
+    rig_b = env.reset(seed=2)[1]["start_offset"], env._sim.truth()["world_from_rig"].copy()
+    assert not np.allclose(rig_a[1], rig_b[1]), "the drawn start moves the rig"
 
 
 def test_the_opencv_example_closes_the_loop():
