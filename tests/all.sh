@@ -19,5 +19,8 @@ if [ ! -x "$venv/bin/python" ]; then
   "$python" -m venv "$venv"
 fi
 # Builds the extension with maturin (the same cargo target folder as above), with the test extras.
+echo "building the Python package into $venv (cargo, release; the target folder above is reused) ..." >&2
+started=$(date +%s)
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "./python[test]"
+echo "built in $(( $(date +%s) - started )) s" >&2
 "$venv/bin/python" -m pytest -q python/tests

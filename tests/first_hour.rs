@@ -85,3 +85,30 @@ fn the_frames_warning_counts_the_files_a_step_writes() {
     let text = w.to_string();
     assert!(text.contains("five images") && text.contains("depth"), "{text}");
 }
+
+/// The README's and docs/target-face.svg's words on the corners' order hold in every view: seen
+/// from the face's side, 0 → 1 → 2 → 3 has a negative signed area in (u, v), both cameras, every
+/// step of runs that look from many angles.
+#[test]
+fn the_corners_run_as_the_figure_draws_them_in_every_view() {
+    let mut views = 0;
+    for name in ["grasp-static", "grasp-moving", "rotate-180", "track-circle"] {
+        let sc = Scenario::load(name, &["vision.source=\"ideal\"".into()]).unwrap();
+        let mut sim = stereo_servo::sim::run::Simulator::new(sc, None, false).unwrap();
+        loop {
+            let snap = sim.snapshot();
+            for eye in 0..2 {
+                let p: Vec<(f64, f64)> = (0..4).map(|k| (snap.exact.px[k][2 * eye], snap.exact.px[k][2 * eye + 1])).collect();
+                if p.iter().all(|(u, v)| u.is_finite() && v.is_finite()) {
+                    let area: f64 = (0..4).map(|i| p[i].0 * p[(i + 1) % 4].1 - p[(i + 1) % 4].0 * p[i].1).sum();
+                    assert!(area < 0.0, "{name}, step {}, eye {eye}: signed area {area}", snap.step);
+                    views += 1;
+                }
+            }
+            if sim.step(None).unwrap().is_none() {
+                break;
+            }
+        }
+    }
+    assert!(views > 1000, "{views} views");
+}
