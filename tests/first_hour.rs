@@ -98,7 +98,8 @@ fn the_corners_run_as_the_figure_draws_them_in_every_view() {
         loop {
             let snap = sim.snapshot();
             for eye in 0..2 {
-                let p: Vec<(f64, f64)> = (0..4).map(|k| (snap.exact.px[k][2 * eye], snap.exact.px[k][2 * eye + 1])).collect();
+                let p: Vec<(f64, f64)> =
+                    (0..4).map(|k| (snap.exact.px[k][2 * eye], snap.exact.px[k][2 * eye + 1])).collect();
                 if p.iter().all(|(u, v)| u.is_finite() && v.is_finite()) {
                     let area: f64 = (0..4).map(|i| p[i].0 * p[(i + 1) % 4].1 - p[(i + 1) % 4].0 * p[i].1).sum();
                     assert!(area < 0.0, "{name}, step {}, eye {eye}: signed area {area}", snap.step);
@@ -111,4 +112,95 @@ fn the_corners_run_as_the_figure_draws_them_in_every_view() {
         }
     }
     assert!(views > 1000, "{views} views");
+}
+
+/// A detector of one's own, from the scene's geometry: the face's corners projected into each
+/// camera (unclipped), then spoiled by `spoil(step, phase, corners)`; a corner out of the image
+/// is put on its border, as a detector that reads the face cut by the image's edge reports one.
+fn run_with_own_detector(
+    name: &str,
+    spoil: &dyn Fn(usize, stereo_servo::sim::run::Phase, &mut [[f64; 4]; 4]),
+) -> stereo_servo::sim::task::RunOutcome {
+    use stereo_servo::vision::StereoMeasurement;
+    let sc = Scenario::load(name, &["vision.source=\"ideal\"".into()]).unwrap();
+    let camera = sc.camera.intrinsics();
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    let mut sim = stereo_servo::sim::run::Simulator::new(sc, None, false).unwrap();
+    loop {
+        let snap = sim.snapshot();
+        let corners = stereo_servo::sim::world::square_corners(snap.target_size, snap.target_fraction);
+        let mut px = [[f64::NAN; 4]; 4];
+        for (k, c) in corners.iter().enumerate() {
+            for eye in 0..2 {
+                let in_camera = snap.world_from_cameras[eye].inverse() * snap.world_from_target * c;
+                if let Some(p) = camera.project(&in_camera) {
+                    px[k][2 * eye] = p.x.clamp(0.0, w - 1.0);
+                    px[k][2 * eye + 1] = p.y.clamp(0.0, h - 1.0);
+                }
+            }
+        }
+        spoil(snap.step, snap.phase, &mut px);
+        let point = |u: f64, v: f64| (u.is_finite() && v.is_finite()).then(|| nalgebra::Point2::new(u, v));
+        let m = StereoMeasurement {
+            left: std::array::from_fn(|k| point(px[k][0], px[k][1])),
+            right: std::array::from_fn(|k| point(px[k][2], px[k][3])),
+            ..Default::default()
+        };
+        if sim.step_given(m, None).unwrap().is_none() {
+            break;
+        }
+    }
+    sim.outcome().clone()
+}
+
+fn said(o: &stereo_servo::sim::task::RunOutcome, what: &str) -> usize {
+    o.events.iter().filter(|(_, e)| e.to_string().contains(what)).count()
+}
+
+/// A user's detector that reports the corners of a face cut by the image's border (during the
+/// approach, when the face outgrows the image): those images are rejected, the approach goes on
+/// on the world track, and the grasp lands within 2 mm.
+#[test]
+fn a_face_cut_by_the_border_is_rejected_and_the_grasp_holds() {
+    let o = run_with_own_detector("grasp-moving", &|_, _, _| {});
+    let cut = said(&o, "lies on the image's border");
+    assert!(cut > 0, "the run met a cut face: {:?}", o.events);
+    assert!(o.result.grasped, "{:?}", o.events);
+    let mm = o.result.grasp_position_error_mm.unwrap();
+    assert!(mm <= 2.0, "grasp {mm} mm from the cube");
+}
+
+/// One frame whose corners all jump 60 px (a detector's glitch) is rejected as a jump no
+/// motion explains; the grasp lands within 2 mm.
+#[test]
+fn a_one_frame_jump_is_rejected_and_the_grasp_holds() {
+    use stereo_servo::sim::run::Phase;
+    let o = run_with_own_detector("grasp-static", &|step, phase, px| {
+        if step == 30 && phase == Phase::Servo {
+            px.iter_mut().for_each(|r| {
+                r[0] += 60.0;
+                r[2] += 60.0;
+            });
+        }
+    });
+    assert!(said(&o, "more than the rig and the cube can move it") >= 1, "{:?}", o.events);
+    assert!(o.result.grasped, "{:?}", o.events);
+    assert!(o.result.grasp_position_error_mm.unwrap() <= 2.0);
+}
+
+/// Corners numbered one place off (corner k reported as k + 1): no single image tells, but
+/// the run's outcome names the cause when the grasp misses; or the grasp holds within 2 mm.
+#[test]
+fn corners_numbered_one_place_off_are_named_as_the_cause() {
+    let o = run_with_own_detector("grasp-static", &|_, _, px| {
+        let original = *px;
+        for k in 0..4 {
+            px[k] = original[(k + 1) % 4];
+        }
+    });
+    if o.result.grasped {
+        assert!(o.result.grasp_position_error_mm.unwrap() <= 2.0, "{:?}", o.events);
+    } else {
+        assert!(said(&o, "numbered 1 place(s) off") == 1, "{:?}", o.events);
+    }
 }

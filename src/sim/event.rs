@@ -51,6 +51,8 @@ pub enum Event {
     Grasped { position_error_mm: f64, orientation_error_deg: f64 },
     /// The gripper closed outside the tolerances.
     GraspMissed { position_error_mm: f64, orientation_error_deg: f64, tolerance_mm: f64, tolerance_deg: f64 },
+    /// Why a grasp missed, where the features handed in explain it.
+    MissedBecause { reason: String },
     /// The lift is over and the cube is carried to the fixture.
     LiftedToFixture,
     /// The lift is over: the task is done.
@@ -92,6 +94,7 @@ impl fmt::Display for Event {
             Event::GraspMissed { position_error_mm: mm, orientation_error_deg: deg, tolerance_mm, tolerance_deg } => {
                 write!(f, "grasp missed: {mm:.2} mm, {deg:.2}° (tolerance {tolerance_mm} mm, {tolerance_deg}°)")
             }
+            Event::MissedBecause { reason } => write!(f, "why the grasp missed: {reason}"),
             Event::LiftedToFixture => f.write_str("lifted: carrying the cube to the fixture"),
             Event::Lifted => f.write_str("lifted: done"),
             Event::OverFixture => f.write_str("over the fixture: servoing on its seat"),

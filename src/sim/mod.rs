@@ -9,6 +9,7 @@ mod closing;
 pub mod clutter;
 mod error;
 pub mod event;
+pub mod given;
 pub mod plan;
 pub mod run;
 pub mod task;

@@ -79,6 +79,18 @@ pub struct Simulator<'r> {
     held: Option<(usize, Frame)>,
     /// The exposure of the next frame, s: `camera.exposure_s`, or what auto exposure chose.
     exposure_s: f64,
+    /// The checks on features handed in ([`Simulator::step_given`]).
+    given: super::given::Checks,
+    /// The last full handed-in measurement of the servo phase, and the exact corners then: what
+    /// a missed grasp is explained by.
+    given_at_servo: Option<(CornerPixels, CornerPixels)>,
+}
+
+/// Where a step's features came from (what `Features` says, once it is consumed).
+#[derive(Debug, Clone, Copy)]
+enum FeaturesKind {
+    Given,
+    Measured,
 }
 
 impl Simulator<'static> {
@@ -149,7 +161,19 @@ impl<'r> Simulator<'r> {
         let mut task = task;
         task.outcome.renderer = capture.renderer_name();
         let exposure_s = scenario.camera.exposure_s;
-        Ok(Simulator { scenario, plan, body, capture, task, table: Table::default(), step: 0, held: None, exposure_s })
+        Ok(Simulator {
+            scenario,
+            plan,
+            body,
+            capture,
+            task,
+            table: Table::default(),
+            step: 0,
+            held: None,
+            exposure_s,
+            given: Default::default(),
+            given_at_servo: None,
+        })
     }
 
     pub fn phase(&self) -> Phase {
@@ -452,6 +476,25 @@ impl<'r> Simulator<'r> {
         self.advance(frames, features, Command::Twist(twist))
     }
 
+    /// What the checks on handed-in features judge by: the controller's cameras (its belief, as
+    /// everything it does), the speed limits, the cube's peak speed.
+    fn given_limits(&self) -> super::given::Limits {
+        let sc = &self.scenario;
+        let cam = sc.controller_camera();
+        super::given::Limits {
+            width: cam.width,
+            height: cam.height,
+            fx: cam.fx,
+            cx: cam.cx,
+            cy: cam.cy,
+            baseline_m: sc.controller_baseline(),
+            dt: sc.dt,
+            max_linear: sc.robot.joints.max_linear_speed,
+            max_angular: sc.robot.joints.max_angular_speed,
+            cube_speed: sc.cube.motion.peak_speed(),
+        }
+    }
+
     /// The goal pixels of the face the cameras work on now ((ul, vl, ur, vr) per corner).
     pub fn goal_px(&self) -> CornerPixels {
         self.task.goal_px()
@@ -478,6 +521,10 @@ impl<'r> Simulator<'r> {
         // Capture and measure: every frame while looking (and, with --frames, always); with
         // features given, only what `frames` asks for.
         let mut measurement = StereoMeasurement::default();
+        let features_kind = match &features {
+            Features::Given(_) => FeaturesKind::Given,
+            Features::Measured => FeaturesKind::Measured,
+        };
         let renders = match &features {
             Features::Given(_) => frames.is_some(),
             Features::Measured => phase.looking() || frames.is_some(),
@@ -491,7 +538,10 @@ impl<'r> Simulator<'r> {
         };
         let mut frame = if renders { self.render(&world_from_model_rig, frames.is_some(), asked)? } else { None };
         match features {
-            Features::Given(m) if measures => measurement = *m,
+            Features::Given(m) if measures => {
+                let limits = self.given_limits();
+                measurement = self.given.check(*m, self.step, &limits);
+            }
             Features::Given(_) => {}
             Features::Measured if measures => {
                 let source = &mut self.task.servo_mut().source;
@@ -558,10 +608,26 @@ impl<'r> Simulator<'r> {
             // A twist from outside (a learned controller): the task's phases do not advance.
             Command::Twist(twist) => ("external", [f64::NAN; POINTS], f64::NAN, twist, true),
             Command::Task => {
+                let before = self.task.outcome.events.len();
                 let (c, saturate) = self.task.control(&cx, &measurement);
+                // A missed grasp after a servo on handed-in features says what was wrong with them.
+                let missed = self.task.outcome.events[before..]
+                    .iter()
+                    .any(|(_, e)| matches!(e, super::event::Event::GraspMissed { .. }));
+                if let (true, Some((measured, truth))) = (missed, self.given_at_servo) {
+                    if let Some(reason) = super::given::diagnose(&measured, &truth) {
+                        self.task.outcome.events.push((t, super::event::Event::MissedBecause { reason }));
+                    }
+                }
                 (c.stage, c.depth, c.cond, c.twist, saturate)
             }
         };
+        if matches!(features_kind, FeaturesKind::Given)
+            && phase == Phase::Servo
+            && measured.iter().all(|r| r.iter().all(|v| v.is_finite()))
+        {
+            self.given_at_servo = Some((measured, exact.px));
+        }
         let j = &sc.robot.joints;
         let twist =
             if saturate { joints::saturate_twist(&twist, j.max_linear_speed, j.max_angular_speed) } else { twist };

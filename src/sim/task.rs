@@ -476,6 +476,15 @@ impl Task {
                 // While the cube's face is in view, keep refining its track (on part of the
                 // face too: its orientation is known from the converged servo).
                 let face = self.cube.face(&closing, sc.cube.size_m);
+                // Images the loop rejected (handed-in features that cannot be the face) are
+                // events here too; the detector's own failures while the face outgrows the
+                // view are the approach's normal course and are not listed.
+                if [&m.left_failure, &m.right_failure]
+                    .iter()
+                    .any(|f| matches!(f, Some(crate::vision::DetectionFailure::Rejected { .. })))
+                {
+                    self.cube.vision.note(cx.t, self.cube.what, m, &mut self.outcome.events);
+                }
                 self.cube.track.observe(&cx.plan.model_rig, cx.seen.t, m, &cx.seen.world_from_model_rig, Some(face));
                 let (twist, done) = closing_twist(cx, &self.cube, &closing, sc.cube.size_m / 2.0);
                 let next = done.then_some(State::Lift(Rise { k0: cx.step, start: cx.world_from_model_rig }));

@@ -59,6 +59,9 @@ pub enum DetectionFailure {
     TooNoisy { contrast: f64, edge_rms: f64 },
     #[error("the edge fit moved a corner {moved_px:.1} px from the outline (or out of the image): not a clean quadrilateral")]
     BadFit { moved_px: f64 },
+    /// Corners handed to the loop that could not be the face (see `sim::given`).
+    #[error("rejected: {why}")]
+    Rejected { why: String },
 }
 
 /// Tuning of the detector.
