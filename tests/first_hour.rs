@@ -117,10 +117,9 @@ fn the_corners_run_as_the_figure_draws_them_in_every_view() {
 /// A detector of one's own, from the scene's geometry: the face's corners projected into each
 /// camera (unclipped), then spoiled by `spoil(step, phase, corners)`; a corner out of the image
 /// is put on its border, as a detector that reads the face cut by the image's edge reports one.
-fn run_with_own_detector(
-    name: &str,
-    spoil: &dyn Fn(usize, stereo_servo::sim::run::Phase, &mut [[f64; 4]; 4]),
-) -> stereo_servo::sim::task::RunOutcome {
+type Spoil<'a> = &'a dyn Fn(usize, stereo_servo::sim::run::Phase, &mut [[f64; 4]; 4]);
+
+fn run_with_own_detector(name: &str, spoil: Spoil) -> stereo_servo::sim::task::RunOutcome {
     use stereo_servo::vision::StereoMeasurement;
     let sc = Scenario::load(name, &["vision.source=\"ideal\"".into()]).unwrap();
     let camera = sc.camera.intrinsics();

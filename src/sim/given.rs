@@ -55,9 +55,12 @@ pub fn max_image_motion_px(l: &Limits, z: f64, r: f64, steps: usize) -> f64 {
 
 /// The state of the checks between steps: the last accepted corners of each image, when, and
 /// the depth the last stereo pair gave.
+/// Four corners of one image, each where found.
+type Corners = [Option<Point2<f64>>; POINTS];
+
 #[derive(Debug, Clone, Default)]
 pub struct Checks {
-    last: [Option<([Option<Point2<f64>>; POINTS], usize)>; 2],
+    last: [Option<(Corners, usize)>; 2],
     depth_m: Option<f64>,
 }
 
@@ -101,13 +104,7 @@ impl Checks {
         m
     }
 
-    fn judge(
-        &self,
-        eye: usize,
-        corners: &[Option<Point2<f64>>; POINTS],
-        step: usize,
-        l: &Limits,
-    ) -> Option<DetectionFailure> {
+    fn judge(&self, eye: usize, corners: &Corners, step: usize, l: &Limits) -> Option<DetectionFailure> {
         let (w, h) = (l.width as f64, l.height as f64);
         // Pixel centres run from 0 to w − 1.
         let inside = |p: &Point2<f64>| {
@@ -259,14 +256,14 @@ mod tests {
 
     #[test]
     fn a_missed_grasp_is_explained_by_the_numbering() {
-        let truth: super::plan::CornerPixels = [
+        let truth: crate::sim::plan::CornerPixels = [
             [270.0, 290.0, 170.0, 290.0],
             [370.0, 290.0, 270.0, 290.0],
             [370.0, 190.0, 270.0, 190.0],
             [270.0, 190.0, 170.0, 190.0],
         ];
         assert_eq!(diagnose(&truth, &truth), None);
-        let shifted: super::plan::CornerPixels = std::array::from_fn(|k| truth[(k + 1) % 4]);
+        let shifted: crate::sim::plan::CornerPixels = std::array::from_fn(|k| truth[(k + 1) % 4]);
         let why = diagnose(&shifted, &truth).unwrap();
         assert!(why.contains("numbered 1 place(s) off"), "{why}");
         let mut far = truth;
