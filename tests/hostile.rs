@@ -253,24 +253,30 @@ fn writers_racing_for_a_folder_never_both_win() {
     assert!(e.contains("another run"), "{e}");
     drop(held);
     FolderLock::take(&target).expect("released with its holder");
-    // Numbered folders: eight jobs started at once, eight folders.
+    // Numbered folders: eight jobs started at once, eight folders, in each of 20 rounds (each
+    // round's jobs also race the earlier rounds' commits for the numbers).
     let stem = format!("hostile-race-{}", std::process::id());
-    let barrier = std::sync::Barrier::new(8);
-    let dirs: Vec<PathBuf> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..8)
-            .map(|_| {
-                s.spawn(|| {
-                    barrier.wait();
-                    let staged = StagedDir::begin_out(Out::Numbered(&stem), false, &[]).unwrap();
-                    std::fs::write(staged.path().join("summary.json"), "{}").unwrap();
-                    staged.commit().unwrap()
+    let mut dirs: Vec<PathBuf> = Vec::new();
+    for _ in 0..20 {
+        let barrier = std::sync::Barrier::new(8);
+        let round: Vec<PathBuf> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..8)
+                .map(|_| {
+                    s.spawn(|| {
+                        barrier.wait();
+                        let staged = StagedDir::begin_out(Out::Numbered(&stem), false, &[]).unwrap();
+                        std::fs::write(staged.path().join("summary.json"), "{}").unwrap();
+                        staged.commit().unwrap()
+                    })
                 })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().unwrap()).collect()
-    });
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        dirs.extend(round);
+    }
     let distinct: std::collections::BTreeSet<_> = dirs.iter().collect();
-    assert_eq!(distinct.len(), 8, "{dirs:?}");
+    assert_eq!(distinct.len(), 160, "{dirs:?}");
+    assert!(dirs.iter().all(|d| d.join("summary.json").is_file()));
     // A numbered job that fails to start leaves no empty folder behind.
     let refused = StagedDir::begin_out(Out::Numbered(&stem), false, &[PathBuf::from("out")]);
     assert!(refused.is_err());

@@ -373,22 +373,27 @@ impl StagedDir {
     /// As [`StagedDir::begin`], for a named folder or a numbered one (reserved at once, so that
     /// two jobs started together never take the same number).
     pub fn begin_out(out: Out, force: bool, inputs: &[PathBuf]) -> Result<StagedDir, StagingError> {
-        let (target, reserved) = match out {
-            Out::Named(p) => (p.to_path_buf(), false),
-            Out::Numbered(stem) => (numbered_dir(stem)?, true),
+        let stem = match out {
+            Out::Named(p) => return Self::begin_inner(p, force, inputs),
+            Out::Numbered(stem) => stem,
         };
-        match Self::begin_inner(&target, force, inputs) {
-            Ok(mut staged) => {
-                staged.reserved = reserved;
-                Ok(staged)
-            }
-            Err(e) => {
-                if reserved {
-                    let _ = std::fs::remove_dir(&target);
+        // A number another job's commit holds at this moment (a forced job replacing that very
+        // folder) is passed over for the next.
+        for _ in 0..100 {
+            let target = numbered_dir(stem)?;
+            match Self::begin_inner(&target, force, inputs) {
+                Ok(mut staged) => {
+                    staged.reserved = true;
+                    return Ok(staged);
                 }
-                Err(e)
+                Err(StagingError::Locked { .. } | StagingError::NotEmpty(_)) => continue,
+                Err(e) => {
+                    let _ = std::fs::remove_dir(&target);
+                    return Err(e);
+                }
             }
         }
+        Err(StagingError::NoFreeName)
     }
 
     fn begin_inner(target: &Path, force: bool, inputs: &[PathBuf]) -> Result<StagedDir, StagingError> {
@@ -421,6 +426,13 @@ impl StagedDir {
     /// folder cannot be put in place, the old contents are put back and the error says where the
     /// new results are.
     pub fn commit(mut self) -> Result<PathBuf, StagingError> {
+        // An empty target (a numbered folder reserved for this job) is replaced in one rename:
+        // its name is never missing, so no job choosing a number can take it meanwhile.
+        let empty = std::fs::read_dir(&self.target).is_ok_and(|mut d| d.next().is_none());
+        if empty && std::fs::rename(&self.partial, &self.target).is_ok() {
+            self.committed = true;
+            return Ok(self.target.clone());
+        }
         let old = sibling(&self.target, &format!("old-{}", std::process::id()));
         let had_target = std::fs::symlink_metadata(&self.target).is_ok();
         if had_target {
