@@ -203,3 +203,41 @@ fn corners_numbered_one_place_off_are_named_as_the_cause() {
         assert!(said(&o, "numbered 1 place(s) off") == 1, "{:?}", o.events);
     }
 }
+
+/// The sweep's success intervals are Wilson's 95 % score intervals: published values
+/// (Newcombe 1998, Table I; Wilson 1927), not the formula the code uses.
+#[test]
+fn the_success_intervals_are_wilsons() {
+    use stereo_servo::jobs::sweep::report::wilson;
+    for (k, n, lo, hi) in [
+        (81, 263, 0.2553, 0.3662),
+        (15, 148, 0.0624, 0.1605),
+        (0, 20, 0.0, 0.1611),
+        (1, 29, 0.0061, 0.1718),
+        (10, 10, 0.7225, 1.0),
+        (8, 10, 0.4902, 0.9433),
+    ] {
+        let (a, b) = wilson(k, n).unwrap();
+        assert!((a - lo).abs() < 6e-5 && (b - hi).abs() < 6e-5, "{k}/{n}: ({a:.4}, {b:.4}), published ({lo}, {hi})");
+    }
+    assert_eq!(wilson(0, 0), None);
+}
+
+/// fx and fy are not confused anywhere between a pixel and a depth: with fx ≠ fy and every
+/// distortion term, a point of the rig frame projected into both cameras triangulates back to
+/// itself, and the normalized coordinates are (u − cx)/fx, (v − cy)/fy (no distortion).
+#[test]
+fn fx_and_fy_are_not_confused_from_pixels_to_depth() {
+    use nalgebra::{Point2, Point3};
+    use stereo_servo::camera::{Distortion, Intrinsics, StereoRig};
+    let plain = Intrinsics { fx: 600.0, fy: 690.0, ..Intrinsics::default() };
+    let n = plain.normalized_from_pixel(Point2::new(319.5 + 60.0, 239.5 + 138.0)).unwrap();
+    assert!((n.x - 0.1).abs() < 1e-12 && (n.y - 0.2).abs() < 1e-12, "{n}");
+    let lens = Distortion { k1: -0.08, k2: 0.02, p1: 0.003, p2: -0.002, k3: -0.004 };
+    let rig = StereoRig::new(Intrinsics { distortion: lens, ..plain }, 0.1).unwrap();
+    for p in [Point3::new(0.02, -0.03, 0.4), Point3::new(-0.08, 0.05, 0.7), Point3::new(0.1, 0.09, 0.35)] {
+        let (l, r) = rig.project(&p).unwrap();
+        let back = rig.triangulate(l, r).unwrap().point_in_rig;
+        assert!((back - p).norm() < 1e-9, "{p} → {back}");
+    }
+}

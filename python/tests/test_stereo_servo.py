@@ -279,3 +279,36 @@ def test_a_missing_mesh_is_an_error_or_with_allow_missing_meshes_a_warning(tmp_p
     with pytest.warns(UserWarning, match="gone.stl"):
         ss.run(sc, out=tmp_path / "warned")
     assert (tmp_path / "warned" / "summary.json").exists()
+
+
+def test_the_exact_corners_are_opencvs_projection_with_fx_not_fy_and_tangential_terms():
+    # No GPU: ideal features. The truth the loop is measured against is OpenCV's projectPoints
+    # of the cube's corners, with fx ≠ fy and every Brown–Conrady term, p1 and p2 included.
+    lens = {"k1": -0.08, "k2": 0.02, "p1": 0.003, "p2": -0.002, "k3": -0.004}
+    sc = ss.Scenario.load("grasp-moving", **{"vision.source": "ideal", "camera.fy": 640.0, "camera.distortion": lens})
+    fx, fy, cx, cy = (sc[f"camera.{k}"] for k in ("fx", "fy", "cx", "cy"))
+    assert fx != fy
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    dist = np.array([lens["k1"], lens["k2"], lens["p1"], lens["p2"], lens["k3"]])
+    s, b = sc["cube.size_m"], sc["camera.baseline_m"]
+    corners = np.array([[-s / 2, -s / 2, s / 2], [s / 2, -s / 2, s / 2], [s / 2, s / 2, s / 2], [-s / 2, s / 2, s / 2]])
+    sim = ss.Simulator(sc)
+    checked, worst = 0, 0.0
+    while True:
+        t = sim.truth()
+        for eye, offset in ((0, -b / 2), (1, b / 2)):
+            rig_from_camera = np.eye(4)
+            rig_from_camera[0, 3] = offset
+            camera_from_cube = np.linalg.inv(t["world_from_rig"] @ rig_from_camera) @ t["world_from_cube"]
+            points = corners @ camera_from_cube[:3, :3].T + camera_from_cube[:3, 3]
+            projected, _ = cv2.projectPoints(points, np.zeros(3), np.zeros(3), K, dist)
+            projected = projected.reshape(4, 2)
+            truth = t["pixels"][:, 2 * eye : 2 * eye + 2]
+            seen = np.isfinite(truth).all(axis=1)
+            if seen.any():
+                worst = max(worst, float(np.abs(projected[seen] - truth[seen]).max()))
+                checked += int(seen.sum())
+        if sim.step() is None:
+            break
+    assert checked > 1000, checked
+    assert worst < 1e-6, worst
