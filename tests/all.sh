@@ -11,7 +11,16 @@ else
   echo "clippy is not installed, so the lint step is left out: rustup component add clippy" >&2
 fi
 
+skipped=target/tmp/skipped-checks.txt
+rm -f "$skipped"
 cargo test --release
+# Checks that skipped say so here (cargo hides a passing test's stderr).
+if [ -s "$skipped" ]; then
+  echo "checks skipped in this run ($(wc -l < "$skipped")):" >&2
+  sed 's/^/  /' "$skipped" >&2
+else
+  echo "no check skipped in this run" >&2
+fi
 
 python=${PYTHON:-python3}
 venv=${STEREO_SERVO_VENV:-.venv}

@@ -107,14 +107,24 @@ fn every_output_hash_equals_the_reference() {
         return;
     }
     let want = std::fs::read_to_string(&path).expect("the reference list exists");
-    if want.lines().next() != got.first().map(String::as_str) {
-        eprintln!(
-            "skipped: the reference hashes were made on '{}', this adapter is '{}'",
-            want.lines().next().unwrap_or(""),
-            got[0]
+    // On another adapter the rendered outputs are not comparable, but the runs on ideal features
+    // render nothing and the sweep's trials.csv aside, they are checked on every machine.
+    let same_adapter = want.lines().next() == got.first().map(String::as_str);
+    let (want, text) = if same_adapter {
+        (want, text)
+    } else {
+        common::skipped(
+            "every_output_hash_equals_the_reference",
+            &format!(
+                "the rendered outputs' hashes were made on '{}', this adapter is '{}': only the ideal-feature \
+                 runs are checked",
+                want.lines().next().unwrap_or(""),
+                got[0]
+            ),
         );
-        return;
-    }
+        let ideal = |s: &str| s.lines().filter(|l| l.contains(" ideal ")).collect::<Vec<_>>().join("\n") + "\n";
+        (ideal(&want), ideal(&text))
+    };
     let differ = diff(&want, &text);
     assert!(
         differ.is_empty(),

@@ -336,7 +336,7 @@ fn output_folders_are_replaced_whole_and_locked() {
 fn a_full_disk_is_reported_as_such() {
     // /dev/full answers every write with ENOSPC, as a full disk does.
     let Ok(mut full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {
-        eprintln!("no /dev/full on this system: skipped");
+        common::skipped("a_full_disk_is_reported_as_such", "no /dev/full on this system");
         return;
     };
     use std::io::Write;

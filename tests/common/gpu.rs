@@ -16,7 +16,10 @@ pub fn renderer() -> Option<Renderer> {
             Some(Renderer::new(gpu))
         }
         Err(e) if std::env::var("STEREO_SERVO_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") => {
-            eprintln!("skipped (STEREO_SERVO_SKIP_GPU_TESTS=1): {e}");
+            super::skipped(
+                &std::thread::current().name().unwrap_or("a rendering test").to_string(),
+                &format!("no renderer, STEREO_SERVO_SKIP_GPU_TESTS=1 ({e})"),
+            );
             None
         }
         Err(e) => panic!("{e}\n(set STEREO_SERVO_SKIP_GPU_TESTS=1 to skip the rendering tests)"),
