@@ -17,7 +17,7 @@ pub fn renderer() -> Option<Renderer> {
         }
         Err(e) if std::env::var("STEREO_SERVO_SKIP_GPU_TESTS").is_ok_and(|v| v == "1") => {
             super::skipped(
-                &std::thread::current().name().unwrap_or("a rendering test").to_string(),
+                std::thread::current().name().unwrap_or("a rendering test"),
                 &format!("no renderer, STEREO_SERVO_SKIP_GPU_TESTS=1 ({e})"),
             );
             None
