@@ -32,4 +32,8 @@ echo "building the Python package into $venv (cargo, release; the target folder 
 started=$(date +%s)
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "./python[test]"
 echo "built in $(( $(date +%s) - started )) s" >&2
+# mypy's stubtest holds the type stubs to the module (python/tests/test_hostile.py); where it
+# cannot be installed that test skips and says so.
+"$venv/bin/python" -m pip install --quiet --disable-pip-version-check "mypy>=1.8" \
+  || echo "mypy could not be installed: the stub test will skip" >&2
 "$venv/bin/python" -m pytest -q python/tests

@@ -111,7 +111,7 @@ def test_the_stubs_match_the_extension_module():
     import subprocess
     import sys
 
-    pytest.importorskip("mypy")
+    pytest.importorskip("mypy", reason="mypy is not installed: tests/all.sh installs it beside the test extras")
     out = subprocess.run(
         [sys.executable, "-m", "mypy.stubtest", "stereo_servo._core"], capture_output=True, text=True, cwd="/"
     )
