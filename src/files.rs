@@ -101,6 +101,25 @@ pub(crate) fn read_text(path: &Path, what: &str, max_bytes: u64) -> std::io::Res
 /// document nested thousands deep would overflow a thread's stack.
 pub const MAX_XML_DEPTH: usize = 100;
 
+/// The offset just past the `>` that closes the markup `rest` starts with, scanning from `from`:
+/// a `>` inside a quoted value does not close it, nor (with `brackets`, a declaration's internal
+/// subset) one inside square brackets.
+fn markup_end(rest: &[u8], from: usize, brackets: bool) -> Option<usize> {
+    let (mut depth, mut quote) = (0i64, None);
+    for (k, &c) in rest.iter().enumerate().skip(from) {
+        match (quote, c) {
+            (Some(q), c) if c == q => quote = None,
+            (Some(_), _) => {}
+            (None, b'"' | b'\'') => quote = Some(c),
+            (None, b'[') if brackets => depth += 1,
+            (None, b']') if brackets => depth -= 1,
+            (None, b'>') if depth <= 0 => return Some(k + 1),
+            _ => {}
+        }
+    }
+    None
+}
+
 /// Why `text` cannot be handed to a recursive XML parser, if it cannot: elements nested more
 /// than `max_depth` deep. Comments, CDATA, processing instructions, the document type and quoted
 /// attribute values are skipped as XML defines them; anything malformed is left to the parser.
@@ -130,40 +149,10 @@ pub fn xml_nesting_problem(text: &[u8], max_depth: usize) -> Option<String> {
             skip_to(b"?>")
         } else if rest.starts_with(b"<!") {
             // A declaration (the document type): its internal subset is in brackets.
-            let mut brackets = 0i64;
-            let mut quote = None;
-            let mut end = None;
-            for (k, &c) in rest.iter().enumerate().skip(2) {
-                match (quote, c) {
-                    (Some(q), c) if c == q => quote = None,
-                    (Some(_), _) => {}
-                    (None, b'"' | b'\'') => quote = Some(c),
-                    (None, b'[') => brackets += 1,
-                    (None, b']') => brackets -= 1,
-                    (None, b'>') if brackets <= 0 => {
-                        end = Some(i + k + 1);
-                        break;
-                    }
-                    _ => {}
-                }
-            }
-            end
+            markup_end(rest, 2, true).map(|e| i + e)
         } else {
             // A tag: to its '>', outside quoted attribute values.
-            let mut quote = None;
-            let mut end = None;
-            for (k, &c) in rest.iter().enumerate().skip(1) {
-                match (quote, c) {
-                    (Some(q), c) if c == q => quote = None,
-                    (Some(_), _) => {}
-                    (None, b'"' | b'\'') => quote = Some(c),
-                    (None, b'>') => {
-                        end = Some(i + k + 1);
-                        break;
-                    }
-                    _ => {}
-                }
-            }
+            let end = markup_end(rest, 1, false).map(|e| i + e);
             if let Some(e) = end {
                 if rest.get(1) == Some(&b'/') {
                     depth = depth.saturating_sub(1);

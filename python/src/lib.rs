@@ -467,17 +467,13 @@ impl Simulator {
     /// The phase of the task ("servo", "approach", "grasp", …, "done").
     #[getter]
     fn phase(&self) -> PyResult<String> {
-        let mut guard = self.lock()?;
-        let this = &mut *guard;
-        Ok(this.sim()?.phase().as_str().to_string())
+        Ok(self.lock()?.sim()?.phase().as_str().to_string())
     }
 
     /// Whether the run is over.
     #[getter]
     fn done(&self) -> PyResult<bool> {
-        let mut guard = self.lock()?;
-        let this = &mut *guard;
-        Ok(this.sim()?.done())
+        Ok(self.lock()?.sim()?.done())
     }
 
     /// The control steps run so far (since the start or the last reset).
@@ -495,9 +491,7 @@ impl Simulator {
     /// The number of control steps the scenario's duration holds.
     #[getter]
     fn steps(&self) -> PyResult<usize> {
-        let mut guard = self.lock()?;
-        let this = &mut *guard;
-        Ok(this.sim()?.steps())
+        Ok(self.lock()?.sim()?.steps())
     }
 
     /// The graphics adapter, or "none (ideal features)".

@@ -22,3 +22,15 @@ def cli():
         return out
 
     return run
+
+
+@pytest.fixture
+def missing_mesh_urdf(tmp_path):
+    """A rig on its own whose one visual names a mesh that is not there (gone.stl)."""
+    path = tmp_path / "rig.urdf"
+    path.write_text(
+        '<robot name="r"><link name="rig"><visual><geometry><mesh filename="gone.stl"/></geometry></visual></link>'
+        '<link name="tcp"/><joint name="t" type="fixed"><parent link="rig"/><child link="tcp"/>'
+        '<origin xyz="0 0 0.06"/></joint></robot>'
+    )
+    return path

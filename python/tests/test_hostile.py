@@ -29,13 +29,8 @@ def test_ctrl_c_stops_a_run_at_once_and_leaves_nothing(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == [], "no partial folder or lock left"
 
 
-def test_a_warning_arrives_before_the_run_not_after_it(tmp_path):
-    (tmp_path / "rig.urdf").write_text(
-        '<robot name="r"><link name="rig"><visual><geometry><mesh filename="gone.stl"/></geometry></visual></link>'
-        '<link name="tcp"/><joint name="t" type="fixed"><parent link="rig"/><child link="tcp"/>'
-        '<origin xyz="0 0 0.06"/></joint></robot>'
-    )
-    sc = _long_ideal().set("robot.urdf", str(tmp_path / "rig.urdf")).set("robot.allow_missing_meshes", True)
+def test_a_warning_arrives_before_the_run_not_after_it(tmp_path, missing_mesh_urdf):
+    sc = _long_ideal().set("robot.urdf", str(missing_mesh_urdf)).set("robot.allow_missing_meshes", True)
     # Warnings as errors: the warning, raised as it is given, stops the job before its long run.
     started = time.monotonic()
     with warnings.catch_warnings():
@@ -60,7 +55,7 @@ def test_a_simulator_works_from_another_thread():
     t.start()
     t.join()
     assert "error" not in out, repr(out.get("error"))
-    assert out["record"]["t"] == pytest.approx(0.0) or out["record"]["t"] > 0
+    assert out["record"]["t"] == pytest.approx(0.0), "the first step's record"
     assert sim.step() is not None, "and back on this thread"
 
 
@@ -135,15 +130,10 @@ def test_steps_counts_the_steps_taken_and_a_frame_names_its_parts():
     assert sim.steps == 0
 
 
-def test_a_simulator_warns_what_run_warns(tmp_path):
-    (tmp_path / "rig.urdf").write_text(
-        '<robot name="r"><link name="rig"><visual><geometry><mesh filename="gone.stl"/></geometry></visual></link>'
-        '<link name="tcp"/><joint name="t" type="fixed"><parent link="rig"/><child link="tcp"/>'
-        '<origin xyz="0 0 0.06"/></joint></robot>'
-    )
+def test_a_simulator_warns_what_run_warns(missing_mesh_urdf):
     sc = ss.Scenario.load(
         "free-camera",
-        **{"robot.urdf": str(tmp_path / "rig.urdf"), "robot.allow_missing_meshes": True, "vision.source": "ideal"},
+        **{"robot.urdf": str(missing_mesh_urdf), "robot.allow_missing_meshes": True, "vision.source": "ideal"},
     )
     with pytest.warns(UserWarning, match="gone.stl"):
         ss.Simulator(sc)

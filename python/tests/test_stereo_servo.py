@@ -209,7 +209,6 @@ def test_the_gymnasium_start_is_drawn_from_the_seed_within_its_ranges():
         assert np.all(np.abs(offset - base_offset) <= env.start_offset_range + 1e-12), (seed, offset)
         assert np.all(np.abs(rotation - base_rotation) <= env.start_rotation_range + 1e-12), (seed, rotation)
         starts.append(tuple(np.round(np.concatenate([offset, rotation]), 12)))
-        # The run really starts there: the rig's start pose differs from seed to seed.
     assert len(set(starts)) == 100
     # The same seed, the same start; a fixed start on request.
     _, a = env.reset(seed=7)
@@ -264,14 +263,9 @@ def test_the_readme_example_runs_as_written(capsys):
     assert capsys.readouterr().out.startswith("grasped ")
 
 
-def test_a_missing_mesh_is_an_error_or_with_allow_missing_meshes_a_warning(tmp_path):
-    (tmp_path / "rig.urdf").write_text(
-        '<robot name="r"><link name="rig"><visual><geometry><mesh filename="gone.stl"/></geometry></visual></link>'
-        '<link name="tcp"/><joint name="t" type="fixed"><parent link="rig"/><child link="tcp"/>'
-        '<origin xyz="0 0 0.06"/></joint></robot>'
-    )
+def test_a_missing_mesh_is_an_error_or_with_allow_missing_meshes_a_warning(tmp_path, missing_mesh_urdf):
     sc = ss.Scenario.load(
-        "free-camera", **{"robot.urdf": str(tmp_path / "rig.urdf"), "duration_s": 0.1, "vision.source": "ideal"}
+        "free-camera", **{"robot.urdf": str(missing_mesh_urdf), "duration_s": 0.1, "vision.source": "ideal"}
     )
     with pytest.raises(ss.Error, match="gone.stl"):
         ss.run(sc, out=tmp_path / "refused")

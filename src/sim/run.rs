@@ -86,13 +86,6 @@ pub struct Simulator<'r> {
     given_at_servo: Option<(CornerPixels, CornerPixels)>,
 }
 
-/// Where a step's features came from (what `Features` says, once it is consumed).
-#[derive(Debug, Clone, Copy)]
-enum FeaturesKind {
-    Given,
-    Measured,
-}
-
 impl Simulator<'static> {
     /// [`Simulator::new`] with a renderer of its own (a simulator that lives by itself, e.g.
     /// behind a binding to another language).
@@ -521,10 +514,8 @@ impl<'r> Simulator<'r> {
         // Capture and measure: every frame while looking (and, with --frames, always); with
         // features given, only what `frames` asks for.
         let mut measurement = StereoMeasurement::default();
-        let features_kind = match &features {
-            Features::Given(_) => FeaturesKind::Given,
-            Features::Measured => FeaturesKind::Measured,
-        };
+        // Read before `features` is consumed: the servo's last handed-in measurement is kept.
+        let handed_in = matches!(features, Features::Given(_));
         let renders = match &features {
             Features::Given(_) => frames.is_some(),
             Features::Measured => phase.looking() || frames.is_some(),
@@ -622,10 +613,7 @@ impl<'r> Simulator<'r> {
                 (c.stage, c.depth, c.cond, c.twist, saturate)
             }
         };
-        if matches!(features_kind, FeaturesKind::Given)
-            && phase == Phase::Servo
-            && measured.iter().all(|r| r.iter().all(|v| v.is_finite()))
-        {
+        if handed_in && phase == Phase::Servo && measured.iter().all(|r| r.iter().all(|v| v.is_finite())) {
             self.given_at_servo = Some((measured, exact.px));
         }
         let j = &sc.robot.joints;
