@@ -13,14 +13,9 @@ fi
 
 skipped=target/tmp/skipped-checks.txt
 rm -f "$skipped"
+# The figures the tests measure for the README (tests/readme_figures.py reads them at the end).
+rm -rf target/tmp/figures
 cargo test --release
-# Checks that skipped say so here (cargo hides a passing test's stderr).
-if [ -s "$skipped" ]; then
-  echo "checks skipped in this run ($(wc -l < "$skipped")):" >&2
-  sed 's/^/  /' "$skipped" >&2
-else
-  echo "no check skipped in this run" >&2
-fi
 
 python=${PYTHON:-python3}
 venv=${STEREO_SERVO_VENV:-.venv}
@@ -37,3 +32,15 @@ echo "built in $(( $(date +%s) - started )) s" >&2
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "mypy>=1.8" \
   || echo "mypy could not be installed: the stub test will skip" >&2
 "$venv/bin/python" -m pytest -q python/tests
+
+# Every figure the README quotes, against what produces it: the runs, the tests' measurements
+# above, the kept studies in docs/studies/ (the short ones rerun, byte for byte).
+"$venv/bin/python" tests/readme_figures.py --rerun short
+
+# Checks that skipped say so here (cargo hides a passing test's stderr).
+if [ -s "$skipped" ]; then
+  echo "checks skipped in this run ($(wc -l < "$skipped")):" >&2
+  sed 's/^/  /' "$skipped" >&2
+else
+  echo "no check skipped in this run" >&2
+fi

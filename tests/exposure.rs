@@ -84,7 +84,9 @@ fn an_exposure_spreads_a_moving_edge_by_the_distance_it_moves() {
     let speed = 0.2;
     let v = edge_speed(speed, &mut renderer);
     assert!(v.abs() > 300.0, "the edge moves at {v} px/s");
+    common::measured("exposure.edge_speed_px_s", v.abs());
     let (_, sharp) = moved(&[], speed, 10, &mut renderer);
+    let mut off_centre: f64 = 0.0;
     for exposure in [0.005, 0.01, 0.02] {
         let (snap, blurred) = moved(&[&format!("camera.exposure_s={exposure}")], speed, 10, &mut renderer);
         let (u, rows) = right_edge(&snap);
@@ -114,7 +116,12 @@ fn an_exposure_spreads_a_moving_edge_by_the_distance_it_moves() {
         // The blurred edge is centred where the truth puts it: the middle of the exposure.
         assert!(centre.abs() < 0.15, "exposure {exposure}: the edge lies {centre:.3} px off the mid-exposure truth");
         eprintln!("exposure {exposure}: spread {measured:.3} px (v·e {spread:.3}), {centre:.3} px off the truth");
+        let ms = (exposure * 1000.0).round();
+        common::measured(&format!("exposure.spread_{ms}ms_px"), measured);
+        common::measured(&format!("exposure.ve_{ms}ms_px"), spread);
+        off_centre = off_centre.max(centre.abs());
     }
+    common::measured("exposure.edge_off_mid_exposure_px", off_centre);
 }
 
 #[test]
@@ -128,6 +135,7 @@ fn enough_sub_frames_match_a_64_sub_frame_reference() {
     assert!(rms <= 1.0, "RMS {rms} gray levels from the 64-sub-frame reference");
     assert!(auto != reference, "the reference has more sub-frames");
     eprintln!("RMS against 64 sub-frames: {rms:.3} gray levels");
+    common::measured("exposure.rms_against_64_subframes", rms);
 }
 
 #[test]
@@ -156,6 +164,8 @@ fn a_rolling_shutter_shears_a_moving_edge_by_its_motion_over_the_readout() {
     let want = v * readout;
     assert!((shear - want).abs() <= 0.3, "sheared {shear:.3} px over the image height, v·readout = {want:.3} px");
     eprintln!("rolling shutter: sheared {shear:.3} px over the height (v·readout {want:.3})");
+    common::measured("exposure.shear_px", shear.abs());
+    common::measured("exposure.v_readout_px", want.abs());
 }
 
 /// The exposure must fit in the frame period, and a bad timing key says what is wrong.

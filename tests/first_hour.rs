@@ -167,6 +167,7 @@ fn a_face_cut_by_the_border_is_rejected_and_the_grasp_holds() {
     assert!(o.result.grasped, "{:?}", o.events);
     let mm = o.result.grasp_position_error_mm.unwrap();
     assert!(mm <= 2.0, "grasp {mm} mm from the cube");
+    common::measured("given.border_cut_grasp_mm", mm);
 }
 
 /// One frame whose corners all jump 60 px (a detector's glitch) is rejected as a jump no
@@ -185,23 +186,25 @@ fn a_one_frame_jump_is_rejected_and_the_grasp_holds() {
     assert!(said(&o, "more than the rig and the cube can move it") >= 1, "{:?}", o.events);
     assert!(o.result.grasped, "{:?}", o.events);
     assert!(o.result.grasp_position_error_mm.unwrap() <= 2.0);
+    common::measured("given.jump_grasp_mm", o.result.grasp_position_error_mm.unwrap());
 }
 
-/// Corners numbered one place off (corner k reported as k + 1): no single image tells, but
-/// the run's outcome names the cause when the grasp misses; or the grasp holds within 2 mm.
+/// Corners numbered one place off (corner k reported as k + 1): the face is a square, so the
+/// servo turns the rig a quarter turn to match the goal image, and the grasp (judged modulo the
+/// cube's quarter turns) holds within 2 mm. (`given::diagnose`'s own tests cover the miss that
+/// names the numbering.)
 #[test]
-fn corners_numbered_one_place_off_are_named_as_the_cause() {
+fn corners_numbered_one_place_off_turn_the_rig_a_quarter_turn_and_the_grasp_holds() {
     let o = run_with_own_detector("grasp-static", &|_, _, px| {
         let original = *px;
         for k in 0..4 {
             px[k] = original[(k + 1) % 4];
         }
     });
-    if o.result.grasped {
-        assert!(o.result.grasp_position_error_mm.unwrap() <= 2.0, "{:?}", o.events);
-    } else {
-        assert!(said(&o, "numbered 1 place(s) off") == 1, "{:?}", o.events);
-    }
+    assert!(o.result.grasped, "{:?}", o.events);
+    let mm = o.result.grasp_position_error_mm.unwrap();
+    assert!(mm <= 2.0, "grasp {mm} mm from the cube: {:?}", o.events);
+    common::measured("given.numbered_off_grasp_mm", mm);
 }
 
 /// The sweep's success intervals are Wilson's 95 % score intervals: published values
@@ -240,4 +243,28 @@ fn fx_and_fy_are_not_confused_from_pixels_to_depth() {
         let back = rig.triangulate(l, r).unwrap().point_in_rig;
         assert!((back - p).norm() < 1e-9, "{p} → {back}");
     }
+}
+
+/// The README's example study (its `toml` block under "Sweeps") starts every one of its trials:
+/// each trial's scenario is valid and its start pose reachable, so a user who runs it sees no
+/// `invalid` trial.
+#[test]
+fn the_readmes_example_study_starts_every_trial() {
+    use stereo_servo::jobs::sweep::spec::Sweep;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let start = readme.find("```toml\nname = \"study\"").expect("the README's example study");
+    let text = &readme[start + 8..];
+    let text = &text[..text.find("```").unwrap()];
+    let sweep = Sweep::parse(text, "README.md", Some(root)).unwrap();
+    assert!(sweep.total_trials() >= 90, "{} trials", sweep.total_trials());
+    let mut invalid = Vec::new();
+    for id in 0..sweep.total_trials() {
+        let trial = sweep.trial(id);
+        let sc = trial.scenario.unwrap_or_else(|e| panic!("trial {id}: {e}"));
+        if let Err(e) = stereo_servo::sim::plan::Plan::new(&sc) {
+            invalid.push(format!("trial {id}: {e}"));
+        }
+    }
+    assert!(invalid.is_empty(), "{} of {} trials cannot start: {:?}", invalid.len(), sweep.total_trials(), invalid);
 }

@@ -58,7 +58,29 @@ fn run_hashes(scenario: &Scenario, renderer: Option<&mut Renderer>) -> Result<(S
     Ok((hex(&log), hex(text.as_bytes())))
 }
 
+/// The lists, one per adapter, each naming its adapter on its first line: `outputs.txt` is
+/// lavapipe's (the adapter CI renders on), `outputs-<adapter>.txt` any other's.
+const REFERENCES: &str = "tests/references/hashes";
 const REFERENCE: &str = "tests/references/hashes/outputs.txt";
+
+/// The list made on `adapter_line` (`# adapter …`), if any: its path and text.
+fn list_for(adapter_line: &str) -> Option<(std::path::PathBuf, String)> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(REFERENCES);
+    let mut paths: Vec<_> = std::fs::read_dir(&dir).ok()?.flatten().map(|e| e.path()).collect();
+    paths.sort();
+    paths
+        .into_iter()
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("outputs") && n.ends_with(".txt")))
+        .filter_map(|p| std::fs::read_to_string(&p).ok().map(|t| (p, t)))
+        .find(|(_, t)| t.lines().next() == Some(adapter_line))
+}
+
+/// Where a new adapter's list goes: `outputs-<its name, lower case, runs of other characters as ->.txt`.
+fn new_list_path(adapter_line: &str) -> std::path::PathBuf {
+    let name = adapter_line.trim_start_matches("# adapter ").to_lowercase();
+    let slug: Vec<&str> = name.split(|c: char| !c.is_ascii_alphanumeric()).filter(|w| !w.is_empty()).collect();
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(REFERENCES).join(format!("outputs-{}.txt", slug.join("-")))
+}
 
 /// The hash list of this build on `renderer` (its first line names the adapter).
 fn hashes(renderer: &mut Renderer) -> Vec<String> {
@@ -97,19 +119,24 @@ fn hashes(renderer: &mut Renderer) -> Vec<String> {
 #[test]
 fn every_output_hash_equals_the_reference() {
     let Some(mut renderer) = common::gpu::renderer() else { return };
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(REFERENCE);
     let got = hashes(&mut renderer);
     let text = got.join("\n") + "\n";
+    let own = list_for(&got[0]);
     if std::env::var("STEREO_SERVO_UPDATE_REFERENCES").is_ok_and(|v| v == "1") {
-        let old = std::fs::read_to_string(&path).unwrap_or_default();
+        let (path, old) = own.unwrap_or_else(|| (new_list_path(&got[0]), String::new()));
         diff(&old, &text).iter().for_each(|d| eprintln!("changed: {d}"));
         std::fs::write(&path, text).expect("the reference list is writable");
+        eprintln!("wrote {}", path.display());
         return;
     }
-    let want = std::fs::read_to_string(&path).expect("the reference list exists");
-    // On another adapter the rendered outputs are not comparable, but the runs on ideal features
-    // render nothing and the sweep's trials.csv aside, they are checked on every machine.
-    let same_adapter = want.lines().next() == got.first().map(String::as_str);
+    // On an adapter without a list of its own the rendered outputs are not comparable, but the
+    // runs on ideal features render nothing: they are checked against lavapipe's list.
+    let same_adapter = own.is_some();
+    let (path, want) = own.unwrap_or_else(|| {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(REFERENCE);
+        let want = std::fs::read_to_string(&path).expect("the reference list exists");
+        (path, want)
+    });
     let (want, text) = if same_adapter {
         (want, text)
     } else {
@@ -128,10 +155,11 @@ fn every_output_hash_equals_the_reference() {
     let differ = diff(&want, &text);
     assert!(
         differ.is_empty(),
-        "{} of {} outputs differ from {REFERENCE}:\n  {}\n(a change meant to change results: \
+        "{} of {} outputs differ from {}:\n  {}\n(a change meant to change results: \
          bash tests/update-references.sh hashes, and say why in the commit)",
         differ.len(),
         got.len() - 1,
+        path.display(),
         differ.join("\n  ")
     );
 }

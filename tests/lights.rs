@@ -104,6 +104,8 @@ fn a_shadows_edge_lies_where_the_ray_caster_puts_it() {
         }
     }
     eprintln!("shadow edge: {compared} crossings, largest gap to the ray caster {worst:.3} px");
+    common::measured("lights.shadow_edge_rows", compared as f64);
+    common::measured("lights.shadow_edge_gap_px", worst);
     assert!(compared >= 60, "{compared} crossings");
     assert!(worst <= 1.0, "the shadow's edge lies {worst:.3} px from the ray caster's");
 }
@@ -152,6 +154,7 @@ fn a_highlight_lies_where_the_law_of_reflection_puts_it() {
     let gap = ((u - want.x).powi(2) + (v - want.y).powi(2)).sqrt();
     eprintln!("highlight at ({u:.2}, {v:.2}), the law of reflection's ({:.2}, {:.2}): {gap:.3} px", want.x, want.y);
     assert!(gap <= 0.25, "the highlight lies {gap:.3} px from the mirror point");
+    common::measured("lights.highlight_gap_px", gap);
 }
 
 #[test]
@@ -269,6 +272,8 @@ fn shadowed_face_error(local_levels: bool) -> Option<f64> {
 fn reading_the_faces_level_locally_halves_a_half_shadowed_faces_error() {
     let (Some(once), Some(local)) = (shadowed_face_error(false), shadowed_face_error(true)) else { return };
     eprintln!("half-shadowed face: largest corner error {once:.3} px (one level), {local:.3} px (local levels)");
+    common::measured("lights.shadowed_face_one_level_px", once);
+    common::measured("lights.shadowed_face_local_levels_px", local);
     // Measured 8.2 px and 2.8 px: the shadowed corner falls below the coarse stage's threshold
     // and the outline's corner lands on the shadow's edge; reading the level per scan line lets
     // the sub-pixel stage pull it most of the way back (what remains is the outline's).

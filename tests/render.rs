@@ -393,16 +393,63 @@ fn reference_dir(backend: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/references").join(backend)
 }
 
-/// Compares with `tests/references/<backend>/<name>.png`: mean absolute difference ≤ 0.5 gray
-/// levels and 99.5th percentile ≤ 16. On failure writes `<name>-actual.png` and
-/// `<name>-difference.png` beside the reference. STEREO_SERVO_UPDATE_REFERENCES=1 rewrites the
-/// reference instead; a missing reference is a failure, never written silently.
-fn check_reference(name: &str, backend: &str, actual: &image::GrayImage) {
+/// Where `actual` departs from `reference` by the rule for references written on another
+/// adapter of the same backend: every pixel more than `EDGE_TOLERANCE` gray levels off must lie
+/// within one pixel of an edge of the reference (a pixel whose 3 × 3 neighbourhood there spans
+/// more than `EDGE_CONTRAST` levels), where rasterizers may place a sample on the other side. An
+/// object missing, added or moved by a pixel shows as pixels off inside flat regions: a problem.
+/// None when the images agree by this rule.
+const EDGE_TOLERANCE: u8 = 3;
+const EDGE_CONTRAST: u8 = 8;
+fn edge_band_problem(reference: &image::GrayImage, actual: &image::GrayImage) -> Option<String> {
+    let (w, h) = reference.dimensions();
+    let at = |x: i64, y: i64| reference.get_pixel(x.clamp(0, w as i64 - 1) as u32, y.clamp(0, h as i64 - 1) as u32)[0];
+    let edge = |x: i64, y: i64| {
+        let (mut lo, mut hi) = (255u8, 0u8);
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                let v = at(x + dx, y + dy);
+                (lo, hi) = (lo.min(v), hi.max(v));
+            }
+        }
+        hi - lo > EDGE_CONTRAST
+    };
+    let mut outside = Vec::new();
+    for (x, y, p) in actual.enumerate_pixels() {
+        let d = p[0].abs_diff(reference.get_pixel(x, y)[0]);
+        if d <= EDGE_TOLERANCE {
+            continue;
+        }
+        let near_edge = (-1..=1).any(|dy| (-1..=1).any(|dx| edge(x as i64 + dx, y as i64 + dy)));
+        if !near_edge {
+            outside.push((x, y, d));
+        }
+    }
+    (!outside.is_empty()).then(|| {
+        format!(
+            "{} pixels off by more than {EDGE_TOLERANCE} gray levels away from any edge, e.g. {:?}",
+            outside.len(),
+            &outside[..outside.len().min(5)]
+        )
+    })
+}
+
+/// Compares with `tests/references/<backend>/<name>.png`, written on the adapter named in
+/// `tests/references/<backend>/adapter.txt`: on that adapter the images must be equal byte for
+/// byte (lavapipe renders the same bytes on every run); on another adapter of the backend, by
+/// the edge-band rule of [`edge_band_problem`], and the test says so among the skipped checks.
+/// On failure writes `<name>-actual.png` and `<name>-difference.png` beside the reference.
+/// STEREO_SERVO_UPDATE_REFERENCES=1 (`bash tests/update-references.sh render`) rewrites the
+/// references and the adapter file instead; a missing reference is a failure, never written
+/// silently.
+fn check_reference(name: &str, backend: &str, adapter: &str, actual: &image::GrayImage) {
     let dir = reference_dir(backend);
     let path = dir.join(format!("{name}.png"));
+    let adapter_file = dir.join("adapter.txt");
     if std::env::var("STEREO_SERVO_UPDATE_REFERENCES").is_ok_and(|v| v == "1") {
         std::fs::create_dir_all(&dir).unwrap();
         actual.save(&path).unwrap();
+        std::fs::write(&adapter_file, format!("{adapter}\n")).unwrap();
         eprintln!("updated {}", path.display());
         return;
     }
@@ -415,18 +462,51 @@ fn check_reference(name: &str, backend: &str, actual: &image::GrayImage) {
         ),
     };
     assert_eq!(reference.dimensions(), actual.dimensions());
-    let mut diffs: Vec<u8> = reference.as_raw().iter().zip(actual.as_raw()).map(|(a, b)| a.abs_diff(*b)).collect();
-    let mean = diffs.iter().map(|&d| d as f64).sum::<f64>() / diffs.len() as f64;
-    let difference = image::GrayImage::from_raw(actual.width(), actual.height(), diffs.clone()).unwrap();
-    diffs.sort_unstable();
-    let p995 = diffs[diffs.len() * 995 / 1000];
-    if mean > 0.5 || p995 > 16 {
+    let written_on = std::fs::read_to_string(&adapter_file).unwrap_or_default();
+    let exact = written_on.trim() == adapter;
+    let problem = if exact {
+        let differ = reference.as_raw().iter().zip(actual.as_raw()).filter(|(a, b)| a != b).count();
+        (differ > 0).then(|| format!("{differ} pixels differ (the references were written on this adapter)"))
+    } else {
+        common::skipped(
+            &format!("render::{name}"),
+            &format!(
+                "compared by the edge-band rule, not byte for byte: the references were written on '{}', this is '{adapter}'",
+                written_on.trim()
+            ),
+        );
+        edge_band_problem(&reference, actual)
+    };
+    if let Some(problem) = problem {
+        let diffs: Vec<u8> = reference.as_raw().iter().zip(actual.as_raw()).map(|(a, b)| a.abs_diff(*b)).collect();
+        let difference = image::GrayImage::from_raw(actual.width(), actual.height(), diffs).unwrap();
         actual.save(dir.join(format!("{name}-actual.png"))).unwrap();
         difference.save(dir.join(format!("{name}-difference.png"))).unwrap();
-        panic!(
-            "{name} ({backend}) differs from its reference: mean {mean:.3}, 99.5th percentile {p995}; see {}",
-            dir.display()
-        );
+        panic!("{name} ({backend}) differs from its reference: {problem}; see {}", dir.display());
+    }
+}
+
+/// The edge-band rule catches an object that is missing: the arm's views rendered again
+/// without the cube, and without one link of the arm, each fail against the whole scene;
+/// the same scene rendered again passes.
+#[test]
+fn the_reference_rule_catches_a_missing_object() {
+    let Some(mut r) = common::gpu::renderer() else { return };
+    let cam = Intrinsics::default();
+    let e = r.add_view(RenderConfig::new(cam, PixelFormat::Rgba, 4)).unwrap();
+    let (scene, _) = arm_scene();
+    let mut render = |scene: &Scene| {
+        r.render(scene, &[(e, overview())]).unwrap();
+        image::DynamicImage::ImageRgba8(r.rgba_image(e)).to_luma8()
+    };
+    let whole = render(&scene);
+    assert_eq!(edge_band_problem(&whole, &render(&scene)), None);
+    // The cube (object 1) and a link of the arm (pushed after the table and the cube).
+    for (what, index) in [("the cube", 1), ("a link of the arm", scene.objects.len() / 2)] {
+        let mut less = scene.clone();
+        less.objects.remove(index);
+        let problem = edge_band_problem(&whole, &render(&less));
+        assert!(problem.is_some(), "{what} removed: the rule passed the image");
     }
 }
 
@@ -447,9 +527,10 @@ fn views_match_their_reference_images() {
         &[(l, world_from_rig * rig.rig_from_left()), (rr, world_from_rig * rig.rig_from_right()), (e, overview())],
     )
     .unwrap();
-    check_reference("arm-left", &backend, &r.gray_image(l));
-    check_reference("arm-right", &backend, &r.gray_image(rr));
-    check_reference("arm-overview", &backend, &image::DynamicImage::ImageRgba8(r.rgba_image(e)).to_luma8());
+    let adapter = r.adapter();
+    check_reference("arm-left", &backend, &adapter, &r.gray_image(l));
+    check_reference("arm-right", &backend, &adapter, &r.gray_image(rr));
+    check_reference("arm-overview", &backend, &adapter, &image::DynamicImage::ImageRgba8(r.rgba_image(e)).to_luma8());
 }
 
 // ---- areas of interest --------------------------------------------------------------------
@@ -514,6 +595,8 @@ fn windows_render_the_pixels_of_the_whole_image() {
         }
     }
     eprintln!("{differ} of {compared} pixels differ, at most {worst} in one window");
+    common::measured("render.windows_pixels_compared", compared as f64);
+    common::measured("render.windows_pixels_differ", differ as f64);
     assert!(compared > 1_000_000 && levels.len() > 30, "{compared} pixels, {} gray levels", levels.len());
     assert!(differ as f64 <= 1e-5 * compared as f64, "{differ} of {compared} pixels differ");
 }

@@ -202,6 +202,16 @@ fn check(figures: Figures, extra: &[String], name: &str) {
         m.dsnu,
         figures.dsnu
     );
+    for (figure, value) in [
+        ("gain", m.gain),
+        ("dark_noise_e", m.dark_noise),
+        ("dark_noise_with_current_e", dark_noise),
+        ("saturation_e", m.saturation),
+        ("prnu", m.prnu),
+        ("dsnu_e", m.dsnu),
+    ] {
+        common::measured(&format!("sensor.{name}.{figure}"), value);
+    }
     // STEREO_SERVO_PTC_OUT=folder: the photon-transfer curve as CSV and as a plot.
     if let Ok(dir) = std::env::var("STEREO_SERVO_PTC_OUT") {
         let dir = std::path::Path::new(&dir);
@@ -350,6 +360,7 @@ fn vignetting_darkens_a_flat_field_as_its_formula_says() {
             }
         }
         eprintln!("{name}: the largest block's error against the formula {:.3} %", 100.0 * worst);
+        common::measured(&format!("sensor.vignetting_{name}_percent"), 100.0 * worst);
         assert!(worst <= 0.005, "{name}: {worst}");
     }
 }
@@ -381,6 +392,7 @@ fn the_detector_works_on_12_bit_images() {
     }
     let rms = (sq / n as f64).sqrt();
     eprintln!("12 bit: {n} coordinates, RMS {rms:.4} px from the truth, {missing} corners missed");
+    common::measured("sensor.detector_12_bit_rms_px", rms);
     assert!(missing == 0 && n > 200, "{missing} corners missed");
     assert!(rms < 0.05, "RMS {rms} px");
 }
@@ -421,6 +433,7 @@ fn defocus_blurs_an_edge_by_the_thin_lens_circle_of_confusion() {
     let axis = camera.rotation * nalgebra::Vector3::z();
     assert!(axis.z < -0.9999, "the camera looks straight down: {axis:?}");
     let depth = (camera.translation.z - table_z) / -axis.z;
+    common::measured("sensor.defocus_table_depth_m", depth);
     for (focus, f_number) in [(1.0, 1.4), (0.15, 2.0), (0.6, 1.4)] {
         // The thin lens (f = fx · pitch, aperture f/N): c = A · f/(s − f) · |z − s|/z.
         let (pitch, fx) = (5.86e-6, 1200.0);
@@ -456,6 +469,8 @@ fn defocus_blurs_an_edge_by_the_thin_lens_circle_of_confusion() {
              ({n} profiles)"
         );
         assert!((measured - radius).abs() <= 0.3, "radius {measured} px against {radius} px");
+        common::measured(&format!("sensor.defocus_{focus}m_f{f_number}_px"), measured);
+        common::measured(&format!("sensor.thin_lens_{focus}m_f{f_number}_px"), radius);
     }
 }
 
@@ -487,6 +502,8 @@ fn jpeg_compression_leaves_its_8_by_8_blocks_in_the_image_the_vision_sees() {
     let mean_diff =
         raw.pixels().zip(jpeg.pixels()).map(|(a, b)| (a[0] as f64 - b[0] as f64).abs()).sum::<f64>() / raw.len() as f64;
     eprintln!("blockiness {b_raw:.3} raw, {b_jpeg:.3} at quality 10; mean difference {mean_diff:.2} gray levels");
+    common::measured("sensor.blockiness_raw", b_raw);
+    common::measured("sensor.blockiness_jpeg_10", b_jpeg);
     assert!((b_raw - 1.0).abs() < 0.05 && b_jpeg > 1.3, "blockiness {b_raw} → {b_jpeg}");
     assert!(mean_diff > 0.5 && mean_diff < 8.0, "{mean_diff}");
 }

@@ -66,6 +66,9 @@ fn the_tags_corners_are_found_numbered_and_accurate_in_random_views() {
     // Each view a different id, the cube at any yaw: the corners numbered by the code alone.
     let Some((rms, largest, found)) = accuracy(40, 0.0, 71) else { return };
     eprintln!("tags, clean: RMS {rms:.4} px, largest {largest:.4} px, {found}/40 found");
+    common::measured("tags.clean_rms_px", rms);
+    common::measured("tags.clean_largest_px", largest);
+    common::measured("tags.clean_found", found as f64);
     assert_eq!(found, 40);
     assert!(rms <= 0.03 && largest <= 0.1, "RMS {rms:.4} px, largest {largest:.4} px");
 }
@@ -74,6 +77,8 @@ fn the_tags_corners_are_found_numbered_and_accurate_in_random_views() {
 fn the_tag_is_read_under_noise() {
     let Some((rms, _, found)) = accuracy(30, 8.0, 72) else { return };
     eprintln!("tags, σ = 8: RMS {rms:.4} px, {found}/30 found");
+    common::measured("tags.noisy_rms_px", rms);
+    common::measured("tags.noisy_found", found as f64);
     assert!(found >= 29, "{found}/30");
     assert!(rms <= 0.15, "RMS {rms:.4} px");
 }

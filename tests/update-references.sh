@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Rewrites the references of one test suite after a change meant to change them, and prints
-# what changed: hashes (tests/references/hashes/outputs.txt), render (the image references of
+# what changed: hashes (the list of the adapter it runs on, in tests/references/hashes/), render (the image references of
 # tests/references/<backend>/) or dataset (tests/data/dataset-grasp-static/detect.csv).
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -260,7 +260,10 @@ def test_the_readme_example_runs_as_written(capsys):
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     block = readme.split("## From Python", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
     exec(compile(block, "README.md", "exec"), {})
-    assert capsys.readouterr().out.startswith("grasped ")
+    # The README's comment on the last line quotes the output: "# grasped 0.42…".
+    quoted = block.rsplit("# ", 1)[1].strip().rstrip("…")
+    out = capsys.readouterr().out
+    assert out.startswith(quoted), f"the README says {quoted!r}…, the example printed {out!r}"
 
 
 def test_a_missing_mesh_is_an_error_or_with_allow_missing_meshes_a_warning(tmp_path, missing_mesh_urdf):

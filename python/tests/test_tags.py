@@ -44,7 +44,7 @@ def _ideal(tag_id, corners, shape, white, black, scale=16):
     return np.clip(np.round(black + (white - black) * area), 0, 255).astype(np.uint8)
 
 
-def test_opencv_finds_the_tag_where_the_truth_puts_it_and_the_loop_grasps_it():
+def test_opencv_finds_the_tag_where_the_truth_puts_it_and_the_loop_grasps_it(measured):
     s = ss.Scenario.load("grasp-moving").set("cube.tag", {"family": "36h11", "id": 7, "size_fraction": 0.8})
     sim = ss.Simulator(s)
     params = cv2.aruco.DetectorParameters()
@@ -88,3 +88,11 @@ def test_opencv_finds_the_tag_where_the_truth_puts_it_and_the_loop_grasps_it():
     # Against the truth itself OpenCV's sub-pixel corners (cv2.cornerSubPix) carry a bias of their
     # own, the same on the exact images: measured mean 0.20, max 0.43 px.
     assert errors.mean() < 0.25 and errors.max() < 0.5, (errors.mean(), errors.max())
+    for name, value in [
+        ("opencv_against_truth_mean_px", errors.mean()),
+        ("opencv_against_truth_max_px", errors.max()),
+        ("opencv_against_ideal_mean_px", against_ideal.mean()),
+        ("opencv_against_ideal_p95_px", np.percentile(against_ideal, 95)),
+        ("opencv_against_ideal_max_px", against_ideal.max()),
+    ]:
+        measured(f"tags.{name}", value)

@@ -22,8 +22,10 @@ pub enum RobotError {
     UnknownLink(String),
     #[error("expected {expected} joint values, got {got}")]
     WrongDof { expected: usize, got: usize },
-    #[error("{link} cannot reach {target} within the joint limits (closest pose error {residual:.4}); move the target closer to the arm or change the start configuration")]
-    Unreachable { link: String, target: String, residual: f64 },
+    /// `why`: what stopped the search (a joint at its limit, the edge of the workspace), with how
+    /// far its closest configuration was; `residual`: that distance as one number (m + rad).
+    #[error("{link} cannot reach {target}: {why}; move the target closer to the arm or change the start configuration")]
+    Unreachable { link: String, target: String, why: String, residual: f64 },
     #[error("joint '{joint_name}' at {position:.5} rad is outside its limits [{min:.5}, {max:.5}]")]
     OutOfLimit { joint_name: String, position: f64, min: f64, max: f64 },
 }

@@ -30,11 +30,13 @@ impl Chain {
         for (qi, l) in q.iter_mut().zip(&limits) {
             *qi = qi.clamp(l.lower, l.upper);
         }
-        let mut best = f64::INFINITY;
+        let (mut best, mut best_q, mut best_e) = (f64::INFINITY, q.clone(), Vector6::zeros());
         for _ in 0..500 {
             let (pose, jac) = self.jacobian_root_index(&q, index);
             let e = pose_error(&pose, root_from_target);
-            best = best.min(e.norm());
+            if e.norm() < best {
+                (best, best_q, best_e) = (e.norm(), q.clone(), e);
+            }
             if e.fixed_rows::<3>(0).norm() < 1e-6 && e.fixed_rows::<3>(3).norm() < 1e-6 {
                 return Ok(q);
             }
@@ -56,7 +58,36 @@ impl Chain {
                 "position ({:.3}, {:.3}, {:.3}) m",
                 root_from_target.translation.x, root_from_target.translation.y, root_from_target.translation.z
             ),
+            why: self.why_not_reached(index, &best_q, &best_e),
             residual: best,
         })
+    }
+
+    /// Why the search stopped short, from its closest configuration `q` (pose error `e`): a
+    /// joint held at a limit, or the arm at the edge of its reach (its Jacobian singular there:
+    /// stretched out, or two axes aligned), or neither (another start may find it).
+    fn why_not_reached(&self, index: usize, q: &[f64], e: &Vector6<f64>) -> String {
+        let off = format!(
+            "{:.2} mm and {:.2}° away at best",
+            1000.0 * e.fixed_rows::<3>(0).norm(),
+            e.fixed_rows::<3>(3).norm().to_degrees()
+        );
+        let at_limit: Vec<&str> = self
+            .movable_joints()
+            .zip(q)
+            .filter(|(j, &v)| v <= j.limits.lower + 1e-9 || v >= j.limits.upper - 1e-9)
+            .map(|(j, _)| j.name.as_str())
+            .collect();
+        if !at_limit.is_empty() {
+            return format!("joint(s) {} held at a position limit, {off}", at_limit.join(", "));
+        }
+        let (_, jac) = self.jacobian_root_index(q, index);
+        let j = DMatrix::from_iterator(6, self.dof(), jac.iter().copied());
+        let sv = j.singular_values();
+        let smallest = sv.iter().copied().fold(f64::INFINITY, f64::min);
+        if self.dof() >= 6 && smallest < 1e-3 * sv.max() {
+            return format!("the arm is at the edge of its reach there (stretched out or two axes aligned), {off}");
+        }
+        format!("not found from this start, {off}")
     }
 }

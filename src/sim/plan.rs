@@ -150,6 +150,7 @@ impl Plan {
                             "the pre-grasp pose above the cube at ({:.3}, {:.3})",
                             sc.cube.position[0], sc.cube.position[1]
                         ),
+                        why: "the inverse kinematics found none of the four quarter turns of the gripper about the cube from `robot.seed`".into(),
                         residual: f64::NAN,
                     })
                 })?;

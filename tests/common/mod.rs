@@ -24,6 +24,17 @@ pub fn skipped(test: &str, why: &str) {
     }
 }
 
+/// Records a figure the README quotes, as this run measured it: one file per figure in
+/// `target/tmp/figures/` holding the number in its shortest exact form. `tests/readme_figures.py`
+/// (run by the test command after the suite) formats each as the README quotes it and fails
+/// when the README's text no longer says what the tests measure. The test that calls this still
+/// asserts the figure within its own tolerance.
+pub fn measured(name: &str, value: f64) {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("figures");
+    let _ = std::fs::create_dir_all(&dir);
+    let _ = std::fs::write(dir.join(name), format!("{value:?}\n"));
+}
+
 pub fn data(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
 }
