@@ -369,8 +369,22 @@ fn a_run_to_watch_is_an_animation_and_a_montage() {
     // The overview (320 wide) beside both eyes (320 each), under a 28-pixel strip of text.
     assert_eq!(first.dimensions(), (960, 268));
     assert_eq!(frames[0].delay().numer_denom_ms(), (100, 1));
-    let montage = image::open(dir.join("montage.png")).unwrap();
+    // What it shows: in the eyes' panels the cube's white face, the measured corners as green
+    // crosses and their goals as red circles; and the scene moves from the first frame to the last.
+    let count = |img: &image::RgbaImage, x0: u32, pick: &dyn Fn(&image::Rgba<u8>) -> bool| {
+        img.enumerate_pixels().filter(|(x, y, p)| *x >= x0 && *y >= 28 && pick(p)).count()
+    };
+    let green = count(first, 320, &|p| p[1] > 150 && p[0] < 100 && p[2] < 100);
+    let red = count(first, 320, &|p| p[0] > 150 && p[1] < 100 && p[2] < 100);
+    let white = count(first, 320, &|p| p[0] > 200 && p[1] > 200 && p[2] > 200);
+    assert!(green > 20 && red > 20 && white > 500, "{green} green, {red} red, {white} white pixels in the eyes' panels");
+    let last = frames[frames.len() - 1].buffer();
+    let moved = first.pixels().zip(last.pixels()).filter(|(a, b)| a != b).count();
+    assert!(moved > 1000, "{moved} pixels changed from the first frame to the last");
+    let montage = image::open(dir.join("montage.png")).unwrap().to_rgba8();
     assert_eq!(montage.width(), 1920, "two panels a row");
+    let montage_white = montage.pixels().filter(|p| p[0] > 200 && p[1] > 200 && p[2] > 200).count();
+    assert!(montage_white > 1000, "the montage shows the cube's face: {montage_white} white pixels");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

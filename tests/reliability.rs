@@ -228,8 +228,23 @@ fn random_overrides_end_in_a_clear_error_or_stay_within_the_limits() {
         let plan = match Plan::new(&sc) {
             Ok(p) => p,
             Err(e) => {
-                // A valid but impossible setting (the cube out of view at the start, say).
-                assert!(!e.to_string().is_empty());
+                // A valid but impossible setting (the cube out of view at the start, say): the
+                // error says where the plan failed, and the keys' values that made it so are
+                // not an internal error or a renderer's.
+                use stereo_servo::SimError;
+                assert!(
+                    matches!(
+                        e,
+                        SimError::StartUnreachable(_)
+                            | SimError::GoalUnreachable(_)
+                            | SimError::PlaceUnreachable(..)
+                            | SimError::Invalid(_)
+                            | SimError::Setting(_)
+                    ),
+                    "{set:?}: planning failed with an unexpected kind of error: {e:?}"
+                );
+                let text = e.to_string();
+                assert!(text.len() > 20 && !text.contains("panicked"), "{set:?}: {text}");
                 unplanned += 1;
                 continue;
             }

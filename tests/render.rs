@@ -1,7 +1,7 @@
 mod common;
 
 use common::views;
-use nalgebra::{Isometry3, Point2, Point3, Vector2};
+use nalgebra::{Isometry3, Point3, Vector2};
 use stereo_servo::camera::Intrinsics;
 use stereo_servo::render::{Material, PixelFormat, RenderConfig, Scene, SceneObject, Shape};
 
@@ -50,7 +50,7 @@ fn silhouette_edges_land_on_the_analytic_projection() {
     let mut rng = common::rng(40);
     let tol = 0.01;
     let mut checked = 0usize;
-    let mut closest_agreeing: f64 = f64::MAX;
+    let mut near_edge = 0usize;
     for k in 0..60 {
         let (cube, pose) = views::random_view(&mut rng, &cam, 0.2, 0.8);
         // The cube alone, white, on black: its silhouette is the hull of its projected vertices.
@@ -95,13 +95,14 @@ fn silhouette_edges_land_on_the_analytic_projection() {
                     );
                     checked += 1;
                 } else {
-                    closest_agreeing = closest_agreeing.min(d.abs());
+                    near_edge += 1;
                 }
             }
         }
     }
     assert!(checked > 10_000, "checked {checked} pixels");
-    let _ = (Point2::<f64>::origin(), Isometry3::<f64>::identity(), closest_agreeing);
+    // The band left unchecked is thin: a few pixel centres in a thousand lie within tol of an edge.
+    assert!(near_edge * 200 < checked, "{near_edge} of {checked} pixels within {tol} px of an edge: the band hides too much");
 }
 
 fn arm_scene() -> (Scene, Isometry3<f64>) {

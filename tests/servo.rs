@@ -691,3 +691,41 @@ fn a_turn_at_the_rigs_speed_limit_is_not_taken_for_a_blocked_one() {
         assert!(signs.iter().all(|s| *s == signs[0]), "{kind:?} reversed its turn: {signs:?}");
     }
 }
+
+/// The world predictor feeds the target's own motion forward: at the goal (no error to
+/// correct) with the target moving at V (rig frame), the stereo law commands the rig to move
+/// with it, twist (V, 0), whatever the direction of V and with the command's latency covered or
+/// not. (ṡ = J·v + ṡ_target, with ṡ_target = J·(−V, 0): the features stand still for v = (V, 0).)
+#[test]
+fn the_world_predictors_feed_forward_moves_the_rig_with_the_target() {
+    let goal = servo_sim::goal();
+    for latency_frames in [0, 1] {
+        for v in [
+            Vector3::new(0.03, 0.0, 0.0),
+            Vector3::new(0.0, -0.02, 0.0),
+            Vector3::new(0.0, 0.0, 0.04),
+            Vector3::new(0.01, 0.02, -0.015),
+        ] {
+            let cfg = ControllerConfig {
+                kind: ControllerKind::Stereo,
+                predictor: PredictorKind::World,
+                latency_frames,
+                ..Default::default()
+            };
+            let obs = stereo_servo::servo::Observation {
+                left: goal.left.map(Some),
+                right: goal.right.map(Some),
+                target_velocity: Some(v),
+                ..Default::default()
+            };
+            let t = Ibvs::new(cfg, rig(), goal).unwrap().step(&obs, 0.02).twist;
+            let (lin, ang) = (Vector3::new(t[0], t[1], t[2]), Vector3::new(t[3], t[4], t[5]));
+            // With one frame of latency the feature is carried ahead by the target's motion over
+            // it, an error of V·dt the law corrects at its gain besides: the feed-forward still
+            // dominates and points the same way.
+            let tol = if latency_frames == 0 { 1e-9 } else { 0.2 };
+            assert!((lin - v).norm() <= tol * v.norm(), "latency {latency_frames}, V = {v:?}: v = {lin:?}");
+            assert!(ang.norm() <= tol * v.norm() * 10.0, "latency {latency_frames}, V = {v:?}: ω = {ang:?}");
+        }
+    }
+}

@@ -319,8 +319,11 @@ fn plots_are_written_as_png() {
         "joint_velocities",
         "stage",
     ] {
-        let img = image::open(dir.join("plots").join(format!("{name}.png"))).unwrap();
+        let img = image::open(dir.join("plots").join(format!("{name}.png"))).unwrap().to_rgb8();
         assert!(img.width() >= 800, "{name}");
+        // The data are drawn: coloured curves, not axes and labels alone (black and grays).
+        let coloured = img.pixels().filter(|p| p.0.iter().max().unwrap() - p.0.iter().min().unwrap() > 60).count();
+        assert!(coloured > 300, "{name}: {coloured} coloured pixels: no curve drawn");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -201,10 +201,28 @@ fn bad_sweep_files_say_what_is_wrong() {
 
 #[test]
 fn the_built_in_sweeps_parse() {
+    // The trial counts the README's "Sweeps" gives for each.
+    let want = [
+        ("noise", 400),
+        ("calibration", 50),
+        ("phase", 48),
+        ("poses", 810),
+        ("robots", 60),
+        ("exposure", 400),
+        ("sensor", 200),
+        ("scene", 240),
+    ];
+    assert_eq!(sweep::spec::BUILT_IN.len(), want.len(), "a built-in sweep the README does not count");
     for (name, _) in sweep::spec::BUILT_IN {
         let s = Sweep::load(name).unwrap();
-        assert!(s.total_trials() >= 20, "{name}");
+        let n = want.iter().find(|(w, _)| w == name).unwrap_or_else(|| panic!("{name}: not in the README")).1;
+        assert_eq!(s.total_trials(), n, "{name}");
         assert_eq!(s.base_scenario().name, "grasp-moving");
+        for id in 0..s.total_trials() {
+            if let Err(e) = s.trial(id).scenario {
+                panic!("{name}: trial {id} has no valid scenario: {e}");
+            }
+        }
     }
 }
 
