@@ -238,6 +238,7 @@ fn random_overrides_end_in_a_clear_error_or_stay_within_the_limits() {
                         SimError::StartUnreachable(_)
                             | SimError::GoalUnreachable(_)
                             | SimError::PlaceUnreachable(..)
+                            | SimError::NotInView { .. }
                             | SimError::Invalid(_)
                             | SimError::Setting(_)
                     ),

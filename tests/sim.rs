@@ -51,6 +51,12 @@ fn every_built_in_scenario_parses_and_runs_a_short_version() {
         let f = run(name, &["duration_s=0.3"], Some(&mut r));
         assert_eq!(f.records.len(), 15, "{name}");
         assert_eq!(f.summary.scenario, *name);
+        // It servos: the controller commands the rig, and the rig moves.
+        let (first, last) = (&f.records[0], &f.records[f.records.len() - 1]);
+        let moved = first.world_from_true_rig.inverse() * last.world_from_true_rig;
+        let (shift, turn) = (moved.translation.vector.norm(), moved.rotation.angle());
+        assert!(f.records.iter().any(|r| r.twist.norm() > 1e-4), "{name}: no motion commanded");
+        assert!(shift > 1e-4 || turn > 1e-3, "{name}: the rig moved {shift} m and turned {turn} rad in 0.3 s");
         assert!(f.summary.renderer.contains('('), "the summary names the adapter and backend");
         assert!(
             f.summary.metrics.vision_rms_error_px.unwrap() < 0.3,

@@ -288,7 +288,7 @@ fn windows_filled_by_the_face_give_the_full_images_corners() {
     let Some(mut r) = common::gpu::renderer() else { return };
     let cam = Intrinsics::default();
     let view = r.add_view(RenderConfig::new(cam, PixelFormat::Gray, 1)).unwrap();
-    let (mut checked, mut fullest) = (0, 0.0f64);
+    let (mut checked, mut fullest, mut fresh_found) = (0, 0.0f64, 0);
     for (k, (yaw, distance, aim_x, aim_y)) in [
         (0.0, 0.14, 0.0, 0.0),
         (0.05, 0.22, 0.0, 0.0),
@@ -341,11 +341,16 @@ fn windows_filled_by_the_face_give_the_full_images_corners() {
                 for (a, t) in q.corners.iter().zip(&truth) {
                     assert!((a - t).norm() < 1.0, "pose {k}, fill {filled:.2}, fresh: {a} against the truth {t}");
                 }
+                fresh_found += 1;
             }
             checked += 1;
         }
     }
     assert_eq!(checked, 30);
+    // A fresh detector, with no face found before to set its threshold, finds the face in some
+    // of these windows, each 20 % to 95 % face (measured: 10 of 30), and is right where it does:
+    // the check above is not passed by failures alone.
+    assert!(fresh_found >= 8, "a fresh detector found the face in {fresh_found} of 30 windows");
     assert!(fullest > 0.93, "the fullest window held {fullest:.2} face");
 }
 
