@@ -3,6 +3,7 @@ simulator used from another thread, strings that need escaping, a robot descript
 overflow a parser's stack."""
 
 import _thread
+import signal
 import threading
 import time
 import warnings
@@ -10,6 +11,16 @@ import warnings
 import pytest
 
 import stereo_servo as ss
+
+
+@pytest.fixture(autouse=True)
+def _ctrl_c_raises():
+    """Ctrl-C raises KeyboardInterrupt in these tests however the suite was started: a shell
+    starts a background job with SIGINT ignored, and Python then leaves it ignored (and
+    `_thread.interrupt_main` does nothing)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
 
 
 def _long_ideal():
