@@ -377,7 +377,10 @@ fn a_run_to_watch_is_an_animation_and_a_montage() {
     let green = count(first, 320, &|p| p[1] > 150 && p[0] < 100 && p[2] < 100);
     let red = count(first, 320, &|p| p[0] > 150 && p[1] < 100 && p[2] < 100);
     let white = count(first, 320, &|p| p[0] > 200 && p[1] > 200 && p[2] > 200);
-    assert!(green > 20 && red > 20 && white > 500, "{green} green, {red} red, {white} white pixels in the eyes' panels");
+    assert!(
+        green > 20 && red > 20 && white > 500,
+        "{green} green, {red} red, {white} white pixels in the eyes' panels"
+    );
     let last = frames[frames.len() - 1].buffer();
     let moved = first.pixels().zip(last.pixels()).filter(|(a, b)| a != b).count();
     assert!(moved > 1000, "{moved} pixels changed from the first frame to the last");

@@ -70,7 +70,9 @@ fn list_for(adapter_line: &str) -> Option<(std::path::PathBuf, String)> {
     paths.sort();
     paths
         .into_iter()
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("outputs") && n.ends_with(".txt")))
+        .filter(|p| {
+            p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("outputs") && n.ends_with(".txt"))
+        })
         .filter_map(|p| std::fs::read_to_string(&p).ok().map(|t| (p, t)))
         .find(|(_, t)| t.lines().next() == Some(adapter_line))
 }

@@ -102,7 +102,10 @@ fn silhouette_edges_land_on_the_analytic_projection() {
     }
     assert!(checked > 10_000, "checked {checked} pixels");
     // The band left unchecked is thin: a few pixel centres in a thousand lie within tol of an edge.
-    assert!(near_edge * 200 < checked, "{near_edge} of {checked} pixels within {tol} px of an edge: the band hides too much");
+    assert!(
+        near_edge * 200 < checked,
+        "{near_edge} of {checked} pixels within {tol} px of an edge: the band hides too much"
+    );
 }
 
 fn arm_scene() -> (Scene, Isometry3<f64>) {

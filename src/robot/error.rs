@@ -24,7 +24,9 @@ pub enum RobotError {
     WrongDof { expected: usize, got: usize },
     /// `why`: what stopped the search (a joint at its limit, the edge of the workspace), with how
     /// far its closest configuration was; `residual`: that distance as one number (m + rad).
-    #[error("{link} cannot reach {target}: {why}; move the target closer to the arm or change the start configuration")]
+    #[error(
+        "{link} cannot reach {target}: {why}; move the target closer to the arm or change the start configuration"
+    )]
     Unreachable { link: String, target: String, why: String, residual: f64 },
     #[error("joint '{joint_name}' at {position:.5} rad is outside its limits [{min:.5}, {max:.5}]")]
     OutOfLimit { joint_name: String, position: f64, min: f64, max: f64 },
