@@ -81,17 +81,15 @@ class Sources:
             self.cache[key] = out
         return self.cache[key]
 
+    def folder(self, scenario: str, *sets: str, video: bool = False) -> Path:
+        """The output folder of `run SCENARIO --set …` (run once, then cached)."""
+        return self._cli("run", scenario, *[a for s in sets for a in ("--set", s)], *(["--video"] if video else []))
+
     def run(self, scenario: str, *sets: str, video: bool = False) -> dict:
-        args = ["run", scenario, *[a for s in sets for a in ("--set", s)]] + (["--video"] if video else [])
-        return json.loads((self._cli(*args) / "summary.json").read_text())
+        return json.loads((self.folder(scenario, *sets, video=video) / "summary.json").read_text())
 
     def log(self, scenario: str, *sets: str) -> list[dict]:
-        args = ["run", scenario, *[a for s in sets for a in ("--set", s)]]
-        return rows(self._cli(*args) / "log.csv")
-
-    def folder(self, scenario: str, *sets: str, video: bool = False) -> Path:
-        args = ["run", scenario, *[a for s in sets for a in ("--set", s)]] + (["--video"] if video else [])
-        return self._cli(*args)
+        return rows(self.folder(scenario, *sets) / "log.csv")
 
     def said(self, scenario: str, *sets: str) -> str:
         """What `run` printed."""
@@ -775,7 +773,7 @@ def main() -> int:
         for r in args.rerun:
             names += {"short": SHORT_STUDIES, "all": sorted(p.name for p in STUDIES.iterdir() if p.is_dir())}.get(r, [r])
         if names:
-            if sources.gpu and "llvmpipe" in adapter(args.bin):
+            if sources.gpu and "llvmpipe" in sources.run("grasp-moving")["renderer"]:
                 problems += rerun(names, args.bin, scratch)
             else:
                 skipped.append(f"studies {', '.join(names)} not rerun: their kept results are lavapipe's")
@@ -792,20 +790,6 @@ def main() -> int:
         file=sys.stderr,
     )
     return 1 if problems else 0
-
-
-def adapter(exe: Path) -> str:
-    """The adapter the binary renders with, as a run reports it."""
-    with tempfile.TemporaryDirectory() as d:
-        done = subprocess.run(
-            [str(exe), "run", "grasp-static", "--set", "duration_s=0.1", "--out", f"{d}/a"],
-            capture_output=True,
-            text=True,
-        )
-        try:
-            return json.loads(Path(f"{d}/a/summary.json").read_text())["renderer"]
-        except (OSError, ValueError, KeyError):
-            return done.stderr
 
 
 if __name__ == "__main__":
